@@ -1,0 +1,27 @@
+"""Datasets: the built-in route, image folders and the Nordland videos.
+
+- :func:`make_route` renders the built-in route (the default data of the demo, the
+  examples and the tests).
+- :func:`load_sequence` and :func:`load_aligned` read frames from folders, lazily.
+- :func:`extract_frames` and :func:`nordland_splits` reproduce the paper's Nordland protocol;
+  :func:`load_nordland` and :func:`data_home` find the real frames.
+"""
+
+from .folders import load_aligned, load_sequence
+from .nordland import data_home, extract_frames, load_nordland, nordland_splits, NordlandSplits
+from .route import CONDITIONS, make_route
+from .sequence import AlignedDataset, ImageSequence
+
+__all__ = [
+    "AlignedDataset",
+    "CONDITIONS",
+    "ImageSequence",
+    "NordlandSplits",
+    "data_home",
+    "extract_frames",
+    "load_aligned",
+    "load_nordland",
+    "load_sequence",
+    "make_route",
+    "nordland_splits",
+]

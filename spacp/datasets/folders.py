@@ -1,0 +1,161 @@
+"""Frames from image folders, loaded lazily and checked with errors that name the file."""
+
+import re
+import warnings
+from collections.abc import Mapping
+from pathlib import Path
+
+from .._io import IMAGE_SUFFIXES, ImageReadError, _NOTES, decode_image
+from .sequence import AlignedDataset, ImageSequence
+
+__all__ = ["load_sequence", "load_aligned"]
+
+_CHECKS = ("all", "first")
+
+
+def _natural_key(name):
+    return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", name)]
+
+
+class _FileLoader:
+    """Reads frame ``k`` from its file on access, checking its size (picklable)."""
+
+    def __init__(self, paths, image_shape):
+        self.paths = paths
+        self.image_shape = image_shape
+
+    def __call__(self, k):
+        image, _ = decode_image(self.paths[k])
+        if image.shape != self.image_shape:
+            raise ImageReadError(
+                f"{self.paths[k]} is {image.shape[1]}x{image.shape[0]} pixels; every frame "
+                f"of its sequence is {self.image_shape[1]}x{self.image_shape[0]}"
+            )
+        image.flags.writeable = False
+        return image
+
+
+def _list_images(folder):
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"image folder {folder} does not exist or is not a folder")
+    files = [
+        p for p in folder.iterdir()
+        if p.is_file() and not p.name.startswith(".") and p.suffix.lower() in IMAGE_SUFFIXES
+    ]
+    if not files:
+        raise ValueError(
+            f"image folder {folder} holds no images (looked for {', '.join(IMAGE_SUFFIXES)})"
+        )
+    return sorted(files, key=lambda p: _natural_key(p.name))
+
+
+def load_sequence(folder, *, check="all"):
+    """The images of a folder as a lazily loaded :class:`ImageSequence`, in natural order.
+
+    Files are ordered by their names with numbers compared as numbers (``img2.png`` before
+    ``img10.png``); hidden files and files that are not images are ignored. Every frame is
+    returned as uint8 RGB: grey images are promoted to RGB, alpha dropped and 16-bit images
+    scaled to 8 bits (a warning says so once per sequence).
+
+    Parameters
+    ----------
+    folder : str or path
+    check : {"all", "first"}, default="all"
+        ``"all"`` decodes every image once now (one at a time, nothing is kept) so that an
+        unreadable or differently sized file is reported before any work starts;
+        ``"first"`` reads only the first image now and checks every other when it is
+        loaded. Either way, frames are loaded again when accessed.
+
+    Returns
+    -------
+    ImageSequence
+
+    Raises
+    ------
+    FileNotFoundError
+        If the folder does not exist.
+    ValueError
+        If the folder holds no images, or an image cannot be read or differs in size
+        (the message names the file).
+
+    Examples
+    --------
+    >>> import numpy as np, tempfile
+    >>> from spacp._io import write_image
+    >>> from spacp.datasets import load_sequence
+    >>> folder = tempfile.mkdtemp()
+    >>> for i in (1, 2, 10):
+    ...     write_image(f"{folder}/frame{i}.png", np.full((6, 8, 3), i, np.uint8))
+    >>> seq = load_sequence(folder)
+    >>> seq.names, seq[2][0, 0, 0]
+    (('frame1.png', 'frame2.png', 'frame10.png'), np.uint8(10))
+    """
+    if check not in _CHECKS:
+        raise ValueError(f"check must be one of {_CHECKS}, got {check!r}")
+    paths = _list_images(folder)
+    first, notes = decode_image(paths[0])
+    shape = first.shape
+    notes = set(notes)
+    if check == "all":
+        for path in paths[1:]:
+            image, more = decode_image(path)
+            notes.update(more)
+            if image.shape != shape:
+                raise ImageReadError(
+                    f"{path} is {image.shape[1]}x{image.shape[0]} pixels but {paths[0].name} "
+                    f"(the first image of {folder}) is {shape[1]}x{shape[0]}: every frame "
+                    "of a sequence must have the same size"
+                )
+    for note in sorted(notes):
+        warnings.warn(f"images in {folder}: {_NOTES[note]}", UserWarning, stacklevel=2)
+    return ImageSequence(_FileLoader(tuple(paths), shape), [p.name for p in paths], shape)
+
+
+def load_aligned(folders, *, check="all", name=""):
+    """Pixel-aligned sequences of several conditions from one folder per condition.
+
+    Frame ``i`` of every folder (in natural filename order) must show the same place:
+    all folders must hold the same number of images of the same size.
+
+    Parameters
+    ----------
+    folders : mapping of str to path
+        ``{condition: folder}``, e.g. ``{"summer": ".../summer", "winter": ".../winter"}``.
+    check : {"all", "first"}, default="all"
+        As in :func:`load_sequence`.
+    name : str, optional
+        A label for reports.
+
+    Returns
+    -------
+    AlignedDataset
+
+    Examples
+    --------
+    >>> import numpy as np, tempfile
+    >>> from spacp._io import write_image
+    >>> from spacp.datasets import load_aligned
+    >>> root = tempfile.mkdtemp()
+    >>> for season in ("summer", "winter"):
+    ...     for i in range(3):
+    ...         write_image(f"{root}/{season}/{i:05d}.png", np.zeros((6, 8, 3), np.uint8))
+    >>> load_aligned({"summer": f"{root}/summer", "winter": f"{root}/winter"}).n_frames
+    3
+    """
+    if not isinstance(folders, Mapping) or not folders:
+        raise ValueError("folders must be a non-empty mapping {condition: folder}")
+    sequences = {str(c): load_sequence(f, check=check) for c, f in folders.items()}
+    counts = {c: len(s) for c, s in sequences.items()}
+    if len(set(counts.values())) != 1:
+        raise ValueError(
+            "aligned conditions must hold the same number of images, got "
+            + ", ".join(f"{c}: {n} in {folders[c]}" for c, n in counts.items())
+        )
+    sizes = {c: s.image_shape for c, s in sequences.items()}
+    if len(set(sizes.values())) != 1:
+        raise ValueError(
+            "aligned conditions must have the same image size, got "
+            + ", ".join(f"{c}: {s[1]}x{s[0]} in {folders[c]}" for c, s in sizes.items())
+        )
+    return AlignedDataset(sequences, None, name)

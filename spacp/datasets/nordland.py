@@ -1,0 +1,295 @@
+"""The Nordland dataset: frames from the NRK videos, the paper's splits, the shared frames."""
+
+import os
+import re
+from pathlib import Path
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+from .._io import write_image
+from .folders import load_aligned
+
+__all__ = ["data_home", "load_nordland", "extract_frames", "nordland_splits", "NordlandSplits"]
+
+#: environment variable naming the folder that holds spacp's real data sets
+DATA_ENV = "SPACP_DATA"
+
+
+def data_home(path=None):
+    """The folder that holds real data sets (such as ``nordland_64x32/``).
+
+    Parameters
+    ----------
+    path : str or path, optional
+        Used if given; otherwise the environment variable ``SPACP_DATA``.
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    FileNotFoundError
+        If neither is set, or the folder does not exist.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from spacp.datasets import data_home
+    >>> folder = tempfile.mkdtemp()
+    >>> data_home(folder).is_dir()
+    True
+    """
+    if path is None:
+        path = os.environ.get(DATA_ENV)
+        if not path:
+            raise FileNotFoundError(
+                f"no data folder given: pass data_home=... or set the environment variable {DATA_ENV}"
+            )
+    path = Path(path).expanduser()
+    if not path.is_dir():
+        raise FileNotFoundError(f"data folder {path} does not exist")
+    return path
+
+
+def load_nordland(name="nordland_64x32", data_home=None, conditions=("summer", "winter"), *,
+                  check="first"):
+    """Aligned Nordland frames from the data folder (one sub-folder per season).
+
+    Parameters
+    ----------
+    name : str, default="nordland_64x32"
+        The data set's folder inside the data home (``nordland_64x32`` or ``nordland_854x480``
+        for the frames shipped beside spacp, or a folder of your own extraction).
+    data_home : str or path, optional
+        See :func:`data_home`; default ``$SPACP_DATA``.
+    conditions : sequence of str, default=("summer", "winter")
+        Sub-folders to load; frame ``i`` of each shows the same place.
+    check : {"all", "first"}, default="first"
+        As in :func:`load_sequence`.
+
+    Returns
+    -------
+    AlignedDataset
+
+    Examples
+    --------
+    >>> import numpy as np, tempfile
+    >>> from spacp._io import write_image
+    >>> from spacp.datasets import load_nordland
+    >>> root = tempfile.mkdtemp()
+    >>> for season in ("summer", "winter"):
+    ...     for i in range(4):
+    ...         write_image(f"{root}/mini/{season}/{i:05d}.png", np.zeros((32, 64, 3), np.uint8))
+    >>> load_nordland("mini", data_home=root).n_frames
+    4
+    """
+    root = globals()["data_home"](data_home) / name
+    if not root.is_dir():
+        raise FileNotFoundError(f"no data set {name!r} in {root.parent}")
+    return load_aligned({c: root / c for c in conditions}, check=check, name=name)
+
+
+class NordlandSplits(NamedTuple):
+    """Frame index ranges of the Nordland protocol (training, unused gap, validation)."""
+
+    train: range
+    gap: range
+    validation: range
+
+
+def nordland_splits(n_frames=None, train=900, gap=200, validation=2700):
+    """The training / gap / validation frame ranges of the paper's Nordland protocol.
+
+    The paper extracts 30 minutes at 2 Hz (3,600 frames) and uses the first 900 for
+    training, leaves 200 unused (the train stops at a station) and validates on 2,700:
+    900 + 200 + 2,700 = 3,800 does not fit into 3,600, so the sizes are parameters.
+
+    Parameters
+    ----------
+    n_frames : int, optional
+        Frames available; if given, the splits are checked against it.
+    train, gap : int, default=900, 200
+    validation : int or None, default=2700
+        None takes every frame after the gap (needs ``n_frames``).
+
+    Returns
+    -------
+    NordlandSplits
+        Three ``range`` objects.
+
+    Examples
+    --------
+    >>> from spacp.datasets import nordland_splits
+    >>> nordland_splits()
+    NordlandSplits(train=range(0, 900), gap=range(900, 1100), validation=range(1100, 3800))
+    >>> nordland_splits(3600, validation=None).validation
+    range(1100, 3600)
+    """
+    for label, value in (("train", train), ("gap", gap)):
+        if not isinstance(value, (int, np.integer)) or value < 0:
+            raise ValueError(f"{label} must be a non-negative integer, got {value!r}")
+    if validation is None:
+        if n_frames is None:
+            raise ValueError("validation=None (the rest) needs n_frames")
+        validation = n_frames - train - gap
+    if not isinstance(validation, (int, np.integer)) or validation < 0:
+        raise ValueError(f"validation must be a non-negative integer, got {validation!r}")
+    if n_frames is not None and train + gap + validation > n_frames:
+        raise ValueError(
+            f"train + gap + validation = {train} + {gap} + {validation} = "
+            f"{train + gap + validation} frames, but only {n_frames} are available; pass "
+            "validation=None to validate on the rest"
+        )
+    return NordlandSplits(
+        range(0, train), range(train, train + gap), range(train + gap, train + gap + validation)
+    )
+
+
+def _seconds(value, label):
+    if isinstance(value, str):
+        m = re.fullmatch(r"(?:(\d+):)?(?:(\d+):)?(\d+(?:\.\d*)?)", value.strip())
+        if not m:
+            raise ValueError(f"{label} must be seconds or 'HH:MM:SS', got {value!r}")
+        parts = [p for p in m.groups() if p is not None]
+        seconds = 0.0
+        for p in parts:
+            seconds = seconds * 60 + float(p)
+        return seconds
+    try:
+        seconds = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{label} must be seconds or 'HH:MM:SS', got {value!r}") from None
+    if not np.isfinite(seconds) or seconds < 0:
+        raise ValueError(f"{label} must be a non-negative number of seconds, got {value!r}")
+    return seconds
+
+
+def _size(size):
+    if isinstance(size, str):
+        m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", size)
+        if not m:
+            raise ValueError(f"size must be 'WIDTHxHEIGHT' or (width, height), got {size!r}")
+        size = (int(m.group(1)), int(m.group(2)))
+    try:
+        w, h = (int(s) for s in size)
+    except (TypeError, ValueError):
+        raise ValueError(f"size must be 'WIDTHxHEIGHT' or (width, height), got {size!r}") from None
+    if w < 1 or h < 1:
+        raise ValueError(f"size must be positive, got {size!r}")
+    return w, h
+
+
+def extract_frames(video, out_dir, fps=2.0, start=0.0, duration=None, size=(854, 480), *,
+                   pattern="image-{:05d}.png", verbose=0, _seek_gap=250):
+    """Extract frames from a video at a fixed rate, by timestamp, as the paper's avconv recipes.
+
+    Output frame ``k`` (written as ``image-{k+1:05d}.png``, numbered from 1 as avconv does)
+    is the source frame nearest to the time ``start + k / fps``, so frame ``k`` of every
+    season's (time-synchronised) video shows the same moment. Frames are resized with area
+    interpolation and written atomically; a rerun skips frames already written, so an
+    interrupted extraction resumes where it stopped.
+
+    The paper's recipes:
+
+    - training and validation: ``extract_frames(v, out, fps=2, start="02:02:00",
+      duration=1800, size="854x480")``
+    - test set: ``extract_frames(v, out, fps=0.1, size="854x480")`` (the whole video)
+
+    Parameters
+    ----------
+    video : str or path
+        A video file OpenCV can read.
+    out_dir : str or path
+    fps : float, default=2.0
+        Output frames per second of video.
+    start : float or str, default=0.0
+        Seconds, or ``"HH:MM:SS"``.
+    duration : float, str or None, default=None
+        Length to extract; None for the rest of the video.
+    size : str or (int, int), default=(854, 480)
+        ``"WIDTHxHEIGHT"`` or ``(width, height)``, as avconv's ``-s``; None keeps the size.
+    pattern : str, default="image-{:05d}.png"
+        File name of frame ``k``, formatted with ``k + 1``.
+    verbose : int, default=0
+        Print progress to stderr when > 0.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The frame files, in order (written now or found from an earlier run).
+
+    Examples
+    --------
+    >>> import cv2, numpy as np, tempfile
+    >>> from spacp.datasets import extract_frames
+    >>> folder = tempfile.mkdtemp()
+    >>> writer = cv2.VideoWriter(f"{folder}/v.avi", cv2.VideoWriter_fourcc(*"MJPG"), 10, (32, 24))
+    >>> for i in range(30):
+    ...     _ = writer.write(np.full((24, 32, 3), 8 * i, np.uint8))
+    >>> writer.release()
+    >>> files = extract_frames(f"{folder}/v.avi", f"{folder}/frames", fps=2, size=None)
+    >>> [f.name for f in files]
+    ['image-00001.png', 'image-00002.png', 'image-00003.png', 'image-00004.png', 'image-00005.png', 'image-00006.png']
+    """
+    import sys
+
+    fps = float(fps)
+    if not np.isfinite(fps) or fps <= 0:
+        raise ValueError(f"fps must be a positive number, got {fps!r}")
+    start_s = _seconds(start, "start")
+    end_s = None if duration is None else start_s + _seconds(duration, "duration")
+    out_size = None if size is None else _size(size)
+    video = Path(video)
+    if not video.is_file():
+        raise FileNotFoundError(f"video file {video} does not exist")
+    cap = cv2.VideoCapture(str(video))
+    if not cap.isOpened():
+        raise ValueError(f"OpenCV cannot open the video {video}")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        src_fps = cap.get(cv2.CAP_PROP_FPS)
+        if not src_fps or not np.isfinite(src_fps) or src_fps <= 0:
+            raise ValueError(f"the video {video} does not report its frame rate")
+        n_src = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) or None
+        files = []
+        position = 0  # index of the next source frame the capture will return
+        k = 0
+        while True:
+            t = start_s + k / fps
+            if end_s is not None and t >= end_s - 1e-9:
+                break
+            j = int(np.floor(t * src_fps + 0.5))  # nearest source frame
+            if n_src is not None and j >= n_src:
+                break
+            path = out_dir / pattern.format(k + 1)
+            if path.exists():  # written by an earlier run
+                files.append(path)
+                k += 1
+                continue
+            if j - position > _seek_gap:
+                cap.set(cv2.CAP_PROP_POS_FRAMES, j)
+                position = j
+            while position < j:
+                if not cap.grab():
+                    break
+                position += 1
+            ok, frame = cap.read()
+            if not ok or position != j:
+                break
+            position += 1
+            if out_size is not None and (frame.shape[1], frame.shape[0]) != out_size:
+                frame = cv2.resize(frame, out_size, interpolation=cv2.INTER_AREA)
+            write_image(path, cv2.cvtColor(frame, cv2.COLOR_BGR2RGB))
+            files.append(path)
+            if verbose:
+                print(f"\rextract-frames: {len(files)} frames ({t:.1f} s)", end="", file=sys.stderr)
+            k += 1
+        if verbose:
+            print(file=sys.stderr)
+    finally:
+        cap.release()
+    return files

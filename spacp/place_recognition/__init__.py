@@ -1,0 +1,3 @@
+"""Place recognition: matchers that find the database frame a query shows."""
+
+__all__ = []

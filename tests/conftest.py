@@ -1,0 +1,59 @@
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+_REPO = Path(__file__).resolve().parents[1]
+
+
+def _shared_data():
+    env = os.environ.get("SPACP_DATA")
+    for candidate in (env, _REPO.parent / "shared" / "data"):
+        if candidate and Path(candidate).is_dir():
+            return Path(candidate)
+    return None
+
+
+@pytest.fixture(scope="session")
+def shared_data():
+    """The folder of real data sets, or skip the test."""
+    path = _shared_data()
+    if path is None:
+        pytest.skip("real data not found: set SPACP_DATA or put shared/data beside the repo")
+    return path
+
+
+@pytest.fixture(scope="session")
+def nordland_small(shared_data):
+    path = shared_data / "nordland_64x32"
+    if not path.is_dir():
+        pytest.skip(f"{path} not found")
+    from spacp.datasets import load_nordland
+
+    return load_nordland("nordland_64x32", data_home=shared_data)
+
+
+@pytest.fixture(scope="session")
+def nordland_large(shared_data):
+    path = shared_data / "nordland_854x480"
+    if not path.is_dir():
+        pytest.skip(f"{path} not found")
+    from spacp.datasets import load_nordland
+
+    return load_nordland("nordland_854x480", data_home=shared_data)
+
+
+@pytest.fixture(scope="session")
+def small_route():
+    """A short built-in route at a small size, shared by many tests (read-only)."""
+    from spacp.datasets import make_route
+
+    return make_route(n_frames=60, image_size=(60, 107), random_state=0)
+
+
+def frozen(array):
+    """A read-only copy, so that a test fails if the code writes into its input."""
+    array = np.array(array)
+    array.flags.writeable = False
+    return array

@@ -1,0 +1,24 @@
+import runpy
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+# every example with small parameters
+CASES = {
+    "route_montage.py": ["--frames", "4", "--size", "32", "56"],
+}
+
+
+def test_every_example_is_listed():
+    assert sorted(p.name for p in EXAMPLES.glob("*.py")) == sorted(CASES)
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_example_runs(name, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", [name] + CASES[name])
+    runpy.run_path(str(EXAMPLES / name), run_name="__main__")
+    assert any(tmp_path.iterdir())
