@@ -93,7 +93,14 @@ def load_nordland(name="nordland_64x32", data_home=None, conditions=("summer", "
 
 
 class NordlandSplits(NamedTuple):
-    """Frame index ranges of the Nordland protocol (training, unused gap, validation)."""
+    """Frame index ranges of the Nordland protocol (training, unused gap, validation).
+
+    Examples
+    --------
+    >>> from spacp.datasets import NordlandSplits
+    >>> NordlandSplits(range(0, 2), range(2, 3), range(3, 5)).validation
+    range(3, 5)
+    """
 
     train: range
     gap: range

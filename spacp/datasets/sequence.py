@@ -85,6 +85,7 @@ class ImageSequence(Sequence):
         Examples
         --------
         >>> import numpy as np
+        >>> from spacp.datasets import ImageSequence
         >>> ImageSequence.from_array(np.zeros((2, 4, 4, 3), np.uint8)).names
         ('00000', '00001')
         """
