@@ -1,0 +1,177 @@
+"""SLIC superpixels (Achanta et al., TPAMI 2012), compiled with numba.
+
+The same algorithm and distance as scikit-image's and OpenCV's SLIC: seeds on a regular
+grid, moved to the lowest gradient of their 3x3 neighbourhood; every centre claims the
+pixels of its 2S x 2S window by ``D = d_lab**2 + (d_xy / S)**2 * m**2``; centres move to the
+mean of their pixels; ten iterations; then connectivity is enforced as in Achanta's code
+(every 4-connected component becomes a segment, and one smaller than a quarter of the mean
+size joins the segment met before it in raster order). A benchmark
+(``benchmarks/bench_superpixels.py``) shows why it exists: at 2,500 segments on an 854x480
+frame the OpenCV and scikit-image implementations alone take longer than the whole budget
+for segmentation and description.
+"""
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _perturb_seeds(lab, cy, cx):
+    h, w = lab.shape[0], lab.shape[1]
+    for k in range(cy.shape[0]):
+        y0, x0 = int(cy[k]), int(cx[k])
+        best = np.inf
+        by, bx = y0, x0
+        for y in range(max(1, y0 - 1), min(h - 1, y0 + 2)):
+            for x in range(max(1, x0 - 1), min(w - 1, x0 + 2)):
+                g = 0.0
+                for c in range(3):
+                    dx = lab[y, x + 1, c] - lab[y, x - 1, c]
+                    dy = lab[y + 1, x, c] - lab[y - 1, x, c]
+                    g += dx * dx + dy * dy
+                if g < best:
+                    best = g
+                    by, bx = y, x
+        cy[k], cx[k] = by, bx
+
+
+@njit(cache=True, fastmath=True)
+def _iterate(lab, cy, cx, step, compactness, n_iter):
+    h, w = lab.shape[0], lab.shape[1]
+    k_n = cy.shape[0]
+    L = np.ascontiguousarray(lab[:, :, 0])
+    A = np.ascontiguousarray(lab[:, :, 1])
+    B = np.ascontiguousarray(lab[:, :, 2])
+    cl = np.empty((k_n, 3), np.float32)
+    for k in range(k_n):
+        cl[k, 0] = L[int(cy[k]), int(cx[k])]
+        cl[k, 1] = A[int(cy[k]), int(cx[k])]
+        cl[k, 2] = B[int(cy[k]), int(cx[k])]
+    labels = np.full((h, w), -1, np.int32)
+    dist = np.empty((h, w), np.float32)
+    ratio = np.float32((compactness / step) ** 2)
+    radius = int(np.ceil(step))
+    sums = np.zeros((k_n, 5))
+    counts = np.zeros(k_n, np.int64)
+    for _ in range(n_iter):
+        dist[:] = np.inf
+        for k in range(k_n):
+            yk, xk = np.float32(cy[k]), np.float32(cx[k])
+            l0, a0, b0 = cl[k, 0], cl[k, 1], cl[k, 2]
+            y_lo, y_hi = max(0, int(yk) - radius), min(h, int(yk) + radius + 1)
+            x_lo, x_hi = max(0, int(xk) - radius), min(w, int(xk) + radius + 1)
+            for y in range(y_lo, y_hi):
+                fy = np.float32(y) - yk
+                dy2 = fy * fy * ratio
+                for x in range(x_lo, x_hi):
+                    dl = L[y, x] - l0
+                    da = A[y, x] - a0
+                    db = B[y, x] - b0
+                    fx = np.float32(x) - xk
+                    d = dl * dl + da * da + db * db + dy2 + fx * fx * ratio
+                    closer = d < dist[y, x]
+                    dist[y, x] = d if closer else dist[y, x]
+                    labels[y, x] = k if closer else labels[y, x]
+        sums[:] = 0.0
+        counts[:] = 0
+        for y in range(h):
+            for x in range(w):
+                k = labels[y, x]
+                if k >= 0:
+                    sums[k, 0] += L[y, x]
+                    sums[k, 1] += A[y, x]
+                    sums[k, 2] += B[y, x]
+                    sums[k, 3] += y
+                    sums[k, 4] += x
+                    counts[k] += 1
+        for k in range(k_n):
+            if counts[k] > 0:
+                n = counts[k]
+                cl[k, 0] = sums[k, 0] / n
+                cl[k, 1] = sums[k, 1] / n
+                cl[k, 2] = sums[k, 2] / n
+                cy[k] = sums[k, 3] / n
+                cx[k] = sums[k, 4] / n
+    return labels
+
+
+@njit(cache=True)
+def enforce_connectivity(labels, min_size):
+    """Relabel so that every segment is 4-connected; merge components below ``min_size``.
+
+    Returns the new labels (0..n-1, in raster order of first appearance) and n.
+    """
+    h, w = labels.shape
+    out = np.full((h, w), -1, np.int32)
+    qy = np.empty(h * w, np.int32)
+    qx = np.empty(h * w, np.int32)
+    dy4 = (0, -1, 0, 1)
+    dx4 = (-1, 0, 1, 0)
+    new = 0
+    for y0 in range(h):
+        for x0 in range(w):
+            if out[y0, x0] >= 0:
+                continue
+            adjacent = -1
+            for n in range(4):
+                y, x = y0 + dy4[n], x0 + dx4[n]
+                if 0 <= y < h and 0 <= x < w and out[y, x] >= 0:
+                    adjacent = out[y, x]
+            old = labels[y0, x0]
+            out[y0, x0] = new
+            qy[0], qx[0] = y0, x0
+            count = 1
+            i = 0
+            while i < count:
+                for n in range(4):
+                    y, x = qy[i] + dy4[n], qx[i] + dx4[n]
+                    if 0 <= y < h and 0 <= x < w and out[y, x] < 0 and labels[y, x] == old:
+                        out[y, x] = new
+                        qy[count], qx[count] = y, x
+                        count += 1
+                i += 1
+            if count < min_size and adjacent >= 0:
+                for j in range(count):
+                    out[qy[j], qx[j]] = adjacent
+            else:
+                new += 1
+    return out, new
+
+
+def grid_shape(height, width, n_segments):
+    """Rows and columns of the seed grid whose product is closest to ``n_segments``."""
+    step = np.sqrt(height * width / n_segments)
+    best = None
+    for ny in {max(1, int(np.floor(height / step))), max(1, int(np.ceil(height / step)))}:
+        nx = max(1, int(round(n_segments / ny)))
+        nx = min(nx, width)
+        score = abs(ny * nx - n_segments)
+        if best is None or score < best[0]:
+            best = (score, min(ny, height), nx)
+    return best[1], best[2]
+
+
+def slic(lab, n_segments, compactness=10.0, max_iter=10, min_size_factor=0.25):
+    """SLIC labels of a Lab image (float32, L in [0, 100]); not yet connected or renumbered.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from spacp._slic import slic
+    >>> lab = np.zeros((20, 30, 3), np.float32)
+    >>> lab[:, 15:, 0] = 80
+    >>> labels = slic(lab, n_segments=6)
+    >>> labels.shape, int(labels.max()) + 1
+    ((20, 30), 6)
+    """
+    h, w = lab.shape[:2]
+    ny, nx = grid_shape(h, w, n_segments)
+    cy = np.repeat((np.arange(ny) + 0.5) * (h / ny), nx)
+    cx = np.tile((np.arange(nx) + 0.5) * (w / nx), ny)
+    lab = np.ascontiguousarray(lab, dtype=np.float32)
+    _perturb_seeds(lab, cy, cx)
+    step = np.sqrt(h * w / (ny * nx))
+    labels = _iterate(lab, cy, cx, float(step), float(compactness), int(max_iter))
+    min_size = max(1, int(min_size_factor * h * w / (ny * nx)))
+    out, _ = enforce_connectivity(labels, min_size)
+    return out

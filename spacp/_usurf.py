@@ -1,0 +1,165 @@
+"""Upright SURF (U-SURF), 128-dim extended, for many keypoints of one image at once.
+
+Definition (reference section 4, decision 3). A keypoint at the continuous position
+``(cy, cx)`` (pixel ``(r, c)`` covers ``[r, r + 1) x [c, c + 1)``) with scale ``s``:
+
+1. The window of side ``21 s`` centred on the keypoint is resampled to a 21x21 patch by area
+   averaging: patch pixel ``(i, j)`` is the mean of the (piecewise constant) image over
+   ``[cy + (i - 10.5) s, cy + (i - 9.5) s] x [cx + (j - 10.5) s, cx + (j - 9.5) s]``;
+   outside the image the border pixels are repeated.
+2. Haar responses as 2x2 differences on the 20x20 grid:
+   ``dx = P[i, j+1] - P[i, j] + P[i+1, j+1] - P[i+1, j]`` and
+   ``dy = P[i+1, j] - P[i, j] + P[i+1, j+1] - P[i, j+1]`` (x to the right, y downwards).
+3. Both weighted by ``g[i] g[j]``, ``g`` the Gaussian of sigma 3.3 samples over 20 samples,
+   normalised to sum 1 (OpenCV's ``getGaussianKernel(20, 3.3)``).
+4. 4x4 cells of 5x5 samples, row-major; per cell
+   ``[sum dx | dy>=0, sum |dx| | dy>=0, sum dx | dy<0, sum |dx| | dy<0,
+   sum dy | dx>=0, sum |dy| | dx>=0, sum dy | dx<0, sum |dy| | dx<0]``.
+5. The 128 values divided by ``(L2 norm + FLT_EPSILON)``.
+
+Unlike OpenCV's nonfree U-SURF, whose window is read rotated by 90 degrees, the window is
+read axis-aligned: ``dx`` is the derivative along the columns.
+
+The kernel is compiled with numba: measured on 854x480 frames at 2,500 superpixels, the best
+numpy formulation (separable area resampling as batched matrix products, cell sums as
+reshapes) took 94 ms per frame, above the 60 ms budget for all descriptors; the compiled
+loop takes a few milliseconds (benchmarks/bench_superpixels.py).
+"""
+
+import numpy as np
+from numba import njit
+
+PATCH = 21
+_FLT_EPSILON = float(np.finfo(np.float32).eps)
+
+
+def gaussian_weights():
+    """The 20x20 Gaussian weights (sigma 3.3 samples, each axis normalised to sum 1)."""
+    i = np.arange(PATCH - 1, dtype=np.float64)
+    g = np.exp(-((i - (PATCH - 2) / 2.0) ** 2) / (2 * 3.3**2))
+    g /= g.sum()
+    return np.outer(g, g)
+
+
+_G = gaussian_weights()
+
+
+def _overlap_matrix(lo, scale, start, k):
+    """(n, 21, k) overlap of patch pixel i (from ``lo + i s`` to ``lo + (i+1) s``) with image
+    pixel ``start + r``, divided by s: every row sums to 1 (area average)."""
+    edges = lo[:, None] + scale[:, None] * np.arange(PATCH + 1)[None, :]  # (n, 22)
+    a, b = edges[:, :-1, None], edges[:, 1:, None]  # patch pixel extents
+    r = start[:, None, None] + np.arange(k)[None, None, :]  # image pixel r covers [r, r + 1)
+    overlap = np.clip(np.minimum(b, r + 1) - np.maximum(a, r), 0.0, None)
+    return overlap / scale[:, None, None]
+
+
+@njit(cache=True, nogil=True)
+def _weights(lo, s, m, first, weight):
+    """Overlap of patch pixel i ([lo + i s, lo + (i+1) s]) with image pixels first[i] + t."""
+    for i in range(PATCH):
+        a, b = lo + i * s, lo + (i + 1) * s
+        first[i] = int(np.floor(a))
+        for t in range(m):
+            r = first[i] + t
+            weight[i, t] = max(0.0, min(b, r + 1.0) - max(a, float(r)))
+
+
+@njit(cache=True, nogil=True)
+def _kernel(image, cy, cx, scale, g, out):
+    h, w = image.shape
+    n = cy.shape[0]
+    p = np.empty((PATCH, PATCH))
+    m_max = int(np.ceil(scale.max())) + 2 if n else 2
+    wy = np.empty((PATCH, m_max))
+    wx = np.empty((PATCH, m_max))
+    fy = np.empty(PATCH, np.int64)
+    fx = np.empty(PATCH, np.int64)
+    tmp = np.empty((PATCH * m_max + m_max, PATCH))
+    for q in range(n):
+        s = scale[q]
+        m = int(np.ceil(s)) + 2
+        _weights(cy[q] - 10.5 * s, s, m, fy, wy)
+        _weights(cx[q] - 10.5 * s, s, m, fx, wx)
+        # separable area average: first along the columns for every window row ...
+        r0 = fy[0]
+        n_rows = fy[PATCH - 1] + m - r0
+        for rr in range(n_rows):
+            row = min(max(r0 + rr, 0), h - 1)
+            for j in range(PATCH):
+                acc = 0.0
+                for t in range(m):
+                    acc += wx[j, t] * image[row, min(max(fx[j] + t, 0), w - 1)]
+                tmp[rr, j] = acc
+        # ... then along the rows
+        inv = 1.0 / (s * s)
+        for i in range(PATCH):
+            off = fy[i] - r0
+            for j in range(PATCH):
+                acc = 0.0
+                for t in range(m):
+                    acc += wy[i, t] * tmp[off + t, j]
+                p[i, j] = acc * inv
+        # Haar responses, Gaussian weights, the extended sums per 5x5 cell
+        for k in range(128):
+            out[q, k] = 0.0
+        for i in range(PATCH - 1):
+            for j in range(PATCH - 1):
+                dx = (p[i, j + 1] - p[i, j] + p[i + 1, j + 1] - p[i + 1, j]) * g[i, j]
+                dy = (p[i + 1, j] - p[i, j] + p[i + 1, j + 1] - p[i, j + 1]) * g[i, j]
+                base = ((i // 5) * 4 + (j // 5)) * 8
+                if dy >= 0.0:
+                    out[q, base] += dx
+                    out[q, base + 1] += abs(dx)
+                else:
+                    out[q, base + 2] += dx
+                    out[q, base + 3] += abs(dx)
+                if dx >= 0.0:
+                    out[q, base + 4] += dy
+                    out[q, base + 5] += abs(dy)
+                else:
+                    out[q, base + 6] += dy
+                    out[q, base + 7] += abs(dy)
+        norm = 0.0
+        for k in range(128):
+            norm += out[q, k] * out[q, k]
+        norm = np.sqrt(norm) + _FLT_EPSILON
+        for k in range(128):
+            out[q, k] /= norm
+
+
+def usurf(image, cy, cx, scale):
+    """U-SURF-128 descriptors of keypoints on a grey image.
+
+    Parameters
+    ----------
+    image : ndarray of float, shape (H, W)
+        Grey image.
+    cy, cx : ndarray of float, shape (n,)
+        Keypoint positions in continuous coordinates (pixel centres at ``r + 0.5``).
+    scale : ndarray of float, shape (n,)
+        SURF scale s of every keypoint (the window is 21 s wide; must be > 0).
+
+    Returns
+    -------
+    ndarray of float32, shape (n, 128)
+        Unit-norm descriptors (all zeros for a flat window).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from spacp._usurf import usurf
+    >>> image = np.zeros((40, 40)); image[:, 20:] = 255.0   # a vertical step edge
+    >>> d = usurf(image, np.array([20.0]), np.array([20.0]), np.array([1.5]))
+    >>> d.shape, round(float(np.linalg.norm(d)), 5)
+    ((1, 128), 1.0)
+    """
+    image = np.ascontiguousarray(image, dtype=np.float64)
+    cy, cx, scale = (np.ascontiguousarray(a, dtype=np.float64) for a in (cy, cx, scale))
+    if not (len(cy) == len(cx) == len(scale)):
+        raise ValueError("cy, cx and scale must have the same length")
+    if len(scale) and not (scale > 0).all():
+        raise ValueError("every U-SURF scale must be positive")
+    out = np.empty((len(cy), 128))
+    _kernel(image, cy, cx, scale, _G, out)
+    return out.astype(np.float32)

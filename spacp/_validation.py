@@ -1,0 +1,136 @@
+"""The one place where user input is checked and normalised.
+
+Images enter spacp as uint8, uint16 or float arrays in [0, 1], grey ``(H, W)`` or colour
+``(H, W, 3)``; inside, the pipeline works on float32 RGB in [0, 1] and gives results back in
+the caller's dtype. Nothing here modifies what the caller passed.
+"""
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from .datasets.sequence import ImageSequence
+
+_INTEGER_MAX = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}
+
+
+def _describe(index):
+    return "the image" if index is None else f"image {index}"
+
+
+def check_image(image, index=None):
+    """Check one image; return it as an ndarray (not copied).
+
+    Accepts uint8, uint16 and float images (float values must lie in [0, 1]), grey
+    ``(H, W)``, ``(H, W, 1)`` or RGB ``(H, W, 3)``. Raises a ValueError that names the
+    image index and the problem.
+    """
+    where = _describe(index)
+    if not isinstance(image, np.ndarray):
+        try:
+            image = np.asarray(image)
+        except Exception as exc:  # ragged lists and other non-arrays
+            raise ValueError(f"{where} is not an array: {exc}") from None
+    if image.ndim == 3 and image.shape[2] == 4:
+        raise ValueError(f"{where} has 4 channels (RGBA?); pass RGB (H, W, 3) or grey (H, W)")
+    if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] in (1, 3))):
+        raise ValueError(
+            f"{where} has shape {image.shape}; expected grey (H, W) or RGB (H, W, 3)"
+        )
+    if image.shape[0] < 2 or image.shape[1] < 2:
+        raise ValueError(f"{where} is {image.shape[1]}x{image.shape[0]} pixels; too small")
+    if image.dtype in _INTEGER_MAX:
+        return image
+    if image.dtype.kind == "f":
+        finite = np.isfinite(image)
+        if not finite.all():
+            bad = np.argwhere(~finite)[0]
+            raise ValueError(f"{where} has NaN or inf pixels (first at row {bad[0]}, column {bad[1]})")
+        lo, hi = float(image.min()), float(image.max())
+        if lo < 0.0 or hi > 1.0:
+            raise ValueError(
+                f"{where} is float with values in [{lo:g}, {hi:g}]; float images must lie in "
+                "[0, 1] (or pass uint8 / uint16)"
+            )
+        return image
+    if image.dtype == bool:
+        raise ValueError(f"{where} is boolean; pass uint8, uint16 or float in [0, 1]")
+    raise ValueError(f"{where} has dtype {image.dtype}; expected uint8, uint16 or float in [0, 1]")
+
+
+def is_single_image(images):
+    """True if ``images`` is one image rather than a collection of images.
+
+    One image is a 2-D array, or a 3-D array with 1 or 3 channels last; a list, a tuple,
+    an :class:`~spacp.datasets.ImageSequence` or a 4-D array is a collection.
+    """
+    if isinstance(images, np.ndarray):
+        return images.ndim == 2 or (images.ndim == 3 and images.shape[2] in (1, 3, 4))
+    return False
+
+
+def check_images(images, name="images"):
+    """Check a collection of images (or one image); return a list and whether it was single.
+
+    Returns
+    -------
+    images : list of ndarray
+        The checked images (views, never copies).
+    single : bool
+        True if a single image was passed (the caller then returns a single result).
+    """
+    if is_single_image(images):
+        return [check_image(images)], True
+    if isinstance(images, np.ndarray):
+        if images.ndim != 4:
+            raise ValueError(
+                f"{name} has shape {images.shape}: pass one image (H, W) or (H, W, 3), or a "
+                "list of images / an (n, H, W, 3) array"
+            )
+        seq = list(images)
+    elif isinstance(images, (ImageSequence, Sequence)) and not isinstance(images, (str, bytes)):
+        seq = images
+    else:
+        raise ValueError(
+            f"{name} must be an image array or a list of images, got {type(images).__name__}"
+        )
+    if len(seq) == 0:
+        raise ValueError(f"{name} is empty: at least one image is needed")
+    return [check_image(im, i) for i, im in enumerate(seq)], False
+
+
+def check_same_size(images, name="images"):
+    """Raise naming the first image whose height and width differ from image 0's."""
+    h, w = images[0].shape[:2]
+    for i, im in enumerate(images):
+        if im.shape[:2] != (h, w):
+            raise ValueError(
+                f"{name}: image {i} is {im.shape[1]}x{im.shape[0]} but image 0 is {w}x{h}; "
+                "all images must have the same size here"
+            )
+
+
+def to_float_rgb(image):
+    """float32 RGB in [0, 1] of a checked image (a new array; the input is untouched)."""
+    if image.dtype in _INTEGER_MAX:
+        out = image.astype(np.float32) * np.float32(1.0 / _INTEGER_MAX[image.dtype])
+    else:
+        out = image.astype(np.float32, copy=True)
+    if out.ndim == 2:
+        out = np.repeat(out[:, :, None], 3, axis=2)
+    elif out.shape[2] == 1:
+        out = np.repeat(out, 3, axis=2)
+    return out
+
+
+def from_float(image, like):
+    """Convert a float image in [0, 1] back to the dtype (and channel count) of ``like``."""
+    image = np.clip(image, 0.0, 1.0)
+    if like.ndim == 2:
+        image = image.mean(axis=2) if image.ndim == 3 else image
+    elif like.shape[2] == 1 and image.ndim == 3:
+        image = image.mean(axis=2, keepdims=True)
+    if like.dtype in _INTEGER_MAX:
+        scale = _INTEGER_MAX[like.dtype]
+        return np.floor(image * scale + 0.5).astype(like.dtype)
+    return image.astype(like.dtype)

@@ -1,0 +1,324 @@
+"""SLIC superpixels: the :class:`Segmentation` type and :class:`SuperpixelSegmenter`.
+
+Every backend receives the same input, the image in CIE Lab as float32 with L in [0, 100]
+(grey images are Lab with a = b = 0), and the same ``compactness`` m in the same distance
+``D**2 = d_lab**2 + (d_xy / S)**2 * m**2`` (S the grid step): OpenCV's SLIC uses exactly this
+distance with its ``ruler`` = m; scikit-image's ``slic`` first rescales its input by the
+global intensity range R, so it is given m / R, which leaves the same distance up to a
+constant factor. So m means the same on every backend and for grey and colour input alike. Each backend's own way of turning a requested count into a grid
+is calibrated so that the actual count lands near ``n_segments``; the count is reported per
+image. Afterwards every segmentation is relabelled so that its labels are 0..n-1 and every
+segment is 4-connected.
+"""
+
+import numbers
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from joblib import Parallel, delayed
+from scipy import ndimage
+from sklearn.base import BaseEstimator, TransformerMixin
+from sklearn.utils._param_validation import Interval, StrOptions
+
+from . import _slic
+from ._validation import check_images, to_float_rgb
+
+__all__ = ["Segmentation", "SuperpixelSegmenter", "segment", "BACKENDS"]
+
+#: the segmentation backends; "spacp" is spacp's compiled SLIC, the default
+BACKENDS = ("spacp", "opencv-slic", "opencv-slico", "skimage")
+
+
+@dataclass(frozen=True, eq=False)
+class Segmentation:
+    """The superpixels of one image, with their geometry computed once.
+
+    Attributes
+    ----------
+    image : ndarray
+        The image that was segmented, as the caller passed it (not copied; read-only view).
+    labels : ndarray of int32, shape (H, W)
+        Segment of every pixel, 0..n_segments-1; every segment is 4-connected.
+    n_segments : int
+        The actual number of segments.
+    area : ndarray of int64, shape (n_segments,)
+        Pixels per segment.
+    centroid : ndarray of float64, shape (n_segments, 2)
+        Mean (row, column) of every segment's pixels, in pixel indices.
+    bbox : ndarray of int64, shape (n_segments, 4)
+        ``(row0, col0, row1, col1)`` of every segment, the end exclusive.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from spacp import SuperpixelSegmenter
+    >>> image = np.zeros((40, 60, 3), np.uint8)
+    >>> image[:, 30:] = 200
+    >>> seg = SuperpixelSegmenter(n_segments=6).transform(image)
+    >>> seg.n_segments, seg.labels.shape, int(seg.area.sum())
+    (6, (40, 60), 2400)
+    >>> seg.bbox[0].tolist()
+    [0, 0, 20, 20]
+    """
+
+    image: np.ndarray
+    labels: np.ndarray
+    n_segments: int
+    area: np.ndarray
+    centroid: np.ndarray
+    bbox: np.ndarray
+
+    @classmethod
+    def from_labels(cls, image, labels):
+        """Build a segmentation (and its geometry) from a label map with labels 0..n-1.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from spacp.segmentation import Segmentation
+        >>> labels = np.array([[0, 0, 1], [0, 1, 1]])
+        >>> seg = Segmentation.from_labels(np.zeros((2, 3)), labels)
+        >>> seg.area.tolist(), seg.centroid[1].tolist()
+        ([3, 3], [0.6666666666666666, 1.6666666666666667])
+        """
+        labels = np.ascontiguousarray(labels, dtype=np.int32)
+        n = int(labels.max()) + 1
+        flat = labels.ravel()
+        area = np.bincount(flat, minlength=n).astype(np.int64)
+        if (area == 0).any():
+            raise ValueError("labels must be 0..n-1 with every label present")
+        rows, cols = np.indices(labels.shape)
+        centroid = np.stack(
+            [np.bincount(flat, rows.ravel(), n) / area, np.bincount(flat, cols.ravel(), n) / area],
+            axis=1,
+        )
+        slices = ndimage.find_objects(labels + 1)
+        bbox = np.array([(s[0].start, s[1].start, s[0].stop, s[1].stop) for s in slices], np.int64)
+        view = image.view()
+        view.flags.writeable = False
+        labels.flags.writeable = False
+        for a in (area, centroid, bbox):
+            a.flags.writeable = False
+        return cls(view, labels, n, area, centroid, bbox)
+
+    @property
+    def shape(self):
+        """``(H, W)`` of the image."""
+        return self.labels.shape
+
+    def __repr__(self):
+        h, w = self.labels.shape
+        return f"Segmentation({self.n_segments} segments of a {h}x{w} image)"
+
+
+def _lab(rgb01):
+    return cv2.cvtColor(rgb01, cv2.COLOR_RGB2Lab)
+
+
+def _opencv(lab, n_segments, compactness, max_iter, algorithm):
+    h, w = lab.shape[:2]
+    step = np.sqrt(h * w / n_segments)
+    # the integer region size whose grid count is closest to the request
+    candidates = {max(1, int(np.floor(step))), max(1, int(np.ceil(step)))}
+    size = min(candidates, key=lambda r: abs(np.ceil(w / r) * np.ceil(h / r) - n_segments))
+    sp = cv2.ximgproc.createSuperpixelSLIC(lab, algorithm, int(size), float(compactness))
+    sp.iterate(int(max_iter))
+    sp.enforceLabelConnectivity(25)
+    return sp.getLabels()
+
+
+def _skimage_grid_count(h, w, n):
+    from skimage.util import regular_grid
+
+    slices = regular_grid((1, h, w), n)
+    return int(np.prod([len(range(*s.indices(d))) for s, d in zip(slices, (1, h, w))]))
+
+
+def _skimage(lab, n_segments, compactness, max_iter):
+    from skimage.segmentation import slic
+
+    h, w = lab.shape[:2]
+    # scikit-image turns a request into a grid of its own; ask for the nearest grid
+    tries = np.unique(np.round(n_segments * np.linspace(0.8, 1.25, 19)).astype(int))
+    tries = tries[(tries >= 1) & (tries <= h * w)]
+    n = min(tries, key=lambda t: abs(_skimage_grid_count(h, w, int(t)) - n_segments))
+    # scikit-image rescales its input to [0, 1] by the global range R first; dividing m by R
+    # keeps D = d_lab**2 + (d_xy / S)**2 * m**2 in Lab units (up to the factor 1 / R**2)
+    span = float(lab.max() - lab.min()) or 1.0
+    return slic(lab, n_segments=int(n), compactness=float(compactness) / span, max_num_iter=int(max_iter),
+                convert2lab=False, enforce_connectivity=True, min_size_factor=0.25,
+                start_label=0, channel_axis=-1)
+
+
+def segment(image, n_segments=1000, compactness=10.0, backend="spacp", max_iter=10):
+    """Segment one image into SLIC superpixels.
+
+    Parameters
+    ----------
+    image : ndarray
+        uint8, uint16 or float in [0, 1]; grey ``(H, W)`` or RGB ``(H, W, 3)``.
+    n_segments : int, default=1000
+        The requested number of superpixels; the actual number is close to it (within a
+        few percent on 854x480 frames) and is reported as ``n_segments`` of the result.
+    compactness : float, default=10.0
+        SLIC's m, in Lab units (L in [0, 100]): larger is more regular.
+    backend : {"spacp", "opencv-slic", "opencv-slico", "skimage"}, default="spacp"
+    max_iter : int, default=10
+
+    Returns
+    -------
+    Segmentation
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from spacp.segmentation import segment
+    >>> rng = np.random.default_rng(0)
+    >>> image = rng.integers(0, 256, (48, 64, 3), dtype=np.uint8)
+    >>> seg = segment(image, n_segments=12, backend="opencv-slic")
+    >>> seg.labels.min(), seg.n_segments == seg.labels.max() + 1
+    (np.int32(0), np.True_)
+    """
+    (image,), _ = check_images(image)
+    return _segment_checked(image, None, n_segments, compactness, backend, max_iter)
+
+
+def _segment_checked(image, index, n_segments, compactness, backend, max_iter):
+    h, w = image.shape[:2]
+    if n_segments > h * w:
+        where = "the image" if index is None else f"image {index}"
+        raise ValueError(
+            f"n_segments={n_segments} is more than the {h * w} pixels of {where} ({w}x{h})"
+        )
+    lab = _lab(to_float_rgb(image))
+    if backend == "spacp":
+        labels = _slic.slic(lab, n_segments, compactness, max_iter)
+    elif backend == "opencv-slic":
+        labels = _opencv(lab, n_segments, compactness, max_iter, cv2.ximgproc.SLIC)
+    elif backend == "opencv-slico":
+        labels = _opencv(lab, n_segments, compactness, max_iter, cv2.ximgproc.SLICO)
+    elif backend == "skimage":
+        labels = _skimage(lab, n_segments, compactness, max_iter)
+    else:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend != "spacp":  # spacp's SLIC already returns connected labels 0..n-1
+        labels, _ = _slic.enforce_connectivity(np.ascontiguousarray(labels, np.int32), 1)
+    return Segmentation.from_labels(image, labels)
+
+
+class SuperpixelSegmenter(TransformerMixin, BaseEstimator):
+    """Segment images into SLIC superpixels (a scikit-learn transformer).
+
+    ``transform(images)`` returns one :class:`Segmentation` per image: the label map
+    (labels 0..n-1, every segment connected), the actual number of segments and every
+    segment's area, centroid and bounding box. It is stateless: ``fit`` only validates
+    the parameters.
+
+    Parameters
+    ----------
+    n_segments : int, default=1000
+        Requested superpixels per image (the paper's default; 2,500 was its best). The
+        actual count is reported per image and lands within a few percent of the request.
+    compactness : float, default=10.0
+        SLIC's m in Lab units (L in [0, 100]), the same meaning on every backend and for
+        grey and colour images.
+    backend : {"spacp", "opencv-slic", "opencv-slico", "skimage"}, default="spacp"
+        "spacp" is spacp's compiled SLIC (numba): the same algorithm as the others, chosen
+        as the default because it is the fastest with equal boundary adherence (see
+        docs/superpixels.md for the measurement).
+    max_iter : int, default=10
+        SLIC iterations.
+    n_jobs : int or None, default=None
+        Images segmented in parallel through joblib (``-1``: all cores).
+    verbose : int, default=0
+        joblib's progress messages.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from spacp import SuperpixelSegmenter
+    >>> from spacp.datasets import make_route
+    >>> frames = make_route(n_frames=2, image_size=(60, 107), random_state=0)["summer"]
+    >>> segs = SuperpixelSegmenter(n_segments=100).fit_transform(frames)
+    >>> len(segs), all(80 <= s.n_segments <= 120 for s in segs)
+    (2, True)
+    """
+
+    _parameter_constraints = {
+        "n_segments": [Interval(numbers.Integral, 1, None, closed="left")],
+        "compactness": [Interval(numbers.Real, 0, None, closed="neither")],
+        "backend": [StrOptions(set(BACKENDS))],
+        "max_iter": [Interval(numbers.Integral, 1, None, closed="left")],
+        "n_jobs": [numbers.Integral, None],
+        "verbose": ["verbose"],
+    }
+
+    def __init__(self, n_segments=1000, compactness=10.0, backend="spacp", max_iter=10,
+                 n_jobs=None, verbose=0):
+        self.n_segments = n_segments
+        self.compactness = compactness
+        self.backend = backend
+        self.max_iter = max_iter
+        self.n_jobs = n_jobs
+        self.verbose = verbose
+
+    def fit(self, X=None, y=None):
+        """Validate the parameters (nothing is learned); returns self.
+
+        Parameters
+        ----------
+        X, y : ignored
+
+        Returns
+        -------
+        self
+
+        Examples
+        --------
+        >>> from spacp import SuperpixelSegmenter
+        >>> SuperpixelSegmenter(n_segments=50).fit().n_segments
+        50
+        """
+        self._validate_params()
+        return self
+
+    def transform(self, X):
+        """Segment every image.
+
+        Parameters
+        ----------
+        X : image or collection of images
+            One image (a grey ``(H, W)`` or RGB ``(H, W, 3)`` array) or a list, tuple,
+            :class:`~spacp.datasets.ImageSequence` or ``(n, H, W, 3)`` array of images, of
+            dtype uint8, uint16 or float in [0, 1]. Sizes may differ between images.
+
+        Returns
+        -------
+        Segmentation or list of Segmentation
+            One per image; a single Segmentation if a single image was passed.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from spacp import SuperpixelSegmenter
+        >>> grey = np.linspace(0, 1, 50 * 80).reshape(50, 80)
+        >>> SuperpixelSegmenter(n_segments=20).transform(grey).n_segments
+        20
+        """
+        self._validate_params()
+        images, single = check_images(X, "X")
+        args = (self.n_segments, self.compactness, self.backend, self.max_iter)
+        if self.n_jobs in (None, 1) or len(images) == 1:
+            out = [_segment_checked(im, i, *args) for i, im in enumerate(images)]
+        else:
+            out = Parallel(n_jobs=self.n_jobs, verbose=self.verbose)(
+                delayed(_segment_checked)(im, i, *args) for i, im in enumerate(images)
+            )
+        return out[0] if single else out
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.requires_fit = False
+        tags.input_tags.two_d_array = False
+        return tags
