@@ -9,7 +9,8 @@ Definition (reference section 4, decision 3). A keypoint at the continuous posit
    outside the image the border pixels are repeated.
 2. Haar responses as 2x2 differences on the 20x20 grid:
    ``dx = P[i, j+1] - P[i, j] + P[i+1, j+1] - P[i+1, j]`` and
-   ``dy = P[i+1, j] - P[i, j] + P[i+1, j+1] - P[i, j+1]`` (x to the right, y downwards).
+   ``dy = P[i+1, j] - P[i, j] + P[i+1, j+1] - P[i, j+1]`` (x to the right, y downwards);
+   a response not larger than ``1e-9 * max|P|`` is rounding noise and set to exactly 0.
 3. Both weighted by ``g[i] g[j]``, ``g`` the Gaussian of sigma 3.3 samples over 20 samples,
    normalised to sum 1 (OpenCV's ``getGaussianKernel(20, 3.3)``).
 4. 4x4 cells of 5x5 samples, row-major; per cell
@@ -31,6 +32,7 @@ from numba import njit
 
 PATCH = 21
 _FLT_EPSILON = float(np.finfo(np.float32).eps)
+_NOISE = 1e-9  # relative to the patch maximum: smaller responses are rounding noise
 
 
 def gaussian_weights():
@@ -100,13 +102,22 @@ def _kernel(image, cy, cx, scale, g, out):
                 for t in range(m):
                     acc += wy[i, t] * tmp[off + t, j]
                 p[i, j] = acc * inv
-        # Haar responses, Gaussian weights, the extended sums per 5x5 cell
+        # Haar responses, Gaussian weights, the extended sums per 5x5 cell; responses
+        # below the rounding noise of the patch are exactly 0 (so that a flat direction,
+        # e.g. rows repeated at the border, does not choose a sign by rounding)
+        tiny = 0.0
+        for i in range(PATCH):
+            for j in range(PATCH):
+                tiny = max(tiny, abs(p[i, j]))
+        tiny *= _NOISE
         for k in range(128):
             out[q, k] = 0.0
         for i in range(PATCH - 1):
             for j in range(PATCH - 1):
-                dx = (p[i, j + 1] - p[i, j] + p[i + 1, j + 1] - p[i + 1, j]) * g[i, j]
-                dy = (p[i + 1, j] - p[i, j] + p[i + 1, j + 1] - p[i, j + 1]) * g[i, j]
+                dx = p[i, j + 1] - p[i, j] + p[i + 1, j + 1] - p[i + 1, j]
+                dy = p[i + 1, j] - p[i, j] + p[i + 1, j + 1] - p[i, j + 1]
+                dx = 0.0 if abs(dx) <= tiny else dx * g[i, j]
+                dy = 0.0 if abs(dy) <= tiny else dy * g[i, j]
                 base = ((i // 5) * 4 + (j // 5)) * 8
                 if dy >= 0.0:
                     out[q, base] += dx
