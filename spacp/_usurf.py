@@ -46,16 +46,6 @@ def gaussian_weights():
 _G = gaussian_weights()
 
 
-def _overlap_matrix(lo, scale, start, k):
-    """(n, 21, k) overlap of patch pixel i (from ``lo + i s`` to ``lo + (i+1) s``) with image
-    pixel ``start + r``, divided by s: every row sums to 1 (area average)."""
-    edges = lo[:, None] + scale[:, None] * np.arange(PATCH + 1)[None, :]  # (n, 22)
-    a, b = edges[:, :-1, None], edges[:, 1:, None]  # patch pixel extents
-    r = start[:, None, None] + np.arange(k)[None, None, :]  # image pixel r covers [r, r + 1)
-    overlap = np.clip(np.minimum(b, r + 1) - np.maximum(a, r), 0.0, None)
-    return overlap / scale[:, None, None]
-
-
 @njit(cache=True, nogil=True)
 def _weights(lo, s, m, first, weight):
     """Overlap of patch pixel i ([lo + i s, lo + (i+1) s]) with image pixels first[i] + t."""

@@ -11,10 +11,11 @@ The default layout is the paper's Table II (reference decision 4), 159 dimension
   :mod:`spacp._usurf` for the exact definition), computed on the grey image;
 - **y**: the row of the centroid divided by the image height.
 
-``weights`` scales the three blocks. The defaults (1, 1, 1) were measured, not guessed: on
-the real 854x480 Nordland frames at 1,000 superpixels the three unweighted blocks already
-contribute squared distances of the same order between random pairs of superpixels (see
-docs/superpixels.md), so no block drowns the others.
+``weights`` scales the three blocks. The defaults (1.0, 1.5, 4.0) were measured, not
+guessed: on the real 854x480 Nordland frames (10 frames, both seasons, 1,000 superpixels,
+20,000 random pairs of superpixels) the unweighted blocks contribute mean squared distances
+of 2.76 (colour), 1.26 (U-SURF) and 0.16 (y); the weights equalise these to about 2.7 each,
+so that no block drowns the others in the vocabulary's k-means (docs/superpixels.md).
 """
 
 import numbers
@@ -94,7 +95,7 @@ def _sift(grey255, segmentation):
     return (desc / np.maximum(norm, np.finfo(np.float32).eps)).astype(np.float32)
 
 
-def describe(segmentation, color_bins=10, texture="usurf", include_y=True, weights=(1.0, 1.0, 1.0)):
+def describe(segmentation, color_bins=10, texture="usurf", include_y=True, weights=(1.0, 1.5, 4.0)):
     """The descriptor of every superpixel of one segmentation.
 
     Parameters
@@ -104,7 +105,7 @@ def describe(segmentation, color_bins=10, texture="usurf", include_y=True, weigh
         Bins per Lab channel; None or 0 switches the colour block off.
     texture : {"usurf", "sift"} or None, default="usurf"
     include_y : bool, default=True
-    weights : (float, float, float), default=(1, 1, 1)
+    weights : (float, float, float), default=(1.0, 1.5, 4.0)
         Factors of the colour, texture and y blocks.
 
     Returns
@@ -162,8 +163,9 @@ class SuperpixelDescriptor(TransformerMixin, BaseEstimator):
         SURF). "sift": OpenCV's SIFT, upright, at the centroid, size from the bounding box.
     include_y : bool, default=True
         Append the centroid's row divided by the image height.
-    weights : tuple of 3 floats, default=(1.0, 1.0, 1.0)
-        Factors of the colour, texture and y blocks.
+    weights : tuple of 3 floats, default=(1.0, 1.5, 4.0)
+        Factors of the colour, texture and y blocks; the default gives the three blocks
+        equal mean squared distances on real frames (see the module documentation).
     n_jobs : int or None, default=None
         Segmentations described in parallel through joblib.
 
@@ -188,7 +190,7 @@ class SuperpixelDescriptor(TransformerMixin, BaseEstimator):
         "n_jobs": [numbers.Integral, None],
     }
 
-    def __init__(self, color_bins=10, texture="usurf", include_y=True, weights=(1.0, 1.0, 1.0),
+    def __init__(self, color_bins=10, texture="usurf", include_y=True, weights=(1.0, 1.5, 4.0),
                  n_jobs=None):
         self.color_bins = color_bins
         self.texture = texture

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from joblib import Parallel, delayed
-from scipy import ndimage
+from numba import njit
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils._param_validation import Interval, StrOptions
 
@@ -59,7 +59,7 @@ class Segmentation:
     >>> seg.n_segments, seg.labels.shape, int(seg.area.sum())
     (6, (40, 60), 2400)
     >>> seg.bbox[0].tolist()
-    [0, 0, 20, 20]
+    [0, 0, 20, 30]
     """
 
     image: np.ndarray
@@ -82,19 +82,17 @@ class Segmentation:
         >>> seg.area.tolist(), seg.centroid[1].tolist()
         ([3, 3], [0.6666666666666666, 1.6666666666666667])
         """
-        labels = np.ascontiguousarray(labels, dtype=np.int32)
+        labels = np.array(labels, dtype=np.int32, order="C")  # our own copy
+        if labels.ndim != 2 or labels.size == 0 or labels.min() < 0:
+            raise ValueError("labels must be a non-empty 2-D array of labels 0..n-1")
         n = int(labels.max()) + 1
-        flat = labels.ravel()
-        area = np.bincount(flat, minlength=n).astype(np.int64)
+        area = np.zeros(n, np.int64)
+        sums = np.zeros((n, 2))
+        bbox = np.empty((n, 4), np.int64)
+        _geometry(labels, area, sums, bbox)
         if (area == 0).any():
             raise ValueError("labels must be 0..n-1 with every label present")
-        rows, cols = np.indices(labels.shape)
-        centroid = np.stack(
-            [np.bincount(flat, rows.ravel(), n) / area, np.bincount(flat, cols.ravel(), n) / area],
-            axis=1,
-        )
-        slices = ndimage.find_objects(labels + 1)
-        bbox = np.array([(s[0].start, s[1].start, s[0].stop, s[1].stop) for s in slices], np.int64)
+        centroid = sums / area[:, None]
         view = image.view()
         view.flags.writeable = False
         labels.flags.writeable = False
@@ -110,6 +108,23 @@ class Segmentation:
     def __repr__(self):
         h, w = self.labels.shape
         return f"Segmentation({self.n_segments} segments of a {h}x{w} image)"
+
+
+@njit(cache=True, nogil=True)
+def _geometry(labels, area, sums, bbox):
+    h, w = labels.shape
+    for k in range(bbox.shape[0]):
+        bbox[k, 0], bbox[k, 1], bbox[k, 2], bbox[k, 3] = h, w, -1, -1
+    for y in range(h):
+        for x in range(w):
+            k = labels[y, x]
+            area[k] += 1
+            sums[k, 0] += y
+            sums[k, 1] += x
+            bbox[k, 0] = min(bbox[k, 0], y)
+            bbox[k, 1] = min(bbox[k, 1], x)
+            bbox[k, 2] = max(bbox[k, 2], y + 1)
+            bbox[k, 3] = max(bbox[k, 3], x + 1)
 
 
 def _lab(rgb01):

@@ -76,7 +76,7 @@ def test_usurf_equals_slow_reference_on_random_image():
     rng = np.random.default_rng(0)
     image = rng.random((50, 70, 3))
     seg = SuperpixelSegmenter(n_segments=40).transform(image)
-    fast = SuperpixelDescriptor(color_bins=None, include_y=False).transform(seg)
+    fast = SuperpixelDescriptor(color_bins=None, include_y=False, weights=(1, 1, 1)).transform(seg)
     slow = _slow_descriptors(seg, _grey255(image))
     np.testing.assert_allclose(fast, slow, atol=1e-5)
 
@@ -84,7 +84,7 @@ def test_usurf_equals_slow_reference_on_random_image():
 def test_usurf_equals_slow_reference_on_real_frame(nordland_large):
     image = nordland_large["winter"][4][100:220, 300:500]
     seg = SuperpixelSegmenter(n_segments=120).transform(image)
-    fast = SuperpixelDescriptor(color_bins=None, include_y=False).transform(seg)
+    fast = SuperpixelDescriptor(color_bins=None, include_y=False, weights=(1, 1, 1)).transform(seg)
     slow = _slow_descriptors(seg, _grey255(image / 255.0))
     np.testing.assert_allclose(fast, slow, atol=1e-5)
 
@@ -123,7 +123,7 @@ def test_step_edges_put_energy_in_their_direction():
 
 def test_unit_norm_and_brightness_invariance(small_route):
     seg = SuperpixelSegmenter(n_segments=80).transform(small_route["summer"][3])
-    desc = SuperpixelDescriptor(color_bins=None, include_y=False)
+    desc = SuperpixelDescriptor(color_bins=None, include_y=False, weights=(1, 1, 1))
     a = desc.transform(seg)
     np.testing.assert_allclose(np.linalg.norm(a, axis=1), 1.0, atol=1e-6)
     darker = (small_route["summer"][3] * 0.6).astype(np.float64) / 255.0  # stays in [0, 1]
@@ -135,14 +135,14 @@ def test_unit_norm_and_brightness_invariance(small_route):
 
 def test_flat_superpixels_give_zero_texture():
     seg = SuperpixelSegmenter(n_segments=12).transform(np.full((40, 60, 3), 0.5))
-    tex = SuperpixelDescriptor(color_bins=None, include_y=False).transform(seg)
+    tex = SuperpixelDescriptor(color_bins=None, include_y=False, weights=(1, 1, 1)).transform(seg)
     assert np.abs(tex).max() == 0.0
 
 
 def test_default_layout_histograms_and_y(small_route):
     image = small_route["fall"][10]
     seg = SuperpixelSegmenter(n_segments=60).transform(image)
-    X = SuperpixelDescriptor().transform(seg)
+    X = SuperpixelDescriptor(weights=(1, 1, 1)).transform(seg)
     assert X.shape == (seg.n_segments, 159) and X.dtype == np.float32
     hist = X[:, :30].reshape(-1, 3, 10)
     np.testing.assert_allclose(hist.sum(axis=2), 1.0, atol=1e-6)
@@ -160,17 +160,20 @@ def test_default_layout_histograms_and_y(small_route):
 
 def test_blocks_switch_off_weights_and_names(small_route):
     seg = SuperpixelSegmenter(n_segments=50).transform(small_route["winter"][2])
-    full = SuperpixelDescriptor().transform(seg)
+    full = SuperpixelDescriptor(weights=(1, 1, 1)).transform(seg)
     for kw, cols in [
         (dict(color_bins=None), slice(30, 159)),
         (dict(texture=None), np.r_[0:30, 158]),
         (dict(include_y=False), slice(0, 158)),
     ]:
-        est = SuperpixelDescriptor(**kw)
+        est = SuperpixelDescriptor(weights=(1, 1, 1), **kw)
         X = est.transform(seg)
         np.testing.assert_allclose(X, full[:, cols], atol=1e-6)
         assert len(est.get_feature_names_out()) == X.shape[1]
     scaled = SuperpixelDescriptor(weights=(2.0, 0.5, 3.0)).transform(seg)
+    default = SuperpixelDescriptor().transform(seg)
+    np.testing.assert_allclose(default[:, 30:158], 1.5 * full[:, 30:158], atol=1e-6)
+    np.testing.assert_allclose(default[:, 158], 4.0 * full[:, 158], atol=1e-6)
     np.testing.assert_allclose(scaled[:, :30], 2 * full[:, :30], atol=1e-6)
     np.testing.assert_allclose(scaled[:, 30:158], 0.5 * full[:, 30:158], atol=1e-6)
     np.testing.assert_allclose(scaled[:, 158], 3 * full[:, 158], atol=1e-6)
@@ -180,7 +183,7 @@ def test_blocks_switch_off_weights_and_names(small_route):
 
 def test_sift_texture(small_route):
     seg = SuperpixelSegmenter(n_segments=50).transform(small_route["summer"][5])
-    X = SuperpixelDescriptor(texture="sift", color_bins=None, include_y=False).transform(seg)
+    X = SuperpixelDescriptor(texture="sift", color_bins=None, include_y=False, weights=(1, 1, 1)).transform(seg)
     assert X.shape == (seg.n_segments, 128)
     norms = np.linalg.norm(X, axis=1)
     assert ((np.abs(norms - 1) < 1e-5) | (norms == 0)).all()

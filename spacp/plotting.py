@@ -1,0 +1,97 @@
+"""Pictures. matplotlib is imported here only, and only when a function is called.
+
+Install it with ``pip install "spacp[plot]"``.
+"""
+
+import numpy as np
+
+__all__ = ["show_segmentation", "segmentation_boundaries"]
+
+
+def _pyplot():
+    try:
+        import matplotlib.pyplot as plt
+    except ImportError:  # pragma: no cover - depends on the environment
+        raise ImportError(
+            "spacp.plotting needs matplotlib: pip install 'spacp[plot]'"
+        ) from None
+    return plt
+
+
+def segmentation_boundaries(labels):
+    """Boolean mask of the pixels on a superpixel boundary (right or lower neighbour differs).
+
+    Parameters
+    ----------
+    labels : ndarray of int, shape (H, W)
+
+    Returns
+    -------
+    ndarray of bool, shape (H, W)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from spacp.plotting import segmentation_boundaries
+    >>> segmentation_boundaries(np.array([[0, 0, 1], [0, 0, 1]])).astype(int).tolist()
+    [[0, 1, 0], [0, 1, 0]]
+    """
+    labels = np.asarray(labels)
+    edge = np.zeros(labels.shape, bool)
+    edge[:, :-1] |= labels[:, :-1] != labels[:, 1:]
+    edge[:-1, :] |= labels[:-1, :] != labels[1:, :]
+    return edge
+
+
+def show_segmentation(image, segmentation, ax=None, color=(1.0, 0.0, 0.0), title=None):
+    """Draw an image with its superpixel boundaries in red, as the paper's Fig. 4.
+
+    Parameters
+    ----------
+    image : ndarray
+        uint8, uint16 or float in [0, 1]; grey or RGB.
+    segmentation : Segmentation or ndarray of int
+        A :class:`~spacp.Segmentation` of the image, or its label map.
+    ax : matplotlib Axes, optional
+        Drawn into a new figure if not given.
+    color : RGB tuple in [0, 1], default=(1, 0, 0)
+    title : str, optional
+        Default: the number of superpixels.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> import numpy as np
+    >>> from spacp import SuperpixelSegmenter
+    >>> from spacp.plotting import show_segmentation
+    >>> image = np.zeros((40, 60, 3)); image[:, 30:] = 0.8
+    >>> seg = SuperpixelSegmenter(n_segments=6).transform(image)
+    >>> ax = show_segmentation(image, seg)
+    >>> ax.get_title()
+    '6 superpixels'
+    """
+    from ._validation import check_image, to_float_rgb
+
+    plt = _pyplot()
+    labels = getattr(segmentation, "labels", segmentation)
+    labels = np.asarray(labels)
+    rgb = to_float_rgb(check_image(image))
+    if labels.shape != rgb.shape[:2]:
+        raise ValueError(
+            f"the segmentation is {labels.shape[1]}x{labels.shape[0]} but the image is "
+            f"{rgb.shape[1]}x{rgb.shape[0]}"
+        )
+    rgb[segmentation_boundaries(labels)] = color
+    if ax is None:
+        h, w = labels.shape
+        _, ax = plt.subplots(figsize=(8, 8 * h / w))
+    ax.imshow(rgb, interpolation="nearest")
+    ax.set_axis_off()
+    n = int(labels.max()) + 1
+    ax.set_title(f"{n} superpixels" if title is None else title)
+    return ax
