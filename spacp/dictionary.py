@@ -1,0 +1,321 @@
+"""The translation dictionary: which word of one condition covers the same pixels as which
+word of the other (reference section 7.2 and decision 7)."""
+
+import numbers
+
+import numpy as np
+from scipy import sparse
+from sklearn.base import BaseEstimator
+from sklearn.utils._param_validation import Interval, StrOptions
+from sklearn.utils.validation import check_is_fitted
+
+from .vocabulary import WordMap
+
+__all__ = ["TranslationDictionary", "apply_mass"]
+
+
+def apply_mass(probabilities, mass):
+    """Restrict every row of a row-stochastic sparse matrix by the mass rule, renormalised.
+
+    Each row is sorted by probability, descending (ties: lower column first); the smallest
+    prefix whose cumulative probability reaches ``mass`` is kept and renormalised to sum
+    to 1. ``mass=1`` keeps every entry, ``"wta"`` only the most probable.
+
+    Parameters
+    ----------
+    probabilities : scipy.sparse matrix, rows summing to 1 (or empty)
+    mass : float in (0, 1] or "wta"
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy import sparse
+    >>> from spacp.dictionary import apply_mass
+    >>> P = sparse.csr_matrix(np.array([[0.5, 0.3, 0.2]]))
+    >>> apply_mass(P, 0.6).toarray().round(3).tolist()
+    [[0.625, 0.375, 0.0]]
+    >>> apply_mass(P, "wta").toarray().tolist()
+    [[1.0, 0.0, 0.0]]
+    """
+    P = sparse.csr_matrix(probabilities, dtype=np.float64)
+    P.sum_duplicates()
+    rows = np.repeat(np.arange(P.shape[0]), np.diff(P.indptr))
+    order = np.lexsort((P.indices, -P.data, rows))  # by row, probability desc, column
+    data, cols, rows = P.data[order], P.indices[order], rows[order]
+    first = np.r_[True, rows[1:] != rows[:-1]] if len(rows) else np.zeros(0, bool)
+    if mass == "wta":
+        keep = first
+    else:
+        csum = np.cumsum(data)
+        row_start = np.maximum.accumulate(np.where(first, np.arange(len(data)), 0))
+        before = csum - data - (csum[row_start] - data[row_start])  # mass before this entry
+        keep = before < float(mass) - 1e-12
+    data, cols, rows = data[keep], cols[keep], rows[keep]
+    out = sparse.csr_matrix((data, (rows, cols)), shape=P.shape)
+    totals = np.asarray(out.sum(axis=1)).ravel()
+    scale = np.where(totals > 0, 1.0 / np.where(totals > 0, totals, 1.0), 0.0)
+    return sparse.csr_matrix(sparse.diags(scale) @ out)
+
+
+class TranslationDictionary(BaseEstimator):
+    """Pixel co-occurrences of the words of two conditions, and the mass rule to translate.
+
+    ``fit`` counts, over pixel-aligned image pairs, how many pixels carry source word ``a``
+    in one image and target word ``b`` in the other: ``counts_[a, b]``, a sparse matrix,
+    counted through the overlaps of the two segmentations (never a dense
+    ``n_words x n_words`` array). ``translate`` gives ``P(b | a)`` restricted by the mass
+    rule. A source word never seen in training translates as its nearest seen source
+    word (by the vocabulary's centres, when given to ``fit``), else as the overall target
+    distribution.
+
+    Parameters
+    ----------
+    mass : float in (0, 1] or "wta", default=1.0
+        Probability mass of the translations kept: the smallest set of most probable target
+        words holding this much; 1.0 keeps all (the paper's default), "wta" only the most
+        probable (winner takes all).
+
+    Attributes
+    ----------
+    counts_ : scipy.sparse.csr_matrix of shape (n_source_words, n_target_words)
+    n_source_words_, n_target_words_ : int
+    source_fallback_ : ndarray of int, shape (n_source_words,)
+        The seen source word every source word translates as (itself if seen, -1 for the
+        overall target distribution).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from spacp.segmentation import Segmentation
+    >>> from spacp.vocabulary import WordMap
+    >>> from spacp import TranslationDictionary
+    >>> seg = Segmentation.from_labels(np.zeros((2, 3)), np.array([[0, 0, 1], [0, 0, 1]]))
+    >>> src = WordMap(seg, np.array([0, 1]), 2)
+    >>> dst = WordMap(Segmentation.from_labels(np.zeros((2, 3)), np.array([[0, 1, 1], [0, 1, 1]])),
+    ...               np.array([2, 0]), 3)
+    >>> d = TranslationDictionary().fit([src], [dst])
+    >>> d.counts_.toarray().tolist()
+    [[2, 0, 2], [2, 0, 0]]
+    >>> d.translate([0]).toarray().tolist()
+    [[0.5, 0.0, 0.5]]
+    """
+
+    _parameter_constraints = {
+        "mass": [Interval(numbers.Real, 0, 1, closed="right"), StrOptions({"wta"})],
+    }
+
+    def __init__(self, mass=1.0):
+        self.mass = mass
+
+    def fit(self, source_word_maps, target_word_maps, source_centers=None, target_centers=None):
+        """Count the pixel co-occurrences of source and target words over aligned pairs.
+
+        Parameters
+        ----------
+        source_word_maps, target_word_maps : list of WordMap
+            Pair ``i`` shows the same place, pixel for pixel.
+        source_centers, target_centers : ndarray of shape (n_words, d), optional
+            The vocabularies' word centres, to translate unseen words as their nearest seen
+            word (in either direction).
+
+        Returns
+        -------
+        self
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from spacp.segmentation import Segmentation
+        >>> from spacp.vocabulary import WordMap
+        >>> from spacp import TranslationDictionary
+        >>> seg = Segmentation.from_labels(np.zeros((1, 2)), np.array([[0, 1]]))
+        >>> TranslationDictionary().fit([WordMap(seg, np.array([1, 0]), 2)],
+        ...                             [WordMap(seg, np.array([0, 1]), 2)]).counts_.nnz
+        2
+        """
+        self._validate_params()
+        src, dst = list(source_word_maps), list(target_word_maps)
+        if not src:
+            raise ValueError("no word maps to count: source_word_maps is empty")
+        if len(src) != len(dst):
+            raise ValueError(f"{len(src)} source word maps but {len(dst)} target word maps")
+        n_a, n_b = src[0].n_words, dst[0].n_words
+        rows, cols, vals = [], [], []
+        for i, (a, b) in enumerate(zip(src, dst)):
+            for name, m, n in (("source", a, n_a), ("target", b, n_b)):
+                if not isinstance(m, WordMap):
+                    raise ValueError(f"{name}_word_maps[{i}] is a {type(m).__name__}, not a WordMap")
+                if m.n_words != n:
+                    raise ValueError(f"{name}_word_maps[{i}] comes from a vocabulary of "
+                                     f"{m.n_words} words, the others from {n}")
+            la, lb = a.segmentation.labels, b.segmentation.labels
+            if la.shape != lb.shape:
+                raise ValueError(f"pair {i}: the source image is {la.shape[1]}x{la.shape[0]}, "
+                                 f"the target {lb.shape[1]}x{lb.shape[0]}; pairs must be aligned")
+            nb_seg = b.segmentation.n_segments
+            pair = la.ravel().astype(np.int64) * nb_seg + lb.ravel()
+            uniq, count = np.unique(pair, return_counts=True)
+            rows.append(np.asarray(a.words)[uniq // nb_seg])
+            cols.append(np.asarray(b.words)[uniq % nb_seg])
+            vals.append(count)
+            if len(rows) >= 64:  # keep the lists short: sum duplicates as we go
+                rows, cols, vals = self._compact(rows, cols, vals, n_a, n_b)
+        rows, cols, vals = self._compact(rows, cols, vals, n_a, n_b)
+        self.counts_ = sparse.csr_matrix((vals[0], (rows[0], cols[0])), shape=(n_a, n_b), dtype=np.int64)
+        self.n_source_words_, self.n_target_words_ = n_a, n_b
+        self._centers = (source_centers, target_centers)
+        self.source_fallback_ = _fallback(self.counts_, source_centers)
+        self.target_fallback_ = _fallback(self.counts_.T.tocsr(), target_centers)
+        self._cache = {}
+        return self
+
+    @staticmethod
+    def _compact(rows, cols, vals, n_a, n_b):
+        m = sparse.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                              shape=(n_a, n_b)).tocsr()
+        m.sum_duplicates()
+        m = m.tocoo()
+        return [m.row], [m.col], [m.data]
+
+    def _effective_mass(self, mass):
+        mass = self.mass if mass is None else mass
+        if mass != "wta":
+            if isinstance(mass, str) or not (0 < float(mass) <= 1):
+                raise ValueError(f"mass must be a float in (0, 1] or 'wta', got {mass!r}")
+            mass = float(mass)
+        return mass
+
+    def translation_matrix(self, mass=None):
+        """``P(target | source)`` of every source word after the mass rule (cached per mass).
+
+        Unseen source words take the row of their fallback (see ``source_fallback_``).
+
+        Parameters
+        ----------
+        mass : float in (0, 1], "wta" or None
+            None uses the ``mass`` parameter.
+
+        Returns
+        -------
+        scipy.sparse.csr_matrix of shape (n_source_words, n_target_words)
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from spacp.segmentation import Segmentation
+        >>> from spacp.vocabulary import WordMap
+        >>> from spacp import TranslationDictionary
+        >>> seg = Segmentation.from_labels(np.zeros((1, 2)), np.array([[0, 1]]))
+        >>> d = TranslationDictionary().fit([WordMap(seg, np.array([0, 0]), 1)],
+        ...                                 [WordMap(seg, np.array([0, 1]), 2)])
+        >>> d.translation_matrix("wta").toarray().tolist()
+        [[1.0, 0.0]]
+        """
+        check_is_fitted(self, "counts_")
+        mass = self._effective_mass(mass)
+        if mass not in self._cache:
+            counts = self.counts_.astype(np.float64)
+            totals = np.asarray(counts.sum(axis=1)).ravel()
+            prior = np.asarray(counts.sum(axis=0)).ravel()
+            prior = prior / max(prior.sum(), 1)
+            P = sparse.diags(1.0 / np.where(totals > 0, totals, 1.0)) @ counts
+            fb = self.source_fallback_
+            rows = np.where(fb >= 0, fb, 0)
+            P = sparse.csr_matrix(P)[rows]
+            unseen_all = fb < 0
+            if unseen_all.any():  # no centres to find a neighbour: the overall distribution
+                P = sparse.lil_matrix(P)
+                for r in np.flatnonzero(unseen_all):
+                    P[r] = prior
+                P = sparse.csr_matrix(P)
+            self._cache[mass] = apply_mass(P, mass)
+        return self._cache[mass]
+
+    def translate(self, words, mass=None):
+        """The translation distribution of every given source word.
+
+        Parameters
+        ----------
+        words : array_like of int
+        mass : float in (0, 1], "wta" or None
+            None uses the ``mass`` parameter.
+
+        Returns
+        -------
+        scipy.sparse.csr_matrix of shape (len(words), n_target_words)
+            Row ``i`` is ``P(target | words[i])`` after the mass rule, summing to 1.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from spacp.segmentation import Segmentation
+        >>> from spacp.vocabulary import WordMap
+        >>> from spacp import TranslationDictionary
+        >>> seg = Segmentation.from_labels(np.zeros((1, 4)), np.array([[0, 1, 2, 3]]))
+        >>> d = TranslationDictionary(mass=0.5).fit([WordMap(seg, np.array([0, 0, 0, 1]), 2)],
+        ...                                         [WordMap(seg, np.array([0, 0, 1, 1]), 2)])
+        >>> d.translate([0, 1]).toarray().tolist()
+        [[1.0, 0.0], [0.0, 1.0]]
+        """
+        T = self.translation_matrix(mass)
+        words = np.asarray(words, dtype=np.int64)
+        if words.size and (words.min() < 0 or words.max() >= self.n_source_words_):
+            raise ValueError(f"source words must lie in [0, {self.n_source_words_}), got "
+                             f"[{words.min()}, {words.max()}]")
+        return T[words]
+
+    def inverse(self):
+        """The dictionary of the other direction (transposed counts), without refitting.
+
+        Returns
+        -------
+        TranslationDictionary
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from spacp.segmentation import Segmentation
+        >>> from spacp.vocabulary import WordMap
+        >>> from spacp import TranslationDictionary
+        >>> seg = Segmentation.from_labels(np.zeros((1, 2)), np.array([[0, 1]]))
+        >>> d = TranslationDictionary().fit([WordMap(seg, np.array([0, 1]), 2)],
+        ...                                 [WordMap(seg, np.array([2, 2]), 3)])
+        >>> d.inverse().counts_.shape
+        (3, 2)
+        """
+        check_is_fitted(self, "counts_")
+        inv = TranslationDictionary(mass=self.mass)
+        inv.counts_ = self.counts_.T.tocsr()
+        inv.n_source_words_, inv.n_target_words_ = self.n_target_words_, self.n_source_words_
+        inv._centers = self._centers[::-1]
+        inv.source_fallback_, inv.target_fallback_ = self.target_fallback_, self.source_fallback_
+        inv._cache = {}
+        return inv
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_cache"] = {}  # recomputed on demand; keeps saved models small
+        return state
+
+
+def _fallback(counts, centers):
+    """For every row of counts: itself if it has counts, else the nearest row that has
+    (by the centres), or -1 without centres."""
+    seen = np.asarray(counts.sum(axis=1)).ravel() > 0
+    out = np.where(seen, np.arange(counts.shape[0]), -1)
+    unseen = np.flatnonzero(~seen)
+    if unseen.size and seen.any() and centers is not None:
+        centers = np.asarray(centers, dtype=np.float64)
+        seen_idx = np.flatnonzero(seen)
+        S = centers[seen_idx]
+        s_sq = (S * S).sum(1)
+        for start in range(0, unseen.size, 1024):
+            block = unseen[start:start + 1024]
+            U = centers[block]
+            d = s_sq[None, :] - 2 * U @ S.T
+            out[block] = seen_idx[d.argmin(axis=1)]
+    return out

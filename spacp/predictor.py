@@ -1,0 +1,408 @@
+"""SP-ACP: the appearance change predictor, composed of the four stages (no algorithm here)."""
+
+import numbers
+
+import numpy as np
+from joblib import Parallel, delayed
+from sklearn.base import BaseEstimator, TransformerMixin, clone
+from sklearn.utils import check_random_state
+from sklearn.utils._param_validation import HasMethods
+from sklearn.utils.validation import check_is_fitted
+
+from ._progress import Progress
+from ._validation import check_images, from_float, to_float_rgb
+from .descriptors import SuperpixelDescriptor
+from .dictionary import TranslationDictionary
+from .segmentation import SuperpixelSegmenter
+from .synthesis import paint
+from .vocabulary import HierarchicalVocabulary, SuperpixelFeatures
+
+__all__ = ["AppearanceChangePredictor"]
+
+# the paper's Table II settings: what None means for every stage
+_DEFAULTS = {
+    "segmenter": lambda: SuperpixelSegmenter(n_segments=1000),
+    "descriptor": lambda: SuperpixelDescriptor(),
+    "vocabulary": lambda: HierarchicalVocabulary(n_words=10000, depth=4),
+    "dictionary": lambda: TranslationDictionary(mass=1.0),
+}
+
+
+def _features(segmenter, descriptor, image):
+    seg = segmenter.transform(image)
+    return SuperpixelFeatures(seg, descriptor.transform(seg))
+
+
+class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
+    """Predict how images would look under another condition (SP-ACP).
+
+    ``fit(X, y)`` learns from pixel-aligned pairs: ``X`` the source-condition images (say
+    spring), ``y`` the same places under the target condition (winter). Every image is
+    segmented into superpixels and described; one vocabulary per condition (clones of
+    ``vocabulary``) turns descriptors into words and keeps a patch per word; the dictionary
+    counts which source word covers the same pixels as which target word. ``predict(X)``
+    segments and describes new source images, gives every superpixel its word, translates it
+    (all translations weighted, or only those holding ``dictionary.mass`` of the probability)
+    and paints the mixed target word patches into the superpixels.
+
+    Parameters
+    ----------
+    segmenter : SuperpixelSegmenter or None
+        None: ``SuperpixelSegmenter(n_segments=1000)`` (the paper's Table II).
+    descriptor : SuperpixelDescriptor or None
+        None: ``SuperpixelDescriptor()`` (Lab histogram, U-SURF, y: 159 dims).
+    vocabulary : HierarchicalVocabulary or None
+        None: ``HierarchicalVocabulary(n_words=10000, depth=4)``; cloned once per condition.
+    dictionary : TranslationDictionary or None
+        None: ``TranslationDictionary(mass=1.0)``. Its ``mass`` is read at prediction time,
+        so ``set_params(dictionary__mass=...)`` after ``fit`` is honoured.
+    n_jobs : int or None
+        Images processed in parallel through joblib.
+    verbose : int, default=0
+        Progress bars on stderr when > 0.
+    random_state : int, RandomState or None
+        Seeds both vocabularies (each its own stream); None leaves the vocabulary's own.
+
+    The stages are cloned inside ``fit``; a default-constructed predictor already exposes
+    their parameters (``segmenter__n_segments``, ``vocabulary__n_words``,
+    ``dictionary__mass``, ...), so grid searches over them work as they are.
+
+    Attributes
+    ----------
+    segmenter_, descriptor_ : the fitted stages
+    vocabulary_source_, vocabulary_target_ : HierarchicalVocabulary
+    dictionary_ : TranslationDictionary
+
+    Examples
+    --------
+    >>> from spacp import AppearanceChangePredictor
+    >>> from spacp.datasets import make_route
+    >>> route = make_route(n_frames=6, image_size=(48, 85), conditions=("summer", "winter"),
+    ...                    random_state=0)
+    >>> acp = AppearanceChangePredictor(random_state=0).set_params(
+    ...     segmenter__n_segments=60, vocabulary__n_words=16)
+    >>> acp = acp.fit(route["summer"], route["winter"])
+    >>> predicted = acp.predict(route["summer"][:2])
+    >>> len(predicted), predicted[0].shape, predicted[0].dtype
+    (2, (48, 85, 3), dtype('uint8'))
+    """
+
+    _parameter_constraints = {
+        "segmenter": [HasMethods(["transform"]), None],
+        "descriptor": [HasMethods(["transform"]), None],
+        "vocabulary": [HasMethods(["fit", "predict"]), None],
+        "dictionary": [HasMethods(["fit", "translation_matrix"]), None],
+        "n_jobs": [numbers.Integral, None],
+        "verbose": ["verbose"],
+        "random_state": ["random_state"],
+    }
+
+    def __init__(self, segmenter=None, descriptor=None, vocabulary=None, dictionary=None,
+                 n_jobs=None, verbose=0, random_state=None):
+        self.segmenter = segmenter
+        self.descriptor = descriptor
+        self.vocabulary = vocabulary
+        self.dictionary = dictionary
+        self.n_jobs = n_jobs
+        self.verbose = verbose
+        self.random_state = random_state
+
+    # ----------------------------------------------------- nested parameters of None stages
+    def _stage(self, name):
+        value = getattr(self, name)
+        return _DEFAULTS[name]() if value is None else value
+
+    def get_params(self, deep=True):
+        """Parameters of the predictor and, with ``deep``, of its stages (defaults for None).
+
+        Parameters
+        ----------
+        deep : bool, default=True
+
+        Returns
+        -------
+        dict
+
+        Examples
+        --------
+        >>> from spacp import AppearanceChangePredictor
+        >>> params = AppearanceChangePredictor().get_params()
+        >>> params["segmenter__n_segments"], params["vocabulary__n_words"], params["dictionary__mass"]
+        (1000, 10000, 1.0)
+        """
+        params = super().get_params(deep=False)
+        if deep:
+            for name in _DEFAULTS:
+                for key, value in self._stage(name).get_params(deep=True).items():
+                    params[f"{name}__{key}"] = value
+        return params
+
+    def set_params(self, **params):
+        """Set parameters; nested ones of a None stage first make it its default instance.
+
+        Parameters
+        ----------
+        **params : dict
+
+        Returns
+        -------
+        self
+
+        Examples
+        --------
+        >>> from spacp import AppearanceChangePredictor
+        >>> acp = AppearanceChangePredictor().set_params(segmenter__n_segments=2500)
+        >>> acp.segmenter.n_segments
+        2500
+        """
+        for name in _DEFAULTS:
+            nested = any(k.startswith(name + "__") for k in params)
+            if nested and name not in params and getattr(self, name) is None:
+                setattr(self, name, _DEFAULTS[name]())
+        return super().set_params(**params)
+
+    # ------------------------------------------------------------------------- helpers
+    def _describe(self, images, what):
+        args = (self.segmenter_, self.descriptor_)
+        with Progress(len(images), what, enabled=self.verbose > 0) as bar:
+            if self.n_jobs in (None, 1) or len(images) == 1:
+                out = []
+                for im in images:
+                    out.append(_features(*args, im))
+                    bar.update()
+                return out
+            out = Parallel(n_jobs=self.n_jobs)(delayed(_features)(*args, im) for im in images)
+            bar.update(len(images))
+            return out
+
+    def _mass(self):
+        return self._stage("dictionary").mass
+
+    def _mixed_patches(self, mass):
+        """The mixed target patch of every source word under ``mass`` (computed once)."""
+        cache = self.__dict__.setdefault("_patch_cache", {})
+        key = (mass, id(self.dictionary_))
+        if key not in cache:
+            T = self.dictionary_.translation_matrix(mass)
+            patches = self.vocabulary_target_.word_patches_
+            flat = patches.reshape(len(patches), -1).astype(np.float64)
+            cache.clear()
+            cache[key] = np.asarray(T @ flat, dtype=np.float32).reshape(
+                (T.shape[0],) + patches.shape[1:])
+        return cache[key]
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state.pop("_patch_cache", None)
+        return state
+
+    # ----------------------------------------------------------------------------- fit
+    def fit(self, X, y):
+        """Learn vocabularies and dictionary from pixel-aligned image pairs.
+
+        Parameters
+        ----------
+        X : list of images (or ImageSequence, or (n, H, W, 3) array)
+            Source-condition images.
+        y : list of images
+            The same places under the target condition, pixel-aligned with ``X``: the same
+            number of images, pair ``i`` of the same size.
+
+        Returns
+        -------
+        self
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from spacp import AppearanceChangePredictor
+        >>> rng = np.random.default_rng(0)
+        >>> X = [rng.random((24, 32, 3)) for _ in range(2)]
+        >>> acp = AppearanceChangePredictor(random_state=0).set_params(
+        ...     segmenter__n_segments=12, vocabulary__n_words=4)
+        >>> acp.fit(X, [1 - x for x in X]).vocabulary_target_.n_words_ <= 4
+        True
+        """
+        self._validate_params()
+        src, single = check_images(X, "X")
+        dst, _ = check_images(y, "y")
+        if single:
+            raise ValueError("X is a single image; fit needs a list of images")
+        if len(src) != len(dst):
+            raise ValueError(f"X has {len(src)} images but y has {len(dst)}: pairs must match")
+        for i, (a, b) in enumerate(zip(src, dst)):
+            if a.shape[:2] != b.shape[:2]:
+                raise ValueError(f"pair {i}: X[{i}] is {a.shape[1]}x{a.shape[0]} but y[{i}] is "
+                                 f"{b.shape[1]}x{b.shape[0]}; pairs must be pixel-aligned")
+        self.segmenter_ = clone(self._stage("segmenter"))
+        self.descriptor_ = clone(self._stage("descriptor"))
+        vocabulary = self._stage("vocabulary")
+        self.vocabulary_source_ = clone(vocabulary)
+        self.vocabulary_target_ = clone(vocabulary)
+        if self.random_state is not None:
+            seeds = check_random_state(self.random_state).randint(0, 2**31 - 1, size=2)
+            self.vocabulary_source_.set_params(random_state=int(seeds[0]))
+            self.vocabulary_target_.set_params(random_state=int(seeds[1]))
+        f_src = self._describe(src, "describe source")
+        f_dst = self._describe(dst, "describe target")
+        self.vocabulary_source_.fit(f_src)
+        self.vocabulary_target_.fit(f_dst)
+        self.dictionary_ = clone(self._stage("dictionary")).fit(
+            self.vocabulary_source_.transform(f_src), self.vocabulary_target_.transform(f_dst),
+            source_centers=self.vocabulary_source_.cluster_centers_,
+            target_centers=self.vocabulary_target_.cluster_centers_,
+        )
+        self.__dict__.pop("_patch_cache", None)
+        return self
+
+    # ------------------------------------------------------------------------- predict
+    def _render(self, X, patches_of):
+        images, single = check_images(X, "X")
+        features = self._describe(images, "predict")
+        out = []
+        for image, f in zip(images, features):
+            painted = paint(f.segmentation, patches_of(f))
+            out.append(from_float(painted, like=image))
+        return out[0] if single else out
+
+    def predict(self, X):
+        """The images predicted under the target condition.
+
+        Parameters
+        ----------
+        X : image or list of images
+            Source-condition images (uint8, uint16 or float in [0, 1], grey or RGB).
+
+        Returns
+        -------
+        ndarray or list of ndarray
+            Each the size and dtype of its input (grey inputs give grey predictions).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from spacp import AppearanceChangePredictor
+        >>> rng = np.random.default_rng(0)
+        >>> X = [(rng.random((24, 32, 3)) * 255).astype(np.uint8) for _ in range(2)]
+        >>> acp = AppearanceChangePredictor(random_state=0).set_params(
+        ...     segmenter__n_segments=12, vocabulary__n_words=4).fit(X, X)
+        >>> acp.predict(X[0]).dtype
+        dtype('uint8')
+        """
+        check_is_fitted(self, "dictionary_")
+        mixed = self._mixed_patches(self.dictionary_._effective_mass(self._mass()))
+        voc = self.vocabulary_source_
+        return self._render(X, lambda f: mixed[voc.predict(f)])
+
+    def transform(self, X):
+        """The same as :meth:`predict`, so that the predictor chains in a Pipeline.
+
+        Parameters
+        ----------
+        X : image or list of images
+
+        Returns
+        -------
+        ndarray or list of ndarray
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from spacp import AppearanceChangePredictor
+        >>> X = [np.full((20, 30, 3), v, np.uint8) for v in (40, 200)]
+        >>> acp = AppearanceChangePredictor(random_state=0).set_params(
+        ...     segmenter__n_segments=6, vocabulary__n_words=2).fit(X, X[::-1])
+        >>> int(acp.transform(X[0]).mean()) > 150
+        True
+        """
+        return self.predict(X)
+
+    def word_images(self, X, condition="source"):
+        """Images rendered from their own words (the paper's Fig. 9 "word images").
+
+        Parameters
+        ----------
+        X : image or list of images
+        condition : {"source", "target"}, default="source"
+            Which vocabulary describes the images (they must be of that condition).
+
+        Returns
+        -------
+        ndarray or list of ndarray
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from spacp import AppearanceChangePredictor
+        >>> X = [np.full((20, 30, 3), v, np.uint8) for v in (40, 200)]
+        >>> acp = AppearanceChangePredictor(random_state=0).set_params(
+        ...     segmenter__n_segments=6, vocabulary__n_words=2).fit(X, X[::-1])
+        >>> int(acp.word_images(X[0], condition="target").mean()) < 100
+        True
+        """
+        check_is_fitted(self, "dictionary_")
+        if condition not in ("source", "target"):
+            raise ValueError(f"condition must be 'source' or 'target', got {condition!r}")
+        voc = self.vocabulary_source_ if condition == "source" else self.vocabulary_target_
+        return self._render(X, lambda f: voc.word_patches_[voc.predict(f)])
+
+    def inverse(self):
+        """A fitted predictor of the other direction, sharing the fitted vocabularies.
+
+        Returns
+        -------
+        AppearanceChangePredictor
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from spacp import AppearanceChangePredictor
+        >>> X = [np.full((20, 30, 3), v, np.uint8) for v in (40, 200)]
+        >>> acp = AppearanceChangePredictor(random_state=0).set_params(
+        ...     segmenter__n_segments=6, vocabulary__n_words=2).fit(X, X[::-1])
+        >>> inv = acp.inverse()
+        >>> inv.vocabulary_source_ is acp.vocabulary_target_
+        True
+        """
+        check_is_fitted(self, "dictionary_")
+        inv = clone(self)
+        inv.segmenter_, inv.descriptor_ = self.segmenter_, self.descriptor_
+        inv.vocabulary_source_ = self.vocabulary_target_
+        inv.vocabulary_target_ = self.vocabulary_source_
+        inv.dictionary_ = self.dictionary_.inverse()
+        return inv
+
+    def score(self, X, y):
+        """Image similarity of the predictions to ``y``: 1 - mean absolute difference.
+
+        Parameters
+        ----------
+        X : list of images (source condition)
+        y : list of images (target condition, aligned)
+
+        Returns
+        -------
+        float
+            In [0, 1], higher is better (intensities scaled to [0, 1]).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from spacp import AppearanceChangePredictor
+        >>> X = [np.full((20, 30, 3), v, np.uint8) for v in (40, 200)]
+        >>> acp = AppearanceChangePredictor(random_state=0).set_params(
+        ...     segmenter__n_segments=6, vocabulary__n_words=2).fit(X, X)
+        >>> acp.score(X, X) > 0.9
+        True
+        """
+        pred = self.predict(X)
+        targets, _ = check_images(y, "y")
+        pred = [pred] if isinstance(pred, np.ndarray) else pred
+        diffs = [np.abs(to_float_rgb(p) - to_float_rgb(t)).mean() for p, t in zip(pred, targets)]
+        return float(1.0 - np.mean(diffs))
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.two_d_array = False
+        tags.target_tags.required = True
+        return tags

@@ -1,0 +1,123 @@
+"""Patches in and out of superpixels: word patches for learning, painting for prediction.
+
+Decision 6 of the reference: the patch of a superpixel is its bounding-box crop resized to
+P x P (bilinear, the sample grid of ``cv2.resize``), with the superpixel's mask resized the
+same way (nearest) as the weight of every patch pixel; a word patch is the weighted mean of
+its superpixels' patches. Synthesis resizes a patch back to a superpixel's bounding box
+(bilinear) and writes it into the pixels of the superpixel. Both are vectorised over all
+superpixels of an image: one ``cv2.remap`` call samples every patch, another paints every
+pixel from an atlas of patches.
+"""
+
+import cv2
+import numpy as np
+
+_MAX_COLS = 4096  # cv2.remap maps must stay below SHRT_MAX in each dimension
+
+
+def _remap_points(src, xs, ys, interpolation):
+    """Sample ``src`` at arbitrary many points (xs, ys: 1-D float32) with cv2.remap."""
+    n = xs.size
+    cols = min(_MAX_COLS, max(1, n))
+    rows = -(-n // cols)
+    pad = rows * cols - n
+    mx = np.concatenate([xs, np.zeros(pad, np.float32)]).reshape(rows, cols)
+    my = np.concatenate([ys, np.zeros(pad, np.float32)]).reshape(rows, cols)
+    out = cv2.remap(src, mx, my, interpolation, borderMode=cv2.BORDER_REPLICATE)
+    return out.reshape((rows * cols,) + src.shape[2:])[:n]
+
+
+def _grid(segmentation, size):
+    """Sample coordinates (x, y) of the P x P grid over every superpixel's bounding box."""
+    b = segmentation.bbox.astype(np.float32)
+    steps = (np.arange(size, dtype=np.float32) + 0.5) / size
+    ys = b[:, 0, None] + steps[None, :] * (b[:, 2] - b[:, 0])[:, None] - 0.5  # (n, P)
+    xs = b[:, 1, None] + steps[None, :] * (b[:, 3] - b[:, 1])[:, None] - 0.5
+    gx = np.broadcast_to(xs[:, None, :], (len(b), size, size))
+    gy = np.broadcast_to(ys[:, :, None], (len(b), size, size))
+    return gx.ravel(), gy.ravel()
+
+
+def extract_patches(image, segmentation, size=16):
+    """The P x P patch and mask weight of every superpixel.
+
+    Parameters
+    ----------
+    image : ndarray of float32, shape (H, W, 3)
+        The image in [0, 1].
+    segmentation : Segmentation
+    size : int, default=16
+
+    Returns
+    -------
+    patches : ndarray of float32, shape (n_segments, P, P, 3)
+    weights : ndarray of float32, shape (n_segments, P, P)
+        1 where the resized mask covers the patch pixel, else 0.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from spacp.segmentation import Segmentation
+    >>> from spacp.synthesis import extract_patches
+    >>> image = np.zeros((4, 4, 3), np.float32); image[:, 2:] = 1.0
+    >>> seg = Segmentation.from_labels(image, np.array([[0, 0, 1, 1]] * 4))
+    >>> patches, weights = extract_patches(image, seg, size=2)
+    >>> patches[:, :, :, 0].tolist(), weights.sum(axis=(1, 2)).tolist()
+    ([[[0.0, 0.0], [0.0, 0.0]], [[1.0, 1.0], [1.0, 1.0]]], [4.0, 4.0])
+    """
+    n = segmentation.n_segments
+    gx, gy = _grid(segmentation, size)
+    patches = _remap_points(np.ascontiguousarray(image, np.float32), gx, gy, cv2.INTER_LINEAR)
+    labels = segmentation.labels.astype(np.float32)
+    at = _remap_points(labels, gx, gy, cv2.INTER_NEAREST).reshape(n, size, size)
+    weights = (at == np.arange(n, dtype=np.float32)[:, None, None]).astype(np.float32)
+    return patches.reshape(n, size, size, 3), weights
+
+
+def paint(segmentation, patches):
+    """Synthesise an image: every superpixel filled with its patch resized to its bounding box.
+
+    Parameters
+    ----------
+    segmentation : Segmentation
+    patches : ndarray of float32, shape (n_segments, P, P, 3)
+        The patch of every superpixel, in [0, 1].
+
+    Returns
+    -------
+    ndarray of float32, shape (H, W, 3)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from spacp.segmentation import Segmentation
+    >>> from spacp.synthesis import paint
+    >>> seg = Segmentation.from_labels(np.zeros((2, 4)), np.array([[0, 0, 1, 1]] * 2))
+    >>> patches = np.stack([np.full((4, 4, 3), 0.2), np.full((4, 4, 3), 0.9)]).astype(np.float32)
+    >>> paint(seg, patches)[:, :, 0].round(2).tolist()
+    [[0.2, 0.2, 0.9, 0.9], [0.2, 0.2, 0.9, 0.9]]
+    """
+    n, size = patches.shape[0], patches.shape[1]
+    if n != segmentation.n_segments:
+        raise ValueError(f"{n} patches for {segmentation.n_segments} superpixels")
+    # an atlas of tiles, each patch with a one-pixel replicated border so that bilinear
+    # sampling never mixes two patches
+    tile = size + 2
+    per_row = max(1, min(n, _MAX_COLS // tile))
+    rows = -(-n // per_row)
+    padded = np.pad(patches, ((0, rows * per_row - n), (1, 1), (1, 1), (0, 0)), mode="edge")
+    atlas = padded.reshape(rows, per_row, tile, tile, 3).transpose(0, 2, 1, 3, 4)
+    atlas = np.ascontiguousarray(atlas.reshape(rows * tile, per_row * tile, 3), np.float32)
+    labels = segmentation.labels
+    b = segmentation.bbox.astype(np.float32)
+    h, w = labels.shape
+    yy = np.arange(h, dtype=np.float32)[:, None]
+    xx = np.arange(w, dtype=np.float32)[None, :]
+    bb = b[labels]  # (H, W, 4)
+    u = (xx - bb[..., 1] + 0.5) * (size / (bb[..., 3] - bb[..., 1])) - 0.5
+    v = (yy - bb[..., 0] + 0.5) * (size / (bb[..., 2] - bb[..., 0])) - 0.5
+    np.clip(u, -0.5, size - 0.5, out=u)
+    np.clip(v, -0.5, size - 0.5, out=v)
+    tx = (labels % per_row).astype(np.float32) * tile + 1.0
+    ty = (labels // per_row).astype(np.float32) * tile + 1.0
+    return cv2.remap(atlas, tx + u, ty + v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
