@@ -70,6 +70,16 @@ def _histogram_kernel(lab, labels, los, scales, bins, counts):
                 counts[k, c * bins + b] += 1
 
 
+_GREY_WEIGHTS = np.array([0.299, 0.587, 0.114]) * 255.0
+
+
+def _grey255(rgb01):
+    """Grey in 8-bit units (float64), the same linear map for every pixel (OpenCV's cvtColor
+    rounds its SIMD and scalar paths differently, which would put a faint texture into flat
+    regions)."""
+    return rgb01 @ _GREY_WEIGHTS
+
+
 def surf_scale(segmentation):
     """U-SURF scale of every superpixel: ``max(bbox width, bbox height) / 20``."""
     b = segmentation.bbox
@@ -128,7 +138,7 @@ def describe(segmentation, color_bins=10, texture="usurf", include_y=True, weigh
         hist = lab_histograms(_lab(rgb), segmentation.labels, segmentation.n_segments, color_bins)
         blocks.append(hist * np.float32(weights[0]))
     if texture is not None:
-        grey = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY) * np.float32(255.0)  # 8-bit units
+        grey = _grey255(rgb)
         if texture == "usurf":
             cy, cx = segmentation.centroid[:, 0] + 0.5, segmentation.centroid[:, 1] + 0.5
             tex = usurf(grey, cy, cx, np.maximum(surf_scale(segmentation), 0.05))

@@ -311,7 +311,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         >>> from spacp import AppearanceChangePredictor
         >>> X = [np.full((20, 30, 3), v, np.uint8) for v in (40, 200)]
         >>> acp = AppearanceChangePredictor(random_state=0).set_params(
-        ...     segmenter__n_segments=6, vocabulary__n_words=2).fit(X, X[::-1])
+        ...     segmenter__n_segments=6, descriptor__include_y=False, vocabulary__n_words=2,
+        ...     vocabulary__depth=1).fit(X, X[::-1])
         >>> int(acp.transform(X[0]).mean()) > 150
         True
         """
@@ -336,7 +337,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         >>> from spacp import AppearanceChangePredictor
         >>> X = [np.full((20, 30, 3), v, np.uint8) for v in (40, 200)]
         >>> acp = AppearanceChangePredictor(random_state=0).set_params(
-        ...     segmenter__n_segments=6, vocabulary__n_words=2).fit(X, X[::-1])
+        ...     segmenter__n_segments=6, descriptor__include_y=False, vocabulary__n_words=2,
+        ...     vocabulary__depth=1).fit(X, X[::-1])
         >>> int(acp.word_images(X[0], condition="target").mean()) < 100
         True
         """
@@ -359,7 +361,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         >>> from spacp import AppearanceChangePredictor
         >>> X = [np.full((20, 30, 3), v, np.uint8) for v in (40, 200)]
         >>> acp = AppearanceChangePredictor(random_state=0).set_params(
-        ...     segmenter__n_segments=6, vocabulary__n_words=2).fit(X, X[::-1])
+        ...     segmenter__n_segments=6, descriptor__include_y=False, vocabulary__n_words=2,
+        ...     vocabulary__depth=1).fit(X, X[::-1])
         >>> inv = acp.inverse()
         >>> inv.vocabulary_source_ is acp.vocabulary_target_
         True
@@ -391,7 +394,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         >>> from spacp import AppearanceChangePredictor
         >>> X = [np.full((20, 30, 3), v, np.uint8) for v in (40, 200)]
         >>> acp = AppearanceChangePredictor(random_state=0).set_params(
-        ...     segmenter__n_segments=6, vocabulary__n_words=2).fit(X, X)
+        ...     segmenter__n_segments=6, descriptor__include_y=False, vocabulary__n_words=2,
+        ...     vocabulary__depth=1).fit(X, X)
         >>> acp.score(X, X) > 0.9
         True
         """

@@ -28,14 +28,28 @@ def _remap_points(src, xs, ys, interpolation):
 
 
 def _grid(segmentation, size):
-    """Sample coordinates (x, y) of the P x P grid over every superpixel's bounding box."""
+    """Sample coordinates (x, y) of the P x P grid over every superpixel's bounding box, as
+    ``cv2.resize`` of the crop samples it (pixel centres, clamped to the crop)."""
     b = segmentation.bbox.astype(np.float32)
     steps = (np.arange(size, dtype=np.float32) + 0.5) / size
     ys = b[:, 0, None] + steps[None, :] * (b[:, 2] - b[:, 0])[:, None] - 0.5  # (n, P)
     xs = b[:, 1, None] + steps[None, :] * (b[:, 3] - b[:, 1])[:, None] - 0.5
+    ys = np.clip(ys, b[:, 0, None], b[:, 2, None] - 1)
+    xs = np.clip(xs, b[:, 1, None], b[:, 3, None] - 1)
     gx = np.broadcast_to(xs[:, None, :], (len(b), size, size))
     gy = np.broadcast_to(ys[:, :, None], (len(b), size, size))
     return gx.ravel(), gy.ravel()
+
+
+def _mask_weights(segmentation, size):
+    """The superpixel mask resized to P x P (nearest, pixel-centre convention:
+    source index floor((j + 1/2) * extent / P))."""
+    b = segmentation.bbox
+    j2 = 2 * np.arange(size) + 1
+    iy = b[:, 0, None] + (j2[None, :] * (b[:, 2] - b[:, 0])[:, None]) // (2 * size)  # (n, P)
+    ix = b[:, 1, None] + (j2[None, :] * (b[:, 3] - b[:, 1])[:, None]) // (2 * size)
+    at = segmentation.labels[iy[:, :, None], ix[:, None, :]]  # (n, P, P)
+    return (at == np.arange(len(b))[:, None, None]).astype(np.float32)
 
 
 def extract_patches(image, segmentation, size=16):
@@ -68,10 +82,7 @@ def extract_patches(image, segmentation, size=16):
     n = segmentation.n_segments
     gx, gy = _grid(segmentation, size)
     patches = _remap_points(np.ascontiguousarray(image, np.float32), gx, gy, cv2.INTER_LINEAR)
-    labels = segmentation.labels.astype(np.float32)
-    at = _remap_points(labels, gx, gy, cv2.INTER_NEAREST).reshape(n, size, size)
-    weights = (at == np.arange(n, dtype=np.float32)[:, None, None]).astype(np.float32)
-    return patches.reshape(n, size, size, 3), weights
+    return patches.reshape(n, size, size, 3), _mask_weights(segmentation, size)
 
 
 def paint(segmentation, patches):

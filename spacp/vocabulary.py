@@ -218,8 +218,10 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
     Parameters
     ----------
     n_words : int, default=10000
-        Words wanted; the tree has branching ``round(n_words ** (1 / depth))`` and at most
-        ``branching ** depth`` leaves (the actual count is ``n_words_``).
+        Words wanted; the tree has branching ``round(n_words ** (1 / depth))`` and is built
+        breadth-first, a node staying a leaf when splitting it would exceed ``n_words``
+        leaves, so ``n_words_ <= n_words`` (equal for perfect powers such as 81, 256, 625,
+        4096, 10000 with enough data).
     depth : int, default=4
     patch_size : int, default=16
         Side P of the word patches.
@@ -343,6 +345,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         first_child = [0]
         n_children = [0]
         level = [(0, np.arange(len(D)))]  # (node id, indices of its points)
+        n_leaves = 1
         with Progress(self.depth, "vocabulary", enabled=self.verbose > 0) as bar:
             for _ in range(self.depth):
                 next_level = []
@@ -351,8 +354,9 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
                         continue  # a leaf
                     rng = np.random.default_rng([base, node])
                     c, labels = _kmeans(D[idx], b, rng, self.max_iter)
-                    if len(c) < 2:
-                        continue  # all points alike: stays a leaf
+                    if len(c) < 2 or n_leaves + len(c) - 1 > self.n_words:
+                        continue  # all points alike, or more words than asked: a leaf
+                    n_leaves += len(c) - 1
                     first_child[node] = len(centres)
                     n_children[node] = len(c)
                     order = np.argsort(labels, kind="stable")

@@ -67,9 +67,7 @@ def _slow_descriptors(seg, image255):
 
 
 def _grey255(image01):
-    import cv2
-
-    return cv2.cvtColor(image01.astype(np.float32), cv2.COLOR_RGB2GRAY) * 255.0
+    return image01.astype(np.float32).astype(np.float64) @ np.array([0.299, 0.587, 0.114]) * 255.0
 
 
 def test_usurf_equals_slow_reference_on_random_image():
@@ -133,8 +131,9 @@ def test_unit_norm_and_brightness_invariance(small_route):
     np.testing.assert_allclose(desc.transform(sa), desc.transform(sb), atol=1e-5)
 
 
-def test_flat_superpixels_give_zero_texture():
-    seg = SuperpixelSegmenter(n_segments=12).transform(np.full((40, 60, 3), 0.5))
+@pytest.mark.parametrize("value", [0.5, 200 / 255, 1.0])
+def test_flat_superpixels_give_zero_texture(value):
+    seg = SuperpixelSegmenter(n_segments=12).transform(np.full((40, 61, 3), value))
     tex = SuperpixelDescriptor(color_bins=None, include_y=False, weights=(1, 1, 1)).transform(seg)
     assert np.abs(tex).max() == 0.0
 

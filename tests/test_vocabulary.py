@@ -1,0 +1,160 @@
+import cv2
+import numpy as np
+import pytest
+from sklearn.exceptions import NotFittedError
+
+from spacp import HierarchicalVocabulary, SuperpixelDescriptor, SuperpixelSegmenter
+from spacp.vocabulary import SuperpixelFeatures, WordMap
+
+
+def _blobs(n=3000, d=6, k=40, seed=0):
+    rng = np.random.default_rng(seed)
+    centres = rng.random((k, d)) * 10
+    return (centres[rng.integers(0, k, n)] + rng.standard_normal((n, d)) * 0.3).astype(np.float32)
+
+
+def _slow_descend(voc, x):
+    node = 0
+    while voc.node_n_children_[node] > 0:
+        f, n = voc.node_first_child_[node], voc.node_n_children_[node]
+        d = [((x - voc.node_centers_[c]) ** 2).sum() for c in range(f, f + n)]
+        node = f + int(np.argmin(d))
+    return voc.node_word_[node]
+
+
+def test_tree_shape_and_greedy_descent():
+    X = _blobs()
+    voc = HierarchicalVocabulary(n_words=81, depth=4, random_state=0).fit(X)
+    assert voc.branching_ == 3 and voc.n_words_ <= 81
+    assert voc.cluster_centers_.shape == (voc.n_words_, X.shape[1])
+    words = voc.predict(X)
+    np.testing.assert_array_equal(words[:200], [_slow_descend(voc, x) for x in X[:200]])
+    np.testing.assert_array_equal(np.bincount(words, minlength=voc.n_words_), voc.word_counts_)
+    assert voc.word_counts_.sum() == len(X) and (voc.word_counts_ > 0).all()
+    # every internal node has at most `branching` children, the tree is at most 4 deep
+    assert voc.node_n_children_.max() <= 3
+    depth = {0: 0}
+    for node in range(len(voc.node_centers_)):
+        f, n = voc.node_first_child_[node], voc.node_n_children_[node]
+        for c in range(f, f + n):
+            depth[c] = depth[node] + 1
+    assert max(depth.values()) <= 4
+
+
+def test_leaves_numbered_depth_first():
+    voc = HierarchicalVocabulary(n_words=16, depth=2, random_state=1).fit(_blobs())
+
+    def leaves(node):
+        if voc.node_n_children_[node] == 0:
+            return [voc.node_word_[node]]
+        f, n = voc.node_first_child_[node], voc.node_n_children_[node]
+        return [w for c in range(f, f + n) for w in leaves(c)]
+
+    assert leaves(0) == list(range(voc.n_words_))
+
+
+def test_leaf_centres_are_their_members_means():
+    X = _blobs(seed=2)
+    voc = HierarchicalVocabulary(n_words=27, depth=3, random_state=0).fit(X)
+    words = voc.predict(X)
+    # at the last level the k-means centre is the mean of a sample of the node's points:
+    # with fewer points than the sample size, exactly the mean of its members
+    for w in range(voc.n_words_):
+        np.testing.assert_allclose(voc.cluster_centers_[w], X[words == w].mean(0), atol=1e-3)
+
+
+def test_small_nodes_become_leaves_and_word_cap():
+    X = _blobs(n=5)
+    assert HierarchicalVocabulary(n_words=10000, random_state=0).fit(X).n_words_ == 1
+    for n_words, depth in ((1, 4), (8, 4), (8, 3), (100, 2)):
+        voc = HierarchicalVocabulary(n_words=n_words, depth=depth, random_state=0).fit(_blobs())
+        assert 1 <= voc.n_words_ <= n_words
+    assert HierarchicalVocabulary(n_words=8, depth=3, random_state=0).fit(_blobs()).n_words_ == 8
+    voc = HierarchicalVocabulary(n_words=1, random_state=0).fit(_blobs())
+    assert (voc.predict(_blobs(seed=5)) == 0).all()
+
+
+def test_identical_points_stay_one_leaf():
+    X = np.ones((500, 4), np.float32)
+    voc = HierarchicalVocabulary(n_words=81, random_state=0).fit(X)
+    assert voc.n_words_ == 1
+
+
+def test_deterministic_and_parallel():
+    X = _blobs(n=200000, d=8, k=300)
+    a = HierarchicalVocabulary(n_words=256, random_state=7).fit(X)
+    b = HierarchicalVocabulary(n_words=256, random_state=7, n_jobs=2).fit(X)
+    np.testing.assert_array_equal(a.node_centers_, b.node_centers_)
+    np.testing.assert_array_equal(a.predict(X), b.predict(X))
+    c = HierarchicalVocabulary(n_words=256, random_state=8).fit(X)
+    assert not np.array_equal(a.node_centers_, c.node_centers_)
+
+
+def _features(images, n_segments=40):
+    segs = SuperpixelSegmenter(n_segments=n_segments).transform(images)
+    return [SuperpixelFeatures(s, d) for s, d in zip(segs, SuperpixelDescriptor().transform(segs))]
+
+
+def _slow_patches(features, words, n_words, p):
+    total = np.zeros((n_words, p, p, 3))
+    weight = np.zeros((n_words, p, p))
+    offset = 0
+    for f in features:
+        seg = f.segmentation
+        image = seg.image.astype(np.float32) / 255.0
+        for k in range(seg.n_segments):
+            r0, c0, r1, c1 = seg.bbox[k]
+            crop = cv2.resize(image[r0:r1, c0:c1], (p, p), interpolation=cv2.INTER_LINEAR)
+            mask = cv2.resize((seg.labels[r0:r1, c0:c1] == k).astype(np.uint8), (p, p),
+                              interpolation=cv2.INTER_NEAREST_EXACT).astype(float)
+            w = words[offset + k]
+            total[w] += crop * mask[:, :, None]
+            weight[w] += mask
+        offset += seg.n_segments
+    return total, weight
+
+
+def test_word_patches_are_weighted_mean_crops(small_route):
+    feats = _features(list(small_route["summer"][:3]))
+    voc = HierarchicalVocabulary(n_words=16, depth=2, patch_size=8, random_state=0).fit(feats)
+    assert voc.word_patches_.shape == (voc.n_words_, 8, 8, 3)
+    words = np.concatenate(voc.predict(feats))
+    total, weight = _slow_patches(feats, words, voc.n_words_, 8)
+    covered = weight > 0
+    ref = total[covered] / weight[covered][:, None]
+    np.testing.assert_allclose(voc.word_patches_[covered], ref, atol=0.03)
+    assert voc.word_patches_.min() >= 0 and voc.word_patches_.max() <= 1
+
+
+def test_transform_gives_word_maps(small_route):
+    feats = _features(list(small_route["winter"][:2]))
+    voc = HierarchicalVocabulary(n_words=9, depth=2, random_state=0).fit(feats)
+    maps = voc.transform(feats)
+    assert all(isinstance(m, WordMap) for m in maps) and maps[0].n_words == voc.n_words_
+    assert maps[0].image().shape == feats[0].segmentation.labels.shape
+    assert isinstance(voc.transform(feats[0]), WordMap)
+    plain = HierarchicalVocabulary(n_words=9, depth=2, random_state=0).fit(
+        np.concatenate([f.descriptors for f in feats]))
+    assert plain.word_patches_ is None
+
+
+def test_quantisation_throughput_is_vectorised():
+    voc = HierarchicalVocabulary(n_words=625, random_state=0).fit(_blobs(n=20000, d=159, k=700))
+    X = _blobs(n=100000, d=159, k=700, seed=3)
+    assert voc.predict(X).shape == (100000,)
+
+
+def test_errors():
+    with pytest.raises(NotFittedError):
+        HierarchicalVocabulary().predict(np.zeros((2, 3), np.float32))
+    voc = HierarchicalVocabulary(n_words=4, depth=2, random_state=0).fit(_blobs())
+    with pytest.raises(ValueError, match="5 descriptor dimensions, the vocabulary was fitted on 6"):
+        voc.predict(np.zeros((2, 5), np.float32))
+    bad = _blobs()
+    bad[3, 2] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        HierarchicalVocabulary(n_words=4).fit(bad)
+    with pytest.raises(ValueError, match="non-empty 2-D"):
+        HierarchicalVocabulary(n_words=4).fit(np.zeros(5))
+    with pytest.raises(ValueError, match="empty"):
+        HierarchicalVocabulary(n_words=4).fit([])
