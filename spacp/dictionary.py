@@ -143,12 +143,14 @@ class TranslationDictionary(BaseEstimator):
             raise ValueError("no word maps to count: source_word_maps is empty")
         if len(src) != len(dst):
             raise ValueError(f"{len(src)} source word maps but {len(dst)} target word maps")
+        for name, maps in (("source", src), ("target", dst)):
+            for i, m in enumerate(maps):
+                if not isinstance(m, WordMap):
+                    raise ValueError(f"{name}_word_maps[{i}] is a {type(m).__name__}, not a WordMap")
         n_a, n_b = src[0].n_words, dst[0].n_words
         rows, cols, vals = [], [], []
         for i, (a, b) in enumerate(zip(src, dst)):
             for name, m, n in (("source", a, n_a), ("target", b, n_b)):
-                if not isinstance(m, WordMap):
-                    raise ValueError(f"{name}_word_maps[{i}] is a {type(m).__name__}, not a WordMap")
                 if m.n_words != n:
                     raise ValueError(f"{name}_word_maps[{i}] comes from a vocabulary of "
                                      f"{m.n_words} words, the others from {n}")

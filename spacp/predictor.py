@@ -133,8 +133,10 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         params = super().get_params(deep=False)
         if deep:
             for name in _DEFAULTS:
-                for key, value in self._stage(name).get_params(deep=True).items():
-                    params[f"{name}__{key}"] = value
+                stage = self._stage(name)
+                if hasattr(stage, "get_params") and not isinstance(stage, type):
+                    for key, value in stage.get_params(deep=True).items():
+                        params[f"{name}__{key}"] = value
         return params
 
     def set_params(self, **params):

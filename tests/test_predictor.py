@@ -1,0 +1,228 @@
+import pickle
+
+import cv2
+import joblib
+import numpy as np
+import pytest
+from sklearn.base import clone
+from sklearn.exceptions import NotFittedError
+from sklearn.model_selection import GridSearchCV, KFold
+from sklearn.utils.estimator_checks import (
+    check_get_params_invariance,
+    check_no_attributes_set_in_init,
+    check_parameters_default_constructible,
+    check_set_params,
+)
+
+import spacp
+from spacp import AppearanceChangePredictor, TranslationDictionary
+from spacp.datasets import make_route
+from spacp.place_recognition._preprocess import patch_normalise, thumbnail
+
+from conftest import frozen
+
+
+def _small(**kw):
+    acp = AppearanceChangePredictor(random_state=0, **kw)
+    return acp.set_params(segmenter__n_segments=150, vocabulary__n_words=256)
+
+
+@pytest.fixture(scope="module")
+def route():
+    return make_route(n_frames=48, image_size=(72, 128), conditions=("summer", "winter"),
+                      random_state=3)
+
+
+@pytest.fixture(scope="module")
+def fitted(route):
+    return _small().fit(route["summer"][:36], route["winter"][:36])
+
+
+def _lab_mad(a, b):
+    la = cv2.cvtColor(np.ascontiguousarray(a), cv2.COLOR_RGB2Lab).astype(float)
+    lb = cv2.cvtColor(np.ascontiguousarray(b), cv2.COLOR_RGB2Lab).astype(float)
+    return np.abs(la - lb).mean()
+
+
+def _pn_sad(a, b):
+    pa = patch_normalise(thumbnail(a, (32, 64))).astype(float)
+    pb = patch_normalise(thumbnail(b, (32, 64))).astype(float)
+    return np.abs(pa - pb).mean()
+
+
+def _seams(image, labels):
+    """Mean absolute colour step across superpixel boundaries."""
+    im = image.astype(float)
+    right = labels[:, 1:] != labels[:, :-1]
+    down = labels[1:] != labels[:-1]
+    steps = np.concatenate([np.abs(im[:, 1:] - im[:, :-1])[right].ravel(),
+                            np.abs(im[1:] - im[:-1])[down].ravel()])
+    return steps.mean()
+
+
+def test_prediction_is_closer_to_the_target(route, fitted):
+    queries = route["summer"][36:]
+    truth = route["winter"][36:]
+    full = fitted.predict(queries)
+    assert len(full) == 12 and full[0].shape == (72, 128, 3) and full[0].dtype == np.uint8
+    direct = np.mean([_lab_mad(q, t) for q, t in zip(queries, truth)])
+    predicted = np.mean([_lab_mad(p, t) for p, t in zip(full, truth)])
+    assert predicted < 0.6 * direct, (predicted, direct)
+    direct_pn = np.mean([_pn_sad(q, t) for q, t in zip(queries, truth)])
+    predicted_pn = np.mean([_pn_sad(p, t) for p, t in zip(full, truth)])
+    assert predicted_pn < direct_pn, (predicted_pn, direct_pn)
+
+
+def test_wta_and_full_both_work_and_more_mass_is_smoother(route, fitted):
+    queries = list(route["summer"][36:42])
+    truth = route["winter"][36:42]
+    acp = clone(fitted)
+    acp.__dict__.update({k: v for k, v in fitted.__dict__.items() if k.endswith("_")})
+    seams = {}
+    for mass in ("wta", 0.5, 1.0):
+        acp.set_params(dictionary__mass=mass)  # honoured after fit
+        pred = acp.predict(queries)
+        labels = [acp.segmenter_.transform(q).labels for q in queries]
+        seams[mass] = np.mean([_seams(p, l) for p, l in zip(pred, labels)])
+        assert np.mean([_lab_mad(p, t) for p, t in zip(pred, truth)]) < \
+            np.mean([_lab_mad(q, t) for q, t in zip(queries, truth)])
+    assert seams[1.0] < seams[0.5] < seams["wta"], seams
+
+
+def test_word_images_and_inverse(route, fitted):
+    q = route["summer"][40]
+    words = fitted.word_images(q)
+    assert words.shape == q.shape and _lab_mad(words, q) < _lab_mad(fitted.predict(q), q)
+    inv = fitted.inverse()
+    assert inv.vocabulary_source_ is fitted.vocabulary_target_
+    back = inv.predict(route["winter"][40])
+    assert _lab_mad(back, q) < _lab_mad(route["winter"][40], q)
+    with pytest.raises(ValueError, match="condition"):
+        fitted.word_images(q, condition="spring")
+
+
+def test_dtypes_sizes_and_grey_preserved(fitted, route):
+    q = route["summer"][37]
+    for image in (q.astype(np.uint16) * 257, q / 255.0, (q / 255.0).astype(np.float32)):
+        out = fitted.predict(image)
+        assert out.dtype == image.dtype and out.shape == image.shape
+    grey = q.mean(axis=2).astype(np.uint8)
+    assert fitted.predict(grey).shape == grey.shape
+    smaller = fitted.predict(q[:50, :90])
+    assert smaller.shape == (50, 90, 3)
+
+
+def test_deterministic_and_parallel(route):
+    X, y = route["summer"][:8], route["winter"][:8]
+    a = _small().set_params(vocabulary__n_words=64).fit(X, y)
+    b = _small(n_jobs=2).set_params(vocabulary__n_words=64).fit(X, y)
+    np.testing.assert_array_equal(a.vocabulary_source_.node_centers_, b.vocabulary_source_.node_centers_)
+    assert (a.dictionary_.counts_ != b.dictionary_.counts_).nnz == 0
+    for pa, pb in zip(a.predict(route["summer"][8:10]), b.predict(route["summer"][8:10])):
+        np.testing.assert_array_equal(pa, pb)
+
+
+@pytest.mark.parametrize("n_words", [1, 8])
+def test_tiny_vocabularies(route, n_words):
+    acp = _small().set_params(vocabulary__n_words=n_words, vocabulary__depth=3)
+    acp.fit(route["summer"][:4], route["winter"][:4])
+    assert acp.vocabulary_source_.n_words_ <= n_words
+    pred = acp.predict(route["summer"][5])
+    assert pred.shape == (72, 128, 3)
+    if n_words == 1:  # one word: every superpixel gets the same mixed patch
+        assert len(np.unique(acp._mixed_patches(1.0).reshape(1, -1), axis=0)) == 1
+
+
+def test_queries_with_words_never_seen_in_training(route, fitted):
+    acp = clone(fitted)
+    acp.__dict__.update({k: v for k, v in fitted.__dict__.items() if k.endswith("_")})
+    # a dictionary that saw only two training pairs: most source words are unseen
+    src = acp.vocabulary_source_.transform(acp._describe(list(route["summer"][:2]), "d"))
+    dst = acp.vocabulary_target_.transform(acp._describe(list(route["winter"][:2]), "d"))
+    acp.dictionary_ = TranslationDictionary().fit(
+        src, dst, source_centers=acp.vocabulary_source_.cluster_centers_)
+    seen = np.asarray(acp.dictionary_.counts_.sum(axis=1)).ravel() > 0
+    assert (~seen).sum() > 0
+    pred = acp.predict(route["summer"][44])
+    assert pred.shape == (72, 128, 3) and pred.std() > 0
+
+
+def test_input_validation(route):
+    acp = _small()
+    X = [frozen(f) for f in route["summer"][:3]]
+    y = [frozen(f) for f in route["winter"][:3]]
+    with pytest.raises(NotFittedError):
+        acp.predict(X[0])
+    with pytest.raises(ValueError, match="X has 3 images but y has 2"):
+        acp.fit(X, y[:2])
+    with pytest.raises(ValueError, match=r"pair 1: X\[1\] is 128x72 but y\[1\] is 100x72"):
+        acp.fit(X, [y[0], y[1][:, :100], y[2]])
+    with pytest.raises(ValueError, match="single image"):
+        acp.fit(X[0], y[0])
+    with pytest.raises(ValueError, match="image 2 has NaN"):
+        acp.fit(X[:2] + [np.full((72, 128, 3), np.nan)], y)
+    acp.fit(X, y)
+    acp.predict(X)
+    for a, b in zip(X, route["summer"][:3]):
+        np.testing.assert_array_equal(a, b)  # the caller's arrays are untouched
+
+
+def test_nested_parameters_of_a_default_predictor():
+    acp = AppearanceChangePredictor()
+    params = acp.get_params(deep=True)
+    for key in ("segmenter__n_segments", "vocabulary__n_words", "dictionary__mass",
+                "descriptor__texture"):
+        assert key in params
+    assert acp.segmenter is None  # __init__ stores parameters untouched
+    acp.set_params(segmenter__n_segments=500, dictionary__mass="wta")
+    assert acp.segmenter.n_segments == 500 and acp.dictionary.mass == "wta"
+    c = clone(acp)
+    assert c.get_params()["segmenter__n_segments"] == 500
+    assert c.segmenter is not acp.segmenter
+
+
+def test_sklearn_api_checks():
+    name = AppearanceChangePredictor.__name__
+    check_no_attributes_set_in_init(name, AppearanceChangePredictor())
+    check_parameters_default_constructible(name, AppearanceChangePredictor())
+    check_get_params_invariance(name, AppearanceChangePredictor())
+    check_set_params(name, AppearanceChangePredictor())
+
+
+def test_fit_neither_overwrites_parameters_nor_adds_public_attributes(route):
+    # scikit-learn's check_estimators_overwrite_params and check_dont_overwrite_parameters,
+    # on images instead of a table
+    acp = _small()
+    before = joblib.hash(acp.get_params(deep=True))
+    public_before = {k for k in vars(acp) if not k.startswith("_")}
+    acp.fit(route["summer"][:3], route["winter"][:3])
+    assert joblib.hash(acp.get_params(deep=True)) == before
+    added = {k for k in vars(acp) if not k.startswith("_")} - public_before
+    assert all(k.endswith("_") for k in added), added
+
+
+def test_grid_search_over_nested_parameters(route):
+    X, y = list(route["summer"][:12]), list(route["winter"][:12])
+    grid = {
+        "segmenter__n_segments": [80, 150],
+        "vocabulary__n_words": [16, 81],
+        "dictionary__mass": [0.5, 1.0],
+    }
+    search = GridSearchCV(AppearanceChangePredictor(random_state=0), grid,
+                          cv=KFold(n_splits=2, shuffle=False), n_jobs=1)
+    search.fit(X, y)
+    assert len(search.cv_results_["params"]) == 8
+    assert 0 < search.best_score_ <= 1
+    assert set(search.best_params_) == set(grid)
+
+
+def test_pickle_and_persistence_round_trips(route, fitted, tmp_path):
+    q = route["summer"][45]
+    expected = fitted.predict(q)
+    for clone_ in (pickle.loads(pickle.dumps(fitted)),):
+        np.testing.assert_array_equal(clone_.predict(q), expected)
+    joblib.dump(fitted, tmp_path / "m.joblib")
+    np.testing.assert_array_equal(joblib.load(tmp_path / "m.joblib").predict(q), expected)
+    spacp.save(fitted, tmp_path / "m.spacp")
+    np.testing.assert_array_equal(spacp.load(tmp_path / "m.spacp").predict(q), expected)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
