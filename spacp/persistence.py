@@ -13,7 +13,14 @@ _FORMAT = "spacp-model"
 
 
 class IncompatibleModelError(ValueError):
-    """A model file that this version of spacp cannot read."""
+    """A model file that this version of spacp cannot read.
+
+    Examples
+    --------
+    >>> from spacp.persistence import IncompatibleModelError
+    >>> issubclass(IncompatibleModelError, ValueError)
+    True
+    """
 
 
 def _major_minor(version):

@@ -105,7 +105,7 @@ def paint(segmentation, patches):
     >>> from spacp.synthesis import paint
     >>> seg = Segmentation.from_labels(np.zeros((2, 4)), np.array([[0, 0, 1, 1]] * 2))
     >>> patches = np.stack([np.full((4, 4, 3), 0.2), np.full((4, 4, 3), 0.9)]).astype(np.float32)
-    >>> paint(seg, patches)[:, :, 0].round(2).tolist()
+    >>> paint(seg, patches)[:, :, 0].astype(float).round(2).tolist()
     [[0.2, 0.2, 0.9, 0.9], [0.2, 0.2, 0.9, 0.9]]
     """
     n, size = patches.shape[0], patches.shape[1]
