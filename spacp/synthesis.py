@@ -11,6 +11,7 @@ pixel from an atlas of patches.
 
 import cv2
 import numpy as np
+from numba import njit
 
 _MAX_COLS = 4096  # cv2.remap maps must stay below SHRT_MAX in each dimension
 
@@ -112,23 +113,46 @@ def paint(segmentation, patches):
     if n != segmentation.n_segments:
         raise ValueError(f"{n} patches for {segmentation.n_segments} superpixels")
     # an atlas of tiles, each patch with a one-pixel replicated border so that bilinear
-    # sampling never mixes two patches
+    # sampling never mixes two patches; then one remap paints every pixel from its tile
     tile = size + 2
     per_row = max(1, min(n, _MAX_COLS // tile))
     rows = -(-n // per_row)
-    padded = np.pad(patches, ((0, rows * per_row - n), (1, 1), (1, 1), (0, 0)), mode="edge")
-    atlas = padded.reshape(rows, per_row, tile, tile, 3).transpose(0, 2, 1, 3, 4)
-    atlas = np.ascontiguousarray(atlas.reshape(rows * tile, per_row * tile, 3), np.float32)
-    labels = segmentation.labels
-    b = segmentation.bbox.astype(np.float32)
+    atlas = np.empty((rows * tile, per_row * tile, 3), np.float32)
+    _fill_atlas(np.ascontiguousarray(patches, np.float32), per_row, atlas)
+    h, w = segmentation.labels.shape
+    map_x = np.empty((h, w), np.float32)
+    map_y = np.empty((h, w), np.float32)
+    _paint_maps(segmentation.labels, segmentation.bbox, size, per_row, map_x, map_y)
+    return cv2.remap(atlas, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+@njit(cache=True, nogil=True)
+def _fill_atlas(patches, per_row, atlas):
+    n, size = patches.shape[0], patches.shape[1]
+    tile = size + 2
+    for k in range(n):
+        oy, ox = (k // per_row) * tile, (k % per_row) * tile
+        for i in range(tile):
+            si = min(max(i - 1, 0), size - 1)
+            for j in range(tile):
+                sj = min(max(j - 1, 0), size - 1)
+                for c in range(3):
+                    atlas[oy + i, ox + j, c] = patches[k, si, sj, c]
+
+
+@njit(cache=True, nogil=True)
+def _paint_maps(labels, bbox, size, per_row, map_x, map_y):
+    """For every pixel, where in the atlas its superpixel's patch is sampled: the patch
+    resized to the bounding box (pixel-centre convention of cv2.resize)."""
     h, w = labels.shape
-    yy = np.arange(h, dtype=np.float32)[:, None]
-    xx = np.arange(w, dtype=np.float32)[None, :]
-    bb = b[labels]  # (H, W, 4)
-    u = (xx - bb[..., 1] + 0.5) * (size / (bb[..., 3] - bb[..., 1])) - 0.5
-    v = (yy - bb[..., 0] + 0.5) * (size / (bb[..., 2] - bb[..., 0])) - 0.5
-    np.clip(u, -0.5, size - 0.5, out=u)
-    np.clip(v, -0.5, size - 0.5, out=v)
-    tx = (labels % per_row).astype(np.float32) * tile + 1.0
-    ty = (labels // per_row).astype(np.float32) * tile + 1.0
-    return cv2.remap(atlas, tx + u, ty + v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    tile = size + 2
+    for y in range(h):
+        for x in range(w):
+            k = labels[y, x]
+            r0, c0, r1, c1 = bbox[k, 0], bbox[k, 1], bbox[k, 2], bbox[k, 3]
+            u = (x - c0 + 0.5) * size / (c1 - c0) - 0.5
+            v = (y - r0 + 0.5) * size / (r1 - r0) - 0.5
+            u = min(max(u, -0.5), size - 0.5)
+            v = min(max(v, -0.5), size - 0.5)
+            map_x[y, x] = (k % per_row) * tile + 1.0 + u
+            map_y[y, x] = (k // per_row) * tile + 1.0 + v

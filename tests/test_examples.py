@@ -6,9 +6,11 @@ import pytest
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
-# every example with small parameters
+# every example with small parameters; None marks those that need the shared data
 CASES = {
     "route_montage.py": ["--frames", "4", "--size", "32", "56"],
+    "nordland_fig9.py": ["--train", "3", "--rows", "1", "--n-superpixels", "150",
+                         "--n-words", "81", "--data", None],
 }
 
 
@@ -17,8 +19,11 @@ def test_every_example_is_listed():
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
-def test_example_runs(name, tmp_path, monkeypatch):
+def test_example_runs(name, tmp_path, monkeypatch, request):
+    args = list(CASES[name])
+    if None in args:
+        args[args.index(None)] = str(request.getfixturevalue("shared_data"))
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(sys, "argv", [name] + CASES[name])
+    monkeypatch.setattr(sys, "argv", [name] + args)
     runpy.run_path(str(EXAMPLES / name), run_name="__main__")
     assert any(tmp_path.iterdir())
