@@ -45,8 +45,8 @@ def lab_histograms(lab, labels, n_segments, bins=10):
     >>> from spacp.descriptors import lab_histograms
     >>> lab = np.zeros((2, 2, 3), np.float32); lab[..., 0] = [[5, 95], [5, 95]]
     >>> h = lab_histograms(lab, np.array([[0, 1], [0, 1]]), 2, bins=10)
-    >>> h[0, :10].tolist() == [1.0] + [0.0] * 9, h[1, 9]
-    (True, np.float32(1.0))
+    >>> h[0, :10].tolist() == [1.0] + [0.0] * 9, float(h[1, 9])
+    (True, 1.0)
     """
     lab = np.ascontiguousarray(lab, dtype=np.float32)
     labels = np.ascontiguousarray(labels, dtype=np.int32)

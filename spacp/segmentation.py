@@ -192,8 +192,8 @@ def segment(image, n_segments=1000, compactness=10.0, backend="spacp", max_iter=
     >>> rng = np.random.default_rng(0)
     >>> image = rng.integers(0, 256, (48, 64, 3), dtype=np.uint8)
     >>> seg = segment(image, n_segments=12, backend="opencv-slic")
-    >>> seg.labels.min(), seg.n_segments == seg.labels.max() + 1
-    (np.int32(0), np.True_)
+    >>> int(seg.labels.min()), bool(seg.n_segments == seg.labels.max() + 1)
+    (0, True)
     """
     (image,), _ = check_images(image)
     return _segment_checked(image, None, n_segments, compactness, backend, max_iter)

@@ -88,8 +88,8 @@ def load_sequence(folder, *, check="all"):
     >>> for i in (1, 2, 10):
     ...     write_image(f"{folder}/frame{i}.png", np.full((6, 8, 3), i, np.uint8))
     >>> seq = load_sequence(folder)
-    >>> seq.names, seq[2][0, 0, 0]
-    (('frame1.png', 'frame2.png', 'frame10.png'), np.uint8(10))
+    >>> seq.names, int(seq[2][0, 0, 0])
+    (('frame1.png', 'frame2.png', 'frame10.png'), 10)
     """
     if check not in _CHECKS:
         raise ValueError(f"check must be one of {_CHECKS}, got {check!r}")
