@@ -99,17 +99,6 @@ def check_images(images, name="images"):
     return [check_image(im, i) for i, im in enumerate(seq)], False
 
 
-def check_same_size(images, name="images"):
-    """Raise naming the first image whose height and width differ from image 0's."""
-    h, w = images[0].shape[:2]
-    for i, im in enumerate(images):
-        if im.shape[:2] != (h, w):
-            raise ValueError(
-                f"{name}: image {i} is {im.shape[1]}x{im.shape[0]} but image 0 is {w}x{h}; "
-                "all images must have the same size here"
-            )
-
-
 def to_float_rgb(image):
     """float32 RGB in [0, 1] of a checked image (a new array; the input is untouched)."""
     if image.dtype in _INTEGER_MAX:

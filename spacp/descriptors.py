@@ -23,10 +23,10 @@ import numbers
 import cv2
 import numpy as np
 from numba import njit
-from joblib import Parallel, delayed
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils._param_validation import Interval, StrOptions
 
+from ._parallel import parallel_map
 from ._usurf import usurf
 from ._validation import to_float_rgb
 from .segmentation import Segmentation, _lab
@@ -270,12 +270,8 @@ class SuperpixelDescriptor(TransformerMixin, BaseEstimator):
                     f"X[{i}] is a {type(s).__name__}, not a Segmentation: pass the output of "
                     "SuperpixelSegmenter.transform"
                 )
-        kw = dict(color_bins=self.color_bins, texture=self.texture, include_y=self.include_y,
-                  weights=weights)
-        if self.n_jobs in (None, 1) or len(segs) == 1:
-            out = [describe(s, **kw) for s in segs]
-        else:
-            out = Parallel(n_jobs=self.n_jobs)(delayed(describe)(s, **kw) for s in segs)
+        args = (self.color_bins, self.texture, self.include_y, weights)
+        out = parallel_map(describe, ((s,) + args for s in segs), self.n_jobs)
         return out[0] if single else out
 
     def get_feature_names_out(self, input_features=None):

@@ -3,12 +3,12 @@
 import numbers
 
 import numpy as np
-from joblib import Parallel, delayed
 from sklearn.base import BaseEstimator, TransformerMixin, clone
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import HasMethods
 from sklearn.utils.validation import check_is_fitted
 
+from ._parallel import parallel_map
 from ._progress import Progress
 from ._validation import check_images, from_float, to_float_rgb
 from .descriptors import SuperpixelDescriptor
@@ -167,15 +167,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     def _describe(self, images, what):
         args = (self.segmenter_, self.descriptor_)
         with Progress(len(images), what, enabled=self.verbose > 0) as bar:
-            if self.n_jobs in (None, 1) or len(images) == 1:
-                out = []
-                for im in images:
-                    out.append(_features(*args, im))
-                    bar.update()
-                return out
-            out = Parallel(n_jobs=self.n_jobs)(delayed(_features)(*args, im) for im in images)
-            bar.update(len(images))
-            return out
+            return parallel_map(_features, (args + (im,) for im in images), self.n_jobs,
+                                progress=bar)
 
     def _mass(self):
         return self._stage("dictionary").mass

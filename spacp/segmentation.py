@@ -16,12 +16,12 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from joblib import Parallel, delayed
 from numba import njit
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils._param_validation import Interval, StrOptions
 
 from . import _slic
+from ._parallel import parallel_map
 from ._validation import check_images, to_float_rgb
 
 __all__ = ["Segmentation", "SuperpixelSegmenter", "segment", "BACKENDS"]
@@ -324,12 +324,8 @@ class SuperpixelSegmenter(TransformerMixin, BaseEstimator):
         self._validate_params()
         images, single = check_images(X, "X")
         args = (self.n_segments, self.compactness, self.backend, self.max_iter)
-        if self.n_jobs in (None, 1) or len(images) == 1:
-            out = [_segment_checked(im, i, *args) for i, im in enumerate(images)]
-        else:
-            out = Parallel(n_jobs=self.n_jobs, verbose=self.verbose)(
-                delayed(_segment_checked)(im, i, *args) for i, im in enumerate(images)
-            )
+        out = parallel_map(_segment_checked, ((im, i) + args for i, im in enumerate(images)),
+                           self.n_jobs, self.verbose)
         return out[0] if single else out
 
     def __sklearn_tags__(self):

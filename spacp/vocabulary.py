@@ -231,7 +231,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         Seeds every node's k-means (each node gets its own stream, so the tree does not
         depend on the order or parallelism of the work).
     n_jobs : int or None
-        Parallel jobs for quantisation and patch accumulation (joblib).
+        Threads for quantisation (joblib; the compiled descent releases the GIL).
     verbose : int, default=0
         Progress on stderr when > 0.
 
