@@ -1,0 +1,213 @@
+"""Precision and recall of place recognition (reference section 8, decision 8).
+
+Ground truth on aligned sequences: query ``i`` shows database place ``j`` when
+``|place_i - place_j| <= tolerance`` (5 frames in the paper).
+
+**Single best match** (the default, as OpenSeqSLAM-style evaluations): every query has at
+most one candidate, its best database match, with a score (higher = more confident). For
+every threshold ``t`` over the distinct candidate scores (an exact sweep, best to worst), the
+accepted queries are those whose candidate scores ``>= t``; a correct accepted candidate is
+a true positive, a wrong one a false positive; ``P = TP / (TP + FP)`` (1 when nothing is
+accepted) and ``R = TP / GTP``, GTP the number of queries that have a true match, *including
+queries that get no candidate at all* (SeqSLAM's first and last ds/2).
+
+**Multi match** (``protocol="multi"``): every entry ``S[i, j] >= t`` of the similarity matrix
+is a positive; entries within ``hard_tolerance`` of the truth are the ground truth (the recall
+denominator), entries within ``tolerance`` but not ``hard_tolerance`` are ignored.
+"""
+
+import numbers
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["PRCurve", "precision_recall", "max_f_score", "recall_at_precision"]
+
+
+@dataclass(frozen=True)
+class PRCurve:
+    """A precision-recall curve from an exact threshold sweep.
+
+    Attributes
+    ----------
+    precision, recall : ndarray of float
+        One point per threshold, from the strictest (nothing accepted: P = 1, R = 0) to the
+        most lenient.
+    thresholds : ndarray of float
+        The score threshold of every point (``inf`` for the first).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from spacp.metrics import precision_recall
+    >>> curve = precision_recall(np.array([[0.9, 0.1], [0.2, 0.8]]))
+    >>> curve.precision.tolist(), curve.recall.tolist()
+    ([1.0, 1.0, 1.0], [0.0, 0.5, 1.0])
+    """
+
+    precision: np.ndarray
+    recall: np.ndarray
+    thresholds: np.ndarray
+
+    def max_f_score(self):
+        """The largest F1 score along the curve."""
+        return max_f_score(self)
+
+    def recall_at_precision(self, precision=1.0):
+        """The largest recall among the points with at least this precision (0 if none)."""
+        return recall_at_precision(self, precision)
+
+
+def _places(n, places, name):
+    if places is None:
+        return np.arange(n)
+    places = np.asarray(places)
+    if places.shape != (n,):
+        raise ValueError(f"{name} must have {n} entries, got shape {places.shape}")
+    return places
+
+
+def precision_recall(scores, index=None, *, tolerance=5, protocol="single", query_places=None,
+                     database_places=None, hard_tolerance=0):
+    """The precision-recall curve of a place recogniser's output.
+
+    Parameters
+    ----------
+    scores : ndarray
+        Either an ``(n_query, n_database)`` similarity matrix (higher = more similar; NaN
+        entries are no candidates), or, with ``index``, the score of every query's single
+        candidate (``(n_query,)``; NaN for a query without candidate).
+    index : ndarray of int, optional
+        The database index of every query's candidate (-1 or any value where ``scores`` is
+        NaN). Given by matchers with their own choice of candidate, such as SeqSLAM. Only
+        for the single-match protocol.
+    tolerance : int, default=5
+        Frames either side that count as the same place.
+    protocol : {"single", "multi"}, default="single"
+    query_places, database_places : array_like of int, optional
+        The place of every query and database frame; default ``0..n-1`` (aligned sequences).
+    hard_tolerance : int, default=0
+        Multi-match protocol only: the true matches (the rest of the tolerance band is
+        ignored).
+
+    Returns
+    -------
+    PRCurve
+
+    Examples
+    --------
+    A query whose best match is wrong costs precision; a query without candidate still
+    counts in the recall:
+
+    >>> import numpy as np
+    >>> from spacp.metrics import precision_recall
+    >>> scores = np.array([0.9, 0.7, np.nan, 0.4])
+    >>> index = np.array([0, 20, -1, 3])
+    >>> c = precision_recall(scores, index, tolerance=1, database_places=np.arange(40))
+    >>> c.precision.round(3).tolist(), c.recall.tolist()
+    ([1.0, 1.0, 0.5, 0.667], [0.0, 0.25, 0.25, 0.5])
+    """
+    if protocol not in ("single", "multi"):
+        raise ValueError(f"protocol must be 'single' or 'multi', got {protocol!r}")
+    if not isinstance(tolerance, (numbers.Integral, numbers.Real)) or tolerance < 0:
+        raise ValueError(f"tolerance must be >= 0, got {tolerance!r}")
+    scores = np.asarray(scores, dtype=np.float64)
+    if index is None:
+        if scores.ndim != 2:
+            raise ValueError(f"scores must be an (n_query, n_database) matrix, got shape {scores.shape}")
+        n_q, n_db = scores.shape
+    else:
+        if protocol == "multi":
+            raise ValueError("the multi-match protocol needs the similarity matrix, not one candidate per query")
+        index = np.asarray(index)
+        if scores.ndim != 1 or index.shape != scores.shape:
+            raise ValueError(f"scores and index must be 1-D of the same length, got {scores.shape} and {index.shape}")
+        n_q = len(scores)
+        n_db = None if database_places is None else len(database_places)
+    qp = _places(n_q, query_places, "query_places")
+    if protocol == "multi":
+        dp = _places(n_db, database_places, "database_places")
+        dist = np.abs(qp[:, None] - dp[None, :])
+        hard = dist <= hard_tolerance
+        ignore = (dist <= tolerance) & ~hard
+        valid = ~np.isnan(scores) & ~ignore
+        s = scores[valid]
+        correct = hard[valid]
+        gtp = int(hard.sum())
+    else:
+        if index is None:
+            dp = _places(n_db, database_places, "database_places")
+            has = ~np.isnan(scores).all(axis=1)
+            best = np.zeros(n_q, dtype=np.int64)
+            best[has] = np.nanargmax(scores[has], axis=1)
+            s_all = np.full(n_q, np.nan)
+            s_all[has] = scores[has, best[has]]
+        else:
+            has = ~np.isnan(scores)
+            best = np.where(has, index, 0).astype(np.int64)
+            s_all = scores
+            dp = np.arange(max(int(best.max()) + 1, n_q)) if database_places is None else np.asarray(database_places)
+            if has.any() and (best[has].min() < 0 or best[has].max() >= len(dp)):
+                raise ValueError("a candidate index lies outside the database")
+        s = s_all[has]
+        correct = np.abs(qp[has] - dp[best[has]]) <= tolerance
+        # every query with a true match counts, with or without a candidate
+        gtp = int((np.abs(qp[:, None] - dp[None, :]) <= tolerance).any(axis=1).sum())
+    order = np.argsort(-s, kind="stable")
+    s, correct = s[order], correct[order]
+    tp = np.cumsum(correct)
+    fp = np.cumsum(~correct)
+    last_of_tie = np.r_[s[1:] != s[:-1], True] if len(s) else np.zeros(0, bool)
+    tp, fp, thr = tp[last_of_tie], fp[last_of_tie], s[last_of_tie]
+    precision = np.r_[1.0, tp / np.maximum(tp + fp, 1)]
+    recall = np.r_[0.0, tp / gtp] if gtp else np.zeros(len(tp) + 1)
+    return PRCurve(precision, recall, np.r_[np.inf, thr])
+
+
+def max_f_score(curve):
+    """The largest F1 score ``2 P R / (P + R)`` over the points of a curve.
+
+    Parameters
+    ----------
+    curve : PRCurve
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from spacp.metrics import PRCurve, max_f_score
+    >>> max_f_score(PRCurve(np.array([1.0, 0.5]), np.array([0.0, 1.0]), np.array([np.inf, 0])))
+    0.6666666666666666
+    """
+    p, r = curve.precision, curve.recall
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = np.where(p + r > 0, 2 * p * r / (p + r), 0.0)
+    return float(f.max()) if f.size else 0.0
+
+
+def recall_at_precision(curve, precision=1.0):
+    """The largest recall among the points whose precision is at least ``precision``.
+
+    Parameters
+    ----------
+    curve : PRCurve
+    precision : float, default=1.0
+
+    Returns
+    -------
+    float
+        0 if no point reaches the precision with a positive recall.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from spacp.metrics import PRCurve, recall_at_precision
+    >>> c = PRCurve(np.array([1.0, 1.0, 0.5]), np.array([0.0, 0.3, 0.6]), np.array([np.inf, 2, 1]))
+    >>> recall_at_precision(c, 1.0), recall_at_precision(c, 0.5)
+    (0.3, 0.6)
+    """
+    ok = curve.precision >= precision - 1e-12
+    return float(curve.recall[ok].max()) if ok.any() else 0.0

@@ -1,0 +1,127 @@
+"""The matcher API shared by every place recogniser."""
+
+from dataclasses import dataclass
+
+import numpy as np
+from sklearn.base import BaseEstimator
+from sklearn.utils.validation import check_is_fitted
+
+from .._validation import check_images
+
+__all__ = ["Matches", "PlaceMatcher"]
+
+
+@dataclass(frozen=True)
+class Matches:
+    """The best database match of every query.
+
+    Attributes
+    ----------
+    index : ndarray of int, shape (n_query,)
+        Database index of every query's match; -1 where the query has no candidate.
+    score : ndarray of float, shape (n_query,)
+        Confidence of the match, higher is better (NaN where no candidate); what the
+        precision-recall sweep thresholds.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from spacp.place_recognition import Matches
+    >>> Matches(np.array([3, -1]), np.array([0.9, np.nan])).n_candidates
+    1
+    """
+
+    index: np.ndarray
+    score: np.ndarray
+
+    @property
+    def n_candidates(self):
+        """Queries that have a candidate."""
+        return int(np.sum(~np.isnan(self.score)))
+
+
+class PlaceMatcher(BaseEstimator):
+    """Base class of the place recognisers: a database of images, queries matched into it.
+
+    Subclasses implement ``_features(images) -> features`` and
+    ``similarity(query_features) -> (n_query, n_database)`` (higher = more similar).
+    ``fit`` computes the database's features once; ``transform`` gives features, so that
+    searches over parameters of a later stage need not recompute them.
+    """
+
+    def fit(self, X, y=None):
+        """Store the database: its features are computed once.
+
+        Parameters
+        ----------
+        X : list of images
+            The database (reference) images, in route order.
+        y : ignored
+
+        Returns
+        -------
+        self
+        """
+        self._validate_params()
+        images, _ = check_images(X, "X")
+        self.database_features_ = self._features(images)
+        self.n_database_ = len(images)
+        return self
+
+    def transform(self, X):
+        """The features of images, as the matcher compares them.
+
+        Parameters
+        ----------
+        X : image or list of images
+
+        Returns
+        -------
+        ndarray
+        """
+        self._validate_params()
+        images, _ = check_images(X, "X")
+        return self._features(images)
+
+    def decision_function(self, X):
+        """Similarity of every query to every database image, higher = more similar.
+
+        Parameters
+        ----------
+        X : image or list of images (the queries)
+
+        Returns
+        -------
+        ndarray of float, shape (n_query, n_database)
+        """
+        check_is_fitted(self, "database_features_")
+        return self.similarity(self.transform(X))
+
+    def predict(self, X):
+        """The best database match of every query, with its score.
+
+        Parameters
+        ----------
+        X : image or list of images (the queries)
+
+        Returns
+        -------
+        Matches
+        """
+        check_is_fitted(self, "database_features_")
+        return self.match(self.transform(X))
+
+    def match(self, query_features):
+        """:meth:`predict` from precomputed query features."""
+        S = self.similarity(query_features)
+        has = ~np.isnan(S).all(axis=1)
+        index = np.full(len(S), -1, dtype=np.int64)
+        score = np.full(len(S), np.nan)
+        index[has] = np.nanargmax(S[has], axis=1)
+        score[has] = S[has, index[has]]
+        return Matches(index, score)
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.two_d_array = False
+        return tags

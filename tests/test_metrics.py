@@ -1,0 +1,61 @@
+import numpy as np
+import pytest
+
+from spacp.metrics import PRCurve, max_f_score, precision_recall, recall_at_precision
+
+
+def test_worked_example_with_ties_and_missing_candidates():
+    # 6 queries, database 0..9, tolerance 1; query 4 has no candidate
+    index = np.array([0, 1, 7, 3, -1, 5])
+    score = np.array([0.9, 0.8, 0.8, 0.5, np.nan, 0.1])
+    c = precision_recall(score, index, tolerance=1, database_places=np.arange(10))
+    # thresholds: inf | 0.9 (q0 ok) | 0.8 (q1 ok, q2 wrong: a tie, one step) | 0.5 (q3 ok) | 0.1 (q5 ok)
+    np.testing.assert_allclose(c.thresholds, [np.inf, 0.9, 0.8, 0.5, 0.1])
+    np.testing.assert_allclose(c.precision, [1, 1, 2 / 3, 3 / 4, 4 / 5])
+    np.testing.assert_allclose(c.recall, [0, 1 / 6, 2 / 6, 3 / 6, 4 / 6])  # q4 counts too
+    assert c.recall_at_precision(1.0) == pytest.approx(1 / 6)
+    f = [2 * p * r / (p + r) for p, r in zip(c.precision[1:], c.recall[1:])]
+    assert c.max_f_score() == pytest.approx(max(f))
+
+
+def test_all_right_and_all_wrong():
+    right = precision_recall(np.array([3.0, 2.0, 1.0]), np.array([0, 1, 2]), tolerance=0)
+    assert right.max_f_score() == 1.0 and right.recall_at_precision(1.0) == 1.0
+    wrong = precision_recall(np.array([3.0, 2.0, 1.0]), np.array([2, 0, 0]), tolerance=0)
+    assert wrong.max_f_score() == 0.0 and wrong.recall_at_precision(1.0) == 0.0
+    none = precision_recall(np.full(3, np.nan), np.full(3, -1), database_places=np.arange(3))
+    assert none.max_f_score() == 0.0 and none.precision.tolist() == [1.0]
+
+
+def test_similarity_matrix_single_best_match():
+    S = np.array([[0.9, 0.1, 0.0],
+                  [0.2, 0.3, 0.8],    # best is wrong (2 vs 1)
+                  [np.nan, np.nan, np.nan],  # no candidate
+                  [0.1, 0.2, 0.7]])
+    c = precision_recall(S, tolerance=0, query_places=[0, 1, 2, 2], database_places=[0, 1, 2])
+    np.testing.assert_allclose(c.precision, [1, 1, 1 / 2, 2 / 3])
+    np.testing.assert_allclose(c.recall, [0, 1 / 4, 1 / 4, 2 / 4])
+
+
+def test_multi_match_protocol_with_ignored_band():
+    S = np.array([[0.9, 0.5, 0.1],
+                  [0.8, 0.7, 0.6]])
+    # hard truth: |i - j| == 0; band |i - j| <= 1 ignored except the diagonal
+    c = precision_recall(S, tolerance=1, protocol="multi", hard_tolerance=0)
+    # entries kept: (0,0) T 0.9, (0,2) F 0.1, (1,1) T 0.7; (0,1),(1,0),(1,2) ignored
+    np.testing.assert_allclose(c.thresholds, [np.inf, 0.9, 0.7, 0.1])
+    np.testing.assert_allclose(c.precision, [1, 1, 1, 2 / 3])
+    np.testing.assert_allclose(c.recall, [0, 0.5, 1.0, 1.0])
+
+
+def test_functions_and_errors():
+    c = PRCurve(np.array([1.0, 0.5]), np.array([0.0, 0.5]), np.array([np.inf, 1.0]))
+    assert max_f_score(c) == 0.5 and recall_at_precision(c, 0.5) == 0.5
+    with pytest.raises(ValueError, match="protocol"):
+        precision_recall(np.zeros((2, 2)), protocol="some")
+    with pytest.raises(ValueError, match="matrix"):
+        precision_recall(np.zeros(3))
+    with pytest.raises(ValueError, match="multi-match"):
+        precision_recall(np.zeros(3), np.zeros(3), protocol="multi")
+    with pytest.raises(ValueError, match="query_places must have 2"):
+        precision_recall(np.zeros((2, 2)), query_places=[1])

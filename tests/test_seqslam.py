@@ -1,0 +1,144 @@
+import numpy as np
+import pytest
+
+from spacp.metrics import precision_recall
+from spacp.place_recognition import SeqSLAM
+from spacp.place_recognition.seqslam import velocity_offsets
+
+
+# ------------------------------------------------ an independent, slow OpenSeqSLAM (section 1.2)
+def _slow_seqslam(ref, qry, ds=10, vmin=0.8, vmax=1.2, R=10, Rwin=10):
+    """ref, qry: lists of already preprocessed uint8 thumbnails."""
+    n_ref, n_q = len(ref), len(qry)
+    D = np.zeros((n_ref, n_q))
+    for i in range(n_ref):
+        for j in range(n_q):
+            D[i, j] = np.abs(ref[i].astype(float) - qry[j]).sum() / n_ref
+    DD = np.zeros_like(D)
+    for j in range(n_q):
+        for i in range(n_ref):
+            a, b = max(0, i - R // 2), min(n_ref - 1, i + R // 2)
+            w = D[a:b + 1, j]
+            mean = sum(w) / len(w)
+            std = np.sqrt(sum((x - mean) ** 2 for x in w) / (len(w) - 1))
+            DD[i, j] = (D[i, j] - mean) / std if std > 0 else np.nan
+    DD = DD - np.nanmin(DD)
+    ds += ds % 2
+    h = ds // 2
+    moves = []
+    m = vmin * ds
+    while m <= vmax * ds + 1e-10:
+        moves.append(m)
+        m += 1
+    vs = [mv / ds for mv in moves]
+    matches = {}
+    for N in range(h, n_q - h):
+        score = []
+        for s in range(n_ref):
+            best = np.inf
+            for v in vs:
+                total = 0.0
+                for t in range(ds + 1):
+                    r = min(s + int(np.floor(t * v)), n_ref)
+                    x = np.inf if r == n_ref else DD[r, N - h + t]
+                    total += np.inf if np.isnan(x) else x
+                best = min(best, total)
+            score.append(best)
+        score = np.array(score)
+        s_best = int(np.argmin(score))
+        lo, hi = max(0, s_best - Rwin // 2), min(n_ref - 1, s_best + Rwin // 2)
+        rest = [score[s] for s in range(n_ref) if s < lo or s > hi]
+        second = min(rest) if rest else np.inf
+        matches[N] = (s_best + h, 0.0 if np.isinf(second) else score[s_best] / second)
+    return matches
+
+
+def _compare(ref, qry, **kw):
+    m = SeqSLAM(**kw)
+    m.fit(ref)
+    got = m.predict(qry)
+    feats_r, feats_q = m.transform(ref), m.transform(qry)
+    shape = tuple(kw.get("image_size", (32, 64)))
+    slow = _slow_seqslam([f.reshape(shape) for f in feats_r], [f.reshape(shape) for f in feats_q],
+                         ds=kw.get("ds", 10), R=kw.get("contrast_window", 10),
+                         Rwin=kw.get("match_window", 10))
+    for N in range(len(qry)):
+        if N in slow:
+            assert got.index[N] == slow[N][0], N
+            assert abs(-got.score[N] - slow[N][1]) < 1e-9, N
+        else:
+            assert got.index[N] == -1 and np.isnan(got.score[N])
+
+
+@pytest.mark.parametrize("ds", [4, 5, 10])
+def test_equals_slow_reference_on_random_thumbnails(ds):
+    rng = np.random.default_rng(ds)
+    base = rng.integers(0, 256, (36, 16, 24)).astype(np.uint8)
+    ref = list(base)
+    qry = list(np.clip(base + rng.normal(0, 40, base.shape), 0, 255).astype(np.uint8))
+    _compare(ref, qry, image_size=(16, 24), ds=ds)
+
+
+def test_equals_slow_reference_with_flat_windows():
+    """Identical consecutive frames (a stationary train) give 0/0 in the enhancement."""
+    rng = np.random.default_rng(9)
+    frames = rng.integers(0, 256, (24, 16, 16)).astype(np.uint8)
+    frames[5:12] = frames[5]  # seven identical frames
+    frames[0] = 77  # flat: patch normalisation gives 0
+    _compare(list(frames), list(frames[::-1]), image_size=(16, 16), ds=4)
+
+
+def test_equals_slow_reference_on_real_frames(nordland_small):
+    ref = list(nordland_small["summer"][300:340])
+    qry = list(nordland_small["winter"][300:340])
+    _compare(ref, qry, ds=6)
+
+
+@pytest.mark.parametrize("ds, velocities", [
+    (4, [0.8, 1.05]),
+    (6, [0.8, 0.9667, 1.1333]),
+    (10, [0.8, 0.9, 1.0, 1.1, 1.2]),
+    (20, list(np.round(np.arange(0.8, 1.2001, 0.05), 4))),
+])
+def test_velocity_sets(ds, velocities):
+    got_ds, v, offs = velocity_offsets(ds)
+    assert got_ds == ds
+    np.testing.assert_allclose(v, velocities, atol=1e-4)
+    assert offs.shape == (len(velocities), ds + 1)
+    np.testing.assert_array_equal(offs[:, 0], 0)
+
+
+def test_odd_ds_raised_to_even():
+    assert velocity_offsets(3)[0] == 4 and velocity_offsets(5)[0] == 6
+    rng = np.random.default_rng(0)
+    frames = list(rng.integers(0, 256, (30, 32, 64)).astype(np.uint8))
+    a = SeqSLAM(ds=5).fit(frames).predict(frames)
+    b = SeqSLAM(ds=6).fit(frames).predict(frames)
+    np.testing.assert_array_equal(a.index, b.index)
+    assert (a.index[:3] == -1).all() and (a.index[-3:] == -1).all()
+
+
+def test_matrices_and_similarity(nordland_small):
+    ref = list(nordland_small["summer"][:60])
+    qry = list(nordland_small["winter"][:60])
+    m = SeqSLAM(ds=4).fit(ref)
+    D = m.difference_matrix(qry)
+    DD = m.enhanced_matrix(qry)
+    assert D.shape == DD.shape == (60, 60) and np.nanmin(DD) == 0
+    t = m.transform(qry)
+    assert t.shape == (60, 32 * 64) and t.dtype == np.uint8
+    S = m.decision_function(qry)
+    assert S.shape == (60, 60)
+    matches = m.predict(qry)
+    ok = matches.index >= 0
+    assert ok.sum() == 56
+
+
+def test_sequence_matching_beats_single_frames_on_real_data(nordland_small):
+    ref = list(nordland_small["summer"][:400])
+    qry = list(nordland_small["winter"][:400])
+    f = {}
+    for ds in (4, 10):
+        m = SeqSLAM(ds=ds).fit(ref).predict(qry)
+        f[ds] = precision_recall(m.score, m.index, database_places=np.arange(400)).max_f_score()
+    assert f[10] > f[4] > 0.3
