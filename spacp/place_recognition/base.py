@@ -47,6 +47,20 @@ class PlaceMatcher(BaseEstimator):
     ``similarity(query_features) -> (n_query, n_database)`` (higher = more similar).
     ``fit`` computes the database's features once; ``transform`` gives features, so that
     searches over parameters of a later stage need not recompute them.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from spacp.place_recognition import PlaceMatcher
+    >>> class MeanMatcher(PlaceMatcher):   # the brightness of every image
+    ...     _parameter_constraints = {}
+    ...     def _features(self, images):
+    ...         return np.array([im.mean() for im in images])
+    ...     def similarity(self, q):
+    ...         return -np.abs(q[:, None] - self.database_features_[None, :])
+    >>> m = MeanMatcher().fit([np.full((4, 4), v, np.uint8) for v in (10, 90, 200)])
+    >>> m.predict([np.full((4, 4), 95, np.uint8)]).index.tolist()
+    [1]
     """
 
     def fit(self, X, y=None):

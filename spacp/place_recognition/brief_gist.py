@@ -26,6 +26,14 @@ _POPCOUNT = np.array([bin(i).count("1") for i in range(256)], dtype=np.uint8)
 def opponent_channels(rgb):
     """The three uint8 opponent channels of a uint8 RGB image (OpenCV 2.4's mapping).
 
+    Parameters
+    ----------
+    rgb : ndarray of uint8, shape (H, W, 3)
+
+    Returns
+    -------
+    tuple of 3 ndarrays of uint8, shape (H, W)
+
     Examples
     --------
     >>> import numpy as np
