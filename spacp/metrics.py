@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PRCurve", "precision_recall", "max_f_score", "recall_at_precision"]
+__all__ = ["PRCurve", "PlaceRecognitionScorer", "precision_recall", "max_f_score", "recall_at_precision"]
 
 
 @dataclass(frozen=True)
@@ -211,3 +211,60 @@ def recall_at_precision(curve, precision=1.0):
     """
     ok = curve.precision >= precision - 1e-12
     return float(curve.recall[ok].max()) if ok.any() else 0.0
+
+
+class PlaceRecognitionScorer:
+    """A scikit-learn scorer that rates an appearance change predictor by place recognition.
+
+    ``scorer(predictor, X, y)`` predicts the target condition from ``X``, matches the
+    predictions (queries) against ``y`` (the database, aligned with ``X``) with a clone of
+    ``matcher``, and returns the metric of the precision-recall curve.
+
+    Parameters
+    ----------
+    matcher : PlaceMatcher
+        E.g. ``SeqSLAM(ds=10)`` or ``BriefGist()``.
+    tolerance : int, default=5
+    metric : {"max_f", "recall_at_100"}, default="max_f"
+
+    Examples
+    --------
+    >>> from spacp import AppearanceChangePredictor
+    >>> from spacp.datasets import make_route
+    >>> from spacp.metrics import PlaceRecognitionScorer
+    >>> from spacp.place_recognition import SeqSLAM
+    >>> route = make_route(n_frames=16, image_size=(48, 85), conditions=("summer", "winter"),
+    ...                    random_state=0)
+    >>> acp = AppearanceChangePredictor(random_state=0).set_params(
+    ...     segmenter__n_segments=60, vocabulary__n_words=16)
+    >>> acp = acp.fit(route["summer"], route["winter"])
+    >>> score = PlaceRecognitionScorer(SeqSLAM(ds=4))(acp, route["summer"], route["winter"])
+    >>> 0.0 <= score <= 1.0
+    True
+    """
+
+    def __init__(self, matcher, tolerance=5, metric="max_f"):
+        if metric not in ("max_f", "recall_at_100"):
+            raise ValueError(f"metric must be 'max_f' or 'recall_at_100', got {metric!r}")
+        self.matcher = matcher
+        self.tolerance = tolerance
+        self.metric = metric
+
+    def curve(self, predictor, X, y):
+        """The precision-recall curve behind the score."""
+        from sklearn.base import clone
+
+        predicted = predictor.predict(X)
+        predicted = [predicted] if isinstance(predicted, np.ndarray) else list(predicted)
+        database = list(y)
+        matches = clone(self.matcher).fit(database).predict(predicted)
+        return precision_recall(matches.score, matches.index, tolerance=self.tolerance,
+                                database_places=np.arange(len(database)))
+
+    def __call__(self, predictor, X, y):
+        c = self.curve(predictor, X, y)
+        return c.max_f_score() if self.metric == "max_f" else c.recall_at_precision(1.0)
+
+    def __repr__(self):
+        return (f"PlaceRecognitionScorer({self.matcher!r}, tolerance={self.tolerance}, "
+                f"metric={self.metric!r})")

@@ -5,7 +5,7 @@ Install it with ``pip install "spacp[plot]"``.
 
 import numpy as np
 
-__all__ = ["show_segmentation", "segmentation_boundaries"]
+__all__ = ["plot_precision_recall", "show_segmentation", "segmentation_boundaries"]
 
 
 def _pyplot():
@@ -94,4 +94,59 @@ def show_segmentation(image, segmentation, ax=None, color=(1.0, 0.0, 0.0), title
     ax.set_axis_off()
     n = int(labels.max()) + 1
     ax.set_title(f"{n} superpixels" if title is None else title)
+    return ax
+
+
+def plot_precision_recall(curves, ax=None, title=None):
+    """Precision-recall curves as the paper's Fig. 10 to 15 draw them.
+
+    Solid lines with prediction, dashed without; one colour per sequence length ds.
+
+    Parameters
+    ----------
+    curves : list of dict
+        Each with ``"curve"`` (a :class:`~spacp.metrics.PRCurve`) and optionally ``"ds"``
+        (the colour group), ``"predicted"`` (bool: solid if True) and ``"label"``.
+    ax : matplotlib Axes, optional
+    title : str, optional
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> import numpy as np
+    >>> from spacp.metrics import PRCurve
+    >>> from spacp.plotting import plot_precision_recall
+    >>> c = PRCurve(np.array([1.0, 0.8]), np.array([0.0, 0.5]), np.array([np.inf, 0.0]))
+    >>> ax = plot_precision_recall([{"curve": c, "ds": 10, "predicted": True},
+    ...                             {"curve": c, "ds": 10, "predicted": False}])
+    >>> [line.get_linestyle() for line in ax.get_lines()]
+    ['-', '--']
+    """
+    plt = _pyplot()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5, 4.5))
+    groups = sorted({c.get("ds") for c in curves}, key=lambda v: (v is None, v))
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for entry in curves:
+        curve = entry["curve"]
+        colour = colours[groups.index(entry.get("ds")) % len(colours)]
+        predicted = entry.get("predicted", True)
+        label = entry.get("label")
+        if label is None:
+            label = ("" if entry.get("ds") is None else f"ds={entry['ds']} ") + (
+                "with prediction" if predicted else "without prediction")
+        ax.plot(curve.recall, curve.precision, linestyle="-" if predicted else "--",
+                color=colour, label=label)
+    ax.set_xlabel("recall")
+    ax.set_ylabel("precision")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1.02)
+    ax.legend(fontsize="small")
+    if title:
+        ax.set_title(title)
     return ax

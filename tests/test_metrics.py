@@ -59,3 +59,30 @@ def test_functions_and_errors():
         precision_recall(np.zeros(3), np.zeros(3), protocol="multi")
     with pytest.raises(ValueError, match="query_places must have 2"):
         precision_recall(np.zeros((2, 2)), query_places=[1])
+
+
+def test_place_recognition_scorer_in_a_grid_search():
+    from sklearn.model_selection import GridSearchCV, KFold
+
+    from spacp import AppearanceChangePredictor
+    from spacp.datasets import make_route
+    from spacp.metrics import PlaceRecognitionScorer
+    from spacp.place_recognition import BriefGist, SeqSLAM
+
+    route = make_route(n_frames=32, image_size=(60, 107), conditions=("summer", "winter"),
+                       random_state=1)
+    X, y = list(route["summer"]), list(route["winter"])
+    search = GridSearchCV(
+        AppearanceChangePredictor(random_state=0),
+        {"segmenter__n_segments": [100], "vocabulary__n_words": [16, 81],
+         "dictionary__mass": ["wta", 1.0]},
+        scoring=PlaceRecognitionScorer(SeqSLAM(ds=4)), cv=KFold(n_splits=2, shuffle=False))
+    search.fit(X, y)
+    assert len(search.cv_results_["mean_test_score"]) == 4
+    assert np.all((search.cv_results_["mean_test_score"] >= 0) & (search.cv_results_["mean_test_score"] <= 1))
+    # the scorer's number is the max F of the curve it computes
+    acp = search.best_estimator_
+    scorer = PlaceRecognitionScorer(BriefGist(), metric="recall_at_100")
+    assert scorer(acp, X[:16], y[:16]) == scorer.curve(acp, X[:16], y[:16]).recall_at_precision(1.0)
+    with pytest.raises(ValueError, match="metric"):
+        PlaceRecognitionScorer(SeqSLAM(), metric="auc")
