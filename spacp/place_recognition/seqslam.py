@@ -23,7 +23,8 @@ Reference section 1.2 and decisions 1 and 9:
 import numbers
 
 import numpy as np
-from numba import njit, prange
+from joblib import Parallel, delayed, effective_n_jobs
+from numba import njit
 from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import check_is_fitted
 
@@ -66,14 +67,40 @@ def velocity_offsets(ds, vmin=0.8, vmax=1.2):
     return ds, v, offsets
 
 
-@njit(cache=True, nogil=True, parallel=False)
+@njit(cache=True, nogil=True, fastmath=True)
 def _sad(R, Q, out, scale):
-    for j in range(Q.shape[0]):
+    """out[i, j] = sum_k |R[i, k] - Q[j, k]| * scale, for float32 copies of uint8 images
+    (every partial sum is an integer below 2**24: exact in float32, in any order). Queries
+    are taken in blocks of 32 so that a database row is read once per block."""
+    n_q = Q.shape[0]
+    for j0 in range(0, n_q, 32):
+        j1 = min(n_q, j0 + 32)
         for i in range(R.shape[0]):
-            acc = 0
-            for k in range(R.shape[1]):
-                acc += abs(np.int32(R[i, k]) - np.int32(Q[j, k]))
-            out[i, j] = acc * scale
+            for j in range(j0, j1):
+                acc = np.float32(0.0)
+                for k in range(R.shape[1]):
+                    acc += abs(R[i, k] - Q[j, k])
+                out[i, j] = acc * scale
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _enhance_kernel(D, half, out):
+    """(D[i] - mean(window)) / std(window, ddof=1), the window rows max(0, i - half) ..
+    min(n - 1, i + half); two-pass mean and deviations, as MATLAB's std; 0 / 0 is NaN."""
+    n, m = D.shape
+    for i in range(n):
+        a, b = max(0, i - half), min(n - 1, i + half)
+        count = b - a + 1
+        for j in range(m):
+            total = 0.0
+            for r in range(a, b + 1):
+                total += D[r, j]
+            mean = total / count
+            ss = 0.0
+            for r in range(a, b + 1):
+                d = D[r, j] - mean
+                ss += d * d
+            out[i, j] = (D[i, j] - mean) / np.sqrt(ss / (count - 1))
 
 
 class SeqSLAM(PlaceMatcher):
@@ -95,6 +122,8 @@ class SeqSLAM(PlaceMatcher):
         Exclusion window around the best match for the second best (R_window; R + 1 rows).
     chunk_size : int, default=512
         Queries processed at once (bounds the memory of the search).
+    n_jobs : int or None
+        Threads for the difference matrix (the compiled kernel releases the GIL).
 
     Notes
     -----
@@ -126,10 +155,11 @@ class SeqSLAM(PlaceMatcher):
         "contrast_window": [Interval(numbers.Integral, 1, None, closed="left")],
         "match_window": [Interval(numbers.Integral, 0, None, closed="left")],
         "chunk_size": [Interval(numbers.Integral, 1, None, closed="left")],
+        "n_jobs": [numbers.Integral, None],
     }
 
     def __init__(self, image_size=(32, 64), patch_size=8, ds=10, vmin=0.8, vmax=1.2,
-                 contrast_window=10, match_window=10, chunk_size=512):
+                 contrast_window=10, match_window=10, chunk_size=512, n_jobs=None):
         self.image_size = image_size
         self.patch_size = patch_size
         self.ds = ds
@@ -138,6 +168,7 @@ class SeqSLAM(PlaceMatcher):
         self.contrast_window = contrast_window
         self.match_window = match_window
         self.chunk_size = chunk_size
+        self.n_jobs = n_jobs
 
     def _features(self, images):
         if self.vmax < self.vmin:
@@ -148,30 +179,22 @@ class SeqSLAM(PlaceMatcher):
 
     # ------------------------------------------------------------------ the matrices
     def _difference(self, queries):
-        R = np.ascontiguousarray(self.database_features_)
-        Q = np.ascontiguousarray(queries)
+        R = self.database_features_.astype(np.float32)
+        Q = np.asarray(queries).astype(np.float32)
         D = np.empty((len(R), len(Q)))
-        _sad(R, Q, D, 1.0 / len(R))
+        step = max(32, -(-len(Q) // max(1, effective_n_jobs(self.n_jobs))))
+        blocks = [slice(s, s + step) for s in range(0, len(Q), step)]
+        if len(blocks) == 1:
+            _sad(R, Q, D, 1.0 / len(R))
+        else:  # the kernel releases the GIL: threads share the matrices
+            Parallel(n_jobs=self.n_jobs, prefer="threads")(
+                delayed(_sad)(R, Q[b], D[:, b], 1.0 / len(R)) for b in blocks)
         return D
 
     def _enhance(self, D):
-        """Local contrast enhancement along the database axis (before the global shift):
-        sliding windows for the interior rows, the clipped windows of the ends one by one."""
-        n = len(D)
-        half = self.contrast_window // 2
+        """Local contrast enhancement along the database axis (before the global shift)."""
         out = np.empty_like(D)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            edge = [i for i in range(n) if i < half or i > n - 1 - half]
-            for i in edge:
-                window = D[max(0, i - half):min(n - 1, i + half) + 1]
-                out[i] = (D[i] - window.mean(axis=0)) / window.std(axis=0, ddof=1)
-            if n > 2 * half:
-                for c in range(0, D.shape[1], self.chunk_size):
-                    block = D[:, c:c + self.chunk_size]
-                    win = np.lib.stride_tricks.sliding_window_view(block, 2 * half + 1, axis=0)
-                    mid = block[half:n - half]
-                    out[half:n - half, c:c + self.chunk_size] = (
-                        (mid - win.mean(axis=-1)) / win.std(axis=-1, ddof=1))
+        _enhance_kernel(np.ascontiguousarray(D), self.contrast_window // 2, out)
         return out
 
     def difference_matrix(self, X):
@@ -214,17 +237,17 @@ class SeqSLAM(PlaceMatcher):
         pad = int(offs.max()) + 1
         DDp = np.vstack([DD, np.full((pad, n_q), np.inf)])
         scores = np.full((n_ref, n_q), np.nan)
-        valid = np.arange(h, n_q - h)
-        for start in range(0, len(valid), self.chunk_size):
-            cols = valid[start:start + self.chunk_size]
-            best = np.full((n_ref, len(cols)), np.inf)
+        for c0 in range(h, n_q - h, self.chunk_size):  # queries c0..c1-1, contiguous
+            c1 = min(n_q - h, c0 + self.chunk_size)
+            best = np.full((n_ref, c1 - c0), np.inf)
+            acc = np.empty_like(best)
             for k in range(len(offs)):
-                acc = np.zeros((n_ref, len(cols)))
+                acc[:] = 0.0
                 for t in range(ds + 1):
                     o = offs[k, t]
-                    acc += DDp[o:o + n_ref, cols - h + t]
+                    acc += DDp[o:o + n_ref, c0 - h + t:c1 - h + t]
                 np.minimum(best, acc, out=best)
-            scores[:, cols] = best
+            scores[:, c0:c1] = best
         return scores, ds
 
     def match(self, query_features):
