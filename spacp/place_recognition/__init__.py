@@ -8,6 +8,7 @@ Every matcher follows one API (:class:`PlaceMatcher`): ``fit(database_images)``,
 
 from .base import Matches, PlaceMatcher
 from .brief_gist import BriefGist
+from .fabmap import ChowLiuTree, FabMap
 from .seqslam import SeqSLAM
 
-__all__ = ["BriefGist", "Matches", "PlaceMatcher", "SeqSLAM"]
+__all__ = ["BriefGist", "ChowLiuTree", "FabMap", "Matches", "PlaceMatcher", "SeqSLAM"]
