@@ -178,17 +178,18 @@ class SeqSLAM(PlaceMatcher):
         return patch_normalise(thumbs, self.patch_size).reshape(len(images), -1)
 
     # ------------------------------------------------------------------ the matrices
-    def _difference(self, queries):
+    def _difference(self, queries, scale=None, dtype=np.float64):
         R = self.database_features_.astype(np.float32)
         Q = np.asarray(queries).astype(np.float32)
-        D = np.empty((len(R), len(Q)))
+        scale = 1.0 / len(R) if scale is None else scale
+        D = np.empty((len(R), len(Q)), dtype)
         step = max(32, -(-len(Q) // max(1, effective_n_jobs(self.n_jobs))))
         blocks = [slice(s, s + step) for s in range(0, len(Q), step)]
         if len(blocks) == 1:
-            _sad(R, Q, D, 1.0 / len(R))
+            _sad(R, Q, D, scale)
         else:  # the kernel releases the GIL: threads share the matrices
             Parallel(n_jobs=self.n_jobs, prefer="threads")(
-                delayed(_sad)(R, Q[b], D[:, b], 1.0 / len(R)) for b in blocks)
+                delayed(_sad)(R, Q[b], D[:, b], scale) for b in blocks)
         return D
 
     def _enhance(self, D):
@@ -227,60 +228,69 @@ class SeqSLAM(PlaceMatcher):
 
     # --------------------------------------------------------------------- matching
     def _search(self, query_features):
-        """(start scores (n_ref, n_q) with NaN outside the valid queries, ds)."""
+        """Yield (first query, start scores of a chunk of queries (n_ref, chunk)), and ds.
+
+        Memory: the SAD matrix as float32 (exact integers) until the float64 enhanced matrix
+        (with the +inf rows past the end) replaces it; scores only per chunk of queries.
+        """
         ds, _, offs = velocity_offsets(self.ds, self.vmin, self.vmax)
         h = ds // 2
-        DD = self._enhance(self._difference(query_features))
-        DD -= np.nanmin(DD) if np.isfinite(DD).any() else 0.0
-        DD[np.isnan(DD)] = np.inf
-        n_ref, n_q = DD.shape
+        sad = self._difference(query_features, scale=1.0, dtype=np.float32)
+        n_ref, n_q = sad.shape
         pad = int(offs.max()) + 1
-        DDp = np.vstack([DD, np.full((pad, n_q), np.inf)])
-        scores = np.full((n_ref, n_q), np.nan)
-        for c0 in range(h, n_q - h, self.chunk_size):  # queries c0..c1-1, contiguous
-            c1 = min(n_q - h, c0 + self.chunk_size)
-            best = np.full((n_ref, c1 - c0), np.inf)
-            acc = np.empty_like(best)
-            for k in range(len(offs)):
-                acc[:] = 0.0
-                for t in range(ds + 1):
-                    o = offs[k, t]
-                    acc += DDp[o:o + n_ref, c0 - h + t:c1 - h + t]
-                np.minimum(best, acc, out=best)
-            scores[:, c0:c1] = best
-        return scores, ds
+        DDp = np.empty((n_ref + pad, n_q))
+        # the enhancement is invariant to D's scale: D = SAD / n_ref gives the same DD
+        _enhance_kernel(sad, self.contrast_window // 2, DDp[:n_ref])
+        del sad
+        DD = DDp[:n_ref]
+        finite = np.isfinite(DD)
+        DD -= DD[finite].min() if finite.any() else 0.0
+        DD[np.isnan(DD)] = np.inf
+        DDp[n_ref:] = np.inf
+
+        def chunks():
+            for c0 in range(h, n_q - h, self.chunk_size):  # queries c0..c1-1, contiguous
+                c1 = min(n_q - h, c0 + self.chunk_size)
+                best = np.full((n_ref, c1 - c0), np.inf)
+                acc = np.empty_like(best)
+                for k in range(len(offs)):
+                    acc[:] = 0.0
+                    for t in range(ds + 1):
+                        o = offs[k, t]
+                        acc += DDp[o:o + n_ref, c0 - h + t:c1 - h + t]
+                    np.minimum(best, acc, out=best)
+                yield c0, best
+
+        return chunks(), ds, n_ref, n_q
 
     def match(self, query_features):
         """Matches from precomputed query features (see :meth:`predict`)."""
-        scores, ds = self._search(query_features)
-        n_ref, n_q = scores.shape
+        chunks, ds, n_ref, n_q = self._search(query_features)
         h, half = ds // 2, self.match_window // 2
         index = np.full(n_q, -1, dtype=np.int64)
         score = np.full(n_q, np.nan)
-        valid = np.flatnonzero(~np.isnan(scores).all(axis=0))
-        if valid.size == 0:
-            return Matches(index, score)
-        S = scores[:, valid]
-        best = np.argmin(S, axis=0)  # the first minimum, as MATLAB's min
-        best_val = S[best, np.arange(len(valid))]
         rows = np.arange(n_ref)[:, None]
-        outside = (rows < best[None, :] - half) | (rows > best[None, :] + half)
-        second = np.where(outside, S, np.inf).min(axis=0)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ratio = np.where(np.isinf(second), 0.0, best_val / second)
-        ok = np.isfinite(best_val) & ~np.isnan(ratio)
-        index[valid[ok]] = best[ok] + h
-        score[valid[ok]] = -ratio[ok]
+        for c0, S in chunks:
+            cols = np.arange(S.shape[1])
+            best = np.argmin(S, axis=0)  # the first minimum, as MATLAB's min
+            best_val = S[best, cols]
+            outside = (rows < best[None, :] - half) | (rows > best[None, :] + half)
+            second = np.where(outside, S, np.inf).min(axis=0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                ratio = np.where(np.isinf(second), 0.0, best_val / second)
+            ok = np.isfinite(best_val) & ~np.isnan(ratio)
+            index[c0 + cols[ok]] = best[ok] + h
+            score[c0 + cols[ok]] = -ratio[ok]
         return Matches(index, score)
 
     def similarity(self, query_features):
         """``-score`` of the best trajectory starting at every database frame, placed at its
         centre ``s + ds / 2``: (n_query, n_database), NaN where undefined."""
-        scores, ds = self._search(query_features)
+        chunks, ds, n_ref, n_q = self._search(query_features)
         h = ds // 2
-        n_ref, n_q = scores.shape
         S = np.full((n_q, n_ref), np.nan)
-        S[:, h:] = -scores[: n_ref - h].T
+        for c0, block in chunks:
+            S[c0:c0 + block.shape[1], h:] = -block[: n_ref - h].T
         S[np.isinf(S)] = np.nan
         return S
 

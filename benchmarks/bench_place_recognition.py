@@ -1,0 +1,112 @@
+"""Place recognition: SeqSLAM, BRIEF-Gist and FAB-MAP speed, and the baselines on the real
+Nordland 64x32 frames without prediction (summer database, winter queries).
+
+SeqSLAM runs in a fresh child process per size, so that its peak RSS is its own.
+
+    python benchmarks/bench_place_recognition.py [--sizes 1000 3000 10000] [--data DIR]
+"""
+
+import argparse
+import multiprocessing as mp
+import os
+import resource
+import statistics
+import time
+
+import numpy as np
+
+
+def _frames(n, seed=0):
+    """n random-walk 32x64 grey frames (consecutive frames similar), uint8."""
+    rng = np.random.default_rng(seed)
+    base = rng.integers(0, 256, (n // 20 + 2, 32, 64)).astype(np.float32)
+    t = np.linspace(0, len(base) - 1.001, n)
+    i = t.astype(int)
+    w = (t - i)[:, None, None]
+    frames = base[i] * (1 - w) + base[i + 1] * w
+    return np.clip(frames + rng.normal(0, 8, frames.shape), 0, 255).astype(np.uint8)
+
+
+def _seqslam_case(n, ds, queue):
+    from spacp.place_recognition import SeqSLAM
+
+    db, q = _frames(n), _frames(n, seed=1)
+    SeqSLAM(ds=ds).fit(list(db[:50])).predict(list(q[:50]))  # compile
+    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    t = time.perf_counter()
+    SeqSLAM(ds=ds, n_jobs=2).fit(list(db)).predict(list(q))
+    queue.put((time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+               base / 1024))
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[1000, 2700, 3000, 10000])
+    parser.add_argument("--data", default=os.environ.get("SPACP_DATA"))
+    args = parser.parse_args()
+    ctx = mp.get_context("spawn")
+
+    print("| SeqSLAM, database = queries | ds | seconds (2 threads) | peak RSS MB (before) |")
+    print("|---|---|---|---|")
+    for n in args.sizes:
+        q = ctx.Queue()
+        p = ctx.Process(target=_seqslam_case, args=(n, 10, q))
+        p.start()
+        secs, peak, base = q.get()
+        p.join()
+        print(f"| {n:,} x {n:,} | 10 | {secs:.1f} | {peak:.0f} ({base:.0f}) |")
+
+    from spacp.datasets import make_route
+    from spacp.place_recognition import BriefGist, FabMap
+    from spacp.place_recognition.brief_gist import hamming_distances
+
+    route = make_route(n_frames=1000, image_size=(120, 214), conditions=("summer",), random_state=0)
+    images = list(route["summer"])
+    bg = BriefGist()
+    bg.transform(images[:10])
+    times = []
+    for _ in range(3):
+        t = time.perf_counter()
+        bg.transform(images)
+        times.append(time.perf_counter() - t)
+    print(f"\nBRIEF-Gist descriptors: {len(images) / statistics.median(times):,.0f} images/s "
+          f"(120x214 frames)")
+    rng = np.random.default_rng(0)
+    A = rng.integers(0, 256, (10000, 96), dtype=np.uint8)
+    t = time.perf_counter()
+    hamming_distances(A, A)
+    print(f"BRIEF-Gist matching 10,000 x 10,000: {time.perf_counter() - t:.1f} s")
+    t = time.perf_counter()
+    fm = FabMap(n_words=1024, random_state=0).fit(images)
+    t_fit = time.perf_counter() - t
+    t = time.perf_counter()
+    fm.decision_function(images)
+    print(f"FAB-MAP on 1,000 images: training {t_fit:.1f} s, 1,000 queries {time.perf_counter() - t:.1f} s")
+
+    if not args.data:
+        print("\n(no --data: baselines skipped)")
+        return
+    from spacp.datasets import load_nordland
+    from spacp.metrics import precision_recall
+    from spacp.place_recognition import SeqSLAM
+
+    d = load_nordland("nordland_64x32", data_home=args.data)
+    summer, winter = list(d["summer"]), list(d["winter"])
+    n = len(summer)
+    print(f"\nBaselines without prediction: Nordland 64x32, {n} frames, summer database, winter "
+          "queries, tolerance 5 frames, every query in the recall")
+    print("| matcher | max F | recall at 100% precision |")
+    print("|---|---|---|")
+    for ds in (2, 4, 6, 10, 20):
+        m = SeqSLAM(ds=ds, n_jobs=2).fit(summer).predict(winter)
+        c = precision_recall(m.score, m.index, database_places=np.arange(n))
+        print(f"| SeqSLAM ds={ds} | {c.max_f_score():.3f} | {c.recall_at_precision(1.0):.3f} |")
+    c = precision_recall(BriefGist().fit(summer).decision_function(winter))
+    print(f"| BRIEF-Gist | {c.max_f_score():.3f} | {c.recall_at_precision(1.0):.3f} |")
+    fm = FabMap(n_words=1024, image_width=0, random_state=0).fit(summer)
+    c = precision_recall(fm.decision_function(winter))
+    print(f"| FAB-MAP (vocabulary and tree from summer) | {c.max_f_score():.3f} | {c.recall_at_precision(1.0):.3f} |")
+
+
+if __name__ == "__main__":
+    main()
