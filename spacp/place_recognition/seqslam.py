@@ -103,6 +103,28 @@ def _enhance_kernel(D, half, out):
             out[i, j] = (D[i, j] - mean) / np.sqrt(ss / (count - 1))
 
 
+@njit(cache=True, nogil=True)
+def _trajectories(DDp, offs, col0, best):
+    """best[s, c] = min over velocities k of sum_t DDp[s + offs[k, t], col0 + c + t]
+    (DDp holds +inf rows past the database, so trajectories running off the end are inf)."""
+    n_ref, n_c = best.shape
+    n_v, n_t = offs.shape
+    acc = np.empty(n_c)
+    for s in range(n_ref):
+        for c in range(n_c):
+            best[s, c] = np.inf
+        for k in range(n_v):
+            for c in range(n_c):
+                acc[c] = 0.0
+            for t in range(n_t):
+                row = s + offs[k, t]
+                for c in range(n_c):
+                    acc[c] += DDp[row, col0 + c + t]
+            for c in range(n_c):
+                if acc[c] < best[s, c]:
+                    best[s, c] = acc[c]
+
+
 class SeqSLAM(PlaceMatcher):
     """Sequence-based place recognition, faithful to OpenSeqSLAM by default.
 
@@ -251,14 +273,8 @@ class SeqSLAM(PlaceMatcher):
         def chunks():
             for c0 in range(h, n_q - h, self.chunk_size):  # queries c0..c1-1, contiguous
                 c1 = min(n_q - h, c0 + self.chunk_size)
-                best = np.full((n_ref, c1 - c0), np.inf)
-                acc = np.empty_like(best)
-                for k in range(len(offs)):
-                    acc[:] = 0.0
-                    for t in range(ds + 1):
-                        o = offs[k, t]
-                        acc += DDp[o:o + n_ref, c0 - h + t:c1 - h + t]
-                    np.minimum(best, acc, out=best)
+                best = np.empty((n_ref, c1 - c0))
+                _trajectories(DDp, offs, c0 - h, best)
                 yield c0, best
 
         return chunks(), ds, n_ref, n_q
