@@ -169,7 +169,6 @@ class TranslationDictionary(BaseEstimator):
         rows, cols, vals = self._compact(rows, cols, vals, n_a, n_b)
         self.counts_ = sparse.csr_matrix((vals[0], (rows[0], cols[0])), shape=(n_a, n_b), dtype=np.int64)
         self.n_source_words_, self.n_target_words_ = n_a, n_b
-        self._centers = (source_centers, target_centers)
         self.source_fallback_ = _fallback(self.counts_, source_centers)
         self.target_fallback_ = _fallback(self.counts_.T.tocsr(), target_centers)
         self._cache = {}
@@ -293,7 +292,6 @@ class TranslationDictionary(BaseEstimator):
         inv = TranslationDictionary(mass=self.mass)
         inv.counts_ = self.counts_.T.tocsr()
         inv.n_source_words_, inv.n_target_words_ = self.n_target_words_, self.n_source_words_
-        inv._centers = self._centers[::-1]
         inv.source_fallback_, inv.target_fallback_ = self.target_fallback_, self.source_fallback_
         inv._cache = {}
         return inv
