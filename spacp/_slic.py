@@ -3,7 +3,8 @@
 The same algorithm and distance as scikit-image's and OpenCV's SLIC: seeds on a regular
 grid, moved to the lowest gradient of their 3x3 neighbourhood; every centre claims the
 pixels of its 2S x 2S window by ``D = d_lab**2 + (d_xy / S)**2 * m**2``; centres move to the
-mean of their pixels; ten iterations; then connectivity is enforced as in Achanta's code
+mean of their pixels; ``max_iter`` iterations (5 by default in the segmenter); then
+connectivity is enforced as in Achanta's code
 (every 4-connected component becomes a segment, and one smaller than a quarter of the mean
 size joins the segment met before it in raster order). A benchmark
 (``benchmarks/bench_superpixels.py``) shows why it exists: at 2,500 segments on an 854x480

@@ -166,7 +166,7 @@ def _skimage(lab, n_segments, compactness, max_iter):
                 start_label=0, channel_axis=-1)
 
 
-def segment(image, n_segments=1000, compactness=10.0, backend="spacp", max_iter=10):
+def segment(image, n_segments=1000, compactness=10.0, backend="spacp", max_iter=5):
     """Segment one image into SLIC superpixels.
 
     Parameters
@@ -179,7 +179,8 @@ def segment(image, n_segments=1000, compactness=10.0, backend="spacp", max_iter=
     compactness : float, default=10.0
         SLIC's m, in Lab units (L in [0, 100]): larger is more regular.
     backend : {"spacp", "opencv-slic", "opencv-slico", "skimage"}, default="spacp"
-    max_iter : int, default=10
+    max_iter : int, default=5
+        SLIC iterations (see :class:`SuperpixelSegmenter`).
 
     Returns
     -------
@@ -242,8 +243,10 @@ class SuperpixelSegmenter(TransformerMixin, BaseEstimator):
         "spacp" is spacp's compiled SLIC (numba): the same algorithm as the others, chosen
         as the default because it is the fastest with equal boundary adherence (see
         docs/superpixels.md for the measurement).
-    max_iter : int, default=10
-        SLIC iterations.
+    max_iter : int, default=5
+        SLIC iterations. Measured on the shared 854x480 frames, 5 iterations instead of the
+        customary 10 lose 0.004 to 0.006 of boundary recall (0.864 vs 0.868 at 1,000
+        superpixels, 0.942 vs 0.948 at 2,500) and halve the time (docs/superpixels.md).
     n_jobs : int or None, default=None
         Images segmented in parallel through joblib (``-1``: all cores).
     verbose : int, default=0
@@ -269,7 +272,7 @@ class SuperpixelSegmenter(TransformerMixin, BaseEstimator):
         "verbose": ["verbose"],
     }
 
-    def __init__(self, n_segments=1000, compactness=10.0, backend="spacp", max_iter=10,
+    def __init__(self, n_segments=1000, compactness=10.0, backend="spacp", max_iter=5,
                  n_jobs=None, verbose=0):
         self.n_segments = n_segments
         self.compactness = compactness
