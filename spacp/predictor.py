@@ -242,8 +242,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         f_dst = self._describe(dst, "describe target")
         self.vocabulary_source_.fit(f_src)
         self.vocabulary_target_.fit(f_dst)
+        voc_s, voc_t = self.vocabulary_source_, self.vocabulary_target_
         self.dictionary_ = clone(self._stage("dictionary")).fit(
-            self.vocabulary_source_.transform(f_src), self.vocabulary_target_.transform(f_dst),
+            voc_s.word_maps(f_src, voc_s.labels_), voc_t.word_maps(f_dst, voc_t.labels_),
             source_centers=self.vocabulary_source_.cluster_centers_,
             target_centers=self.vocabulary_target_.cluster_centers_,
         )

@@ -246,6 +246,8 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         contiguous), its number of children (0 for a leaf) and its word (-1 inside).
     word_counts_ : ndarray of int64, shape (n_words_,)
         Training descriptors per word.
+    labels_ : ndarray of int32, shape (n_descriptors,)
+        The word of every training descriptor (as ``predict`` gives it), in input order.
     word_patches_ : ndarray of float32, shape (n_words_, P, P, 3) or None
         Mean appearance of every word (RGB in [0, 1]); None when fitted on a plain array.
 
@@ -329,6 +331,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         D, features = self._split(X)
         self._build_tree(D)
         words = self._descend(D)
+        self.labels_ = words
         self.word_counts_ = np.bincount(words, minlength=self.n_words_).astype(np.int64)
         self.n_features_in_ = D.shape[1]
         self.word_patches_ = None
@@ -466,6 +469,36 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         out = [words[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
         return out[0] if single else out
 
+    def word_maps(self, features, words):
+        """The :class:`WordMap` of every image from its features and the concatenated words.
+
+        Parameters
+        ----------
+        features : list of SuperpixelFeatures
+        words : ndarray of int, shape (total superpixels,)
+            E.g. ``labels_`` after ``fit(features)``.
+
+        Returns
+        -------
+        list of WordMap
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from spacp import HierarchicalVocabulary, SuperpixelSegmenter, SuperpixelDescriptor
+        >>> from spacp.vocabulary import SuperpixelFeatures
+        >>> seg = SuperpixelSegmenter(n_segments=10).transform(np.random.default_rng(0).random((30, 40, 3)))
+        >>> f = [SuperpixelFeatures(seg, SuperpixelDescriptor().transform(seg))]
+        >>> voc = HierarchicalVocabulary(n_words=4, depth=2, random_state=0).fit(f)
+        >>> voc.word_maps(f, voc.labels_)[0].words.tolist() == voc.predict(f[0]).tolist()
+        True
+        """
+        bounds = np.cumsum([0] + [f.segmentation.n_segments for f in features])
+        if bounds[-1] != len(words):
+            raise ValueError(f"{len(words)} words for {bounds[-1]} superpixels")
+        return [WordMap(f.segmentation, words[a:b], self.n_words_)
+                for f, a, b in zip(features, bounds[:-1], bounds[1:])]
+
     def transform(self, X):
         """The :class:`WordMap` of every image (or the words of a plain descriptor array).
 
@@ -494,8 +527,8 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
             return self.predict(X)
         single = isinstance(X, SuperpixelFeatures)
         features = [X] if single else list(X)
-        maps = [WordMap(f.segmentation, w, self.n_words_)
-                for f, w in zip(features, self.predict(features))]
+        words = self.predict(features)  # checks the descriptors too
+        maps = self.word_maps(features, np.concatenate(words))
         return maps[0] if single else maps
 
     def __sklearn_tags__(self):

@@ -158,3 +158,9 @@ def test_errors():
         HierarchicalVocabulary(n_words=4).fit(np.zeros(5))
     with pytest.raises(ValueError, match="empty"):
         HierarchicalVocabulary(n_words=4).fit([])
+
+
+def test_labels_are_the_training_words():
+    X = _blobs(seed=4)
+    voc = HierarchicalVocabulary(n_words=27, depth=3, random_state=0).fit(X)
+    np.testing.assert_array_equal(voc.labels_, voc.predict(X))
