@@ -33,6 +33,30 @@ def _descriptors(n, seed=0, chunk=100_000):
     return out
 
 
+def numpy_descend(voc, X):
+    """Greedy descent in numpy: level by level, descriptors grouped by node (argsort),
+    one BLAS product per node with its children's centres."""
+    node = np.zeros(len(X), np.int64)
+    sq = np.einsum("ij,ij->i", X, X)
+    centres = voc.node_centers_
+    c_sq = np.einsum("ij,ij->i", centres, centres)
+    while True:
+        inner = voc.node_n_children_[node] > 0
+        if not inner.any():
+            break
+        idx = np.flatnonzero(inner)
+        order = idx[np.argsort(node[idx], kind="stable")]
+        groups, starts = np.unique(node[order], return_index=True)
+        ends = np.r_[starts[1:], len(order)]
+        for g, a, b in zip(groups, starts, ends):
+            rows = order[a:b]
+            f, k = voc.node_first_child_[g], voc.node_n_children_[g]
+            C = centres[f:f + k]
+            d = sq[rows, None] - 2 * (X[rows] @ C.T) + c_sq[None, f:f + k]
+            node[rows] = f + d.argmin(axis=1)
+    return voc.node_word_[node]
+
+
 def _fit_case(n, queue):
     from spacp import HierarchicalVocabulary
 
@@ -50,6 +74,10 @@ def _fit_case(n, queue):
         t = time.perf_counter()
         voc.predict(Q)
         rates[jobs] = len(Q) / (time.perf_counter() - t)
+    t = time.perf_counter()
+    agree = (numpy_descend(voc, Q[:200_000]) == voc.predict(Q[:200_000])).mean()
+    rates["numpy"] = 200_000 / (time.perf_counter() - t)
+    rates["agree"] = agree
     queue.put((fit_s, peak / 1024, base / 1024, voc.n_words_, rates))
 
 
@@ -77,15 +105,17 @@ def main():
     args = parser.parse_args()
     ctx = mp.get_context("spawn")
 
-    print("| descriptors | words | fit s | peak RSS MB (before fit) | quantise /s, 1 job | 2 jobs |")
-    print("|---|---|---|---|---|---|")
+    print("| descriptors | words | fit s | peak RSS MB (before fit) | quantise /s, 1 job | 2 jobs "
+          "| numpy alternative (BLAS per node), 1 process | same words |")
+    print("|---|---|---|---|---|---|---|---|")
     for n in args.sizes:
         q = ctx.Queue()
         p = ctx.Process(target=_fit_case, args=(n, q))
         p.start()
         fit_s, peak, base, words, rates = q.get()
         p.join()
-        print(f"| {n:,} | {words} | {fit_s:.1f} | {peak:.0f} ({base:.0f}) | {rates[1]:,.0f} | {rates[2]:,.0f} |")
+        print(f"| {n:,} | {words} | {fit_s:.1f} | {peak:.0f} ({base:.0f}) | {rates[1]:,.0f} | "
+              f"{rates[2]:,.0f} | {rates['numpy']:,.0f} | {rates['agree']:.4f} |")
 
     size, nnz = _model_size(args.data)
     print(f"\nfitted 10,000-word model (two vocabularies with 16x16 patches, a dictionary of "
