@@ -164,3 +164,15 @@ def test_labels_are_the_training_words():
     X = _blobs(seed=4)
     voc = HierarchicalVocabulary(n_words=27, depth=3, random_state=0).fit(X)
     np.testing.assert_array_equal(voc.labels_, voc.predict(X))
+
+
+@pytest.mark.parametrize("n_jobs", [None, 2])
+def test_predict_rejects_nan_without_a_separate_pass(n_jobs):
+    voc = HierarchicalVocabulary(n_words=16, depth=2, random_state=0, n_jobs=n_jobs).fit(_blobs())
+    X = _blobs(n=20000, seed=9)
+    X[17, 3] = np.nan
+    with pytest.raises(ValueError, match=r"NaN or inf descriptors \(1 of 20000\)"):
+        voc.predict(X)
+    X[17, 3] = 0.0
+    np.testing.assert_array_equal(voc.predict(X), HierarchicalVocabulary(
+        n_words=16, depth=2, random_state=0).fit(_blobs()).predict(X))
