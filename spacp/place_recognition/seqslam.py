@@ -29,7 +29,7 @@ from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import check_is_fitted
 
 from .._validation import check_images
-from ._preprocess import patch_normalise, thumbnail
+from ._preprocess import patch_normalise, thumbnail, to_grey_uint8
 from .base import Matches, PlaceMatcher
 
 __all__ = ["SeqSLAM", "velocity_offsets"]
@@ -71,14 +71,32 @@ def velocity_offsets(ds, vmin=0.8, vmax=1.2):
 def _sad(R, Q, out, scale):
     """out[i, j] = sum_k |R[i, k] - Q[j, k]| * scale, for float32 copies of uint8 images
     (every partial sum is an integer below 2**24: exact in float32, in any order). Queries
-    are taken in blocks of 32 so that a database row is read once per block."""
-    n_q = Q.shape[0]
+    in blocks of 32 and database rows four at a time, so that each value loaded is used
+    several times and four sums run side by side."""
+    n_q, n_r, p = Q.shape[0], R.shape[0], R.shape[1]
+    top = n_r - n_r % 4
     for j0 in range(0, n_q, 32):
         j1 = min(n_q, j0 + 32)
-        for i in range(R.shape[0]):
+        for i in range(0, top, 4):
+            for j in range(j0, j1):
+                a0 = np.float32(0.0)
+                a1 = np.float32(0.0)
+                a2 = np.float32(0.0)
+                a3 = np.float32(0.0)
+                for k in range(p):
+                    q = Q[j, k]
+                    a0 += abs(R[i, k] - q)
+                    a1 += abs(R[i + 1, k] - q)
+                    a2 += abs(R[i + 2, k] - q)
+                    a3 += abs(R[i + 3, k] - q)
+                out[i, j] = a0 * scale
+                out[i + 1, j] = a1 * scale
+                out[i + 2, j] = a2 * scale
+                out[i + 3, j] = a3 * scale
+        for i in range(top, n_r):
             for j in range(j0, j1):
                 acc = np.float32(0.0)
-                for k in range(R.shape[1]):
+                for k in range(p):
                     acc += abs(R[i, k] - Q[j, k])
                 out[i, j] = acc * scale
 
@@ -196,7 +214,13 @@ class SeqSLAM(PlaceMatcher):
         if self.vmax < self.vmin:
             raise ValueError(f"vmax={self.vmax} is below vmin={self.vmin}")
         size = tuple(int(s) for s in self.image_size)
-        thumbs = np.stack([thumbnail(_uint8(im), size) for im in images])
+        if all(im.shape[:2] == size for im in images) and len({im.shape for im in images}) == 1:
+            stack = np.stack([_uint8(im) for im in images])  # no resizing: one vectorised pass
+            if stack.ndim == 4 and stack.shape[-1] == 1:
+                stack = stack[..., 0]
+            thumbs = stack if stack.ndim == 3 else to_grey_uint8(stack)
+        else:
+            thumbs = np.stack([thumbnail(_uint8(im), size) for im in images])
         return patch_normalise(thumbs, self.patch_size).reshape(len(images), -1)
 
     # ------------------------------------------------------------------ the matrices
