@@ -3,7 +3,6 @@
 import contextlib
 import os
 import tempfile
-import warnings
 from pathlib import Path
 
 import cv2
@@ -96,24 +95,7 @@ def decode_image(path):
     return image, tuple(notes)
 
 
-def read_image(path):
-    """Read an image file as uint8 RGB ``(H, W, 3)``, warning about any conversion.
-
-    Examples
-    --------
-    >>> import numpy as np, tempfile, os
-    >>> from spacp._io import read_image, write_image
-    >>> path = os.path.join(tempfile.mkdtemp(), "x.png")
-    >>> write_image(path, np.full((4, 5, 3), 7, np.uint8))
-    >>> read_image(path).shape
-    (4, 5, 3)
-    """
-    image, notes = decode_image(path)
-    for note in notes:
-        warnings.warn(f"{path}: {_NOTES[note]}", UserWarning, stacklevel=2)
-    return image
-
-
+#: what decode_image converted, in words for warnings
 _NOTES = {
     "grey": "grey image promoted to RGB",
     "alpha": "alpha channel ignored",

@@ -223,7 +223,9 @@ def _descend(X, centres, first_child, n_children, leaf_word, out):
 @njit(cache=True, nogil=True, parallel=True)
 def _descend_threads(X, centres, first_child, n_children, leaf_word, out):
     """The same descent with numba's threads (for n_jobs > 1): it scales better than
-    joblib threads over chunks (1.11 M against 0.87 M descriptors/s on 2 cores)."""
+    joblib threads over chunks (1.11 M against 0.87 M descriptors/s on 2 cores). The loop
+    body repeats ``_descend``'s on purpose: factored into a shared helper returning a
+    tuple, it measured 5-8% slower in an A/B run."""
     bad = 0
     for i in prange(X.shape[0]):
         node = 0

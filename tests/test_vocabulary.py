@@ -138,7 +138,7 @@ def test_transform_gives_word_maps(small_route):
     assert plain.word_patches_ is None
 
 
-def test_quantisation_throughput_is_vectorised():
+def test_predict_on_many_159_dim_descriptors():
     voc = HierarchicalVocabulary(n_words=625, random_state=0).fit(_blobs(n=20000, d=159, k=700))
     X = _blobs(n=100000, d=159, k=700, seed=3)
     assert voc.predict(X).shape == (100000,)
