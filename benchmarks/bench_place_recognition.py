@@ -43,18 +43,29 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[1000, 2700, 3000, 10000])
     parser.add_argument("--data", default=os.environ.get("SPACP_DATA"))
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="runs per SeqSLAM size up to 3,000 (one above)")
+    parser.add_argument("--seqslam-only", action="store_true")
     args = parser.parse_args()
     ctx = mp.get_context("spawn")
 
-    print("| SeqSLAM, database = queries | ds | seconds (2 threads) | peak RSS MB (before) |")
+    print("| SeqSLAM, database = queries | ds | seconds, median (min-max), 2 threads "
+          "| peak RSS MB (before) |")
     print("|---|---|---|---|")
     for n in args.sizes:
-        q = ctx.Queue()
-        p = ctx.Process(target=_seqslam_case, args=(n, 10, q))
-        p.start()
-        secs, peak, base = q.get()
-        p.join()
-        print(f"| {n:,} x {n:,} | 10 | {secs:.1f} | {peak:.0f} ({base:.0f}) |")
+        runs = []
+        for _ in range(args.repeats if n <= 3000 else 1):
+            q = ctx.Queue()
+            p = ctx.Process(target=_seqslam_case, args=(n, 10, q))
+            p.start()
+            runs.append(q.get())
+            p.join()
+        secs = [r[0] for r in runs]
+        peak, base = max(r[1] for r in runs), max(r[2] for r in runs)
+        print(f"| {n:,} x {n:,} | 10 | {statistics.median(secs):.2f} ({min(secs):.2f}-"
+              f"{max(secs):.2f}) | {peak:.0f} ({base:.0f}) |", flush=True)
+    if args.seqslam_only:
+        return
 
     from spacp.datasets import make_route
     from spacp.place_recognition import BriefGist, FabMap

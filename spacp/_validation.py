@@ -123,3 +123,12 @@ def from_float(image, like):
         scale = _INTEGER_MAX[like.dtype]
         return np.floor(image * scale + 0.5).astype(like.dtype)
     return image.astype(like.dtype)
+
+
+def as_memory(memory):
+    """A joblib.Memory from None, a folder (str or path) or a Memory-like object."""
+    import os
+
+    from sklearn.utils.validation import check_memory
+
+    return check_memory(os.fspath(memory) if isinstance(memory, os.PathLike) else memory)

@@ -61,6 +61,204 @@ def _cmd_extract(args):
     return 0
 
 
+_EXPERIMENTS = {
+    "seqslam-sequence-lengths": "seqslam_sequence_lengths",
+    "brief-gist-variants": "brief_gist_variants",
+    "parameter-sweep": "parameter_sweep",
+    "season-pairs": "season_pairs",
+}
+
+
+def _fraction_or_count(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of frames or a fraction, got {text!r}")
+    return int(value) if value >= 1 and value == int(value) else value
+
+
+def _mass(text):
+    if text.lower() == "wta":
+        return "wta"
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected 'wta' or a number in (0, 1], got {text!r}")
+    if not 0 < value <= 1:
+        raise argparse.ArgumentTypeError(f"mass must be 'wta' or in (0, 1], got {value}")
+    return value
+
+
+def _positive(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def _cmd_demo(args):
+    from .demo import run_demo
+
+    res = run_demo(data=args.data, out=args.out, source=args.source, target=args.target,
+                   train=args.train, n_frames=args.n_frames, image_size=args.size,
+                   n_jobs=args.n_jobs, quiet=args.quiet, random_state=args.seed)
+    print(res["summary"])
+    print(res["table"])
+    print(f"report: {Path(args.out) / 'report.html'} ({res['timings_seconds']['total']:.0f} s)")
+    return 0
+
+
+def _cmd_fit(args):
+    import shutil
+
+    from .datasets import load_sequence
+    from .experiments import default_predictor
+    from .persistence import save
+
+    out = Path(args.output)
+    if out.is_dir():
+        raise ValueError(f"-o {out} is a folder; give the model file to write")
+    X, y = load_sequence(args.source), load_sequence(args.target)
+    if len(X) != len(y):
+        raise ValueError(f"--source {args.source} holds {len(X)} images but --target "
+                         f"{args.target} holds {len(y)}: the pairs must match")
+    cache = Path(args.cache) if args.cache else out.with_name(out.name + ".cache")
+    acp = default_predictor(X.image_shape, len(X), random_state=args.seed, memory=str(cache),
+                            n_jobs=args.n_jobs, verbose=0 if args.quiet else 1)
+    if args.n_superpixels is not None:
+        acp.set_params(segmenter__n_segments=args.n_superpixels)
+    if args.n_words is not None:
+        acp.set_params(vocabulary__n_words=args.n_words)
+    if args.mass is not None:
+        acp.set_params(dictionary__mass=args.mass)
+    acp.fit(X, y)
+    acp.set_params(memory=None, verbose=0)  # the model file does not point at the cache
+    save(acp, out)
+    if not args.keep_cache:
+        shutil.rmtree(cache, ignore_errors=True)
+    print(f"wrote {out}: {len(X)} training pairs, {acp.vocabulary_source_.n_words_} source and "
+          f"{acp.vocabulary_target_.n_words_} target words, "
+          f"{acp.get_params()['segmenter__n_segments']} superpixels an image")
+    return 0
+
+
+def _predict_folder(model, in_dir, out_dir, mass=None, n_jobs=None, quiet=False, batch=16):
+    """Predict every image of in_dir into out_dir (same names, PNG), skipping those already
+    written: an interrupted run resumes. Returns (written, skipped)."""
+    from ._io import write_image
+    from ._progress import Progress
+    from .datasets import load_sequence
+
+    images = load_sequence(in_dir)
+    out_dir = Path(out_dir)
+    if out_dir.resolve() == Path(in_dir).resolve():
+        raise ValueError(f"OUT_DIR {out_dir} is IN_DIR: predictions would replace the inputs")
+    model.set_params(n_jobs=n_jobs, verbose=0)
+    if mass is not None:
+        model.set_params(dictionary__mass=mass)
+    targets = [out_dir / (Path(name).stem + ".png") for name in images.names]
+    todo = [i for i, t in enumerate(targets) if not t.exists()]
+    with Progress(len(images), "predict", enabled=not quiet) as bar:
+        bar.update(len(images) - len(todo))
+        for b in range(0, len(todo), batch):
+            idx = todo[b:b + batch]
+            for i, image in zip(idx, model.predict([images[i] for i in idx])):
+                write_image(targets[i], image)
+            bar.update(len(idx))
+    return len(todo), len(images) - len(todo)
+
+
+def _cmd_predict(args):
+    from .persistence import load
+
+    model = load(args.model)
+    written, skipped = _predict_folder(model, args.in_dir, args.out_dir, mass=args.mass,
+                                       n_jobs=args.n_jobs, quiet=args.quiet)
+    print(f"predicted {written} images into {args.out_dir} ({skipped} already there)")
+    return 0
+
+
+def _cmd_evaluate(args):
+    import json
+
+    import numpy as np
+
+    from ._io import write_bytes_atomic
+    from .datasets import load_sequence
+    from .metrics import precision_recall
+    from .place_recognition import BriefGist, FabMap, SeqSLAM
+
+    database = load_sequence(args.database)
+    queries_dir = args.queries
+    if args.model:
+        from .persistence import load
+
+        predicted = Path(args.predictions) if args.predictions else Path(
+            (args.out or "evaluation.json") + ".predicted")
+        written, skipped = _predict_folder(load(args.model), args.queries, predicted,
+                                           n_jobs=args.n_jobs, quiet=args.quiet)
+        queries_dir = predicted
+    queries = load_sequence(queries_dir)
+    if len(queries) != len(database):
+        raise ValueError(f"--queries {queries_dir} holds {len(queries)} images but --database "
+                         f"{args.database} holds {len(database)}: evaluate matches query i "
+                         "against database frame i (aligned sequences)")
+    matcher = {"seqslam": lambda: SeqSLAM(ds=args.ds, n_jobs=args.n_jobs),
+               "brief-gist": BriefGist,
+               "fabmap": lambda: FabMap(random_state=args.seed)}[args.matcher]()
+    m = matcher.fit(list(database)).predict(list(queries))
+    c = precision_recall(m.score, m.index, tolerance=args.tolerance,
+                         database_places=np.arange(len(database)))
+    result = {"matcher": args.matcher, "params": {k: v for k, v in matcher.get_params().items()},
+              "database": str(args.database), "queries": str(queries_dir),
+              "model": args.model, "tolerance": args.tolerance,
+              "max_f": float(c.max_f_score()), "recall_at_100": float(c.recall_at_precision(1.0)),
+              "curve": {"recall": c.recall.tolist(), "precision": c.precision.tolist()}}
+    print(f"{args.matcher}{' with prediction' if args.model else ''}: max F-score "
+          f"{result['max_f']:.3f}, recall at 100% precision {result['recall_at_100']:.3f} "
+          f"({len(queries)} queries, tolerance {args.tolerance} frames)")
+    if args.out:
+        write_bytes_atomic(args.out, json.dumps(result, indent=1, default=str).encode())
+        print(f"wrote {args.out}")
+    return 0
+
+
+def _cmd_experiment(args):
+    from . import experiments
+    from ._io import write_bytes_atomic
+    from .datasets import load_aligned
+
+    dataset = load_aligned(args.data, check="first")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    function = getattr(experiments, _EXPERIMENTS[args.name])
+    kwargs = dict(train=args.train, gap=args.gap, memory=str(out / "cache"),
+                  n_jobs=args.n_jobs, verbose=0 if args.quiet else 1, random_state=args.seed)
+    if args.name != "season-pairs":
+        kwargs.update(source=args.source, target=args.target)
+    table = function(dataset, **kwargs)
+    stem = out / args.name
+    write_bytes_atomic(stem.with_suffix(".json"), table.to_json(indent=1).encode())
+    write_bytes_atomic(stem.with_suffix(".md"), (table.to_markdown() + "\n").encode())
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        ax = table.plot(group="ds" if "ds" in table.columns else None)
+        tmp = out / f".{args.name}.tmp.png"
+        ax.figure.savefig(tmp, dpi=100)
+        tmp.replace(stem.with_suffix(".png"))
+        plotted = f", {stem.with_suffix('.png')}"
+    except ImportError:
+        plotted = " (no plot: matplotlib is not installed)"
+    print(table.to_markdown())
+    print(f"wrote {stem.with_suffix('.json')}, {stem.with_suffix('.md')}{plotted}")
+    return 0
+
+
 def build_parser():
     """The argument parser of the ``spacp`` command (used by the docs and the tests)."""
     parser = argparse.ArgumentParser(
@@ -70,6 +268,98 @@ def build_parser():
     )
     parser.add_argument("--version", action="version", version=f"spacp {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("demo", help="the main job: train, predict, match, write a report",
+                       description="Train SP-ACP on the first part of a route (spring or "
+                       "summer to winter), predict the rest, evaluate BRIEF-Gist and SeqSLAM "
+                       "(ds 4, 10, 20) with and without the prediction, and write a report "
+                       "folder (plots, montages, results.json, report.html). Without --data: "
+                       "the built-in route.")
+    p.add_argument("--data", default=None,
+                   help="a folder with one sub-folder of aligned frames per condition")
+    p.add_argument("--out", default="spacp-demo", help="report folder (default: spacp-demo)")
+    p.add_argument("--source", default=None, help="query condition (default: spring or the "
+                   "first other than the target)")
+    p.add_argument("--target", default="winter", help="database condition (default: winter)")
+    p.add_argument("--train", type=_fraction_or_count, default=0.5,
+                   help="training frames: a count or a fraction (default: 0.5)")
+    p.add_argument("--n-frames", type=_positive, default=600,
+                   help="built-in route length (default: 600)")
+    p.add_argument("--size", type=_size, default=(120, 214),
+                   help="built-in route HEIGHTxWIDTH (default: 120x214)")
+    p.add_argument("--n-jobs", type=int, default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser("fit", help="train a predictor from aligned folders",
+                       description="Learn SP-ACP from pixel-aligned pairs: image i of --source "
+                       "and image i of --target show the same place. An interrupted run "
+                       "resumes: segmentations and descriptors are cached beside the output.")
+    p.add_argument("--source", required=True, help="folder of source-condition images")
+    p.add_argument("--target", required=True, help="folder of target-condition images")
+    p.add_argument("-o", "--output", required=True, help="model file to write (.spacp)")
+    p.add_argument("--n-superpixels", type=_positive, default=None,
+                   help="superpixels an image (default: 1000 at 854x480, fewer on small frames)")
+    p.add_argument("--n-words", type=_positive, default=None,
+                   help="words a vocabulary (default: 10000, fewer with few training pairs)")
+    p.add_argument("--mass", type=_mass, default=None,
+                   help="translation mass: wta or a fraction (default: 1.0)")
+    p.add_argument("--cache", default=None, help="cache folder (default: OUTPUT.cache, "
+                   "removed after success)")
+    p.add_argument("--keep-cache", action="store_true")
+    p.add_argument("--n-jobs", type=int, default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_cmd_fit)
+
+    p = sub.add_parser("predict", help="predict a folder of images with a model",
+                       description="Predict every image of IN_DIR under the model's target "
+                       "condition into OUT_DIR (PNG, same names). Images already in OUT_DIR "
+                       "are skipped, so an interrupted run resumes.")
+    p.add_argument("model")
+    p.add_argument("in_dir")
+    p.add_argument("out_dir")
+    p.add_argument("--mass", type=_mass, default=None, help="override the model's mass")
+    p.add_argument("--n-jobs", type=int, default=None)
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_cmd_predict)
+
+    p = sub.add_parser("evaluate", help="place recognition between two aligned folders",
+                       description="Match --queries against --database (query i shows the "
+                       "place of database image i) and report the max F-score and the recall "
+                       "at 100%% precision; with --model the queries are predicted first.")
+    p.add_argument("--database", required=True)
+    p.add_argument("--queries", required=True)
+    p.add_argument("--model", default=None)
+    p.add_argument("--matcher", choices=["seqslam", "brief-gist", "fabmap"], default="seqslam")
+    p.add_argument("--ds", type=_positive, default=10, help="SeqSLAM sequence length")
+    p.add_argument("--tolerance", type=int, default=5)
+    p.add_argument("--predictions", default=None,
+                   help="folder for the predicted queries (default: OUT.predicted)")
+    p.add_argument("--out", default=None, help="write the results as JSON")
+    p.add_argument("--n-jobs", type=int, default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_cmd_evaluate)
+
+    p = sub.add_parser("experiment", help="one of the paper's experiments",
+                       description="Run an experiment of spacp.experiments on aligned frames "
+                       "and write NAME.json, NAME.md and NAME.png into --out; segmentations, "
+                       "descriptors and finished fits are cached in OUT/cache, so an "
+                       "interrupted run resumes.")
+    p.add_argument("name", choices=sorted(_EXPERIMENTS))
+    p.add_argument("--data", required=True,
+                   help="a folder with one sub-folder of aligned frames per condition")
+    p.add_argument("--out", required=True)
+    p.add_argument("--source", default=None)
+    p.add_argument("--target", default="winter")
+    p.add_argument("--train", type=_fraction_or_count, default=0.25)
+    p.add_argument("--gap", type=int, default=0)
+    p.add_argument("--n-jobs", type=int, default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_cmd_experiment)
 
     p = sub.add_parser("route", help="write the built-in route to a folder (and a montage)",
                        description="Render the built-in route: one folder of PNG frames per "
@@ -108,9 +398,14 @@ def main(argv=None):
         return 0
     try:
         return args.func(args)
-    except (ValueError, FileNotFoundError) as exc:
-        print(f"spacp {args.command}: error: {exc}", file=sys.stderr)
+    except (ValueError, FileNotFoundError, TypeError, KeyError) as exc:
+        message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        print(f"spacp {args.command}: error: {message}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"spacp {args.command}: interrupted; run the same command again to resume",
+              file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

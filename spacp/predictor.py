@@ -1,6 +1,7 @@
 """SP-ACP: the appearance change predictor, composed of the four stages (no algorithm here)."""
 
 import numbers
+import os
 
 import numpy as np
 from sklearn.base import BaseEstimator, TransformerMixin, clone
@@ -10,7 +11,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from ._parallel import parallel_map
 from ._progress import Progress
-from ._validation import check_images, from_float, to_float_rgb
+from ._validation import as_memory, check_images, from_float, to_float_rgb
 from .descriptors import SuperpixelDescriptor
 from .dictionary import TranslationDictionary
 from .segmentation import SuperpixelSegmenter
@@ -56,6 +57,11 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     dictionary : TranslationDictionary or None
         None: ``TranslationDictionary(mass=1.0)``. Its ``mass`` is read at prediction time,
         so ``set_params(dictionary__mass=...)`` after ``fit`` is honoured.
+    memory : str, path, joblib.Memory or None, default=None
+        Caches every image's segmentation and descriptors on disk (keyed by the image and
+        the segmenter and descriptor parameters), as scikit-learn's ``Pipeline(memory=)``:
+        settings of a grid search that share them, and a run that was interrupted, do not
+        segment an image twice.
     n_jobs : int or None
         Images processed in parallel through joblib.
     verbose : int, default=0
@@ -92,17 +98,19 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         "descriptor": [HasMethods(["transform"]), None],
         "vocabulary": [HasMethods(["fit", "predict"]), None],
         "dictionary": [HasMethods(["fit", "translation_matrix"]), None],
+        "memory": [None, str, os.PathLike, HasMethods(["cache"])],
         "n_jobs": [numbers.Integral, None],
         "verbose": ["verbose"],
         "random_state": ["random_state"],
     }
 
     def __init__(self, segmenter=None, descriptor=None, vocabulary=None, dictionary=None,
-                 n_jobs=None, verbose=0, random_state=None):
+                 memory=None, n_jobs=None, verbose=0, random_state=None):
         self.segmenter = segmenter
         self.descriptor = descriptor
         self.vocabulary = vocabulary
         self.dictionary = dictionary
+        self.memory = memory
         self.n_jobs = n_jobs
         self.verbose = verbose
         self.random_state = random_state
@@ -166,8 +174,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     # ------------------------------------------------------------------------- helpers
     def _describe(self, images, what):
         args = (self.segmenter_, self.descriptor_)
+        function = as_memory(self.memory).cache(_features)
         with Progress(len(images), what, enabled=self.verbose > 0) as bar:
-            return parallel_map(_features, (args + (im,) for im in images), self.n_jobs,
+            return parallel_map(function, (args + (im,) for im in images), self.n_jobs,
                                 progress=bar)
 
     def _mass(self):

@@ -43,3 +43,92 @@ def test_bad_input_gives_a_clear_message(tmp_path, capsys):
     assert "HEIGHTxWIDTH" in capsys.readouterr().err
     assert main(["extract-frames", str(tmp_path / "missing.avi"), str(tmp_path)]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def route_dir(tmp_path_factory):
+    root = tmp_path_factory.mktemp("route")
+    assert main(["route", "--out", str(root), "--n-frames", "24", "--size", "48x85",
+                 "--conditions", "spring", "winter", "--quiet"]) == 0
+    return root
+
+
+@pytest.fixture(scope="module")
+def model(route_dir, tmp_path_factory):
+    path = tmp_path_factory.mktemp("model") / "m.spacp"
+    assert main(["fit", "--source", str(route_dir / "spring"), "--target",
+                 str(route_dir / "winter"), "-o", str(path), "--n-superpixels", "60",
+                 "--n-words", "16", "--quiet"]) == 0
+    return path
+
+
+def test_fit_writes_a_loadable_model_and_removes_its_cache(model):
+    from spacp import load
+
+    acp = load(model)
+    assert acp.get_params()["segmenter__n_segments"] == 60 and acp.memory is None
+    assert not model.with_name(model.name + ".cache").exists()
+
+
+def test_predict_resumes_and_matches_the_library(route_dir, model, tmp_path, capsys):
+    from spacp import load
+    from spacp.datasets import load_sequence
+
+    out = tmp_path / "pred"
+    args = ["predict", str(model), str(route_dir / "spring"), str(out), "--quiet"]
+    assert main(args) == 0
+    first = np.asarray(load_sequence(out))
+    expected = load(model).predict(list(load_sequence(route_dir / "spring")))
+    np.testing.assert_array_equal(first, np.stack(expected))
+    (out / "00005.png").unlink()  # as if interrupted
+    capsys.readouterr()
+    assert main(args) == 0
+    assert "predicted 1 images" in capsys.readouterr().out
+    np.testing.assert_array_equal(np.asarray(load_sequence(out)), first)
+
+
+def test_evaluate_with_and_without_model(route_dir, model, tmp_path, capsys):
+    import json
+
+    base = ["evaluate", "--database", str(route_dir / "winter"), "--queries",
+            str(route_dir / "spring"), "--quiet"]
+    assert main(base + ["--matcher", "seqslam", "--ds", "4"]) == 0
+    assert "seqslam: max F-score" in capsys.readouterr().out
+    out = tmp_path / "ev.json"
+    assert main(base + ["--matcher", "brief-gist", "--model", str(model), "--out", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert result["model"] == str(model) and 0 <= result["max_f"] <= 1
+    assert len(list((tmp_path / "ev.json.predicted").glob("*.png"))) == 24
+
+
+def test_experiment_command_writes_its_table(route_dir, tmp_path, capsys):
+    out = tmp_path / "exp"
+    assert main(["experiment", "seqslam-sequence-lengths", "--data", str(route_dir), "--out",
+                 str(out), "--train", "12", "--quiet"]) == 0
+    assert "| SeqSLAM | 10 | yes |" in capsys.readouterr().out
+    for suffix in (".json", ".md", ".png"):
+        assert (out / f"seqslam-sequence-lengths{suffix}").is_file()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["fit", "--source", "nowhere", "--target", "nowhere", "-o", "m.spacp"], "nowhere"),
+    (["predict", "missing.spacp", ".", "out"], "does not exist"),
+    (["evaluate", "--database", "nowhere", "--queries", "."], "nowhere"),
+])
+def test_commands_name_what_is_wrong(args, message, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(args) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_fit_rejects_unpaired_folders(route_dir, tmp_path, capsys):
+    from spacp._io import write_image
+
+    for i in range(3):
+        write_image(tmp_path / "few" / f"{i}.png", np.zeros((48, 85, 3), np.uint8))
+    assert main(["fit", "--source", str(route_dir / "spring"), "--target", str(tmp_path / "few"),
+                 "-o", str(tmp_path / "m.spacp"), "--quiet"]) == 2
+    assert "holds 24 images but --target" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["fit", "--source", "a", "--target", "b", "-o", "m", "--mass", "2"])
+    assert "mass must be" in capsys.readouterr().err

@@ -142,3 +142,21 @@ def test_sequence_matching_beats_single_frames_on_real_data(nordland_small):
         m = SeqSLAM(ds=ds).fit(ref).predict(qry)
         f[ds] = precision_recall(m.score, m.index, database_places=np.arange(400)).max_f_score()
     assert f[10] > f[4] > 0.3
+
+
+@pytest.mark.parametrize("n_jobs", [1, 2])
+def test_difference_matrix_is_sad_for_any_block_shape(n_jobs):
+    """Sizes that the kernel's 4 x 4 blocks and 32-query runs do not divide, in threads."""
+    rng = np.random.default_rng(3)
+    ref = list(rng.integers(0, 256, (37, 16, 24)).astype(np.uint8))
+    qry = list(rng.integers(0, 256, (70, 16, 24)).astype(np.uint8))
+    m = SeqSLAM(image_size=(16, 24), ds=4, n_jobs=n_jobs).fit(ref)
+    R, Q = m.transform(ref).astype(float), m.transform(qry).astype(float)
+    sad = np.abs(R[:, None, :] - Q[None, :, :]).sum(-1)
+    np.testing.assert_array_equal(m._difference(m.transform(qry), scale=1.0), sad)
+    np.testing.assert_allclose(m.difference_matrix(qry), sad / len(R), rtol=1e-15)
+    serial = SeqSLAM(image_size=(16, 24), ds=4, n_jobs=1).fit(ref)
+    np.testing.assert_array_equal(m.enhanced_matrix(qry), serial.enhanced_matrix(qry))
+    a, b = m.predict(qry), serial.predict(qry)
+    np.testing.assert_array_equal(a.index, b.index)
+    np.testing.assert_array_equal(a.score, b.score)

@@ -1,5 +1,6 @@
 """Frames from image folders, loaded lazily and checked with errors that name the file."""
 
+import os
 import re
 import warnings
 from collections.abc import Mapping
@@ -120,8 +121,9 @@ def load_aligned(folders, *, check="all", name=""):
 
     Parameters
     ----------
-    folders : mapping of str to path
-        ``{condition: folder}``, e.g. ``{"summer": ".../summer", "winter": ".../winter"}``.
+    folders : path, or mapping of str to path
+        ``{condition: folder}``, e.g. ``{"summer": ".../summer", "winter": ".../winter"}``,
+        or one folder whose sub-folders are the conditions (named after them).
     check : {"all", "first"}, default="all"
         As in :func:`load_sequence`.
     name : str, optional
@@ -143,8 +145,19 @@ def load_aligned(folders, *, check="all", name=""):
     >>> load_aligned({"summer": f"{root}/summer", "winter": f"{root}/winter"}).n_frames
     3
     """
+    if isinstance(folders, (str, os.PathLike)):
+        root = Path(folders)
+        if not root.is_dir():
+            raise FileNotFoundError(f"no folder {root}")
+        subs = sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith("."))
+        if not subs:
+            raise ValueError(f"{root} has no sub-folders: expected one folder of frames per "
+                             "condition (such as summer/ and winter/)")
+        folders = {p.name: p for p in subs}
+        name = name or root.name
     if not isinstance(folders, Mapping) or not folders:
-        raise ValueError("folders must be a non-empty mapping {condition: folder}")
+        raise ValueError("folders must be a folder of condition sub-folders or a non-empty "
+                         "mapping {condition: folder}")
     sequences = {str(c): load_sequence(f, check=check) for c, f in folders.items()}
     counts = {c: len(s) for c, s in sequences.items()}
     if len(set(counts.values())) != 1:

@@ -2,6 +2,7 @@
 
 import cv2
 import numpy as np
+from numba import njit
 
 # MATLAB rgb2gray weights (OpenSeqSLAM converts with rgb2gray, then rounds to uint8)
 _GREY = np.array([0.298936021293775, 0.587043074451121, 0.114020904255103])
@@ -57,17 +58,39 @@ def patch_normalise(images, patch_size=8):
     """
     images = np.asarray(images)
     h, w = images.shape[-2:]
-    nh, nw = h // patch_size, w // patch_size
     out = images.astype(np.uint8, copy=True)
-    if nh == 0 or nw == 0:
+    if h // patch_size == 0 or w // patch_size == 0 or out.size == 0:
         return out
-    lead = images.shape[:-2]
-    core = images[..., : nh * patch_size, : nw * patch_size].astype(np.float64)
-    blocks = core.reshape(lead + (nh, patch_size, nw, patch_size))
-    mean = blocks.mean(axis=(-3, -1), keepdims=True)
-    std = blocks.std(axis=(-3, -1), ddof=1, keepdims=True)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        z = 127.0 + _matlab_round((blocks - mean) / std)
-    z = np.where(np.isnan(z), 0.0, np.clip(z, 0, 255))
-    out[..., : nh * patch_size, : nw * patch_size] = z.reshape(core.shape).astype(np.uint8)
+    _normalise_blocks(out.reshape(-1, h, w), int(patch_size))
     return out
+
+
+@njit(cache=True, nogil=True)
+def _normalise_blocks(stack, s):
+    """In place, every block of every image (n, H, W). The block sums are exact (integers,
+    then multiples of 1 / s**2), so the result does not depend on the summation order."""
+    n, h, w = stack.shape
+    m = s * s
+    for i in range(n):
+        for by in range(0, h - h % s, s):
+            for bx in range(0, w - w % s, s):
+                total = 0.0
+                for y in range(by, by + s):
+                    for x in range(bx, bx + s):
+                        total += stack[i, y, x]
+                mean = total / m
+                ss = 0.0
+                for y in range(by, by + s):
+                    for x in range(bx, bx + s):
+                        d = stack[i, y, x] - mean
+                        ss += d * d
+                std = np.sqrt(ss / (m - 1)) if m > 1 else 0.0
+                for y in range(by, by + s):
+                    for x in range(bx, bx + s):
+                        if std == 0.0:  # 0 / 0 is NaN, which MATLAB stores in uint8 as 0
+                            stack[i, y, x] = 0
+                        else:
+                            z = (stack[i, y, x] - mean) / std
+                            r = np.floor(abs(z) + 0.5)
+                            v = 127.0 + (r if z >= 0 else -r)
+                            stack[i, y, x] = np.uint8(min(255.0, max(0.0, v)))

@@ -68,79 +68,149 @@ def velocity_offsets(ds, vmin=0.8, vmax=1.2):
 
 
 @njit(cache=True, nogil=True, fastmath=True)
-def _sad(R, Q, out, scale):
-    """out[i, j] = sum_k |R[i, k] - Q[j, k]| * scale, for float32 copies of uint8 images
-    (every partial sum is an integer below 2**24: exact in float32, in any order). Queries
-    in blocks of 32 and database rows four at a time, so that each value loaded is used
-    several times and four sums run side by side."""
-    n_q, n_r, p = Q.shape[0], R.shape[0], R.shape[1]
+def _sad(R, Q, sr, sq, out, scale, q0, q1):
+    """out[i, j] = sum_k |R[i, k] - Q[j, k]| * scale for the queries q0 <= j < q1, from
+    float32 copies of uint8 images and their row sums sr, sq.
+
+    |a - b| = a + b - 2 min(a, b): one min and one add per element instead of a
+    subtraction, an absolute value and an add. Every partial sum is an integer below 2**24,
+    exact in float32 in any order. Blocks of 4 database rows x 4 queries keep 16 sums in
+    registers, so that each value loaded is used four times; queries in runs of 32 stay in
+    cache while the database streams past.
+    """
+    n_r, p = R.shape[0], R.shape[1]
     top = n_r - n_r % 4
-    for j0 in range(0, n_q, 32):
-        j1 = min(n_q, j0 + 32)
+    for j0 in range(q0, q1, 32):
+        j1 = min(q1, j0 + 32)
+        jt = j1 - (j1 - j0) % 4
         for i in range(0, top, 4):
-            for j in range(j0, j1):
-                a0 = np.float32(0.0)
-                a1 = np.float32(0.0)
-                a2 = np.float32(0.0)
-                a3 = np.float32(0.0)
+            for j in range(j0, jt, 4):
+                a00 = np.float32(0.0)
+                a01 = np.float32(0.0)
+                a02 = np.float32(0.0)
+                a03 = np.float32(0.0)
+                a10 = np.float32(0.0)
+                a11 = np.float32(0.0)
+                a12 = np.float32(0.0)
+                a13 = np.float32(0.0)
+                a20 = np.float32(0.0)
+                a21 = np.float32(0.0)
+                a22 = np.float32(0.0)
+                a23 = np.float32(0.0)
+                a30 = np.float32(0.0)
+                a31 = np.float32(0.0)
+                a32 = np.float32(0.0)
+                a33 = np.float32(0.0)
                 for k in range(p):
-                    q = Q[j, k]
-                    a0 += abs(R[i, k] - q)
-                    a1 += abs(R[i + 1, k] - q)
-                    a2 += abs(R[i + 2, k] - q)
-                    a3 += abs(R[i + 3, k] - q)
-                out[i, j] = a0 * scale
-                out[i + 1, j] = a1 * scale
-                out[i + 2, j] = a2 * scale
-                out[i + 3, j] = a3 * scale
-        for i in range(top, n_r):
+                    q0_, q1_, q2_, q3_ = Q[j, k], Q[j + 1, k], Q[j + 2, k], Q[j + 3, k]
+                    r0, r1, r2, r3 = R[i, k], R[i + 1, k], R[i + 2, k], R[i + 3, k]
+                    a00 += min(r0, q0_)
+                    a01 += min(r0, q1_)
+                    a02 += min(r0, q2_)
+                    a03 += min(r0, q3_)
+                    a10 += min(r1, q0_)
+                    a11 += min(r1, q1_)
+                    a12 += min(r1, q2_)
+                    a13 += min(r1, q3_)
+                    a20 += min(r2, q0_)
+                    a21 += min(r2, q1_)
+                    a22 += min(r2, q2_)
+                    a23 += min(r2, q3_)
+                    a30 += min(r3, q0_)
+                    a31 += min(r3, q1_)
+                    a32 += min(r3, q2_)
+                    a33 += min(r3, q3_)
+                out[i + 0, j + 0] = (sr[i + 0] + sq[j + 0] - 2 * a00) * scale
+                out[i + 0, j + 1] = (sr[i + 0] + sq[j + 1] - 2 * a01) * scale
+                out[i + 0, j + 2] = (sr[i + 0] + sq[j + 2] - 2 * a02) * scale
+                out[i + 0, j + 3] = (sr[i + 0] + sq[j + 3] - 2 * a03) * scale
+                out[i + 1, j + 0] = (sr[i + 1] + sq[j + 0] - 2 * a10) * scale
+                out[i + 1, j + 1] = (sr[i + 1] + sq[j + 1] - 2 * a11) * scale
+                out[i + 1, j + 2] = (sr[i + 1] + sq[j + 2] - 2 * a12) * scale
+                out[i + 1, j + 3] = (sr[i + 1] + sq[j + 3] - 2 * a13) * scale
+                out[i + 2, j + 0] = (sr[i + 2] + sq[j + 0] - 2 * a20) * scale
+                out[i + 2, j + 1] = (sr[i + 2] + sq[j + 1] - 2 * a21) * scale
+                out[i + 2, j + 2] = (sr[i + 2] + sq[j + 2] - 2 * a22) * scale
+                out[i + 2, j + 3] = (sr[i + 2] + sq[j + 3] - 2 * a23) * scale
+                out[i + 3, j + 0] = (sr[i + 3] + sq[j + 0] - 2 * a30) * scale
+                out[i + 3, j + 1] = (sr[i + 3] + sq[j + 1] - 2 * a31) * scale
+                out[i + 3, j + 2] = (sr[i + 3] + sq[j + 2] - 2 * a32) * scale
+                out[i + 3, j + 3] = (sr[i + 3] + sq[j + 3] - 2 * a33) * scale
+        for i in range(n_r):  # what the 4 x 4 blocks left: the last rows and queries
             for j in range(j0, j1):
+                if i < top and j < jt:
+                    continue
                 acc = np.float32(0.0)
                 for k in range(p):
-                    acc += abs(R[i, k] - Q[j, k])
-                out[i, j] = acc * scale
+                    acc += min(R[i, k], Q[j, k])
+                out[i, j] = (sr[i] + sq[j] - 2 * acc) * scale
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _enhance_kernel(D, half, out):
-    """(D[i] - mean(window)) / std(window, ddof=1), the window rows max(0, i - half) ..
-    min(n - 1, i + half); two-pass mean and deviations, as MATLAB's std; 0 / 0 is NaN."""
-    n, m = D.shape
+def _enhance_kernel(D, half, out, j0, j1):
+    """(D[i] - mean(window)) / std(window, ddof=1) for the columns j0 <= j < j1, the window
+    rows max(0, i - half) .. min(n - 1, i + half); 0 / 0 is NaN.
+
+    D holds integers (sums of absolute differences), so the window sums kept running from
+    row to row are exact: the mean equals MATLAB's. The deviations are then summed in a
+    second pass, as MATLAB's std does.
+    """
+    n = D.shape[0]
+    m = j1 - j0
+    total = np.zeros(m)
+    mean = np.empty(m)
+    ss = np.empty(m)
+    lo, hi = 0, -1  # the rows lo..hi are in total
     for i in range(n):
         a, b = max(0, i - half), min(n - 1, i + half)
+        while hi < b:
+            hi += 1
+            row = D[hi, j0:j1]
+            for j in range(m):
+                total[j] += row[j]
+        while lo < a:
+            row = D[lo, j0:j1]
+            for j in range(m):
+                total[j] -= row[j]
+            lo += 1
         count = b - a + 1
         for j in range(m):
-            total = 0.0
-            for r in range(a, b + 1):
-                total += D[r, j]
-            mean = total / count
-            ss = 0.0
-            for r in range(a, b + 1):
-                d = D[r, j] - mean
-                ss += d * d
-            out[i, j] = (D[i, j] - mean) / np.sqrt(ss / (count - 1))
+            mean[j] = total[j] / count
+            ss[j] = 0.0
+        for r in range(a, b + 1):
+            row = D[r, j0:j1]
+            for j in range(m):
+                d = row[j] - mean[j]
+                ss[j] += d * d
+        o = out[i, j0:j1]
+        row = D[i, j0:j1]
+        for j in range(m):
+            o[j] = (row[j] - mean[j]) / np.sqrt(ss[j] / (count - 1))
 
 
 @njit(cache=True, nogil=True)
-def _trajectories(DDp, offs, col0, best):
-    """best[s, c] = min over velocities k of sum_t DDp[s + offs[k, t], col0 + c + t]
-    (DDp holds +inf rows past the database, so trajectories running off the end are inf)."""
-    n_ref, n_c = best.shape
+def _trajectories(DDp, offs, col0, best, c0, c1):
+    """best[s, c] = min over velocities k of sum_t DDp[s + offs[k, t], col0 + c + t] for
+    the columns c0 <= c < c1 of best (DDp holds +inf rows past the database, so trajectories
+    running off the end are inf). Sums run over t in order, a run of columns at a time
+    (row slices, so that the loops over columns vectorise)."""
+    n_ref = best.shape[0]
     n_v, n_t = offs.shape
-    acc = np.empty(n_c)
+    m = c1 - c0
+    acc = np.empty(m)
     for s in range(n_ref):
-        for c in range(n_c):
-            best[s, c] = np.inf
+        b = best[s, c0:c1]
+        b[:] = np.inf
         for k in range(n_v):
-            for c in range(n_c):
-                acc[c] = 0.0
-            for t in range(n_t):
-                row = s + offs[k, t]
-                for c in range(n_c):
-                    acc[c] += DDp[row, col0 + c + t]
-            for c in range(n_c):
-                if acc[c] < best[s, c]:
-                    best[s, c] = acc[c]
+            row = DDp[s + offs[k, 0], col0 + c0: col0 + c1]
+            for c in range(m):
+                acc[c] = row[c]
+            for t in range(1, n_t):
+                row = DDp[s + offs[k, t], col0 + c0 + t: col0 + c1 + t]
+                for c in range(m):
+                    acc[c] += row[c]
+            for c in range(m):
+                b[c] = min(b[c], acc[c])
 
 
 class SeqSLAM(PlaceMatcher):
@@ -224,25 +294,30 @@ class SeqSLAM(PlaceMatcher):
         return patch_normalise(thumbs, self.patch_size).reshape(len(images), -1)
 
     # ------------------------------------------------------------------ the matrices
+    def _column_blocks(self, n):
+        """Column ranges, one per thread."""
+        step = max(32, -(-n // max(1, effective_n_jobs(self.n_jobs))))
+        return [(s, min(n, s + step)) for s in range(0, n, step)]
+
+    def _by_columns(self, kernel, n_columns, *args):
+        """kernel(*args, j0, j1) for column ranges, in threads (the compiled kernels release
+        the GIL and write disjoint columns of their output in place)."""
+        blocks = self._column_blocks(n_columns)
+        if len(blocks) <= 1:
+            kernel(*args, 0, n_columns)
+        else:
+            Parallel(n_jobs=len(blocks), prefer="threads")(
+                delayed(kernel)(*args, j0, j1) for j0, j1 in blocks)
+
     def _difference(self, queries, scale=None, dtype=np.float64):
         R = self.database_features_.astype(np.float32)
         Q = np.asarray(queries).astype(np.float32)
         scale = 1.0 / len(R) if scale is None else scale
         D = np.empty((len(R), len(Q)), dtype)
-        step = max(32, -(-len(Q) // max(1, effective_n_jobs(self.n_jobs))))
-        blocks = [slice(s, s + step) for s in range(0, len(Q), step)]
-        if len(blocks) == 1:
-            _sad(R, Q, D, scale)
-        else:  # the kernel releases the GIL: threads share the matrices
-            Parallel(n_jobs=self.n_jobs, prefer="threads")(
-                delayed(_sad)(R, Q[b], D[:, b], scale) for b in blocks)
+        sr = R.sum(axis=1, dtype=np.float64).astype(np.float32)  # exact integers
+        sq = Q.sum(axis=1, dtype=np.float64).astype(np.float32)
+        self._by_columns(_sad, len(Q), R, Q, sr, sq, D, scale)
         return D
-
-    def _enhance(self, D):
-        """Local contrast enhancement along the database axis (before the global shift)."""
-        out = np.empty_like(D)
-        _enhance_kernel(np.ascontiguousarray(D), self.contrast_window // 2, out)
-        return out
 
     def difference_matrix(self, X):
         """OpenSeqSLAM's difference matrix D of the queries (database x queries).
@@ -269,7 +344,11 @@ class SeqSLAM(PlaceMatcher):
         -------
         ndarray of float64, shape (n_database, n_query)
         """
-        DD = self._enhance(self.difference_matrix(X))
+        check_is_fitted(self, "database_features_")
+        sad = self._difference(self.transform(X), scale=1.0, dtype=np.float32)
+        DD = np.empty(sad.shape)
+        # the enhancement is invariant to D's scale: D = SAD / n_ref gives the same DD
+        self._by_columns(_enhance_kernel, sad.shape[1], sad, self.contrast_window // 2, DD)
         return DD - np.nanmin(DD)
 
     # --------------------------------------------------------------------- matching
@@ -286,19 +365,20 @@ class SeqSLAM(PlaceMatcher):
         pad = int(offs.max()) + 1
         DDp = np.empty((n_ref + pad, n_q))
         # the enhancement is invariant to D's scale: D = SAD / n_ref gives the same DD
-        _enhance_kernel(sad, self.contrast_window // 2, DDp[:n_ref])
+        self._by_columns(_enhance_kernel, n_q, sad, self.contrast_window // 2, DDp[:n_ref])
         del sad
         DD = DDp[:n_ref]
-        finite = np.isfinite(DD)
-        DD -= DD[finite].min() if finite.any() else 0.0
-        DD[np.isnan(DD)] = np.inf
+        lo = np.fmin.reduce(DD, axis=None)  # the minimum ignoring NaN, without a copy
+        if not np.isnan(lo):
+            DD -= lo
+        np.copyto(DD, np.inf, where=np.isnan(DD))
         DDp[n_ref:] = np.inf
 
         def chunks():
             for c0 in range(h, n_q - h, self.chunk_size):  # queries c0..c1-1, contiguous
                 c1 = min(n_q - h, c0 + self.chunk_size)
                 best = np.empty((n_ref, c1 - c0))
-                _trajectories(DDp, offs, c0 - h, best)
+                self._by_columns(_trajectories, c1 - c0, DDp, offs, c0 - h, best)
                 yield c0, best
 
         return chunks(), ds, n_ref, n_q

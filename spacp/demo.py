@@ -1,0 +1,316 @@
+"""The main job: train SP-ACP, predict, match with and without prediction, write a report.
+
+:func:`run_demo` is what ``spacp demo`` runs. On the built-in route (no data needed) or on a
+folder of aligned frames, it trains the predictor on the first part of the route (spring or
+summer to winter), predicts the rest, evaluates BRIEF-Gist and SeqSLAM (ds = 4, 10, 20) with
+and without the prediction, and writes a report folder:
+
+- ``precision_recall.png``: the curves (solid with prediction, dashed without);
+- ``fig9_predictions.png``: queries, their word images, predictions and the real target;
+- ``fig8_word_pairs.png``: frequent source words beside their most probable target words;
+- ``results.json``: every number, the parameters, the versions and the timings;
+- ``report.html``: all of it on one page.
+"""
+
+import html
+import json
+import platform
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ._imaging import image_grid
+from ._io import write_bytes_atomic, write_image
+from ._progress import Progress
+from ._version import __version__
+from .datasets import ImageSequence, load_aligned, make_route
+from .datasets.sequence import AlignedDataset
+from .experiments._protocol import check_dataset, default_predictor, predictor_info, split
+from .metrics import precision_recall
+from .place_recognition import BriefGist, SeqSLAM
+
+__all__ = ["run_demo"]
+
+_DS = (4, 10, 20)
+
+
+def _versions():
+    import joblib
+    import numba
+    import scipy
+    import skimage
+    import sklearn
+
+    return {"spacp": __version__, "python": platform.python_version(), "numpy": np.__version__,
+            "scipy": scipy.__version__, "scikit-image": skimage.__version__,
+            "opencv": cv2.__version__, "scikit-learn": sklearn.__version__,
+            "joblib": joblib.__version__, "numba": numba.__version__,
+            "platform": platform.platform()}
+
+
+def _materialise(dataset, conditions, quiet):
+    """Every frame of the conditions decoded (or rendered) once, in memory; frame-major, so
+    that the built-in route renders each place's geometry once for all conditions."""
+    seqs = [dataset[c] for c in conditions]
+    shape = tuple(seqs[0].image_shape)
+    frames = [np.empty((len(s),) + shape, np.uint8) for s in seqs]
+    with Progress(dataset.n_frames, "load frames", enabled=not quiet) as bar:
+        for i in range(dataset.n_frames):
+            for seq, arr in zip(seqs, frames):
+                arr[i] = seq[i]
+            bar.update()
+    return AlignedDataset({c: ImageSequence.from_array(a, s.names)
+                           for c, s, a in zip(conditions, seqs, frames)},
+                          dataset.places, dataset.name)
+
+
+def _word_pairs_sheet(acp, n_rows=10, n_targets=4, cell=56):
+    """Fig. 8: the most frequent source words, each beside its most probable target words
+    (the probability written under each)."""
+    T = acp.dictionary_.translation_matrix(1.0).tocsr()
+    counts = np.asarray(acp.dictionary_.counts_.sum(axis=1)).ravel()
+    words = np.argsort(-counts, kind="stable")[:n_rows]
+    src = acp.vocabulary_source_.word_patches_
+    dst = acp.vocabulary_target_.word_patches_
+
+    def tile(patch, text=None):
+        im = (np.clip(patch, 0, 1) * 255 + 0.5).astype(np.uint8)
+        im = cv2.resize(im, (cell, cell), interpolation=cv2.INTER_NEAREST)
+        if text is None:
+            return im
+        band = np.full((14, cell, 3), 255, np.uint8)
+        cv2.putText(band, text, (2, 11), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (0, 0, 0), 1,
+                    cv2.LINE_AA)
+        return np.vstack([im, band])
+
+    rows = []
+    for w in words:
+        row = T.getrow(int(w))
+        order = np.argsort(-row.data, kind="stable")[:n_targets]
+        cells = [tile(src[w], f"word {w}")]
+        cells += [tile(dst[row.indices[k]], f"p={row.data[k]:.2f}") for k in order]
+        rows.append(cells)
+    labels = ["source word"] + [f"target {k + 1}" for k in range(n_targets)]
+    return image_grid(rows, col_labels=labels)
+
+
+def _montage(acp, queries, targets, n_rows=4):
+    idx = np.unique(np.linspace(0, len(queries) - 1, n_rows).astype(int))
+    q = [queries[i] for i in idx]
+    t = [targets[i] for i in idx]
+    predicted = acp.predict(q)
+    words = acp.word_images(q)
+    rows = [list(r) for r in zip(q, words, predicted, t)]
+    return image_grid(rows, col_labels=["query", "its word image", "prediction", "real target"],
+                      row_labels=[f"frame {i}" for i in idx])
+
+
+def _plot_curves(curves, path):
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    from .plotting import plot_precision_recall
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
+    plot_precision_recall([c for c in curves if c["matcher"] == "SeqSLAM"], ax=axes[0],
+                          title="SeqSLAM")
+    plot_precision_recall([c for c in curves if c["matcher"] == "BRIEF-Gist"], ax=axes[1],
+                          title="BRIEF-Gist")
+    fig.tight_layout()
+    tmp = Path(path).with_name(f".{Path(path).name}.tmp.png")
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    tmp.replace(path)
+    return True
+
+
+def _table_lines(rows):
+    head = ("| matcher | ds | max F without | max F with | R@100%P without | R@100%P with "
+            "| prediction helps (max F) |")
+    lines = [head, "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        helps = "yes" if r["with"]["max_f"] > r["without"]["max_f"] else "no"
+        lines.append(f"| {r['matcher']} | {r['ds'] or '-'} | {r['without']['max_f']:.3f} | "
+                     f"{r['with']['max_f']:.3f} | {r['without']['recall_at_100']:.3f} | "
+                     f"{r['with']['recall_at_100']:.3f} | {helps} |")
+    return lines
+
+
+def _html(results, table_lines, images):
+    def md_table(lines):
+        cells = [[c.strip() for c in ln.strip("|").split("|")] for ln in lines]
+        head, body = cells[0], cells[2:]
+        out = ["<table><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in head) + "</tr>"]
+        out += ["<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>"
+                for row in body]
+        return "\n".join(out + ["</table>"])
+
+    figs = "\n".join(f'<h2>{html.escape(title)}</h2><img src="{name}" alt="{html.escape(title)}">'
+                     for name, title in images)
+    params = html.escape(json.dumps(results["parameters"], indent=2))
+    info = html.escape(json.dumps({k: results[k] for k in ("data", "timings_seconds", "versions")},
+                                  indent=2))
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>spacp demo report</title>
+<style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}}
+table{{border-collapse:collapse}}td,th{{border:1px solid #999;padding:4px 8px;text-align:right}}
+img{{max-width:100%;border:1px solid #ddd}}pre{{background:#f6f6f6;padding:1em}}</style></head>
+<body><h1>spacp demo: appearance change prediction for place recognition</h1>
+<p>{html.escape(results['summary'])}</p>
+{md_table(table_lines)}
+{figs}
+<h2>Parameters</h2><pre>{params}</pre>
+<h2>Data, timings and versions</h2><pre>{info}</pre>
+</body></html>
+"""
+
+
+def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train=0.5, gap=0,
+             n_frames=600, image_size=(120, 214), tolerance=5, n_jobs=None, quiet=False,
+             random_state=0):
+    """Train SP-ACP, predict, evaluate BRIEF-Gist and SeqSLAM with and without the
+    prediction, and write the report folder.
+
+    Parameters
+    ----------
+    data : str, path or AlignedDataset, optional
+        A folder with one sub-folder of aligned frames per condition (such as
+        ``nordland_64x32`` with ``summer/`` and ``winter/``), or a dataset. Default: the
+        built-in route (spring and winter).
+    out : str or path, default="spacp-demo"
+        The report folder (created; files in it are replaced atomically).
+    source : str, optional
+        The query condition; default ``"spring"`` if the data has it, else the first
+        condition that is not ``target``.
+    target : str, default="winter"
+    train : int or float, default=0.5
+        Training pairs: the first frames, a count or a fraction.
+    gap : int, default=0
+        Frames left out between training and test.
+    n_frames, image_size : int, (int, int)
+        The built-in route's length and frame size (ignored with ``data``).
+    tolerance : int, default=5
+    n_jobs : int, optional
+        Parallel image work (joblib) and SeqSLAM threads.
+    quiet : bool, default=False
+        No progress bars.
+    random_state : int, default=0
+        Seeds the route and the vocabularies.
+
+    Returns
+    -------
+    dict
+        The content of ``results.json``: ``summary`` and ``table`` (Markdown) to print,
+        ``results`` (per matcher: max F-score and recall at 100% precision without and with
+        prediction, and the curves), ``data``, ``parameters``, ``timings_seconds``,
+        ``versions``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from spacp.demo import run_demo
+    >>> res = run_demo(out=tempfile.mkdtemp(), n_frames=40, image_size=(48, 85), quiet=True)
+    >>> [r["matcher"] for r in res["results"]]
+    ['BRIEF-Gist', 'SeqSLAM', 'SeqSLAM', 'SeqSLAM']
+    """
+    t_start = time.perf_counter()
+    timings = {}
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t = time.perf_counter()
+    if data is None:
+        dataset = make_route(n_frames=n_frames, image_size=tuple(image_size),
+                             conditions=("spring", "winter"), random_state=random_state,
+                             lazy=True)
+        data_label = f"built-in route, {n_frames} frames of {image_size[0]}x{image_size[1]}"
+    elif isinstance(data, AlignedDataset):
+        dataset, data_label = data, data.name or "dataset"
+    else:
+        dataset = load_aligned(data, check="first")
+        data_label = str(data)
+    source, target = check_dataset(dataset, source, target)
+    train_slice, test_slice = split(dataset.n_frames, train, gap)
+    dataset = _materialise(dataset, (source, target), quiet)
+    timings["load"] = time.perf_counter() - t
+
+    n_train = train_slice.stop - train_slice.start
+    acp = default_predictor(dataset.image_shape, n_train, random_state=random_state,
+                            n_jobs=n_jobs, verbose=0 if quiet else 1)
+    t = time.perf_counter()
+    acp.fit(dataset[source][train_slice], dataset[target][train_slice])
+    timings["fit"] = time.perf_counter() - t
+    queries = list(dataset[source][test_slice])
+    database = list(dataset[target][test_slice])
+    t = time.perf_counter()
+    predicted = acp.predict(queries)
+    timings["predict"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    matchers = [("BRIEF-Gist", None, BriefGist())] + [
+        ("SeqSLAM", ds, SeqSLAM(ds=ds, n_jobs=n_jobs)) for ds in _DS]
+    rows, curves = [], []
+    places = np.arange(len(database))
+    with Progress(2 * len(matchers), "match", enabled=not quiet) as bar:
+        for name, ds, matcher in matchers:
+            matcher.fit(database)
+            entry = {"matcher": name, "ds": ds}
+            for key, qs in (("without", queries), ("with", predicted)):
+                m = matcher.predict(qs)
+                c = precision_recall(m.score, m.index, tolerance=tolerance, database_places=places)
+                entry[key] = {"max_f": float(c.max_f_score()),
+                              "recall_at_100": float(c.recall_at_precision(1.0)),
+                              "curve": {"recall": c.recall.tolist(),
+                                        "precision": c.precision.tolist()}}
+                curves.append({"curve": c, "ds": ds, "predicted": key == "with",
+                               "matcher": name})
+                bar.update()
+            rows.append(entry)
+    timings["match"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    images = []
+    if _plot_curves(curves, out / "precision_recall.png"):
+        images.append(("precision_recall.png", "Precision-recall (solid: with prediction, "
+                       "dashed: without)"))
+    write_image(out / "fig9_predictions.png", _montage(acp, queries, database))
+    images.append(("fig9_predictions.png", "Predictions (as the paper's Fig. 9)"))
+    write_image(out / "fig8_word_pairs.png", _word_pairs_sheet(acp))
+    images.append(("fig8_word_pairs.png", "Word pairs (as the paper's Fig. 8): frequent "
+                   "source words and their most probable target words"))
+    timings["report"] = time.perf_counter() - t
+    timings["total"] = time.perf_counter() - t_start
+
+    table_lines = _table_lines(rows)
+    better = sum(r["with"]["max_f"] > r["without"]["max_f"] for r in rows)
+    summary = (f"{data_label}: trained {source} -> {target} on frames "
+               f"{train_slice.start}-{train_slice.stop - 1}, tested on frames "
+               f"{test_slice.start}-{test_slice.stop - 1} ({len(queries)} {source} queries "
+               f"against {len(database)} {target} images, tolerance {tolerance} frames). "
+               f"Prediction raised the max F-score for {better} of {len(rows)} matchers.")
+    results = {
+        "summary": summary,
+        "table": "\n".join(table_lines),
+        "data": {"source": data_label, "conditions": [source, target],
+                 "image_shape": list(dataset.image_shape),
+                 "train_frames": [train_slice.start, train_slice.stop],
+                 "test_frames": [test_slice.start, test_slice.stop], "tolerance": tolerance},
+        "parameters": {"predictor": predictor_info(acp),
+                       "words_made": {"source": int(acp.vocabulary_source_.n_words_),
+                                      "target": int(acp.vocabulary_target_.n_words_)},
+                       "brief_gist": BriefGist().get_params(),
+                       "seqslam": {k: v for k, v in SeqSLAM().get_params().items()
+                                   if k not in ("n_jobs", "chunk_size", "ds")} | {"ds": list(_DS)},
+                       "n_jobs": n_jobs, "random_state": random_state},
+        "results": rows,
+        "timings_seconds": {k: round(v, 3) for k, v in timings.items()},
+        "versions": _versions(),
+    }
+    write_bytes_atomic(out / "results.json", json.dumps(results, indent=1, default=str).encode())
+    write_bytes_atomic(out / "report.html", _html(results, table_lines, images).encode())
+    return results

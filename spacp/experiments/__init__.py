@@ -1,0 +1,22 @@
+"""The paper's experiments as functions of any aligned dataset.
+
+Each takes an :class:`~spacp.datasets.AlignedDataset` (the built-in route, the shared
+Nordland frames, your own extraction of the Nordland videos) and returns a
+:class:`ResultTable`: tidy rows (setting, max F-score, recall at 100% precision) with the
+precision-recall curve of every row, ready to print (``to_markdown``), save (``to_json``)
+or plot (``plot``).
+
+- :func:`brief_gist_variants`: Fig. 10 (a-d);
+- :func:`seqslam_sequence_lengths`: Fig. 11 and 15;
+- :func:`parameter_sweep`: Fig. 12 (words, superpixels, translation mass);
+- :func:`season_pairs`: Fig. 13.
+"""
+
+from ._protocol import default_predictor
+from ._table import ResultTable
+from .studies import brief_gist_variants, parameter_sweep, season_pairs, seqslam_sequence_lengths
+
+__all__ = [
+    "ResultTable", "brief_gist_variants", "default_predictor", "parameter_sweep",
+    "season_pairs", "seqslam_sequence_lengths",
+]

@@ -1,0 +1,137 @@
+import json
+
+import numpy as np
+import pytest
+
+from spacp import AppearanceChangePredictor
+from spacp.datasets import make_route
+from spacp.experiments import (
+    ResultTable, brief_gist_variants, default_predictor, parameter_sweep, season_pairs,
+    seqslam_sequence_lengths,
+)
+from spacp.experiments._protocol import split
+from spacp.metrics import PRCurve, precision_recall
+from spacp.place_recognition import BriefGist, SeqSLAM
+
+
+@pytest.fixture(scope="module")
+def route():
+    return make_route(n_frames=40, image_size=(48, 85), conditions=("spring", "fall", "winter"),
+                      random_state=1)
+
+
+def _small(route, n_train=20):
+    return default_predictor(route.image_shape, n_train).set_params(vocabulary__n_words=16)
+
+
+def test_table_checks_columns_and_renders():
+    c = PRCurve(np.array([1.0, 0.5]), np.array([0.0, 0.5]), np.array([np.inf, 0.0]))
+    t = ResultTable("t", [{"a": 1, "max_f": np.float64(0.25)}, {"a": 2, "max_f": 0.5}], [c, c])
+    assert t.columns == ("a", "max_f") and t.column("a") == [1, 2]
+    doc = json.loads(t.to_json())
+    assert doc["rows"][0] == {"a": 1, "max_f": 0.25} and doc["curves"][1]["recall"] == [0.0, 0.5]
+    assert t.to_markdown().splitlines()[2] == "| 1 | 0.250 |"
+    with pytest.raises(ValueError, match="differ in their columns"):
+        ResultTable("t", [{"a": 1}, {"b": 2}])
+    with pytest.raises(ValueError, match="1 curves for 2 rows"):
+        ResultTable("t", [{"a": 1}, {"a": 2}], [c])
+    with pytest.raises(KeyError, match="no column 'b'"):
+        t.column("b")
+
+
+def test_default_predictor_scales_table_ii():
+    p = default_predictor((480, 854), 900).get_params()
+    assert (p["segmenter__n_segments"], p["vocabulary__n_words"]) == (1000, 10000)
+    p = default_predictor((120, 214), 300).get_params()
+    # 401 superpixels of 64 pixels; 300 * 401 / 90 = 1336 descriptors budget -> 6 ** 4
+    assert (p["segmenter__n_segments"], p["vocabulary__n_words"]) == (401, 1296)
+    assert default_predictor((8, 8), 2).get_params()["vocabulary__n_words"] == 81
+
+
+def test_split_counts_fractions_and_errors():
+    assert split(100, 0.25) == (slice(0, 25), slice(25, 100))
+    assert split(100, 30, gap=10) == (slice(0, 30), slice(40, 100))
+    for bad in (dict(train=0.0), dict(train=99), dict(train=50, gap=49), dict(train="x"),
+                dict(train=10, gap=-1)):
+        with pytest.raises((ValueError, TypeError)):
+            split(100, **bad)
+
+
+def test_sequence_lengths_equal_a_direct_computation(route):
+    acp = _small(route)
+    table = seqslam_sequence_lengths(route, ds=(4, 6), train=20, predictor=acp)
+    assert table.info["source"] == "spring" and table.info["test_frames"] == [20, 40]
+    # independent path: fit, predict, match and score by hand
+    ref = AppearanceChangePredictor(**acp.get_params(deep=False)).fit(
+        route["spring"][:20], route["winter"][:20])
+    predicted = ref.predict(route["spring"][20:])
+    for row in table:
+        queries = predicted if row["prediction"] else list(route["spring"][20:])
+        m = SeqSLAM(ds=row["ds"]).fit(list(route["winter"][20:])).predict(queries)
+        c = precision_recall(m.score, m.index, database_places=np.arange(20))
+        assert row["max_f"] == pytest.approx(c.max_f_score())
+        assert row["recall_at_100"] == pytest.approx(c.recall_at_precision(1.0))
+
+
+def test_brief_gist_variants(route):
+    t = brief_gist_variants(route, train=20, predictor=_small(route))
+    assert t.column("variant") == ["direct", "predicted", "predicted, WTA",
+                                   "predicted vs word images", "predicted, without y"]
+    assert t.column("prediction") == [False, True, True, True, True]
+    direct = precision_recall(BriefGist().fit(list(route["winter"][20:])).decision_function(
+        list(route["spring"][20:])))
+    assert t.rows[0]["max_f"] == pytest.approx(direct.max_f_score())
+    assert all(0 <= r["max_f"] <= 1 for r in t)
+
+
+def _cached_feature_calls(cache):
+    return len([p for p in cache.rglob("output.pkl") if "_features" in str(p)])
+
+
+def test_sweep_segments_each_image_once_per_superpixel_count_and_resumes(route, tmp_path,
+                                                                          monkeypatch):
+    grid = {"segmenter__n_segments": [40, 60], "vocabulary__n_words": [16, 81],
+            "dictionary__mass": ["wta", 0.5, 1.0]}
+    kw = dict(train=20, predictor=_small(route), matcher=SeqSLAM(ds=4), param_grid=grid,
+              memory=tmp_path)
+    t = parameter_sweep(route, **kw)
+    assert len(t) == 12
+    assert sorted({(r["n_segments"], r["n_words"]) for r in t}) == [(40, 16), (40, 81),
+                                                                     (60, 16), (60, 81)]
+    # 2 superpixel counts x (20 + 20 training images + 20 queries): segmented once each
+    assert _cached_feature_calls(tmp_path) == 2 * 60
+    # a second run (an interrupted sweep started again) fits nothing: every fit is cached
+    def no_fit(*a, **k):
+        raise AssertionError("refitted a cached setting")
+
+    monkeypatch.setattr(AppearanceChangePredictor, "fit", no_fit)
+    again = parameter_sweep(route, **kw)
+    assert again.rows == t.rows
+
+
+def test_season_pairs_default_pairs(route):
+    t = season_pairs(route, train=20, predictor=_small(route), matcher=SeqSLAM(ds=4))
+    pairs = [(r["source"], r["target"]) for r in t][::2]
+    assert pairs == [("spring", "winter"), ("fall", "winter"), ("winter", "spring"),
+                     ("winter", "fall")]
+
+
+def test_bad_conditions_are_named(route):
+    with pytest.raises(ValueError, match="'autumn' is not in the dataset"):
+        seqslam_sequence_lengths(route, source="autumn", train=20)
+    with pytest.raises(ValueError, match="both 'winter'"):
+        seqslam_sequence_lengths(route, source="winter", train=20)
+    with pytest.raises(TypeError, match="AlignedDataset"):
+        seqslam_sequence_lengths([1, 2, 3])
+
+
+def test_experiments_on_shared_nordland(nordland_small):
+    """Every experiment runs on the real 64x32 frames (a short stretch here)."""
+    d = nordland_small.subset(slice(0, 120))
+    acp = default_predictor(d.image_shape, 60).set_params(vocabulary__n_words=16)
+    kw = dict(train=60, predictor=acp)
+    assert seqslam_sequence_lengths(d, ds=(4,), **kw).info["source"] == "summer"
+    assert len(brief_gist_variants(d, **kw)) == 5
+    assert len(parameter_sweep(d, matcher=SeqSLAM(ds=4),
+                               param_grid={"dictionary__mass": ["wta", 1.0]}, **kw)) == 2
+    assert len(season_pairs(d, matcher=SeqSLAM(ds=4), **kw)) == 4
