@@ -143,7 +143,11 @@ def brief_gist_variants(dataset, *, source=None, target="winter", train=0.25, ga
     - ``predicted, without y``: a predictor whose descriptor leaves out the y coordinate
       (Fig. 10d).
 
-    Parameters are those of :func:`seqslam_sequence_lengths` (without ``ds``).
+    Parameters
+    ----------
+    dataset : AlignedDataset
+    source, target, train, gap, predictor, tolerance, memory, n_jobs, verbose, random_state
+        As in :func:`seqslam_sequence_lengths`.
 
     Returns
     -------
@@ -243,8 +247,8 @@ def parameter_sweep(dataset, *, param_grid=None, matcher=None, source=None, targ
     matcher : PlaceMatcher, default=SeqSLAM(ds=10)
     memory : str, path or joblib.Memory, optional
         Strongly advised for grids: the cache of segmentations, descriptors and fits.
-
-    Other parameters are those of :func:`seqslam_sequence_lengths`.
+    source, target, train, gap, predictor, tolerance, n_jobs, verbose, random_state
+        As in :func:`seqslam_sequence_lengths`.
 
     Returns
     -------
@@ -315,8 +319,8 @@ def season_pairs(dataset, *, pairs=None, matcher=None, train=0.25, gap=0, predic
         dataset holds: spring, summer and fall to winter, summer to fall, and their
         reverses; a dataset with other conditions gets every ordered pair.
     matcher : PlaceMatcher, default=SeqSLAM(ds=10)
-
-    Other parameters are those of :func:`seqslam_sequence_lengths`.
+    train, gap, predictor, tolerance, memory, n_jobs, verbose, random_state
+        As in :func:`seqslam_sequence_lengths`.
 
     Returns
     -------
