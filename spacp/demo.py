@@ -67,11 +67,15 @@ def _materialise(dataset, conditions, quiet):
 
 
 def _word_pairs_sheet(acp, n_rows=10, n_targets=4, cell=56):
-    """Fig. 8: the most frequent source words, each beside its most probable target words
-    (the probability written under each)."""
+    """Fig. 8: source words beside their most probable target words (the probability
+    written under each). The words are spread over the vocabulary (evenly spaced ids among
+    the more frequent half; ids are depth-first, so neighbours are alike), not the most
+    frequent ones, which on a landscape are all sky."""
     T = acp.dictionary_.translation_matrix(1.0).tocsr()
     counts = np.asarray(acp.dictionary_.counts_.sum(axis=1)).ravel()
-    words = np.argsort(-counts, kind="stable")[:n_rows]
+    seen = np.flatnonzero(counts)
+    frequent = seen[counts[seen] >= np.median(counts[seen])]
+    words = frequent[np.unique(np.linspace(0, len(frequent) - 1, n_rows).astype(int))]
     src = acp.vocabulary_source_.word_patches_
     dst = acp.vocabulary_target_.word_patches_
 

@@ -135,3 +135,10 @@ def test_experiments_on_shared_nordland(nordland_small):
     assert len(parameter_sweep(d, matcher=SeqSLAM(ds=4),
                                param_grid={"dictionary__mass": ["wta", 1.0]}, **kw)) == 2
     assert len(season_pairs(d, matcher=SeqSLAM(ds=4), **kw)) == 4
+
+
+def test_sweep_runs_a_setting_shared_by_sub_grids_once(route):
+    grid = [{"vocabulary__n_words": [16, 81]}, {"dictionary__mass": ["wta", 1.0]}]
+    t = parameter_sweep(route, train=20, predictor=_small(route), matcher=SeqSLAM(ds=4),
+                        param_grid=grid)
+    assert [(r["n_words"], r["mass"]) for r in t] == [(16, 1.0), (16, "wta"), (81, 1.0)]

@@ -233,7 +233,7 @@ def parameter_sweep(dataset, *, param_grid=None, matcher=None, source=None, targ
     segmentations and descriptors go through ``memory``, so settings sharing a superpixel
     count segment every image once (a 7 x 7 x 5 grid segments each image 7 times, not 245),
     and with ``memory`` every finished fit is kept: an interrupted sweep resumes where it
-    stopped.
+    stopped. A setting that several sub-grids share is run and reported once.
 
     Parameters
     ----------
@@ -274,10 +274,13 @@ def parameter_sweep(dataset, *, param_grid=None, matcher=None, source=None, targ
                random_state)
     matcher = SeqSLAM(ds=10, n_jobs=n_jobs) if matcher is None else matcher
     grid = _sweep_grid(run.predictor) if param_grid is None else param_grid
-    default_mass = run.predictor.get_params()["dictionary__mass"]
-    groups = {}  # fit parameters -> masses, in the grid's order
+    base_params = run.predictor.get_params()
+    default_mass = base_params["dictionary__mass"]
+    grid_keys = {k for g in ([grid] if isinstance(grid, dict) else grid) for k in g}
+    grid_keys.discard("dictionary__mass")
+    groups = {}  # full fit parameters -> masses, in the grid's order (duplicates merged)
     for setting in ParameterGrid(grid):
-        setting = dict(setting)
+        setting = {k: base_params[k] for k in grid_keys} | dict(setting)
         mass = setting.pop("dictionary__mass", default_mass)
         masses = groups.setdefault(tuple(sorted(setting.items())), [])
         if mass not in masses:

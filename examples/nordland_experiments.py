@@ -1,0 +1,52 @@
+"""The paper's experiments on aligned frames (by default the shared Nordland 64x32 frames):
+train on the first pairs, evaluate on the rest, print and save the tables.
+
+    python examples/nordland_experiments.py [--data DIR] [--train 600] [--out results]
+        [--frames N] [--only seqslam brief pairs sweep]
+
+DIR holds one sub-folder per condition (default: $SPACP_DATA/nordland_64x32).
+"""
+
+import argparse
+import os
+from pathlib import Path
+
+from spacp import experiments
+from spacp._io import write_bytes_atomic
+from spacp.datasets import load_aligned
+
+RUNS = {
+    "seqslam": experiments.seqslam_sequence_lengths,
+    "brief": experiments.brief_gist_variants,
+    "pairs": experiments.season_pairs,
+    "sweep": experiments.parameter_sweep,
+}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", default=None)
+    parser.add_argument("--train", type=int, default=600)
+    parser.add_argument("--frames", type=int, default=None, help="use only the first frames")
+    parser.add_argument("--out", default="results")
+    parser.add_argument("--only", nargs="+", choices=sorted(RUNS), default=sorted(RUNS))
+    parser.add_argument("--n-jobs", type=int, default=None)
+    args = parser.parse_args(argv)
+    data = Path(args.data) if args.data else Path(os.environ.get("SPACP_DATA", "../shared/data"))
+    if (data / "nordland_64x32").is_dir():
+        data = data / "nordland_64x32"
+    dataset = load_aligned(data)
+    if args.frames:
+        dataset = dataset.subset(slice(0, args.frames))
+    out = Path(args.out)
+    for name in args.only:
+        table = RUNS[name](dataset, train=args.train, memory=str(out / "cache"),
+                           n_jobs=args.n_jobs)
+        text = f"## {table.name}\n\n{table.to_markdown()}\n"
+        print(text)
+        write_bytes_atomic(out / f"{table.name}.md", text.encode())
+        write_bytes_atomic(out / f"{table.name}.json", table.to_json(indent=1).encode())
+
+
+if __name__ == "__main__":
+    main()
