@@ -1,6 +1,30 @@
 """Per-image work through joblib, so that it runs on any joblib backend (Dask included)."""
 
+import multiprocessing
+
 from joblib import Parallel, delayed
+
+_worker_limited = False
+
+
+def _limit_worker_threads():
+    """In a worker process (loky, multiprocessing, a Dask worker), one BLAS and one OpenCV
+    thread: the workers are the parallelism, and nested thread pools oversubscribe the
+    cores (measured: up to 50x slower). The caller's own process is never changed."""
+    global _worker_limited
+    if _worker_limited or multiprocessing.parent_process() is None:
+        return
+    import cv2
+    from threadpoolctl import threadpool_limits
+
+    cv2.setNumThreads(1)
+    threadpool_limits(1)
+    _worker_limited = True
+
+
+def _call(function, *args):
+    _limit_worker_threads()
+    return function(*args)
 
 
 def parallel_map(function, arguments, n_jobs=None, verbose=0, progress=None):
@@ -11,7 +35,9 @@ def parallel_map(function, arguments, n_jobs=None, verbose=0, progress=None):
     function : callable (picklable for process backends)
     arguments : iterable of tuples
     n_jobs : int or None
-        None or 1 runs in this process, in order; otherwise joblib's ``Parallel``.
+        None or 1 runs in this process, in order; otherwise joblib's ``Parallel`` (with
+        the backend of any ``joblib.parallel_config`` around the call, Dask included);
+        worker processes run with one BLAS and one OpenCV thread each.
     verbose : int
         joblib's messages.
     progress : spacp._progress.Progress, optional
@@ -35,7 +61,8 @@ def parallel_map(function, arguments, n_jobs=None, verbose=0, progress=None):
             if progress is not None:
                 progress.update()
         return out
-    out = Parallel(n_jobs=n_jobs, verbose=verbose)(delayed(function)(*a) for a in arguments)
+    out = Parallel(n_jobs=n_jobs, verbose=verbose)(
+        delayed(_call)(function, *a) for a in arguments)
     if progress is not None:
         progress.update(len(out))
     return out

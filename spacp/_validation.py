@@ -69,13 +69,32 @@ def is_single_image(images):
     return False
 
 
+class _CheckedSequence(Sequence):
+    """An ImageSequence whose frames are checked when loaded, so that a long sequence is
+    never in memory at once (every frame has the sequence's size, so only values are
+    checked)."""
+
+    def __init__(self, sequence):
+        self.sequence = sequence
+        self.image_shape = sequence.image_shape
+
+    def __len__(self):
+        return len(self.sequence)
+
+    def __getitem__(self, index):
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(len(self)))]
+        return check_image(self.sequence[index], index)
+
+
 def check_images(images, name="images"):
     """Check a collection of images (or one image); return a list and whether it was single.
 
     Returns
     -------
-    images : list of ndarray
-        The checked images (views, never copies).
+    images : list of ndarray, or a lazy sequence
+        The checked images (views, never copies); an ImageSequence stays lazy: its frames
+        are loaded and checked when accessed.
     single : bool
         True if a single image was passed (the caller then returns a single result).
     """
@@ -88,7 +107,11 @@ def check_images(images, name="images"):
                 "list of images / an (n, H, W, 3) array"
             )
         seq = list(images)
-    elif isinstance(images, (ImageSequence, Sequence)) and not isinstance(images, (str, bytes)):
+    elif isinstance(images, ImageSequence):
+        if len(images) == 0:
+            raise ValueError(f"{name} is empty: at least one image is needed")
+        return _CheckedSequence(images), False  # lazy: frames load (and are checked) on access
+    elif isinstance(images, Sequence) and not isinstance(images, (str, bytes)):
         seq = images
     else:
         raise ValueError(
@@ -132,3 +155,10 @@ def as_memory(memory):
     from sklearn.utils.validation import check_memory
 
     return check_memory(os.fspath(memory) if isinstance(memory, os.PathLike) else memory)
+
+
+def image_shapes(images):
+    """The shape of every image of a checked collection, without loading a lazy one."""
+    if isinstance(images, _CheckedSequence):
+        return [tuple(images.image_shape)] * len(images)
+    return [im.shape for im in images]

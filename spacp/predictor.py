@@ -4,6 +4,7 @@ import numbers
 import os
 
 import numpy as np
+from joblib import effective_n_jobs
 from sklearn.base import BaseEstimator, TransformerMixin, clone
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import HasMethods
@@ -11,7 +12,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from ._parallel import parallel_map
 from ._progress import Progress
-from ._validation import as_memory, check_images, from_float, to_float_rgb
+from ._validation import as_memory, check_images, from_float, image_shapes, to_float_rgb
 from .descriptors import SuperpixelDescriptor
 from .dictionary import TranslationDictionary
 from .segmentation import SuperpixelSegmenter
@@ -175,7 +176,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     def _describe(self, images, what):
         args = (self.segmenter_, self.descriptor_)
         function = as_memory(self.memory).cache(_features)
-        with Progress(len(images), what, enabled=self.verbose > 0) as bar:
+        with Progress(len(images), what, enabled=self.verbose > 0 and what is not None) as bar:
             return parallel_map(function, (args + (im,) for im in images), self.n_jobs,
                                 progress=bar)
 
@@ -234,10 +235,10 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
             raise ValueError("X is a single image; fit needs a list of images")
         if len(src) != len(dst):
             raise ValueError(f"X has {len(src)} images but y has {len(dst)}: pairs must match")
-        for i, (a, b) in enumerate(zip(src, dst)):
-            if a.shape[:2] != b.shape[:2]:
-                raise ValueError(f"pair {i}: X[{i}] is {a.shape[1]}x{a.shape[0]} but y[{i}] is "
-                                 f"{b.shape[1]}x{b.shape[0]}; pairs must be pixel-aligned")
+        for i, (a, b) in enumerate(zip(image_shapes(src), image_shapes(dst))):
+            if a[:2] != b[:2]:
+                raise ValueError(f"pair {i}: X[{i}] is {a[1]}x{a[0]} but y[{i}] is "
+                                 f"{b[1]}x{b[0]}; pairs must be pixel-aligned")
         self.segmenter_ = clone(self._stage("segmenter"))
         self.descriptor_ = clone(self._stage("descriptor"))
         vocabulary = self._stage("vocabulary")
@@ -262,12 +263,18 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
 
     # ------------------------------------------------------------------------- predict
     def _render(self, X, patches_of):
+        """Segment, describe and paint in chunks of images, so that only one chunk's
+        segmentations and descriptors are in memory at a time (the outputs are kept)."""
         images, single = check_images(X, "X")
-        features = self._describe(images, "predict")
+        chunk = max(8, 4 * effective_n_jobs(self.n_jobs))
         out = []
-        for image, f in zip(images, features):
-            painted = paint(f.segmentation, patches_of(f))
-            out.append(from_float(painted, like=image))
+        with Progress(len(images), "predict", enabled=self.verbose > 0) as bar:
+            for c in range(0, len(images), chunk):
+                part = images[c:c + chunk]
+                features = self._describe(part, None)
+                for image, f in zip(part, features):
+                    out.append(from_float(paint(f.segmentation, patches_of(f)), like=image))
+                bar.update(len(part))
         return out[0] if single else out
 
     def predict(self, X):

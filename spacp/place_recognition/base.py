@@ -78,9 +78,17 @@ class PlaceMatcher(BaseEstimator):
         """
         self._validate_params()
         images, _ = check_images(X, "X")
-        self.database_features_ = self._features(images)
+        self.database_features_ = self._chunked_features(images)
         self.n_database_ = len(images)
         return self
+
+    def _chunked_features(self, images, chunk=256):
+        """Features of chunks of images, so that a long lazy sequence is never all in
+        memory (only its features are)."""
+        if len(images) <= chunk:
+            return self._features(list(images))
+        return np.concatenate([self._features(images[c:c + chunk])
+                               for c in range(0, len(images), chunk)])
 
     def transform(self, X):
         """The features of images, as the matcher compares them.
@@ -95,7 +103,7 @@ class PlaceMatcher(BaseEstimator):
         """
         self._validate_params()
         images, _ = check_images(X, "X")
-        return self._features(images)
+        return self._chunked_features(images)
 
     def decision_function(self, X):
         """Similarity of every query to every database image, higher = more similar.
