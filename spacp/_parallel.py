@@ -10,7 +10,7 @@ _worker_limited = False
 def _limit_worker_threads():
     """In a worker process (loky, multiprocessing, a Dask worker), one BLAS and one OpenCV
     thread: the workers are the parallelism, and nested thread pools oversubscribe the
-    cores (measured: up to 50x slower). The caller's own process is never changed."""
+    cores (reported: up to 50x slower). The caller's own process is never changed."""
     global _worker_limited
     if _worker_limited or multiprocessing.parent_process() is None:
         return

@@ -114,17 +114,17 @@ def _cmd_demo(args):
 def _cmd_fit(args):
     import shutil
 
-    from .datasets import load_sequence
+    from .datasets import load_aligned
     from .experiments import default_predictor
     from .persistence import save
 
     out = Path(args.output)
     if out.is_dir():
         raise ValueError(f"-o {out} is a folder; give the model file to write")
-    X, y = load_sequence(args.source), load_sequence(args.target)
-    if len(X) != len(y):
-        raise ValueError(f"--source {args.source} holds {len(X)} images but --target "
-                         f"{args.target} holds {len(y)}: the pairs must match")
+    pairs = load_aligned({"--source": args.source, "--target": args.target},
+                         on_error=args.on_error)
+    X, y = pairs["--source"], pairs["--target"]
+    _report_skipped(X, y)
     cache = Path(args.cache) if args.cache else out.with_name(out.name + ".cache")
     acp = default_predictor(X.image_shape, len(X), random_state=args.seed, memory=str(cache),
                             n_jobs=args.n_jobs, verbose=0 if args.quiet else 1)
@@ -145,20 +145,30 @@ def _cmd_fit(args):
     return 0
 
 
-def _predict_folder(model, in_dir, out_dir, mass=None, n_jobs=None, quiet=False, batch=16):
+def _report_skipped(*sequences):
+    for seq in sequences:
+        for path, reason in seq.skipped:
+            print(f"skipped {path}: {reason}", file=sys.stderr)
+
+
+def _predict_folder(model, in_dir, out_dir, mass=None, n_jobs=None, quiet=False, batch=16,
+                    on_error="raise"):
     """Predict every image of in_dir into out_dir (same names, PNG), skipping those already
     written: an interrupted run resumes. Returns (written, skipped)."""
     from ._io import write_image
     from ._progress import Progress
     from .datasets import load_sequence
 
-    images = load_sequence(in_dir)
+    images = load_sequence(in_dir, on_error=on_error)
+    _report_skipped(images)
     out_dir = Path(out_dir)
     if out_dir.resolve() == Path(in_dir).resolve():
         raise ValueError(f"OUT_DIR {out_dir} is IN_DIR: predictions would replace the inputs")
     model.set_params(n_jobs=n_jobs, verbose=0)
     if mass is not None:
         model.set_params(dictionary__mass=mass)
+    for stale in out_dir.glob(".*.tmp"):  # left by a killed run (atomic writes)
+        stale.unlink()
     targets = [out_dir / (Path(name).stem + ".png") for name in images.names]
     todo = [i for i, t in enumerate(targets) if not t.exists()]
     with Progress(len(images), "predict", enabled=not quiet) as bar:
@@ -176,7 +186,8 @@ def _cmd_predict(args):
 
     model = load(args.model)
     written, skipped = _predict_folder(model, args.in_dir, args.out_dir, mass=args.mass,
-                                       n_jobs=args.n_jobs, quiet=args.quiet)
+                                       n_jobs=args.n_jobs, quiet=args.quiet,
+                                       on_error=args.on_error)
     print(f"predicted {written} images into {args.out_dir} ({skipped} already there)")
     return 0
 
@@ -231,7 +242,8 @@ def _cmd_experiment(args):
     from ._io import write_bytes_atomic
     from .datasets import load_aligned
 
-    dataset = load_aligned(args.data, check="first")
+    dataset = load_aligned(args.data, check="first", on_error=args.on_error)
+    _report_skipped(*dataset.sequences.values())
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     function = getattr(experiments, _EXPERIMENTS[args.name])
@@ -311,6 +323,9 @@ def build_parser():
     p.add_argument("--n-jobs", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--on-error", choices=["raise", "skip"], default="raise",
+                   help="an unreadable image: stop with an error naming it (default), or "
+                   "skip it with a warning")
     p.set_defaults(func=_cmd_fit)
 
     p = sub.add_parser("predict", help="predict a folder of images with a model",
@@ -323,6 +338,9 @@ def build_parser():
     p.add_argument("--mass", type=_mass, default=None, help="override the model's mass")
     p.add_argument("--n-jobs", type=int, default=None)
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--on-error", choices=["raise", "skip"], default="raise",
+                   help="an unreadable image: stop with an error naming it (default), or "
+                   "skip it with a warning")
     p.set_defaults(func=_cmd_predict)
 
     p = sub.add_parser("evaluate", help="place recognition between two aligned folders",
@@ -359,6 +377,9 @@ def build_parser():
     p.add_argument("--n-jobs", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--on-error", choices=["raise", "skip"], default="raise",
+                   help="an unreadable image: stop with an error naming it (default), or "
+                   "skip it with a warning")
     p.set_defaults(func=_cmd_experiment)
 
     p = sub.add_parser("route", help="write the built-in route to a folder (and a montage)",

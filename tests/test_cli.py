@@ -128,7 +128,7 @@ def test_fit_rejects_unpaired_folders(route_dir, tmp_path, capsys):
         write_image(tmp_path / "few" / f"{i}.png", np.zeros((48, 85, 3), np.uint8))
     assert main(["fit", "--source", str(route_dir / "spring"), "--target", str(tmp_path / "few"),
                  "-o", str(tmp_path / "m.spacp"), "--quiet"]) == 2
-    assert "holds 24 images but --target" in capsys.readouterr().err
+    assert "--source: 24 in" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["fit", "--source", "a", "--target", "b", "-o", "m", "--mass", "2"])
     assert "mass must be" in capsys.readouterr().err

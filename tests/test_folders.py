@@ -125,3 +125,59 @@ def test_real_nordland_frames(nordland_small):
 def test_real_large_frames(nordland_large):
     assert nordland_large.image_shape == (480, 854, 3)
     assert nordland_large.n_frames == 20
+
+
+def _folder_with_bad_files(root, n=6):
+    from spacp._io import write_image
+
+    for i in range(n):
+        write_image(root / f"{i:05d}.png", np.full((8, 10, 3), 10 * i, np.uint8))
+    good = (root / "00002.png").read_bytes()
+    (root / "00002.png").write_bytes(good[: len(good) // 2])  # truncated
+    (root / "00004.png").write_bytes(b"this is not a png")     # corrupt
+    return root
+
+
+def test_corrupt_files_are_named_or_skipped(tmp_path):
+    from spacp.datasets import load_sequence
+
+    folder = _folder_with_bad_files(tmp_path / "a")
+    with pytest.raises(ValueError, match="00002.png"):
+        load_sequence(folder)
+    with pytest.warns(UserWarning) as caught:
+        seq = load_sequence(folder, on_error="skip")
+    assert [str(w.message).split(":")[0].rsplit("/", 1)[-1] for w in caught] == [
+        "00002.png", "00004.png"]
+    assert seq.names == ("00000.png", "00001.png", "00003.png", "00005.png")
+    assert [p.rsplit("/", 1)[-1] for p, _ in seq.skipped] == ["00002.png", "00004.png"]
+    assert int(seq[2][0, 0, 0]) == 30
+    # lazily checked: the error names the file when the frame is used
+    lazy = load_sequence(folder, check="first")
+    with pytest.raises(ValueError, match="00004.png"):
+        lazy[4]
+
+
+def test_aligned_skip_drops_the_frame_everywhere(tmp_path):
+    from spacp._io import write_image
+    from spacp.datasets import load_aligned
+
+    _folder_with_bad_files(tmp_path / "summer")
+    for i in range(6):
+        write_image(tmp_path / "winter" / f"{i:05d}.png", np.full((8, 10, 3), i, np.uint8))
+    with pytest.warns(UserWarning):
+        d = load_aligned(tmp_path, on_error="skip")
+    assert d.n_frames == 4 and d["winter"].names == d["summer"].names
+    assert any("another condition" in r for _, r in d["winter"].skipped)
+    with pytest.raises(ValueError, match="00002.png"):
+        load_aligned(tmp_path)
+
+
+def test_predictor_names_a_corrupt_frame_found_late(tmp_path):
+    from spacp import AppearanceChangePredictor
+    from spacp.datasets import load_sequence
+
+    seq = load_sequence(_folder_with_bad_files(tmp_path / "a"), check="first")
+    acp = AppearanceChangePredictor().set_params(segmenter__n_segments=4,
+                                                 vocabulary__n_words=2)
+    with pytest.raises(ValueError, match="00002.png"):
+        acp.fit(seq, seq)

@@ -51,7 +51,7 @@ def _list_images(folder):
     return sorted(files, key=lambda p: _natural_key(p.name))
 
 
-def load_sequence(folder, *, check="all"):
+def load_sequence(folder, *, check="all", on_error="raise"):
     """The images of a folder as a lazily loaded :class:`ImageSequence`, in natural order.
 
     Files are ordered by their names with numbers compared as numbers (``img2.png`` before
@@ -67,6 +67,10 @@ def load_sequence(folder, *, check="all"):
         unreadable or differently sized file is reported before any work starts;
         ``"first"`` reads only the first image now and checks every other when it is
         loaded. Either way, frames are loaded again when accessed.
+    on_error : {"raise", "skip"}, default="raise"
+        What an unreadable, truncated or differently sized file does: raise an error that
+        names it, or (reading every file now) leave it out with a warning, recorded in the
+        sequence's ``skipped`` (``(path, reason)`` pairs).
 
     Returns
     -------
@@ -92,28 +96,56 @@ def load_sequence(folder, *, check="all"):
     >>> seq.names, int(seq[2][0, 0, 0])
     (('frame1.png', 'frame2.png', 'frame10.png'), 10)
     """
-    if check not in _CHECKS:
-        raise ValueError(f"check must be one of {_CHECKS}, got {check!r}")
-    paths = _list_images(folder)
-    first, notes = decode_image(paths[0])
-    shape = first.shape
-    notes = set(notes)
-    if check == "all":
-        for path in paths[1:]:
-            image, more = decode_image(path)
-            notes.update(more)
-            if image.shape != shape:
-                raise ImageReadError(
-                    f"{path} is {image.shape[1]}x{image.shape[0]} pixels but {paths[0].name} "
-                    f"(the first image of {folder}) is {shape[1]}x{shape[0]}: every frame "
-                    "of a sequence must have the same size"
-                )
+    paths, shape, bad, notes = _scan(folder, check, on_error)
     for note in sorted(notes):
         warnings.warn(f"images in {folder}: {_NOTES[note]}", UserWarning, stacklevel=2)
-    return ImageSequence(_FileLoader(tuple(paths), shape), [p.name for p in paths], shape)
+    return _sequence(paths, shape, bad, {p for p, _, _ in bad})
 
 
-def load_aligned(folders, *, check="all", name=""):
+_ON_ERROR = ("raise", "skip")
+
+
+def _scan(folder, check, on_error):
+    """The image files of a folder, their common shape, the unreadable ones (position,
+    path, reason) and the conversion notes. ``on_error="skip"`` reads every file."""
+    if check not in _CHECKS:
+        raise ValueError(f"check must be one of {_CHECKS}, got {check!r}")
+    if on_error not in _ON_ERROR:
+        raise ValueError(f"on_error must be one of {_ON_ERROR}, got {on_error!r}")
+    paths = _list_images(folder)
+    to_read = paths if (check == "all" or on_error == "skip") else paths[:1]
+    shape, first, bad, notes = None, None, [], set()
+    for pos, path in enumerate(to_read):
+        try:
+            image, more = decode_image(path)
+            if shape is not None and image.shape != shape:
+                raise ImageReadError(
+                    f"{path} is {image.shape[1]}x{image.shape[0]} pixels but {first.name} "
+                    f"(the first image of {folder}) is {shape[1]}x{shape[0]}: every frame "
+                    "of a sequence must have the same size")
+        except ImageReadError as exc:
+            if on_error == "raise":
+                raise
+            bad.append((pos, path, str(exc)))
+            warnings.warn(f"skipped {path}: {exc}", UserWarning, stacklevel=3)
+            continue
+        if shape is None:
+            shape, first = image.shape, path
+        notes.update(more)
+    if shape is None:
+        raise ImageReadError(f"no image in {folder} could be read")
+    return paths, shape, bad, notes
+
+
+def _sequence(paths, shape, skipped, drop):
+    keep = [i for i in range(len(paths)) if i not in drop]
+    seq = ImageSequence(_FileLoader(tuple(paths), shape), [p.name for p in paths], shape,
+                        indices=keep)
+    seq.skipped = tuple((str(path), reason) for _, path, reason in skipped)
+    return seq
+
+
+def load_aligned(folders, *, check="all", name="", on_error="raise"):
     """Pixel-aligned sequences of several conditions from one folder per condition.
 
     Frame ``i`` of every folder (in natural filename order) must show the same place:
@@ -128,6 +160,9 @@ def load_aligned(folders, *, check="all", name=""):
         As in :func:`load_sequence`.
     name : str, optional
         A label for reports.
+    on_error : {"raise", "skip"}, default="raise"
+        As in :func:`load_sequence`; a frame skipped in one condition is left out of every
+        condition (alignment is by position), and each sequence's ``skipped`` says why.
 
     Returns
     -------
@@ -158,7 +193,25 @@ def load_aligned(folders, *, check="all", name=""):
     if not isinstance(folders, Mapping) or not folders:
         raise ValueError("folders must be a folder of condition sub-folders or a non-empty "
                          "mapping {condition: folder}")
-    sequences = {str(c): load_sequence(f, check=check) for c, f in folders.items()}
+    if on_error == "skip":
+        scans = {str(c): _scan(f, check, on_error) for c, f in folders.items()}
+        n_files = {c: len(s[0]) for c, s in scans.items()}
+        if len(set(n_files.values())) != 1:
+            raise ValueError(
+                "aligned conditions must hold the same number of images, got "
+                + ", ".join(f"{c}: {n} in {folders[c]}" for c, n in n_files.items()))
+        drop = {pos for s in scans.values() for pos, _, _ in s[2]}
+        sequences = {}
+        for c, (paths, shape, bad, notes) in scans.items():
+            own = {pos for pos, _, _ in bad}
+            others = [(pos, paths[pos], "left out: its frame is unreadable in another "
+                       "condition") for pos in sorted(drop - own)]
+            sequences[c] = _sequence(paths, shape, bad + others, drop)
+            for note in sorted(notes):
+                warnings.warn(f"images in {folders[c]}: {_NOTES[note]}", UserWarning,
+                              stacklevel=2)
+    else:
+        sequences = {str(c): load_sequence(f, check=check) for c, f in folders.items()}
     counts = {c: len(s) for c, s in sequences.items()}
     if len(set(counts.values())) != 1:
         raise ValueError(

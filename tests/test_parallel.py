@@ -1,0 +1,74 @@
+"""Determinism for every n_jobs and backend, Dask included (the `distributed` extra)."""
+
+import numpy as np
+import pytest
+from joblib import parallel_config
+
+from spacp import AppearanceChangePredictor, HierarchicalVocabulary
+from spacp.place_recognition import BriefGist, SeqSLAM
+
+
+@pytest.fixture(scope="module")
+def data(small_route):
+    return list(small_route["summer"][:24]), list(small_route["winter"][:24])
+
+
+def _fit(X, y, **kw):
+    return AppearanceChangePredictor(random_state=3, **kw).set_params(
+        segmenter__n_segments=80, vocabulary__n_words=81).fit(X[:16], y[:16])
+
+
+def _assert_same_model(a, b, queries):
+    for va, vb in ((a.vocabulary_source_, b.vocabulary_source_),
+                   (a.vocabulary_target_, b.vocabulary_target_)):
+        np.testing.assert_array_equal(va.cluster_centers_, vb.cluster_centers_)
+        np.testing.assert_array_equal(va.labels_, vb.labels_)
+        np.testing.assert_array_equal(va.word_patches_, vb.word_patches_)
+    assert (a.dictionary_.counts_ != b.dictionary_.counts_).nnz == 0
+    for pa, pb in zip(a.predict(queries), b.predict(queries)):
+        np.testing.assert_array_equal(pa, pb)
+
+
+@pytest.fixture(scope="module")
+def serial(data):
+    return _fit(*data, n_jobs=1)
+
+
+@pytest.mark.parametrize("n_jobs", [2, -1])
+def test_predictor_is_bit_identical_for_every_n_jobs(data, serial, n_jobs):
+    _assert_same_model(serial, _fit(*data, n_jobs=n_jobs), data[0][16:])
+
+
+def test_threading_backend_is_bit_identical(data, serial):
+    with parallel_config(backend="threading"):
+        _assert_same_model(serial, _fit(*data, n_jobs=2), data[0][16:])
+
+
+def test_vocabulary_words_do_not_depend_on_n_jobs():
+    X = np.random.default_rng(0).random((3000, 20)).astype(np.float32)
+    a = HierarchicalVocabulary(n_words=256, random_state=0, n_jobs=1).fit(X)
+    b = HierarchicalVocabulary(n_words=256, random_state=0, n_jobs=2).fit(X)
+    np.testing.assert_array_equal(a.cluster_centers_, b.cluster_centers_)
+    np.testing.assert_array_equal(a.predict(X), b.predict(X))
+
+
+def test_matches_do_not_depend_on_n_jobs(data):
+    db, q = data[1], data[0]
+    a = SeqSLAM(ds=4, n_jobs=1).fit(db).predict(q)
+    b = SeqSLAM(ds=4, n_jobs=2).fit(db).predict(q)
+    np.testing.assert_array_equal(a.index, b.index)
+    np.testing.assert_array_equal(a.score, b.score)
+
+
+def test_dask_cluster_gives_identical_results(data, serial):
+    """joblib's dask backend on a LocalCluster: no spacp code knows about Dask."""
+    distributed = pytest.importorskip("dask.distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster):
+        with parallel_config(backend="dask"):
+            model = _fit(*data, n_jobs=2)
+            _assert_same_model(serial, model, data[0][16:])
+            matches = BriefGist().fit(data[1]).predict(model.predict(data[0][16:]))
+    expected = BriefGist().fit(data[1]).predict(serial.predict(data[0][16:]))
+    np.testing.assert_array_equal(matches.index, expected.index)
