@@ -35,9 +35,16 @@ class _Upscaled:
 
 
 def _sequence(route, condition, start, stop, size=(480, 854)):
+    import importlib
+    import os
+    import sys
+
     from spacp.datasets import ImageSequence
 
-    seq = ImageSequence(_Upscaled(route, condition, size), [f"{i:05d}" for i in range(route.n_frames)],
+    # the loader travels to joblib's workers, which import it by module name
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    loader = importlib.import_module("bench_scale")._Upscaled
+    seq = ImageSequence(loader(route, condition, size), [f"{i:05d}" for i in range(route.n_frames)],
                         size + (3,))
     return seq[start:stop]
 

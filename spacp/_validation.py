@@ -72,19 +72,34 @@ def is_single_image(images):
 class _CheckedSequence(Sequence):
     """An ImageSequence whose frames are checked when loaded, so that a long sequence is
     never in memory at once (every frame has the sequence's size, so only values are
-    checked)."""
+    checked). Slices stay lazy; ``offset`` keeps the frame numbers of error messages those
+    of the caller's sequence."""
 
-    def __init__(self, sequence):
+    def __init__(self, sequence, offset=0):
         self.sequence = sequence
+        self.offset = offset
         self.image_shape = sequence.image_shape
+
+    @property
+    def loads_cheaply_elsewhere(self):
+        """True if sending the sequence to a worker costs little (it loads frames from
+        files or renders them), False for a sequence over an in-memory array."""
+        from .datasets.sequence import _ArrayLoader
+
+        return not isinstance(self.sequence._loader, _ArrayLoader)
 
     def __len__(self):
         return len(self.sequence)
 
     def __getitem__(self, index):
         if isinstance(index, slice):
-            return [self[i] for i in range(*index.indices(len(self)))]
-        return check_image(self.sequence[index], index)
+            start, _, step = index.indices(len(self))
+            if step != 1:
+                return [self[i] for i in range(*index.indices(len(self)))]
+            return _CheckedSequence(self.sequence[index], self.offset + start)
+        if index < 0:
+            index += len(self)
+        return check_image(self.sequence[index], self.offset + index)
 
 
 def check_images(images, name="images"):

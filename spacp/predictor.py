@@ -35,6 +35,12 @@ def _features(segmenter, descriptor, image):
     return SuperpixelFeatures(seg, descriptor.transform(seg))
 
 
+def _features_of_frame(segmenter, descriptor, images, index, memory):
+    """Load frame ``index`` of a lazy sequence where this runs (a worker), then describe it
+    through the cache (keyed by the image, as when the caller loads it)."""
+    return memory.cache(_features)(segmenter, descriptor, images[index])
+
+
 class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     """Predict how images would look under another condition (SP-ACP).
 
@@ -175,10 +181,17 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     # ------------------------------------------------------------------------- helpers
     def _describe(self, images, what):
         args = (self.segmenter_, self.descriptor_)
-        function = as_memory(self.memory).cache(_features)
+        memory = as_memory(self.memory)
+        parallel = self.n_jobs not in (None, 1) and len(images) > 1
+        if parallel and getattr(images, "loads_cheaply_elsewhere", False):
+            # lazy frames (files, the rendered route): the workers load them themselves
+            function = _features_of_frame
+            tasks = (args + (images, i, memory) for i in range(len(images)))
+        else:
+            function = memory.cache(_features)
+            tasks = (args + (im,) for im in images)
         with Progress(len(images), what, enabled=self.verbose > 0 and what is not None) as bar:
-            return parallel_map(function, (args + (im,) for im in images), self.n_jobs,
-                                progress=bar)
+            return parallel_map(function, tasks, self.n_jobs, progress=bar)
 
     def _mass(self):
         return self._stage("dictionary").mass
@@ -270,11 +283,11 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         out = []
         with Progress(len(images), "predict", enabled=self.verbose > 0) as bar:
             for c in range(0, len(images), chunk):
-                part = images[c:c + chunk]
-                features = self._describe(part, None)
-                for image, f in zip(part, features):
+                features = self._describe(images[c:c + chunk], None)
+                for f in features:
+                    image = f.segmentation.image
                     out.append(from_float(paint(f.segmentation, patches_of(f)), like=image))
-                bar.update(len(part))
+                bar.update(len(features))
         return out[0] if single else out
 
     def predict(self, X):

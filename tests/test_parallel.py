@@ -72,3 +72,26 @@ def test_dask_cluster_gives_identical_results(data, serial):
             matches = BriefGist().fit(data[1]).predict(model.predict(data[0][16:]))
     expected = BriefGist().fit(data[1]).predict(serial.predict(data[0][16:]))
     np.testing.assert_array_equal(matches.index, expected.index)
+
+
+def test_lazy_sequences_load_in_the_workers_with_identical_results(data, serial, tmp_path):
+    """A lazily rendered route and a folder of files are sent to the workers as sequences
+    (each worker renders or reads its frames): the same model as from in-memory lists."""
+    from spacp._io import write_image
+    from spacp.datasets import load_aligned, make_route
+
+    lazy = make_route(n_frames=60, image_size=(60, 107), random_state=0, lazy=True)
+    X, y = lazy["summer"][:16], lazy["winter"][:16]
+    model = AppearanceChangePredictor(random_state=3, n_jobs=2).set_params(
+        segmenter__n_segments=80, vocabulary__n_words=81).fit(X, y)
+    _assert_same_model(serial, model, data[0][16:])
+    for c in ("summer", "winter"):
+        for i, im in enumerate(lazy[c][:16]):
+            write_image(tmp_path / c / f"{i:03d}.png", im)
+    files = load_aligned(tmp_path)
+    model = AppearanceChangePredictor(random_state=3, n_jobs=2, memory=tmp_path / "cache")
+    model = model.set_params(segmenter__n_segments=80, vocabulary__n_words=81).fit(
+        files["summer"], files["winter"])
+    _assert_same_model(serial, model, data[0][16:])
+    np.testing.assert_array_equal(np.stack(model.predict(lazy["summer"][16:20])),
+                                  np.stack(serial.predict(data[0][16:20])))

@@ -160,3 +160,13 @@ def test_difference_matrix_is_sad_for_any_block_shape(n_jobs):
     a, b = m.predict(qry), serial.predict(qry)
     np.testing.assert_array_equal(a.index, b.index)
     np.testing.assert_array_equal(a.score, b.score)
+
+
+def test_lazy_database_features_in_workers_equal_serial():
+    from spacp.datasets import make_route
+
+    lazy = make_route(n_frames=300, image_size=(32, 64), conditions=("summer",),
+                      random_state=0, lazy=True)["summer"]
+    a = SeqSLAM(ds=4, n_jobs=2).transform(lazy)
+    b = SeqSLAM(ds=4, n_jobs=1).transform(list(lazy))
+    np.testing.assert_array_equal(a, b)

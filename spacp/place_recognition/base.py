@@ -6,6 +6,7 @@ import numpy as np
 from sklearn.base import BaseEstimator
 from sklearn.utils.validation import check_is_fitted
 
+from .._parallel import parallel_map
 from .._validation import check_images
 
 __all__ = ["Matches", "PlaceMatcher"]
@@ -38,6 +39,10 @@ class Matches:
     def n_candidates(self):
         """Queries that have a candidate."""
         return int(np.sum(~np.isnan(self.score)))
+
+
+def _features_of_chunk(matcher, images):
+    return matcher._features(list(images))
 
 
 class PlaceMatcher(BaseEstimator):
@@ -84,11 +89,18 @@ class PlaceMatcher(BaseEstimator):
 
     def _chunked_features(self, images, chunk=256):
         """Features of chunks of images, so that a long lazy sequence is never all in
-        memory (only its features are)."""
+        memory (only its features are). A lazy sequence of files or rendered frames, with
+        ``n_jobs`` > 1, is loaded and reduced to features in joblib workers."""
         if len(images) <= chunk:
             return self._features(list(images))
-        return np.concatenate([self._features(images[c:c + chunk])
-                               for c in range(0, len(images), chunk)])
+        n_jobs = getattr(self, "n_jobs", None)
+        starts = range(0, len(images), chunk)
+        if n_jobs not in (None, 1) and getattr(images, "loads_cheaply_elsewhere", False):
+            parts = parallel_map(_features_of_chunk, ((self, images[c:c + chunk]) for c in starts),
+                                 n_jobs)
+        else:
+            parts = [self._features(list(images[c:c + chunk])) for c in starts]
+        return np.concatenate(parts)
 
     def transform(self, X):
         """The features of images, as the matcher compares them.
