@@ -257,6 +257,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         vocabulary = self._stage("vocabulary")
         self.vocabulary_source_ = clone(vocabulary)
         self.vocabulary_target_ = clone(vocabulary)
+        if self.verbose > 0:  # progress of the k-means levels and the word patches
+            self.vocabulary_source_.set_params(verbose=self.verbose)
+            self.vocabulary_target_.set_params(verbose=self.verbose)
         if self.random_state is not None:
             seeds = check_random_state(self.random_state).randint(0, 2**31 - 1, size=2)
             self.vocabulary_source_.set_params(random_state=int(seeds[0]))

@@ -16,6 +16,7 @@ from sklearn.model_selection import ParameterGrid
 from .._validation import as_memory
 
 from .._progress import Progress
+from ..metrics import PlaceRecognitionScorer
 from ..place_recognition import BriefGist, SeqSLAM
 from ._protocol import (
     check_dataset, curve, fit_timed, predictor_info, prepare_predictor, row_metrics, split,
@@ -208,17 +209,18 @@ def _sweep_grid(predictor):
 
 def _fit_and_score(predictor, fit_params, masses, X, y, queries, database, matcher, tolerance,
                    runtime):
-    """Fit one setting, then score every translation mass (no refit: the mass is read at
-    prediction time). Module level, so that joblib.Memory can keep its result; ``runtime``
+    """Fit one setting, then score every translation mass with the place-recognition
+    scorer (no refit: the mass is read at prediction time). Module level, so that joblib.Memory can keep its result; ``runtime``
     (memory, n_jobs, verbose) is not part of the cache key."""
     acp = clone(predictor).set_params(**fit_params, **runtime)
     t = time.perf_counter()
     acp.fit(X, y)
     fit_seconds = time.perf_counter() - t
+    scorer = PlaceRecognitionScorer(matcher, tolerance=tolerance)
     out = []
     for mass in masses:
         acp.set_params(dictionary__mass=mass)
-        c = curve(matcher, database, acp.predict(queries), tolerance)
+        c = scorer.curve(acp, queries, database)
         out.append(({**row_metrics(c), "n_words_": int(acp.vocabulary_source_.n_words_),
                      "fit_seconds": round(fit_seconds, 3)}, c))
     return out
