@@ -9,6 +9,7 @@ from sklearn.base import BaseEstimator
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted
 
+from ._parallel import parallel_map
 from .vocabulary import WordMap
 
 __all__ = ["TranslationDictionary", "apply_mass"]
@@ -61,6 +62,22 @@ def apply_mass(probabilities, mass):
     return sparse.csr_matrix(sparse.diags(scale) @ out)
 
 
+def _count_pairs(pairs, n_a, n_b):
+    """The co-occurrence counts of a chunk of pairs (source labels, source words, target
+    labels, target words, target segment count), as a sparse matrix."""
+    rows, cols, vals = [], [], []
+    for la, wa, lb, wb, nb_seg in pairs:
+        pair = la.ravel().astype(np.int64) * nb_seg + lb.ravel()
+        uniq, count = np.unique(pair, return_counts=True)
+        rows.append(wa[uniq // nb_seg])
+        cols.append(wb[uniq % nb_seg])
+        vals.append(count)
+    m = sparse.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                          shape=(n_a, n_b)).tocsr()
+    m.sum_duplicates()
+    return m
+
+
 class TranslationDictionary(BaseEstimator):
     """Pixel co-occurrences of the words of two conditions, and the mass rule to translate.
 
@@ -78,6 +95,8 @@ class TranslationDictionary(BaseEstimator):
         Probability mass of the translations kept: the smallest set of most probable target
         words holding this much; 1.0 keeps all (the paper's default), "wta" only the most
         probable (winner takes all).
+    n_jobs : int or None, default=None
+        Image pairs counted in parallel through joblib (in chunks of 32 pairs).
 
     Attributes
     ----------
@@ -106,10 +125,12 @@ class TranslationDictionary(BaseEstimator):
 
     _parameter_constraints = {
         "mass": [Interval(numbers.Real, 0, 1, closed="right"), StrOptions({"wta"})],
+        "n_jobs": [numbers.Integral, None],
     }
 
-    def __init__(self, mass=1.0):
+    def __init__(self, mass=1.0, n_jobs=None):
         self.mass = mass
+        self.n_jobs = n_jobs
 
     def fit(self, source_word_maps, target_word_maps, source_centers=None, target_centers=None):
         """Count the pixel co-occurrences of source and target words over aligned pairs.
@@ -148,7 +169,7 @@ class TranslationDictionary(BaseEstimator):
                 if not isinstance(m, WordMap):
                     raise ValueError(f"{name}_word_maps[{i}] is a {type(m).__name__}, not a WordMap")
         n_a, n_b = src[0].n_words, dst[0].n_words
-        rows, cols, vals = [], [], []
+        pairs = []
         for i, (a, b) in enumerate(zip(src, dst)):
             for name, m, n in (("source", a, n_a), ("target", b, n_b)):
                 if m.n_words != n:
@@ -158,29 +179,19 @@ class TranslationDictionary(BaseEstimator):
             if la.shape != lb.shape:
                 raise ValueError(f"pair {i}: the source image is {la.shape[1]}x{la.shape[0]}, "
                                  f"the target {lb.shape[1]}x{lb.shape[0]}; pairs must be aligned")
-            nb_seg = b.segmentation.n_segments
-            pair = la.ravel().astype(np.int64) * nb_seg + lb.ravel()
-            uniq, count = np.unique(pair, return_counts=True)
-            rows.append(np.asarray(a.words)[uniq // nb_seg])
-            cols.append(np.asarray(b.words)[uniq % nb_seg])
-            vals.append(count)
-            if len(rows) >= 64:  # keep the lists short: sum duplicates as we go
-                rows, cols, vals = self._compact(rows, cols, vals, n_a, n_b)
-        rows, cols, vals = self._compact(rows, cols, vals, n_a, n_b)
-        self.counts_ = sparse.csr_matrix((vals[0], (rows[0], cols[0])), shape=(n_a, n_b), dtype=np.int64)
+            pairs.append((la, np.asarray(a.words), lb, np.asarray(b.words),
+                          b.segmentation.n_segments))
+        chunks = [(pairs[c:c + 32], n_a, n_b) for c in range(0, len(pairs), 32)]
+        parts = parallel_map(_count_pairs, chunks, self.n_jobs)
+        counts = parts[0]
+        for part in parts[1:]:
+            counts = counts + part  # integer sums: the same in any order
+        self.counts_ = sparse.csr_matrix(counts, dtype=np.int64)
         self.n_source_words_, self.n_target_words_ = n_a, n_b
         self.source_fallback_ = _fallback(self.counts_, source_centers)
         self.target_fallback_ = _fallback(self.counts_.T.tocsr(), target_centers)
         self._cache = {}
         return self
-
-    @staticmethod
-    def _compact(rows, cols, vals, n_a, n_b):
-        m = sparse.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                              shape=(n_a, n_b)).tocsr()
-        m.sum_duplicates()
-        m = m.tocoo()
-        return [m.row], [m.col], [m.data]
 
     def _effective_mass(self, mass):
         mass = self.mass if mass is None else mass

@@ -269,7 +269,10 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         self.vocabulary_source_.fit(f_src)
         self.vocabulary_target_.fit(f_dst)
         voc_s, voc_t = self.vocabulary_source_, self.vocabulary_target_
-        self.dictionary_ = clone(self._stage("dictionary")).fit(
+        dictionary = clone(self._stage("dictionary"))
+        if getattr(dictionary, "n_jobs", 0) is None:  # count the pairs with our workers
+            dictionary.set_params(n_jobs=self.n_jobs)
+        self.dictionary_ = dictionary.fit(
             voc_s.word_maps(f_src, voc_s.labels_), voc_t.word_maps(f_dst, voc_t.labels_),
             source_centers=self.vocabulary_source_.cluster_centers_,
             target_centers=self.vocabulary_target_.cluster_centers_,
