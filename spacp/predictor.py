@@ -1,5 +1,6 @@
 """SP-ACP: the appearance change predictor, composed of the four stages (no algorithm here)."""
 
+import copy
 import numbers
 import os
 
@@ -35,10 +36,24 @@ def _features(segmenter, descriptor, image):
     return SuperpixelFeatures(seg, descriptor.transform(seg))
 
 
-def _features_of_frame(segmenter, descriptor, images, index, memory):
-    """Load frame ``index`` of a lazy sequence where this runs (a worker), then describe it
-    through the cache (keyed by the image, as when the caller loads it)."""
-    return memory.cache(_features)(segmenter, descriptor, images[index])
+def _cached_features(segmenter, descriptor, memory, image):
+    return memory.cache(_features)(segmenter, descriptor, image)
+
+
+def _cached_features_of_frame(segmenter, descriptor, memory, images, index):
+    return _cached_features(segmenter, descriptor, memory, images[index])
+
+
+def _render_image(segmenter, descriptor, memory, vocabulary, table, image):
+    """One image, start to end where this runs: superpixels and descriptors (through the
+    cache), their words, and the patches ``table[word]`` painted into the superpixels."""
+    f = memory.cache(_features)(segmenter, descriptor, image)
+    painted = paint(f.segmentation, table[vocabulary.predict(f)])
+    return from_float(painted, like=image)
+
+
+def _render_frame(segmenter, descriptor, memory, vocabulary, table, images, index):
+    return _render_image(segmenter, descriptor, memory, vocabulary, table, images[index])
 
 
 class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
@@ -179,19 +194,23 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         return super().set_params(**params)
 
     # ------------------------------------------------------------------------- helpers
-    def _describe(self, images, what):
-        args = (self.segmenter_, self.descriptor_)
-        memory = as_memory(self.memory)
+    def _map_images(self, images, per_image, per_frame, extra, what):
+        """``per_image(segmenter, descriptor, memory, *extra, image)`` for every image,
+        through joblib; a lazy sequence of files or rendered frames goes to the workers
+        as it is (``per_frame(..., sequence, index)``: they load the frames themselves)."""
+        args = (self.segmenter_, self.descriptor_, as_memory(self.memory)) + tuple(extra)
         parallel = self.n_jobs not in (None, 1) and len(images) > 1
         if parallel and getattr(images, "loads_cheaply_elsewhere", False):
-            # lazy frames (files, the rendered route): the workers load them themselves
-            function = _features_of_frame
-            tasks = (args + (images, i, memory) for i in range(len(images)))
+            function = per_frame
+            tasks = (args + (images, i) for i in range(len(images)))
         else:
-            function = memory.cache(_features)
+            function = per_image
             tasks = (args + (im,) for im in images)
         with Progress(len(images), what, enabled=self.verbose > 0 and what is not None) as bar:
             return parallel_map(function, tasks, self.n_jobs, progress=bar)
+
+    def _describe(self, images, what):
+        return self._map_images(images, _cached_features, _cached_features_of_frame, (), what)
 
     def _mass(self):
         return self._stage("dictionary").mass
@@ -281,19 +300,22 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         return self
 
     # ------------------------------------------------------------------------- predict
-    def _render(self, X, patches_of):
-        """Segment, describe and paint in chunks of images, so that only one chunk's
-        segmentations and descriptors are in memory at a time (the outputs are kept)."""
+    def _render(self, X, vocabulary, table):
+        """Every image painted from ``table[its words]``, in chunks of images: each chunk
+        runs start to end in the workers (superpixels, descriptors, words, painting), so
+        that only the predictions come back and are kept."""
         images, single = check_images(X, "X")
-        chunk = max(8, 4 * effective_n_jobs(self.n_jobs))
+        chunk = max(8, 16 * effective_n_jobs(self.n_jobs))
+        # what the workers need of the vocabulary: the tree, not the training words
+        quantiser = copy.copy(vocabulary)
+        for name in ("labels_", "word_patches_", "word_counts_"):
+            quantiser.__dict__.pop(name, None)
         out = []
         with Progress(len(images), "predict", enabled=self.verbose > 0) as bar:
             for c in range(0, len(images), chunk):
-                features = self._describe(images[c:c + chunk], None)
-                for f in features:
-                    image = f.segmentation.image
-                    out.append(from_float(paint(f.segmentation, patches_of(f)), like=image))
-                bar.update(len(features))
+                out += self._map_images(images[c:c + chunk], _render_image, _render_frame,
+                                        (quantiser, table), None)
+                bar.update(min(chunk, len(images) - c))
         return out[0] if single else out
 
     def predict(self, X):
@@ -323,7 +345,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         check_is_fitted(self, "dictionary_")
         mixed = self._mixed_patches(self.dictionary_._effective_mass(self._mass()))
         voc = self.vocabulary_source_
-        return self._render(X, lambda f: mixed[voc.predict(f)])
+        return self._render(X, voc, mixed)
 
     def transform(self, X):
         """The same as :meth:`predict`, so that the predictor chains in a Pipeline.
@@ -377,7 +399,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         if condition not in ("source", "target"):
             raise ValueError(f"condition must be 'source' or 'target', got {condition!r}")
         voc = self.vocabulary_source_ if condition == "source" else self.vocabulary_target_
-        return self._render(X, lambda f: voc.word_patches_[voc.predict(f)])
+        return self._render(X, voc, voc.word_patches_)
 
     def inverse(self):
         """A fitted predictor of the other direction, sharing the fitted vocabularies.
