@@ -28,7 +28,6 @@ from numba import njit
 from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import check_is_fitted
 
-from .._validation import check_images
 from ._preprocess import patch_normalise, thumbnail, to_grey_uint8
 from .base import Matches, PlaceMatcher
 
