@@ -111,9 +111,10 @@ def _case(fraction, n_jobs, queue):
     queries = _sequence(route, "spring", n_train, n_train + n_test)
     database = _sequence(route, "winter", n_train, n_train + n_test)
     t = time.perf_counter()
-    for i in range(10):
+    n_probe = min(10, n_train)
+    for i in range(n_probe):
         X[i], y[i]
-    render = (time.perf_counter() - t) / 10
+    render = (time.perf_counter() - t) / n_probe
     base = _rss_mb()
     monitor = _TreeMonitor()
     acp = AppearanceChangePredictor(n_jobs=n_jobs, random_state=0).set_params(
@@ -134,10 +135,14 @@ def _case(fraction, n_jobs, queue):
     match = time.perf_counter() - t
     f = precision_recall(m.score, m.index, database_places=np.arange(n_test)).max_f_score()
     n_desc = int(acp.vocabulary_source_.labels_.shape[0])
+    tree_peak = monitor.stop()
+    from joblib.externals.loky import get_reusable_executor
+
+    get_reusable_executor().shutdown(wait=True)  # so that this process can exit
     queue.put(dict(fraction=fraction, n_train=n_train, n_test=n_test, n_desc=n_desc,
                    words=int(acp.vocabulary_source_.n_words_), render=render, fit=fit,
                    predict=predict, match=match, rss_base=base, rss_fit=rss_fit,
-                   rss_peak=_rss_mb(), tree_peak=monitor.stop(), max_f=f))
+                   rss_peak=_rss_mb(), tree_peak=tree_peak, max_f=f))
 
 
 def main():
@@ -155,7 +160,9 @@ def main():
         p = ctx.Process(target=_case, args=(fraction, args.n_jobs, q))
         p.start()
         r = q.get()
-        p.join()
+        p.join(timeout=60)
+        if p.is_alive():
+            p.terminate()
         total = r["fit"] + r["predict"] + r["match"]
         print(f"| {fraction:.0%} | {r['n_train']} | {r['n_desc']:,} | {r['words']:,} | "
               f"{r['n_test']} | {r['fit']:.0f} | {r['predict']:.0f} | {r['match']:.1f} | "
