@@ -195,11 +195,9 @@ def _cmd_predict(args):
 def _cmd_evaluate(args):
     import json
 
-    import numpy as np
-
     from ._io import write_bytes_atomic
     from .datasets import load_sequence
-    from .metrics import precision_recall
+    from .metrics import aligned_curve
     from .place_recognition import BriefGist, FabMap, SeqSLAM
 
     database = load_sequence(args.database)
@@ -220,9 +218,7 @@ def _cmd_evaluate(args):
     matcher = {"seqslam": lambda: SeqSLAM(ds=args.ds, n_jobs=args.n_jobs),
                "brief-gist": BriefGist,
                "fabmap": lambda: FabMap(random_state=args.seed)}[args.matcher]()
-    m = matcher.fit(list(database)).predict(list(queries))
-    c = precision_recall(m.score, m.index, tolerance=args.tolerance,
-                         database_places=np.arange(len(database)))
+    c = aligned_curve(matcher, database, queries, args.tolerance)
     result = {"matcher": args.matcher, "params": {k: v for k, v in matcher.get_params().items()},
               "database": str(args.database), "queries": str(queries_dir),
               "model": args.model, "tolerance": args.tolerance,
@@ -239,7 +235,7 @@ def _cmd_evaluate(args):
 
 def _cmd_experiment(args):
     from . import experiments
-    from ._io import write_bytes_atomic
+    from ._io import atomic_path, write_bytes_atomic
     from .datasets import load_aligned
 
     dataset = load_aligned(args.data, check="first", on_error=args.on_error)
@@ -260,15 +256,27 @@ def _cmd_experiment(args):
 
         matplotlib.use("Agg")
         ax = table.plot(group="ds" if "ds" in table.columns else None)
-        tmp = out / f".{args.name}.tmp.png"
-        ax.figure.savefig(tmp, dpi=100)
-        tmp.replace(stem.with_suffix(".png"))
+        with atomic_path(stem.with_suffix(".png")) as tmp:
+            ax.figure.savefig(tmp, dpi=100, format="png")
         plotted = f", {stem.with_suffix('.png')}"
     except ImportError:
         plotted = " (no plot: matplotlib is not installed)"
     print(table.to_markdown())
     print(f"wrote {stem.with_suffix('.json')}, {stem.with_suffix('.md')}{plotted}")
     return 0
+
+
+def _run_options(p, seed=True, on_error=False):
+    """The options every long-running command shares."""
+    p.add_argument("--n-jobs", type=int, default=None,
+                   help="parallel jobs (joblib; default: one)")
+    if seed:
+        p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    if on_error:
+        p.add_argument("--on-error", choices=["raise", "skip"], default="raise",
+                       help="an unreadable image: stop with an error naming it (default), "
+                       "or skip it with a warning")
 
 
 def build_parser():
@@ -299,9 +307,7 @@ def build_parser():
                    help="built-in route length (default: 600)")
     p.add_argument("--size", type=_size, default=(120, 214),
                    help="built-in route HEIGHTxWIDTH (default: 120x214)")
-    p.add_argument("--n-jobs", type=int, default=None)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    _run_options(p)
     p.set_defaults(func=_cmd_demo)
 
     p = sub.add_parser("fit", help="train a predictor from aligned folders",
@@ -320,12 +326,7 @@ def build_parser():
     p.add_argument("--cache", default=None, help="cache folder (default: OUTPUT.cache, "
                    "removed after success)")
     p.add_argument("--keep-cache", action="store_true")
-    p.add_argument("--n-jobs", type=int, default=None)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--quiet", action="store_true")
-    p.add_argument("--on-error", choices=["raise", "skip"], default="raise",
-                   help="an unreadable image: stop with an error naming it (default), or "
-                   "skip it with a warning")
+    _run_options(p, on_error=True)
     p.set_defaults(func=_cmd_fit)
 
     p = sub.add_parser("predict", help="predict a folder of images with a model",
@@ -336,11 +337,7 @@ def build_parser():
     p.add_argument("in_dir")
     p.add_argument("out_dir")
     p.add_argument("--mass", type=_mass, default=None, help="override the model's mass")
-    p.add_argument("--n-jobs", type=int, default=None)
-    p.add_argument("--quiet", action="store_true")
-    p.add_argument("--on-error", choices=["raise", "skip"], default="raise",
-                   help="an unreadable image: stop with an error naming it (default), or "
-                   "skip it with a warning")
+    _run_options(p, seed=False, on_error=True)
     p.set_defaults(func=_cmd_predict)
 
     p = sub.add_parser("evaluate", help="place recognition between two aligned folders",
@@ -356,9 +353,7 @@ def build_parser():
     p.add_argument("--predictions", default=None,
                    help="folder for the predicted queries (default: OUT.predicted)")
     p.add_argument("--out", default=None, help="write the results as JSON")
-    p.add_argument("--n-jobs", type=int, default=None)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--quiet", action="store_true")
+    _run_options(p)
     p.set_defaults(func=_cmd_evaluate)
 
     p = sub.add_parser("experiment", help="one of the paper's experiments",
@@ -374,12 +369,7 @@ def build_parser():
     p.add_argument("--target", default="winter")
     p.add_argument("--train", type=_fraction_or_count, default=0.25)
     p.add_argument("--gap", type=int, default=0)
-    p.add_argument("--n-jobs", type=int, default=None)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--quiet", action="store_true")
-    p.add_argument("--on-error", choices=["raise", "skip"], default="raise",
-                   help="an unreadable image: stop with an error naming it (default), or "
-                   "skip it with a warning")
+    _run_options(p, on_error=True)
     p.set_defaults(func=_cmd_experiment)
 
     p = sub.add_parser("route", help="write the built-in route to a folder (and a montage)",

@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from ._imaging import image_grid
-from ._io import write_bytes_atomic, write_image
+from ._io import atomic_path, write_bytes_atomic, write_image
 from ._progress import Progress
 from ._version import __version__
 from .datasets import ImageSequence, load_aligned, make_route
@@ -127,10 +127,9 @@ def _plot_curves(curves, path):
     plot_precision_recall([c for c in curves if c["matcher"] == "BRIEF-Gist"], ax=axes[1],
                           title="BRIEF-Gist")
     fig.tight_layout()
-    tmp = Path(path).with_name(f".{Path(path).name}.tmp.png")
-    fig.savefig(tmp, dpi=100)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
     plt.close(fig)
-    tmp.replace(path)
     return True
 
 

@@ -300,7 +300,7 @@ class TranslationDictionary(BaseEstimator):
         (3, 2)
         """
         check_is_fitted(self, "counts_")
-        inv = TranslationDictionary(mass=self.mass)
+        inv = TranslationDictionary(mass=self.mass, n_jobs=self.n_jobs)
         inv.counts_ = self.counts_.T.tocsr()
         inv.n_source_words_, inv.n_target_words_ = self.n_target_words_, self.n_source_words_
         inv.source_fallback_, inv.target_fallback_ = self.target_fallback_, self.source_fallback_

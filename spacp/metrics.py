@@ -21,7 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PRCurve", "PlaceRecognitionScorer", "precision_recall", "max_f_score", "recall_at_precision"]
+__all__ = ["PRCurve", "PlaceRecognitionScorer", "aligned_curve", "precision_recall", "max_f_score",
+           "recall_at_precision"]
 
 
 @dataclass(frozen=True)
@@ -213,6 +214,37 @@ def recall_at_precision(curve, precision=1.0):
     return float(curve.recall[ok].max()) if ok.any() else 0.0
 
 
+def aligned_curve(matcher, database, queries, tolerance=5):
+    """The precision-recall curve of ``matcher`` (cloned) matching aligned sequences:
+    query ``i`` shows the place of database frame ``i``.
+
+    Parameters
+    ----------
+    matcher : PlaceMatcher
+    database, queries : list of images (or ImageSequence), aligned
+    tolerance : int, default=5
+
+    Returns
+    -------
+    PRCurve
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from spacp.metrics import aligned_curve
+    >>> from spacp.place_recognition import BriefGist
+    >>> rng = np.random.default_rng(0)
+    >>> frames = [rng.integers(0, 256, (60, 60), dtype=np.uint8) for _ in range(5)]
+    >>> aligned_curve(BriefGist(), frames, frames, tolerance=0).max_f_score()
+    1.0
+    """
+    from sklearn.base import clone
+
+    matches = clone(matcher).fit(database).predict(queries)
+    return precision_recall(matches.score, matches.index, tolerance=tolerance,
+                            database_places=np.arange(len(database)))
+
+
 class PlaceRecognitionScorer:
     """A scikit-learn scorer that rates an appearance change predictor by place recognition.
 
@@ -252,14 +284,9 @@ class PlaceRecognitionScorer:
 
     def curve(self, predictor, X, y):
         """The precision-recall curve behind the score."""
-        from sklearn.base import clone
-
         predicted = predictor.predict(X)
         predicted = [predicted] if isinstance(predicted, np.ndarray) else list(predicted)
-        database = list(y)
-        matches = clone(self.matcher).fit(database).predict(predicted)
-        return precision_recall(matches.score, matches.index, tolerance=self.tolerance,
-                                database_places=np.arange(len(database)))
+        return aligned_curve(self.matcher, y, predicted, self.tolerance)
 
     def __call__(self, predictor, X, y):
         c = self.curve(predictor, X, y)

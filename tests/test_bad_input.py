@@ -202,9 +202,3 @@ def test_model_files(tmp_path, fitted, monkeypatch):
         spacp.load(tmp_path / "junk.spacp")
     with pytest.raises(FileNotFoundError, match="missing.spacp"):
         spacp.load(tmp_path / "missing.spacp")
-
-
-def test_number_of_cases():
-    """The closing note quotes this count."""
-    n = len(IMAGE_CASES) + len(COLLECTION_CASES) + len(NOT_FITTED) + len(BAD_PARAMS) + 3
-    assert n >= 150

@@ -59,8 +59,7 @@ def test_killed_fit_resumes_from_its_cache(route_dir, tmp_path):
     assert not model.exists()
     n_before = len(list(cache.rglob("output.pkl")))
     assert main([str(a) for a in args]) == 0
-    n_after = len(list(cache.rglob("output.pkl"))) if cache.exists() else None
-    assert n_after is None  # removed after success
+    assert not cache.exists()  # removed after success
     # the same model as an uninterrupted run
     fresh = tmp_path / "fresh.spacp"
     assert main([str(a) for a in args[:5]] + ["-o", str(fresh)] + [str(a) for a in args[7:]]) == 0

@@ -10,7 +10,6 @@ from sklearn.base import clone
 from ..datasets.sequence import AlignedDataset
 from ..descriptors import SuperpixelDescriptor
 from ..dictionary import TranslationDictionary
-from ..metrics import precision_recall
 from ..predictor import AppearanceChangePredictor
 from ..segmentation import SuperpixelSegmenter
 from ..vocabulary import HierarchicalVocabulary
@@ -131,15 +130,6 @@ def fit_timed(predictor, X, y):
     t = time.perf_counter()
     predictor.fit(X, y)
     return time.perf_counter() - t
-
-
-def curve(matcher, database, queries, tolerance):
-    """The precision-recall curve of ``matcher`` (cloned) matching queries frame by frame
-    into the aligned database (query ``i`` shows the place of database frame ``i``)."""
-    database, queries = list(database), list(queries)
-    matches = clone(matcher).fit(database).predict(queries)
-    return precision_recall(matches.score, matches.index, tolerance=tolerance,
-                            database_places=np.arange(len(database)))
 
 
 def row_metrics(c):

@@ -16,10 +16,10 @@ from sklearn.model_selection import ParameterGrid
 from .._validation import as_memory
 
 from .._progress import Progress
-from ..metrics import PlaceRecognitionScorer
+from ..metrics import PlaceRecognitionScorer, aligned_curve
 from ..place_recognition import BriefGist, SeqSLAM
 from ._protocol import (
-    check_dataset, curve, fit_timed, predictor_info, prepare_predictor, row_metrics, split,
+    check_dataset, fit_timed, predictor_info, prepare_predictor, row_metrics, split,
 )
 from ._table import ResultTable
 
@@ -123,7 +123,7 @@ def seqslam_sequence_lengths(dataset, *, ds=(2, 4, 6, 10, 20), source=None, targ
     with Progress(2 * len(ds), "SeqSLAM", enabled=verbose > 0) as bar:
         for d in ds:
             for with_prediction, queries in ((False, run.queries), (True, predicted)):
-                c = curve(SeqSLAM(ds=d, n_jobs=n_jobs), run.database, queries, tolerance)
+                c = aligned_curve(SeqSLAM(ds=d, n_jobs=n_jobs), run.database, queries, tolerance)
                 rows.append({"matcher": "SeqSLAM", "ds": int(d), "prediction": with_prediction,
                              **row_metrics(c)})
                 curves.append(c)
@@ -187,7 +187,7 @@ def brief_gist_variants(dataset, *, source=None, target="winter", train=0.25, ga
     ]
     rows, curves = [], []
     for name, with_prediction, database, queries in variants:
-        c = curve(matcher, database, queries, tolerance)
+        c = aligned_curve(matcher, database, queries, tolerance)
         rows.append({"matcher": "BRIEF-Gist", "variant": name, "prediction": with_prediction,
                      **row_metrics(c)})
         curves.append(c)
@@ -307,7 +307,7 @@ def parameter_sweep(dataset, *, param_grid=None, matcher=None, source=None, targ
                 curves.append(c)
             bar.update()
     run.seconds["sweep"] = time.perf_counter() - t0
-    direct = row_metrics(curve(matcher, run.database, run.queries, tolerance))
+    direct = row_metrics(aligned_curve(matcher, run.database, run.queries, tolerance))
     return ResultTable("parameter_sweep", rows, curves,
                        run.info(tolerance=tolerance, matcher=repr(matcher), direct=direct))
 
@@ -360,7 +360,7 @@ def season_pairs(dataset, *, pairs=None, matcher=None, train=0.25, gap=0, predic
         run.fit()
         predicted = run.predict()
         for with_prediction, queries in ((False, run.queries), (True, predicted)):
-            c = curve(matcher, run.database, queries, tolerance)
+            c = aligned_curve(matcher, run.database, queries, tolerance)
             rows.append({"source": source, "target": target, "prediction": with_prediction,
                          **row_metrics(c)})
             curves.append(c)

@@ -135,10 +135,10 @@ def _sad(R, Q, sr, sq, out, scale, q0, q1):
                 out[i + 3, j + 1] = (sr[i + 3] + sq[j + 1] - 2 * a31) * scale
                 out[i + 3, j + 2] = (sr[i + 3] + sq[j + 2] - 2 * a32) * scale
                 out[i + 3, j + 3] = (sr[i + 3] + sq[j + 3] - 2 * a33) * scale
-        for i in range(n_r):  # what the 4 x 4 blocks left: the last rows and queries
-            for j in range(j0, j1):
-                if i < top and j < jt:
-                    continue
+        # what the 4 x 4 blocks left: the last queries of the run for every row, and the
+        # last rows for the other queries
+        for i in range(n_r):
+            for j in range(jt if i < top else j0, j1):
                 acc = np.float32(0.0)
                 for k in range(p):
                     acc += min(R[i, k], Q[j, k])
@@ -344,32 +344,35 @@ class SeqSLAM(PlaceMatcher):
         ndarray of float64, shape (n_database, n_query)
         """
         check_is_fitted(self, "database_features_")
-        sad = self._difference(self.transform(X), scale=1.0, dtype=np.float32)
-        DD = np.empty(sad.shape)
+        return self._enhanced(self.transform(X))
+
+    def _enhanced(self, query_features, pad=0):
+        """The enhanced matrix, global minimum subtracted (NaN kept), with ``pad`` rows left
+        empty below it. Memory: the SAD matrix as float32 (exact integers) until the
+        float64 enhanced matrix replaces it."""
+        sad = self._difference(query_features, scale=1.0, dtype=np.float32)
+        n_ref, n_q = sad.shape
+        DDp = np.empty((n_ref + pad, n_q))
         # the enhancement is invariant to D's scale: D = SAD / n_ref gives the same DD
-        self._by_columns(_enhance_kernel, sad.shape[1], sad, self.contrast_window // 2, DD)
-        return DD - np.nanmin(DD)
+        self._by_columns(_enhance_kernel, n_q, sad, self.contrast_window // 2, DDp[:n_ref])
+        del sad
+        lo = np.fmin.reduce(DDp[:n_ref], axis=None)  # the minimum ignoring NaN, no copy
+        if not np.isnan(lo):
+            DDp[:n_ref] -= lo
+        return DDp
 
     # --------------------------------------------------------------------- matching
     def _search(self, query_features):
         """Yield (first query, start scores of a chunk of queries (n_ref, chunk)), and ds.
 
-        Memory: the SAD matrix as float32 (exact integers) until the float64 enhanced matrix
-        (with the +inf rows past the end) replaces it; scores only per chunk of queries.
+        The enhanced matrix with +inf rows past the end (NaN counts as +inf, decision 9);
+        scores only per chunk of queries.
         """
         ds, _, offs = velocity_offsets(self.ds, self.vmin, self.vmax)
         h = ds // 2
-        sad = self._difference(query_features, scale=1.0, dtype=np.float32)
-        n_ref, n_q = sad.shape
-        pad = int(offs.max()) + 1
-        DDp = np.empty((n_ref + pad, n_q))
-        # the enhancement is invariant to D's scale: D = SAD / n_ref gives the same DD
-        self._by_columns(_enhance_kernel, n_q, sad, self.contrast_window // 2, DDp[:n_ref])
-        del sad
+        n_ref, n_q = len(self.database_features_), len(query_features)
+        DDp = self._enhanced(query_features, pad=int(offs.max()) + 1)
         DD = DDp[:n_ref]
-        lo = np.fmin.reduce(DD, axis=None)  # the minimum ignoring NaN, without a copy
-        if not np.isnan(lo):
-            DD -= lo
         np.copyto(DD, np.inf, where=np.isnan(DD))
         DDp[n_ref:] = np.inf
 
