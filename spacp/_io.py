@@ -1,7 +1,10 @@
 """Reading and writing images and files: atomic writes, errors that name the file."""
 
 import contextlib
+import json
 import os
+import re
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -15,15 +18,37 @@ class ImageReadError(ValueError):
     """An image file could not be read (missing, truncated, corrupt or of an unknown kind)."""
 
 
+#: spacp's temporary files: ``.spacp-tmp-`` + mkstemp's 8 random characters + ``-NAME.tmp``
+_TMP_PREFIX, _TMP_SUFFIX = ".spacp-tmp-", ".tmp"
+_TMP_PATTERN = re.compile(r"^\.spacp-tmp-[a-z0-9_]{8}-.+\.tmp$")
+
+
+def _check_writable_target(path):
+    """A clear error, naming the path, when ``path`` cannot be a file: it is a folder, or a
+    parent is a file."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path} is a folder; expected a file path to write")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f"cannot write {path}: {parent} is a file, not a folder")
+            break
+
+
 @contextlib.contextmanager
 def atomic_path(path):
     """Yield a temporary path beside ``path``; on success rename it onto ``path``.
 
     A reader never sees a half-written file: either the old one, or the complete new one.
+    The temporary file is named ``.spacp-tmp-XXXXXXXX-NAME.tmp``, so that
+    :func:`remove_stale_temporaries` can find spacp's own (and nobody else's).
     """
     path = Path(path)
+    _check_writable_target(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=_TMP_PREFIX, suffix=f"-{path.name}{_TMP_SUFFIX}",
+                               dir=path.parent)
     os.close(fd)
     try:
         yield Path(tmp)
@@ -32,6 +57,71 @@ def atomic_path(path):
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def remove_stale_temporaries(folder):
+    """Delete the temporary files that an interrupted atomic write of spacp left in
+    ``folder`` (only names of :func:`atomic_path`'s form); returns how many."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return 0
+    removed = 0
+    for entry in folder.iterdir():
+        if _TMP_PATTERN.match(entry.name) and entry.is_file():
+            with contextlib.suppress(FileNotFoundError):
+                entry.unlink()
+                removed += 1
+    return removed
+
+
+#: the file that marks a folder as spacp's own cache
+CACHE_MARK = ".spacp-cache.json"
+
+
+def claim_cache_folder(path):
+    """Make ``path`` a cache folder of spacp's, or refuse: returns the folder.
+
+    A missing folder is created and marked as created by spacp; an empty one is marked as
+    used by spacp; one that carries spacp's mark already (an interrupted run) is reused.
+    A non-empty folder without the mark is refused: it is somebody else's, and spacp will
+    neither fill it nor, later, remove anything from it.
+    """
+    path = Path(path)
+    mark = path / CACHE_MARK
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"cache {path} is a file, not a folder")
+    if mark.is_file():
+        return path
+    created = not path.exists()
+    if not created and any(path.iterdir()):
+        raise ValueError(f"cache folder {path} is not empty and is not a spacp cache (no "
+                         f"{CACHE_MARK} in it); give an empty or new folder")
+    path.mkdir(parents=True, exist_ok=True)
+    write_bytes_atomic(mark, json.dumps({"spacp_cache": True, "created": created}).encode())
+    return path
+
+
+def release_cache_folder(path):
+    """Remove what spacp put into a cache folder claimed by :func:`claim_cache_folder`: its
+    mark and the cache entries (``joblib/`` and joblib's ``.gitignore``); the folder itself only if spacp created it
+    and nothing else is in it. Anything else in the folder stays."""
+    path = Path(path)
+    mark = path / CACHE_MARK
+    if not mark.is_file():
+        return
+    try:
+        created = bool(json.loads(mark.read_text()).get("created"))
+    except (OSError, ValueError):
+        created = False
+    shutil.rmtree(path / "joblib", ignore_errors=True)
+    ignore = path / ".gitignore"  # joblib's own, if it wrote one
+    with contextlib.suppress(OSError):
+        if ignore.read_text().startswith("# Created by joblib"):
+            ignore.unlink()
+    mark.unlink()
+    if created:
+        with contextlib.suppress(OSError):
+            path.rmdir()  # only if empty
 
 
 def write_bytes_atomic(path, data):

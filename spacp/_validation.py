@@ -5,27 +5,42 @@ Images enter spacp as uint8, uint16 or float arrays in [0, 1], grey ``(H, W)`` o
 the caller's dtype. Nothing here modifies what the caller passed.
 """
 
+import numbers
 from collections.abc import Sequence
 
 import numpy as np
+from sklearn.utils._param_validation import Interval
 
 from .datasets.sequence import ImageSequence
+
+#: the ``n_jobs`` constraint of every estimator: joblib's meaning, 0 excluded (it has none)
+N_JOBS_CONSTRAINT = [Interval(numbers.Integral, None, -1, closed="right"),
+                     Interval(numbers.Integral, 1, None, closed="left"), None]
 
 _INTEGER_MAX = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}
 
 
-def _describe(index):
-    return "the image" if index is None else f"image {index}"
+def _describe(index, name=None):
+    where = "the image" if index is None else f"image {index}"
+    return where if name is None else f"{where} ({name})"
 
 
-def check_image(image, index=None):
-    """Check one image; return it as an ndarray (not copied).
+def _exact(value):
+    """A short form of a float that still shows its every digit that matters (so that
+    1.0000001 is not printed as 1)."""
+    short = f"{value:g}"
+    return short if float(short) == value else repr(value)
+
+
+def check_image(image, index=None, name=None):
+    """Check one image; return it as an ndarray (not copied, unless its byte order is not
+    the machine's: then a native copy).
 
     Accepts uint8, uint16 and float images (float values must lie in [0, 1]), grey
     ``(H, W)``, ``(H, W, 1)`` or RGB ``(H, W, 3)``. Raises a ValueError that names the
-    image index and the problem.
+    image index (and its file, when ``name`` gives it) and the problem.
     """
-    where = _describe(index)
+    where = _describe(index, name)
     if not isinstance(image, np.ndarray):
         try:
             image = np.asarray(image)
@@ -39,6 +54,8 @@ def check_image(image, index=None):
         )
     if image.shape[0] < 2 or image.shape[1] < 2:
         raise ValueError(f"{where} is {image.shape[1]}x{image.shape[0]} pixels; too small")
+    if image.dtype.kind in "uif" and not image.dtype.isnative:
+        image = image.astype(image.dtype.newbyteorder("="))  # big-endian files, say
     if image.dtype in _INTEGER_MAX:
         return image
     if image.dtype.kind == "f":
@@ -49,8 +66,8 @@ def check_image(image, index=None):
         lo, hi = float(image.min()), float(image.max())
         if lo < 0.0 or hi > 1.0:
             raise ValueError(
-                f"{where} is float with values in [{lo:g}, {hi:g}]; float images must lie in "
-                "[0, 1] (or pass uint8 / uint16)"
+                f"{where} is float with values in [{_exact(lo)}, {_exact(hi)}]; float "
+                "images must lie in [0, 1] (or pass uint8 / uint16)"
             )
         return image
     if image.dtype == bool:
@@ -99,7 +116,9 @@ class _CheckedSequence(Sequence):
             return _CheckedSequence(self.sequence[index], self.offset + start)
         if index < 0:
             index += len(self)
-        return check_image(self.sequence[index], self.offset + index)
+        names = getattr(self.sequence, "names", None)
+        return check_image(self.sequence[index], self.offset + index,
+                           names[index] if names else None)
 
 
 def check_images(images, name="images"):
@@ -169,7 +188,20 @@ def as_memory(memory):
 
     from sklearn.utils.validation import check_memory
 
-    return check_memory(os.fspath(memory) if isinstance(memory, os.PathLike) else memory)
+    if isinstance(memory, (str, os.PathLike)):
+        memory = os.fspath(memory)
+        if os.path.exists(memory) and not os.path.isdir(memory):
+            raise ValueError(f"memory={memory!r} is a file; give a folder for the cache")
+    return check_memory(memory)
+
+
+def check_size(value, name):
+    """``(height, width)`` of positive integers from a parameter, or a ValueError naming it."""
+    if (not isinstance(value, (tuple, list)) or len(value) != 2
+            or not all(isinstance(v, numbers.Integral) and not isinstance(v, bool) for v in value)
+            or min(value) < 1):
+        raise ValueError(f"{name} must be (height, width), two positive integers, got {value!r}")
+    return int(value[0]), int(value[1])
 
 
 def image_shapes(images):

@@ -57,6 +57,9 @@ def _cmd_extract(args):
         args.video, args.out_dir, fps=args.fps, start=args.start, duration=args.duration,
         size=args.size, verbose=0 if args.quiet else 1,
     )
+    if not files:
+        raise ValueError(f"{args.video} gave no frames (is it a video, and does --start lie "
+                         "before its end?)")
     print(f"{len(files)} frames in {args.out_dir}")
     return 0
 
@@ -112,20 +115,25 @@ def _cmd_demo(args):
 
 
 def _cmd_fit(args):
-    import shutil
-
+    from ._io import _check_writable_target, claim_cache_folder, release_cache_folder
     from .datasets import load_aligned
     from .experiments import default_predictor
     from .persistence import save
 
     out = Path(args.output)
-    if out.is_dir():
-        raise ValueError(f"-o {out} is a folder; give the model file to write")
+    try:
+        _check_writable_target(out)
+    except ValueError as exc:
+        raise ValueError(f"-o: {exc}") from None
     pairs = load_aligned({"--source": args.source, "--target": args.target},
                          on_error=args.on_error)
     X, y = pairs["--source"], pairs["--target"]
     _report_skipped(X, y)
     cache = Path(args.cache) if args.cache else out.with_name(out.name + ".cache")
+    try:
+        claim_cache_folder(cache)  # refuses a folder that is not spacp's own
+    except ValueError as exc:
+        raise ValueError(f"--cache: {exc}") from None
     acp = default_predictor(X.image_shape, len(X), random_state=args.seed, memory=str(cache),
                             n_jobs=args.n_jobs, verbose=0 if args.quiet else 1)
     if args.n_superpixels is not None:
@@ -138,7 +146,7 @@ def _cmd_fit(args):
     acp.set_params(memory=None, verbose=0)  # the model file does not point at the cache
     save(acp, out)
     if not args.keep_cache:
-        shutil.rmtree(cache, ignore_errors=True)
+        release_cache_folder(cache)  # only what spacp put there
     print(f"wrote {out}: {len(X)} training pairs, {acp.vocabulary_source_.n_words_} source and "
           f"{acp.vocabulary_target_.n_words_} target words, "
           f"{acp.get_params()['segmenter__n_segments']} superpixels an image")
@@ -151,66 +159,53 @@ def _report_skipped(*sequences):
             print(f"skipped {path}: {reason}", file=sys.stderr)
 
 
-def _predict_folder(model, in_dir, out_dir, mass=None, n_jobs=None, quiet=False, batch=16,
-                    on_error="raise"):
-    """Predict every image of in_dir into out_dir (same names, PNG), skipping those already
-    written: an interrupted run resumes. Returns (written, skipped)."""
-    from ._io import write_image
-    from ._progress import Progress
-    from .datasets import load_sequence
-
-    images = load_sequence(in_dir, on_error=on_error)
-    _report_skipped(images)
-    out_dir = Path(out_dir)
-    if out_dir.resolve() == Path(in_dir).resolve():
-        raise ValueError(f"OUT_DIR {out_dir} is IN_DIR: predictions would replace the inputs")
-    model.set_params(n_jobs=n_jobs, verbose=0)
-    if mass is not None:
-        model.set_params(dictionary__mass=mass)
-    for stale in out_dir.glob(".*.tmp"):  # left by a killed run (atomic writes)
-        stale.unlink()
-    targets = [out_dir / (Path(name).stem + ".png") for name in images.names]
-    todo = [i for i, t in enumerate(targets) if not t.exists()]
-    with Progress(len(images), "predict", enabled=not quiet) as bar:
-        bar.update(len(images) - len(todo))
-        for b in range(0, len(todo), batch):
-            idx = todo[b:b + batch]
-            for i, image in zip(idx, model.predict([images[i] for i in idx])):
-                write_image(targets[i], image)
-            bar.update(len(idx))
-    return len(todo), len(images) - len(todo)
-
-
 def _cmd_predict(args):
+    from ._prediction_folder import predict_folder
     from .persistence import load
 
     model = load(args.model)
-    written, skipped = _predict_folder(model, args.in_dir, args.out_dir, mass=args.mass,
-                                       n_jobs=args.n_jobs, quiet=args.quiet,
-                                       on_error=args.on_error)
-    print(f"predicted {written} images into {args.out_dir} ({skipped} already there)")
+    written, kept, _ = predict_folder(model, args.model, args.in_dir, args.out_dir,
+                                      mass=args.mass, n_jobs=args.n_jobs, quiet=args.quiet,
+                                      on_error=args.on_error, overwrite=args.overwrite)
+    print(f"predicted {written} images into {args.out_dir} ({kept} already there, made by "
+          "this model from the same inputs)")
     return 0
 
 
 def _cmd_evaluate(args):
     import json
 
-    from ._io import write_bytes_atomic
+    from ._io import _check_writable_target, write_bytes_atomic
     from .datasets import load_sequence
     from .metrics import aligned_curve
     from .place_recognition import BriefGist, FabMap, SeqSLAM
 
+    if args.out:
+        try:
+            _check_writable_target(args.out)
+        except ValueError as exc:
+            raise ValueError(f"--out: {exc}") from None
     database = load_sequence(args.database)
     queries_dir = args.queries
+    model_sha256 = None
     if args.model:
+        from ._prediction_folder import file_sha256, predict_folder
         from .persistence import load
 
         predicted = Path(args.predictions) if args.predictions else Path(
             (args.out or "evaluation.json") + ".predicted")
-        written, skipped = _predict_folder(load(args.model), args.queries, predicted,
-                                           n_jobs=args.n_jobs, quiet=args.quiet)
+        if predicted.resolve() == Path(args.database).resolve():
+            raise ValueError(f"--predictions {predicted} is the --database folder")
+        _, _, targets = predict_folder(load(args.model), args.model, args.queries, predicted,
+                                       n_jobs=args.n_jobs, quiet=args.quiet,
+                                       overwrite=args.overwrite)
+        model_sha256 = file_sha256(args.model)
         queries_dir = predicted
-    queries = load_sequence(queries_dir)
+        queries = load_sequence(predicted)
+        position = {name: i for i, name in enumerate(queries.names)}
+        queries = queries[[position[t.name] for t in targets]]  # exactly this run's outputs
+    else:
+        queries = load_sequence(queries_dir)
     if len(queries) != len(database):
         raise ValueError(f"--queries {queries_dir} holds {len(queries)} images but --database "
                          f"{args.database} holds {len(database)}: evaluate matches query i "
@@ -221,7 +216,7 @@ def _cmd_evaluate(args):
     c = aligned_curve(matcher, database, queries, args.tolerance)
     result = {"matcher": args.matcher, "params": {k: v for k, v in matcher.get_params().items()},
               "database": str(args.database), "queries": str(queries_dir),
-              "model": args.model, "tolerance": args.tolerance,
+              "model": args.model, "model_sha256": model_sha256, "tolerance": args.tolerance,
               "max_f": float(c.max_f_score()), "recall_at_100": float(c.recall_at_precision(1.0)),
               "curve": {"recall": c.recall.tolist(), "precision": c.precision.tolist()}}
     print(f"{args.matcher}{' with prediction' if args.model else ''}: max F-score "
@@ -323,27 +318,33 @@ def build_parser():
                    help="words a vocabulary (default: 10000, fewer with few training pairs)")
     p.add_argument("--mass", type=_mass, default=None,
                    help="translation mass: wta or a fraction (default: 1.0)")
-    p.add_argument("--cache", default=None, help="cache folder (default: OUTPUT.cache, "
-                   "removed after success)")
+    p.add_argument("--cache", default=None, help="cache folder: new, empty, or an earlier "
+                   "run's (default: OUTPUT.cache); after success spacp removes what it put "
+                   "there, and the folder if it created it")
     p.add_argument("--keep-cache", action="store_true")
     _run_options(p, on_error=True)
     p.set_defaults(func=_cmd_fit)
 
     p = sub.add_parser("predict", help="predict a folder of images with a model",
                        description="Predict every image of IN_DIR under the model's target "
-                       "condition into OUT_DIR (PNG, same names). Images already in OUT_DIR "
-                       "are skipped, so an interrupted run resumes.")
+                       "condition into OUT_DIR (PNG, same names). OUT_DIR records which "
+                       "model made which prediction from which input: predictions of this "
+                       "model from the same inputs are kept, so an interrupted run resumes; "
+                       "outputs of anything else are refused (or replaced with --overwrite).")
     p.add_argument("model")
     p.add_argument("in_dir")
     p.add_argument("out_dir")
     p.add_argument("--mass", type=_mass, default=None, help="override the model's mass")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace outputs in OUT_DIR that this model did not make from these "
+                   "inputs (without it, such outputs are refused)")
     _run_options(p, seed=False, on_error=True)
     p.set_defaults(func=_cmd_predict)
 
     p = sub.add_parser("evaluate", help="place recognition between two aligned folders",
                        description="Match --queries against --database (query i shows the "
                        "place of database image i) and report the max F-score and the recall "
-                       "at 100%% precision; with --model the queries are predicted first.")
+                       "at 100% precision; with --model the queries are predicted first.")
     p.add_argument("--database", required=True)
     p.add_argument("--queries", required=True)
     p.add_argument("--model", default=None)
@@ -351,7 +352,10 @@ def build_parser():
     p.add_argument("--ds", type=_positive, default=10, help="SeqSLAM sequence length")
     p.add_argument("--tolerance", type=int, default=5)
     p.add_argument("--predictions", default=None,
-                   help="folder for the predicted queries (default: OUT.predicted)")
+                   help="folder for the predicted queries (default: OUT.predicted); "
+                   "predictions of this model from these queries in it are reused")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace predictions in that folder that this model did not make")
     p.add_argument("--out", default=None, help="write the results as JSON")
     _run_options(p)
     p.set_defaults(func=_cmd_evaluate)
@@ -412,6 +416,13 @@ def main(argv=None):
     except (ValueError, FileNotFoundError, TypeError, KeyError) as exc:
         message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"spacp {args.command}: error: {message}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file system's answer: name the path and what to do
+        where = f"{exc.filename}: " if exc.filename else ""
+        what = exc.strerror or str(exc)
+        print(f"spacp {args.command}: error: {where}{what}; check the path, its permissions "
+              "and the free space, then run the same command again (finished work is kept)",
+              file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"spacp {args.command}: interrupted; run the same command again to resume",

@@ -28,7 +28,7 @@ from sklearn.utils._param_validation import Interval, StrOptions
 
 from ._parallel import parallel_map
 from ._usurf import usurf
-from ._validation import to_float_rgb
+from ._validation import N_JOBS_CONSTRAINT, to_float_rgb
 from .segmentation import Segmentation, _lab
 
 __all__ = ["SuperpixelDescriptor", "describe"]
@@ -197,7 +197,7 @@ class SuperpixelDescriptor(TransformerMixin, BaseEstimator):
         "texture": [StrOptions({"usurf", "sift"}), None],
         "include_y": ["boolean"],
         "weights": [tuple, list, np.ndarray],
-        "n_jobs": [numbers.Integral, None],
+        "n_jobs": N_JOBS_CONSTRAINT,
     }
 
     def __init__(self, color_bins=10, texture="usurf", include_y=True, weights=(1.0, 1.5, 4.0),

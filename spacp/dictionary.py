@@ -10,6 +10,7 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted
 
 from ._parallel import parallel_map
+from ._validation import N_JOBS_CONSTRAINT
 from .vocabulary import WordMap
 
 __all__ = ["TranslationDictionary", "apply_mass"]
@@ -54,7 +55,8 @@ def apply_mass(probabilities, mass):
         csum = np.cumsum(data)
         row_start = np.maximum.accumulate(np.where(first, np.arange(len(data)), 0))
         before = csum - data - (csum[row_start] - data[row_start])  # mass before this entry
-        keep = before < float(mass) - 1e-12
+        # the first (most probable) entry always: the smallest prefix reaching any mass > 0
+        keep = (before < float(mass) - 1e-12) | first
     data, cols, rows = data[keep], cols[keep], rows[keep]
     out = sparse.csr_matrix((data, (rows, cols)), shape=P.shape)
     totals = np.asarray(out.sum(axis=1)).ravel()
@@ -125,7 +127,7 @@ class TranslationDictionary(BaseEstimator):
 
     _parameter_constraints = {
         "mass": [Interval(numbers.Real, 0, 1, closed="right"), StrOptions({"wta"})],
-        "n_jobs": [numbers.Integral, None],
+        "n_jobs": N_JOBS_CONSTRAINT,
     }
 
     def __init__(self, mass=1.0, n_jobs=None):
@@ -274,7 +276,15 @@ class TranslationDictionary(BaseEstimator):
         [[1.0, 0.0], [0.0, 1.0]]
         """
         T = self.translation_matrix(mass)
-        words = np.asarray(words, dtype=np.int64)
+        words = np.asarray(words)
+        if words.size and words.dtype.kind not in "iu":
+            whole = words.dtype.kind == "f" and bool(np.all(words == np.round(words)))
+            if not whole:  # 0.7 is no word: never truncate
+                raise ValueError(f"words must be integer word indices, got dtype {words.dtype}"
+                                 f" (e.g. {words.ravel()[0]!r})")
+        words = words.astype(np.int64)
+        if words.ndim != 1:
+            raise ValueError(f"words must be 1-D, got shape {words.shape}")
         if words.size and (words.min() < 0 or words.max() >= self.n_source_words_):
             raise ValueError(f"source words must lie in [0, {self.n_source_words_}), got "
                              f"[{words.min()}, {words.max()}]")

@@ -110,9 +110,20 @@ def precision_recall(scores, index=None, *, tolerance=5, protocol="single", quer
     """
     if protocol not in ("single", "multi"):
         raise ValueError(f"protocol must be 'single' or 'multi', got {protocol!r}")
-    if not isinstance(tolerance, (numbers.Integral, numbers.Real)) or tolerance < 0:
-        raise ValueError(f"tolerance must be >= 0, got {tolerance!r}")
-    scores = np.asarray(scores, dtype=np.float64)
+    for name, value in (("tolerance", tolerance), ("hard_tolerance", hard_tolerance)):
+        if (isinstance(value, bool) or not isinstance(value, numbers.Real)
+                or not np.isfinite(value) or value < 0):
+            raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    if hard_tolerance > tolerance:
+        raise ValueError(f"hard_tolerance={hard_tolerance!r} is larger than "
+                         f"tolerance={tolerance!r}")
+    scores = np.asarray(scores)
+    if scores.dtype.kind not in "biuf":
+        raise ValueError(f"scores must be real numbers, got dtype {scores.dtype}")
+    scores = scores.astype(np.float64)
+    if scores.size == 0:
+        raise ValueError(f"scores is empty (shape {scores.shape}): no query to evaluate")
+
     if index is None:
         if scores.ndim != 2:
             raise ValueError(f"scores must be an (n_query, n_database) matrix, got shape {scores.shape}")
@@ -121,6 +132,9 @@ def precision_recall(scores, index=None, *, tolerance=5, protocol="single", quer
         if protocol == "multi":
             raise ValueError("the multi-match protocol needs the similarity matrix, not one candidate per query")
         index = np.asarray(index)
+        if index.dtype.kind not in "iu":
+            raise ValueError(f"index must hold integer database indices, got dtype "
+                             f"{index.dtype}")
         if scores.ndim != 1 or index.shape != scores.shape:
             raise ValueError(f"scores and index must be 1-D of the same length, got {scores.shape} and {index.shape}")
         n_q = len(scores)

@@ -13,7 +13,9 @@ from sklearn.utils.validation import check_is_fitted
 
 from ._parallel import parallel_map
 from ._progress import Progress
-from ._validation import as_memory, check_images, from_float, image_shapes, to_float_rgb
+from ._validation import (
+    N_JOBS_CONSTRAINT, as_memory, check_images, from_float, image_shapes, to_float_rgb,
+)
 from .descriptors import SuperpixelDescriptor
 from .dictionary import TranslationDictionary
 from .segmentation import SuperpixelSegmenter
@@ -54,6 +56,16 @@ def _render_image(segmenter, descriptor, memory, vocabulary, table, image):
 
 def _render_frame(segmenter, descriptor, memory, vocabulary, table, images, index):
     return _render_image(segmenter, descriptor, memory, vocabulary, table, images[index])
+
+
+def _check_aligned(src, dst, why):
+    """X and y of the same length, pair i of the same size (checked collections)."""
+    if len(src) != len(dst):
+        raise ValueError(f"X has {len(src)} images but y has {len(dst)}: {why}")
+    for i, (a, b) in enumerate(zip(image_shapes(src), image_shapes(dst))):
+        if a[:2] != b[:2]:
+            raise ValueError(f"pair {i}: X[{i}] is {a[1]}x{a[0]} but y[{i}] is "
+                             f"{b[1]}x{b[0]}; pairs must be pixel-aligned")
 
 
 class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
@@ -121,7 +133,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         "vocabulary": [HasMethods(["fit", "predict"]), None],
         "dictionary": [HasMethods(["fit", "translation_matrix"]), None],
         "memory": [None, str, os.PathLike, HasMethods(["cache"])],
-        "n_jobs": [numbers.Integral, None],
+        "n_jobs": N_JOBS_CONSTRAINT,
         "verbose": ["verbose"],
         "random_state": ["random_state"],
     }
@@ -187,9 +199,14 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         >>> acp.segmenter.n_segments
         2500
         """
+        params = dict(params)
         for name in _DEFAULTS:
             nested = any(k.startswith(name + "__") for k in params)
-            if nested and name not in params and getattr(self, name) is None:
+            if not nested:
+                continue
+            if name in params and params[name] is None:
+                params[name] = _DEFAULTS[name]()  # None and a nested key: the default, set
+            elif name not in params and getattr(self, name) is None:
                 setattr(self, name, _DEFAULTS[name]())
         return super().set_params(**params)
 
@@ -265,12 +282,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         dst, _ = check_images(y, "y")
         if single:
             raise ValueError("X is a single image; fit needs a list of images")
-        if len(src) != len(dst):
-            raise ValueError(f"X has {len(src)} images but y has {len(dst)}: pairs must match")
-        for i, (a, b) in enumerate(zip(image_shapes(src), image_shapes(dst))):
-            if a[:2] != b[:2]:
-                raise ValueError(f"pair {i}: X[{i}] is {a[1]}x{a[0]} but y[{i}] is "
-                                 f"{b[1]}x{b[0]}; pairs must be pixel-aligned")
+        _check_aligned(src, dst, "pairs must match")
         self.segmenter_ = clone(self._stage("segmenter"))
         self.descriptor_ = clone(self._stage("descriptor"))
         vocabulary = self._stage("vocabulary")
@@ -452,8 +464,11 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         >>> acp.score(X, X) > 0.9
         True
         """
-        pred = self.predict(X)
+        check_is_fitted(self, "dictionary_")
+        sources, _ = check_images(X, "X")
         targets, _ = check_images(y, "y")
+        _check_aligned(sources, targets, "score compares the prediction of X[i] with y[i]")
+        pred = self.predict(X)
         pred = [pred] if isinstance(pred, np.ndarray) else pred
         diffs = [np.abs(to_float_rgb(p) - to_float_rgb(t)).mean() for p, t in zip(pred, targets)]
         return float(1.0 - np.mean(diffs))

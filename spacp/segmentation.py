@@ -22,7 +22,7 @@ from sklearn.utils._param_validation import Interval, StrOptions
 
 from . import _slic
 from ._parallel import parallel_map
-from ._validation import check_images, to_float_rgb
+from ._validation import N_JOBS_CONSTRAINT, check_images, to_float_rgb
 
 __all__ = ["Segmentation", "SuperpixelSegmenter", "segment", "BACKENDS"]
 
@@ -268,7 +268,7 @@ class SuperpixelSegmenter(TransformerMixin, BaseEstimator):
         "compactness": [Interval(numbers.Real, 0, None, closed="neither")],
         "backend": [StrOptions(set(BACKENDS))],
         "max_iter": [Interval(numbers.Integral, 1, None, closed="left")],
-        "n_jobs": [numbers.Integral, None],
+        "n_jobs": N_JOBS_CONSTRAINT,
         "verbose": ["verbose"],
     }
 

@@ -13,12 +13,18 @@ import cv2
 import numpy as np
 from numba import njit
 
-_MAX_COLS = 4096  # cv2.remap maps must stay below SHRT_MAX in each dimension
+_MAX_COLS = 4096  # columns of the remap maps and the atlas (cache-friendly rows)
+_SHRT_MAX = 32767  # cv2.remap maps and sources must stay below this in each dimension
 
 
 def _remap_points(src, xs, ys, interpolation):
-    """Sample ``src`` at arbitrary many points (xs, ys: 1-D float32) with cv2.remap."""
+    """Sample ``src`` at arbitrary many points (xs, ys: 1-D float32) with cv2.remap, in
+    maps of at most ``_MAX_COLS`` columns and fewer than ``_SHRT_MAX`` rows each."""
     n = xs.size
+    per_call = _MAX_COLS * (_SHRT_MAX - 1)
+    if n > per_call:
+        return np.concatenate([_remap_points(src, xs[a:a + per_call], ys[a:a + per_call],
+                                             interpolation) for a in range(0, n, per_call)])
     cols = min(_MAX_COLS, max(1, n))
     rows = -(-n // cols)
     pad = rows * cols - n
@@ -109,6 +115,9 @@ def paint(segmentation, patches):
     >>> paint(seg, patches)[:, :, 0].astype(float).round(2).tolist()
     [[0.2, 0.2, 0.9, 0.9], [0.2, 0.2, 0.9, 0.9]]
     """
+    patches = np.asarray(patches)
+    if patches.ndim != 4 or patches.shape[1] != patches.shape[2] or patches.shape[3] != 3:
+        raise ValueError(f"patches must have shape (n_segments, P, P, 3), got {patches.shape}")
     n, size = patches.shape[0], patches.shape[1]
     if n != segmentation.n_segments:
         raise ValueError(f"{n} patches for {segmentation.n_segments} superpixels")
@@ -117,6 +126,13 @@ def paint(segmentation, patches):
     tile = size + 2
     per_row = max(1, min(n, _MAX_COLS // tile))
     rows = -(-n // per_row)
+    if rows * tile >= _SHRT_MAX or per_row * tile >= _SHRT_MAX:  # wider rows, if they fit
+        per_row = max(1, min(n, (_SHRT_MAX - 1) // tile))
+        rows = -(-n // per_row)
+        if rows * tile >= _SHRT_MAX or per_row * tile >= _SHRT_MAX:
+            raise ValueError(f"{n} patches of {size}x{size} pixels do not fit in one atlas "
+                             f"below OpenCV's limit of {_SHRT_MAX} pixels a side; use a "
+                             "smaller patch_size or fewer superpixels")
     atlas = np.empty((rows * tile, per_row * tile, 3), np.float32)
     _fill_atlas(np.ascontiguousarray(patches, np.float32), per_row, atlas)
     h, w = segmentation.labels.shape

@@ -22,7 +22,7 @@ from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import check_is_fitted
 
 from ._progress import Progress
-from ._validation import to_float_rgb
+from ._validation import N_JOBS_CONSTRAINT, to_float_rgb
 from .segmentation import Segmentation
 from .synthesis import extract_patches
 
@@ -244,13 +244,15 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
     Parameters
     ----------
     n_words : int, default=10000
-        Words wanted; the tree has branching ``round(n_words ** (1 / depth))`` and is built
+        Words wanted; the tree has branching ``round(n_words ** (1 / depth))`` (at least 2
+        when ``n_words > 1``, so that few words at a large depth use fewer levels) and is built
         breadth-first, a node staying a leaf when splitting it would exceed ``n_words``
         leaves, so ``n_words_ <= n_words`` (equal for perfect powers such as 81, 256, 625,
         4096, 10000 with enough data).
     depth : int, default=4
     patch_size : int, default=16
-        Side P of the word patches.
+        Side P of the word patches, from 1 to 128 (the patches take
+        ``n_words * P * P * 12`` bytes: 10,000 words of 128 x 128 are 2 GB).
     max_iter : int, default=20
         Lloyd iterations per node.
     random_state : int, RandomState or None
@@ -290,10 +292,11 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
     _parameter_constraints = {
         "n_words": [Interval(numbers.Integral, 1, None, closed="left")],
         "depth": [Interval(numbers.Integral, 1, None, closed="left")],
-        "patch_size": [Interval(numbers.Integral, 1, None, closed="left")],
+        # 128: 10,000 words of 128 x 128 RGB float32 patches are already 2 GB
+        "patch_size": [Interval(numbers.Integral, 1, 128, closed="both")],
         "max_iter": [Interval(numbers.Integral, 1, None, closed="left")],
         "random_state": ["random_state"],
-        "n_jobs": [numbers.Integral, None],
+        "n_jobs": N_JOBS_CONSTRAINT,
         "verbose": ["verbose"],
     }
 
@@ -366,7 +369,9 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         return self
 
     def _build_tree(self, D):
-        b = max(1, int(round(self.n_words ** (1.0 / self.depth))))
+        # at least 2 while more than one word is asked (n_words 2..5 at depth 4 round to
+        # 1): the n_words limit below then stops the splits, so fewer levels are used
+        b = max(2 if self.n_words > 1 else 1, int(round(self.n_words ** (1.0 / self.depth))))
         self.branching_ = b
         base = check_random_state(self.random_state).randint(0, 2**31 - 1)
         # breadth-first: nodes of one level are built together, children stored contiguously

@@ -84,7 +84,8 @@ def test_killed_predict_resumes_and_writes_whole_files(route_dir, tmp_path):
     done = len(list(out.glob("*.png")))
     assert 16 <= done < 60
     assert main(["predict", str(model), str(route_dir / "spring"), str(out), "--quiet"]) == 0
-    assert not list(out.glob(".*")), "the rerun left the killed run's temporary files"
+    assert not list(out.glob(".spacp-tmp-*")), "the rerun left the killed run's temporary files"
+    assert [p.name for p in out.glob(".*")] == [".spacp-predictions.json"]
     reference = tmp_path / "reference"
     assert main(["predict", str(model), str(route_dir / "spring"), str(reference),
                  "--quiet"]) == 0

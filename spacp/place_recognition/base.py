@@ -41,6 +41,10 @@ class Matches:
         return int(np.sum(~np.isnan(self.score)))
 
 
+def _as_tuple(value):
+    return tuple(value) if isinstance(value, (list, tuple)) else value
+
+
 def _features_of_chunk(matcher, images):
     return matcher._features(list(images))
 
@@ -68,6 +72,50 @@ class PlaceMatcher(BaseEstimator):
     [1]
     """
 
+    #: parameters that shape the features; changing one after ``fit`` needs a new ``fit``
+    _feature_parameters = ()
+
+    def _feature_settings(self):
+        return {k: getattr(self, k) for k in self._feature_parameters}
+
+    def _check_feature_settings(self):
+        """The parameters that shape the features are those of ``fit`` (else the query
+        features could not be compared with the database's)."""
+        fitted = getattr(self, "feature_settings_", None)
+        if fitted is None:
+            return
+        for key, value in self._feature_settings().items():
+            if _as_tuple(value) != _as_tuple(fitted[key]):
+                raise ValueError(f"{key}={value!r} but the database was fitted with "
+                                 f"{key}={fitted[key]!r}: call fit again after changing it")
+
+    def _check_query_features(self, query_features, name="query_features"):
+        """Query features as the database's: a 2-D array with the database's number of
+        columns and a compatible dtype, so that no kernel is reached with arrays it would
+        overrun."""
+        check_is_fitted(self, "database_features_")
+        db = self.database_features_
+        if not hasattr(query_features, "shape") or not hasattr(query_features, "dtype"):
+            query_features = np.asarray(query_features)
+        if query_features.ndim != db.ndim or query_features.shape[1:] != db.shape[1:]:
+            expected = ("n_query",) + db.shape[1:]
+            raise ValueError(f"{name} has shape {query_features.shape}; expected "
+                             f"({', '.join(map(str, expected))}) features as the database's "
+                             "(from transform)")
+        kind, db_kind = query_features.dtype.kind, db.dtype.kind
+        if kind not in "biuf" or (db_kind in "bu" and kind not in "bu"):
+            raise ValueError(f"{name} has dtype {query_features.dtype}; expected the "
+                             f"database's {db.dtype} features (from transform)")
+        if kind == "f" and not np.isfinite(query_features).all():
+            raise ValueError(f"{name} has NaN or inf values")
+        if query_features.dtype != db.dtype:
+            if db_kind == "u" and query_features.size and (
+                    query_features.min() < 0 or query_features.max() > np.iinfo(db.dtype).max):
+                raise ValueError(f"{name} has values outside the range of the database's "
+                                 f"{db.dtype} features")
+            query_features = query_features.astype(db.dtype)
+        return np.ascontiguousarray(query_features)
+
     def fit(self, X, y=None):
         """Store the database: its features are computed once.
 
@@ -85,6 +133,7 @@ class PlaceMatcher(BaseEstimator):
         images, _ = check_images(X, "X")
         self.database_features_ = self._chunked_features(images)
         self.n_database_ = len(images)
+        self.feature_settings_ = self._feature_settings()
         return self
 
     def _chunked_features(self, images, chunk=256):
@@ -114,6 +163,7 @@ class PlaceMatcher(BaseEstimator):
         ndarray
         """
         self._validate_params()
+        self._check_feature_settings()
         images, _ = check_images(X, "X")
         return self._chunked_features(images)
 
@@ -147,7 +197,7 @@ class PlaceMatcher(BaseEstimator):
 
     def match(self, query_features):
         """:meth:`predict` from precomputed query features."""
-        S = self.similarity(query_features)
+        S = self.similarity(self._check_query_features(query_features))
         has = ~np.isnan(S).all(axis=1)
         index = np.full(len(S), -1, dtype=np.int64)
         score = np.full(len(S), np.nan)

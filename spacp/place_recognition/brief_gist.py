@@ -88,12 +88,13 @@ class BriefGist(PlaceMatcher):
     ----------
     size : int, default=60
         Side of the square the image (or every tile) is resized to; at least 57, since
-        OpenCV's BRIEF silently drops keypoints within 28 pixels of the border.
+        OpenCV's BRIEF silently drops keypoints within 28 pixels of the border, and at
+        most 2048.
     bytes_per_channel : {16, 32, 64}, default=32
     color : {"opponent", "grey"}, default="opponent"
         Three opponent channels (the paper's 96 bytes) or the grey image alone.
     n_tiles : int, default=1
-        Tiles per side.
+        Tiles per side; at most the image's height and width in pixels.
 
     Notes
     -----
@@ -113,7 +114,8 @@ class BriefGist(PlaceMatcher):
     """
 
     _parameter_constraints = {
-        "size": [Interval(numbers.Integral, 57, None, closed="left")],
+        # 57: BRIEF's border; 2048: a 12 MiB image a channel, far past any use
+        "size": [Interval(numbers.Integral, 57, 2048, closed="both")],
         "bytes_per_channel": [Interval(numbers.Integral, 16, 64, closed="both")],
         "color": [StrOptions({"opponent", "grey"})],
         "n_tiles": [Interval(numbers.Integral, 1, None, closed="left")],
@@ -125,6 +127,8 @@ class BriefGist(PlaceMatcher):
         self.color = color
         self.n_tiles = n_tiles
 
+    _feature_parameters = ("size", "bytes_per_channel", "color", "n_tiles")
+
     def _features(self, images):
         n_bytes = int(self.bytes_per_channel)
         if n_bytes not in (16, 32, 64):
@@ -133,6 +137,10 @@ class BriefGist(PlaceMatcher):
         centre = (self.size - 1) / 2.0
         out = []
         for i, image in enumerate(images):
+            if min(image.shape[:2]) < self.n_tiles:
+                raise ValueError(f"n_tiles={self.n_tiles} tiles a side, but image {i} is "
+                                 f"{image.shape[1]}x{image.shape[0]} pixels: every tile needs "
+                                 "at least one pixel")
             rgb = _uint8(image)
             if rgb.ndim == 2:
                 rgb = np.repeat(rgb[:, :, None], 3, axis=2)
@@ -154,6 +162,7 @@ class BriefGist(PlaceMatcher):
 
     def similarity(self, query_features):
         """Minus the Hamming distances, (n_query, n_database)."""
+        query_features = self._check_query_features(query_features)
         return -hamming_distances(query_features, self.database_features_).astype(np.float64)
 
 

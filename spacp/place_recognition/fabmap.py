@@ -86,9 +86,17 @@ class ChowLiuTree(BaseEstimator):
         self
         """
         self._validate_params()
-        Z = np.asarray(Z).astype(np.float64)
+        Z = np.asarray(Z)
         if Z.ndim != 2 or len(Z) < 2:
             raise ValueError(f"Z must be (n_images >= 2, n_words) binary observations, got {Z.shape}")
+        if Z.dtype != bool:
+            if Z.dtype.kind not in "iuf":
+                raise ValueError(f"Z must hold binary observations, got dtype {Z.dtype}")
+            bad = Z[(Z != 0) & (Z != 1)]
+            if bad.size:
+                raise ValueError(f"Z must hold binary observations (bool, or 0 and 1), got "
+                                 f"{bad[0].item()!r}")
+        Z = Z.astype(np.float64)
         n, v = Z.shape
         n1 = Z.sum(axis=0)
         marginal = 0.98 * n1 / n + 0.01
@@ -337,6 +345,8 @@ class FabMap(PlaceMatcher):
         self.n_database_ = len(database)
         return self
 
+    _feature_parameters = ("image_width", "max_keypoints")
+
     def _features(self, images):
         check_is_fitted(self, "vocabulary_")
         return self._observe(self._sift(images))
@@ -352,6 +362,7 @@ class FabMap(PlaceMatcher):
         -------
         ndarray
         """
+        query_features = self._check_query_features(query_features)
         ll, ll_new = fabmap_log_likelihood(query_features, self.database_features_, self.tree_,
                                            self.p_z_given_e, self.p_z_given_not_e)
         if self.new_place == "sampled":

@@ -21,6 +21,7 @@ Reference section 1.2 and decisions 1 and 9:
 """
 
 import numbers
+import warnings
 
 import numpy as np
 from joblib import Parallel, delayed, effective_n_jobs
@@ -28,6 +29,7 @@ from numba import njit
 from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import check_is_fitted
 
+from .._validation import N_JOBS_CONSTRAINT, check_size
 from ._preprocess import patch_normalise, thumbnail, to_grey_uint8
 from .base import Matches, PlaceMatcher
 
@@ -226,13 +228,19 @@ class SeqSLAM(PlaceMatcher):
     vmin, vmax : float, default=0.8, 1.2
         Velocity range of the trajectories.
     contrast_window : int, default=10
-        Local contrast enhancement window (R; R + 1 rows).
+        Local contrast enhancement window (R; R + 1 rows). At least 2: a window of one
+        row has no spread to normalise by.
     match_window : int, default=10
-        Exclusion window around the best match for the second best (R_window; R + 1 rows).
+        Exclusion window around the best match for the second best (R_window; R + 1 rows);
+        it must leave database frames outside it (``match_window + 1 < n_database``), or no
+        query has a second best and every ratio would be 0, the most confident score.
     chunk_size : int, default=512
         Queries processed at once (bounds the memory of the search).
     n_jobs : int or None
-        Threads for the difference matrix (the compiled kernel releases the GIL).
+        Threads for the difference matrix, the enhancement and the trajectory search (the
+        compiled kernels release the GIL and write into shared arrays, so they always run
+        in threads of this process, whatever joblib backend is active); features of a lazy
+        database are computed in joblib workers.
 
     Notes
     -----
@@ -261,10 +269,11 @@ class SeqSLAM(PlaceMatcher):
         "ds": [Interval(numbers.Integral, 1, None, closed="left")],
         "vmin": [Interval(numbers.Real, 0, None, closed="neither")],
         "vmax": [Interval(numbers.Real, 0, None, closed="neither")],
-        "contrast_window": [Interval(numbers.Integral, 1, None, closed="left")],
+        # a window of one row has no spread: every entry would be 0 / 0
+        "contrast_window": [Interval(numbers.Integral, 2, None, closed="left")],
         "match_window": [Interval(numbers.Integral, 0, None, closed="left")],
         "chunk_size": [Interval(numbers.Integral, 1, None, closed="left")],
-        "n_jobs": [numbers.Integral, None],
+        "n_jobs": N_JOBS_CONSTRAINT,
     }
 
     def __init__(self, image_size=(32, 64), patch_size=8, ds=10, vmin=0.8, vmax=1.2,
@@ -279,10 +288,12 @@ class SeqSLAM(PlaceMatcher):
         self.chunk_size = chunk_size
         self.n_jobs = n_jobs
 
+    _feature_parameters = ("image_size", "patch_size")
+
     def _features(self, images):
         if self.vmax < self.vmin:
             raise ValueError(f"vmax={self.vmax} is below vmin={self.vmin}")
-        size = tuple(int(s) for s in self.image_size)
+        size = check_size(self.image_size, "image_size")
         if all(im.shape[:2] == size for im in images) and len({im.shape for im in images}) == 1:
             stack = np.stack([_uint8(im) for im in images])  # no resizing: one vectorised pass
             if stack.ndim == 4 and stack.shape[-1] == 1:
@@ -291,6 +302,46 @@ class SeqSLAM(PlaceMatcher):
         else:
             thumbs = np.stack([thumbnail(_uint8(im), size) for im in images])
         return patch_normalise(thumbs, self.patch_size).reshape(len(images), -1)
+
+    def fit(self, X, y=None):
+        """Store the database (at least two frames: the contrast enhancement normalises
+        every entry over a window of database frames).
+
+        Parameters
+        ----------
+        X : list of images
+            The database (reference) images, in route order.
+        y : ignored
+
+        Returns
+        -------
+        self
+        """
+        super().fit(X, y)
+        if self.n_database_ < 2:
+            raise ValueError(f"SeqSLAM needs a database of at least 2 frames, got "
+                             f"{self.n_database_}: one row has no spread to enhance")
+        return self
+
+    def _feasible(self, n_q):
+        """False, with a warning naming the setting, when no query can have a match (the
+        sequences are shorter than a trajectory); a ValueError for a match window that
+        leaves no second best, which would make every match look certain."""
+        ds, _, offs = velocity_offsets(self.ds, self.vmin, self.vmax)
+        n_ref = len(self.database_features_)
+        if self.match_window + 1 >= n_ref:
+            raise ValueError(f"match_window={self.match_window} excludes {self.match_window + 1}"
+                             f" frames around a match, but the database has {n_ref}: no "
+                             "query would have a second best (every ratio 0, the most "
+                             "confident score); use match_window < n_database - 1")
+        shortest = int(offs[:, -1].min()) + 1
+        if n_q < ds + 1 or n_ref < shortest:
+            warnings.warn(f"ds={self.ds} needs trajectories over {ds + 1} queries and at least "
+                          f"{shortest} database frames, but there are {n_q} queries and "
+                          f"{n_ref} database frames: no query has a match", UserWarning,
+                          stacklevel=4)
+            return False
+        return True
 
     # ------------------------------------------------------------------ the matrices
     def _column_blocks(self, n):
@@ -305,7 +356,8 @@ class SeqSLAM(PlaceMatcher):
         if len(blocks) <= 1:
             kernel(*args, 0, n_columns)
         else:
-            Parallel(n_jobs=len(blocks), prefer="threads")(
+            # shared memory, not a hint: a process backend (Dask's, say) would lose the writes
+            Parallel(n_jobs=len(blocks), require="sharedmem")(
                 delayed(kernel)(*args, j0, j1) for j0, j1 in blocks)
 
     def _difference(self, queries, scale=None, dtype=np.float64):
@@ -330,7 +382,7 @@ class SeqSLAM(PlaceMatcher):
         ndarray of float64, shape (n_database, n_query)
         """
         check_is_fitted(self, "database_features_")
-        return self._difference(self.transform(X))
+        return self._difference(self._check_query_features(self.transform(X)))
 
     def enhanced_matrix(self, X):
         """The contrast-enhanced matrix DD (global minimum subtracted; NaN kept).
@@ -344,7 +396,7 @@ class SeqSLAM(PlaceMatcher):
         ndarray of float64, shape (n_database, n_query)
         """
         check_is_fitted(self, "database_features_")
-        return self._enhanced(self.transform(X))
+        return self._enhanced(self._check_query_features(self.transform(X)))
 
     def _enhanced(self, query_features, pad=0):
         """The enhanced matrix, global minimum subtracted (NaN kept), with ``pad`` rows left
@@ -368,9 +420,13 @@ class SeqSLAM(PlaceMatcher):
         The enhanced matrix with +inf rows past the end (NaN counts as +inf, decision 9);
         scores only per chunk of queries.
         """
+        query_features = self._check_query_features(query_features)
+        feasible = self._feasible(len(query_features))
         ds, _, offs = velocity_offsets(self.ds, self.vmin, self.vmax)
         h = ds // 2
         n_ref, n_q = len(self.database_features_), len(query_features)
+        if not feasible:
+            return iter(()), ds, n_ref, n_q
         DDp = self._enhanced(query_features, pad=int(offs.max()) + 1)
         DD = DDp[:n_ref]
         np.copyto(DD, np.inf, where=np.isnan(DD))
