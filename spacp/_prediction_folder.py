@@ -128,7 +128,7 @@ def predict_folder(model, model_path, in_dir, out_dir, mass=None, n_jobs=None, q
                 outputs[targets[i].name] = entries[i]
             write_bytes_atomic(out_dir / MANIFEST, json.dumps(
                 dict(provenance, outputs=outputs), indent=1).encode())
-            for i, image in zip(idx, model.predict([images[i] for i in idx])):
+            for i, image in zip(idx, model.predict(images[idx])):  # errors name the file
                 write_image(targets[i], image)
             bar.update(len(idx))
     return len(todo), len(images) - len(todo), targets

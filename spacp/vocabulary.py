@@ -312,6 +312,19 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
 
     # ------------------------------------------------------------------ input handling
     @staticmethod
+    def _check_magnitude(D, name):
+        """Finite values too large for float32 squared distances (which would overflow to
+        inf inside the kernels) fail here, naming the limit."""
+        if D.size == 0 or D.dtype.kind != "f":
+            return
+        top = float(np.max(np.abs(D)))  # NaN or inf: left to the finiteness checks
+        limit = float(np.sqrt(np.finfo(np.float32).max / max(1, D.shape[1]))) / 2
+        if np.isfinite(top) and top > limit:
+            raise ValueError(f"{name} has descriptor values up to {top:.3g}; the vocabulary "
+                             f"computes float32 squared distances, which need |value| < "
+                             f"{limit:.3g} for {D.shape[1]} dimensions (rescale them)")
+
+    @staticmethod
     def _split(X, name="X", check_finite=True):
         """(descriptor matrix, list of SuperpixelFeatures or None)."""
         if isinstance(X, SuperpixelFeatures):
@@ -323,6 +336,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
                                  f"SuperpixelFeatures, got shape {D.shape}")
             if check_finite and not np.isfinite(D).all():
                 raise ValueError(f"{name} has NaN or inf descriptors")
+            HierarchicalVocabulary._check_magnitude(D, name)
             return np.ascontiguousarray(D, dtype=np.float32), None
         features = list(X)
         if not features:
@@ -333,6 +347,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         D = np.concatenate([np.asarray(f.descriptors, np.float32) for f in features])
         if check_finite and not np.isfinite(D).all():
             raise ValueError(f"{name} has NaN or inf descriptors")
+        HierarchicalVocabulary._check_magnitude(D, name)
         return D, features
 
     # ---------------------------------------------------------------------------- fit
