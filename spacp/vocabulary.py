@@ -331,6 +331,8 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
             X = [X]
         if isinstance(X, np.ndarray) or (isinstance(X, list) and X and not isinstance(X[0], SuperpixelFeatures)):
             D = np.asarray(X)
+            if D.dtype.kind not in "biuf":
+                raise ValueError(f"{name} must hold real descriptors, got dtype {D.dtype}")
             if D.ndim != 2 or D.shape[0] == 0:
                 raise ValueError(f"{name} must be a non-empty 2-D descriptor array or a list of "
                                  f"SuperpixelFeatures, got shape {D.shape}")

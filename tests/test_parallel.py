@@ -95,3 +95,85 @@ def test_lazy_sequences_load_in_the_workers_with_identical_results(data, serial,
     _assert_same_model(serial, model, data[0][16:])
     np.testing.assert_array_equal(np.stack(model.predict(lazy["summer"][16:20])),
                                   np.stack(serial.predict(data[0][16:20])))
+
+
+@pytest.fixture(scope="module")
+def dask_deployment():
+    """A real deployment on the loopback: a ``dask scheduler`` and two ``dask worker``
+    processes (not a LocalCluster), stopped afterwards."""
+    distributed = pytest.importorskip("dask.distributed")
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    cli = [sys.executable, "-m", "distributed.cli.dask_{}"]
+    quiet = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    procs = [subprocess.Popen(cli[:2] + [cli[2].format("scheduler"), "--host", "127.0.0.1",
+                                          "--port", str(port), "--dashboard-address", ":0"],
+                              **quiet)]
+    try:
+        for _ in range(2):
+            procs.append(subprocess.Popen(
+                cli[:2] + [cli[2].format("worker"), address, "--nthreads", "1",
+                           "--nworkers", "1", "--no-dashboard", "--host", "127.0.0.1"],
+                **quiet))
+        client = distributed.Client(address, timeout=60)
+        deadline = time.monotonic() + 60
+        while len(client.scheduler_info()["workers"]) < 2:
+            if time.monotonic() > deadline:
+                pytest.fail("the dask workers did not connect within 60 s")
+            time.sleep(0.2)
+        yield client
+        client.close()
+    finally:
+        for p in procs[::-1]:
+            p.terminate()
+        for p in procs[::-1]:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def test_real_dask_deployment_gives_results_identical_to_one_job(data, serial,
+                                                                 dask_deployment, tmp_path):
+    """Fit, predict and every matcher under joblib's dask backend, with the work in other
+    processes: bit-identical to n_jobs=1 (SeqSLAM's threaded kernels write into shared
+    arrays, so they must stay in this process whatever the backend)."""
+    from spacp._io import write_image
+    from spacp.datasets import load_sequence
+    from spacp.place_recognition import FabMap
+
+    db, q = data[1], data[0]
+    # SeqSLAM splits its columns into threads only past 64 queries: 150 frames, 32x64
+    rng = np.random.default_rng(0)
+    sdb = list(rng.integers(0, 256, (150, 32, 64), dtype=np.uint8))
+    sq = [np.clip(f + rng.integers(-30, 30, f.shape), 0, 255).astype(np.uint8) for f in sdb]
+    for i, im in enumerate(sdb):
+        write_image(tmp_path / f"{i:03d}.png", im)
+    with pytest.warns(UserWarning, match="grey image promoted"):
+        lazy_db = load_sequence(tmp_path)
+    expected = {name: make().fit(db).predict(q) for name, make in (
+        ("brief_gist", BriefGist),
+        ("fabmap", lambda: FabMap(n_words=32, random_state=0)))}
+    with parallel_config(backend="dask"):
+        model = _fit(*data, n_jobs=2)
+        _assert_same_model(serial, model, data[0][16:])
+        got = {"seqslam": SeqSLAM(ds=10, n_jobs=2).fit(sdb).predict(sq),
+               "brief_gist": BriefGist().fit(db).predict(q),
+               "fabmap": FabMap(n_words=32, random_state=0).fit(db).predict(q)}
+        D = SeqSLAM(ds=10, n_jobs=2).fit(sdb).difference_matrix(sq)
+        lazy = SeqSLAM(ds=10, n_jobs=2).fit(lazy_db).predict(sq)
+    one = SeqSLAM(ds=10, n_jobs=1).fit(sdb)
+    expected["seqslam"] = one.predict(sq)
+    np.testing.assert_array_equal(D, one.difference_matrix(sq))
+    for name, m in got.items():
+        np.testing.assert_array_equal(m.index, expected[name].index, err_msg=name)
+        np.testing.assert_array_equal(m.score, expected[name].score, err_msg=name)
+    np.testing.assert_array_equal(lazy.index, expected["seqslam"].index)
+    np.testing.assert_array_equal(lazy.score, expected["seqslam"].score)
