@@ -107,9 +107,12 @@ def _cmd_demo(args):
 
     res = run_demo(data=args.data, out=args.out, source=args.source, target=args.target,
                    train=args.train, n_frames=args.n_frames, image_size=args.size,
-                   n_jobs=args.n_jobs, quiet=args.quiet, random_state=args.seed)
+                   translate=args.translate, n_jobs=args.n_jobs, quiet=args.quiet,
+                   random_state=args.seed)
     print(res["summary"])
     print(res["table"])
+    for line in res["warnings"]:
+        print(line, file=sys.stderr)
     print(f"report: {Path(args.out) / 'report.html'} ({res['timings_seconds']['total']:.0f} s)")
     return 0
 
@@ -185,47 +188,70 @@ def _cmd_evaluate(args):
             _check_writable_target(args.out)
         except ValueError as exc:
             raise ValueError(f"--out: {exc}") from None
-    database = load_sequence(args.database)
-    queries_dir = args.queries
-    model_sha256 = None
+    database, queries = load_sequence(args.database), load_sequence(args.queries)
+    if len(queries) != len(database):
+        raise ValueError(f"--queries {args.queries} holds {len(queries)} images but --database "
+                         f"{args.database} holds {len(database)}: evaluate matches query i "
+                         "against database frame i (aligned sequences)")
+    way = args.translate if args.model else None
+    axis = args.enhance if args.enhance != "predicted" else (way or "database")
+    matcher = {"seqslam": lambda: SeqSLAM(ds=args.ds, enhance=axis, n_jobs=args.n_jobs),
+               "brief-gist": BriefGist,
+               "fabmap": lambda: FabMap(random_state=args.seed)}[args.matcher]()
+    direct = aligned_curve(matcher, database, queries, args.tolerance)
+    result = {"matcher": args.matcher, "params": dict(matcher.get_params()),
+              "database": str(args.database), "queries": str(args.queries),
+              "model": args.model, "tolerance": args.tolerance, **_metrics(direct)}
+    what = "direct"
     if args.model:
         from ._prediction_folder import file_sha256, predict_folder
         from .persistence import load
 
-        predicted = Path(args.predictions) if args.predictions else Path(
+        source = args.queries if way == "queries" else args.database
+        predicted_dir = Path(args.predictions) if args.predictions else Path(
             (args.out or "evaluation.json") + ".predicted")
-        if predicted.resolve() == Path(args.database).resolve():
-            raise ValueError(f"--predictions {predicted} is the --database folder")
-        _, _, targets = predict_folder(load(args.model), args.model, args.queries, predicted,
+        for name, folder in (("--database", args.database), ("--queries", args.queries)):
+            if predicted_dir.resolve() == Path(folder).resolve():
+                raise ValueError(f"--predictions {predicted_dir} is the {name} folder")
+        _, _, targets = predict_folder(load(args.model), args.model, source, predicted_dir,
                                        n_jobs=args.n_jobs, quiet=args.quiet,
                                        overwrite=args.overwrite)
-        model_sha256 = file_sha256(args.model)
-        queries_dir = predicted
-        queries = load_sequence(predicted)
-        position = {name: i for i, name in enumerate(queries.names)}
-        queries = queries[[position[t.name] for t in targets]]  # exactly this run's outputs
-    else:
-        queries = load_sequence(queries_dir)
-    if len(queries) != len(database):
-        raise ValueError(f"--queries {queries_dir} holds {len(queries)} images but --database "
-                         f"{args.database} holds {len(database)}: evaluate matches query i "
-                         "against database frame i (aligned sequences)")
-    matcher = {"seqslam": lambda: SeqSLAM(ds=args.ds, n_jobs=args.n_jobs),
-               "brief-gist": BriefGist,
-               "fabmap": lambda: FabMap(random_state=args.seed)}[args.matcher]()
-    c = aligned_curve(matcher, database, queries, args.tolerance)
-    result = {"matcher": args.matcher, "params": {k: v for k, v in matcher.get_params().items()},
-              "database": str(args.database), "queries": str(queries_dir),
-              "model": args.model, "model_sha256": model_sha256, "tolerance": args.tolerance,
-              "max_f": float(c.max_f_score()), "recall_at_100": float(c.recall_at_precision(1.0)),
-              "curve": {"recall": c.recall.tolist(), "precision": c.precision.tolist()}}
-    print(f"{args.matcher}{' with prediction' if args.model else ''}: max F-score "
-          f"{result['max_f']:.3f}, recall at 100% precision {result['recall_at_100']:.3f} "
-          f"({len(queries)} queries, tolerance {args.tolerance} frames)")
+        predicted = load_sequence(predicted_dir)
+        position = {name: i for i, name in enumerate(predicted.names)}
+        predicted = predicted[[position[t.name] for t in targets]]  # this run's outputs only
+        if way == "queries":
+            c = aligned_curve(matcher, database, predicted, args.tolerance)
+        else:
+            c = aligned_curve(matcher, predicted, queries, args.tolerance)
+        swapped = aligned_curve(matcher, queries, database, args.tolerance)
+        best = max(direct.max_f_score(), swapped.max_f_score())
+        result.update(_metrics(c), translate=way, predictions=str(predicted_dir),
+                      model_sha256=file_sha256(args.model),
+                      direct=_metrics(direct), direct_swapped=_metrics(swapped),
+                      vs_best_direct=float(c.max_f_score() - best))
+        what = f"translated {way}"
+    print(f"{args.matcher} ({what}): max F-score {result['max_f']:.3f}, recall at 100% "
+          f"precision {result['recall_at_100']:.3f} ({len(queries)} queries, tolerance "
+          f"{args.tolerance} frames)")
+    if args.model:
+        print(f"direct: max F-score {result['direct']['max_f']:.3f} (database "
+              f"{args.database}), {result['direct_swapped']['max_f']:.3f} (database "
+              f"{args.queries}); prediction {result['vs_best_direct']:+.3f} over the better")
+        if result["vs_best_direct"] < 0:
+            other = "database" if way == "queries" else "queries"
+            print(f"warning: translated {way} scored below direct matching; try --translate "
+                  f"{other}, or match directly (docs/experiments.md shows when prediction "
+                  "helps)", file=sys.stderr)
     if args.out:
         write_bytes_atomic(args.out, json.dumps(result, indent=1, default=str).encode())
         print(f"wrote {args.out}")
     return 0
+
+
+def _metrics(curve):
+    return {"max_f": float(curve.max_f_score()),
+            "recall_at_100": float(curve.recall_at_precision(1.0)),
+            "curve": {"recall": curve.recall.tolist(), "precision": curve.precision.tolist()}}
 
 
 def _cmd_experiment(args):
@@ -259,6 +285,13 @@ def _cmd_experiment(args):
     print(table.to_markdown())
     print(f"wrote {stem.with_suffix('.json')}, {stem.with_suffix('.md')}{plotted}")
     return 0
+
+
+def _translate_option(p, what):
+    p.add_argument("--translate", choices=["database", "queries"], default="database",
+                   help=f"which sequence is predicted into the other's condition: the database "
+                   f"(default; the way that helps on the real Nordland frames) or the "
+                   f"queries; {what}")
 
 
 def _run_options(p, seed=True, on_error=False):
@@ -302,6 +335,7 @@ def build_parser():
                    help="built-in route length (default: 600)")
     p.add_argument("--size", type=_size, default=(120, 214),
                    help="built-in route HEIGHTxWIDTH (default: 120x214)")
+    _translate_option(p, "the way the report recommends and judges; both are measured")
     _run_options(p)
     p.set_defaults(func=_cmd_demo)
 
@@ -344,7 +378,9 @@ def build_parser():
     p = sub.add_parser("evaluate", help="place recognition between two aligned folders",
                        description="Match --queries against --database (query i shows the "
                        "place of database image i) and report the max F-score and the recall "
-                       "at 100% precision; with --model the queries are predicted first.")
+                       "at 100% precision. With --model, one of them is predicted first "
+                       "(--translate: the folder in the model's source condition), and both "
+                       "direct baselines are reported beside it.")
     p.add_argument("--database", required=True)
     p.add_argument("--queries", required=True)
     p.add_argument("--model", default=None)
@@ -352,10 +388,17 @@ def build_parser():
     p.add_argument("--ds", type=_positive, default=10, help="SeqSLAM sequence length")
     p.add_argument("--tolerance", type=int, default=5)
     p.add_argument("--predictions", default=None,
-                   help="folder for the predicted queries (default: OUT.predicted); "
-                   "predictions of this model from these queries in it are reused")
+                   help="folder for the predictions (default: OUT.predicted); predictions "
+                   "of this model from the same inputs in it are reused")
     p.add_argument("--overwrite", action="store_true",
                    help="replace predictions in that folder that this model did not make")
+    p.add_argument("--translate", choices=["database", "queries"], default="queries",
+                   help="with --model: which folder holds the model's source condition and is "
+                   "predicted (default: queries)")
+    p.add_argument("--enhance", choices=["predicted", "database", "queries", "both"],
+                   default="predicted",
+                   help="SeqSLAM's contrast enhancement axis: along the predicted sequence "
+                   "(default; OpenSeqSLAM's, the database, without --model), or as given")
     p.add_argument("--out", default=None, help="write the results as JSON")
     _run_options(p)
     p.set_defaults(func=_cmd_evaluate)

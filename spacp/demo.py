@@ -1,11 +1,14 @@
-"""The main job: train SP-ACP, predict, match with and without prediction, write a report.
+"""The main job: train SP-ACP, predict, match every way with and without prediction, report.
 
 :func:`run_demo` is what ``spacp demo`` runs. On the built-in route (no data needed) or on a
 folder of aligned frames, it trains the predictor on the first part of the route (spring or
-summer to winter), predicts the rest, evaluates BRIEF-Gist and SeqSLAM (ds = 4, 10, 20) with
-and without the prediction, and writes a report folder:
+summer to winter), predicts the rest, and evaluates BRIEF-Gist and SeqSLAM (ds = 4, 10, 20)
+both ways (the predictions as the database against the real target frames, and as the
+queries against the real target database; :func:`spacp.experiments.compare_ways`), beside
+both direct baselines and the controls (the word images without translation, the best blur),
+and writes a report folder:
 
-- ``precision_recall.png``: the curves (solid with prediction, dashed without);
+- ``precision_recall.png``: the curves (solid with prediction, dashed: the better direct);
 - ``fig9_predictions.png``: queries, their word images, predictions and the real target;
 - ``fig8_word_pairs.png``: frequent source words beside their most probable target words;
 - ``results.json``: every number, the parameters, the versions and the timings;
@@ -27,8 +30,11 @@ from ._progress import Progress
 from ._version import __version__
 from .datasets import ImageSequence, load_aligned, make_route
 from .datasets.sequence import AlignedDataset
-from .experiments._protocol import check_dataset, default_predictor, predictor_info, split
-from .metrics import precision_recall
+from .experiments._protocol import (
+    check_dataset, compare_ways, default_predictor, predictor_info, seqslam_matchers, split,
+    way_summary,
+)
+from .metrics import check_translate
 from .place_recognition import BriefGist, SeqSLAM
 
 __all__ = ["run_demo"]
@@ -133,16 +139,45 @@ def _plot_curves(curves, path):
     return True
 
 
-def _table_lines(rows):
-    head = ("| matcher | ds | max F without | max F with | R@100%P without | R@100%P with "
-            "| prediction helps (max F) |")
-    lines = [head, "|---|---|---|---|---|---|---|"]
+def _table_lines(rows, translate):
+    head = ("| matcher | ds | best direct | translated database | translated queries "
+            "| word images (no translation) | blur | prediction helps "
+            f"(translated {translate}) |")
+    lines = [head, "|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        helps = "yes" if r["with"]["max_f"] > r["without"]["max_f"] else "no"
-        lines.append(f"| {r['matcher']} | {r['ds'] or '-'} | {r['without']['max_f']:.3f} | "
-                     f"{r['with']['max_f']:.3f} | {r['without']['recall_at_100']:.3f} | "
-                     f"{r['with']['recall_at_100']:.3f} | {helps} |")
+        w = r["ways"]
+        chosen = w[translate]
+        helps = "yes" if chosen["vs_best_direct"] > 0 else "no"
+        controls = max(chosen["max_f"] - chosen["vs_word_images"],
+                       chosen["max_f"] - chosen["vs_blur"])
+        if helps == "yes" and chosen["max_f"] <= controls:
+            helps = "no (a control does as well)"
+        lines.append(
+            f"| {r['matcher']} | {r['ds'] or '-'} | {chosen['best_direct']:.3f} | "
+            f"{w['database']['max_f']:.3f} ({w['database']['vs_best_direct']:+.3f}) | "
+            f"{w['queries']['max_f']:.3f} ({w['queries']['vs_best_direct']:+.3f}) | "
+            f"{chosen['max_f'] - chosen['vs_word_images']:.3f} | "
+            f"{chosen['max_f'] - chosen['vs_blur']:.3f} | {helps} |")
     return lines
+
+
+def _advice(rows, translate):
+    """Plain words: which way helped, and a warning when the chosen way did not."""
+    other = "queries" if translate == "database" else "database"
+    n = len(rows)
+    won = {w: sum(r["ways"][w]["vs_best_direct"] > 0 for r in rows) for w in (translate, other)}
+    text = (f"Translated {translate} beat the better direct baseline for {won[translate]} of "
+            f"{n} matchers (translated {other}: {won[other]} of {n}).")
+    warnings = []
+    for r in rows:
+        mine, theirs = r["ways"][translate], r["ways"][other]
+        label = r["matcher"] + (f" ds={r['ds']}" if r["ds"] else "")
+        if mine["vs_best_direct"] < 0:
+            hint = (f"; translated {other} scored {theirs['max_f']:.3f}"
+                    if theirs["max_f"] > mine["max_f"] else "")
+            warnings.append(f"warning: {label}: translated {translate} ({mine['max_f']:.3f}) "
+                            f"scored below direct matching ({mine['best_direct']:.3f}){hint}")
+    return text, warnings
 
 
 def _html(results, table_lines, images):
@@ -166,6 +201,7 @@ table{{border-collapse:collapse}}td,th{{border:1px solid #999;padding:4px 8px;te
 img{{max-width:100%;border:1px solid #ddd}}pre{{background:#f6f6f6;padding:1em}}</style></head>
 <body><h1>spacp demo: appearance change prediction for place recognition</h1>
 <p>{html.escape(results['summary'])}</p>
+{"".join(f"<p><strong>{html.escape(w)}</strong></p>" for w in results["warnings"])}
 {md_table(table_lines)}
 {figs}
 <h2>Parameters</h2><pre>{params}</pre>
@@ -175,9 +211,9 @@ img{{max-width:100%;border:1px solid #ddd}}pre{{background:#f6f6f6;padding:1em}}
 
 
 def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train=0.5, gap=0,
-             n_frames=600, image_size=(120, 214), tolerance=5, n_jobs=None, quiet=False,
-             random_state=0):
-    """Train SP-ACP, predict, evaluate BRIEF-Gist and SeqSLAM with and without the
+             n_frames=600, image_size=(120, 214), translate="database", tolerance=5,
+             n_jobs=None, quiet=False, random_state=0):
+    """Train SP-ACP, predict, evaluate BRIEF-Gist and SeqSLAM every way with and without the
     prediction, and write the report folder.
 
     Parameters
@@ -198,6 +234,12 @@ def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train
         Frames left out between training and test.
     n_frames, image_size : int, (int, int)
         The built-in route's length and frame size (ignored with ``data``).
+    translate : {"database", "queries"}, default="database"
+        The way the report recommends and judges ("prediction helps"); both are measured
+        and printed. ``"database"``: the source frames predicted into the target condition
+        are the database, the real target frames the queries (the way that helps on the
+        real Nordland frames, docs/experiments.md); ``"queries"``: the other way round.
+        SeqSLAM enhances contrast along the predicted sequence either way.
     tolerance : int, default=5
     n_jobs : int, optional
         Parallel image work (joblib) and SeqSLAM threads.
@@ -209,10 +251,11 @@ def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train
     Returns
     -------
     dict
-        The content of ``results.json``: ``summary`` and ``table`` (Markdown) to print,
-        ``results`` (per matcher: max F-score and recall at 100% precision without and with
-        prediction, and the curves), ``data``, ``parameters``, ``timings_seconds``,
-        ``versions``.
+        The content of ``results.json``: ``summary``, ``warnings`` and ``table`` (Markdown) to
+        print, ``results`` (per matcher: ``ways``, the summary of every way as
+        :func:`spacp.experiments.way_summary` gives it, and ``rows``, every row of
+        :func:`spacp.experiments.compare_ways` with its curve), ``data``, ``parameters``,
+        ``timings_seconds``, ``versions``.
 
     Examples
     --------
@@ -222,6 +265,7 @@ def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train
     >>> [r["matcher"] for r in res["results"]]
     ['BRIEF-Gist', 'SeqSLAM', 'SeqSLAM', 'SeqSLAM']
     """
+    check_translate(translate)
     t_start = time.perf_counter()
     timings = {}
     out = Path(out)
@@ -255,32 +299,41 @@ def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train
     timings["predict"] = time.perf_counter() - t
 
     t = time.perf_counter()
+    words = acp.word_images(queries)
+    timings["word images"] = time.perf_counter() - t
+
+    t = time.perf_counter()
     matchers = [("BRIEF-Gist", None, BriefGist())] + [
-        ("SeqSLAM", ds, SeqSLAM(ds=ds, n_jobs=n_jobs)) for ds in _DS]
+        ("SeqSLAM", ds, seqslam_matchers(ds, "predicted", n_jobs)) for ds in _DS]
     rows, curves = [], []
-    places = np.arange(len(database))
-    with Progress(2 * len(matchers), "match", enabled=not quiet) as bar:
+    with Progress(len(matchers), "match", enabled=not quiet) as bar:
         for name, ds, matcher in matchers:
-            matcher.fit(database)
-            entry = {"matcher": name, "ds": ds}
-            for key, qs in (("without", queries), ("with", predicted)):
-                m = matcher.predict(qs)
-                c = precision_recall(m.score, m.index, tolerance=tolerance, database_places=places)
-                entry[key] = {"max_f": float(c.max_f_score()),
-                              "recall_at_100": float(c.recall_at_precision(1.0)),
-                              "curve": {"recall": c.recall.tolist(),
-                                        "precision": c.precision.tolist()}}
-                curves.append({"curve": c, "ds": ds, "predicted": key == "with",
-                               "matcher": name})
-                bar.update()
-            rows.append(entry)
+            way_rows, way_curves = compare_ways(matcher, queries, database, predicted, words,
+                                                tolerance=tolerance, names=(source, target))
+            summary = way_summary(way_rows)
+            for r, c in zip(way_rows, way_curves):
+                r["curve"] = {"recall": c.recall.tolist(), "precision": c.precision.tolist()}
+            rows.append({"matcher": name, "ds": ds, "ways": summary, "rows": way_rows})
+            best = max((c for r, c in zip(way_rows, way_curves) if r["input"] == "real"),
+                       key=lambda c: c.max_f_score())
+            tag = f"ds={ds} " if ds else ""
+            curves.append({"curve": best, "ds": ds, "predicted": False, "matcher": name,
+                           "label": f"{tag}best direct"})
+            for way in ("database", "queries"):
+                k = next(i for i, r in enumerate(way_rows)
+                         if r["translate"] == way and r["input"] == "predicted")
+                curves.append({"curve": way_curves[k], "ds": ds, "predicted": True,
+                               "linestyle": "-" if way == "database" else ":",
+                               "matcher": name, "label": f"{tag}translated {way}"})
+            bar.update()
     timings["match"] = time.perf_counter() - t
 
     t = time.perf_counter()
     images = []
     if _plot_curves(curves, out / "precision_recall.png"):
-        images.append(("precision_recall.png", "Precision-recall (solid: with prediction, "
-                       "dashed: without)"))
+        images.append(("precision_recall.png", "Precision-recall (solid: translated "
+                       "database, dotted: translated queries, dashed: the better direct "
+                       "baseline)"))
     write_image(out / "fig9_predictions.png", _montage(acp, queries, database))
     images.append(("fig9_predictions.png", "Predictions (as the paper's Fig. 9)"))
     write_image(out / "fig8_word_pairs.png", _word_pairs_sheet(acp))
@@ -289,15 +342,17 @@ def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train
     timings["report"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t_start
 
-    table_lines = _table_lines(rows)
-    better = sum(r["with"]["max_f"] > r["without"]["max_f"] for r in rows)
+    table_lines = _table_lines(rows, translate)
+    advice, warnings = _advice(rows, translate)
     summary = (f"{data_label}: trained {source} -> {target} on frames "
                f"{train_slice.start}-{train_slice.stop - 1}, tested on frames "
-               f"{test_slice.start}-{test_slice.stop - 1} ({len(queries)} {source} queries "
-               f"against {len(database)} {target} images, tolerance {tolerance} frames). "
-               f"Prediction raised the max F-score for {better} of {len(rows)} matchers.")
+               f"{test_slice.start}-{test_slice.stop - 1} ({len(queries)} {source} and "
+               f"{len(database)} {target} images, tolerance {tolerance} frames), {source} "
+               f"predicted into {target}, every way. {advice}")
     results = {
         "summary": summary,
+        "warnings": warnings,
+        "translate": translate,
         "table": "\n".join(table_lines),
         "data": {"source": data_label, "conditions": [source, target],
                  "image_shape": list(dataset.image_shape),

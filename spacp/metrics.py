@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PRCurve", "PlaceRecognitionScorer", "aligned_curve", "precision_recall", "max_f_score",
-           "recall_at_precision"]
+__all__ = ["PRCurve", "PlaceRecognitionScorer", "TRANSLATE_WAYS", "aligned_curve",
+           "check_translate", "precision_recall", "max_f_score", "recall_at_precision"]
 
 
 @dataclass(frozen=True)
@@ -259,12 +259,49 @@ def aligned_curve(matcher, database, queries, tolerance=5):
                             database_places=np.arange(len(database)))
 
 
+#: the two ways to use a prediction in place recognition (``translate=``)
+TRANSLATE_WAYS = ("database", "queries")
+
+
+def check_translate(translate, allow_both=False):
+    """``translate`` checked: "database" or "queries" (or "both" where allowed).
+
+    Parameters
+    ----------
+    translate : str
+    allow_both : bool, default=False
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> from spacp.metrics import check_translate
+    >>> check_translate("database")
+    'database'
+    """
+    known = TRANSLATE_WAYS + (("both",) if allow_both else ())
+    if not isinstance(translate, str) or translate not in known:
+        raise ValueError(f"translate must be one of {', '.join(map(repr, known))}, got "
+                         f"{translate!r}")
+    return translate
+
+
 class PlaceRecognitionScorer:
     """A scikit-learn scorer that rates an appearance change predictor by place recognition.
 
-    ``scorer(predictor, X, y)`` predicts the target condition from ``X``, matches the
-    predictions (queries) against ``y`` (the database, aligned with ``X``) with a clone of
-    ``matcher``, and returns the metric of the precision-recall curve.
+    ``scorer(predictor, X, y)`` predicts the target condition from ``X`` (source images,
+    aligned with the target images ``y``), matches with a clone of ``matcher`` and returns
+    the metric of the precision-recall curve. Which sequence is translated is the
+    ``translate`` choice, and with SeqSLAM it matters (its contrast enhancement normalises
+    every query over a window of database frames, and its trajectories run along the
+    database):
+
+    - ``"database"`` (default): the predictions of ``X`` are the database, translated once,
+      offline, into the target condition; the real ``y`` are the queries. On the real
+      Nordland frames this is the way prediction helps (docs/experiments.md).
+    - ``"queries"``: the real ``y`` are the database and every query is translated.
 
     Parameters
     ----------
@@ -272,6 +309,7 @@ class PlaceRecognitionScorer:
         E.g. ``SeqSLAM(ds=10)`` or ``BriefGist()``.
     tolerance : int, default=5
     metric : {"max_f", "recall_at_100"}, default="max_f"
+    translate : {"database", "queries"}, default="database"
 
     Examples
     --------
@@ -284,22 +322,25 @@ class PlaceRecognitionScorer:
     >>> acp = AppearanceChangePredictor(random_state=0).set_params(
     ...     segmenter__n_segments=60, vocabulary__n_words=16)
     >>> acp = acp.fit(route["summer"], route["winter"])
-    >>> score = PlaceRecognitionScorer(SeqSLAM(ds=4))(acp, route["summer"], route["winter"])
-    >>> 0.0 <= score <= 1.0
-    True
+    >>> for way in ("database", "queries"):
+    ...     scorer = PlaceRecognitionScorer(SeqSLAM(ds=4), translate=way)
+    ...     assert 0.0 <= scorer(acp, route["summer"], route["winter"]) <= 1.0
     """
 
-    def __init__(self, matcher, tolerance=5, metric="max_f"):
+    def __init__(self, matcher, tolerance=5, metric="max_f", translate="database"):
         if metric not in ("max_f", "recall_at_100"):
             raise ValueError(f"metric must be 'max_f' or 'recall_at_100', got {metric!r}")
         self.matcher = matcher
         self.tolerance = tolerance
         self.metric = metric
+        self.translate = check_translate(translate)
 
     def curve(self, predictor, X, y):
         """The precision-recall curve behind the score."""
         predicted = predictor.predict(X)
         predicted = [predicted] if isinstance(predicted, np.ndarray) else list(predicted)
+        if self.translate == "database":
+            return aligned_curve(self.matcher, predicted, y, self.tolerance)
         return aligned_curve(self.matcher, y, predicted, self.tolerance)
 
     def __call__(self, predictor, X, y):
@@ -308,4 +349,4 @@ class PlaceRecognitionScorer:
 
     def __repr__(self):
         return (f"PlaceRecognitionScorer({self.matcher!r}, tolerance={self.tolerance}, "
-                f"metric={self.metric!r})")
+                f"metric={self.metric!r}, translate={self.translate!r})")

@@ -106,7 +106,8 @@ def plot_precision_recall(curves, ax=None, title=None):
     ----------
     curves : list of dict
         Each with ``"curve"`` (a :class:`~spacp.metrics.PRCurve`) and optionally ``"ds"``
-        (the colour group), ``"predicted"`` (bool: solid if True) and ``"label"``.
+        (the colour group), ``"predicted"`` (bool: solid if True), ``"linestyle"`` (any
+        matplotlib style, overriding the one ``predicted`` gives) and ``"label"``.
     ax : matplotlib Axes, optional
     title : str, optional
 
@@ -140,8 +141,8 @@ def plot_precision_recall(curves, ax=None, title=None):
         if label is None:
             label = ("" if entry.get("ds") is None else f"ds={entry['ds']} ") + (
                 "with prediction" if predicted else "without prediction")
-        ax.plot(curve.recall, curve.precision, linestyle="-" if predicted else "--",
-                color=colour, label=label)
+        style = entry.get("linestyle", "-" if predicted else "--")
+        ax.plot(curve.recall, curve.precision, linestyle=style, color=colour, label=label)
     ax.set_xlabel("recall")
     ax.set_ylabel("precision")
     ax.set_xlim(0, 1)

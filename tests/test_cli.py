@@ -1,6 +1,8 @@
 import subprocess
 import sys
 
+import json
+
 import numpy as np
 import pytest
 
@@ -93,19 +95,47 @@ def test_evaluate_with_and_without_model(route_dir, model, tmp_path, capsys):
     base = ["evaluate", "--database", str(route_dir / "winter"), "--queries",
             str(route_dir / "spring"), "--quiet"]
     assert main(base + ["--matcher", "seqslam", "--ds", "4"]) == 0
-    assert "seqslam: max F-score" in capsys.readouterr().out
+    assert "seqslam (direct): max F-score" in capsys.readouterr().out
     out = tmp_path / "ev.json"
     assert main(base + ["--matcher", "brief-gist", "--model", str(model), "--out", str(out)]) == 0
     result = json.loads(out.read_text())
     assert result["model"] == str(model) and 0 <= result["max_f"] <= 1
+    assert result["translate"] == "queries"
     assert len(list((tmp_path / "ev.json.predicted").glob("*.png"))) == 24
+    best = max(result["direct"]["max_f"], result["direct_swapped"]["max_f"])
+    assert result["vs_best_direct"] == pytest.approx(result["max_f"] - best)
+    printed = capsys.readouterr()
+    assert "translated queries" in printed.out and "over the better" in printed.out
+    assert ("warning: translated queries scored below" in printed.err) == (
+        result["vs_best_direct"] < 0)
+
+
+def test_evaluate_translates_the_database(route_dir, model, tmp_path, capsys):
+    """--translate database predicts the --database folder (the model's source condition)
+    and matches the real --queries against it: as SeqSLAM fed by hand."""
+    from spacp import load
+    from spacp.datasets import load_sequence
+    from spacp.metrics import aligned_curve
+    from spacp.place_recognition import SeqSLAM
+
+    out = tmp_path / "ev.json"
+    assert main(["evaluate", "--database", str(route_dir / "spring"), "--queries",
+                 str(route_dir / "winter"), "--model", str(model), "--translate", "database",
+                 "--ds", "4", "--out", str(out), "--quiet"]) == 0
+    result = json.loads(out.read_text())
+    predicted = load(model).predict(load_sequence(route_dir / "spring"))
+    c = aligned_curve(SeqSLAM(ds=4), predicted, load_sequence(route_dir / "winter"))
+    assert result["max_f"] == pytest.approx(c.max_f_score())
+    assert result["params"]["enhance"] == "database"
 
 
 def test_experiment_command_writes_its_table(route_dir, tmp_path, capsys):
     out = tmp_path / "exp"
     assert main(["experiment", "seqslam-sequence-lengths", "--data", str(route_dir), "--out",
                  str(out), "--train", "12", "--quiet"]) == 0
-    assert "| SeqSLAM | 10 | yes |" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "| SeqSLAM | 10 | database | spring | predicted |" in printed
+    assert "| SeqSLAM | 10 | queries | winter | blurred |" in printed
     for suffix in (".json", ".md", ".png"):
         assert (out / f"seqslam-sequence-lengths{suffix}").is_file()
 

@@ -24,8 +24,13 @@ def test_demo_writes_the_report(demo):
     assert [(r["matcher"], r["ds"]) for r in on_disk["results"]] == [
         ("BRIEF-Gist", None), ("SeqSLAM", 4), ("SeqSLAM", 10), ("SeqSLAM", 20)]
     for r in on_disk["results"]:
-        for key in ("without", "with"):
-            assert 0 <= r[key]["max_f"] <= 1 and 0 <= r[key]["recall_at_100"] <= 1
+        assert set(r["ways"]) == {"database", "queries"}
+        assert {(x["translate"], x["input"]) for x in r["rows"]} == {
+            (w, i) for w in ("database", "queries")
+            for i in ("real", "predicted", "word images", "blurred")}
+        for x in r["rows"]:
+            assert 0 <= x["max_f"] <= 1 and 0 <= x["recall_at_100"] <= 1
+            assert len(x["curve"]["recall"]) == len(x["curve"]["precision"])
     assert {"fit", "predict", "match", "total"} <= set(on_disk["timings_seconds"])
     assert on_disk["versions"]["numpy"] == np.__version__
     assert on_disk["data"]["train_frames"] == [0, 30]
@@ -35,12 +40,25 @@ def test_demo_writes_the_report(demo):
 
 def test_demo_table_says_what_it_measured(demo):
     _, res = demo
+    assert res["translate"] == "database"
     lines = res["table"].splitlines()[2:]
     for line, r in zip(lines, res["results"]):
         cells = [c.strip() for c in line.strip("|").split("|")]
-        assert float(cells[2]) == pytest.approx(r["without"]["max_f"], abs=5e-4)
-        assert float(cells[3]) == pytest.approx(r["with"]["max_f"], abs=5e-4)
-        assert cells[-1] == ("yes" if r["with"]["max_f"] > r["without"]["max_f"] else "no")
+        best = max(x["max_f"] for x in r["rows"] if x["input"] == "real")
+        assert float(cells[2]) == pytest.approx(best, abs=5e-4)
+        for cell, way in ((cells[3], "database"), (cells[4], "queries")):
+            mine = next(x["max_f"] for x in r["rows"]
+                        if x["translate"] == way and x["input"] == "predicted")
+            assert float(cell.split()[0]) == pytest.approx(mine, abs=5e-4)
+        db = {x["input"]: x["max_f"] for x in r["rows"]
+              if x["translate"] == "database" and x["database"] == "spring"}
+        assert float(cells[5]) == pytest.approx(db["word images"], abs=5e-4)
+        assert float(cells[6]) == pytest.approx(db["blurred"], abs=5e-4)
+        helps = db["predicted"] > best and db["predicted"] > max(db["word images"], db["blurred"])
+        assert cells[-1].startswith("yes") == helps
+    # a warning for every matcher where the chosen way lost to direct matching
+    lost = [r for r in res["results"] if r["ways"]["database"]["vs_best_direct"] < 0]
+    assert len(res["warnings"]) == len(lost)
 
 
 def test_demo_montage_shows_queries_and_targets(demo):
@@ -60,6 +78,7 @@ def test_demo_cli_on_a_data_folder(tmp_path, capsys, nordland_small):
                  "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "trained summer -> winter" in out and "| SeqSLAM | 10 |" in out
+    assert "translated database" in out and "translated queries" in out
     assert (tmp_path / "rep" / "report.html").is_file()
 
 

@@ -58,29 +58,65 @@ def test_split_counts_fractions_and_errors():
 
 
 def test_sequence_lengths_equal_a_direct_computation(route):
+    """Every row (both ways, both directs, the controls) equals SeqSLAM fed by hand."""
+    from spacp.experiments import blur_images
+
     acp = _small(route)
     table = seqslam_sequence_lengths(route, ds=(4, 6), train=20, predictor=acp)
     assert table.info["source"] == "spring" and table.info["test_frames"] == [20, 40]
-    # independent path: fit, predict, match and score by hand
+    # independent path: fit, predict, render and match by hand
     ref = AppearanceChangePredictor(**acp.get_params(deep=False)).fit(
         route["spring"][:20], route["winter"][:20])
-    predicted = ref.predict(route["spring"][20:])
+    spring, winter = list(route["spring"][20:]), list(route["winter"][20:])
+    stand_ins = {"real": spring, "predicted": ref.predict(spring),
+                 "word images": ref.word_images(spring)}
+    assert len(table) == 2 * 10
     for row in table:
-        queries = predicted if row["prediction"] else list(route["spring"][20:])
-        m = SeqSLAM(ds=row["ds"]).fit(list(route["winter"][20:])).predict(queries)
+        images = (blur_images(spring, row["sigma"]) if row["input"] == "blurred"
+                  else stand_ins[row["input"]])
+        enhance = row["translate"]  # along the predicted sequence, the default
+        if row["database"] == "spring":
+            db, q = images, winter
+        else:
+            db, q = winter, images
+        m = SeqSLAM(ds=row["ds"], enhance=enhance).fit(db).predict(q)
         c = precision_recall(m.score, m.index, database_places=np.arange(20))
         assert row["max_f"] == pytest.approx(c.max_f_score())
         assert row["recall_at_100"] == pytest.approx(c.recall_at_precision(1.0))
+    for d in (4, 6):
+        rows = [r for r in table if r["ds"] == d]
+        best = max(r["max_f"] for r in rows if r["input"] == "real")
+        for way, s in table.info["summary"][d].items():
+            mine = {r["input"]: r["max_f"] for r in rows
+                    if r["translate"] == way and r["database"] == (
+                        "spring" if way == "database" else "winter")}
+            assert s["vs_best_direct"] == pytest.approx(mine["predicted"] - best)
+            assert s["vs_word_images"] == pytest.approx(mine["predicted"] - mine["word images"])
+            assert s["vs_blur"] == pytest.approx(mine["predicted"] - mine["blurred"])
+
+
+def test_one_way_only_still_reports_both_direct_baselines(route):
+    t = seqslam_sequence_lengths(route, ds=(4,), train=20, predictor=_small(route),
+                                 translate="queries")
+    assert {(r["database"], r["input"]) for r in t if r["input"] == "real"} == {
+        ("winter", "real"), ("spring", "real")}
+    assert {r["translate"] for r in t} == {"queries"}
+    with pytest.raises(ValueError, match="translate must be one of"):
+        seqslam_sequence_lengths(route, ds=(4,), train=20, predictor=_small(route),
+                                 translate="query")
 
 
 def test_brief_gist_variants(route):
     t = brief_gist_variants(route, train=20, predictor=_small(route))
-    assert t.column("variant") == ["direct", "predicted", "predicted, WTA",
-                                   "predicted vs word images", "predicted, without y"]
-    assert t.column("prediction") == [False, True, True, True, True]
+    per_way = ["direct", "predicted", "word images", "blurred", "direct", "predicted, WTA",
+               "predicted vs word images", "predicted, without y"]
+    assert t.column("variant") == per_way * 2
+    assert t.column("translate") == ["database"] * 8 + ["queries"] * 8
     direct = precision_recall(BriefGist().fit(list(route["winter"][20:])).decision_function(
         list(route["spring"][20:])))
-    assert t.rows[0]["max_f"] == pytest.approx(direct.max_f_score())
+    row = next(r for r in t if r["translate"] == "queries" and r["variant"] == "direct"
+               and r["database"] == "winter")
+    assert row["max_f"] == pytest.approx(direct.max_f_score())
     assert all(0 <= r["max_f"] <= 1 for r in t)
 
 
@@ -95,7 +131,7 @@ def test_sweep_segments_each_image_once_per_superpixel_count_and_resumes(route, 
     kw = dict(train=20, predictor=_small(route), matcher=SeqSLAM(ds=4), param_grid=grid,
               memory=tmp_path)
     t = parameter_sweep(route, **kw)
-    assert len(t) == 12
+    assert len(t) == 24 and set(t.column("translate")) == {"database", "queries"}
     assert sorted({(r["n_segments"], r["n_words"]) for r in t}) == [(40, 16), (40, 81),
                                                                      (60, 16), (60, 81)]
     # 2 superpixel counts x (20 + 20 training images + 20 queries): segmented once each
@@ -111,7 +147,7 @@ def test_sweep_segments_each_image_once_per_superpixel_count_and_resumes(route, 
 
 def test_season_pairs_default_pairs(route):
     t = season_pairs(route, train=20, predictor=_small(route), matcher=SeqSLAM(ds=4))
-    pairs = [(r["source"], r["target"]) for r in t][::2]
+    pairs = [(r["source"], r["target"]) for r in t][::10]
     assert pairs == [("spring", "winter"), ("fall", "winter"), ("winter", "spring"),
                      ("winter", "fall")]
 
@@ -131,14 +167,14 @@ def test_experiments_on_shared_nordland(nordland_small):
     acp = default_predictor(d.image_shape, 60).set_params(vocabulary__n_words=16)
     kw = dict(train=60, predictor=acp)
     assert seqslam_sequence_lengths(d, ds=(4,), **kw).info["source"] == "summer"
-    assert len(brief_gist_variants(d, **kw)) == 5
+    assert len(brief_gist_variants(d, **kw)) == 16
     assert len(parameter_sweep(d, matcher=SeqSLAM(ds=4),
-                               param_grid={"dictionary__mass": ["wta", 1.0]}, **kw)) == 2
-    assert len(season_pairs(d, matcher=SeqSLAM(ds=4), **kw)) == 4
+                               param_grid={"dictionary__mass": ["wta", 1.0]}, **kw)) == 4
+    assert len(season_pairs(d, matcher=SeqSLAM(ds=4), **kw)) == 20
 
 
 def test_sweep_runs_a_setting_shared_by_sub_grids_once(route):
     grid = [{"vocabulary__n_words": [16, 81]}, {"dictionary__mass": ["wta", 1.0]}]
     t = parameter_sweep(route, train=20, predictor=_small(route), matcher=SeqSLAM(ds=4),
                         param_grid=grid)
-    assert [(r["n_words"], r["mass"]) for r in t] == [(16, 1.0), (16, "wta"), (81, 1.0)]
+    assert [(r["n_words"], r["mass"]) for r in t][::2] == [(16, 1.0), (16, "wta"), (81, 1.0)]

@@ -86,3 +86,83 @@ def test_place_recognition_scorer_in_a_grid_search():
     assert scorer(acp, X[:16], y[:16]) == scorer.curve(acp, X[:16], y[:16]).recall_at_precision(1.0)
     with pytest.raises(ValueError, match="metric"):
         PlaceRecognitionScorer(SeqSLAM(), metric="auc")
+
+
+@pytest.fixture(scope="module")
+def route_model():
+    from spacp import AppearanceChangePredictor
+    from spacp.datasets import make_route
+
+    route = make_route(n_frames=40, image_size=(48, 85), conditions=("summer", "winter"),
+                       random_state=2)
+    X, y = list(route["summer"]), list(route["winter"])
+    acp = AppearanceChangePredictor(random_state=0).set_params(
+        segmenter__n_segments=60, vocabulary__n_words=16).fit(X[:20], y[:20])
+    return acp, X[20:], y[20:]
+
+
+def _by_hand(database, queries, ds=4, **kw):
+    """Predictions fed to SeqSLAM by hand, and an independent max F (best match per query,
+    +-5 frames, every query in the recall)."""
+    from spacp.place_recognition import SeqSLAM
+
+    m = SeqSLAM(ds=ds, **kw).fit(database).predict(queries)
+    ok = ~np.isnan(m.score)
+    correct = np.abs(m.index[ok] - np.flatnonzero(ok)) <= 5
+    order = np.argsort(-m.score[ok], kind="stable")
+    tp = np.cumsum(correct[order])
+    p, r = tp / np.arange(1, len(tp) + 1), tp / len(queries)
+    best = 0.0
+    for k in range(len(tp)):  # a threshold after each distinct score
+        if k + 1 < len(tp) and m.score[ok][order][k + 1] == m.score[ok][order][k]:
+            continue
+        if p[k] + r[k] > 0:
+            best = max(best, 2 * p[k] * r[k] / (p[k] + r[k]))
+    return best
+
+
+@pytest.mark.parametrize("translate", ["database", "queries"])
+def test_scorer_ways_equal_predictions_fed_by_hand(route_model, translate):
+    from spacp.metrics import PlaceRecognitionScorer
+    from spacp.place_recognition import SeqSLAM
+
+    acp, X, y = route_model
+    predicted = acp.predict(X)
+    db, q = (predicted, y) if translate == "database" else (y, predicted)
+    score = PlaceRecognitionScorer(SeqSLAM(ds=4), translate=translate)(acp, X, y)
+    assert score == pytest.approx(_by_hand(db, q), abs=1e-12)
+
+
+def test_scorer_ways_with_the_inverse_and_unknown_ways(route_model):
+    from spacp.metrics import PlaceRecognitionScorer
+    from spacp.place_recognition import SeqSLAM
+
+    acp, X, y = route_model
+    inv = acp.inverse()  # winter predicted into summer, as the queries
+    score = PlaceRecognitionScorer(SeqSLAM(ds=4), translate="queries")(inv, y, X)
+    assert score == pytest.approx(_by_hand(X, inv.predict(y)), abs=1e-12)
+    with pytest.raises(ValueError, match="translate must be one of 'database', 'queries'"):
+        PlaceRecognitionScorer(SeqSLAM(), translate="both")
+    assert "translate='queries'" in repr(PlaceRecognitionScorer(SeqSLAM(), translate="queries"))
+
+
+@pytest.mark.parametrize("translate", ["database", "queries"])
+def test_grid_search_with_either_way(route_model, translate):
+    from sklearn.model_selection import GridSearchCV, KFold
+
+    from spacp import AppearanceChangePredictor
+    from spacp.metrics import PlaceRecognitionScorer
+    from spacp.place_recognition import SeqSLAM
+
+    _, X, y = route_model
+    search = GridSearchCV(
+        AppearanceChangePredictor(random_state=0).set_params(segmenter__n_segments=60),
+        {"vocabulary__n_words": [4, 16]},
+        scoring=PlaceRecognitionScorer(SeqSLAM(ds=4, match_window=4), translate=translate),
+        cv=KFold(n_splits=2, shuffle=False)).fit(X, y)
+    # the fold scores are the scorer's own numbers for the refitted fold models
+    fold = AppearanceChangePredictor(random_state=0).set_params(
+        segmenter__n_segments=60, vocabulary__n_words=4).fit(X[10:], y[10:])
+    expected = PlaceRecognitionScorer(SeqSLAM(ds=4, match_window=4), translate=translate)(
+        fold, X[:10], y[:10])
+    assert search.cv_results_["split0_test_score"][0] == pytest.approx(expected)

@@ -170,3 +170,36 @@ def test_lazy_database_features_in_workers_equal_serial():
     a = SeqSLAM(ds=4, n_jobs=2).transform(lazy)
     b = SeqSLAM(ds=4, n_jobs=1).transform(list(lazy))
     np.testing.assert_array_equal(a, b)
+
+
+def test_enhancement_along_the_queries_is_the_transposed_problem():
+    """enhance="queries" normalises D[i, j] over the queries j - R/2 .. j + R/2: the
+    database-axis enhancement of the problem with the roles swapped, transposed (the SAD
+    matrix is symmetric and exact); "both" is their mean."""
+    rng = np.random.default_rng(4)
+    db = list(rng.integers(0, 256, (37, 32, 64), dtype=np.uint8))
+    q = list(rng.integers(0, 256, (53, 32, 64), dtype=np.uint8))
+    for n_jobs in (1, 2):
+        along_q = SeqSLAM(enhance="queries", n_jobs=n_jobs).fit(db).enhanced_matrix(q)
+        swapped = SeqSLAM(n_jobs=n_jobs).fit(q).enhanced_matrix(db).T
+        # each subtracts its own global minimum
+        np.testing.assert_allclose(along_q - np.nanmin(along_q), swapped - np.nanmin(swapped),
+                                   rtol=0, atol=1e-12)
+        both = SeqSLAM(enhance="both", n_jobs=n_jobs).fit(db).enhanced_matrix(q)
+        raw_db = _raw_enhanced(db, q, "database")
+        raw_q = _raw_enhanced(db, q, "queries")
+        mean = (raw_db + raw_q) / 2
+        np.testing.assert_allclose(both, mean - np.nanmin(mean), rtol=0, atol=1e-9)
+
+
+def _raw_enhanced(db, q, axis, R=10):
+    """An independent slow enhancement (no minimum subtracted): numpy windows, ddof=1."""
+    s = SeqSLAM()
+    F_db, F_q = s.fit(db).transform(db).astype(float), s.transform(q).astype(float)
+    D = np.abs(F_db[:, None, :] - F_q[None, :, :]).sum(axis=2)
+    M = D if axis == "database" else D.T
+    out = np.empty_like(M)
+    for i in range(M.shape[0]):
+        w = M[max(0, i - R // 2): min(M.shape[0], i + R // 2 + 1)]
+        out[i] = (M[i] - w.mean(axis=0)) / w.std(axis=0, ddof=1)
+    return out if axis == "database" else out.T

@@ -9,14 +9,20 @@ or plot (``plot``).
 - :func:`brief_gist_variants`: Fig. 10 (a-d);
 - :func:`seqslam_sequence_lengths`: Fig. 11 and 15;
 - :func:`parameter_sweep`: Fig. 12 (words, superpixels, translation mass);
-- :func:`season_pairs`: Fig. 13.
+- :func:`season_pairs`: Fig. 13;
+- :func:`compare_ways`: one test split matched every way a prediction can be used
+  (translated database, translated queries), beside both direct baselines and the controls
+  (word images without translation, a blur), which the functions above all report.
 """
 
-from ._protocol import default_predictor
+from ._protocol import (
+    blur_images, compare_ways, default_predictor, seqslam_matchers, way_summary,
+)
 from ._table import ResultTable
 from .studies import brief_gist_variants, parameter_sweep, season_pairs, seqslam_sequence_lengths
 
 __all__ = [
-    "ResultTable", "brief_gist_variants", "default_predictor", "parameter_sweep",
-    "season_pairs", "seqslam_sequence_lengths",
+    "ResultTable", "blur_images", "brief_gist_variants", "compare_ways", "default_predictor",
+    "parameter_sweep", "season_pairs", "seqslam_matchers", "seqslam_sequence_lengths",
+    "way_summary",
 ]

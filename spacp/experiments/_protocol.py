@@ -4,12 +4,14 @@ matching with a precision-recall curve."""
 import numbers
 import time
 
+import cv2
 import numpy as np
 from sklearn.base import clone
 
 from ..datasets.sequence import AlignedDataset
 from ..descriptors import SuperpixelDescriptor
 from ..dictionary import TranslationDictionary
+from ..metrics import TRANSLATE_WAYS, aligned_curve, check_translate
 from ..predictor import AppearanceChangePredictor
 from ..segmentation import SuperpixelSegmenter
 from ..vocabulary import HierarchicalVocabulary
@@ -143,3 +145,204 @@ def predictor_info(predictor):
             "descriptor__include_y", "random_state")
     params = predictor.get_params()
     return {k: params[k] for k in keep if k in params}
+
+
+#: blur strengths of the control, in pixels of a 64-pixel-wide frame (scaled to the frames)
+BLUR_SIGMAS = (0.5, 1.0, 1.5)
+#: what stands in for the source sequence in a row of :func:`compare_ways`
+INPUTS = ("real", "predicted", "word images", "blurred")
+
+
+def blur_images(images, sigma):
+    """Every image Gaussian-blurred with ``sigma`` in pixels of a 64-pixel-wide frame
+    (scaled to the images' width), in the images' dtype: the blur control.
+
+    Parameters
+    ----------
+    images : sequence of images
+    sigma : float
+
+    Returns
+    -------
+    list of ndarray
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from spacp.experiments import blur_images
+    >>> spike = np.zeros((32, 64), np.uint8); spike[16, 32] = 255
+    >>> out = blur_images([spike], 1.0)[0]
+    >>> out.dtype, int(out[16, 32]) < 255, int(out[16, 33]) > 0
+    (dtype('uint8'), True, True)
+    """
+    out = []
+    for image in images:
+        image = np.asarray(image)
+        s = sigma * image.shape[1] / 64.0
+        out.append(cv2.GaussianBlur(image, (0, 0), s, borderType=cv2.BORDER_REFLECT))
+    return out
+
+
+def seqslam_matchers(ds=10, enhance="predicted", n_jobs=None, **params):
+    """SeqSLAM for each way of using a prediction: ``{"database": ..., "queries": ...}``.
+
+    ``enhance="predicted"`` normalises along the predicted sequence: OpenSeqSLAM itself
+    (along the database) when the database is translated, ``enhance="queries"`` when the
+    queries are; ``"database"`` is OpenSeqSLAM both ways; ``"queries"`` and ``"both"`` set
+    that axis both ways.
+
+    Parameters
+    ----------
+    ds : int, default=10
+    enhance : {"predicted", "database", "queries", "both"}, default="predicted"
+    n_jobs : int, optional
+    **params
+        Further parameters of :class:`~spacp.place_recognition.SeqSLAM`.
+
+    Returns
+    -------
+    dict of str to SeqSLAM
+
+    Examples
+    --------
+    >>> from spacp.experiments import seqslam_matchers
+    >>> {way: m.enhance for way, m in seqslam_matchers(10).items()}
+    {'database': 'database', 'queries': 'queries'}
+    """
+    if enhance == "predicted":
+        axes = {"database": "database", "queries": "queries"}
+    elif enhance in ("database", "queries", "both"):
+        axes = {"database": enhance, "queries": enhance}
+    else:
+        raise ValueError(f"enhance must be 'predicted', 'database', 'queries' or 'both', got "
+                         f"{enhance!r}")
+    from ..place_recognition import SeqSLAM
+
+    return {way: SeqSLAM(ds=ds, enhance=axis, n_jobs=n_jobs, **params)
+            for way, axis in axes.items()}
+
+
+def compare_ways(matchers, source, target, predicted, word_images, *, translate="both",
+                 blur_sigmas=BLUR_SIGMAS, tolerance=5, names=("source", "target")):
+    """Place recognition of aligned test sequences, every way a prediction can be used,
+    beside both direct baselines and the two controls.
+
+    ``translate="database"`` puts the source sequence on the database axis (the real one,
+    its prediction into the target condition, its word images, or a blur of it) and the
+    real target images on the query axis; ``"queries"`` the other way round. Every way also
+    gets the direct baseline of the other arrangement (the real target sequence as the
+    database), so that a prediction is never compared with the weaker baseline only.
+
+    Parameters
+    ----------
+    matchers : PlaceMatcher or dict
+        One matcher for every way, or ``{"database": m, "queries": m}``
+        (:func:`seqslam_matchers`).
+    source, target : sequences of images
+        The real test frames, aligned.
+    predicted, word_images : sequences of images
+        The source frames predicted into the target condition, and drawn in their own words.
+    translate : {"both", "database", "queries"}
+    blur_sigmas : sequence of float
+        The blur control's strengths (pixels of a 64-pixel-wide frame); the row reports
+        the one that scores best, a conservative control.
+    tolerance : int
+    names : (str, str)
+        The two conditions' names, for the ``database`` column.
+
+    Returns
+    -------
+    rows : list of dict
+        ``translate, database, input, max_f, recall_at_100, sigma, vs_best_direct``
+        (``sigma`` the blur of the blurred rows, else None); ``database`` names the condition on the database axis,
+        ``input`` what the source sequence is (``real``, ``predicted``, ``word images``,
+        ``blurred``).
+    curves : list of PRCurve
+
+    Examples
+    --------
+    >>> from spacp import AppearanceChangePredictor
+    >>> from spacp.datasets import make_route
+    >>> from spacp.experiments import compare_ways, seqslam_matchers, way_summary
+    >>> route = make_route(n_frames=40, image_size=(48, 85), conditions=("summer", "winter"),
+    ...                    random_state=0)
+    >>> S, W = list(route["summer"]), list(route["winter"])
+    >>> acp = AppearanceChangePredictor(random_state=0).set_params(
+    ...     segmenter__n_segments=60, vocabulary__n_words=16).fit(S[:20], W[:20])
+    >>> rows, curves = compare_ways(seqslam_matchers(4), S[20:], W[20:], acp.predict(S[20:]),
+    ...                             acp.word_images(S[20:]), names=("summer", "winter"))
+    >>> [(r["translate"], r["database"], r["input"]) for r in rows][:5]
+    [('database', 'summer', 'real'), ('database', 'summer', 'predicted'), ('database', 'summer', 'word images'), ('database', 'summer', 'blurred'), ('database', 'winter', 'real')]
+    >>> sorted(way_summary(rows)["database"])
+    ['best_direct', 'max_f', 'vs_best_direct', 'vs_blur', 'vs_word_images']
+    """
+    ways = TRANSLATE_WAYS if check_translate(translate, True) == "both" else (translate,)
+    if not isinstance(matchers, dict):
+        matchers = {way: matchers for way in TRANSLATE_WAYS}
+    source, target = list(source), list(target)
+    stand_ins = {"real": source, "predicted": list(predicted), "word images": list(word_images)}
+    rows, curves = [], []
+    for way in ways:
+        matcher = matchers[way]
+
+        def curve(images, swapped=False):
+            if (way == "database") != swapped:  # the source-side sequence is the database
+                return aligned_curve(matcher, images, target, tolerance)
+            return aligned_curve(matcher, target, images, tolerance)
+
+        for name in INPUTS:
+            if name == "blurred":  # the strongest blur of the grid: a conservative control
+                tried = [(curve(blur_images(source, s)), s) for s in blur_sigmas]
+                c, sigma = max(tried, key=lambda cs: cs[0].max_f_score())
+                extra = {"sigma": sigma}
+            else:
+                c, extra = curve(stand_ins[name]), {"sigma": None}
+            database = names[0] if way == "database" else names[1]
+            rows.append({"translate": way, "database": database, "input": name,
+                         **row_metrics(c), **extra})
+            curves.append(c)
+        c = curve(source, swapped=True)  # the other direct baseline, with this way's matcher
+        rows.append({"translate": way, "database": names[1] if way == "database" else names[0],
+                     "input": "real", **row_metrics(c), "sigma": None})
+        curves.append(c)
+    best = max(r["max_f"] for r in rows if r["input"] == "real")
+    for r in rows:
+        r["vs_best_direct"] = r["max_f"] - best
+    return rows, curves
+
+
+def way_summary(rows):
+    """For every way in ``rows`` (from :func:`compare_ways`): the prediction's max F, the
+    best direct baseline's, the gain over it, and what translation adds over the word images
+    and over the blur (each with the same matcher and axes).
+
+    Parameters
+    ----------
+    rows : list of dict
+        The rows of :func:`compare_ways`.
+
+    Returns
+    -------
+    dict
+        ``{way: {"max_f", "best_direct", "vs_best_direct", "vs_word_images", "vs_blur"}}``.
+
+    Examples
+    --------
+    >>> from spacp.experiments import way_summary
+    >>> rows = [{"translate": "database", "input": i, "max_f": f} for i, f in
+    ...         (("real", 0.7), ("predicted", 0.9), ("word images", 0.8), ("blurred", 0.75))]
+    >>> rows.append({"translate": "database", "input": "real", "max_f": 0.85})
+    >>> {k: round(v, 3) for k, v in way_summary(rows)["database"].items()}
+    {'max_f': 0.9, 'best_direct': 0.85, 'vs_best_direct': 0.05, 'vs_word_images': 0.1, 'vs_blur': 0.15}
+    """
+    best = max(r["max_f"] for r in rows if r["input"] == "real")
+    out = {}
+    for way in TRANSLATE_WAYS:
+        mine = {r["input"]: r["max_f"] for r in rows
+                if r["translate"] == way and r["input"] != "real"}
+        if "predicted" not in mine:
+            continue
+        p = mine["predicted"]
+        out[way] = {"max_f": p, "best_direct": best, "vs_best_direct": p - best,
+                    "vs_word_images": p - mine["word images"], "vs_blur": p - mine["blurred"]}
+    return out

@@ -110,6 +110,8 @@ class ResultTable:
     def to_markdown(self):
         """The rows as a Markdown table (floats with three decimals, booleans yes/no)."""
         def cell(v):
+            if v is None:
+                return "-"
             if isinstance(v, (bool, np.bool_)):
                 return "yes" if v else "no"
             if isinstance(v, (float, np.floating)):
@@ -123,7 +125,8 @@ class ResultTable:
 
     def plot(self, ax=None, group="ds", title=None):
         """Precision-recall curves of the rows (needs matplotlib): solid with prediction,
-        dashed without, one colour per value of ``group`` (a column, or None).
+        dashed without, one colour per value of ``group`` (a column, or None). Rows of the
+        controls (``input`` word images or blurred) are left out of the plot.
 
         Returns
         -------
@@ -133,13 +136,20 @@ class ResultTable:
 
         entries = []
         for row, curve in zip(self.rows, self.curves):
+            if row.get("input") in ("word images", "blurred"):
+                continue
             label = ", ".join(f"{k}={_short(v)}" for k, v in row.items()
-                              if k not in ("max_f", "recall_at_100", "prediction", "seconds"))
-            predicted = bool(row.get("prediction", True))
+                              if k not in _NOT_IN_LABELS and v is not None)
+            predicted = (row["input"] == "predicted" if "input" in row
+                         else bool(row.get("prediction", True)))
             entries.append({"curve": curve, "ds": row.get(group) if group else None,
                             "predicted": predicted,
                             "label": label + (" (prediction)" if predicted else " (direct)")})
         return plot_precision_recall(entries, ax=ax, title=title or self.name)
+
+
+_NOT_IN_LABELS = ("max_f", "recall_at_100", "prediction", "seconds", "vs_best_direct", "sigma",
+                  "input", "vs_word_images", "vs_blur", "fit_seconds", "n_words_")
 
 
 def _short(v):

@@ -2,11 +2,15 @@
 
 Every function follows the same protocol: SP-ACP is trained on the first ``train`` frames of
 the ``source`` and ``target`` conditions (pixel-aligned pairs); on the remaining frames
-(after ``gap`` unused ones), the target condition's real images are the database and the
-source condition's images the queries, matched directly ("without prediction") or after
-predicting them into the target condition ("with prediction"). Query ``i`` shows the place of
-database frame ``i``; a match within ``tolerance`` frames is correct; every query counts in
-the recall (reference section 8.1, decision 8).
+(after ``gap`` unused ones) the source frames are predicted into the target condition and
+matched against the real target frames both ways (:func:`compare_ways`): the predictions as
+the database (translated once, offline) with the real target frames as the queries, and the
+predictions as the queries against the real target database. Every table holds, beside
+them, both direct baselines (either real sequence as the database) and two controls: the
+source frames drawn in their own words without translation, and the best Gaussian blur of
+the raw source frames. Query ``i`` shows the place of database frame ``i``; a match within
+``tolerance`` frames is correct; every query counts in the recall (reference section 8.1,
+decision 8).
 """
 
 import time
@@ -19,7 +23,8 @@ from .._progress import Progress
 from ..metrics import PlaceRecognitionScorer, aligned_curve
 from ..place_recognition import BriefGist, SeqSLAM
 from ._protocol import (
-    check_dataset, fit_timed, predictor_info, prepare_predictor, row_metrics, split,
+    check_dataset, compare_ways, fit_timed, predictor_info, prepare_predictor, row_metrics,
+    seqslam_matchers, split, way_summary,
 )
 from ._table import ResultTable
 
@@ -60,6 +65,20 @@ class _Run:
         self.seconds["predict"] = self.seconds.get("predict", 0.0) + time.perf_counter() - t
         return out
 
+    def word_images(self, predictor=None):
+        predictor = self.predictor if predictor is None else predictor
+        t = time.perf_counter()
+        out = predictor.word_images(self.queries, condition="source")
+        self.seconds["word images"] = (self.seconds.get("word images", 0.0)
+                                       + time.perf_counter() - t)
+        return out
+
+    def ways(self, matchers, predicted, words, translate, tolerance):
+        """compare_ways on this run's test frames."""
+        return compare_ways(matchers, self.queries, self.database, predicted, words,
+                            translate=translate, tolerance=tolerance,
+                            names=(self.source, self.target))
+
     def info(self, **more):
         return {
             "dataset": self.dataset.name, "source": self.source, "target": self.target,
@@ -71,25 +90,32 @@ class _Run:
 
 
 def seqslam_sequence_lengths(dataset, *, ds=(2, 4, 6, 10, 20), source=None, target="winter",
-                             train=0.25, gap=0, predictor=None, tolerance=5, memory=None,
-                             n_jobs=None, verbose=0, random_state=0):
-    """SeqSLAM over sequence lengths, with and without prediction (the paper's Fig. 11, 15).
+                             train=0.25, gap=0, predictor=None, translate="both",
+                             enhance="predicted", tolerance=5, memory=None, n_jobs=None,
+                             verbose=0, random_state=0):
+    """SeqSLAM over sequence lengths, every way with and without prediction (Fig. 11, 15).
 
     Parameters
     ----------
     dataset : AlignedDataset
     ds : sequence of int, default=(2, 4, 6, 10, 20)
     source : str, optional
-        The query condition; default ``"spring"`` if present, else the first condition that
-        is not ``target``.
+        The condition that is predicted from; default ``"spring"`` if present, else the
+        first condition that is not ``target``.
     target : str, default="winter"
-        The database condition (and the one predicted).
+        The condition predicted into.
     train : int or float, default=0.25
         Training pairs: a count, or a fraction of the frames (the paper: 900 of 3,600).
     gap : int, default=0
         Frames left out between training and test (the paper: 200).
     predictor : AppearanceChangePredictor, optional
-        Default :func:`default_predictor` (Table II, scaled to the frame size).
+        Default :func:`default_predictor` (scaled to the frame size).
+    translate : {"both", "database", "queries"}, default="both"
+        Which ways of using the prediction to report (:func:`compare_ways`); both direct
+        baselines and the controls are always reported.
+    enhance : {"predicted", "database", "queries", "both"}, default="predicted"
+        The axis of SeqSLAM's contrast enhancement (:func:`seqslam_matchers`): along the
+        predicted sequence (OpenSeqSLAM itself for a translated database), or as given.
     tolerance : int, default=5
     memory : str, path or joblib.Memory, optional
         Caches segmentations and descriptors (an interrupted run resumes).
@@ -100,7 +126,9 @@ def seqslam_sequence_lengths(dataset, *, ds=(2, 4, 6, 10, 20), source=None, targ
     Returns
     -------
     ResultTable
-        Columns ``matcher, ds, prediction, max_f, recall_at_100``.
+        Columns ``matcher, ds, translate, database, input, max_f, recall_at_100,
+        vs_best_direct, sigma``; ``info["summary"][ds]`` gives, for every way, the gain over
+        the better direct baseline and what translation adds over the controls.
 
     Examples
     --------
@@ -110,50 +138,57 @@ def seqslam_sequence_lengths(dataset, *, ds=(2, 4, 6, 10, 20), source=None, targ
     ...                    random_state=0)
     >>> acp = default_predictor(route.image_shape, 20).set_params(vocabulary__n_words=16)
     >>> table = seqslam_sequence_lengths(route, ds=(4,), train=20, predictor=acp)
-    >>> table.columns
-    ('matcher', 'ds', 'prediction', 'max_f', 'recall_at_100')
-    >>> len(table)
-    2
+    >>> table.columns[:6]
+    ('matcher', 'ds', 'translate', 'database', 'input', 'max_f')
+    >>> sorted({r["input"] for r in table})
+    ['blurred', 'predicted', 'real', 'word images']
+    >>> sorted(table.info["summary"][4])
+    ['database', 'queries']
     """
     run = _Run(dataset, source, target, train, gap, predictor, memory, n_jobs, verbose,
                random_state)
     run.fit()
     predicted = run.predict()
-    rows, curves = [], []
-    with Progress(2 * len(ds), "SeqSLAM", enabled=verbose > 0) as bar:
+    words = run.word_images()
+    rows, curves, summary = [], [], {}
+    with Progress(len(ds), "SeqSLAM", enabled=verbose > 0) as bar:
         for d in ds:
-            for with_prediction, queries in ((False, run.queries), (True, predicted)):
-                c = aligned_curve(SeqSLAM(ds=d, n_jobs=n_jobs), run.database, queries, tolerance)
-                rows.append({"matcher": "SeqSLAM", "ds": int(d), "prediction": with_prediction,
-                             **row_metrics(c)})
-                curves.append(c)
-                bar.update()
-    return ResultTable("seqslam_sequence_lengths", rows, curves, run.info(tolerance=tolerance))
+            way_rows, way_curves = run.ways(seqslam_matchers(d, enhance, n_jobs), predicted,
+                                            words, translate, tolerance)
+            rows += [{"matcher": "SeqSLAM", "ds": int(d), **r} for r in way_rows]
+            curves += way_curves
+            summary[int(d)] = way_summary(way_rows)
+            bar.update()
+    return ResultTable("seqslam_sequence_lengths", rows, curves,
+                       run.info(tolerance=tolerance, enhance=enhance, summary=summary))
 
 
 def brief_gist_variants(dataset, *, source=None, target="winter", train=0.25, gap=0,
-                        predictor=None, tolerance=5, memory=None, n_jobs=None, verbose=0,
-                        random_state=0):
-    """BRIEF-Gist variants of the paper's Fig. 10 (a-d).
+                        predictor=None, translate="both", tolerance=5, memory=None, n_jobs=None,
+                        verbose=0, random_state=0):
+    """BRIEF-Gist variants of the paper's Fig. 10 (a-d), every way.
 
-    - ``direct``: source queries against the target database (no prediction);
-    - ``predicted``: predictions with the predictor's translation mass (Table II: all);
+    For every way of using the prediction (``translate``), beside both direct baselines
+    and the controls of :func:`compare_ways` (``variant`` ``direct``, ``predicted``, ``word
+    images``, ``blurred``):
+
     - ``predicted, WTA``: winner-takes-all translations (Fig. 10b);
-    - ``predicted vs word images``: predictions against the database's own word images
-      (Fig. 10c);
+    - ``predicted vs word images``: the predictions against the real target frames drawn in
+      their own words (Fig. 10c);
     - ``predicted, without y``: a predictor whose descriptor leaves out the y coordinate
       (Fig. 10d).
 
     Parameters
     ----------
     dataset : AlignedDataset
-    source, target, train, gap, predictor, tolerance, memory, n_jobs, verbose, random_state
+    source, target, train, gap, predictor, translate, tolerance, memory, n_jobs, verbose, random_state
         As in :func:`seqslam_sequence_lengths`.
 
     Returns
     -------
     ResultTable
-        Columns ``matcher, variant, prediction, max_f, recall_at_100``.
+        Columns ``matcher, variant, translate, database, input, max_f, recall_at_100, sigma,
+        vs_best_direct``.
 
     Examples
     --------
@@ -162,9 +197,9 @@ def brief_gist_variants(dataset, *, source=None, target="winter", train=0.25, ga
     >>> route = make_route(n_frames=30, image_size=(48, 85), conditions=("spring", "winter"),
     ...                    random_state=0)
     >>> acp = default_predictor(route.image_shape, 15).set_params(vocabulary__n_words=16)
-    >>> table = brief_gist_variants(route, train=15, predictor=acp)
-    >>> table.column("variant")[:2]
-    ['direct', 'predicted']
+    >>> table = brief_gist_variants(route, train=15, predictor=acp, translate="queries")
+    >>> table.column("variant")
+    ['direct', 'predicted', 'word images', 'blurred', 'direct', 'predicted, WTA', 'predicted vs word images', 'predicted, without y']
     """
     run = _Run(dataset, source, target, train, gap, predictor, memory, n_jobs, verbose,
                random_state)
@@ -172,26 +207,35 @@ def brief_gist_variants(dataset, *, source=None, target="winter", train=0.25, ga
     acp = run.fit()
     mass = acp.get_params()["dictionary__mass"]
     predicted = run.predict()
+    words = run.word_images()
     acp.set_params(dictionary__mass="wta")
     wta = run.predict()
     acp.set_params(dictionary__mass=mass)
-    word_images = acp.word_images(run.database, condition="target")
+    target_words = acp.word_images(run.database, condition="target")
     no_y = run.fit(clone(acp).set_params(descriptor__include_y=False))
     without_y = run.predict(no_y)
-    variants = [
-        ("direct", False, run.database, run.queries),
-        ("predicted", True, run.database, predicted),
-        ("predicted, WTA", True, run.database, wta),
-        ("predicted vs word images", True, word_images, predicted),
-        ("predicted, without y", True, run.database, without_y),
-    ]
+    base, base_curves = run.ways(matcher, predicted, words, translate, tolerance)
+    best = max(r["max_f"] for r in base if r["input"] == "real")
     rows, curves = [], []
-    for name, with_prediction, database, queries in variants:
-        c = aligned_curve(matcher, database, queries, tolerance)
-        rows.append({"matcher": "BRIEF-Gist", "variant": name, "prediction": with_prediction,
-                     **row_metrics(c)})
-        curves.append(c)
-    return ResultTable("brief_gist_variants", rows, curves, run.info(tolerance=tolerance))
+    ways = [w for w in ("database", "queries") if any(r["translate"] == w for r in base)]
+    for way in ways:
+        for r, c in zip(base, base_curves):
+            if r["translate"] == way:
+                variant = "direct" if r["input"] == "real" else r["input"]
+                rows.append({"matcher": "BRIEF-Gist", "variant": variant, **r})
+                curves.append(c)
+        for variant, images, other in (("predicted, WTA", wta, run.database),
+                                       ("predicted vs word images", predicted, target_words),
+                                       ("predicted, without y", without_y, run.database)):
+            db, q = (images, other) if way == "database" else (other, images)
+            c = aligned_curve(matcher, db, q, tolerance)
+            rows.append({"matcher": "BRIEF-Gist", "variant": variant, "translate": way,
+                         "database": run.source if way == "database" else run.target,
+                         "input": "predicted", **row_metrics(c), "sigma": None,
+                         "vs_best_direct": row_metrics(c)["max_f"] - best})
+            curves.append(c)
+    return ResultTable("brief_gist_variants", rows, curves,
+                       run.info(tolerance=tolerance, summary=way_summary(base)))
 
 
 def _sweep_grid(predictor):
@@ -207,28 +251,38 @@ def _sweep_grid(predictor):
     ]
 
 
-def _fit_and_score(predictor, fit_params, masses, X, y, queries, database, matcher, tolerance,
-                   runtime):
-    """Fit one setting, then score every translation mass with the place-recognition
-    scorer (no refit: the mass is read at prediction time). Module level, so that joblib.Memory can keep its result; ``runtime``
-    (memory, n_jobs, verbose) is not part of the cache key."""
+def _fit_and_score(predictor, fit_params, masses, X, y, queries, database, matchers, translate,
+                   tolerance, names, runtime):
+    """Fit one setting, then match every translation mass every way, with the controls (no
+    refit: the mass is read at prediction time). Module level, so that joblib.Memory can
+    keep its result; ``runtime`` (memory, n_jobs, verbose) is not part of the cache key."""
     acp = clone(predictor).set_params(**fit_params, **runtime)
     t = time.perf_counter()
     acp.fit(X, y)
     fit_seconds = time.perf_counter() - t
-    scorer = PlaceRecognitionScorer(matcher, tolerance=tolerance)
+    words = acp.word_images(queries, condition="source")
     out = []
     for mass in masses:
         acp.set_params(dictionary__mass=mass)
-        c = scorer.curve(acp, queries, database)
-        out.append(({**row_metrics(c), "n_words_": int(acp.vocabulary_source_.n_words_),
-                     "fit_seconds": round(fit_seconds, 3)}, c))
-    return out
+        rows, curves = compare_ways(matchers, queries, database, acp.predict(queries), words,
+                                    translate=translate, tolerance=tolerance, names=names)
+        summary = way_summary(rows)
+        for way, s in summary.items():
+            k = next(i for i, r in enumerate(rows)
+                     if r["translate"] == way and r["input"] == "predicted")
+            out.append(({"translate": way, "n_words_": int(acp.vocabulary_source_.n_words_),
+                         "fit_seconds": round(fit_seconds, 3), "max_f": s["max_f"],
+                         "recall_at_100": rows[k]["recall_at_100"],
+                         "vs_best_direct": s["vs_best_direct"],
+                         "vs_word_images": s["vs_word_images"], "vs_blur": s["vs_blur"]},
+                        curves[k], mass))
+    directs = [r for r in rows if r["input"] == "real"]
+    return out, directs
 
 
 def parameter_sweep(dataset, *, param_grid=None, matcher=None, source=None, target="winter",
-                    train=0.25, gap=0, predictor=None, tolerance=5, memory=None, n_jobs=None,
-                    verbose=0, random_state=0):
+                    train=0.25, gap=0, predictor=None, translate="both", enhance="predicted",
+                    tolerance=5, memory=None, n_jobs=None, verbose=0, random_state=0):
     """Place recognition over predictor settings (the paper's Fig. 12).
 
     Settings that differ only in the translation mass share one fit; every fit's
@@ -246,18 +300,21 @@ def parameter_sweep(dataset, *, param_grid=None, matcher=None, source=None, targ
         Default: the three one-parameter sweeps of Fig. 12 around the predictor's setting:
         words 81 to 10,000 (``b ** 4``), the paper's superpixel counts 200 to 2,500 scaled
         to the predictor's count (unchanged at 854x480), masses WTA, 0.25, 0.5, 0.75, 1.
-    matcher : PlaceMatcher, default=SeqSLAM(ds=10)
+    matcher : PlaceMatcher, optional
+        Default SeqSLAM(ds=10) enhanced as ``enhance`` says (:func:`seqslam_matchers`); a
+        matcher given here is used both ways.
     memory : str, path or joblib.Memory, optional
         Strongly advised for grids: the cache of segmentations, descriptors and fits.
-    source, target, train, gap, predictor, tolerance, n_jobs, verbose, random_state
+    source, target, train, gap, predictor, translate, enhance, tolerance, n_jobs, verbose, random_state
         As in :func:`seqslam_sequence_lengths`.
 
     Returns
     -------
     ResultTable
-        Columns ``n_segments, n_words, mass, n_words_ (words the vocabulary made),
-        fit_seconds, max_f, recall_at_100``, one row per setting; ``info["direct"]`` holds
-        the metrics without prediction.
+        Columns ``n_segments, n_words, mass, translate, n_words_ (words the vocabulary
+        made), fit_seconds, max_f, recall_at_100, vs_best_direct, vs_word_images, vs_blur``,
+        one row per setting and way (:func:`way_summary`); ``info["direct"]`` holds the
+        direct baselines.
 
     Examples
     --------
@@ -269,12 +326,12 @@ def parameter_sweep(dataset, *, param_grid=None, matcher=None, source=None, targ
     >>> acp = default_predictor(route.image_shape, 15)
     >>> table = parameter_sweep(route, train=15, predictor=acp, matcher=SeqSLAM(ds=4),
     ...     param_grid={"vocabulary__n_words": [16, 81], "dictionary__mass": ["wta", 1.0]})
-    >>> len(table), table.column("mass")
-    (4, ['wta', 1.0, 'wta', 1.0])
+    >>> len(table), table.column("mass")[:4], table.column("translate")[:2]
+    (8, ['wta', 'wta', 1.0, 1.0], ['database', 'queries'])
     """
     run = _Run(dataset, source, target, train, gap, predictor, memory, n_jobs, verbose,
                random_state)
-    matcher = SeqSLAM(ds=10, n_jobs=n_jobs) if matcher is None else matcher
+    matchers = seqslam_matchers(10, enhance, n_jobs) if matcher is None else matcher
     grid = _sweep_grid(run.predictor) if param_grid is None else param_grid
     base_params = run.predictor.get_params()
     default_mass = base_params["dictionary__mass"]
@@ -291,29 +348,31 @@ def parameter_sweep(dataset, *, param_grid=None, matcher=None, source=None, targ
     runtime_keys = ("memory", "n_jobs", "verbose")
     runtime = {k: run.predictor.get_params()[k] for k in runtime_keys}
     base = clone(run.predictor).set_params(memory=None, n_jobs=None, verbose=0)
-    rows, curves = [], []
+    rows, curves, directs = [], [], []
     t0 = time.perf_counter()
     with Progress(len(groups), "sweep", enabled=verbose > 0) as bar:
         for key, masses in groups.items():
             fit_params = dict(key)
-            results = job(base, fit_params, masses, run.X_train, run.y_train, run.queries,
-                          run.database, matcher, tolerance, runtime)
+            results, directs = job(base, fit_params, masses, run.X_train, run.y_train,
+                                   run.queries, run.database, matchers, translate, tolerance,
+                                   (run.source, run.target), runtime)
             setting = base.get_params()
             setting.update(fit_params)
-            for mass, (metrics, c) in zip(masses, results):
+            for metrics, c, mass in results:
                 rows.append({"n_segments": int(setting["segmenter__n_segments"]),
                              "n_words": int(setting["vocabulary__n_words"]), "mass": mass,
                              **metrics})
                 curves.append(c)
             bar.update()
     run.seconds["sweep"] = time.perf_counter() - t0
-    direct = row_metrics(aligned_curve(matcher, run.database, run.queries, tolerance))
     return ResultTable("parameter_sweep", rows, curves,
-                       run.info(tolerance=tolerance, matcher=repr(matcher), direct=direct))
+                       run.info(tolerance=tolerance, matcher=repr(matchers), enhance=enhance,
+                                direct=directs))
 
 
 def season_pairs(dataset, *, pairs=None, matcher=None, train=0.25, gap=0, predictor=None,
-                 tolerance=5, memory=None, n_jobs=None, verbose=0, random_state=0):
+                 translate="both", enhance="predicted", tolerance=5, memory=None, n_jobs=None,
+                 verbose=0, random_state=0):
     """Prediction between pairs of conditions (the paper's Fig. 13).
 
     Parameters
@@ -323,14 +382,16 @@ def season_pairs(dataset, *, pairs=None, matcher=None, train=0.25, gap=0, predic
         (source, target) pairs; default every ordered pair of the paper's Fig. 13 the
         dataset holds: spring, summer and fall to winter, summer to fall, and their
         reverses; a dataset with other conditions gets every ordered pair.
-    matcher : PlaceMatcher, default=SeqSLAM(ds=10)
-    train, gap, predictor, tolerance, memory, n_jobs, verbose, random_state
+    matcher : PlaceMatcher, optional
+        As in :func:`parameter_sweep`.
+    train, gap, predictor, translate, enhance, tolerance, memory, n_jobs, verbose, random_state
         As in :func:`seqslam_sequence_lengths`.
 
     Returns
     -------
     ResultTable
-        Columns ``source, target, prediction, max_f, recall_at_100``.
+        Columns ``source, target`` and those of :func:`compare_ways`; ``info["summary"]``
+        gives every pair's gains.
 
     Examples
     --------
@@ -341,10 +402,10 @@ def season_pairs(dataset, *, pairs=None, matcher=None, train=0.25, gap=0, predic
     ...                    random_state=0)
     >>> acp = default_predictor(route.image_shape, 15).set_params(vocabulary__n_words=16)
     >>> t = season_pairs(route, train=15, predictor=acp, matcher=SeqSLAM(ds=4))
-    >>> [(r["source"], r["target"], r["prediction"]) for r in t][:2]
-    [('summer', 'winter', False), ('summer', 'winter', True)]
+    >>> [(r["source"], r["target"], r["translate"], r["input"]) for r in t][:2]
+    [('summer', 'winter', 'database', 'real'), ('summer', 'winter', 'database', 'predicted')]
     """
-    matcher = SeqSLAM(ds=10, n_jobs=n_jobs) if matcher is None else matcher
+    matchers = seqslam_matchers(10, enhance, n_jobs) if matcher is None else matcher
     if pairs is None:
         paper = [("spring", "winter"), ("summer", "winter"), ("fall", "winter"),
                  ("summer", "fall"), ("winter", "spring"), ("winter", "summer"),
@@ -358,12 +419,11 @@ def season_pairs(dataset, *, pairs=None, matcher=None, train=0.25, gap=0, predic
         run = _Run(dataset, source, target, train, gap, predictor, memory, n_jobs, verbose,
                    random_state)
         run.fit()
-        predicted = run.predict()
-        for with_prediction, queries in ((False, run.queries), (True, predicted)):
-            c = aligned_curve(matcher, run.database, queries, tolerance)
-            rows.append({"source": source, "target": target, "prediction": with_prediction,
-                         **row_metrics(c)})
-            curves.append(c)
-        infos.append(run.info())
+        way_rows, way_curves = run.ways(matchers, run.predict(), run.word_images(), translate,
+                                        tolerance)
+        rows += [{"source": source, "target": target, **r} for r in way_rows]
+        curves += way_curves
+        infos.append(run.info(summary=way_summary(way_rows)))
     return ResultTable("season_pairs", rows, curves,
-                       {"tolerance": tolerance, "matcher": repr(matcher), "runs": infos})
+                       {"tolerance": tolerance, "matcher": repr(matchers), "enhance": enhance,
+                        "runs": infos})

@@ -8,7 +8,8 @@ Reference section 1.2 and decisions 1 and 9:
   (z-score with ddof=1; a flat block becomes 0; leftover rows and columns unnormalised);
 - difference matrix ``D[i, j] = sum |ref_i - query_j| / n_ref`` (divided by the number of
   reference images, as OpenSeqSLAM does);
-- local contrast enhancement along the reference axis, windows of ``contrast_window + 1``
+- local contrast enhancement along the reference axis (``enhance="database"``; the query
+  axis, or both averaged, are options), windows of ``contrast_window + 1``
   rows clipped at the ends, ``(D - mean) / std(ddof=1)``, then the global minimum subtracted;
   a window without spread gives 0 / 0 = NaN, which, as MATLAB's ``min`` ignores NaN, counts
   as +inf in every minimum;
@@ -26,7 +27,7 @@ import warnings
 import numpy as np
 from joblib import Parallel, delayed, effective_n_jobs
 from numba import njit
-from sklearn.utils._param_validation import Interval
+from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted
 
 from .._validation import N_JOBS_CONSTRAINT, check_size
@@ -230,6 +231,13 @@ class SeqSLAM(PlaceMatcher):
     contrast_window : int, default=10
         Local contrast enhancement window (R; R + 1 rows). At least 2: a window of one
         row has no spread to normalise by.
+    enhance : {"database", "queries", "both"}, default="database"
+        The axis of the local contrast enhancement. ``"database"`` is OpenSeqSLAM's: every
+        entry ``D[i, j]`` normalised over the database frames ``i - R/2 .. i + R/2``.
+        ``"queries"`` normalises it over the queries ``j - R/2 .. j + R/2`` instead (the
+        entry's own sequence: what a predicted sequence needs, whose images are smoother
+        than the real database's; for a stream it needs the next R/2 queries, no more than
+        the trajectories' ds/2 at the defaults). ``"both"`` averages the two.
     match_window : int, default=10
         Exclusion window around the best match for the second best (R_window; R + 1 rows);
         it must leave database frames outside it (``match_window + 1 < n_database``), or no
@@ -273,11 +281,13 @@ class SeqSLAM(PlaceMatcher):
         "contrast_window": [Interval(numbers.Integral, 2, None, closed="left")],
         "match_window": [Interval(numbers.Integral, 0, None, closed="left")],
         "chunk_size": [Interval(numbers.Integral, 1, None, closed="left")],
+        "enhance": [StrOptions({"database", "queries", "both"})],
         "n_jobs": N_JOBS_CONSTRAINT,
     }
 
     def __init__(self, image_size=(32, 64), patch_size=8, ds=10, vmin=0.8, vmax=1.2,
-                 contrast_window=10, match_window=10, chunk_size=512, n_jobs=None):
+                 contrast_window=10, match_window=10, chunk_size=512, enhance="database",
+                 n_jobs=None):
         self.image_size = image_size
         self.patch_size = patch_size
         self.ds = ds
@@ -286,6 +296,7 @@ class SeqSLAM(PlaceMatcher):
         self.contrast_window = contrast_window
         self.match_window = match_window
         self.chunk_size = chunk_size
+        self.enhance = enhance
         self.n_jobs = n_jobs
 
     _feature_parameters = ("image_size", "patch_size")
@@ -335,6 +346,9 @@ class SeqSLAM(PlaceMatcher):
                              "query would have a second best (every ratio 0, the most "
                              "confident score); use match_window < n_database - 1")
         shortest = int(offs[:, -1].min()) + 1
+        if self.enhance != "database" and n_q < 2:
+            raise ValueError(f"enhance={self.enhance!r} normalises along the queries, which "
+                             f"needs at least 2 queries, got {n_q}")
         if n_q < ds + 1 or n_ref < shortest:
             warnings.warn(f"ds={self.ds} needs trajectories over {ds + 1} queries and at least "
                           f"{shortest} database frames, but there are {n_q} queries and "
@@ -405,8 +419,19 @@ class SeqSLAM(PlaceMatcher):
         sad = self._difference(query_features, scale=1.0, dtype=np.float32)
         n_ref, n_q = sad.shape
         DDp = np.empty((n_ref + pad, n_q))
+        half = self.contrast_window // 2
         # the enhancement is invariant to D's scale: D = SAD / n_ref gives the same DD
-        self._by_columns(_enhance_kernel, n_q, sad, self.contrast_window // 2, DDp[:n_ref])
+        if self.enhance in ("database", "both"):  # OpenSeqSLAM: along the database
+            self._by_columns(_enhance_kernel, n_q, sad, half, DDp[:n_ref])
+        if self.enhance in ("queries", "both"):  # along the queries: the transposed problem
+            along = np.empty((n_q, n_ref))
+            self._by_columns(_enhance_kernel, n_ref, np.ascontiguousarray(sad.T), half, along)
+            if self.enhance == "both":
+                DDp[:n_ref] += along.T
+                DDp[:n_ref] *= 0.5
+            else:
+                DDp[:n_ref] = along.T
+            del along
         del sad
         lo = np.fmin.reduce(DDp[:n_ref], axis=None)  # the minimum ignoring NaN, no copy
         if not np.isnan(lo):

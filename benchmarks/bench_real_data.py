@@ -1,0 +1,149 @@
+"""SP-ACP on the real Nordland 64x32 frames: the gain of prediction, both ways, with controls,
+over a grid of settings, several seeds and both halves of the frames.
+
+For every half (train on one half of the shared frames, test on the other), superpixel count,
+word count and seed, one predictor is fitted summer -> winter; for every translation mass it
+predicts the test summer frames and SeqSLAM (ds=10) matches them both ways
+(`spacp.experiments.compare_ways`): the predictions as the database against the real winter
+queries, and as the queries against the real winter database, each beside both direct
+baselines, the word images without translation and the best Gaussian blur of the raw
+frames. SeqSLAM's contrast enhancement runs along the predicted sequence
+(`seqslam_matchers(enhance="predicted")`: OpenSeqSLAM itself for a translated database).
+
+    python benchmarks/bench_real_data.py [--data DIR] [--out results.jsonl] [--n-jobs 2]
+        [--segments 64 128 256 400] [--words 256 1296 4096] [--masses 0.75 1.0]
+        [--seeds 0 1 2] [--halves first second]
+
+Every finished fit is appended to --out (JSON lines), so an interrupted run resumes; the
+table printed at the end gives, per setting and way, the mean and range over seeds and
+halves of the gain over the better direct baseline and of what translation adds over the
+word images and over the blur.
+"""
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+from joblib import Parallel, delayed
+
+_HERE = Path(__file__).resolve().parent
+
+
+def _default_data():
+    env = os.environ.get("SPACP_DATA")
+    root = Path(env) if env else _HERE.parent.parent / "shared" / "data"
+    return root / "nordland_64x32"
+
+
+def _halves(n):
+    h = n // 2
+    return {"first": (slice(h, n), slice(0, h)),  # test on the first half
+            "second": (slice(0, h), slice(h, n))}  # test on the second half
+
+
+def run_one(data, half, n_segments, n_words, masses, seed):
+    """One fit, every mass: the rows and the summary of compare_ways."""
+    from threadpoolctl import threadpool_limits
+
+    import spacp
+    from spacp.datasets import load_aligned
+    from spacp.experiments import compare_ways, seqslam_matchers, way_summary
+
+    with threadpool_limits(1):
+        ds = load_aligned(data)
+        S, W = ds["summer"], ds["winter"]
+        train, test = _halves(len(S))[half]
+        t = time.perf_counter()
+        acp = spacp.AppearanceChangePredictor(random_state=seed).set_params(
+            segmenter__n_segments=n_segments, vocabulary__n_words=n_words)
+        acp.fit(S[train], W[train])
+        fit_seconds = time.perf_counter() - t
+        queries, database = list(S[test]), list(W[test])
+        words = acp.word_images(queries)
+        out = []
+        for mass in masses:
+            acp.set_params(dictionary__mass=mass)
+            rows, _ = compare_ways(seqslam_matchers(10), queries, database, acp.predict(queries),
+                                   words, names=("summer", "winter"))
+            out.append({"half": half, "n_segments": n_segments, "n_words": n_words,
+                        "mass": mass, "seed": seed, "n_words_": int(acp.vocabulary_source_.n_words_),
+                        "fit_seconds": round(fit_seconds, 1), "summary": way_summary(rows),
+                        "rows": rows})
+        return out
+
+
+def _key(r):
+    return (r["half"], r["n_segments"], r["n_words"], r["mass"], r["seed"])
+
+
+def summarise(records):
+    """Mean and range over seeds and halves, per setting and way."""
+    groups = {}
+    for r in records:
+        for way, s in r["summary"].items():
+            groups.setdefault((r["n_segments"], r["n_words"], r["mass"], way), []).append(
+                (r["half"], r["seed"], s))
+    lines = ["| superpixels | words | mass | way | max F mean (min-max) | vs best direct mean "
+             "(min-max) | vs word images | vs blur | seed spread (max over halves) | runs |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for (seg, words, mass, way), runs in sorted(groups.items()):
+        f = np.array([s["max_f"] for _, _, s in runs])
+        g = np.array([s["vs_best_direct"] for _, _, s in runs])
+        w = np.array([s["vs_word_images"] for _, _, s in runs])
+        b = np.array([s["vs_blur"] for _, _, s in runs])
+        spread = max(np.ptp([s["max_f"] for h2, _, s in runs if h2 == h]) for h in
+                     {h for h, _, _ in runs})
+        lines.append(f"| {seg} | {words} | {mass} | {way} | {f.mean():.3f} ({f.min():.3f}-"
+                     f"{f.max():.3f}) | {g.mean():+.3f} ({g.min():+.3f} to {g.max():+.3f}) | "
+                     f"{w.mean():+.3f} | {b.mean():+.3f} | {spread:.3f} | {len(runs)} |")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--data", default=str(_default_data()))
+    p.add_argument("--out", default="bench_real_data.jsonl")
+    p.add_argument("--n-jobs", type=int, default=2)
+    p.add_argument("--segments", type=int, nargs="+", default=[64, 128, 256, 400])
+    p.add_argument("--words", type=int, nargs="+", default=[256, 1296, 4096])
+    p.add_argument("--masses", type=float, nargs="+", default=[0.75, 1.0])
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--halves", nargs="+", default=["first", "second"])
+    a = p.parse_args(argv)
+    if not Path(a.data).is_dir():
+        raise SystemExit(f"no data at {a.data}: pass --data or set SPACP_DATA")
+    out = Path(a.out)
+    done = {}
+    if out.is_file():
+        for line in out.read_text().splitlines():
+            if line.strip():
+                r = json.loads(line)
+                done[_key(r)] = r
+    todo = [(h, s, w, seed) for h in a.halves for s in a.segments for w in a.words
+            for seed in a.seeds
+            if any((h, s, w, m, seed) not in done for m in a.masses)]
+    # the largest fits first, so that the two workers finish together
+    todo.sort(key=lambda t: -t[1] * np.log(t[2]))
+    print(f"{len(todo)} fits to run ({len(done)} results already in {out})", flush=True)
+    jobs = Parallel(n_jobs=a.n_jobs, return_as="generator_unordered")(
+        delayed(run_one)(a.data, h, s, w, a.masses, seed) for h, s, w, seed in todo)
+    with open(out, "a") as fh:
+        for results in jobs:
+            for r in results:
+                fh.write(json.dumps(r) + "\n")
+                fh.flush()
+                done[_key(r)] = r
+                print(f"{r['half']:6s} {r['n_segments']:4d} {r['n_words']:5d} {r['mass']:.2f} "
+                      f"seed {r['seed']}: " + ", ".join(
+                          f"{way} {s['max_f']:.3f} ({s['vs_best_direct']:+.3f})"
+                          for way, s in r["summary"].items()), flush=True)
+    wanted = [r for k, r in done.items() if k[0] in a.halves and k[1] in a.segments
+              and k[2] in a.words and k[3] in a.masses and k[4] in a.seeds]
+    print(summarise(wanted))
+
+
+if __name__ == "__main__":
+    main()
