@@ -61,7 +61,7 @@ def test_conditions_differ_by_material_not_by_one_colour_map(small_route):
     summer = np.asarray(small_route["summer"]).astype(np.float64)
     winter = np.asarray(small_route["winter"]).astype(np.float64)
     # winter is brighter and less saturated overall (snow)
-    assert winter.mean() > summer.mean() + 20
+    assert winter.mean() > summer.mean() + 10
     sat = lambda x: (x.max(-1) - x.min(-1)).mean()
     assert sat(winter) < 0.6 * sat(summer)
     # no single global colour map explains the change: fit the best per-grey-level mapping
@@ -87,9 +87,10 @@ def test_materials_change_as_seasons():
     assert grass.sum() > 100
     g_summer, g_winter = colours["summer"][grass], colours["winter"][grass]
     assert g_summer[:, 1].mean() > g_summer[:, 2].mean() + 0.1  # green
-    # mostly snow: bright and grey-white instead of green
-    assert g_winter.mean() > g_summer.mean() + 0.2
-    assert np.abs(g_winter[:, 1] - g_winter[:, 0]).mean() < 0.1
+    # much of it under snow: brighter and greyer than the green of summer
+    assert g_winter.mean() > g_summer.mean() + 0.1
+    assert np.abs(g_winter[:, 1] - g_winter[:, 0]).mean() < \
+        0.5 * np.abs(g_summer[:, 1] - g_summer[:, 0]).mean()
     rock = mat == route_mod.ROCK
     if rock.sum() > 20:  # rocks stay mostly rock: much less change than grass
         assert np.abs(colours["winter"][rock] - colours["summer"][rock]).mean() < \
@@ -145,6 +146,21 @@ def _sad_nn_rate(db, q, tol=2):
         len(s), -1).astype(np.float64)
     d = cdist(prep(q), prep(db), "cityblock")
     return np.mean(np.abs(d.argmin(1) - np.arange(len(q))) <= tol)
+
+
+def test_route_is_about_as_hard_as_the_real_frames():
+    """Calibrated at the demo's settings (600 frames of 120x214, spring and winter, the
+    second half tested): direct SeqSLAM ds=10 on its 64x32 thumbnails lands in 0.5-0.85 and
+    a single frame's cross-season nearest neighbour in 0.15-0.35 (the real Nordland 64x32
+    frames: 0.83 and 0.22)."""
+    from spacp.metrics import aligned_curve
+    from spacp.place_recognition import SeqSLAM
+
+    r = make_route(n_frames=600, image_size=(120, 214), conditions=("spring", "winter"),
+                   random_state=0, lazy=True)
+    spring, winter = list(r["spring"][300:]), list(r["winter"][300:])
+    assert 0.5 <= aligned_curve(SeqSLAM(ds=10), winter, spring).max_f_score() <= 0.85
+    assert 0.15 <= _sad_nn_rate(winter, spring) <= 0.35
 
 
 def test_cross_season_matching_is_hard_within_season_easy():

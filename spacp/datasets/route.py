@@ -154,11 +154,17 @@ _SNOW_COVER = {
     "summer": {},
     "night": {},
     "fall": {ROCK: 0.0},
+    # calibrated so that the route is about as hard as the real Nordland frames at 64x32:
+    # direct SeqSLAM ds=10 about 0.6 and a single frame's nearest neighbour across the
+    # seasons about 0.3 (Nordland: 0.83 and 0.22); twice this cover leaves a nearly
+    # uniform white winter that no direct matcher finds (docs/experiments.md)
     "winter": {
-        GRASS: 0.93, FIELD: 0.97, GRAVEL: 0.7, ROCK: 0.35, ROOF: 0.9, CONIFER: 0.45,
-        DECIDUOUS: 0.12, WALL: 0.0, HILL: 0.85, WATER: 0.55,
+        GRASS: 0.40, FIELD: 0.42, GRAVEL: 0.30, ROCK: 0.15, ROOF: 0.39, CONIFER: 0.19,
+        DECIDUOUS: 0.05, WALL: 0.0, HILL: 0.37, WATER: 0.24,
     },
 }
+_WINTER_UPPER_BONUS = 0.24  # more snow on upper surfaces (roofs, tree tops) in winter
+_SNOW_TEXTURE = 0.3  # how much of the ground's texture shows through the snow
 _SHADOW = {"spring": 0.3, "summer": 0.45, "fall": 0.2, "winter": 0.0, "night": 0.0}
 _SNOWLINE = {"spring": 0.45, "summer": 0.82, "night": 0.82, "fall": 0.7, "winter": -1.0}
 # global look of a condition: gain, tint, contrast, haze colour, sensor noise (std, [0, 1])
@@ -166,7 +172,7 @@ _LOOK = {
     "spring": (1.0, (1.0, 1.0, 1.0), 1.0, "c8d6e6", 0.010),
     "summer": (1.05, (1.03, 1.0, 0.95), 1.1, "b8cde6", 0.010),
     "fall": (0.82, (1.02, 0.98, 0.94), 0.9, "a7adb5", 0.014),
-    "winter": (0.9, (0.94, 0.98, 1.05), 0.75, "cfd4da", 0.014),
+    "winter": (0.9, (0.94, 0.98, 1.05), 0.8, "cfd4da", 0.014),
     "night": (0.45, (0.7, 0.8, 1.25), 1.0, "101826", 0.030),
 }
 
@@ -423,7 +429,7 @@ def _colour(scene, condition, seed):
     cover_m = np.zeros(_N_MATERIALS, np.float32)
     for m, c in _SNOW_COVER[condition].items():
         cover_m[m] = c
-    bonus = 0.55 if condition == "winter" else 0.0
+    bonus = _WINTER_UPPER_BONUS if condition == "winter" else 0.0
     cand = (cover_m[mat] > 0) | (mat == MOUNTAIN)
     if bonus:
         cand |= scene.upper
@@ -436,7 +442,8 @@ def _colour(scene, condition, seed):
     snow |= on_m & (rel > _SNOWLINE[condition])
     if condition == "winter":
         snow &= ~(on_m & (tex[cand] > 0.74))  # steep dark rock stays free
-    tone = np.clip(patches[snow] * 1.6 - 0.3, 0, 1)[:, None]
+    k = _SNOW_TEXTURE
+    tone = (np.clip(patches[snow] * 1.6 - 0.3, 0, 1) * (1 - k) + tex[cand][snow] * k)[:, None]
     where = np.flatnonzero(cand.ravel())[snow]
     img.reshape(-1, 3)[where] = _SNOW[0] + (_SNOW[1] - _SNOW[0]) * tone
 
