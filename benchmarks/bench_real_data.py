@@ -12,7 +12,7 @@ frames. SeqSLAM's contrast enhancement runs along the predicted sequence
 
     python benchmarks/bench_real_data.py [--data DIR] [--out results.jsonl] [--n-jobs 2]
         [--segments 64 128 256 400] [--words 256 1296 4096] [--masses 0.75 1.0]
-        [--seeds 0 1 2] [--halves first second]
+        [--seeds 0 1 2] [--halves first second] [--plot sweep.png]
 
 Every finished fit is appended to --out (JSON lines), so an interrupted run resumes; the
 table printed at the end gives, per setting and way, the mean and range over seeds and
@@ -102,6 +102,50 @@ def summarise(records):
     return "\n".join(lines)
 
 
+def plot(records, path):
+    """The sweep as a picture: the gain over the better direct baseline against the
+    superpixel count, one line per word count and mass, both halves apart (mean over seeds,
+    bars from the worst to the best seed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    halves = sorted({r["half"] for r in records})
+    ways = ("database", "queries")
+    fig, axes = plt.subplots(len(halves), 2, figsize=(11, 3.6 * len(halves)), squeeze=False,
+                             sharey=True)
+    settings = sorted({(r["n_words"], r["mass"]) for r in records})
+    for i, half in enumerate(halves):
+        for j, way in enumerate(ways):
+            ax = axes[i, j]
+            for words, mass in settings:
+                by_seg = {}
+                for r in records:
+                    if (r["half"], r["n_words"], r["mass"]) == (half, words, mass) and way in r["summary"]:
+                        by_seg.setdefault(r["n_segments"], []).append(
+                            r["summary"][way]["vs_best_direct"])
+                segs = sorted(by_seg)
+                g = [np.array(by_seg[s]) for s in segs]
+                mean = [v.mean() for v in g]
+                lo = [v.mean() - v.min() for v in g]
+                hi = [v.max() - v.mean() for v in g]
+                ax.errorbar(segs, mean, yerr=[lo, hi], marker="o", capsize=3,
+                            linestyle="-" if mass == 1.0 else "--",
+                            label=f"{words} words, mass {mass:g}")
+            ax.axhline(0, color="k", linewidth=0.8)
+            ax.axhline(0.1, color="grey", linewidth=0.8, linestyle=":")
+            ax.set_xscale("log", base=2)
+            ax.set_xlabel("superpixels a 64x32 frame")
+            ax.set_title(f"translated {way}, tested on the {half} half")
+            if j == 0:
+                ax.set_ylabel("max F - better direct (SeqSLAM ds=10)")
+    axes[0, 0].legend(fontsize="small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--data", default=str(_default_data()))
@@ -112,6 +156,7 @@ def main(argv=None):
     p.add_argument("--masses", type=float, nargs="+", default=[0.75, 1.0])
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--halves", nargs="+", default=["first", "second"])
+    p.add_argument("--plot", default=None, help="write the sweep as a PNG (needs matplotlib)")
     a = p.parse_args(argv)
     if not Path(a.data).is_dir():
         raise SystemExit(f"no data at {a.data}: pass --data or set SPACP_DATA")
@@ -143,6 +188,9 @@ def main(argv=None):
     wanted = [r for k, r in done.items() if k[0] in a.halves and k[1] in a.segments
               and k[2] in a.words and k[3] in a.masses and k[4] in a.seeds]
     print(summarise(wanted))
+    if a.plot:
+        plot(wanted, a.plot)
+        print(f"wrote {a.plot}")
 
 
 if __name__ == "__main__":

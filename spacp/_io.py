@@ -23,17 +23,35 @@ _TMP_PREFIX, _TMP_SUFFIX = ".spacp-tmp-", ".tmp"
 _TMP_PATTERN = re.compile(r"^\.spacp-tmp-[a-z0-9_]{8}-.+\.tmp$")
 
 
-def _check_writable_target(path):
-    """A clear error, naming the path, when ``path`` cannot be a file: it is a folder, or a
-    parent is a file."""
+def _file_in_the_way(path):
+    """The nearest existing ancestor of ``path`` if it is a file (so nothing can be created
+    below it), else None."""
+    for parent in Path(path).parents:
+        if parent.exists():
+            return None if parent.is_dir() else parent
+    return None
+
+
+def check_file_path(path):
+    """A clear error, naming the path, when ``path`` cannot be written as a file: it is a
+    folder, or an ancestor is a file."""
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"{path} is a folder; expected a file path to write")
-    for parent in path.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise ValueError(f"cannot write {path}: {parent} is a file, not a folder")
-            break
+    blocker = _file_in_the_way(path)
+    if blocker is not None:
+        raise ValueError(f"cannot write {path}: {blocker} is a file, not a folder")
+
+
+def check_folder_path(path, what="folder"):
+    """A clear error, naming the path, when ``path`` cannot be a folder: it is a file, or an
+    ancestor is a file."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{what} {path} is a file, not a folder")
+    blocker = _file_in_the_way(path)
+    if blocker is not None:
+        raise ValueError(f"{what} {path}: {blocker} is a file, not a folder")
 
 
 @contextlib.contextmanager
@@ -45,7 +63,7 @@ def atomic_path(path):
     :func:`remove_stale_temporaries` can find spacp's own (and nobody else's).
     """
     path = Path(path)
-    _check_writable_target(path)
+    check_file_path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=_TMP_PREFIX, suffix=f"-{path.name}{_TMP_SUFFIX}",
                                dir=path.parent)
@@ -88,8 +106,7 @@ def claim_cache_folder(path):
     """
     path = Path(path)
     mark = path / CACHE_MARK
-    if path.exists() and not path.is_dir():
-        raise ValueError(f"cache {path} is a file, not a folder")
+    check_folder_path(path, "cache")
     if mark.is_file():
         return path
     created = not path.exists()

@@ -15,7 +15,7 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-from ._io import remove_stale_temporaries, write_bytes_atomic, write_image
+from ._io import check_folder_path, remove_stale_temporaries, write_bytes_atomic, write_image
 from ._progress import Progress
 
 MANIFEST = ".spacp-predictions.json"
@@ -45,13 +45,7 @@ def _read_manifest(out_dir):
 
 
 def _check_out_dir(out_dir, in_dir):
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ValueError(f"OUT_DIR {out_dir} is a file, not a folder")
-    for parent in out_dir.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise ValueError(f"OUT_DIR {out_dir}: {parent} is a file, not a folder")
-            break
+    check_folder_path(out_dir, "OUT_DIR")
     if out_dir.resolve() == Path(in_dir).resolve():
         raise ValueError(f"OUT_DIR {out_dir} is IN_DIR: predictions would replace the inputs")
 

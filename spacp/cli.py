@@ -118,14 +118,14 @@ def _cmd_demo(args):
 
 
 def _cmd_fit(args):
-    from ._io import _check_writable_target, claim_cache_folder, release_cache_folder
+    from ._io import check_file_path, claim_cache_folder, release_cache_folder
     from .datasets import load_aligned
     from .experiments import default_predictor
     from .persistence import save
 
     out = Path(args.output)
     try:
-        _check_writable_target(out)
+        check_file_path(out)
     except ValueError as exc:
         raise ValueError(f"-o: {exc}") from None
     pairs = load_aligned({"--source": args.source, "--target": args.target},
@@ -178,14 +178,14 @@ def _cmd_predict(args):
 def _cmd_evaluate(args):
     import json
 
-    from ._io import _check_writable_target, write_bytes_atomic
+    from ._io import check_file_path, write_bytes_atomic
     from .datasets import load_sequence
     from .metrics import aligned_curve
     from .place_recognition import BriefGist, FabMap, SeqSLAM
 
     if args.out:
         try:
-            _check_writable_target(args.out)
+            check_file_path(args.out)
         except ValueError as exc:
             raise ValueError(f"--out: {exc}") from None
     database, queries = load_sequence(args.database), load_sequence(args.queries)
