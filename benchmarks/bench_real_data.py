@@ -86,9 +86,11 @@ def summarise(records):
         for way, s in r["summary"].items():
             groups.setdefault((r["n_segments"], r["n_words"], r["mass"], way), []).append(
                 (r["half"], r["seed"], s))
+    halves = sorted({h for runs in groups.values() for h, _, _ in runs})
     lines = ["| superpixels | words | mass | way | max F mean (min-max) | vs best direct mean "
-             "(min-max) | vs word images | vs blur | seed spread (max over halves) | runs |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "(min-max) | " + " | ".join(f"vs best direct, {h} half" for h in halves) +
+             " | vs word images | vs blur | seed spread (max over halves) | runs |",
+             "|---|---|---|---|---|---|" + "---|" * len(halves) + "---|---|---|---|"]
     for (seg, words, mass, way), runs in sorted(groups.items()):
         f = np.array([s["max_f"] for _, _, s in runs])
         g = np.array([s["vs_best_direct"] for _, _, s in runs])
@@ -96,9 +98,13 @@ def summarise(records):
         b = np.array([s["vs_blur"] for _, _, s in runs])
         spread = max(np.ptp([s["max_f"] for h2, _, s in runs if h2 == h]) for h in
                      {h for h, _, _ in runs})
+        per_half = " | ".join(
+            f"{np.mean([s['vs_best_direct'] for h2, _, s in runs if h2 == h]):+.3f}"
+            if any(h2 == h for h2, _, _ in runs) else "-" for h in halves)
         lines.append(f"| {seg} | {words} | {mass} | {way} | {f.mean():.3f} ({f.min():.3f}-"
                      f"{f.max():.3f}) | {g.mean():+.3f} ({g.min():+.3f} to {g.max():+.3f}) | "
-                     f"{w.mean():+.3f} | {b.mean():+.3f} | {spread:.3f} | {len(runs)} |")
+                     f"{per_half} | {w.mean():+.3f} | {b.mean():+.3f} | {spread:.3f} | "
+                     f"{len(runs)} |")
     return "\n".join(lines)
 
 

@@ -39,12 +39,22 @@ def test_table_checks_columns_and_renders():
         t.column("b")
 
 
-def test_default_predictor_scales_table_ii():
+def test_default_predictor_is_table_ii_at_full_size_and_the_sweep_at_64x32():
     p = default_predictor((480, 854), 900).get_params()
-    assert (p["segmenter__n_segments"], p["vocabulary__n_words"]) == (1000, 10000)
+    assert (p["segmenter__n_segments"], p["vocabulary__n_words"], p["dictionary__mass"]) == (
+        1000, 10000, 1.0)
+    assert default_predictor((1080, 1920), 900).get_params()["segmenter__n_segments"] == 1000
+    # the real-frame sweep's choice: 400 superpixels, 0.75 of the mass; words at ~90
+    # training descriptors a word: 891 * 400 / 90 = 3960 -> 7 ** 4
+    p = default_predictor((32, 64), 891).get_params()
+    assert (p["segmenter__n_segments"], p["vocabulary__n_words"], p["dictionary__mass"]) == (
+        400, 2401, 0.75)
+    # in between, the pixels a superpixel covers grow as a power of the frame's pixels
+    per = [h * w / default_predictor((h, w), 300).get_params()["segmenter__n_segments"]
+           for h, w in ((32, 64), (60, 107), (120, 214), (240, 427), (400, 700))]
+    assert per == sorted(per) and 5 <= per[0] <= 5.3 and per[-1] < 410
     p = default_predictor((120, 214), 300).get_params()
-    # 401 superpixels of 64 pixels; 300 * 401 / 90 = 1336 descriptors budget -> 6 ** 4
-    assert (p["segmenter__n_segments"], p["vocabulary__n_words"]) == (401, 1296)
+    assert (p["segmenter__n_segments"], p["vocabulary__n_words"]) == (619, 1296)
     assert default_predictor((8, 8), 2).get_params()["vocabulary__n_words"] == 81
 
 
@@ -177,4 +187,5 @@ def test_sweep_runs_a_setting_shared_by_sub_grids_once(route):
     grid = [{"vocabulary__n_words": [16, 81]}, {"dictionary__mass": ["wta", 1.0]}]
     t = parameter_sweep(route, train=20, predictor=_small(route), matcher=SeqSLAM(ds=4),
                         param_grid=grid)
-    assert [(r["n_words"], r["mass"]) for r in t][::2] == [(16, 1.0), (16, "wta"), (81, 1.0)]
+    assert [(r["n_words"], r["mass"]) for r in t][::2] == [(16, 0.75), (16, "wta"), (16, 1.0),
+                                                          (81, 0.75)]

@@ -19,6 +19,10 @@ from ..vocabulary import HierarchicalVocabulary
 # the paper's frames: Table II's 1,000 superpixels and 10,000 words are meant for these
 _PAPER_PIXELS = 854 * 480
 _DESCRIPTORS_PER_WORD = 90  # the paper: ~900,000 training descriptors for 10,000 words
+# small frames: the real-frame sweep's choice at 64x32 (docs/experiments.md)
+_SMALL_PIXELS = 64 * 32
+_SMALL_PER_SEGMENT = _SMALL_PIXELS / 400  # 400 superpixels of about 5 pixels
+_SMALL_MASS = 0.75
 
 
 def check_dataset(dataset, source, target):
@@ -65,13 +69,17 @@ def split(n_frames, train, gap=0):
 
 
 def default_predictor(image_shape, n_train, random_state=0, **kwargs):
-    """The paper's Table II predictor, scaled to the frames at hand.
+    """The predictor spacp recommends for frames of this size and this many training pairs.
 
     At the paper's 854x480 (and larger) it is Table II as it stands: 1,000 SLIC
-    superpixels, 10,000 words, all translations. Smaller frames keep superpixels of at least
-    64 pixels (1,000 at most), and the word count keeps the paper's ratio of about 90
-    training descriptors per word: the largest ``b ** 4`` (depth 4) within it, from
-    ``3 ** 4 = 81`` to ``10 ** 4 = 10,000``.
+    superpixels, 10,000 words, all translations. Smaller frames take their setting from the
+    sweep on the real Nordland frames (docs/experiments.md, ``benchmarks/bench_real_data.py``):
+    at 64x32, 400 superpixels (about 5 pixels each), words at the paper's ratio of about 90
+    training descriptors a word (the largest ``b ** 4``, depth 4, within it, from
+    ``3 ** 4 = 81`` to ``10 ** 4 = 10,000``) and a translation mass of 0.75 (the full
+    distribution gave the occasional weak seed there; 0.75 did not). Between the two
+    sizes the pixels a superpixel covers grow as a power of the frame's pixels, from 5.12
+    at 64x32 to 409.92 at 854x480.
 
     Parameters
     ----------
@@ -92,21 +100,29 @@ def default_predictor(image_shape, n_train, random_state=0, **kwargs):
     --------
     >>> from spacp.experiments import default_predictor
     >>> p = default_predictor((480, 854), n_train=900).get_params()
-    >>> p["segmenter__n_segments"], p["vocabulary__n_words"]
-    (1000, 10000)
-    >>> p = default_predictor((32, 64), n_train=600).get_params()
-    >>> p["segmenter__n_segments"], p["vocabulary__n_words"]
-    (32, 81)
+    >>> p["segmenter__n_segments"], p["vocabulary__n_words"], p["dictionary__mass"]
+    (1000, 10000, 1.0)
+    >>> p = default_predictor((32, 64), n_train=891).get_params()
+    >>> p["segmenter__n_segments"], p["vocabulary__n_words"], p["dictionary__mass"]
+    (400, 2401, 0.75)
     """
     h, w = int(image_shape[0]), int(image_shape[1])
-    n_segments = int(min(1000, max(8, (h * w) // 64)))
+    pixels = h * w
+    if pixels >= _PAPER_PIXELS:
+        n_segments, mass = 1000, 1.0
+    else:
+        ratio = np.log(pixels / _SMALL_PIXELS) / np.log(_PAPER_PIXELS / _SMALL_PIXELS)
+        per_segment = _SMALL_PER_SEGMENT * (_PAPER_PIXELS / 1000 / _SMALL_PER_SEGMENT) ** max(
+            0.0, ratio)
+        n_segments = int(min(1000, max(8, round(pixels / per_segment))))
+        mass = _SMALL_MASS
     budget = n_train * n_segments / _DESCRIPTORS_PER_WORD
     branching = max(3, min(10, int(np.floor(budget ** 0.25 + 1e-9))))
     return AppearanceChangePredictor(
         segmenter=SuperpixelSegmenter(n_segments=n_segments),
         descriptor=SuperpixelDescriptor(),
         vocabulary=HierarchicalVocabulary(n_words=branching ** 4, depth=4),
-        dictionary=TranslationDictionary(mass=1.0),
+        dictionary=TranslationDictionary(mass=mass),
         random_state=random_state, **kwargs)
 
 
