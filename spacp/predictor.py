@@ -1,7 +1,6 @@
 """SP-ACP: the appearance change predictor, composed of the four stages (no algorithm here)."""
 
 import copy
-import numbers
 import os
 
 import numpy as np

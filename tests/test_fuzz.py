@@ -6,7 +6,6 @@ parameter validation), with a message: never an error from inside numpy, numba, 
 joblib.
 """
 
-import os
 import traceback
 import warnings
 from pathlib import Path

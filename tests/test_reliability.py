@@ -3,7 +3,6 @@ chosen. Data loss and silent wrong results first, then tracebacks from inside
 dependencies, then messages that misled."""
 
 import json
-import os
 import resource
 import subprocess
 import sys

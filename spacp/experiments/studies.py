@@ -20,8 +20,8 @@ from sklearn.model_selection import ParameterGrid
 from .._validation import as_memory
 
 from .._progress import Progress
-from ..metrics import PlaceRecognitionScorer, aligned_curve
-from ..place_recognition import BriefGist, SeqSLAM
+from ..metrics import aligned_curve
+from ..place_recognition import BriefGist
 from ._protocol import (
     check_dataset, compare_ways, fit_timed, predictor_info, prepare_predictor, row_metrics,
     seqslam_matchers, split, way_summary,
