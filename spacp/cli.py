@@ -265,7 +265,10 @@ def _cmd_experiment(args):
     out.mkdir(parents=True, exist_ok=True)
     function = getattr(experiments, _EXPERIMENTS[args.name])
     kwargs = dict(train=args.train, gap=args.gap, memory=str(out / "cache"),
-                  n_jobs=args.n_jobs, verbose=0 if args.quiet else 1, random_state=args.seed)
+                  n_jobs=args.n_jobs, verbose=0 if args.quiet else 1, random_state=args.seed,
+                  translate=args.translate)
+    if args.name != "brief-gist-variants":
+        kwargs["enhance"] = args.enhance
     if args.name != "season-pairs":
         kwargs.update(source=args.source, target=args.target)
     table = function(dataset, **kwargs)
@@ -416,6 +419,12 @@ def build_parser():
     p.add_argument("--target", default="winter")
     p.add_argument("--train", type=_fraction_or_count, default=0.25)
     p.add_argument("--gap", type=int, default=0)
+    p.add_argument("--translate", choices=["both", "database", "queries"], default="both",
+                   help="which ways of using the prediction to report (default: both; the "
+                   "direct baselines and the controls are always reported)")
+    p.add_argument("--enhance", choices=["predicted", "database", "queries", "both"],
+                   default="predicted", help="SeqSLAM's contrast enhancement axis (default: "
+                   "along the predicted sequence)")
     _run_options(p, on_error=True)
     p.set_defaults(func=_cmd_experiment)
 

@@ -138,6 +138,14 @@ def test_experiment_command_writes_its_table(route_dir, tmp_path, capsys):
     assert "| SeqSLAM | 10 | queries | winter | blurred |" in printed
     for suffix in (".json", ".md", ".png"):
         assert (out / f"seqslam-sequence-lengths{suffix}").is_file()
+    assert main(["experiment", "seqslam-sequence-lengths", "--data", str(route_dir), "--out",
+                 str(out), "--train", "12", "--quiet", "--translate", "queries",
+                 "--enhance", "database"]) == 0
+    doc = json.loads((out / "seqslam-sequence-lengths.json").read_text())
+    assert {r["translate"] for r in doc["rows"]} == {"queries"}
+    assert doc["info"]["enhance"] == "database"
+    for suffix in (".json", ".md", ".png"):
+        assert (out / f"seqslam-sequence-lengths{suffix}").is_file()
 
 
 @pytest.mark.parametrize("args, message", [
