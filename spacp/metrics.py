@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["PRCurve", "PlaceRecognitionScorer", "TRANSLATE_WAYS", "aligned_curve",
-           "check_translate", "precision_recall", "max_f_score", "recall_at_precision"]
+           "average_precision", "check_translate", "precision_recall", "max_f_score",
+           "recall_at_k", "recall_at_precision"]
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,10 @@ class PRCurve:
     def recall_at_precision(self, precision=1.0):
         """The largest recall among the points with at least this precision (0 if none)."""
         return recall_at_precision(self, precision)
+
+    def average_precision(self):
+        """The area under the curve, as :func:`average_precision` computes it."""
+        return average_precision(self)
 
 
 def _places(n, places, name):
@@ -228,6 +233,92 @@ def recall_at_precision(curve, precision=1.0):
     return float(curve.recall[ok].max()) if ok.any() else 0.0
 
 
+def average_precision(curve):
+    """The area under a precision-recall curve: ``sum_k (R_k - R_{k-1}) P_k`` over its
+    points (the step interpolation of scikit-learn's ``average_precision_score``), with
+    spacp's recall, whose denominator counts every query that has a true match.
+
+    Parameters
+    ----------
+    curve : PRCurve
+
+    Returns
+    -------
+    float
+        In [0, 1]; it reaches 1 only if every query gets a correct candidate ranked above
+        every wrong one.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from spacp.metrics import PRCurve, average_precision
+    >>> c = PRCurve(np.array([1.0, 1.0, 0.5]), np.array([0.0, 0.5, 0.5]), np.array([np.inf, 2, 1]))
+    >>> average_precision(c)
+    0.5
+    """
+    r, p = np.asarray(curve.recall, float), np.asarray(curve.precision, float)
+    return float(np.sum(np.diff(r) * p[1:])) if r.size > 1 else 0.0
+
+
+def recall_at_k(similarity, k=(1, 5, 10), *, tolerance=5, query_places=None,
+                database_places=None):
+    """Recall@K: the share of queries with a true match among their K most similar
+    database frames (VPR_Tutorial's ``recallAtK``).
+
+    Parameters
+    ----------
+    similarity : ndarray, shape (n_query, n_database)
+        Higher = more similar (a matcher's ``decision_function``); NaN entries are no
+        candidates, so a query whose entries are all NaN counts as a miss.
+    k : int or sequence of int, default=(1, 5, 10)
+    tolerance : int, default=5
+        A database frame within ``tolerance`` places of the query's is a true match.
+    query_places, database_places : array_like of int, optional
+        Default ``0..n-1`` (aligned sequences).
+
+    Returns
+    -------
+    float or dict of int to float
+        One recall per K (a float for an int ``k``); every query with a true match counts
+        in the denominator.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from spacp.metrics import recall_at_k
+    >>> S = np.array([[0.9, 0.1, 0.0], [0.8, 0.1, 0.7], [0.0, 0.2, 0.1]])
+    >>> recall_at_k(S, k=(1, 2), tolerance=0)
+    {1: 0.3333333333333333, 2: 0.6666666666666666}
+    """
+    single = isinstance(k, numbers.Integral) and not isinstance(k, bool)
+    ks = [k] if single else list(k)
+    if not ks or not all(isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= 1
+                         for v in ks):
+        raise ValueError(f"k must be a positive integer or a sequence of them, got {k!r}")
+    if (isinstance(tolerance, bool) or not isinstance(tolerance, numbers.Real)
+            or not np.isfinite(tolerance) or tolerance < 0):
+        raise ValueError(f"tolerance must be a finite number >= 0, got {tolerance!r}")
+    S = np.asarray(similarity)
+    if S.dtype.kind not in "biuf":
+        raise ValueError(f"similarity must be real numbers, got dtype {S.dtype}")
+    if S.ndim != 2 or S.size == 0:
+        raise ValueError(f"similarity must be a non-empty (n_query, n_database) matrix, got "
+                         f"shape {S.shape}")
+    S = S.astype(np.float64)
+    n_q, n_db = S.shape
+    qp = _places(n_q, query_places, "query_places")
+    dp = _places(n_db, database_places, "database_places")
+    truth = np.abs(qp[:, None] - dp[None, :]) <= tolerance
+    has_truth = truth.any(axis=1)
+    # rank every row, NaN last (never a candidate); ties keep the database order
+    order = np.argsort(np.where(np.isnan(S), np.inf, -S), axis=1, kind="stable")
+    ranked_truth = np.take_along_axis(truth & ~np.isnan(S), order, axis=1)
+    first_hit = np.where(ranked_truth.any(axis=1), ranked_truth.argmax(axis=1), n_db)
+    denominator = max(1, int(has_truth.sum()))
+    out = {int(v): float(np.sum(first_hit[has_truth] < v) / denominator) for v in ks}
+    return out[int(ks[0])] if single else out
+
+
 def aligned_curve(matcher, database, queries, tolerance=5):
     """The precision-recall curve of ``matcher`` (cloned) matching aligned sequences:
     query ``i`` shows the place of database frame ``i``.
@@ -258,6 +349,9 @@ def aligned_curve(matcher, database, queries, tolerance=5):
     return precision_recall(matches.score, matches.index, tolerance=tolerance,
                             database_places=np.arange(len(database)))
 
+
+_SCORER_METRICS = ("max_f", "recall_at_100", "average_precision", "recall_at_1", "recall_at_5",
+                   "recall_at_10")
 
 #: the two ways to use a prediction in place recognition (``translate=``)
 TRANSLATE_WAYS = ("database", "queries")
@@ -308,7 +402,12 @@ class PlaceRecognitionScorer:
     matcher : PlaceMatcher
         E.g. ``SeqSLAM(ds=10)`` or ``BriefGist()``.
     tolerance : int, default=5
-    metric : {"max_f", "recall_at_100"}, default="max_f"
+    metric : str, default="max_f"
+        ``"max_f"``, ``"recall_at_100"``, ``"average_precision"``, ``"recall_at_1"``,
+        ``"recall_at_5"`` or ``"recall_at_10"``.
+        The max F-score, the recall at 100% precision and the area under the curve come
+        from the matcher's single best match per query (``predict``); Recall@K from its
+        similarity matrix (``decision_function``).
     translate : {"database", "queries"}, default="database"
 
     Examples
@@ -328,24 +427,37 @@ class PlaceRecognitionScorer:
     """
 
     def __init__(self, matcher, tolerance=5, metric="max_f", translate="database"):
-        if metric not in ("max_f", "recall_at_100"):
-            raise ValueError(f"metric must be 'max_f' or 'recall_at_100', got {metric!r}")
+        if metric not in _SCORER_METRICS:
+            raise ValueError(f"metric must be one of {', '.join(map(repr, _SCORER_METRICS))}, "
+                             f"got {metric!r}")
         self.matcher = matcher
         self.tolerance = tolerance
         self.metric = metric
         self.translate = check_translate(translate)
 
-    def curve(self, predictor, X, y):
-        """The precision-recall curve behind the score."""
+    def _sequences(self, predictor, X, y):
+        """(database, queries) of this way."""
         predicted = predictor.predict(X)
         predicted = [predicted] if isinstance(predicted, np.ndarray) else list(predicted)
-        if self.translate == "database":
-            return aligned_curve(self.matcher, predicted, y, self.tolerance)
-        return aligned_curve(self.matcher, y, predicted, self.tolerance)
+        return (predicted, y) if self.translate == "database" else (y, predicted)
+
+    def curve(self, predictor, X, y):
+        """The precision-recall curve behind the score."""
+        return aligned_curve(self.matcher, *self._sequences(predictor, X, y), self.tolerance)
 
     def __call__(self, predictor, X, y):
+        if self.metric.startswith("recall_at_") and self.metric != "recall_at_100":
+            from sklearn.base import clone
+
+            database, queries = self._sequences(predictor, X, y)
+            S = clone(self.matcher).fit(database).decision_function(queries)
+            return recall_at_k(S, int(self.metric.rsplit("_", 1)[1]), tolerance=self.tolerance)
         c = self.curve(predictor, X, y)
-        return c.max_f_score() if self.metric == "max_f" else c.recall_at_precision(1.0)
+        if self.metric == "max_f":
+            return c.max_f_score()
+        if self.metric == "average_precision":
+            return c.average_precision()
+        return c.recall_at_precision(1.0)
 
     def __repr__(self):
         return (f"PlaceRecognitionScorer({self.matcher!r}, tolerance={self.tolerance}, "

@@ -85,7 +85,7 @@ def test_place_recognition_scorer_in_a_grid_search():
     scorer = PlaceRecognitionScorer(BriefGist(), metric="recall_at_100")
     assert scorer(acp, X[:16], y[:16]) == scorer.curve(acp, X[:16], y[:16]).recall_at_precision(1.0)
     with pytest.raises(ValueError, match="metric"):
-        PlaceRecognitionScorer(SeqSLAM(), metric="auc")
+        PlaceRecognitionScorer(SeqSLAM(), metric="auc")  # not a metric spacp knows
 
 
 @pytest.fixture(scope="module")
@@ -166,3 +166,74 @@ def test_grid_search_with_either_way(route_model, translate):
     expected = PlaceRecognitionScorer(SeqSLAM(ds=4, match_window=4), translate=translate)(
         fold, X[:10], y[:10])
     assert search.cv_results_["split0_test_score"][0] == pytest.approx(expected)
+
+
+def test_average_precision_equals_scikit_learns_rescaled():
+    """With every query's single best match, scikit-learn's average precision over the
+    candidates (its recall counts the correct candidates) times correct / GTP is spacp's
+    (whose recall counts every query with a true match), ties included."""
+    from sklearn.metrics import average_precision_score
+
+    from spacp.metrics import average_precision
+
+    rng = np.random.default_rng(3)
+    for trial in range(20):
+        n = 60
+        scores = np.round(rng.random(n), 1)  # many ties
+        scores[rng.random(n) < 0.2] = np.nan  # queries without candidate
+        index = np.where(rng.random(n) < 0.6, np.arange(n), rng.integers(0, n, n))
+        c = precision_recall(scores, index, tolerance=0, database_places=np.arange(n))
+        ok = ~np.isnan(scores)
+        correct = index[ok] == np.arange(n)[ok]
+        if not correct.any():
+            continue
+        ref = average_precision_score(correct, scores[ok]) * correct.sum() / n
+        assert average_precision(c) == pytest.approx(ref, abs=1e-12)
+        assert c.average_precision() == average_precision(c)
+
+
+def test_recall_at_k_equals_a_loop():
+    from spacp.metrics import recall_at_k
+
+    rng = np.random.default_rng(4)
+    S = rng.random((30, 40))
+    S[rng.random(S.shape) < 0.1] = np.nan
+    S[5] = np.nan  # a query without any candidate: a miss
+    qp, dp = np.arange(30) + 3, np.arange(40)
+    got = recall_at_k(S, k=(1, 3, 10), tolerance=2, query_places=qp, database_places=dp)
+    for k, value in got.items():
+        hits = 0
+        for i in range(30):
+            cand = [j for j in np.argsort(-np.nan_to_num(S[i], nan=-np.inf), kind="stable")
+                    if not np.isnan(S[i, j])][:k]
+            hits += any(abs(qp[i] - dp[j]) <= 2 for j in cand)
+        assert value == pytest.approx(hits / 30)
+    assert recall_at_k(S, 40, tolerance=2, query_places=qp, database_places=dp) == \
+        pytest.approx(29 / 30)
+    for bad, match in (({"k": 0}, "k must be"), ({"k": (1, 2.5)}, "k must be"),
+                       ({"tolerance": np.nan}, "tolerance")):
+        with pytest.raises(ValueError, match=match):
+            recall_at_k(S, **bad)
+    with pytest.raises(ValueError, match="matrix"):
+        recall_at_k(S[0])
+
+
+@pytest.mark.parametrize("metric", ["average_precision", "recall_at_1", "recall_at_5"])
+def test_scorer_new_metrics(route_model, metric):
+    from sklearn.base import clone
+
+    from spacp.metrics import PlaceRecognitionScorer, recall_at_k
+    from spacp.place_recognition import BriefGist
+
+    acp, X, y = route_model
+    score = PlaceRecognitionScorer(BriefGist(), metric=metric, translate="queries")(acp, X, y)
+    predicted = acp.predict(X)
+    if metric == "average_precision":
+        m = BriefGist().fit(y).predict(predicted)
+        expected = precision_recall(m.score, m.index, database_places=np.arange(len(y))
+                                    ).average_precision()
+    else:
+        S = clone(BriefGist()).fit(y).decision_function(predicted)
+        expected = recall_at_k(S, int(metric[-1]))
+    assert score == pytest.approx(expected)
+    assert 0 <= score <= 1
