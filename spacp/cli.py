@@ -111,6 +111,8 @@ def _cmd_demo(args):
                    random_state=args.seed)
     print(res["summary"])
     print(res["table"])
+    print()
+    print(res["metrics_table"])
     for line in res["warnings"]:
         print(line, file=sys.stderr)
     print(f"report: {Path(args.out) / 'report.html'} ({res['timings_seconds']['total']:.0f} s)")
@@ -180,7 +182,7 @@ def _cmd_evaluate(args):
 
     from ._io import check_file_path, write_bytes_atomic
     from .datasets import load_sequence
-    from .metrics import aligned_curve
+    from .metrics import aligned_evaluation
     from .place_recognition import BriefGist, FabMap, SeqSLAM
 
     if args.out:
@@ -198,7 +200,7 @@ def _cmd_evaluate(args):
     matcher = {"seqslam": lambda: SeqSLAM(ds=args.ds, enhance=axis, n_jobs=args.n_jobs),
                "brief-gist": BriefGist,
                "fabmap": lambda: FabMap(random_state=args.seed)}[args.matcher]()
-    direct = aligned_curve(matcher, database, queries, args.tolerance)
+    direct = aligned_evaluation(matcher, database, queries, args.tolerance)
     result = {"matcher": args.matcher, "params": dict(matcher.get_params()),
               "database": str(args.database), "queries": str(args.queries),
               "model": args.model, "tolerance": args.tolerance, **_metrics(direct)}
@@ -220,19 +222,20 @@ def _cmd_evaluate(args):
         position = {name: i for i, name in enumerate(predicted.names)}
         predicted = predicted[[position[t.name] for t in targets]]  # this run's outputs only
         if way == "queries":
-            c = aligned_curve(matcher, database, predicted, args.tolerance)
+            c = aligned_evaluation(matcher, database, predicted, args.tolerance)
         else:
-            c = aligned_curve(matcher, predicted, queries, args.tolerance)
-        swapped = aligned_curve(matcher, queries, database, args.tolerance)
-        best = max(direct.max_f_score(), swapped.max_f_score())
+            c = aligned_evaluation(matcher, predicted, queries, args.tolerance)
+        swapped = aligned_evaluation(matcher, queries, database, args.tolerance)
+        best = max(direct[0].max_f_score(), swapped[0].max_f_score())
         result.update(_metrics(c), translate=way, predictions=str(predicted_dir),
                       model_sha256=file_sha256(args.model),
                       direct=_metrics(direct), direct_swapped=_metrics(swapped),
-                      vs_best_direct=float(c.max_f_score() - best))
+                      vs_best_direct=float(c[0].max_f_score() - best))
         what = f"translated {way}"
     print(f"{args.matcher} ({what}): max F-score {result['max_f']:.3f}, recall at 100% "
-          f"precision {result['recall_at_100']:.3f} ({len(queries)} queries, tolerance "
-          f"{args.tolerance} frames)")
+          f"precision {result['recall_at_100']:.3f}, AUC {result['average_precision']:.3f}, "
+          f"R@1 {result['recall_at_1']:.3f}, R@5 {result['recall_at_5']:.3f} "
+          f"({len(queries)} queries, tolerance {args.tolerance} frames)")
     if args.model:
         print(f"direct: max F-score {result['direct']['max_f']:.3f} (database "
               f"{args.database}), {result['direct_swapped']['max_f']:.3f} (database "
@@ -248,9 +251,12 @@ def _cmd_evaluate(args):
     return 0
 
 
-def _metrics(curve):
+def _metrics(evaluation):
+    curve, recall = evaluation
     return {"max_f": float(curve.max_f_score()),
             "recall_at_100": float(curve.recall_at_precision(1.0)),
+            "average_precision": float(curve.average_precision()),
+            **{f"recall_at_{k}": float(v) for k, v in recall.items()},
             "curve": {"recall": curve.recall.tolist(), "precision": curve.precision.tolist()}}
 
 

@@ -161,6 +161,21 @@ def _table_lines(rows, translate):
     return lines
 
 
+def _metric_lines(rows, translate):
+    """The chosen way's prediction beside the better direct baseline in every metric."""
+    keys = ("max_f", "recall_at_100", "average_precision", "recall_at_1", "recall_at_5")
+    head = (f"| matcher | ds | | {' | '.join(('max F', 'R@100%P', 'AUC', 'R@1', 'R@5'))} |")
+    lines = [head, "|---|---|---|" + "---|" * len(keys)]
+    for r in rows:
+        best = max((x for x in r["rows"] if x["input"] == "real"), key=lambda x: x["max_f"])
+        mine = next(x for x in r["rows"] if x["translate"] == translate
+                    and x["input"] == "predicted")
+        for label, x in (("better direct", best), (f"translated {translate}", mine)):
+            lines.append(f"| {r['matcher']} | {r['ds'] or '-'} | {label} | "
+                         + " | ".join(f"{x[k]:.3f}" for k in keys) + " |")
+    return lines
+
+
 def _advice(rows, translate):
     """Plain words: which way helped, and a warning when the chosen way did not."""
     other = "queries" if translate == "database" else "database"
@@ -180,7 +195,7 @@ def _advice(rows, translate):
     return text, warnings
 
 
-def _html(results, table_lines, images):
+def _html(results, table_lines, images, metric_lines=()):
     def md_table(lines):
         cells = [[c.strip() for c in ln.strip("|").split("|")] for ln in lines]
         head, body = cells[0], cells[2:]
@@ -203,6 +218,7 @@ img{{max-width:100%;border:1px solid #ddd}}pre{{background:#f6f6f6;padding:1em}}
 <p>{html.escape(results['summary'])}</p>
 {"".join(f"<p><strong>{html.escape(w)}</strong></p>" for w in results["warnings"])}
 {md_table(table_lines)}
+{md_table(metric_lines) if metric_lines else ""}
 {figs}
 <h2>Parameters</h2><pre>{params}</pre>
 <h2>Data, timings and versions</h2><pre>{info}</pre>
@@ -251,8 +267,9 @@ def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train
     Returns
     -------
     dict
-        The content of ``results.json``: ``summary``, ``warnings`` and ``table`` (Markdown) to
-        print, ``results`` (per matcher: ``ways``, the summary of every way as
+        The content of ``results.json``: ``summary``, ``warnings``, ``table`` and
+        ``metrics_table`` (Markdown: the ways, and the recommended way's max F, R@100%P,
+        AUC, R@1 and R@5 beside the better direct baseline's) to print, ``results`` (per matcher: ``ways``, the summary of every way as
         :func:`spacp.experiments.way_summary` gives it, and ``rows``, every row of
         :func:`spacp.experiments.compare_ways` with its curve), ``data``, ``parameters``,
         ``timings_seconds``, ``versions``.
@@ -343,6 +360,7 @@ def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train
     timings["total"] = time.perf_counter() - t_start
 
     table_lines = _table_lines(rows, translate)
+    metric_lines = _metric_lines(rows, translate)
     advice, warnings = _advice(rows, translate)
     summary = (f"{data_label}: trained {source} -> {target} on frames "
                f"{train_slice.start}-{train_slice.stop - 1}, tested on frames "
@@ -354,6 +372,7 @@ def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train
         "warnings": warnings,
         "translate": translate,
         "table": "\n".join(table_lines),
+        "metrics_table": "\n".join(metric_lines),
         "data": {"source": data_label, "conditions": [source, target],
                  "image_shape": list(dataset.image_shape),
                  "train_frames": [train_slice.start, train_slice.stop],
@@ -370,5 +389,6 @@ def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train
         "versions": _versions(),
     }
     write_bytes_atomic(out / "results.json", json.dumps(results, indent=1, default=str).encode())
-    write_bytes_atomic(out / "report.html", _html(results, table_lines, images).encode())
+    write_bytes_atomic(out / "report.html",
+                       _html(results, table_lines, images, metric_lines).encode())
     return results

@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["PRCurve", "PlaceRecognitionScorer", "TRANSLATE_WAYS", "aligned_curve",
-           "average_precision", "check_translate", "precision_recall", "max_f_score",
+           "aligned_evaluation", "average_precision", "check_translate", "precision_recall",
+           "max_f_score",
            "recall_at_k", "recall_at_precision"]
 
 
@@ -380,6 +381,43 @@ def check_translate(translate, allow_both=False):
         raise ValueError(f"translate must be one of {', '.join(map(repr, known))}, got "
                          f"{translate!r}")
     return translate
+
+
+def aligned_evaluation(matcher, database, queries, tolerance=5, k=(1, 5)):
+    """:func:`aligned_curve` and :func:`recall_at_k` of one matching, the query features
+    computed once: the single best matches give the curve, the similarity matrix Recall@K.
+
+    Parameters
+    ----------
+    matcher : PlaceMatcher
+    database, queries : list of images (or ImageSequence), aligned
+    tolerance : int, default=5
+    k : sequence of int, default=(1, 5)
+
+    Returns
+    -------
+    curve : PRCurve
+    recall : dict of int to float
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from spacp.metrics import aligned_evaluation
+    >>> from spacp.place_recognition import BriefGist
+    >>> rng = np.random.default_rng(0)
+    >>> frames = [rng.integers(0, 256, (60, 60), dtype=np.uint8) for _ in range(5)]
+    >>> curve, recall = aligned_evaluation(BriefGist(), frames, frames, tolerance=0)
+    >>> curve.max_f_score(), recall
+    (1.0, {1: 1.0, 5: 1.0})
+    """
+    from sklearn.base import clone
+
+    m = clone(matcher).fit(database)
+    features = m.transform(queries)
+    matches = m.match(features)
+    curve = precision_recall(matches.score, matches.index, tolerance=tolerance,
+                             database_places=np.arange(len(database)))
+    return curve, recall_at_k(m.similarity(features), tuple(k), tolerance=tolerance)
 
 
 class PlaceRecognitionScorer:

@@ -56,6 +56,11 @@ def test_demo_table_says_what_it_measured(demo):
         assert float(cells[6]) == pytest.approx(db["blurred"], abs=5e-4)
         helps = db["predicted"] > best and db["predicted"] > max(db["word images"], db["blurred"])
         assert cells[-1].startswith("yes") == helps
+    metric_lines = res["metrics_table"].splitlines()[2:]
+    assert len(metric_lines) == 2 * len(res["results"])
+    for line in metric_lines[1::2]:  # the prediction rows: max F, R@100%P, AUC, R@1, R@5
+        values = [float(c) for c in line.strip("|").split("|")[3:]]
+        assert len(values) == 5 and all(0 <= v <= 1 for v in values)
     # a warning for every matcher where the chosen way lost to direct matching
     lost = [r for r in res["results"] if r["ways"]["database"]["vs_best_direct"] < 0]
     assert len(res["warnings"]) == len(lost)

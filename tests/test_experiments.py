@@ -10,7 +10,7 @@ from spacp.experiments import (
     seqslam_sequence_lengths,
 )
 from spacp.experiments._protocol import split
-from spacp.metrics import PRCurve, precision_recall
+from spacp.metrics import PRCurve, precision_recall, recall_at_k
 from spacp.place_recognition import BriefGist, SeqSLAM
 
 
@@ -89,10 +89,14 @@ def test_sequence_lengths_equal_a_direct_computation(route):
             db, q = images, winter
         else:
             db, q = winter, images
-        m = SeqSLAM(ds=row["ds"], enhance=enhance).fit(db).predict(q)
+        s = SeqSLAM(ds=row["ds"], enhance=enhance).fit(db)
+        m = s.predict(q)
         c = precision_recall(m.score, m.index, database_places=np.arange(20))
         assert row["max_f"] == pytest.approx(c.max_f_score())
         assert row["recall_at_100"] == pytest.approx(c.recall_at_precision(1.0))
+        assert row["average_precision"] == pytest.approx(c.average_precision())
+        r = recall_at_k(s.decision_function(q), (1, 5))
+        assert (row["recall_at_1"], row["recall_at_5"]) == pytest.approx((r[1], r[5]))
     for d in (4, 6):
         rows = [r for r in table if r["ds"] == d]
         best = max(r["max_f"] for r in rows if r["input"] == "real")

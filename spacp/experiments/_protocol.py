@@ -11,7 +11,7 @@ from sklearn.base import clone
 from ..datasets.sequence import AlignedDataset
 from ..descriptors import SuperpixelDescriptor
 from ..dictionary import TranslationDictionary
-from ..metrics import TRANSLATE_WAYS, aligned_curve, check_translate
+from ..metrics import TRANSLATE_WAYS, aligned_evaluation, check_translate
 from ..predictor import AppearanceChangePredictor
 from ..segmentation import SuperpixelSegmenter
 from ..vocabulary import HierarchicalVocabulary
@@ -150,8 +150,14 @@ def fit_timed(predictor, X, y):
     return time.perf_counter() - t
 
 
-def row_metrics(c):
-    return {"max_f": float(c.max_f_score()), "recall_at_100": float(c.recall_at_precision(1.0))}
+def row_metrics(c, recall=None):
+    """The metrics of a row: max F, recall at 100% precision, the area under the curve,
+    and (given the Recall@K of :func:`~spacp.metrics.aligned_evaluation`) R@1 and R@5."""
+    out = {"max_f": float(c.max_f_score()), "recall_at_100": float(c.recall_at_precision(1.0)),
+           "average_precision": float(c.average_precision())}
+    if recall is not None:
+        out.update({f"recall_at_{k}": float(v) for k, v in recall.items()})
+    return out
 
 
 def predictor_info(predictor):
@@ -269,7 +275,8 @@ def compare_ways(matchers, source, target, predicted, word_images, *, translate=
     Returns
     -------
     rows : list of dict
-        ``translate, database, input, max_f, recall_at_100, sigma, vs_best_direct``
+        ``translate, database, input, max_f, recall_at_100, average_precision,
+        recall_at_1, recall_at_5, sigma, vs_best_direct``
         (``sigma`` the blur of the blurred rows, else None); ``database`` names the condition on the database axis,
         ``input`` what the source sequence is (``real``, ``predicted``, ``word images``,
         ``blurred``).
@@ -301,25 +308,25 @@ def compare_ways(matchers, source, target, predicted, word_images, *, translate=
     for way in ways:
         matcher = matchers[way]
 
-        def curve(images, swapped=False):
+        def evaluate(images, swapped=False):
             if (way == "database") != swapped:  # the source-side sequence is the database
-                return aligned_curve(matcher, images, target, tolerance)
-            return aligned_curve(matcher, target, images, tolerance)
+                return aligned_evaluation(matcher, images, target, tolerance)
+            return aligned_evaluation(matcher, target, images, tolerance)
 
         for name in INPUTS:
             if name == "blurred":  # the strongest blur of the grid: a conservative control
-                tried = [(curve(blur_images(source, s)), s) for s in blur_sigmas]
-                c, sigma = max(tried, key=lambda cs: cs[0].max_f_score())
+                tried = [(evaluate(blur_images(source, s)), s) for s in blur_sigmas]
+                (c, recall), sigma = max(tried, key=lambda cs: cs[0][0].max_f_score())
                 extra = {"sigma": sigma}
             else:
-                c, extra = curve(stand_ins[name]), {"sigma": None}
+                (c, recall), extra = evaluate(stand_ins[name]), {"sigma": None}
             database = names[0] if way == "database" else names[1]
             rows.append({"translate": way, "database": database, "input": name,
-                         **row_metrics(c), **extra})
+                         **row_metrics(c, recall), **extra})
             curves.append(c)
-        c = curve(source, swapped=True)  # the other direct baseline, with this way's matcher
+        c, recall = evaluate(source, swapped=True)  # the other direct baseline, this matcher
         rows.append({"translate": way, "database": names[1] if way == "database" else names[0],
-                     "input": "real", **row_metrics(c), "sigma": None})
+                     "input": "real", **row_metrics(c, recall), "sigma": None})
         curves.append(c)
     best = max(r["max_f"] for r in rows if r["input"] == "real")
     for r in rows:

@@ -20,7 +20,7 @@ from sklearn.model_selection import ParameterGrid
 from .._validation import as_memory
 
 from .._progress import Progress
-from ..metrics import aligned_curve
+from ..metrics import aligned_evaluation
 from ..place_recognition import BriefGist
 from ._protocol import (
     check_dataset, compare_ways, fit_timed, predictor_info, prepare_predictor, row_metrics,
@@ -127,7 +127,7 @@ def seqslam_sequence_lengths(dataset, *, ds=(2, 4, 6, 10, 20), source=None, targ
     -------
     ResultTable
         Columns ``matcher, ds, translate, database, input, max_f, recall_at_100,
-        vs_best_direct, sigma``; ``info["summary"][ds]`` gives, for every way, the gain over
+        average_precision, recall_at_1, recall_at_5, sigma, vs_best_direct``; ``info["summary"][ds]`` gives, for every way, the gain over
         the better direct baseline and what translation adds over the controls.
 
     Examples
@@ -187,8 +187,8 @@ def brief_gist_variants(dataset, *, source=None, target="winter", train=0.25, ga
     Returns
     -------
     ResultTable
-        Columns ``matcher, variant, translate, database, input, max_f, recall_at_100, sigma,
-        vs_best_direct``.
+        Columns ``matcher, variant, translate, database, input`` and the metrics of
+        :func:`compare_ways`.
 
     Examples
     --------
@@ -228,11 +228,11 @@ def brief_gist_variants(dataset, *, source=None, target="winter", train=0.25, ga
                                        ("predicted vs word images", predicted, target_words),
                                        ("predicted, without y", without_y, run.database)):
             db, q = (images, other) if way == "database" else (other, images)
-            c = aligned_curve(matcher, db, q, tolerance)
+            c, recall = aligned_evaluation(matcher, db, q, tolerance)
             rows.append({"matcher": "BRIEF-Gist", "variant": variant, "translate": way,
                          "database": run.source if way == "database" else run.target,
-                         "input": "predicted", **row_metrics(c), "sigma": None,
-                         "vs_best_direct": row_metrics(c)["max_f"] - best})
+                         "input": "predicted", **row_metrics(c, recall), "sigma": None,
+                         "vs_best_direct": c.max_f_score() - best})
             curves.append(c)
     return ResultTable("brief_gist_variants", rows, curves,
                        run.info(tolerance=tolerance, summary=way_summary(base)))
@@ -273,6 +273,9 @@ def _fit_and_score(predictor, fit_params, masses, X, y, queries, database, match
             out.append(({"translate": way, "n_words_": int(acp.vocabulary_source_.n_words_),
                          "fit_seconds": round(fit_seconds, 3), "max_f": s["max_f"],
                          "recall_at_100": rows[k]["recall_at_100"],
+                         "average_precision": rows[k]["average_precision"],
+                         "recall_at_1": rows[k]["recall_at_1"],
+                         "recall_at_5": rows[k]["recall_at_5"],
                          "vs_best_direct": s["vs_best_direct"],
                          "vs_word_images": s["vs_word_images"], "vs_blur": s["vs_blur"]},
                         curves[k], mass))
@@ -312,7 +315,8 @@ def parameter_sweep(dataset, *, param_grid=None, matcher=None, source=None, targ
     -------
     ResultTable
         Columns ``n_segments, n_words, mass, translate, n_words_ (words the vocabulary
-        made), fit_seconds, max_f, recall_at_100, vs_best_direct, vs_word_images, vs_blur``,
+        made), fit_seconds, max_f, recall_at_100, average_precision, recall_at_1,
+        recall_at_5, vs_best_direct, vs_word_images, vs_blur``,
         one row per setting and way (:func:`way_summary`); ``info["direct"]`` holds the
         direct baselines.
 
