@@ -36,6 +36,7 @@ from .experiments._protocol import (
 )
 from .metrics import check_translate
 from .place_recognition import BriefGist, SeqSLAM
+from .plotting import prediction_montage
 
 __all__ = ["run_demo"]
 
@@ -104,17 +105,6 @@ def _word_pairs_sheet(acp, n_rows=10, n_targets=4, cell=56):
         rows.append(cells)
     labels = ["source word"] + [f"target {k + 1}" for k in range(n_targets)]
     return image_grid(rows, col_labels=labels)
-
-
-def _montage(acp, queries, targets, n_rows=4):
-    idx = np.unique(np.linspace(0, len(queries) - 1, n_rows).astype(int))
-    q = [queries[i] for i in idx]
-    t = [targets[i] for i in idx]
-    predicted = acp.predict(q)
-    words = acp.word_images(q)
-    rows = [list(r) for r in zip(q, words, predicted, t)]
-    return image_grid(rows, col_labels=["query", "its word image", "prediction", "real target"],
-                      row_labels=[f"frame {i}" for i in idx])
 
 
 def _plot_curves(curves, path):
@@ -351,7 +341,7 @@ def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train
         images.append(("precision_recall.png", "Precision-recall (solid: translated "
                        "database, dotted: translated queries, dashed: the better direct "
                        "baseline)"))
-    write_image(out / "fig9_predictions.png", _montage(acp, queries, database))
+    write_image(out / "fig9_predictions.png", prediction_montage(acp, queries, database))
     images.append(("fig9_predictions.png", "Predictions (as the paper's Fig. 9)"))
     write_image(out / "fig8_word_pairs.png", _word_pairs_sheet(acp))
     images.append(("fig8_word_pairs.png", "Word pairs (as the paper's Fig. 8): frequent "

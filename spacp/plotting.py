@@ -5,7 +5,8 @@ Install it with ``pip install "spacp[plot]"``.
 
 import numpy as np
 
-__all__ = ["plot_precision_recall", "show_segmentation", "segmentation_boundaries"]
+__all__ = ["plot_precision_recall", "prediction_montage", "show_segmentation",
+           "segmentation_boundaries"]
 
 
 def _pyplot():
@@ -16,6 +17,46 @@ def _pyplot():
             "spacp.plotting needs matplotlib: pip install 'spacp[plot]'"
         ) from None
     return plt
+
+
+def prediction_montage(predictor, queries, targets, n_rows=4):
+    """The paper's Fig. 9 as one image (no matplotlib needed): for a few queries spread
+    over the sequence, the query, its word image, its prediction and the real target.
+
+    Parameters
+    ----------
+    predictor : AppearanceChangePredictor
+        Fitted.
+    queries, targets : sequences of images
+        Source-condition images and the same places under the target condition.
+    n_rows : int, default=4
+
+    Returns
+    -------
+    ndarray of uint8, shape (H, W, 3)
+
+    Examples
+    --------
+    >>> from spacp import AppearanceChangePredictor
+    >>> from spacp.datasets import make_route
+    >>> from spacp.plotting import prediction_montage
+    >>> route = make_route(n_frames=6, image_size=(48, 85), conditions=("summer", "winter"),
+    ...                    random_state=0)
+    >>> acp = AppearanceChangePredictor(random_state=0).set_params(
+    ...     segmenter__n_segments=60, vocabulary__n_words=16).fit(route["summer"], route["winter"])
+    >>> prediction_montage(acp, route["summer"], route["winter"], n_rows=2).dtype
+    dtype('uint8')
+    """
+    from ._display import as_rgb_uint8
+    from ._imaging import image_grid
+
+    idx = np.unique(np.linspace(0, len(queries) - 1, n_rows).astype(int))
+    q = [queries[int(i)] for i in idx]
+    t = [targets[int(i)] for i in idx]
+    rows = [[as_rgb_uint8(im) for im in r]
+            for r in zip(q, predictor.word_images(q), predictor.predict(q), t)]
+    return image_grid(rows, col_labels=["query", "its word image", "prediction", "real target"],
+                      row_labels=[f"frame {i}" for i in idx])
 
 
 def segmentation_boundaries(labels):

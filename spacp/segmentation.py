@@ -109,6 +109,13 @@ class Segmentation:
         h, w = self.labels.shape
         return f"Segmentation({self.n_segments} segments of a {h}x{w} image)"
 
+    def _repr_png_(self):
+        """The superpixel boundaries over the image, as a notebook shows it (PNG bytes)."""
+        from ._display import as_rgb_uint8, boundaries, encode_png, enlarge
+
+        rgb, labels = enlarge(as_rgb_uint8(self.image), self.labels)
+        return encode_png(boundaries(rgb, labels))
+
 
 @njit(cache=True, nogil=True)
 def _geometry(labels, area, sums, bbox):

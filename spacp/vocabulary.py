@@ -90,6 +90,15 @@ class WordMap:
         """The word of every pixel, ``(H, W)``."""
         return np.asarray(self.words)[self.segmentation.labels]
 
+    def _repr_png_(self):
+        """Every superpixel in its word's colour (the same colour for a word in every
+        picture), with the superpixel boundaries: PNG bytes, as a notebook shows it."""
+        from ._display import boundaries, encode_png, enlarge, word_colours
+
+        rgb, labels = enlarge(word_colours(self.words)[self.segmentation.labels],
+                              self.segmentation.labels)
+        return encode_png(boundaries(rgb, labels, colour=(40, 40, 40)))
+
 
 # ----------------------------------------------------------------------------- k-means
 # Compiled with numba (benchmarks/bench_vocabulary.py): per-node Lloyd iterations in numpy

@@ -148,6 +148,16 @@ class ImageSequence(Sequence):
         h, w, _ = self._image_shape
         return f"ImageSequence({len(self)} frames of {h}x{w} RGB)"
 
+    def _repr_png_(self):
+        """A few frames spread over the sequence, side by side, labelled with their names
+        (PNG bytes, as a notebook shows them; only those frames are loaded)."""
+        from .._display import encode_png, enlarge
+        from .._imaging import image_grid
+
+        picks = np.unique(np.linspace(0, len(self) - 1, min(4, len(self))).astype(int))
+        cells = [enlarge(self[int(i)])[0] for i in picks]
+        return encode_png(image_grid([cells], col_labels=[self.names[int(i)] for i in picks]))
+
 
 @dataclass(frozen=True, eq=False)
 class AlignedDataset(Mapping):
@@ -266,4 +276,15 @@ class AlignedDataset(Mapping):
             f"AlignedDataset({self.name!r}: {self.n_frames} frames of {h}x{w} RGB, "
             f"conditions {list(self.conditions)})"
         )
+
+    def _repr_png_(self):
+        """A few places (rows) under every condition (columns): PNG bytes, as a notebook
+        shows them; only those frames are loaded."""
+        from .._display import encode_png, enlarge
+        from .._imaging import image_grid
+
+        picks = np.unique(np.linspace(0, self.n_frames - 1, min(4, self.n_frames)).astype(int))
+        rows = [[enlarge(self[c][int(i)])[0] for c in self.conditions] for i in picks]
+        return encode_png(image_grid(rows, col_labels=list(self.conditions),
+                                     row_labels=[f"place {self.places[int(i)]}" for i in picks]))
 

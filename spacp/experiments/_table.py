@@ -109,19 +109,42 @@ class ResultTable:
 
     def to_markdown(self):
         """The rows as a Markdown table (floats with three decimals, booleans yes/no)."""
-        def cell(v):
-            if v is None:
-                return "-"
-            if isinstance(v, (bool, np.bool_)):
-                return "yes" if v else "no"
-            if isinstance(v, (float, np.floating)):
-                return f"{v:.3f}"
-            return str(v)
-
         lines = ["| " + " | ".join(self.columns) + " |",
                  "|" + "---|" * len(self.columns)]
-        lines += ["| " + " | ".join(cell(r[c]) for c in self.columns) + " |" for r in self.rows]
+        lines += ["| " + " | ".join(_cell(r[c]) for c in self.columns) + " |" for r in self.rows]
         return "\n".join(lines)
+
+    def _repr_html_(self):
+        """The table (as :meth:`to_markdown` formats it) and, when matplotlib is installed,
+        its precision-recall curves as an inline picture: what a notebook shows."""
+        import html
+
+        def cell(v):
+            return html.escape(_cell(v))
+
+        head = "".join(f"<th>{html.escape(c)}</th>" for c in self.columns)
+        body = "".join("<tr>" + "".join(f"<td>{cell(r[c])}</td>" for c in self.columns)
+                       + "</tr>" for r in self.rows)
+        out = (f"<div><b>{html.escape(self.name)}</b>: {len(self)} rows"
+               f"<table><tr>{head}</tr>{body}</table>")
+        if self.curves:
+            try:
+                import matplotlib
+            except ImportError:
+                return out + "</div>"
+            import io
+
+            from .._display import png_html
+
+            with matplotlib.rc_context({"backend": "Agg"}):
+                import matplotlib.pyplot as plt
+
+                ax = self.plot()
+                buf = io.BytesIO()
+                ax.figure.savefig(buf, format="png", dpi=80)
+                plt.close(ax.figure)
+            out += png_html(buf.getvalue(), alt=f"precision-recall curves of {self.name}")
+        return out + "</div>"
 
     def plot(self, ax=None, group="ds", title=None):
         """Precision-recall curves of the rows (needs matplotlib): solid with prediction,
@@ -149,7 +172,19 @@ class ResultTable:
 
 
 _NOT_IN_LABELS = ("max_f", "recall_at_100", "prediction", "seconds", "vs_best_direct", "sigma",
-                  "input", "vs_word_images", "vs_blur", "fit_seconds", "n_words_")
+                  "input", "vs_word_images", "vs_blur", "fit_seconds", "n_words_",
+                  "average_precision", "recall_at_1", "recall_at_5", "recall_at_10")
+
+
+def _cell(v):
+    """A value as the tables show it: floats with three decimals, booleans yes/no."""
+    if v is None:
+        return "-"
+    if isinstance(v, (bool, np.bool_)):
+        return "yes" if v else "no"
+    if isinstance(v, (float, np.floating)):
+        return f"{v:.3f}"
+    return str(v)
 
 
 def _short(v):

@@ -40,6 +40,12 @@ class Matches:
         """Queries that have a candidate."""
         return int(np.sum(~np.isnan(self.score)))
 
+    def _repr_html_(self):
+        """A compact summary for notebooks: counts, the score range, the first matches."""
+        from .._display import matches_html
+
+        return matches_html(self)
+
 
 def _as_tuple(value):
     return tuple(value) if isinstance(value, (list, tuple)) else value

@@ -1,0 +1,91 @@
+"""Pictures for notebooks: what the ``_repr_png_`` and ``_repr_html_`` of spacp's types draw.
+
+Nothing here runs unless a notebook (or a caller) asks for a picture; PNGs are encoded with
+OpenCV, so no picture but a plot needs matplotlib.
+"""
+
+import base64
+import html
+
+import cv2
+import numpy as np
+
+#: pictures of small frames are enlarged (nearest neighbour) to about this many pixels wide
+_DISPLAY_WIDTH = 320
+
+
+def encode_png(rgb):
+    """PNG bytes of a uint8 RGB (or grey) image."""
+    rgb = np.ascontiguousarray(rgb)
+    if rgb.ndim == 3:
+        rgb = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
+    ok, buf = cv2.imencode(".png", rgb)
+    if not ok:  # pragma: no cover - OpenCV encodes every uint8 image
+        raise ValueError(f"could not encode an image of shape {rgb.shape} as PNG")
+    return buf.tobytes()
+
+
+def png_html(png, alt=""):
+    """An ``<img>`` element holding PNG bytes."""
+    data = base64.b64encode(png).decode("ascii")
+    return f'<img src="data:image/png;base64,{data}" alt="{html.escape(alt)}">'
+
+
+def as_rgb_uint8(image):
+    """Any image spacp accepts (uint8, uint16, float in [0, 1]; grey or RGB) as uint8 RGB."""
+    image = np.asarray(image)
+    if image.dtype == np.uint16:
+        image = ((image.astype(np.uint32) + 128) // 257).astype(np.uint8)
+    elif image.dtype != np.uint8:
+        image = np.clip(np.floor(image.astype(np.float64) * 255 + 0.5), 0, 255).astype(np.uint8)
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[:, :, 0]
+    if image.ndim == 2:
+        image = np.repeat(image[:, :, None], 3, axis=2)
+    return image
+
+
+def enlarge(rgb, labels=None):
+    """Small frames enlarged by a whole factor (nearest), so that a notebook shows them at
+    about ``_DISPLAY_WIDTH`` pixels; the label map the same way."""
+    factor = max(1, _DISPLAY_WIDTH // max(1, rgb.shape[1]))
+    if factor > 1:
+        rgb = np.repeat(np.repeat(rgb, factor, axis=0), factor, axis=1)
+        if labels is not None:
+            labels = np.repeat(np.repeat(labels, factor, axis=0), factor, axis=1)
+    return rgb, labels
+
+
+def boundaries(rgb, labels, colour=(255, 220, 0)):
+    """``rgb`` with the pixels where the label changes (to the right or below) drawn."""
+    from .plotting import segmentation_boundaries  # numpy only: matplotlib stays unloaded
+
+    out = rgb.copy()
+    out[segmentation_boundaries(labels)] = colour
+    return out
+
+
+def word_colours(words):
+    """A colour for every word id, the same in every picture (hue by the golden ratio)."""
+    words = np.asarray(words, np.int64)
+    hue = ((words * 0.6180339887) % 1.0 * 180).astype(np.uint8)
+    sat = (150 + (words * 37) % 106).astype(np.uint8)
+    val = (170 + (words * 53) % 86).astype(np.uint8)
+    hsv = np.stack([hue, sat, val], axis=-1)[None]
+    return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)[0]
+
+
+def matches_html(matches, rows=5):
+    """A compact summary of a :class:`~spacp.place_recognition.Matches`."""
+    index, score = np.asarray(matches.index), np.asarray(matches.score, float)
+    has = ~np.isnan(score)
+    cells = []
+    for i in range(min(rows, len(index))):
+        match, value = (index[i], f"{score[i]:.4g}") if has[i] else ("-", "no candidate")
+        cells.append(f"<tr><td>{i}</td><td>{match}</td><td>{value}</td></tr>")
+    head = "".join(cells)
+    stats = (f"score min {np.min(score[has]):.4g}, median {np.median(score[has]):.4g}, "
+             f"max {np.max(score[has]):.4g}" if has.any() else "no scores")
+    return (f"<div><b>Matches</b>: {len(index)} queries, {int(has.sum())} with a candidate; "
+            f"{stats}<table><tr><th>query</th><th>database</th><th>score</th></tr>{head}"
+            f"</table>{'…' if len(index) > rows else ''}</div>")
