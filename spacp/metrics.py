@@ -65,6 +65,12 @@ class PRCurve:
         return average_precision(self)
 
 
+def _check_tolerance(value, name):
+    if (isinstance(value, bool) or not isinstance(value, numbers.Real)
+            or not np.isfinite(value) or value < 0):
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+
+
 def _places(n, places, name):
     if places is None:
         return np.arange(n)
@@ -116,10 +122,8 @@ def precision_recall(scores, index=None, *, tolerance=5, protocol="single", quer
     """
     if protocol not in ("single", "multi"):
         raise ValueError(f"protocol must be 'single' or 'multi', got {protocol!r}")
-    for name, value in (("tolerance", tolerance), ("hard_tolerance", hard_tolerance)):
-        if (isinstance(value, bool) or not isinstance(value, numbers.Real)
-                or not np.isfinite(value) or value < 0):
-            raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    _check_tolerance(tolerance, "tolerance")
+    _check_tolerance(hard_tolerance, "hard_tolerance")
     if hard_tolerance > tolerance:
         raise ValueError(f"hard_tolerance={hard_tolerance!r} is larger than "
                          f"tolerance={tolerance!r}")
@@ -296,9 +300,7 @@ def recall_at_k(similarity, k=(1, 5, 10), *, tolerance=5, query_places=None,
     if not ks or not all(isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= 1
                          for v in ks):
         raise ValueError(f"k must be a positive integer or a sequence of them, got {k!r}")
-    if (isinstance(tolerance, bool) or not isinstance(tolerance, numbers.Real)
-            or not np.isfinite(tolerance) or tolerance < 0):
-        raise ValueError(f"tolerance must be a finite number >= 0, got {tolerance!r}")
+    _check_tolerance(tolerance, "tolerance")
     S = np.asarray(similarity)
     if S.dtype.kind not in "biuf":
         raise ValueError(f"similarity must be real numbers, got dtype {S.dtype}")
