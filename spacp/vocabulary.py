@@ -22,7 +22,7 @@ from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import check_is_fitted
 
 from ._progress import Progress
-from ._validation import N_JOBS_CONSTRAINT, to_float_rgb
+from ._validation import N_JOBS_CONSTRAINT, to_float_rgb, validate_descriptor_array
 from .segmentation import Segmentation
 from .synthesis import extract_patches
 
@@ -166,7 +166,9 @@ def _lloyd(X, C, max_iter, tol):
     dist = np.empty(n, np.float32)
     sums = np.zeros((k, dim))
     counts = np.zeros(k, np.int64)
+    done = 0
     for _ in range(max_iter):
+        done += 1
         sums[:] = 0.0
         counts[:] = 0
         for i in range(n):
@@ -190,6 +192,7 @@ def _lloyd(X, C, max_iter, tol):
                 C[c, j] = v
         if shift <= tol:
             break
+    return done
 
 
 @njit(cache=True, nogil=True)
@@ -199,18 +202,18 @@ def _assign(X, C, labels):
 
 
 def _kmeans(X, k, rng, max_iter, tol=1e-4):
-    """k-means of X into at most k clusters; returns (centres, labels), the labels being the
-    nearest final centre of every point (empty clusters dropped)."""
+    """k-means of X into at most k clusters; returns (centres, labels, iterations), the
+    labels being the nearest final centre of every point (empty clusters dropped)."""
     sample = X if len(X) <= _SAMPLE else X[np.sort(rng.choice(len(X), _SAMPLE, replace=False))]
     C = np.empty((k, X.shape[1]), np.float32)
     _kmeanspp(sample, k, rng.random(k), C)
-    _lloyd(sample, C, max_iter, tol)
+    iterations = _lloyd(sample, C, max_iter, tol)
     labels = np.empty(len(X), np.int64)
     _assign(X, C, labels)
     used = np.unique(labels)
     remap = np.full(k, -1)
     remap[used] = np.arange(len(used))
-    return C[used], remap[labels]
+    return C[used], remap[labels], iterations
 
 
 @njit(cache=True, nogil=True)
@@ -276,6 +279,10 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
     ----------
     n_words_ : int
     branching_ : int
+    n_iter_ : int
+        The most Lloyd iterations any node of the tree ran (at most ``max_iter``).
+    n_features_in_ : int
+        Descriptor dimensions seen in ``fit``.
     cluster_centers_ : ndarray of float32, shape (n_words_, d)
         The leaves, in word order (depth-first).
     node_centers_, node_first_child_, node_n_children_, node_word_ : ndarrays
@@ -333,33 +340,33 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
                              f"computes float32 squared distances, which need |value| < "
                              f"{limit:.3g} for {D.shape[1]} dimensions (rescale them)")
 
-    @staticmethod
-    def _split(X, name="X", check_finite=True):
-        """(descriptor matrix, list of SuperpixelFeatures or None)."""
+    def _split(self, X, *, reset, check_finite=True, name="X"):
+        """(descriptor matrix as float32, list of SuperpixelFeatures or None). Arrays go
+        through scikit-learn's validation (``reset``: fit sets ``n_features_in_``, the
+        rest check it); lists of SuperpixelFeatures are checked here the same way."""
         if isinstance(X, SuperpixelFeatures):
             X = [X]
-        if isinstance(X, np.ndarray) or (isinstance(X, list) and X and not isinstance(X[0], SuperpixelFeatures)):
-            D = np.asarray(X)
-            if D.dtype.kind not in "biuf":
-                raise ValueError(f"{name} must hold real descriptors, got dtype {D.dtype}")
-            if D.ndim != 2 or D.shape[0] == 0:
-                raise ValueError(f"{name} must be a non-empty 2-D descriptor array or a list of "
-                                 f"SuperpixelFeatures, got shape {D.shape}")
+        if isinstance(X, (list, tuple)) and (not X or isinstance(X[0], SuperpixelFeatures)):
+            features = list(X)
+            if not features:
+                raise ValueError(f"{name} is empty")
+            for i, f in enumerate(features):
+                if not isinstance(f, SuperpixelFeatures):
+                    raise ValueError(f"{name}[{i}] is a {type(f).__name__}, not "
+                                     "SuperpixelFeatures")
+            D = np.concatenate([np.asarray(f.descriptors, np.float32) for f in features])
             if check_finite and not np.isfinite(D).all():
                 raise ValueError(f"{name} has NaN or inf descriptors")
-            HierarchicalVocabulary._check_magnitude(D, name)
-            return np.ascontiguousarray(D, dtype=np.float32), None
-        features = list(X)
-        if not features:
-            raise ValueError(f"{name} is empty")
-        for i, f in enumerate(features):
-            if not isinstance(f, SuperpixelFeatures):
-                raise ValueError(f"{name}[{i}] is a {type(f).__name__}, not SuperpixelFeatures")
-        D = np.concatenate([np.asarray(f.descriptors, np.float32) for f in features])
-        if check_finite and not np.isfinite(D).all():
-            raise ValueError(f"{name} has NaN or inf descriptors")
-        HierarchicalVocabulary._check_magnitude(D, name)
-        return D, features
+            if reset:
+                self.n_features_in_ = D.shape[1]
+            elif D.shape[1] != self.n_features_in_:
+                raise ValueError(f"{name} has {D.shape[1]} descriptor dimensions, the "
+                                 f"vocabulary was fitted on {self.n_features_in_}")
+        else:
+            features = None
+            D = validate_descriptor_array(self, X, reset=reset, finite=check_finite)
+        self._check_magnitude(D, name)
+        return np.ascontiguousarray(D, dtype=np.float32), features
 
     # ---------------------------------------------------------------------------- fit
     def fit(self, X, y=None):
@@ -383,12 +390,11 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         16
         """
         self._validate_params()
-        D, features = self._split(X)
+        D, features = self._split(X, reset=True)
         self._build_tree(D)
         words = self._descend(D)
         self.labels_ = words
         self.word_counts_ = np.bincount(words, minlength=self.n_words_).astype(np.int64)
-        self.n_features_in_ = D.shape[1]
         self.word_patches_ = None
         if features is not None:
             self.word_patches_ = self._accumulate_patches(features, words)
@@ -406,6 +412,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         n_children = [0]
         level = [(0, np.arange(len(D)))]  # (node id, indices of its points)
         n_leaves = 1
+        n_iter = 0
         with Progress(self.depth, "vocabulary", enabled=self.verbose > 0) as bar:
             for _ in range(self.depth):
                 next_level = []
@@ -413,7 +420,8 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
                     if len(idx) < b or b < 2:
                         continue  # a leaf
                     rng = np.random.default_rng([base, node])
-                    c, labels = _kmeans(D[idx], b, rng, self.max_iter)
+                    c, labels, iterations = _kmeans(D[idx], b, rng, self.max_iter)
+                    n_iter = max(n_iter, iterations)
                     if len(c) < 2 or n_leaves + len(c) - 1 > self.n_words:
                         continue  # all points alike, or more words than asked: a leaf
                     n_leaves += len(c) - 1
@@ -429,6 +437,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
                         next_level.append((child, idx[order[bounds[j]:bounds[j + 1]]]))
                 level = next_level
                 bar.update()
+        self.n_iter_ = n_iter
         self.node_centers_ = np.asarray(centres, np.float32)
         self.node_first_child_ = np.asarray(first_child, np.int64)
         self.node_n_children_ = np.asarray(n_children, np.int64)
@@ -517,12 +526,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         """
         check_is_fitted(self, "node_centers_")
         single = isinstance(X, SuperpixelFeatures)
-        D, features = self._split(X, check_finite=False)  # the descent checks
-        if D.shape[1] != self.n_features_in_:
-            raise ValueError(
-                f"X has {D.shape[1]} descriptor dimensions, the vocabulary was fitted on "
-                f"{self.n_features_in_}"
-            )
+        D, features = self._split(X, reset=False, check_finite=False)  # the descent checks
         words = self._descend(D)
         if features is None:
             return words
@@ -594,5 +598,8 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
+        # 2-D arrays of descriptors, as KMeans takes them (and lists of SuperpixelFeatures)
         tags.input_tags.two_d_array = True
+        # transform gives word indices (int32), not features in the input's float dtype
+        tags.transformer_tags.preserves_dtype = []
         return tags

@@ -1,6 +1,7 @@
 import cv2
 import numpy as np
 import pytest
+from sklearn.utils.estimator_checks import parametrize_with_checks
 from sklearn.exceptions import NotFittedError
 
 from spacp import HierarchicalVocabulary, SuperpixelDescriptor, SuperpixelSegmenter
@@ -148,13 +149,14 @@ def test_errors():
     with pytest.raises(NotFittedError):
         HierarchicalVocabulary().predict(np.zeros((2, 3), np.float32))
     voc = HierarchicalVocabulary(n_words=4, depth=2, random_state=0).fit(_blobs())
-    with pytest.raises(ValueError, match="5 descriptor dimensions, the vocabulary was fitted on 6"):
+    with pytest.raises(ValueError, match="X has 5 features, but HierarchicalVocabulary is "
+                                         "expecting 6 features"):
         voc.predict(np.zeros((2, 5), np.float32))
     bad = _blobs()
     bad[3, 2] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         HierarchicalVocabulary(n_words=4).fit(bad)
-    with pytest.raises(ValueError, match="non-empty 2-D"):
+    with pytest.raises(ValueError, match="Expected 2D array, got 1D array"):
         HierarchicalVocabulary(n_words=4).fit(np.zeros(5))
     with pytest.raises(ValueError, match="empty"):
         HierarchicalVocabulary(n_words=4).fit([])
@@ -176,3 +178,18 @@ def test_predict_rejects_nan_without_a_separate_pass(n_jobs):
     X[17, 3] = 0.0
     np.testing.assert_array_equal(voc.predict(X), HierarchicalVocabulary(
         n_words=16, depth=2, random_state=0).fit(_blobs()).predict(X))
+
+
+@parametrize_with_checks([HierarchicalVocabulary(n_words=16, depth=2, random_state=0)])
+def test_scikit_learn_estimator_checks(estimator, check):
+    """scikit-learn's whole estimator suite. Tags, each honest: two_d_array (descriptors as
+    KMeans takes them); transformer_tags.preserves_dtype is empty, because transform gives
+    word indices (int32), not features in the input's dtype."""
+    check(estimator)
+
+
+def test_n_iter_is_the_most_lloyd_iterations_of_a_node():
+    X = _blobs()
+    one = HierarchicalVocabulary(n_words=16, depth=2, max_iter=1, random_state=0).fit(X)
+    many = HierarchicalVocabulary(n_words=16, depth=2, max_iter=50, random_state=0).fit(X)
+    assert one.n_iter_ == 1 and 1 < many.n_iter_ <= 50
