@@ -3,6 +3,7 @@ chosen. Data loss and silent wrong results first, then tracebacks from inside
 dependencies, then messages that misled."""
 
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -477,3 +478,18 @@ def test_evaluate_help_shows_a_single_percent_sign():
     sub = next(a for a in parser._actions if a.dest == "command").choices["evaluate"]
     text = sub.format_help()
     assert "100% precision" in text and "%%" not in text
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077, 0o002])
+def test_written_files_get_the_mode_the_umask_gives(tmp_path, umask):
+    """mkstemp makes 0600 files; what spacp writes gets an ordinary file's mode."""
+    from spacp._io import write_bytes_atomic
+
+    old = os.umask(umask)
+    try:
+        write_bytes_atomic(tmp_path / "a.json", b"{}")
+        write_image(tmp_path / "b.png", np.zeros((4, 4, 3), np.uint8))
+    finally:
+        os.umask(old)
+    for name in ("a.json", "b.png"):
+        assert (tmp_path / name).stat().st_mode & 0o777 == 0o666 & ~umask

@@ -474,7 +474,11 @@ def _colour(scene, condition, seed):
     return img
 
 
-_NOISE_BANK = np.random.default_rng(20130901).standard_normal(1 << 22, dtype=np.float32)
+@functools.lru_cache(maxsize=1)
+def _noise_bank():
+    """A fixed bank of Gaussian samples (16 MiB), made when the route first renders, not
+    at ``import spacp``."""
+    return np.random.default_rng(20130901).standard_normal(1 << 22, dtype=np.float32)
 
 
 def _nuisance(img, condition, frame, seed, traversal, misalignment):
@@ -490,11 +494,12 @@ def _nuisance(img, condition, frame, seed, traversal, misalignment):
     m = np.float32([[1, 0, dx], [0, 1, dy]])
     img = cv2.warpAffine(img, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
     n = img.size
-    if n > _NOISE_BANK.size:
+    bank = _noise_bank()
+    if n > bank.size:
         noise = rng.standard_normal(n, dtype=np.float32)
     else:
-        start = int(rng.integers(0, _NOISE_BANK.size - n + 1))
-        noise = _NOISE_BANK[start:start + n]
+        start = int(rng.integers(0, bank.size - n + 1))
+        noise = bank[start:start + n]
     img *= np.float32(gain * 255.0)
     img += noise.reshape(img.shape) * np.float32(_LOOK[condition][4] * 255.0) + np.float32(0.5)
     return np.clip(img, 0, 255, out=img).astype(np.uint8)
