@@ -1,7 +1,6 @@
 import os
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 _REPO = Path(__file__).resolve().parents[1]
@@ -50,10 +49,3 @@ def small_route():
     from spacp.datasets import make_route
 
     return make_route(n_frames=60, image_size=(60, 107), random_state=0)
-
-
-def frozen(array):
-    """A read-only copy, so that a test fails if the code writes into its input."""
-    array = np.array(array)
-    array.flags.writeable = False
-    return array

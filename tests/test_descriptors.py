@@ -7,7 +7,7 @@ from spacp import Segmentation, SuperpixelDescriptor, SuperpixelSegmenter
 from spacp._usurf import usurf
 from spacp.descriptors import surf_scale
 
-from conftest import frozen
+from helpers import frozen
 
 
 # ---------------------------------------------------------------- slow, obviously correct U-SURF

@@ -7,6 +7,7 @@ import doctest
 import importlib
 import inspect
 import pkgutil
+import re
 
 import pytest
 
@@ -30,20 +31,39 @@ def test_examples_run(name):
 
 
 def _public_objects():
+    """Every public class and function of every public module (constants have no
+    docstring of their own and are left out here, not skipped inside the test)."""
     for name in MODULES:
         module = importlib.import_module(name)
         if any(part.startswith("_") for part in name.split(".")):
             continue
         for attr in getattr(module, "__all__", []):
-            yield f"{name}.{attr}", getattr(module, attr)
+            obj = getattr(module, attr)
+            if inspect.isclass(obj) or inspect.isfunction(obj):
+                yield f"{name}.{attr}", obj
 
 
-@pytest.mark.parametrize("qualname, obj", list(_public_objects()), ids=lambda x: x if isinstance(x, str) else "")
+def _documented_names(doc):
+    """The text of the Parameters (or, for data classes, Attributes) sections."""
+    out = ""
+    for section in ("Parameters", "Attributes"):
+        parts = doc.split(f"{section}\n{'-' * len(section)}", 1)
+        if len(parts) == 2:
+            out += re.split(r"\n[A-Z][a-z]+( [A-Z][a-z]+)?\n-{3,}", parts[1])[0]
+    return out
+
+
+@pytest.mark.parametrize("qualname, obj", list(_public_objects()),
+                         ids=lambda x: x if isinstance(x, str) else "")
 def test_public_names_have_numpydoc_with_example(qualname, obj):
-    if not (inspect.isclass(obj) or inspect.isfunction(obj)):
-        return  # constants
     doc = inspect.getdoc(obj) or ""
     assert doc, f"{qualname} has no docstring"
     assert "Examples\n--------" in doc, f"{qualname} has no Examples section"
-    if inspect.isfunction(obj) and inspect.signature(obj).parameters:
-        assert "Parameters\n----------" in doc, f"{qualname} documents no parameters"
+    if inspect.isclass(obj) and issubclass(obj, Exception):
+        return  # an exception's only parameter is its message
+    params = [p for p in inspect.signature(obj).parameters.values()
+              if p.name != "self" and not p.name.startswith("_")]
+    documented = _documented_names(doc)
+    missing = [p.name for p in params
+               if not re.search(r"(^|[\s,*])" + re.escape(p.name) + r"\b", documented)]
+    assert not missing, f"{qualname} does not document {missing}"

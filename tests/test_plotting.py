@@ -7,7 +7,7 @@ matplotlib.use("Agg")
 from spacp import SuperpixelSegmenter  # noqa: E402
 from spacp.plotting import segmentation_boundaries, show_segmentation  # noqa: E402
 
-from conftest import frozen  # noqa: E402
+from helpers import frozen  # noqa: E402
 
 
 def test_boundaries_drawn_red_and_image_untouched():

@@ -19,7 +19,7 @@ from spacp import AppearanceChangePredictor, TranslationDictionary
 from spacp.datasets import make_route
 from spacp.place_recognition._preprocess import patch_normalise, thumbnail
 
-from conftest import frozen
+from helpers import frozen
 
 
 def _small(**kw):
@@ -219,8 +219,7 @@ def test_grid_search_over_nested_parameters(route):
 def test_pickle_and_persistence_round_trips(route, fitted, tmp_path):
     q = route["summer"][45]
     expected = fitted.predict(q)
-    for clone_ in (pickle.loads(pickle.dumps(fitted)),):
-        np.testing.assert_array_equal(clone_.predict(q), expected)
+    np.testing.assert_array_equal(pickle.loads(pickle.dumps(fitted)).predict(q), expected)
     joblib.dump(fitted, tmp_path / "m.joblib")
     np.testing.assert_array_equal(joblib.load(tmp_path / "m.joblib").predict(q), expected)
     spacp.save(fitted, tmp_path / "m.spacp")

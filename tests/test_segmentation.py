@@ -7,7 +7,7 @@ from sklearn.utils._param_validation import InvalidParameterError
 from spacp import Segmentation, SuperpixelSegmenter
 from spacp.segmentation import BACKENDS, segment
 
-from conftest import frozen
+from helpers import frozen
 
 
 def _connected(seg):

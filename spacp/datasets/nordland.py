@@ -95,6 +95,15 @@ def load_nordland(name="nordland_64x32", data_home=None, conditions=("summer", "
 class NordlandSplits(NamedTuple):
     """Frame index ranges of the Nordland protocol (training, unused gap, validation).
 
+    Attributes
+    ----------
+    train : range
+        The training frames.
+    gap : range
+        The frames left out between training and validation.
+    validation : range
+        The validation frames.
+
     Examples
     --------
     >>> from spacp.datasets import NordlandSplits

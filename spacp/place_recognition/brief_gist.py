@@ -54,6 +54,8 @@ def hamming_distances(A, B, chunk=1024):
     ----------
     A : ndarray of uint8, shape (n, bytes)
     B : ndarray of uint8, shape (m, bytes)
+    chunk : int, default=1024
+        Rows of ``A`` compared at once (bounds the memory of the bit counts).
 
     Returns
     -------
