@@ -5,8 +5,9 @@ model file, the translation mass, and for every prediction the input file it cam
 (name and content hash). A rerun keeps an existing prediction only if the manifest says
 that this model, at this mass, made it from this very input; a file it cannot vouch for
 (another model's prediction, somebody else's image) is refused with an error naming it,
-or replaced when the caller asks to overwrite. Entries are recorded before their images
-are written, and images are written atomically, so a killed run resumes exactly.
+or replaced when the caller asks to overwrite. The run's entries are recorded (once) before
+any image is written, and images are written atomically: an entry whose image exists is
+done, one without is redone, so a killed run resumes exactly.
 """
 
 import hashlib
@@ -114,14 +115,14 @@ def predict_folder(model, model_path, in_dir, out_dir, mass=None, n_jobs=None, q
     out_dir.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(out_dir)  # spacp's own, left by a killed run
     outputs = dict(known)
+    for i in todo:  # recorded first, once: an image on disk is always vouched for, and an
+        outputs[targets[i].name] = entries[i]  # entry without its image is simply redone
+    write_bytes_atomic(out_dir / MANIFEST, json.dumps(
+        dict(provenance, outputs=outputs), indent=1).encode())
     with Progress(len(images), "predict", enabled=not quiet) as bar:
         bar.update(len(images) - len(todo))
         for b in range(0, len(todo), batch):
             idx = todo[b:b + batch]
-            for i in idx:  # recorded first: an image on disk is always vouched for
-                outputs[targets[i].name] = entries[i]
-            write_bytes_atomic(out_dir / MANIFEST, json.dumps(
-                dict(provenance, outputs=outputs), indent=1).encode())
             for i, image in zip(idx, model.predict(images[idx])):  # errors name the file
                 write_image(targets[i], image)
             bar.update(len(idx))

@@ -96,6 +96,7 @@ class _CheckedSequence(Sequence):
         self.sequence = sequence
         self.offset = offset
         self.image_shape = sequence.image_shape
+        self._names = None  # the frames' names, read once (for error messages)
 
     @property
     def loads_cheaply_elsewhere(self):
@@ -116,9 +117,10 @@ class _CheckedSequence(Sequence):
             return _CheckedSequence(self.sequence[index], self.offset + start)
         if index < 0:
             index += len(self)
-        names = getattr(self.sequence, "names", None)
+        if self._names is None:
+            self._names = tuple(getattr(self.sequence, "names", ()))
         return check_image(self.sequence[index], self.offset + index,
-                           names[index] if names else None)
+                           self._names[index] if self._names else None)
 
 
 def check_images(images, name="images"):

@@ -305,13 +305,22 @@ def compare_ways(matchers, source, target, predicted, word_images, *, translate=
     source, target = list(source), list(target)
     stand_ins = {"real": source, "predicted": list(predicted), "word images": list(word_images)}
     rows, curves = [], []
+    directs = {}  # (matcher, source on the database axis): a direct baseline, computed once
     for way in ways:
         matcher = matchers[way]
 
         def evaluate(images, swapped=False):
-            if (way == "database") != swapped:  # the source-side sequence is the database
-                return aligned_evaluation(matcher, images, target, tolerance)
-            return aligned_evaluation(matcher, target, images, tolerance)
+            source_is_db = (way == "database") != swapped
+            key = (id(matcher), source_is_db)
+            if images is source and key in directs:
+                return directs[key]
+            if source_is_db:
+                out = aligned_evaluation(matcher, images, target, tolerance)
+            else:
+                out = aligned_evaluation(matcher, target, images, tolerance)
+            if images is source:
+                directs[key] = out
+            return out
 
         for name in INPUTS:
             if name == "blurred":  # the strongest blur of the grid: a conservative control

@@ -396,7 +396,7 @@ class SeqSLAM(PlaceMatcher):
         ndarray of float64, shape (n_database, n_query)
         """
         check_is_fitted(self, "database_features_")
-        return self._difference(self._check_query_features(self.transform(X)))
+        return self._difference(self.transform(X))  # transform checks the feature settings
 
     def enhanced_matrix(self, X):
         """The contrast-enhanced matrix DD (global minimum subtracted; NaN kept).
@@ -410,7 +410,7 @@ class SeqSLAM(PlaceMatcher):
         ndarray of float64, shape (n_database, n_query)
         """
         check_is_fitted(self, "database_features_")
-        return self._enhanced(self._check_query_features(self.transform(X)))
+        return self._enhanced(self.transform(X))
 
     def _enhanced(self, query_features, pad=0):
         """The enhanced matrix, global minimum subtracted (NaN kept), with ``pad`` rows left
