@@ -134,7 +134,7 @@ def _case(fraction, n_jobs, queue):
     m = seqslam.match(np.concatenate(thumbs))
     match = time.perf_counter() - t
     f = precision_recall(m.score, m.index, database_places=np.arange(n_test)).max_f_score()
-    n_desc = int(acp.vocabulary_source_.labels_.shape[0])
+    n_desc = int(acp.vocabulary_source_.word_counts_.sum())
     tree_peak = monitor.stop()
     from joblib.externals.loky import get_reusable_executor
 

@@ -14,24 +14,42 @@ types that flow between them:
 Data: :mod:`spacp.datasets`.
 """
 
-from ._version import __version__
-from .descriptors import SuperpixelDescriptor
-from .dictionary import TranslationDictionary
-from .persistence import load, save
-from .predictor import AppearanceChangePredictor
-from .segmentation import Segmentation, SuperpixelSegmenter
-from .vocabulary import HierarchicalVocabulary, SuperpixelFeatures, WordMap
+import importlib
 
-__all__ = [
-    "AppearanceChangePredictor",
-    "HierarchicalVocabulary",
-    "Segmentation",
-    "SuperpixelDescriptor",
-    "SuperpixelFeatures",
-    "SuperpixelSegmenter",
-    "TranslationDictionary",
-    "WordMap",
-    "__version__",
-    "load",
-    "save",
-]
+from ._version import __version__
+
+# The public names are imported when first used (PEP 562), so that ``import spacp`` costs
+# what Python's own import costs (scikit-learn alone takes most of a second to import) and
+# renders and allocates nothing; ``from spacp import X`` and ``spacp.X`` work as usual.
+_EXPORTS = {
+    "AppearanceChangePredictor": ".predictor",
+    "HierarchicalVocabulary": ".vocabulary",
+    "Segmentation": ".types",
+    "SuperpixelDescriptor": ".descriptors",
+    "SuperpixelFeatures": ".types",
+    "SuperpixelSegmenter": ".segmentation",
+    "TranslationDictionary": ".dictionary",
+    "WordMap": ".types",
+    "load": ".persistence",
+    "save": ".persistence",
+}
+_SUBMODULES = ("cli", "datasets", "demo", "descriptors", "dictionary", "experiments",
+               "metrics", "persistence", "place_recognition", "plotting", "predictor",
+               "segmentation", "synthesis", "types", "vocabulary")
+
+__all__ = sorted(_EXPORTS) + ["__version__"]
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name], __name__), name)
+    elif name in _SUBMODULES:
+        value = importlib.import_module("." + name, __name__)
+    else:
+        raise AttributeError(f"module 'spacp' has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS) | set(_SUBMODULES))

@@ -31,20 +31,6 @@ def png_html(png, alt=""):
     return f'<img src="data:image/png;base64,{data}" alt="{html.escape(alt)}">'
 
 
-def as_rgb_uint8(image):
-    """Any image spacp accepts (uint8, uint16, float in [0, 1]; grey or RGB) as uint8 RGB."""
-    image = np.asarray(image)
-    if image.dtype == np.uint16:
-        image = ((image.astype(np.uint32) + 128) // 257).astype(np.uint8)
-    elif image.dtype != np.uint8:
-        image = np.clip(np.floor(image.astype(np.float64) * 255 + 0.5), 0, 255).astype(np.uint8)
-    if image.ndim == 3 and image.shape[2] == 1:
-        image = image[:, :, 0]
-    if image.ndim == 2:
-        image = np.repeat(image[:, :, None], 3, axis=2)
-    return image
-
-
 def enlarge(rgb, labels=None):
     """Small frames enlarged by a whole factor (nearest), so that a notebook shows them at
     about ``_DISPLAY_WIDTH`` pixels; the label map the same way."""

@@ -11,6 +11,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ._pixels import to_uint8
+
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm", ".webp")
 
 
@@ -196,7 +198,7 @@ def decode_image(path):
         raise ImageReadError(f"cannot decode image file {path}: truncated, corrupt or not an image")
     notes = []
     if image.dtype == np.uint16:
-        image = ((image.astype(np.uint32) + 128) // 257).astype(np.uint8)
+        image = to_uint8(image)
         notes.append("16-bit")
     elif image.dtype != np.uint8:
         raise ImageReadError(f"image file {path} has unsupported pixel type {image.dtype}")

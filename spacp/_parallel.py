@@ -66,3 +66,14 @@ def parallel_map(function, arguments, n_jobs=None, verbose=0, progress=None):
     if progress is not None:
         progress.update(len(out))
     return out
+
+
+def n_threads(n_jobs):
+    """The threads a compiled kernel runs on for an estimator's ``n_jobs``: the same rule as
+    joblib's workers (None and 1: one; -1: every core; -2: all but one), so that ``n_jobs``
+    means how many cores an estimator may use whether the work is split into joblib
+    workers (per image) or into threads of one kernel (vocabulary descent, SeqSLAM's
+    difference matrix)."""
+    from joblib import effective_n_jobs
+
+    return 1 if n_jobs in (None, 1) else max(1, effective_n_jobs(n_jobs))

@@ -139,6 +139,25 @@ def enforce_connectivity(labels, min_size):
     return out, new
 
 
+@njit(cache=True, nogil=True)
+def label_geometry(labels, area, sums, bbox):
+    """Area, coordinate sums and bounding box (end exclusive) of every label."""
+    h, w = labels.shape
+    for k in range(bbox.shape[0]):
+        bbox[k, 0], bbox[k, 1], bbox[k, 2], bbox[k, 3] = h, w, -1, -1
+    for y in range(h):
+        for x in range(w):
+            k = labels[y, x]
+            area[k] += 1
+            sums[k, 0] += y
+            sums[k, 1] += x
+            bbox[k, 0] = min(bbox[k, 0], y)
+            bbox[k, 1] = min(bbox[k, 1], x)
+            bbox[k, 2] = max(bbox[k, 2], y + 1)
+            bbox[k, 3] = max(bbox[k, 3], x + 1)
+
+
+
 def grid_shape(height, width, n_segments):
     """Rows and columns of the seed grid whose product is closest to ``n_segments``."""
     step = np.sqrt(height * width / n_segments)

@@ -1,8 +1,9 @@
 """The one place where user input is checked and normalised.
 
 Images enter spacp as uint8, uint16 or float arrays in [0, 1], grey ``(H, W)`` or colour
-``(H, W, 3)``; inside, the pipeline works on float32 RGB in [0, 1] and gives results back in
-the caller's dtype. Nothing here modifies what the caller passed.
+``(H, W, 3)``; they are checked here, once, at the public edge, and converted (to float32
+RGB in [0, 1], Lab or uint8) in :mod:`spacp._pixels`. Nothing here modifies what the caller
+passed.
 """
 
 import numbers
@@ -17,7 +18,7 @@ from .datasets.sequence import ImageSequence
 N_JOBS_CONSTRAINT = [Interval(numbers.Integral, None, -1, closed="right"),
                      Interval(numbers.Integral, 1, None, closed="left"), None]
 
-_INTEGER_MAX = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}
+_INTEGERS = (np.dtype(np.uint8), np.dtype(np.uint16))
 
 
 def _describe(index, name=None):
@@ -56,7 +57,7 @@ def check_image(image, index=None, name=None):
         raise ValueError(f"{where} is {image.shape[1]}x{image.shape[0]} pixels; too small")
     if image.dtype.kind in "uif" and not image.dtype.isnative:
         image = image.astype(image.dtype.newbyteorder("="))  # big-endian files, say
-    if image.dtype in _INTEGER_MAX:
+    if image.dtype in _INTEGERS:
         return image
     if image.dtype.kind == "f":
         finite = np.isfinite(image)
@@ -102,9 +103,7 @@ class _CheckedSequence(Sequence):
     def loads_cheaply_elsewhere(self):
         """True if sending the sequence to a worker costs little (it loads frames from
         files or renders them), False for a sequence over an in-memory array."""
-        from .datasets.sequence import _ArrayLoader
-
-        return not isinstance(self.sequence._loader, _ArrayLoader)
+        return not self.sequence.in_memory
 
     def __len__(self):
         return len(self.sequence)
@@ -156,32 +155,6 @@ def check_images(images, name="images"):
     if len(seq) == 0:
         raise ValueError(f"{name} is empty: at least one image is needed")
     return [check_image(im, i) for i, im in enumerate(seq)], False
-
-
-def to_float_rgb(image):
-    """float32 RGB in [0, 1] of a checked image (a new array; the input is untouched)."""
-    if image.dtype in _INTEGER_MAX:
-        out = image.astype(np.float32) * np.float32(1.0 / _INTEGER_MAX[image.dtype])
-    else:
-        out = image.astype(np.float32, copy=True)
-    if out.ndim == 2:
-        out = np.repeat(out[:, :, None], 3, axis=2)
-    elif out.shape[2] == 1:
-        out = np.repeat(out, 3, axis=2)
-    return out
-
-
-def from_float(image, like):
-    """Convert a float image in [0, 1] back to the dtype (and channel count) of ``like``."""
-    image = np.clip(image, 0.0, 1.0)
-    if like.ndim == 2:
-        image = image.mean(axis=2) if image.ndim == 3 else image
-    elif like.shape[2] == 1 and image.ndim == 3:
-        image = image.mean(axis=2, keepdims=True)
-    if like.dtype in _INTEGER_MAX:
-        scale = _INTEGER_MAX[like.dtype]
-        return np.floor(image * scale + 0.5).astype(like.dtype)
-    return image.astype(like.dtype)
 
 
 def as_memory(memory):

@@ -22,14 +22,15 @@ import numbers
 
 import cv2
 import numpy as np
-from numba import njit
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils._param_validation import Interval, StrOptions
 
+from ._histogram import histogram_counts
 from ._parallel import parallel_map
+from ._pixels import grey255, prepare
 from ._usurf import usurf
-from ._validation import N_JOBS_CONSTRAINT, to_float_rgb
-from .segmentation import Segmentation, _lab
+from ._validation import N_JOBS_CONSTRAINT
+from .types import Segmentation
 
 __all__ = ["SuperpixelDescriptor", "describe"]
 
@@ -53,31 +54,9 @@ def lab_histograms(lab, labels, n_segments, bins=10):
     los = np.array([r[0] for r in _LAB_RANGES])
     widths = np.array([r[1] - r[0] for r in _LAB_RANGES])
     counts = np.zeros((n_segments, 3 * bins), np.int64)
-    _histogram_kernel(lab, labels, los, bins / widths, bins, counts)
+    histogram_counts(lab, labels, los, bins / widths, bins, counts)
     area = counts[:, :bins].sum(axis=1, keepdims=True)
     return (counts / area).astype(np.float32)
-
-
-@njit(cache=True, nogil=True)
-def _histogram_kernel(lab, labels, los, scales, bins, counts):
-    h, w = labels.shape
-    for y in range(h):
-        for x in range(w):
-            k = labels[y, x]
-            for c in range(3):
-                b = int((lab[y, x, c] - los[c]) * scales[c])
-                b = min(max(b, 0), bins - 1)
-                counts[k, c * bins + b] += 1
-
-
-_GREY_WEIGHTS = np.array([0.299, 0.587, 0.114]) * 255.0
-
-
-def _grey255(rgb01):
-    """Grey in 8-bit units (float64), the same linear map for every pixel (OpenCV's cvtColor
-    rounds its SIMD and scalar paths differently, which would put a faint texture into flat
-    regions)."""
-    return rgb01 @ _GREY_WEIGHTS
 
 
 def surf_scale(segmentation):
@@ -132,13 +111,25 @@ def describe(segmentation, color_bins=10, texture="usurf", include_y=True, weigh
     >>> describe(seg).shape == (seg.n_segments, 159)
     True
     """
-    rgb = to_float_rgb(segmentation.image)
+    return _describe_pixels(segmentation, prepare(segmentation.image), color_bins, texture,
+                            include_y, weights)
+
+
+def describe_prepared(descriptor, segmentation, pixels):
+    """Package-internal: the descriptors of one segmentation whose image is already
+    converted (:class:`spacp._pixels.Pixels`, the float RGB and Lab the segmenter used),
+    with the parameters of ``descriptor``."""
+    return _describe_pixels(segmentation, pixels, descriptor.color_bins, descriptor.texture,
+                            descriptor.include_y, descriptor._check())
+
+
+def _describe_pixels(segmentation, pixels, color_bins, texture, include_y, weights):
     blocks = []
     if color_bins:
-        hist = lab_histograms(_lab(rgb), segmentation.labels, segmentation.n_segments, color_bins)
+        hist = lab_histograms(pixels.lab, segmentation.labels, segmentation.n_segments, color_bins)
         blocks.append(hist * np.float32(weights[0]))
     if texture is not None:
-        grey = _grey255(rgb)
+        grey = grey255(pixels.rgb)
         if texture == "usurf":
             cy, cx = segmentation.centroid[:, 0] + 0.5, segmentation.centroid[:, 1] + 0.5
             tex = usurf(grey, cy, cx, np.maximum(surf_scale(segmentation), 0.05))

@@ -11,7 +11,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from ._parallel import parallel_map
 from ._validation import N_JOBS_CONSTRAINT
-from .vocabulary import WordMap
+from .types import WordMap
 
 __all__ = ["TranslationDictionary", "apply_mass"]
 
@@ -111,8 +111,7 @@ class TranslationDictionary(BaseEstimator):
     Examples
     --------
     >>> import numpy as np
-    >>> from spacp.segmentation import Segmentation
-    >>> from spacp.vocabulary import WordMap
+    >>> from spacp.types import Segmentation, WordMap
     >>> from spacp import TranslationDictionary
     >>> seg = Segmentation.from_labels(np.zeros((2, 3)), np.array([[0, 0, 1], [0, 0, 1]]))
     >>> src = WordMap(seg, np.array([0, 1]), 2)
@@ -152,8 +151,7 @@ class TranslationDictionary(BaseEstimator):
         Examples
         --------
         >>> import numpy as np
-        >>> from spacp.segmentation import Segmentation
-        >>> from spacp.vocabulary import WordMap
+        >>> from spacp.types import Segmentation, WordMap
         >>> from spacp import TranslationDictionary
         >>> seg = Segmentation.from_labels(np.zeros((1, 2)), np.array([[0, 1]]))
         >>> TranslationDictionary().fit([WordMap(seg, np.array([1, 0]), 2)],
@@ -195,7 +193,24 @@ class TranslationDictionary(BaseEstimator):
         self._cache = {}
         return self
 
-    def _effective_mass(self, mass):
+    def effective_mass(self, mass=None):
+        """The mass rule that ``translation_matrix(mass)`` applies: ``mass`` checked, None
+        read as the ``mass`` parameter, numbers as floats (so that 1 and 1.0 are one rule).
+
+        Parameters
+        ----------
+        mass : float in (0, 1], "wta" or None
+
+        Returns
+        -------
+        float or "wta"
+
+        Examples
+        --------
+        >>> from spacp import TranslationDictionary
+        >>> TranslationDictionary(mass=1).effective_mass(), TranslationDictionary().effective_mass("wta")
+        (1.0, 'wta')
+        """
         mass = self.mass if mass is None else mass
         if mass != "wta":
             if isinstance(mass, str) or not (0 < float(mass) <= 1):
@@ -220,8 +235,7 @@ class TranslationDictionary(BaseEstimator):
         Examples
         --------
         >>> import numpy as np
-        >>> from spacp.segmentation import Segmentation
-        >>> from spacp.vocabulary import WordMap
+        >>> from spacp.types import Segmentation, WordMap
         >>> from spacp import TranslationDictionary
         >>> seg = Segmentation.from_labels(np.zeros((1, 2)), np.array([[0, 1]]))
         >>> d = TranslationDictionary().fit([WordMap(seg, np.array([0, 0]), 1)],
@@ -230,7 +244,7 @@ class TranslationDictionary(BaseEstimator):
         [[1.0, 0.0]]
         """
         check_is_fitted(self, "counts_")
-        mass = self._effective_mass(mass)
+        mass = self.effective_mass(mass)
         if mass not in self._cache:
             counts = self.counts_.astype(np.float64)
             totals = np.asarray(counts.sum(axis=1)).ravel()
@@ -266,8 +280,7 @@ class TranslationDictionary(BaseEstimator):
         Examples
         --------
         >>> import numpy as np
-        >>> from spacp.segmentation import Segmentation
-        >>> from spacp.vocabulary import WordMap
+        >>> from spacp.types import Segmentation, WordMap
         >>> from spacp import TranslationDictionary
         >>> seg = Segmentation.from_labels(np.zeros((1, 4)), np.array([[0, 1, 2, 3]]))
         >>> d = TranslationDictionary(mass=0.5).fit([WordMap(seg, np.array([0, 0, 0, 1]), 2)],
@@ -300,8 +313,7 @@ class TranslationDictionary(BaseEstimator):
         Examples
         --------
         >>> import numpy as np
-        >>> from spacp.segmentation import Segmentation
-        >>> from spacp.vocabulary import WordMap
+        >>> from spacp.types import Segmentation, WordMap
         >>> from spacp import TranslationDictionary
         >>> seg = Segmentation.from_labels(np.zeros((1, 2)), np.array([[0, 1]]))
         >>> d = TranslationDictionary().fit([WordMap(seg, np.array([0, 1]), 2)],

@@ -47,13 +47,13 @@ def prediction_montage(predictor, queries, targets, n_rows=4):
     >>> prediction_montage(acp, route["summer"], route["winter"], n_rows=2).dtype
     dtype('uint8')
     """
-    from ._display import as_rgb_uint8
+    from ._pixels import to_rgb_uint8
     from ._imaging import image_grid
 
     idx = np.unique(np.linspace(0, len(queries) - 1, n_rows).astype(int))
     q = [queries[int(i)] for i in idx]
     t = [targets[int(i)] for i in idx]
-    rows = [[as_rgb_uint8(im) for im in r]
+    rows = [[to_rgb_uint8(im) for im in r]
             for r in zip(q, predictor.word_images(q), predictor.predict(q), t)]
     return image_grid(rows, col_labels=["query", "its word image", "prediction", "real target"],
                       row_labels=[f"frame {i}" for i in idx])
@@ -116,7 +116,8 @@ def show_segmentation(image, segmentation, ax=None, color=(1.0, 0.0, 0.0), title
     >>> ax.get_title()
     '6 superpixels'
     """
-    from ._validation import check_image, to_float_rgb
+    from ._pixels import to_float_rgb
+    from ._validation import check_image
 
     plt = _pyplot()
     labels = getattr(segmentation, "labels", segmentation)

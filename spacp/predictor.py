@@ -1,6 +1,5 @@
 """SP-ACP: the appearance change predictor, composed of the four stages (no algorithm here)."""
 
-import copy
 import os
 
 import numpy as np
@@ -11,15 +10,15 @@ from sklearn.utils._param_validation import HasMethods
 from sklearn.utils.validation import check_is_fitted
 
 from ._parallel import parallel_map
+from ._pixels import from_float, prepare, to_float_rgb
 from ._progress import Progress
-from ._validation import (
-    N_JOBS_CONSTRAINT, as_memory, check_images, from_float, image_shapes, to_float_rgb,
-)
-from .descriptors import SuperpixelDescriptor
+from ._validation import N_JOBS_CONSTRAINT, as_memory, check_images, image_shapes
+from .descriptors import SuperpixelDescriptor, describe_prepared
 from .dictionary import TranslationDictionary
-from .segmentation import SuperpixelSegmenter
+from .segmentation import SuperpixelSegmenter, segment_prepared
 from .synthesis import paint
-from .vocabulary import HierarchicalVocabulary, SuperpixelFeatures
+from .types import Segmentation, SuperpixelFeatures
+from .vocabulary import HierarchicalVocabulary, quantiser
 
 __all__ = ["AppearanceChangePredictor"]
 
@@ -32,29 +31,40 @@ _DEFAULTS = {
 }
 
 
-def _features(segmenter, descriptor, image):
-    seg = segmenter.transform(image)
-    return SuperpixelFeatures(seg, descriptor.transform(seg))
+def _described(segmenter, descriptor, image):
+    """The label map and the descriptors of one checked image: what the cache keeps (the
+    image itself is not pickled again inside the result). The image is converted to float
+    RGB and Lab once, for the segmenter and the descriptor alike."""
+    pixels = prepare(image)
+    seg = segment_prepared(segmenter, pixels)
+    return seg.labels, describe_prepared(descriptor, seg, pixels)
 
 
-def _cached_features(segmenter, descriptor, memory, image):
-    return memory.cache(_features)(segmenter, descriptor, image)
+def _features(segmenter, descriptor, memory, image):
+    """The :class:`SuperpixelFeatures` of one checked image, through ``memory``'s cache
+    when it has a location (the geometry is recomputed from the cached labels)."""
+    if getattr(memory, "location", "") is None:  # joblib.Memory(None): no cache
+        pixels = prepare(image)
+        seg = segment_prepared(segmenter, pixels)
+        return SuperpixelFeatures(seg, describe_prepared(descriptor, seg, pixels))
+    labels, descriptors = memory.cache(_described)(segmenter, descriptor, image)
+    return SuperpixelFeatures(Segmentation.from_labels(image, labels), descriptors)
 
 
-def _cached_features_of_frame(segmenter, descriptor, memory, images, index):
-    return _cached_features(segmenter, descriptor, memory, images[index])
+def _features_of_frame(segmenter, descriptor, memory, images, index):
+    return _features(segmenter, descriptor, memory, images[index])
 
 
-def _render_image(segmenter, descriptor, memory, vocabulary, table, image):
+def _render_image(segmenter, descriptor, memory, tree, table, image):
     """One image, start to end where this runs: superpixels and descriptors (through the
     cache), their words, and the patches ``table[word]`` painted into the superpixels."""
-    f = memory.cache(_features)(segmenter, descriptor, image)
-    painted = paint(f.segmentation, table[vocabulary.predict(f)])
+    f = _features(segmenter, descriptor, memory, image)
+    painted = paint(f.segmentation, table[tree.predict(f)])
     return from_float(painted, like=image)
 
 
-def _render_frame(segmenter, descriptor, memory, vocabulary, table, images, index):
-    return _render_image(segmenter, descriptor, memory, vocabulary, table, images[index])
+def _render_frame(segmenter, descriptor, memory, tree, table, images, index):
+    return _render_image(segmenter, descriptor, memory, tree, table, images[index])
 
 
 def _check_aligned(src, dst, why):
@@ -226,7 +236,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
             return parallel_map(function, tasks, self.n_jobs, progress=bar)
 
     def _describe(self, images, what):
-        return self._map_images(images, _cached_features, _cached_features_of_frame, (), what)
+        return self._map_images(images, _features, _features_of_frame, (), what)
 
     def _mass(self):
         return self._stage("dictionary").mass
@@ -296,14 +306,14 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
             self.vocabulary_target_.set_params(random_state=int(seeds[1]))
         f_src = self._describe(src, "describe source")
         f_dst = self._describe(dst, "describe target")
-        self.vocabulary_source_.fit(f_src)
-        self.vocabulary_target_.fit(f_dst)
-        voc_s, voc_t = self.vocabulary_source_, self.vocabulary_target_
+        # the words of the training superpixels come back from the vocabularies' fit
+        maps_src = self.vocabulary_source_.fit_transform(f_src)
+        maps_dst = self.vocabulary_target_.fit_transform(f_dst)
         dictionary = clone(self._stage("dictionary"))
         if getattr(dictionary, "n_jobs", 0) is None:  # count the pairs with our workers
             dictionary.set_params(n_jobs=self.n_jobs)
         self.dictionary_ = dictionary.fit(
-            voc_s.word_maps(f_src, voc_s.labels_), voc_t.word_maps(f_dst, voc_t.labels_),
+            maps_src, maps_dst,
             source_centers=self.vocabulary_source_.cluster_centers_,
             target_centers=self.vocabulary_target_.cluster_centers_,
         )
@@ -317,15 +327,12 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         that only the predictions come back and are kept."""
         images, single = check_images(X, "X")
         chunk = max(8, 16 * effective_n_jobs(self.n_jobs))
-        # what the workers need of the vocabulary: the tree, not the training words
-        quantiser = copy.copy(vocabulary)
-        for name in ("labels_", "word_patches_", "word_counts_"):
-            quantiser.__dict__.pop(name, None)
+        tree = quantiser(vocabulary)  # what the workers need of the vocabulary
         out = []
         with Progress(len(images), "predict", enabled=self.verbose > 0) as bar:
             for c in range(0, len(images), chunk):
                 out += self._map_images(images[c:c + chunk], _render_image, _render_frame,
-                                        (quantiser, table), None)
+                                        (tree, table), None)
                 bar.update(min(chunk, len(images) - c))
         return out[0] if single else out
 
@@ -354,7 +361,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         dtype('uint8')
         """
         check_is_fitted(self, "dictionary_")
-        mixed = self._mixed_patches(self.dictionary_._effective_mass(self._mass()))
+        mixed = self._mixed_patches(self.dictionary_.effective_mass(self._mass()))
         voc = self.vocabulary_source_
         return self._render(X, voc, mixed)
 

@@ -1,141 +1,35 @@
-"""SLIC superpixels: the :class:`Segmentation` type and :class:`SuperpixelSegmenter`.
+"""SLIC superpixels: :class:`SuperpixelSegmenter` and :func:`segment` (giving
+:class:`~spacp.types.Segmentation`, defined in :mod:`spacp.types` and exported here too).
 
 Every backend receives the same input, the image in CIE Lab as float32 with L in [0, 100]
 (grey images are Lab with a = b = 0), and the same ``compactness`` m in the same distance
 ``D**2 = d_lab**2 + (d_xy / S)**2 * m**2`` (S the grid step): OpenCV's SLIC uses exactly this
 distance with its ``ruler`` = m; scikit-image's ``slic`` first rescales its input by the
 global intensity range R, so it is given m / R, which leaves the same distance up to a
-constant factor. So m means the same on every backend and for grey and colour input alike. Each backend's own way of turning a requested count into a grid
-is calibrated so that the actual count lands near ``n_segments``; the count is reported per
+constant factor. So m means the same on every backend and for grey and colour input
+alike. Each backend's own way of turning a requested count into a grid is calibrated so that the actual count lands near ``n_segments``; the count is reported per
 image. Afterwards every segmentation is relabelled so that its labels are 0..n-1 and every
 segment is 4-connected.
 """
 
 import numbers
-from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from numba import njit
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils._param_validation import Interval, StrOptions
 
 from . import _slic
 from ._parallel import parallel_map
-from ._validation import N_JOBS_CONSTRAINT, check_images, to_float_rgb
+from ._pixels import prepare
+from ._progress import Progress
+from ._validation import N_JOBS_CONSTRAINT, check_images
+from .types import Segmentation
 
 __all__ = ["Segmentation", "SuperpixelSegmenter", "segment", "BACKENDS"]
 
 #: the segmentation backends; "spacp" is spacp's compiled SLIC, the default
 BACKENDS = ("spacp", "opencv-slic", "opencv-slico", "skimage")
-
-
-@dataclass(frozen=True, eq=False)
-class Segmentation:
-    """The superpixels of one image, with their geometry computed once.
-
-    Attributes
-    ----------
-    image : ndarray
-        The image that was segmented, as the caller passed it (not copied; read-only view).
-    labels : ndarray of int32, shape (H, W)
-        Segment of every pixel, 0..n_segments-1; every segment is 4-connected.
-    n_segments : int
-        The actual number of segments.
-    area : ndarray of int64, shape (n_segments,)
-        Pixels per segment.
-    centroid : ndarray of float64, shape (n_segments, 2)
-        Mean (row, column) of every segment's pixels, in pixel indices.
-    bbox : ndarray of int64, shape (n_segments, 4)
-        ``(row0, col0, row1, col1)`` of every segment, the end exclusive.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from spacp import SuperpixelSegmenter
-    >>> image = np.zeros((40, 60, 3), np.uint8)
-    >>> image[:, 30:] = 200
-    >>> seg = SuperpixelSegmenter(n_segments=6).transform(image)
-    >>> seg.n_segments, seg.labels.shape, int(seg.area.sum())
-    (6, (40, 60), 2400)
-    >>> seg.bbox[0].tolist()
-    [0, 0, 20, 30]
-    """
-
-    image: np.ndarray
-    labels: np.ndarray
-    n_segments: int
-    area: np.ndarray
-    centroid: np.ndarray
-    bbox: np.ndarray
-
-    @classmethod
-    def from_labels(cls, image, labels):
-        """Build a segmentation (and its geometry) from a label map with labels 0..n-1.
-
-        Examples
-        --------
-        >>> import numpy as np
-        >>> from spacp.segmentation import Segmentation
-        >>> labels = np.array([[0, 0, 1], [0, 1, 1]])
-        >>> seg = Segmentation.from_labels(np.zeros((2, 3)), labels)
-        >>> seg.area.tolist(), seg.centroid[1].tolist()
-        ([3, 3], [0.6666666666666666, 1.6666666666666667])
-        """
-        labels = np.array(labels, dtype=np.int32, order="C")  # our own copy
-        if labels.ndim != 2 or labels.size == 0 or labels.min() < 0:
-            raise ValueError("labels must be a non-empty 2-D array of labels 0..n-1")
-        n = int(labels.max()) + 1
-        area = np.zeros(n, np.int64)
-        sums = np.zeros((n, 2))
-        bbox = np.empty((n, 4), np.int64)
-        _geometry(labels, area, sums, bbox)
-        if (area == 0).any():
-            raise ValueError("labels must be 0..n-1 with every label present")
-        centroid = sums / area[:, None]
-        view = image.view()
-        view.flags.writeable = False
-        labels.flags.writeable = False
-        for a in (area, centroid, bbox):
-            a.flags.writeable = False
-        return cls(view, labels, n, area, centroid, bbox)
-
-    @property
-    def shape(self):
-        """``(H, W)`` of the image."""
-        return self.labels.shape
-
-    def __repr__(self):
-        h, w = self.labels.shape
-        return f"Segmentation({self.n_segments} segments of a {h}x{w} image)"
-
-    def _repr_png_(self):
-        """The superpixel boundaries over the image, as a notebook shows it (PNG bytes)."""
-        from ._display import as_rgb_uint8, boundaries, encode_png, enlarge
-
-        rgb, labels = enlarge(as_rgb_uint8(self.image), self.labels)
-        return encode_png(boundaries(rgb, labels))
-
-
-@njit(cache=True, nogil=True)
-def _geometry(labels, area, sums, bbox):
-    h, w = labels.shape
-    for k in range(bbox.shape[0]):
-        bbox[k, 0], bbox[k, 1], bbox[k, 2], bbox[k, 3] = h, w, -1, -1
-    for y in range(h):
-        for x in range(w):
-            k = labels[y, x]
-            area[k] += 1
-            sums[k, 0] += y
-            sums[k, 1] += x
-            bbox[k, 0] = min(bbox[k, 0], y)
-            bbox[k, 1] = min(bbox[k, 1], x)
-            bbox[k, 2] = max(bbox[k, 2], y + 1)
-            bbox[k, 3] = max(bbox[k, 3], x + 1)
-
-
-def _lab(rgb01):
-    return cv2.cvtColor(rgb01, cv2.COLOR_RGB2Lab)
 
 
 def _opencv(lab, n_segments, compactness, max_iter, algorithm):
@@ -204,17 +98,29 @@ def segment(image, n_segments=1000, compactness=10.0, backend="spacp", max_iter=
     (0, True)
     """
     (image,), _ = check_images(image)
-    return _segment_checked(image, None, n_segments, compactness, backend, max_iter)
+    return _segment_pixels(prepare(image), None, n_segments, compactness, backend, max_iter)
 
 
-def _segment_checked(image, index, n_segments, compactness, backend, max_iter):
-    h, w = image.shape[:2]
+def segment_prepared(segmenter, pixels, index=None):
+    """Package-internal: the segmentation of one image already checked and converted
+    (:class:`spacp._pixels.Pixels`), with the parameters of ``segmenter``, so that a
+    pipeline validates an image once and converts it to float and Lab once."""
+    return _segment_pixels(pixels, index, segmenter.n_segments, segmenter.compactness,
+                           segmenter.backend, segmenter.max_iter)
+
+
+def _segment_image(image, index, n_segments, compactness, backend, max_iter):
+    return _segment_pixels(prepare(image), index, n_segments, compactness, backend, max_iter)
+
+
+def _segment_pixels(pixels, index, n_segments, compactness, backend, max_iter):
+    h, w = pixels.shape
     if n_segments > h * w:
         where = "the image" if index is None else f"image {index}"
         raise ValueError(
             f"n_segments={n_segments} is more than the {h * w} pixels of {where} ({w}x{h})"
         )
-    lab = _lab(to_float_rgb(image))
+    lab = pixels.lab
     if backend == "spacp":
         labels = _slic.slic(lab, n_segments, compactness, max_iter)
     elif backend == "opencv-slic":
@@ -227,7 +133,7 @@ def _segment_checked(image, index, n_segments, compactness, backend, max_iter):
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     if backend != "spacp":  # spacp's SLIC already returns connected labels 0..n-1
         labels, _ = _slic.enforce_connectivity(np.ascontiguousarray(labels, np.int32), 1)
-    return Segmentation.from_labels(image, labels)
+    return Segmentation.from_labels(pixels.image, labels)
 
 
 class SuperpixelSegmenter(TransformerMixin, BaseEstimator):
@@ -257,7 +163,7 @@ class SuperpixelSegmenter(TransformerMixin, BaseEstimator):
     n_jobs : int or None, default=None
         Images segmented in parallel through joblib (``-1``: all cores).
     verbose : int, default=0
-        joblib's progress messages.
+        A progress bar on stderr when > 0 (as every spacp estimator).
 
     Examples
     --------
@@ -334,8 +240,9 @@ class SuperpixelSegmenter(TransformerMixin, BaseEstimator):
         self._validate_params()
         images, single = check_images(X, "X")
         args = (self.n_segments, self.compactness, self.backend, self.max_iter)
-        out = parallel_map(_segment_checked, ((im, i) + args for i, im in enumerate(images)),
-                           self.n_jobs, self.verbose)
+        with Progress(len(images), "segment", enabled=self.verbose > 0) as bar:
+            out = parallel_map(_segment_image, ((im, i) + args for i, im in enumerate(images)),
+                               self.n_jobs, progress=bar)
         return out[0] if single else out
 
     def __sklearn_tags__(self):

@@ -11,7 +11,8 @@ pixel from an atlas of patches.
 
 import cv2
 import numpy as np
-from numba import njit
+
+from ._paint import fill_atlas, paint_maps
 
 _MAX_COLS = 4096  # columns of the remap maps and the atlas (cache-friendly rows)
 _SHRT_MAX = 32767  # cv2.remap maps and sources must stay below this in each dimension
@@ -78,7 +79,7 @@ def extract_patches(image, segmentation, size=16):
     Examples
     --------
     >>> import numpy as np
-    >>> from spacp.segmentation import Segmentation
+    >>> from spacp.types import Segmentation
     >>> from spacp.synthesis import extract_patches
     >>> image = np.zeros((4, 4, 3), np.float32); image[:, 2:] = 1.0
     >>> seg = Segmentation.from_labels(image, np.array([[0, 0, 1, 1]] * 4))
@@ -108,7 +109,7 @@ def paint(segmentation, patches):
     Examples
     --------
     >>> import numpy as np
-    >>> from spacp.segmentation import Segmentation
+    >>> from spacp.types import Segmentation
     >>> from spacp.synthesis import paint
     >>> seg = Segmentation.from_labels(np.zeros((2, 4)), np.array([[0, 0, 1, 1]] * 2))
     >>> patches = np.stack([np.full((4, 4, 3), 0.2), np.full((4, 4, 3), 0.9)]).astype(np.float32)
@@ -134,41 +135,9 @@ def paint(segmentation, patches):
                              f"below OpenCV's limit of {_SHRT_MAX} pixels a side; use a "
                              "smaller patch_size or fewer superpixels")
     atlas = np.empty((rows * tile, per_row * tile, 3), np.float32)
-    _fill_atlas(np.ascontiguousarray(patches, np.float32), per_row, atlas)
+    fill_atlas(np.ascontiguousarray(patches, np.float32), per_row, atlas)
     h, w = segmentation.labels.shape
     map_x = np.empty((h, w), np.float32)
     map_y = np.empty((h, w), np.float32)
-    _paint_maps(segmentation.labels, segmentation.bbox, size, per_row, map_x, map_y)
+    paint_maps(segmentation.labels, segmentation.bbox, size, per_row, map_x, map_y)
     return cv2.remap(atlas, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-
-
-@njit(cache=True, nogil=True)
-def _fill_atlas(patches, per_row, atlas):
-    n, size = patches.shape[0], patches.shape[1]
-    tile = size + 2
-    for k in range(n):
-        oy, ox = (k // per_row) * tile, (k % per_row) * tile
-        for i in range(tile):
-            si = min(max(i - 1, 0), size - 1)
-            for j in range(tile):
-                sj = min(max(j - 1, 0), size - 1)
-                for c in range(3):
-                    atlas[oy + i, ox + j, c] = patches[k, si, sj, c]
-
-
-@njit(cache=True, nogil=True)
-def _paint_maps(labels, bbox, size, per_row, map_x, map_y):
-    """For every pixel, where in the atlas its superpixel's patch is sampled: the patch
-    resized to the bounding box (pixel-centre convention of cv2.resize)."""
-    h, w = labels.shape
-    tile = size + 2
-    for y in range(h):
-        for x in range(w):
-            k = labels[y, x]
-            r0, c0, r1, c1 = bbox[k, 0], bbox[k, 1], bbox[k, 2], bbox[k, 3]
-            u = (x - c0 + 0.5) * size / (c1 - c0) - 0.5
-            v = (y - r0 + 0.5) * size / (r1 - r0) - 0.5
-            u = min(max(u, -0.5), size - 0.5)
-            v = min(max(v, -0.5), size - 0.5)
-            map_x[y, x] = (k % per_row) * tile + 1.0 + u
-            map_y[y, x] = (k // per_row) * tile + 1.0 + v

@@ -8,246 +8,25 @@ words are the leaves, numbered depth-first; a descriptor's word is found by gree
 word keeps a patch, the mean appearance of its superpixels (see :mod:`spacp.synthesis`).
 """
 
+import copy
 import numbers
-from dataclasses import dataclass
 
 import numpy as np
-import numba
-from joblib import effective_n_jobs
-from numba import njit, prange
 from scipy import sparse
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import check_is_fitted
 
+from ._kmeans import descend, kmeans
+from ._parallel import n_threads
+from ._pixels import to_float_rgb
 from ._progress import Progress
-from ._validation import N_JOBS_CONSTRAINT, to_float_rgb, validate_descriptor_array
-from .segmentation import Segmentation
+from ._validation import N_JOBS_CONSTRAINT, validate_descriptor_array
 from .synthesis import extract_patches
+from .types import SuperpixelFeatures, WordMap
 
 __all__ = ["HierarchicalVocabulary", "SuperpixelFeatures", "WordMap"]
-
-
-@dataclass(frozen=True, eq=False)
-class SuperpixelFeatures:
-    """The descriptors of the superpixels of one image, with their segmentation.
-
-    Attributes
-    ----------
-    segmentation : Segmentation
-    descriptors : ndarray of float32, shape (n_segments, d)
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from spacp import SuperpixelSegmenter, SuperpixelDescriptor
-    >>> from spacp.vocabulary import SuperpixelFeatures
-    >>> seg = SuperpixelSegmenter(n_segments=6).transform(np.zeros((20, 30, 3)))
-    >>> f = SuperpixelFeatures(seg, SuperpixelDescriptor().transform(seg))
-    >>> f.descriptors.shape
-    (6, 159)
-    """
-
-    segmentation: Segmentation
-    descriptors: np.ndarray
-
-    def __post_init__(self):
-        d = np.asarray(self.descriptors)
-        if d.ndim != 2 or d.shape[0] != self.segmentation.n_segments:
-            raise ValueError(
-                f"descriptors of shape {d.shape} do not fit a segmentation of "
-                f"{self.segmentation.n_segments} superpixels"
-            )
-
-
-@dataclass(frozen=True, eq=False)
-class WordMap:
-    """The word of every superpixel of one image.
-
-    Attributes
-    ----------
-    segmentation : Segmentation
-    words : ndarray of int32, shape (n_segments,)
-    n_words : int
-        The size of the vocabulary the words come from.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from spacp.segmentation import Segmentation
-    >>> from spacp.vocabulary import WordMap
-    >>> seg = Segmentation.from_labels(np.zeros((2, 2)), np.array([[0, 1], [0, 1]]))
-    >>> WordMap(seg, np.array([3, 5]), 8).image().tolist()
-    [[3, 5], [3, 5]]
-    """
-
-    segmentation: Segmentation
-    words: np.ndarray
-    n_words: int
-
-    def image(self):
-        """The word of every pixel, ``(H, W)``."""
-        return np.asarray(self.words)[self.segmentation.labels]
-
-    def _repr_png_(self):
-        """Every superpixel in its word's colour (the same colour for a word in every
-        picture), with the superpixel boundaries: PNG bytes, as a notebook shows it."""
-        from ._display import boundaries, encode_png, enlarge, word_colours
-
-        rgb, labels = enlarge(word_colours(self.words)[self.segmentation.labels],
-                              self.segmentation.labels)
-        return encode_png(boundaries(rgb, labels, colour=(40, 40, 40)))
-
-
-# ----------------------------------------------------------------------------- k-means
-# Compiled with numba (benchmarks/bench_vocabulary.py): per-node Lloyd iterations in numpy
-# spent most of their time in per-call overhead at the deep levels, and the descent must
-# reach 1e6 descriptors/s. One distance function serves k-means and descent alike, so that
-# greedy descent reproduces the training partition exactly.
-
-_SAMPLE = 20000  # Lloyd iterations of a node run on at most this many of its points
-
-
-@njit(cache=True, nogil=True, fastmath=True)
-def _sqdist(X, i, C, c):
-    d = np.float32(0.0)
-    for j in range(X.shape[1]):
-        t = X[i, j] - C[c, j]
-        d += t * t
-    return d
-
-
-@njit(cache=True, nogil=True)
-def _nearest(X, i, C, first, count):
-    best = np.inf
-    best_c = first
-    for c in range(first, first + count):
-        d = _sqdist(X, i, C, c)
-        if d < best:
-            best = d
-            best_c = c
-    return best_c, best
-
-
-@njit(cache=True, nogil=True)
-def _kmeanspp(X, k, uniforms, C):
-    """k-means++ seeding of C (k, d) from X; uniforms: k random numbers in [0, 1)."""
-    n = X.shape[0]
-    C[0] = X[min(int(uniforms[0] * n), n - 1)]
-    d2 = np.empty(n)
-    for i in range(n):
-        d2[i] = _sqdist(X, i, C, 0)
-    for c in range(1, k):
-        total = d2.sum()
-        if total <= 0.0:
-            pick = min(int(uniforms[c] * n), n - 1)
-        else:
-            target = uniforms[c] * total
-            acc = 0.0
-            pick = n - 1
-            for i in range(n):
-                acc += d2[i]
-                if acc > target:
-                    pick = i
-                    break
-        C[c] = X[pick]
-        for i in range(n):
-            d = _sqdist(X, i, C, c)
-            if d < d2[i]:
-                d2[i] = d
-
-
-@njit(cache=True, nogil=True)
-def _lloyd(X, C, max_iter, tol):
-    n, dim = X.shape
-    k = C.shape[0]
-    labels = np.zeros(n, np.int64)
-    dist = np.empty(n, np.float32)
-    sums = np.zeros((k, dim))
-    counts = np.zeros(k, np.int64)
-    done = 0
-    for _ in range(max_iter):
-        done += 1
-        sums[:] = 0.0
-        counts[:] = 0
-        for i in range(n):
-            c, d = _nearest(X, i, C, 0, k)
-            labels[i] = c
-            dist[i] = d
-            counts[c] += 1
-            for j in range(dim):
-                sums[c, j] += X[i, j]
-        shift = 0.0
-        for c in range(k):
-            if counts[c] == 0:  # refill an empty cluster with the farthest point
-                far = np.argmax(dist)
-                dist[far] = 0.0
-                for j in range(dim):
-                    sums[c, j] = X[far, j]
-                counts[c] = 1
-            for j in range(dim):
-                v = np.float32(sums[c, j] / counts[c])
-                shift = max(shift, abs(v - C[c, j]))
-                C[c, j] = v
-        if shift <= tol:
-            break
-    return done
-
-
-@njit(cache=True, nogil=True)
-def _assign(X, C, labels):
-    for i in range(X.shape[0]):
-        labels[i], _ = _nearest(X, i, C, 0, C.shape[0])
-
-
-def _kmeans(X, k, rng, max_iter, tol=1e-4):
-    """k-means of X into at most k clusters; returns (centres, labels, iterations), the
-    labels being the nearest final centre of every point (empty clusters dropped)."""
-    sample = X if len(X) <= _SAMPLE else X[np.sort(rng.choice(len(X), _SAMPLE, replace=False))]
-    C = np.empty((k, X.shape[1]), np.float32)
-    _kmeanspp(sample, k, rng.random(k), C)
-    iterations = _lloyd(sample, C, max_iter, tol)
-    labels = np.empty(len(X), np.int64)
-    _assign(X, C, labels)
-    used = np.unique(labels)
-    remap = np.full(k, -1)
-    remap[used] = np.arange(len(used))
-    return C[used], remap[labels], iterations
-
-
-@njit(cache=True, nogil=True)
-def _descend(X, centres, first_child, n_children, leaf_word, out):
-    """Greedy descent; returns how many descriptors met no finite distance (NaN or inf),
-    so that validating the input costs no extra pass over it."""
-    bad = 0
-    for i in range(X.shape[0]):
-        node = 0
-        while n_children[node] > 0:
-            node, d = _nearest(X, i, centres, first_child[node], n_children[node])
-            if not np.isfinite(d):
-                bad += 1
-                break
-        out[i] = leaf_word[node]
-    return bad
-
-
-@njit(cache=True, nogil=True, parallel=True)
-def _descend_threads(X, centres, first_child, n_children, leaf_word, out):
-    """The same descent with numba's threads (for n_jobs > 1): it scales better than
-    joblib threads over chunks (1.11 M against 0.87 M descriptors/s on 2 cores). The loop
-    body repeats ``_descend``'s on purpose: factored into a shared helper returning a
-    tuple, it measured 5-8% slower in an A/B run."""
-    bad = 0
-    for i in prange(X.shape[0]):
-        node = 0
-        while n_children[node] > 0:
-            node, d = _nearest(X, i, centres, first_child[node], n_children[node])
-            if not np.isfinite(d):
-                bad += 1
-                break
-        out[i] = leaf_word[node]
-    return bad
 
 
 class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
@@ -289,9 +68,8 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         The tree: every node's centre, the index of its first child (children are
         contiguous), its number of children (0 for a leaf) and its word (-1 inside).
     word_counts_ : ndarray of int64, shape (n_words_,)
-        Training descriptors per word.
-    labels_ : ndarray of int32, shape (n_descriptors,)
-        The word of every training descriptor (as ``predict`` gives it), in input order.
+        Training descriptors per word. (The training descriptors' own words are training-time
+        state and are not kept: :meth:`fit_transform` returns them.)
     word_patches_ : ndarray of float32, shape (n_words_, P, P, 3) or None
         Mean appearance of every word (RGB in [0, 1]); None when fitted on a plain array.
 
@@ -389,16 +167,50 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         >>> HierarchicalVocabulary(n_words=16, depth=2, random_state=0).fit(X).n_words_
         16
         """
+        self._fit(X)
+        return self
+
+    def fit_transform(self, X, y=None):
+        """Fit, and return the training superpixels' words (as :meth:`transform` would).
+
+        The words come from the descent that ``fit`` does anyway, so this costs nothing on
+        top of ``fit``; it is how a caller (the predictor, to count the translations) gets
+        the training words.
+
+        Parameters
+        ----------
+        X : SuperpixelFeatures, list of SuperpixelFeatures, or ndarray of shape (n, d)
+        y : ignored
+
+        Returns
+        -------
+        WordMap, list of WordMap, or ndarray of int32
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from spacp import HierarchicalVocabulary
+        >>> X = np.random.default_rng(1).random((500, 4)).astype(np.float32)
+        >>> voc = HierarchicalVocabulary(n_words=16, depth=2, random_state=0)
+        >>> bool((voc.fit_transform(X) == voc.predict(X)).all())
+        True
+        """
+        words, features = self._fit(X)
+        if features is None:
+            return words
+        maps = self.word_maps(features, words)
+        return maps[0] if isinstance(X, SuperpixelFeatures) else maps
+
+    def _fit(self, X):
         self._validate_params()
         D, features = self._split(X, reset=True)
         self._build_tree(D)
         words = self._descend(D)
-        self.labels_ = words
         self.word_counts_ = np.bincount(words, minlength=self.n_words_).astype(np.int64)
         self.word_patches_ = None
         if features is not None:
             self.word_patches_ = self._accumulate_patches(features, words)
-        return self
+        return words, features
 
     def _build_tree(self, D):
         # at least 2 while more than one word is asked (n_words 2..5 at depth 4 round to
@@ -420,7 +232,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
                     if len(idx) < b or b < 2:
                         continue  # a leaf
                     rng = np.random.default_rng([base, node])
-                    c, labels, iterations = _kmeans(D[idx], b, rng, self.max_iter)
+                    c, labels, iterations = kmeans(D[idx], b, rng, self.max_iter)
                     n_iter = max(n_iter, iterations)
                     if len(c) < 2 or n_leaves + len(c) - 1 > self.n_words:
                         continue  # all points alike, or more words than asked: a leaf
@@ -458,22 +270,11 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         self.cluster_centers_ = self.node_centers_[leaves[np.argsort(word[leaves])]]
 
     def _descend(self, D):
-        out = np.empty(len(D), np.int32)
-        args = (self.node_centers_, self.node_first_child_, self.node_n_children_, self.node_word_)
-        threads = 1 if self.n_jobs in (None, 1) else min(effective_n_jobs(self.n_jobs),
-                                                         numba.config.NUMBA_NUM_THREADS)
-        if threads <= 1 or len(D) < 10000:
-            bad = _descend(D, *args, out)
-        else:
-            previous = numba.get_num_threads()
-            numba.set_num_threads(threads)
-            try:
-                bad = _descend_threads(D, *args, out)
-            finally:
-                numba.set_num_threads(previous)
+        words, bad = descend(D, self.node_centers_, self.node_first_child_,
+                             self.node_n_children_, self.node_word_, n_threads(self.n_jobs))
         if bad:
             raise ValueError(f"X has NaN or inf descriptors ({bad} of {len(D)})")
-        return out
+        return words
 
     def _accumulate_patches(self, features, words):
         p = self.patch_size
@@ -541,7 +342,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         ----------
         features : list of SuperpixelFeatures
         words : ndarray of int, shape (total superpixels,)
-            E.g. ``labels_`` after ``fit(features)``.
+            E.g. the words of ``predict(features)``, concatenated.
 
         Returns
         -------
@@ -555,7 +356,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         >>> seg = SuperpixelSegmenter(n_segments=10).transform(np.random.default_rng(0).random((30, 40, 3)))
         >>> f = [SuperpixelFeatures(seg, SuperpixelDescriptor().transform(seg))]
         >>> voc = HierarchicalVocabulary(n_words=4, depth=2, random_state=0).fit(f)
-        >>> voc.word_maps(f, voc.labels_)[0].words.tolist() == voc.predict(f[0]).tolist()
+        >>> voc.word_maps(f, voc.predict(f[0]))[0].words.tolist() == voc.predict(f[0]).tolist()
         True
         """
         bounds = np.cumsum([0] + [f.segmentation.n_segments for f in features])
@@ -603,3 +404,14 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         # transform gives word indices (int32), not features in the input's float dtype
         tags.transformer_tags.preserves_dtype = []
         return tags
+
+
+def quantiser(vocabulary):
+    """Package-internal: a copy of a fitted vocabulary that quantises (``predict``,
+    ``transform``) but holds neither the word patches nor the word counts, so that
+    sending it to every joblib worker of a prediction costs the tree alone."""
+    check_is_fitted(vocabulary, "node_centers_")
+    tree = copy.copy(vocabulary)
+    for name in ("word_patches_", "word_counts_"):
+        tree.__dict__.pop(name, None)
+    return tree

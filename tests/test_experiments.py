@@ -135,7 +135,7 @@ def test_brief_gist_variants(route):
 
 
 def _cached_feature_calls(cache):
-    return len([p for p in cache.rglob("output.pkl") if "_features" in str(p)])
+    return len([p for p in cache.rglob("output.pkl") if "_described" in str(p)])
 
 
 def test_sweep_segments_each_image_once_per_superpixel_count_and_resumes(route, tmp_path,

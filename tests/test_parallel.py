@@ -22,7 +22,7 @@ def _assert_same_model(a, b, queries):
     for va, vb in ((a.vocabulary_source_, b.vocabulary_source_),
                    (a.vocabulary_target_, b.vocabulary_target_)):
         np.testing.assert_array_equal(va.cluster_centers_, vb.cluster_centers_)
-        np.testing.assert_array_equal(va.labels_, vb.labels_)
+        np.testing.assert_array_equal(va.word_counts_, vb.word_counts_)
         np.testing.assert_array_equal(va.word_patches_, vb.word_patches_)
     assert (a.dictionary_.counts_ != b.dictionary_.counts_).nnz == 0
     for pa, pb in zip(a.predict(queries), b.predict(queries)):

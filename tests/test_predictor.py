@@ -225,3 +225,52 @@ def test_pickle_and_persistence_round_trips(route, fitted, tmp_path):
     spacp.save(fitted, tmp_path / "m.spacp")
     np.testing.assert_array_equal(spacp.load(tmp_path / "m.spacp").predict(q), expected)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_one_pass_per_image_validated_once_converted_once(fitted, route, monkeypatch):
+    """predict checks every image once (at the public edge) and converts it to float RGB
+    and Lab once (shared by segmentation and description), whatever the stages do inside."""
+    from spacp import _pixels, _validation
+
+    calls = {"check": 0, "float": 0, "lab": 0}
+
+    def counting(name, function):
+        def wrapper(*args, **kwargs):
+            calls[name] += 1
+            return function(*args, **kwargs)
+        return wrapper
+
+    monkeypatch.setattr(_validation, "check_image", counting("check", _validation.check_image))
+    monkeypatch.setattr(_pixels, "to_float_rgb", counting("float", _pixels.to_float_rgb))
+    monkeypatch.setattr(_pixels, "to_lab", counting("lab", _pixels.to_lab))
+    images = list(route["summer"][36:41])
+    fitted.predict(images)
+    assert calls == {"check": 5, "float": 5, "lab": 5}
+
+
+def test_the_features_cache_keeps_labels_and_descriptors_not_the_image(route, tmp_path):
+    images = list(route["summer"][:4])
+    acp = _small(memory=tmp_path).fit(images, list(route["winter"][:4]))
+    outputs = list(tmp_path.rglob("output.pkl"))
+    assert len(outputs) == 8  # every image of both conditions, once
+    for path in outputs:
+        labels, descriptors = joblib.load(path)
+        assert labels.dtype == np.int32 and labels.shape == images[0].shape[:2]
+        assert descriptors.shape == (labels.max() + 1, 159)
+    # the cached path gives what the uncached one gives
+    cached = acp.predict(images)
+    plain = _small().fit(images, list(route["winter"][:4])).predict(images)
+    for a, b in zip(cached, plain):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_the_vocabulary_fit_gives_the_training_words_to_the_predictor(fitted, route):
+    """The dictionary is counted from the words fit_transform returns: the same as a
+    dictionary counted from the word maps that transform gives afterwards."""
+    src, dst = route["summer"][:36], route["winter"][:36]
+    seg, desc = fitted.segmenter_, fitted.descriptor_
+    feats = [spacp.SuperpixelFeatures(s, desc.transform(s)) for s in seg.transform(src)]
+    feats_t = [spacp.SuperpixelFeatures(s, desc.transform(s)) for s in seg.transform(dst)]
+    counts = TranslationDictionary().fit(fitted.vocabulary_source_.transform(feats),
+                                         fitted.vocabulary_target_.transform(feats_t)).counts_
+    assert (counts != fitted.dictionary_.counts_).nnz == 0

@@ -162,10 +162,14 @@ def test_errors():
         HierarchicalVocabulary(n_words=4).fit([])
 
 
-def test_labels_are_the_training_words():
+def test_fit_transform_gives_the_training_words_and_the_model_keeps_none():
     X = _blobs(seed=4)
-    voc = HierarchicalVocabulary(n_words=27, depth=3, random_state=0).fit(X)
-    np.testing.assert_array_equal(voc.labels_, voc.predict(X))
+    voc = HierarchicalVocabulary(n_words=27, depth=3, random_state=0)
+    words = voc.fit_transform(X)
+    np.testing.assert_array_equal(words, voc.predict(X))
+    np.testing.assert_array_equal(np.bincount(words, minlength=voc.n_words_), voc.word_counts_)
+    # training-time state does not travel with the model
+    assert not any(isinstance(v, np.ndarray) and len(v) == len(X) for v in vars(voc).values())
 
 
 @pytest.mark.parametrize("n_jobs", [None, 2])

@@ -105,6 +105,22 @@ class ImageSequence(Sequence):
         return cls(_ArrayLoader(frames), names, frames.shape[1:])
 
     @property
+    def in_memory(self):
+        """True if the frames are views of an array in memory (:meth:`from_array`), False if
+        they are loaded from files or rendered on access. A parallel run sends a sequence
+        that is not in memory to its workers as it is (cheap to send: they load the frames
+        themselves), and the frames of one that is.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from spacp.datasets import ImageSequence
+        >>> ImageSequence.from_array(np.zeros((2, 4, 4, 3), np.uint8)).in_memory
+        True
+        """
+        return isinstance(self._loader, _ArrayLoader)
+
+    @property
     def image_shape(self):
         """``(H, W, 3)``: the shape of every frame."""
         return self._image_shape

@@ -15,8 +15,8 @@ import cv2
 import numpy as np
 from sklearn.utils._param_validation import Interval, StrOptions
 
+from .._pixels import to_uint8
 from .base import PlaceMatcher
-from .seqslam import _uint8
 
 __all__ = ["BriefGist", "hamming_distances", "opponent_channels"]
 
@@ -143,7 +143,7 @@ class BriefGist(PlaceMatcher):
                 raise ValueError(f"n_tiles={self.n_tiles} tiles a side, but image {i} is "
                                  f"{image.shape[1]}x{image.shape[0]} pixels: every tile needs "
                                  "at least one pixel")
-            rgb = _uint8(image)
+            rgb = to_uint8(image)
             if rgb.ndim == 2:
                 rgb = np.repeat(rgb[:, :, None], 3, axis=2)
             elif rgb.shape[2] == 1:

@@ -33,10 +33,10 @@ from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted
 
+from .._pixels import to_uint8
 from .._validation import check_images
 from ..vocabulary import HierarchicalVocabulary
 from .base import PlaceMatcher
-from .seqslam import _uint8
 
 __all__ = ["ChowLiuTree", "FabMap", "fabmap_log_likelihood"]
 
@@ -296,7 +296,7 @@ class FabMap(PlaceMatcher):
         sift = cv2.SIFT_create(nfeatures=self.max_keypoints)
         out = []
         for image in images:
-            grey = _uint8(image)
+            grey = to_uint8(image)
             if grey.ndim == 3:
                 grey = cv2.cvtColor(grey if grey.shape[2] == 3 else np.repeat(grey, 3, axis=2),
                                     cv2.COLOR_RGB2GRAY)
