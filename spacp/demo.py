@@ -30,10 +30,7 @@ from ._progress import Progress
 from ._version import __version__
 from .datasets import ImageSequence, load_aligned, make_route
 from .datasets.sequence import AlignedDataset
-from .experiments._protocol import (
-    check_dataset, compare_ways, default_predictor, predictor_info, seqslam_matchers, split,
-    way_summary,
-)
+from .experiments import ExperimentRun, seqslam_matchers, way_summary
 from .metrics import check_translate
 from .place_recognition import BriefGist, SeqSLAM
 from .plotting import prediction_montage
@@ -129,11 +126,13 @@ def _plot_curves(curves, path):
     return True
 
 
-def _table_lines(rows, translate):
-    head = ("| matcher | ds | best direct | translated database | translated queries "
-            "| word images (no translation) | blur | prediction helps "
-            f"(translated {translate}) |")
-    lines = [head, "|---|---|---|---|---|---|---|---|"]
+def _way_table(rows, translate):
+    """(header, body) of the ways table: every matcher's better direct baseline, both ways
+    (with their gains), the controls and the verdict for the chosen way."""
+    header = ["matcher", "ds", "best direct", "translated database", "translated queries",
+              "word images (no translation)", "blur",
+              f"prediction helps (translated {translate})"]
+    body = []
     for r in rows:
         w = r["ways"]
         chosen = w[translate]
@@ -142,28 +141,43 @@ def _table_lines(rows, translate):
                        chosen["max_f"] - chosen["vs_blur"])
         if helps == "yes" and chosen["max_f"] <= controls:
             helps = "no (a control does as well)"
-        lines.append(
-            f"| {r['matcher']} | {r['ds'] or '-'} | {chosen['best_direct']:.3f} | "
-            f"{w['database']['max_f']:.3f} ({w['database']['vs_best_direct']:+.3f}) | "
-            f"{w['queries']['max_f']:.3f} ({w['queries']['vs_best_direct']:+.3f}) | "
-            f"{chosen['max_f'] - chosen['vs_word_images']:.3f} | "
-            f"{chosen['max_f'] - chosen['vs_blur']:.3f} | {helps} |")
-    return lines
+        body.append([
+            r["matcher"], str(r["ds"] or "-"), f"{chosen['best_direct']:.3f}",
+            f"{w['database']['max_f']:.3f} ({w['database']['vs_best_direct']:+.3f})",
+            f"{w['queries']['max_f']:.3f} ({w['queries']['vs_best_direct']:+.3f})",
+            f"{chosen['max_f'] - chosen['vs_word_images']:.3f}",
+            f"{chosen['max_f'] - chosen['vs_blur']:.3f}", helps])
+    return header, body
 
 
-def _metric_lines(rows, translate):
-    """The chosen way's prediction beside the better direct baseline in every metric."""
+def _metric_table(rows, translate):
+    """(header, body): the chosen way's prediction beside the better direct baseline in
+    every metric."""
     keys = ("max_f", "recall_at_100", "average_precision", "recall_at_1", "recall_at_5")
-    head = (f"| matcher | ds | | {' | '.join(('max F', 'R@100%P', 'AUC', 'R@1', 'R@5'))} |")
-    lines = [head, "|---|---|---|" + "---|" * len(keys)]
+    header = ["matcher", "ds", "", "max F", "R@100%P", "AUC", "R@1", "R@5"]
+    body = []
     for r in rows:
         best = max((x for x in r["rows"] if x["input"] == "real"), key=lambda x: x["max_f"])
         mine = next(x for x in r["rows"] if x["translate"] == translate
                     and x["input"] == "predicted")
         for label, x in (("better direct", best), (f"translated {translate}", mine)):
-            lines.append(f"| {r['matcher']} | {r['ds'] or '-'} | {label} | "
-                         + " | ".join(f"{x[k]:.3f}" for k in keys) + " |")
-    return lines
+            body.append([r["matcher"], str(r["ds"] or "-"), label]
+                        + [f"{x[k]:.3f}" for k in keys])
+    return header, body
+
+
+def _markdown(table):
+    header, body = table
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in body])
+
+
+def _html_table(table):
+    header, body = table
+    out = ["<table><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in header) + "</tr>"]
+    out += ["<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>"
+            for row in body]
+    return "\n".join(out + ["</table>"])
 
 
 def _advice(rows, translate):
@@ -185,15 +199,7 @@ def _advice(rows, translate):
     return text, warnings
 
 
-def _html(results, table_lines, images, metric_lines=()):
-    def md_table(lines):
-        cells = [[c.strip() for c in ln.strip("|").split("|")] for ln in lines]
-        head, body = cells[0], cells[2:]
-        out = ["<table><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in head) + "</tr>"]
-        out += ["<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>"
-                for row in body]
-        return "\n".join(out + ["</table>"])
-
+def _html(results, tables, images):
     figs = "\n".join(f'<h2>{html.escape(title)}</h2><img src="{name}" alt="{html.escape(title)}">'
                      for name, title in images)
     params = html.escape(json.dumps(results["parameters"], indent=2))
@@ -207,8 +213,7 @@ img{{max-width:100%;border:1px solid #ddd}}pre{{background:#f6f6f6;padding:1em}}
 <body><h1>spacp demo: appearance change prediction for place recognition</h1>
 <p>{html.escape(results['summary'])}</p>
 {"".join(f"<p><strong>{html.escape(w)}</strong></p>" for w in results["warnings"])}
-{md_table(table_lines)}
-{md_table(metric_lines) if metric_lines else ""}
+{"".join(_html_table(t) for t in tables)}
 {figs}
 <h2>Parameters</h2><pre>{params}</pre>
 <h2>Data, timings and versions</h2><pre>{info}</pre>
@@ -274,111 +279,122 @@ def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train
     """
     check_translate(translate)
     t_start = time.perf_counter()
-    timings = {}
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t = time.perf_counter()
+    dataset, data_label, (source, target) = _load(data, n_frames, image_size, source, target,
+                                                  random_state, quiet)
+    load_seconds = time.perf_counter() - t
+    run = ExperimentRun(dataset, source, target, train, gap, None, n_jobs=n_jobs,
+                        verbose=0 if quiet else 1, random_state=random_state)
+    acp = run.fit()
+    predicted, words = run.predict(), run.word_images()
+    rows, curves = _match_every_way(run, predicted, words, tolerance, n_jobs, quiet)
+    t = time.perf_counter()
+    images = _figures(out, acp, run, curves)
+    timings = {"load": load_seconds, **run.seconds, "report": time.perf_counter() - t,
+               "total": time.perf_counter() - t_start}
+    results = _results(run, rows, data_label, translate, tolerance, n_jobs, random_state,
+                       timings)
+    write_bytes_atomic(out / "results.json", json.dumps(results, indent=1, default=str).encode())
+    tables = (_way_table(rows, translate), _metric_table(rows, translate))
+    write_bytes_atomic(out / "report.html", _html(results, tables, images).encode())
+    return results
+
+
+def _load(data, n_frames, image_size, source, target, random_state, quiet):
+    """The dataset (the two conditions in memory), a label for it, and (source, target)."""
     if data is None:
         dataset = make_route(n_frames=n_frames, image_size=tuple(image_size),
                              conditions=("spring", "winter"), random_state=random_state,
                              lazy=True)
-        data_label = f"built-in route, {n_frames} frames of {image_size[0]}x{image_size[1]}"
+        label = f"built-in route, {n_frames} frames of {image_size[0]}x{image_size[1]}"
     elif isinstance(data, AlignedDataset):
-        dataset, data_label = data, data.name or "dataset"
+        dataset, label = data, data.name or "dataset"
     else:
-        dataset = load_aligned(data, check="first")
-        data_label = str(data)
-    source, target = check_dataset(dataset, source, target)
-    train_slice, test_slice = split(dataset.n_frames, train, gap)
-    dataset = _materialise(dataset, (source, target), quiet)
-    timings["load"] = time.perf_counter() - t
+        dataset, label = load_aligned(data, check="first"), str(data)
+    conditions = ExperimentRun.conditions(dataset, source, target)
+    return _materialise(dataset, conditions, quiet), label, conditions
 
-    n_train = train_slice.stop - train_slice.start
-    acp = default_predictor(dataset.image_shape, n_train, random_state=random_state,
-                            n_jobs=n_jobs, verbose=0 if quiet else 1)
-    t = time.perf_counter()
-    acp.fit(dataset[source][train_slice], dataset[target][train_slice])
-    timings["fit"] = time.perf_counter() - t
-    queries = list(dataset[source][test_slice])
-    database = list(dataset[target][test_slice])
-    t = time.perf_counter()
-    predicted = acp.predict(queries)
-    timings["predict"] = time.perf_counter() - t
 
-    t = time.perf_counter()
-    words = acp.word_images(queries)
-    timings["word images"] = time.perf_counter() - t
-
-    t = time.perf_counter()
+def _match_every_way(run, predicted, words, tolerance, n_jobs, quiet):
+    """Every matcher every way (:func:`compare_ways`): the rows of the report, and the
+    curves to plot (the better direct baseline and both ways of every matcher)."""
     matchers = [("BRIEF-Gist", None, BriefGist())] + [
         ("SeqSLAM", ds, seqslam_matchers(ds, "predicted", n_jobs)) for ds in _DS]
     rows, curves = [], []
     with Progress(len(matchers), "match", enabled=not quiet) as bar:
         for name, ds, matcher in matchers:
-            way_rows, way_curves = compare_ways(matcher, queries, database, predicted, words,
-                                                tolerance=tolerance, names=(source, target))
-            summary = way_summary(way_rows)
+            way_rows, way_curves = run.ways(matcher, predicted, words, tolerance=tolerance)
             for r, c in zip(way_rows, way_curves):
                 r["curve"] = {"recall": c.recall.tolist(), "precision": c.precision.tolist()}
-            rows.append({"matcher": name, "ds": ds, "ways": summary, "rows": way_rows})
-            best = max((c for r, c in zip(way_rows, way_curves) if r["input"] == "real"),
-                       key=lambda c: c.max_f_score())
-            tag = f"ds={ds} " if ds else ""
-            curves.append({"curve": best, "ds": ds, "predicted": False, "matcher": name,
-                           "label": f"{tag}best direct"})
-            for way in ("database", "queries"):
-                k = next(i for i, r in enumerate(way_rows)
-                         if r["translate"] == way and r["input"] == "predicted")
-                curves.append({"curve": way_curves[k], "ds": ds, "predicted": True,
-                               "linestyle": "-" if way == "database" else ":",
-                               "matcher": name, "label": f"{tag}translated {way}"})
+            rows.append({"matcher": name, "ds": ds, "ways": way_summary(way_rows),
+                         "rows": way_rows})
+            curves += _curves_to_plot(name, ds, way_rows, way_curves)
             bar.update()
-    timings["match"] = time.perf_counter() - t
+    return rows, curves
 
-    t = time.perf_counter()
+
+def _curves_to_plot(name, ds, way_rows, way_curves):
+    tag = f"ds={ds} " if ds else ""
+    best = max((c for r, c in zip(way_rows, way_curves) if r["input"] == "real"),
+               key=lambda c: c.max_f_score())
+    out = [{"curve": best, "ds": ds, "predicted": False, "matcher": name,
+            "label": f"{tag}best direct"}]
+    for way in ("database", "queries"):
+        k = next(i for i, r in enumerate(way_rows)
+                 if r["translate"] == way and r["input"] == "predicted")
+        out.append({"curve": way_curves[k], "ds": ds, "predicted": True,
+                    "linestyle": "-" if way == "database" else ":", "matcher": name,
+                    "label": f"{tag}translated {way}"})
+    return out
+
+
+def _figures(out, acp, run, curves):
+    """The report's figures written into ``out``: [(file name, title)]."""
     images = []
     if _plot_curves(curves, out / "precision_recall.png"):
         images.append(("precision_recall.png", "Precision-recall (solid: translated "
                        "database, dotted: translated queries, dashed: the better direct "
                        "baseline)"))
-    write_image(out / "fig9_predictions.png", prediction_montage(acp, queries, database))
+    write_image(out / "fig9_predictions.png",
+                prediction_montage(acp, list(run.queries), list(run.database)))
     images.append(("fig9_predictions.png", "Predictions (as the paper's Fig. 9)"))
     write_image(out / "fig8_word_pairs.png", _word_pairs_sheet(acp))
     images.append(("fig8_word_pairs.png", "Word pairs (as the paper's Fig. 8): frequent "
                    "source words and their most probable target words"))
-    timings["report"] = time.perf_counter() - t
-    timings["total"] = time.perf_counter() - t_start
+    return images
 
-    table_lines = _table_lines(rows, translate)
-    metric_lines = _metric_lines(rows, translate)
+
+def _results(run, rows, data_label, translate, tolerance, n_jobs, random_state, timings):
+    """The content of results.json."""
+    acp, source, target = run.predictor, run.source, run.target
+    train, test = run.train, run.test
     advice, warnings = _advice(rows, translate)
     summary = (f"{data_label}: trained {source} -> {target} on frames "
-               f"{train_slice.start}-{train_slice.stop - 1}, tested on frames "
-               f"{test_slice.start}-{test_slice.stop - 1} ({len(queries)} {source} and "
-               f"{len(database)} {target} images, tolerance {tolerance} frames), {source} "
-               f"predicted into {target}, every way. {advice}")
-    results = {
+               f"{train.start}-{train.stop - 1}, tested on frames {test.start}-{test.stop - 1} "
+               f"({len(run.queries)} {source} and {len(run.database)} {target} images, "
+               f"tolerance {tolerance} frames), {source} predicted into {target}, every way. "
+               f"{advice}")
+    seqslam = {k: v for k, v in SeqSLAM().get_params().items()
+               if k not in ("n_jobs", "chunk_size", "ds")}
+    return {
         "summary": summary,
         "warnings": warnings,
         "translate": translate,
-        "table": "\n".join(table_lines),
-        "metrics_table": "\n".join(metric_lines),
+        "table": _markdown(_way_table(rows, translate)),
+        "metrics_table": _markdown(_metric_table(rows, translate)),
         "data": {"source": data_label, "conditions": [source, target],
-                 "image_shape": list(dataset.image_shape),
-                 "train_frames": [train_slice.start, train_slice.stop],
-                 "test_frames": [test_slice.start, test_slice.stop], "tolerance": tolerance},
-        "parameters": {"predictor": predictor_info(acp),
+                 "image_shape": list(run.dataset.image_shape),
+                 "train_frames": [train.start, train.stop],
+                 "test_frames": [test.start, test.stop], "tolerance": tolerance},
+        "parameters": {"predictor": run.info()["predictor"],
                        "words_made": {"source": int(acp.vocabulary_source_.n_words_),
                                       "target": int(acp.vocabulary_target_.n_words_)},
                        "brief_gist": BriefGist().get_params(),
-                       "seqslam": {k: v for k, v in SeqSLAM().get_params().items()
-                                   if k not in ("n_jobs", "chunk_size", "ds")} | {"ds": list(_DS)},
+                       "seqslam": seqslam | {"ds": list(_DS)},
                        "n_jobs": n_jobs, "random_state": random_state},
         "results": rows,
         "timings_seconds": {k: round(v, 3) for k, v in timings.items()},
         "versions": _versions(),
     }
-    write_bytes_atomic(out / "results.json", json.dumps(results, indent=1, default=str).encode())
-    write_bytes_atomic(out / "report.html",
-                       _html(results, table_lines, images, metric_lines).encode())
-    return results

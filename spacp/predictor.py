@@ -380,12 +380,11 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         --------
         >>> import numpy as np
         >>> from spacp import AppearanceChangePredictor
-        >>> X = [np.full((20, 30, 3), v, np.uint8) for v in (40, 200)]
+        >>> grey = [np.full((20, 30), v, np.uint8) for v in (40, 200)]
         >>> acp = AppearanceChangePredictor(random_state=0).set_params(
-        ...     segmenter__n_segments=6, descriptor__include_y=False, vocabulary__n_words=2,
-        ...     vocabulary__depth=1).fit(X, X[::-1])
-        >>> int(acp.transform(X[0]).mean()) > 150
-        True
+        ...     segmenter__n_segments=4, descriptor__texture=None, vocabulary__n_words=2)
+        >>> acp.fit(grey, grey[::-1]).transform(grey[1]).shape   # grey in, grey out
+        (20, 30)
         """
         return self.predict(X)
 

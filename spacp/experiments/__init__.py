@@ -12,17 +12,19 @@ or plot (``plot``).
 - :func:`season_pairs`: Fig. 13;
 - :func:`compare_ways`: one test split matched every way a prediction can be used
   (translated database, translated queries), beside both direct baselines and the controls
-  (word images without translation, a blur), which the functions above all report.
+  (word images without translation, a blur), which the functions above all report;
+- :class:`ExperimentRun`: the protocol of one split (fit, predict, word images, every way),
+  which the functions above and ``spacp demo`` share.
 """
 
 from ._protocol import (
-    blur_images, compare_ways, default_predictor, seqslam_matchers, way_summary,
+    ExperimentRun, blur_images, compare_ways, default_predictor, seqslam_matchers, way_summary,
 )
 from ._table import ResultTable
 from .studies import brief_gist_variants, parameter_sweep, season_pairs, seqslam_sequence_lengths
 
 __all__ = [
-    "ResultTable", "blur_images", "brief_gist_variants", "compare_ways", "default_predictor",
+    "ExperimentRun", "ResultTable", "blur_images", "brief_gist_variants", "compare_ways", "default_predictor",
     "parameter_sweep", "season_pairs", "seqslam_matchers", "seqslam_sequence_lengths",
     "way_summary",
 ]

@@ -144,12 +144,6 @@ def prepare_predictor(predictor, dataset, train_slice, random_state, memory, n_j
     return predictor.set_params(**params)
 
 
-def fit_timed(predictor, X, y):
-    t = time.perf_counter()
-    predictor.fit(X, y)
-    return time.perf_counter() - t
-
-
 def row_metrics(c, recall=None):
     """The metrics of a row: max F, recall at 100% precision, the area under the curve,
     and (given the Recall@K of :func:`~spacp.metrics.aligned_evaluation`) R@1 and R@5."""
@@ -378,3 +372,124 @@ def way_summary(rows):
         out[way] = {"max_f": p, "best_direct": best, "vs_best_direct": p - best,
                     "vs_word_images": p - mine["word images"], "vs_blur": p - mine["blurred"]}
     return out
+
+
+class ExperimentRun:
+    """One split of an aligned dataset under the experiments' protocol, shared by the rows
+    of an experiment (and by ``spacp demo``): the conditions and the split checked, the
+    predictor prepared, and the fit, the predictions, the word images and the matching
+    every way (:func:`compare_ways`), each timed.
+
+    Parameters
+    ----------
+    dataset : AlignedDataset
+    source, target : str or None
+        The conditions (:func:`check_dataset`: None picks ``"spring"`` or the first other).
+    train : int or float
+        Training pairs: the first frames, a count or a fraction.
+    gap : int
+        Frames left out between training and test.
+    predictor : AppearanceChangePredictor or None
+        Cloned; None: :func:`default_predictor` for the frames and the training pairs.
+    memory, n_jobs, verbose
+        Set on the predictor when given (``memory`` and ``n_jobs`` None: the predictor's).
+    random_state : int
+        Seeds the default predictor.
+
+    Attributes
+    ----------
+    source, target : str
+    train, test : slice
+    predictor : AppearanceChangePredictor
+    X_train, y_train, queries, database : ImageSequence
+        The training pairs and the test frames (queries: source, database: target).
+    seconds : dict
+        Time spent in every step so far.
+
+    Examples
+    --------
+    >>> from spacp.datasets import make_route
+    >>> from spacp.experiments import ExperimentRun, seqslam_matchers
+    >>> route = make_route(n_frames=30, image_size=(48, 85), random_state=0)
+    >>> run = ExperimentRun(route, None, "winter", 0.5, 0, None, random_state=0)
+    >>> _ = run.fit()
+    >>> rows, curves = run.ways(seqslam_matchers(4), run.predict(), run.word_images())
+    >>> sorted({r["translate"] for r in rows}), run.test
+    (['database', 'queries'], slice(15, 30, None))
+    """
+
+    def __init__(self, dataset, source, target, train, gap, predictor, memory=None, n_jobs=None,
+                 verbose=0, random_state=0):
+        self.source, self.target = check_dataset(dataset, source, target)
+        self.train, self.test = split(dataset.n_frames, train, gap)
+        self.dataset = dataset
+        self.memory, self.n_jobs, self.verbose = memory, n_jobs, verbose
+        self.predictor = prepare_predictor(predictor, dataset, self.train, random_state, memory,
+                                           n_jobs, verbose)
+        self.X_train = dataset[self.source][self.train]
+        self.y_train = dataset[self.target][self.train]
+        self.queries = dataset[self.source][self.test]  # lazy sequences: cheap to hash
+        self.database = dataset[self.target][self.test]
+        self.seconds = {}
+
+    @staticmethod
+    def conditions(dataset, source=None, target="winter"):
+        """The (source, target) conditions a run of ``dataset`` would use, checked.
+
+        Parameters
+        ----------
+        dataset : AlignedDataset
+        source : str or None
+            None: ``"spring"`` if the dataset has it, else its first other condition.
+        target : str, default="winter"
+
+        Returns
+        -------
+        (str, str)
+
+        Examples
+        --------
+        >>> from spacp.datasets import make_route
+        >>> from spacp.experiments import ExperimentRun
+        >>> ExperimentRun.conditions(make_route(n_frames=2, image_size=(24, 42)))
+        ('spring', 'winter')
+        """
+        return check_dataset(dataset, source, target)
+
+    def _timed(self, step, function, *args, **kwargs):
+        t = time.perf_counter()
+        out = function(*args, **kwargs)
+        self.seconds[step] = self.seconds.get(step, 0.0) + time.perf_counter() - t
+        return out
+
+    def fit(self, predictor=None):
+        """Fit ``predictor`` (default: the run's) on the training pairs; returns it."""
+        predictor = self.predictor if predictor is None else predictor
+        return self._timed("fit", predictor.fit, self.X_train, self.y_train)
+
+    def predict(self, predictor=None):
+        """The test queries predicted into the target condition."""
+        predictor = self.predictor if predictor is None else predictor
+        return self._timed("predict", predictor.predict, self.queries)
+
+    def word_images(self, predictor=None):
+        """The test queries drawn in their own words, without translation (a control)."""
+        predictor = self.predictor if predictor is None else predictor
+        return self._timed("word images", predictor.word_images, self.queries,
+                           condition="source")
+
+    def ways(self, matchers, predicted, words, translate="both", tolerance=5):
+        """:func:`compare_ways` on this run's test frames; returns (rows, curves)."""
+        return self._timed("match", compare_ways, matchers, self.queries, self.database,
+                           predicted, words, translate=translate, tolerance=tolerance,
+                           names=(self.source, self.target))
+
+    def info(self, **more):
+        """The run's description for a table's ``info`` (frames, predictor, timings)."""
+        return {
+            "dataset": self.dataset.name, "source": self.source, "target": self.target,
+            "train_frames": [self.train.start, self.train.stop],
+            "test_frames": [self.test.start, self.test.stop],
+            "predictor": predictor_info(self.predictor),
+            "seconds": {k: round(v, 3) for k, v in self.seconds.items()}, **more,
+        }

@@ -17,15 +17,12 @@ import time
 
 from sklearn.base import clone
 from sklearn.model_selection import ParameterGrid
-from .._validation import as_memory
 
 from .._progress import Progress
+from .._validation import as_memory
 from ..metrics import aligned_evaluation
 from ..place_recognition import BriefGist
-from ._protocol import (
-    check_dataset, compare_ways, fit_timed, predictor_info, prepare_predictor, row_metrics,
-    seqslam_matchers, split, way_summary,
-)
+from ._protocol import ExperimentRun, compare_ways, row_metrics, seqslam_matchers, way_summary
 from ._table import ResultTable
 
 __all__ = ["brief_gist_variants", "parameter_sweep", "season_pairs", "seqslam_sequence_lengths"]
@@ -33,60 +30,6 @@ __all__ = ["brief_gist_variants", "parameter_sweep", "season_pairs", "seqslam_se
 _MASSES = ["wta", 0.25, 0.5, 0.75, 1.0]
 _PAPER_WORDS = [81, 256, 625, 1296, 2401, 4096, 10000]
 _PAPER_SEGMENTS = [200, 500, 750, 1000, 1500, 2000, 2500]  # around Table II's 1,000
-
-
-class _Run:
-    """One experiment's data and fitted predictor, shared by its rows."""
-
-    def __init__(self, dataset, source, target, train, gap, predictor, memory, n_jobs, verbose,
-                 random_state):
-        self.source, self.target = check_dataset(dataset, source, target)
-        self.train, self.test = split(dataset.n_frames, train, gap)
-        self.dataset = dataset
-        self.memory, self.n_jobs, self.verbose = memory, n_jobs, verbose
-        self.predictor = prepare_predictor(predictor, dataset, self.train, random_state, memory,
-                                           n_jobs, verbose)
-        self.X_train = dataset[self.source][self.train]
-        self.y_train = dataset[self.target][self.train]
-        self.queries = dataset[self.source][self.test]  # lazy sequences: cheap to hash
-        self.database = dataset[self.target][self.test]
-        self.seconds = {}
-
-    def fit(self, predictor=None):
-        predictor = self.predictor if predictor is None else predictor
-        self.seconds["fit"] = self.seconds.get("fit", 0.0) + fit_timed(
-            predictor, self.X_train, self.y_train)
-        return predictor
-
-    def predict(self, predictor=None):
-        predictor = self.predictor if predictor is None else predictor
-        t = time.perf_counter()
-        out = predictor.predict(self.queries)
-        self.seconds["predict"] = self.seconds.get("predict", 0.0) + time.perf_counter() - t
-        return out
-
-    def word_images(self, predictor=None):
-        predictor = self.predictor if predictor is None else predictor
-        t = time.perf_counter()
-        out = predictor.word_images(self.queries, condition="source")
-        self.seconds["word images"] = (self.seconds.get("word images", 0.0)
-                                       + time.perf_counter() - t)
-        return out
-
-    def ways(self, matchers, predicted, words, translate, tolerance):
-        """compare_ways on this run's test frames."""
-        return compare_ways(matchers, self.queries, self.database, predicted, words,
-                            translate=translate, tolerance=tolerance,
-                            names=(self.source, self.target))
-
-    def info(self, **more):
-        return {
-            "dataset": self.dataset.name, "source": self.source, "target": self.target,
-            "train_frames": [self.train.start, self.train.stop],
-            "test_frames": [self.test.start, self.test.stop],
-            "predictor": predictor_info(self.predictor),
-            "seconds": {k: round(v, 3) for k, v in self.seconds.items()}, **more,
-        }
 
 
 def seqslam_sequence_lengths(dataset, *, ds=(2, 4, 6, 10, 20), source=None, target="winter",
@@ -145,7 +88,7 @@ def seqslam_sequence_lengths(dataset, *, ds=(2, 4, 6, 10, 20), source=None, targ
     >>> sorted(table.info["summary"][4])
     ['database', 'queries']
     """
-    run = _Run(dataset, source, target, train, gap, predictor, memory, n_jobs, verbose,
+    run = ExperimentRun(dataset, source, target, train, gap, predictor, memory, n_jobs, verbose,
                random_state)
     run.fit()
     predicted = run.predict()
@@ -201,7 +144,7 @@ def brief_gist_variants(dataset, *, source=None, target="winter", train=0.25, ga
     >>> table.column("variant")
     ['direct', 'predicted', 'word images', 'blurred', 'direct', 'predicted, WTA', 'predicted vs word images', 'predicted, without y']
     """
-    run = _Run(dataset, source, target, train, gap, predictor, memory, n_jobs, verbose,
+    run = ExperimentRun(dataset, source, target, train, gap, predictor, memory, n_jobs, verbose,
                random_state)
     matcher = BriefGist()
     acp = run.fit()
@@ -333,7 +276,7 @@ def parameter_sweep(dataset, *, param_grid=None, matcher=None, source=None, targ
     >>> len(table), table.column("mass")[:4], table.column("translate")[:2]
     (8, ['wta', 'wta', 1.0, 1.0], ['database', 'queries'])
     """
-    run = _Run(dataset, source, target, train, gap, predictor, memory, n_jobs, verbose,
+    run = ExperimentRun(dataset, source, target, train, gap, predictor, memory, n_jobs, verbose,
                random_state)
     matchers = seqslam_matchers(10, enhance, n_jobs) if matcher is None else matcher
     grid = _sweep_grid(run.predictor) if param_grid is None else param_grid
@@ -420,7 +363,7 @@ def season_pairs(dataset, *, pairs=None, matcher=None, train=0.25, gap=0, predic
             pairs = [(a, b) for a in dataset.conditions for b in dataset.conditions if a != b]
     rows, curves, infos = [], [], []
     for source, target in pairs:
-        run = _Run(dataset, source, target, train, gap, predictor, memory, n_jobs, verbose,
+        run = ExperimentRun(dataset, source, target, train, gap, predictor, memory, n_jobs, verbose,
                    random_state)
         run.fit()
         way_rows, way_curves = run.ways(matchers, run.predict(), run.word_images(), translate,
