@@ -13,7 +13,6 @@ import os
 import statistics
 import time
 
-import numpy as np
 
 
 def _median_ms(function, items, repeats):

@@ -192,6 +192,25 @@ def check_size(value, name):
     return int(value[0]), int(value[1])
 
 
+def parse_size(value, name="size"):
+    """``(height, width)`` of a frame size written ``"WIDTHxHEIGHT"`` (as 854x480, the way
+    video tools and the paper write frame sizes): the one order of every size spacp reads
+    from text. A portrait size is taken for the other order and refused, naming both
+    readings (the frames of a train ride are landscape)."""
+    import re
+
+    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", str(value))
+    if not m:
+        raise ValueError(f"{name} must be WIDTHxHEIGHT such as 854x480, got {value!r}")
+    width, height = int(m.group(1)), int(m.group(2))
+    if width < 1 or height < 1:
+        raise ValueError(f"{name} must be positive, got {value!r}")
+    if height > width:
+        raise ValueError(f"{name} {value!r} reads as {width} wide and {height} tall; sizes are "
+                         f"WIDTHxHEIGHT and frames landscape: did you mean {height}x{width}?")
+    return height, width
+
+
 def image_shapes(images):
     """The shape of every image of a checked collection, without loading a lazy one."""
     if isinstance(images, _CheckedSequence):

@@ -8,11 +8,13 @@ from ._version import __version__
 
 
 def _size(text):
+    """--size: WIDTHxHEIGHT for every command, as (height, width)."""
+    from ._validation import parse_size
+
     try:
-        h, w = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected HEIGHTxWIDTH such as 120x214, got {text!r}")
-    return h, w
+        return parse_size(text, "--size")
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _cmd_route(args):
@@ -55,7 +57,7 @@ def _cmd_extract(args):
 
     files = extract_frames(
         args.video, args.out_dir, fps=args.fps, start=args.start, duration=args.duration,
-        size=args.size, verbose=0 if args.quiet else 1,
+        size=args.size[::-1], verbose=0 if args.quiet else 1,
     )
     if not files:
         raise ValueError(f"{args.video} gave no frames (is it a video, and does --start lie "
@@ -325,7 +327,17 @@ def build_parser():
     )
     parser.add_argument("--version", action="version", version=f"spacp {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    _add_demo(sub)
+    _add_fit(sub)
+    _add_predict(sub)
+    _add_evaluate(sub)
+    _add_experiment(sub)
+    _add_route(sub)
+    _add_extract_frames(sub)
+    return parser
 
+
+def _add_demo(sub):
     p = sub.add_parser("demo", help="the main job: train, predict, match, write a report",
                        description="Train SP-ACP on the first part of a route (spring or "
                        "summer to winter), predict the rest, evaluate BRIEF-Gist and SeqSLAM "
@@ -343,11 +355,13 @@ def build_parser():
     p.add_argument("--n-frames", type=_positive, default=600,
                    help="built-in route length (default: 600)")
     p.add_argument("--size", type=_size, default=(120, 214),
-                   help="built-in route HEIGHTxWIDTH (default: 120x214)")
+                   help="built-in route WIDTHxHEIGHT (default: 214x120)")
     _translate_option(p, "the way the report recommends and judges; both are measured")
     _run_options(p)
     p.set_defaults(func=_cmd_demo)
 
+
+def _add_fit(sub):
     p = sub.add_parser("fit", help="train a predictor from aligned folders",
                        description="Learn SP-ACP from pixel-aligned pairs: image i of --source "
                        "and image i of --target show the same place. An interrupted run "
@@ -368,6 +382,8 @@ def build_parser():
     _run_options(p, on_error=True)
     p.set_defaults(func=_cmd_fit)
 
+
+def _add_predict(sub):
     p = sub.add_parser("predict", help="predict a folder of images with a model",
                        description="Predict every image of IN_DIR under the model's target "
                        "condition into OUT_DIR (PNG, same names). OUT_DIR records which "
@@ -384,6 +400,8 @@ def build_parser():
     _run_options(p, seed=False, on_error=True)
     p.set_defaults(func=_cmd_predict)
 
+
+def _add_evaluate(sub):
     p = sub.add_parser("evaluate", help="place recognition between two aligned folders",
                        description="Match --queries against --database (query i shows the "
                        "place of database image i) and report the max F-score and the recall "
@@ -412,6 +430,8 @@ def build_parser():
     _run_options(p)
     p.set_defaults(func=_cmd_evaluate)
 
+
+def _add_experiment(sub):
     p = sub.add_parser("experiment", help="one of the paper's experiments",
                        description="Run an experiment of spacp.experiments on aligned frames "
                        "and write NAME.json, NAME.md and NAME.png into --out; segmentations, "
@@ -434,19 +454,23 @@ def build_parser():
     _run_options(p, on_error=True)
     p.set_defaults(func=_cmd_experiment)
 
+
+def _add_route(sub):
     p = sub.add_parser("route", help="write the built-in route to a folder (and a montage)",
                        description="Render the built-in route: one folder of PNG frames per "
                        "condition, frame i of every condition showing place i, and montage.png.")
     p.add_argument("--out", default="spacp-route", help="output folder (default: spacp-route)")
     p.add_argument("--n-frames", type=int, default=200, help="frames per condition (default: 200)")
     p.add_argument("--size", type=_size, default=(240, 427),
-                   help="HEIGHTxWIDTH of the frames (default: 240x427)")
+                   help="WIDTHxHEIGHT of the frames (default: 427x240)")
     p.add_argument("--conditions", nargs="+", default=["spring", "summer", "fall", "winter", "night"],
                    choices=["spring", "summer", "fall", "winter", "night"], metavar="CONDITION")
     p.add_argument("--seed", type=int, default=0, help="random seed of the route (default: 0)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_cmd_route)
 
+
+def _add_extract_frames(sub):
     p = sub.add_parser("extract-frames", help="extract frames from a video by timestamp",
                        description="Extract frames at a fixed rate as the paper's avconv "
                        "recipes (training/validation: --fps 2 --start 02:02:00 --duration 1800; "
@@ -456,10 +480,10 @@ def build_parser():
     p.add_argument("--fps", type=float, default=2.0)
     p.add_argument("--start", default="0", help="seconds or HH:MM:SS (default: 0)")
     p.add_argument("--duration", default=None, help="seconds or HH:MM:SS (default: the rest)")
-    p.add_argument("--size", default="854x480", help="WIDTHxHEIGHT (default: 854x480)")
+    p.add_argument("--size", type=_size, default=(480, 854),
+                   help="WIDTHxHEIGHT of the frames written (default: 854x480)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_cmd_extract)
-    return parser
 
 
 def main(argv=None):

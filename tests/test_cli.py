@@ -25,7 +25,7 @@ def test_console_script_runs():
 
 
 def test_route_writes_aligned_folders_and_resumes(tmp_path, capsys):
-    args = ["route", "--out", str(tmp_path), "--n-frames", "5", "--size", "32x56",
+    args = ["route", "--out", str(tmp_path), "--n-frames", "5", "--size", "56x32",
             "--conditions", "summer", "winter", "--quiet"]
     assert main(args) == 0
     data = load_aligned({c: tmp_path / c for c in ("summer", "winter")})
@@ -42,7 +42,7 @@ def test_route_writes_aligned_folders_and_resumes(tmp_path, capsys):
 def test_bad_input_gives_a_clear_message(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["route", "--size", "huge"])
-    assert "HEIGHTxWIDTH" in capsys.readouterr().err
+    assert "WIDTHxHEIGHT" in capsys.readouterr().err
     assert main(["extract-frames", str(tmp_path / "missing.avi"), str(tmp_path)]) == 2
     assert "does not exist" in capsys.readouterr().err
 
@@ -50,7 +50,7 @@ def test_bad_input_gives_a_clear_message(tmp_path, capsys):
 @pytest.fixture(scope="module")
 def route_dir(tmp_path_factory):
     root = tmp_path_factory.mktemp("route")
-    assert main(["route", "--out", str(root), "--n-frames", "24", "--size", "48x85",
+    assert main(["route", "--out", str(root), "--n-frames", "24", "--size", "85x48",
                  "--conditions", "spring", "winter", "--quiet"]) == 0
     return root
 
@@ -170,3 +170,15 @@ def test_fit_rejects_unpaired_folders(route_dir, tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["fit", "--source", "a", "--target", "b", "-o", "m", "--mass", "2"])
     assert "mass must be" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", [["route"], ["demo"], ["extract-frames", "v.avi", "out"]])
+def test_every_size_is_width_x_height_and_the_other_order_is_refused(command, capsys):
+    from spacp.cli import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args(command + ["--size", "214x120"]).size == (120, 214)
+    with pytest.raises(SystemExit):
+        parser.parse_args(command + ["--size", "120x214"])
+    err = capsys.readouterr().err
+    assert "reads as 120 wide and 214 tall" in err and "did you mean 214x120" in err

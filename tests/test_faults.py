@@ -36,7 +36,7 @@ def _kill_when(proc, ready, timeout=120):
 @pytest.fixture(scope="module")
 def route_dir(tmp_path_factory):
     root = tmp_path_factory.mktemp("route")
-    assert main(["route", "--out", str(root), "--n-frames", "60", "--size", "60x107",
+    assert main(["route", "--out", str(root), "--n-frames", "60", "--size", "107x60",
                  "--conditions", "spring", "winter", "--quiet"]) == 0
     return root
 

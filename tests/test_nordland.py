@@ -71,9 +71,12 @@ def test_rerun_skips_and_resumes(video, tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp files
 
 
-def test_seeking_gives_the_same_frames(video, tmp_path):
+def test_seeking_gives_the_same_frames(video, tmp_path, monkeypatch):
+    from spacp.datasets import nordland
+
     a = extract_frames(video, tmp_path / "a", fps=1, start=3, size=None)
-    b = extract_frames(video, tmp_path / "b", fps=1, start=3, size=None, _seek_gap=0)
+    monkeypatch.setattr(nordland, "_SEEK_GAP", 0)  # seek to every frame
+    b = extract_frames(video, tmp_path / "b", fps=1, start=3, size=None)
     assert [_decode(x) for x in load_sequence(tmp_path / "a")] == \
         [_decode(x) for x in load_sequence(tmp_path / "b")] == [75, 100, 125, 150, 175, 200, 225]
     assert len(a) == len(b)

@@ -183,12 +183,13 @@ def _seconds(value, label):
     return seconds
 
 
-def _size(size):
+def _frame_size(size):
+    """``(width, height)`` for cv2.resize from "WIDTHxHEIGHT" or (width, height)."""
     if isinstance(size, str):
-        m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", size)
-        if not m:
-            raise ValueError(f"size must be 'WIDTHxHEIGHT' or (width, height), got {size!r}")
-        size = (int(m.group(1)), int(m.group(2)))
+        from .._validation import parse_size  # (_validation imports this package)
+
+        height, width = parse_size(size)
+        return width, height
     try:
         w, h = (int(s) for s in size)
     except (TypeError, ValueError):
@@ -198,8 +199,52 @@ def _size(size):
     return w, h
 
 
+#: frames ahead beyond which the reader seeks rather than grabbing every frame in between
+_SEEK_GAP = 250
+
+
+class _FrameReader:
+    """Source frames of a video by index, in increasing order: grabbed one by one when the
+    next wanted frame is close, sought when it is more than ``_SEEK_GAP`` frames ahead."""
+
+    def __init__(self, video):
+        self.cap = cv2.VideoCapture(str(video))
+        if not self.cap.isOpened():
+            raise ValueError(f"OpenCV cannot open the video {video}")
+        self.fps = self.cap.get(cv2.CAP_PROP_FPS)
+        if not self.fps or not np.isfinite(self.fps) or self.fps <= 0:
+            self.cap.release()
+            raise ValueError(f"the video {video} does not report its frame rate")
+        self.n_frames = int(self.cap.get(cv2.CAP_PROP_FRAME_COUNT)) or None
+        self.position = 0  # the index of the frame the capture returns next
+
+    def read(self, j):
+        """Source frame ``j`` (BGR), or None past the end."""
+        if j - self.position > _SEEK_GAP:
+            self.cap.set(cv2.CAP_PROP_POS_FRAMES, j)
+            self.position = j
+        while self.position < j and self.cap.grab():
+            self.position += 1
+        ok, frame = self.cap.read()
+        if not ok or self.position != j:
+            return None
+        self.position += 1
+        return frame
+
+    def close(self):
+        self.cap.release()
+
+
+def _frame_times(start_s, end_s, fps):
+    """The output times ``start + k / fps`` (k = 0, 1, ...) before ``end_s`` (None: no end)."""
+    k = 0
+    while end_s is None or start_s + k / fps < end_s - 1e-9:
+        yield k, start_s + k / fps
+        k += 1
+
+
 def extract_frames(video, out_dir, fps=2.0, start=0.0, duration=None, size=(854, 480), *,
-                   pattern="image-{:05d}.png", verbose=0, _seek_gap=250):
+                   pattern="image-{:05d}.png", verbose=0):
     """Extract frames from a video at a fixed rate, by timestamp, as the paper's avconv recipes.
 
     Output frame ``k`` (written as ``image-{k+1:05d}.png``, numbered from 1 as avconv does)
@@ -257,55 +302,36 @@ def extract_frames(video, out_dir, fps=2.0, start=0.0, duration=None, size=(854,
         raise ValueError(f"fps must be a positive number, got {fps!r}")
     start_s = _seconds(start, "start")
     end_s = None if duration is None else start_s + _seconds(duration, "duration")
-    out_size = None if size is None else _size(size)
+    out_size = None if size is None else _frame_size(size)
     video = Path(video)
     if not video.is_file():
         raise FileNotFoundError(f"video file {video} does not exist")
-    cap = cv2.VideoCapture(str(video))
-    if not cap.isOpened():
-        raise ValueError(f"OpenCV cannot open the video {video}")
+    reader = _FrameReader(video)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    files = []
     try:
-        src_fps = cap.get(cv2.CAP_PROP_FPS)
-        if not src_fps or not np.isfinite(src_fps) or src_fps <= 0:
-            raise ValueError(f"the video {video} does not report its frame rate")
-        n_src = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) or None
-        files = []
-        position = 0  # index of the next source frame the capture will return
-        k = 0
-        while True:
-            t = start_s + k / fps
-            if end_s is not None and t >= end_s - 1e-9:
-                break
-            j = int(np.floor(t * src_fps + 0.5))  # nearest source frame
-            if n_src is not None and j >= n_src:
+        for k, t in _frame_times(start_s, end_s, fps):
+            j = int(np.floor(t * reader.fps + 0.5))  # the nearest source frame
+            if reader.n_frames is not None and j >= reader.n_frames:
                 break
             path = out_dir / pattern.format(k + 1)
-            if path.exists():  # written by an earlier run
-                files.append(path)
-                k += 1
-                continue
-            if j - position > _seek_gap:
-                cap.set(cv2.CAP_PROP_POS_FRAMES, j)
-                position = j
-            while position < j:
-                if not cap.grab():
+            if not path.exists():  # else written by an earlier run
+                frame = reader.read(j)
+                if frame is None:
                     break
-                position += 1
-            ok, frame = cap.read()
-            if not ok or position != j:
-                break
-            position += 1
-            if out_size is not None and (frame.shape[1], frame.shape[0]) != out_size:
-                frame = cv2.resize(frame, out_size, interpolation=cv2.INTER_AREA)
-            write_image(path, cv2.cvtColor(frame, cv2.COLOR_BGR2RGB))
+                _write_frame(path, frame, out_size)
             files.append(path)
             if verbose:
                 print(f"\rextract-frames: {len(files)} frames ({t:.1f} s)", end="", file=sys.stderr)
-            k += 1
         if verbose:
             print(file=sys.stderr)
     finally:
-        cap.release()
+        reader.close()
     return files
+
+
+def _write_frame(path, bgr, out_size):
+    if out_size is not None and (bgr.shape[1], bgr.shape[0]) != out_size:
+        bgr = cv2.resize(bgr, out_size, interpolation=cv2.INTER_AREA)
+    write_image(path, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))

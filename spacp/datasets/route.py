@@ -20,6 +20,7 @@ import numbers
 
 import cv2
 import numpy as np
+from sklearn.utils._param_validation import Interval, validate_params
 
 from ._noise import fbm, hash01
 from .sequence import AlignedDataset, ImageSequence
@@ -206,46 +207,71 @@ def _region(x, seed):
     return forest, np.clip((lake - 0.5) * 4.0, 0, 1), farm, town
 
 
-def _render_scene(position, height, width, seed):
-    h, w = height, width
-    v = ((np.arange(h, dtype=np.float32) + 0.5) / h)[:, None]  # (h, 1)
-    col = ((np.arange(w, dtype=np.float32) + 0.5 - w / 2) / h)[None, :]  # (1, w)
-    shape = (h, w)
-    mat = np.full(shape, SKY, np.uint8)
-    X = np.broadcast_to(col / 0.5 + position * _S_SKY, shape).copy()
-    Y = np.broadcast_to(v, shape).copy()
-    obj = np.zeros(shape, np.float32)
-    altitude = np.zeros(shape, np.float32)
+class _Canvas:
+    """The frame being drawn: every pixel's material, world coordinates (x, y), object
+    hash and altitude, painted back to front."""
 
-    def paint(mask, m, x, y, o=None, rows=slice(None)):
+    def __init__(self, position, height, width):
+        h, w = height, width
+        self.h = h
+        self.position = position
+        self.v = ((np.arange(h, dtype=np.float32) + 0.5) / h)[:, None]  # (h, 1)
+        self.col = ((np.arange(w, dtype=np.float32) + 0.5 - w / 2) / h)[None, :]  # (1, w)
+        self.shape = (h, w)
+        self.mat = np.full(self.shape, SKY, np.uint8)
+        self.X = np.broadcast_to(self.col / 0.5 + position * _S_SKY, self.shape).copy()
+        self.Y = np.broadcast_to(self.v, self.shape).copy()
+        self.obj = np.zeros(self.shape, np.float32)
+        self.altitude = np.zeros(self.shape, np.float32)
+
+    def paint(self, mask, m, x, y, o=None, rows=slice(None)):
         """Paint material ``m`` where ``mask`` (over ``rows``) with its world coordinates."""
         band = (rows, slice(None))
         bshape = mask.shape
-        mat[band][mask] = m if np.isscalar(m) else np.broadcast_to(m, bshape)[mask]
-        X[band][mask] = np.broadcast_to(x, bshape)[mask]
-        Y[band][mask] = np.broadcast_to(y, bshape)[mask]
+        self.mat[band][mask] = m if np.isscalar(m) else np.broadcast_to(m, bshape)[mask]
+        self.X[band][mask] = np.broadcast_to(x, bshape)[mask]
+        self.Y[band][mask] = np.broadcast_to(y, bshape)[mask]
         if o is not None:
-            obj[band][mask] = np.broadcast_to(o, bshape)[mask]
+            self.obj[band][mask] = np.broadcast_to(o, bshape)[mask]
 
-    def rows_between(top, bottom):
-        r0 = int(np.clip(np.floor(top * h), 0, h))
-        r1 = int(np.clip(np.ceil(bottom * h), r0, h))
+    def rows_between(self, top, bottom):
+        r0 = int(np.clip(np.floor(top * self.h), 0, self.h))
+        r1 = int(np.clip(np.ceil(bottom * self.h), r0, self.h))
         return slice(r0, r1)
 
-    # mountains and forested hills: silhouettes from 1-D noise along their own axis
-    xm = position + col[0] / _S_MOUNTAIN
+
+def _render_scene(position, height, width, seed):
+    """What is where in the frame at ``position``: relief, ground, trees, rocks and houses
+    painted back to front, then the texture, the upper surfaces and the haze."""
+    canvas = _Canvas(position, height, width)
+    _paint_relief(canvas, seed)
+    _paint_ground(canvas, seed)
+    for row in _TREE_ROWS:
+        _paint_trees(canvas, seed, *row)
+    _paint_near_row(canvas, seed)
+    return _scene(canvas, seed)
+
+
+def _paint_relief(c, seed):
+    """Mountains and forested hills: silhouettes from 1-D noise along their own axis."""
+    v, col = c.v, c.col
+    xm = c.position + col[0] / _S_MOUNTAIN
     top = _HORIZON - 0.07 - 0.25 * fbm(xm / 14.0, 0.0, seed + 1, octaves=4)
     mask = v >= top[None, :]
-    paint(mask, MOUNTAIN, xm[None, :], (_HORIZON - v) * 40.0)
-    altitude[mask] = np.broadcast_to((_HORIZON - v) / 0.32, shape)[mask]
-    xh = position + col[0] / _S_HILL
+    c.paint(mask, MOUNTAIN, xm[None, :], (_HORIZON - v) * 40.0)
+    c.altitude[mask] = np.broadcast_to((_HORIZON - v) / 0.32, c.shape)[mask]
+    xh = c.position + col[0] / _S_HILL
     top = _HORIZON - 0.03 - 0.12 * fbm(xh / 5.0, 0.0, seed + 2, octaves=3)
-    paint(v >= top[None, :], HILL, xh[None, :], (_HORIZON - v) / _S_HILL)
+    c.paint(v >= top[None, :], HILL, xh[None, :], (_HORIZON - v) / _S_HILL)
 
-    # the ground: perspective rows; lakes and fields by region (smooth fields, so they are
-    # evaluated on a coarse grid and interpolated)
+
+def _paint_ground(c, seed):
+    """The ground: perspective rows; lakes and fields by region (smooth fields, so they are
+    evaluated on a coarse grid and interpolated)."""
+    h, w = c.shape
+    v, col, position = c.v, c.col, c.position
     s = _speed(v)
-    ground = np.broadcast_to(v > _HORIZON, shape)
+    ground = np.broadcast_to(v > _HORIZON, c.shape)
     ch, cw = max(2, h // 4), max(2, w // 4)
     vc = ((np.arange(ch, dtype=np.float32) + 0.5) / ch)[:, None]
     cc = ((np.arange(cw, dtype=np.float32) + 0.5) / cw * w - w / 2) / h
@@ -259,38 +285,41 @@ def _render_scene(position, height, width, seed):
     water = ground & (lake > 0.84) & (v < 0.86)
     field_ = ground & ~water & (fields > 0.8)
     gmat = np.where(water, WATER, np.where(field_, FIELD, GRASS)).astype(np.uint8)
-    gmat[np.broadcast_to(v >= _GRAVEL_TOP, shape)] = GRAVEL
-    paint(ground, gmat, position + col / s, 1.0 / s)
+    gmat[np.broadcast_to(v >= _GRAVEL_TOP, c.shape)] = GRAVEL
+    c.paint(ground, gmat, position + col / s, 1.0 / s)
 
-    # two rows of trees, conifers and deciduous, the nearer row sparser
-    for base, cell, scale, sparsity, tseed in _TREE_ROWS:
-        s_f = float(_speed(base))
-        rows = rows_between(base - 1.3 * scale * s_f, base + 0.02 * s_f)
-        xf = position + col[0] / s_f
-        yf = (base - v[rows]) / s_f  # height above the tree base, world units
-        dens = np.clip(_region(xf, seed)[0] - sparsity, 0.03, 0.97)
-        params, idx = _cells(xf, cell, seed + tseed, 5)
-        for k in range(3):
-            p = params[k]
-            present = (p[0] < dens)[None, :]
-            centre = (idx[k] + 0.5 + 0.5 * (p[1] - 0.5)) * cell
-            height_t = (scale * (0.55 + 0.7 * p[2]))[None, :]
-            conifer = (p[3] < 0.35 + 0.4 * dens)[None, :]
-            dx = np.abs(xf - centre)[None, :]
-            rel = yf / height_t
-            cone = (rel >= 0) & (rel <= 1) & (dx < 0.22 * height_t * (1 - rel) + 0.01)
-            crown = ((dx / (0.34 * height_t)) ** 2 + ((rel - 0.62) / 0.38) ** 2) < 1
-            trunk = (dx < 0.03 * scale) & (rel >= -0.02) & (rel < 0.45)
-            tree = present & np.where(conifer, cone, crown)
-            paint(present & trunk & ~tree, TRUNK, xf[None, :], yf, rows=rows)
-            kind = np.where(conifer, CONIFER, DECIDUOUS).astype(np.uint8)
-            paint(tree, kind, xf[None, :], yf, p[4][None, :], rows=rows)
 
-    # boulders and houses on the near row
+def _paint_trees(c, seed, base, cell, scale, sparsity, tseed):
+    """One row of trees, conifers and deciduous (the nearer row sparser)."""
+    s_f = float(_speed(base))
+    rows = c.rows_between(base - 1.3 * scale * s_f, base + 0.02 * s_f)
+    xf = c.position + c.col[0] / s_f
+    yf = (base - c.v[rows]) / s_f  # height above the tree base, world units
+    dens = np.clip(_region(xf, seed)[0] - sparsity, 0.03, 0.97)
+    params, idx = _cells(xf, cell, seed + tseed, 5)
+    for k in range(3):
+        p = params[k]
+        present = (p[0] < dens)[None, :]
+        centre = (idx[k] + 0.5 + 0.5 * (p[1] - 0.5)) * cell
+        height_t = (scale * (0.55 + 0.7 * p[2]))[None, :]
+        conifer = (p[3] < 0.35 + 0.4 * dens)[None, :]
+        dx = np.abs(xf - centre)[None, :]
+        rel = yf / height_t
+        cone = (rel >= 0) & (rel <= 1) & (dx < 0.22 * height_t * (1 - rel) + 0.01)
+        crown = ((dx / (0.34 * height_t)) ** 2 + ((rel - 0.62) / 0.38) ** 2) < 1
+        trunk = (dx < 0.03 * scale) & (rel >= -0.02) & (rel < 0.45)
+        tree = present & np.where(conifer, cone, crown)
+        c.paint(present & trunk & ~tree, TRUNK, xf[None, :], yf, rows=rows)
+        kind = np.where(conifer, CONIFER, DECIDUOUS).astype(np.uint8)
+        c.paint(tree, kind, xf[None, :], yf, p[4][None, :], rows=rows)
+
+
+def _paint_near_row(c, seed):
+    """Boulders and houses on the near row (houses mostly in towns)."""
     s_h = float(_speed(_HOUSE_BASE))
-    rows = rows_between(_HOUSE_BASE - 0.85 * s_h, _HOUSE_BASE + 0.05 * s_h)
-    xh = position + col[0] / s_h
-    yh = (_HOUSE_BASE - v[rows]) / s_h
+    rows = c.rows_between(_HOUSE_BASE - 0.85 * s_h, _HOUSE_BASE + 0.05 * s_h)
+    xh = c.position + c.col[0] / s_h
+    yh = (_HOUSE_BASE - c.v[rows]) / s_h
     town = _region(xh, seed)[3]
     params, idx = _cells(xh, 0.7, seed + 6, 5)
     for k in range(3):
@@ -300,49 +329,54 @@ def _render_scene(position, height, width, seed):
         rx = (0.06 + 0.12 * p[2])[None, :]
         ry = rx * (0.55 + 0.4 * p[3])[None, :]
         inside = ((dx / rx) ** 2 + ((yh + 0.02) / ry) ** 2 < 1) & (yh >= -0.04)
-        paint(rock & inside, ROCK, xh[None, :], yh, p[4][None, :], rows=rows)
+        c.paint(rock & inside, ROCK, xh[None, :], yh, p[4][None, :], rows=rows)
     params, idx = _cells(xh, 1.5, seed + 7, 6)
     for k in range(3):
-        p = params[k]
-        present = (p[0] < 0.04 + 0.85 * town)[None, :]
-        half = (0.28 + 0.22 * p[2])[None, :]
-        wall_h = (0.28 + 0.22 * p[3])[None, :]
-        roof_h = (0.14 + 0.16 * p[4])[None, :]
-        dx = (xh - (idx[k] + 0.5 + 0.3 * (p[1] - 0.5)) * 1.5)[None, :]
-        adx = np.abs(dx)
-        in_wall = present & (adx < half) & (yh >= 0) & (yh < wall_h)
-        roof_rel = (yh - wall_h) / roof_h
-        in_roof = present & (roof_rel >= 0) & (roof_rel < 1) & (adx < (half + 0.05) * (1 - roof_rel))
-        # a row of windows on the wall, each lit or not at night (its own hash)
-        column = np.floor((dx + half) / 0.2)
-        wx = dx + half - column * 0.2
-        wy = yh / wall_h
-        window = in_wall & (wx > 0.07) & (wx < 0.15) & (wy > 0.35) & (wy < 0.78) & (adx < half - 0.06)
-        paint(in_wall, WALL, dx, yh, p[5][None, :], rows=rows)
-        lit = hash01(column.astype(np.int64), idx[k][None, :], seed + 8)
-        paint(window, WINDOW, dx, yh, lit, rows=rows)
-        paint(in_roof, ROOF, dx, yh, p[5][None, :], rows=rows)
+        _paint_house(c, seed, params[k], idx[k], xh, yh, town, rows)
 
+
+def _paint_house(c, seed, p, idx, xh, yh, town, rows):
+    """The house of one cell (if its hash puts one there): wall, windows (each lit or not
+    at night, its own hash) and roof."""
+    present = (p[0] < 0.04 + 0.85 * town)[None, :]
+    half = (0.28 + 0.22 * p[2])[None, :]
+    wall_h = (0.28 + 0.22 * p[3])[None, :]
+    roof_h = (0.14 + 0.16 * p[4])[None, :]
+    dx = (xh - (idx + 0.5 + 0.3 * (p[1] - 0.5)) * 1.5)[None, :]
+    adx = np.abs(dx)
+    in_wall = present & (adx < half) & (yh >= 0) & (yh < wall_h)
+    roof_rel = (yh - wall_h) / roof_h
+    in_roof = present & (roof_rel >= 0) & (roof_rel < 1) & (adx < (half + 0.05) * (1 - roof_rel))
+    column = np.floor((dx + half) / 0.2)
+    wx = dx + half - column * 0.2
+    wy = yh / wall_h
+    window = in_wall & (wx > 0.07) & (wx < 0.15) & (wy > 0.35) & (wy < 0.78) & (adx < half - 0.06)
+    c.paint(in_wall, WALL, dx, yh, p[5][None, :], rows=rows)
+    lit = hash01(column.astype(np.int64), idx[None, :], seed + 8)
+    c.paint(window, WINDOW, dx, yh, lit, rows=rows)
+    c.paint(in_roof, ROOF, dx, yh, p[5][None, :], rows=rows)
+
+
+def _scene(c, seed):
+    """The :class:`_Scene` of a painted canvas: texture (smooth noise plus a grain fixed to
+    the world, per material frequencies), upper surfaces (pixels whose neighbour a little
+    above is of another material) and haze."""
     scene = _Scene()
-    scene.material = mat
-    scene.x = X
-    scene.y = Y
-    scene.obj = obj
-    scene.altitude = altitude
-    # texture: smooth noise plus a grain fixed to the world, per material frequencies
+    mat = scene.material = c.mat
+    scene.x, scene.y, scene.obj, scene.altitude = c.X, c.Y, c.obj, c.altitude
     freq = _TEX_FREQ[mat]
-    fx, fy = X * freq[..., 0], Y * freq[..., 1] + mat * 13.0
+    fx, fy = c.X * freq[..., 0], c.Y * freq[..., 1] + mat * 13.0
     grain = hash01(np.floor(fx * 6.0), np.floor(fy * 6.0), seed + 19)
     scene.tex = 0.85 * fbm(fx, fy, seed + 20, octaves=2) + 0.15 * grain
-    # upper surfaces: pixels whose neighbour a little above is of another material
-    k = max(1, round(0.018 * h))
+    k = max(1, round(0.018 * c.h))
     above = np.empty_like(mat)
     above[:k] = 255
     above[k:] = mat[:-k]
     scene.upper = _CATCHES_SNOW[mat] & (above != mat)
     haze = _HAZE[mat]
     on_ground = _ON_GROUND[mat]
-    haze[on_ground] += np.broadcast_to(np.clip(0.25 - (v - _HORIZON), 0, 0.25), shape)[on_ground]
+    haze[on_ground] += np.broadcast_to(np.clip(0.25 - (c.v - _HORIZON), 0, 0.25),
+                                       c.shape)[on_ground]
     scene.haze = haze
     return scene
 
@@ -379,15 +413,27 @@ def _coarse(field_fn, scene, mask=None, factor=4):
 
 
 def _colour(scene, condition, seed):
-    mat = scene.material
-    tex = scene.tex
+    """The frame of ``scene`` under ``condition``: palette, then sky, houses, foliage,
+    water, snow, and the light (cloud shadows, haze and the condition's look), in order."""
     cseed = seed * 31 + CONDITIONS.index(condition) * 1009 + 17
     lut, c0, c1 = _LUTS[condition]
-    level = np.minimum((tex * _LEVELS).astype(np.intp), _LEVELS - 1)
-    img = np.take(lut.reshape(-1, 3), mat.astype(np.intp) * _LEVELS + level, axis=0)
+    level = np.minimum((scene.tex * _LEVELS).astype(np.intp), _LEVELS - 1)
+    img = np.take(lut.reshape(-1, 3), scene.material.astype(np.intp) * _LEVELS + level, axis=0)
+    _colour_sky(img, scene, condition, cseed, c0, c1)
+    sky_mean = c0[SKY] * 0.8 + c1[SKY] * 0.2
+    _colour_houses(img, scene)
+    _colour_foliage(img, scene, condition, seed, sky_mean)
+    if condition != "winter":  # open water reflects the sky; winter ice: palette and snow
+        water = scene.material == WATER
+        img[water] = img[water] * 0.7 + sky_mean * 0.3
+    _colour_snow(img, scene, condition, cseed)
+    _colour_light(img, scene, condition, cseed)
+    return img
 
-    # sky: clouds that differ with the weather of every condition
-    sky = mat == SKY
+
+def _colour_sky(img, scene, condition, cseed, c0, c1):
+    """Clouds that differ with the weather of every condition."""
+    sky = scene.material == SKY
     if sky.any():
         cloud = _coarse(lambda x, y: fbm(x * 2.2 + cseed % 97, y * 7.0, cseed + 1, octaves=4),
                         scene, sky, factor=4)
@@ -395,9 +441,11 @@ def _colour(scene, condition, seed):
         amount = np.clip((cloud - cover[condition]) * 3.5, 0, 1)[:, None]
         base = c0[SKY] + (c1[SKY] - c0[SKY]) * (0.35 * scene.y[sky] / _HORIZON)[:, None]
         img[sky] = base * (1 - amount) + c1[SKY] * amount
-    sky_mean = c0[SKY] * 0.8 + c1[SKY] * 0.2
 
-    # walls: the paint of every house; roofs of two kinds
+
+def _colour_houses(img, scene):
+    """Walls: the paint of every house; roofs of two kinds."""
+    mat, tex = scene.material, scene.tex
     wall = mat == WALL
     if wall.any():
         wid = np.minimum((scene.obj[wall] * len(_WALLS)).astype(int), len(_WALLS) - 1)
@@ -405,8 +453,11 @@ def _colour(scene, condition, seed):
         roof = (mat == ROOF) & (scene.obj > 0.6)
         img[roof] = np.float32([0.45, 0.2, 0.16]) * (0.8 + 0.3 * tex[roof])[:, None]
 
-    # foliage: per-tree tint; autumn colours; bare winter branches with the sky behind
-    leaf = mat == DECIDUOUS
+
+def _colour_foliage(img, scene, condition, seed, sky_mean):
+    """Per-tree tint; autumn colours; bare winter branches with the sky behind."""
+    tex = scene.tex
+    leaf = scene.material == DECIDUOUS
     o = scene.obj[leaf]
     if condition == "fall":
         hues = np.array(_rgb("c4431a", "e09b2d", "d8c23a", "8a6a2a", "5f7a2a"), np.float32)
@@ -420,12 +471,10 @@ def _colour(scene, condition, seed):
             leaves[(o > 0.8) & (tex[leaf] > 0.62)] = (0.93, 0.86, 0.9)  # blossom
         img[leaf] = leaves
 
-    # open water reflects the sky; winter ice comes from the palette and the snow below
-    if condition != "winter":
-        water = mat == WATER
-        img[water] = img[water] * 0.7 + sky_mean * 0.3
 
-    # snow: condition-specific patches, more on upper surfaces, by altitude on mountains
+def _colour_snow(img, scene, condition, cseed):
+    """Condition-specific patches, more on upper surfaces, by altitude on mountains."""
+    mat, tex = scene.material, scene.tex
     cover_m = np.zeros(_N_MATERIALS, np.float32)
     for m, c in _SNOW_COVER[condition].items():
         cover_m[m] = c
@@ -447,16 +496,19 @@ def _colour(scene, condition, seed):
     where = np.flatnonzero(cand.ravel())[snow]
     img.reshape(-1, 3)[where] = _SNOW[0] + (_SNOW[1] - _SNOW[0]) * tone
 
-    # shadows of clouds drifting over the land (their own pattern in every condition)
+
+def _colour_light(img, scene, condition, cseed):
+    """Shadows of clouds drifting over the land (their own pattern in every condition),
+    aerial perspective, then the global look of the condition as one affine map; at night
+    the train's lights falling off with depth, and lit windows."""
+    mat = scene.material
     hz = scene.haze
     light = 1.0 - hz
     shadow = _SHADOW[condition]
     if shadow:
         dark = _coarse(lambda x, y: fbm(x * 0.35 + cseed % 83, y * 0.35, cseed + 3, octaves=2),
                        scene, factor=4)
-        light *= np.where(sky, 1.0, 1.0 - shadow * np.clip((dark - 0.45) * 4.0, 0, 1))
-
-    # aerial perspective, then the global look of the condition, as one affine map
+        light *= np.where(mat == SKY, 1.0, 1.0 - shadow * np.clip((dark - 0.45) * 4.0, 0, 1))
     gain, tint, contrast, haze_hex, _ = _LOOK[condition]
     cg = np.float32(contrast) * gain * np.asarray(tint, np.float32)
     haze_c = np.array(_rgb(haze_hex)[0], np.float32)
@@ -465,13 +517,12 @@ def _colour(scene, condition, seed):
     img -= 0.5
     img *= cg
     img += 0.5 * gain * np.asarray(tint, np.float32)
-    if condition == "night":  # the train's lights fall off with depth; lit windows
+    if condition == "night":
         img *= np.exp(-7.0 * hz - 3.0 * np.clip(0.85 - _ROWS(mat.shape[0]), 0, 1))[..., None]
         win = mat == WINDOW
         lit = (scene.obj[win] > 0.35)[:, None]
-        glow = np.float32([1.0, 0.78, 0.45]) * (0.7 + 0.3 * tex[win])[:, None]
+        glow = np.float32([1.0, 0.78, 0.45]) * (0.7 + 0.3 * scene.tex[win])[:, None]
         img[win] = np.where(lit, glow, img[win])
-    return img
 
 
 @functools.lru_cache(maxsize=1)
@@ -545,6 +596,19 @@ def _check_seed(random_state):
     )
 
 
+@validate_params(
+    {
+        "n_frames": [Interval(numbers.Integral, 1, None, closed="left")],
+        "image_size": [tuple, list],
+        "conditions": [str, tuple, list],
+        "step": [Interval(numbers.Real, 0, None, closed="neither")],
+        "traversal": [numbers.Integral],
+        "misalignment": [Interval(numbers.Real, 0, None, closed="left")],
+        "random_state": [None, numbers.Integral, np.random.RandomState, np.random.Generator],
+        "lazy": ["boolean"],
+    },
+    prefer_skip_nested_validation=True,
+)
 def make_route(
     n_frames=200,
     image_size=(120, 214),
@@ -606,12 +670,9 @@ def make_route(
     >>> summer.shape, bool((summer != winter).any())
     ((48, 85, 3), True)
     """
-    if not isinstance(n_frames, numbers.Integral) or n_frames < 1:
-        raise ValueError(f"n_frames must be a positive integer, got {n_frames!r}")
-    try:
-        h, w = (int(s) for s in image_size)
-    except (TypeError, ValueError):
-        raise ValueError(f"image_size must be (height, width), got {image_size!r}") from None
+    from .._validation import check_size  # (_validation imports this package)
+
+    h, w = check_size(image_size, "image_size")
     if h < 8 or w < 8:
         raise ValueError(f"image_size must be at least (8, 8), got {(h, w)}")
     if isinstance(conditions, str):
@@ -622,10 +683,6 @@ def make_route(
         raise ValueError(
             f"conditions must be distinct names from {CONDITIONS}, got {conditions!r}"
         )
-    if not step > 0:
-        raise ValueError(f"step must be positive, got {step!r}")
-    if not misalignment >= 0:
-        raise ValueError(f"misalignment must be >= 0, got {misalignment!r}")
     seed = _check_seed(random_state)
     params = dict(
         image_size=(h, w), step=float(step), seed=seed, traversal=int(traversal),
