@@ -185,7 +185,6 @@ def _cmd_evaluate(args):
     from ._io import check_file_path, write_bytes_atomic
     from .datasets import load_sequence
     from .metrics import aligned_evaluation
-    from .place_recognition import BriefGist, FabMap, SeqSLAM
 
     if args.out:
         try:
@@ -198,59 +197,77 @@ def _cmd_evaluate(args):
                          f"{args.database} holds {len(database)}: evaluate matches query i "
                          "against database frame i (aligned sequences)")
     way = args.translate if args.model else None
-    axis = args.enhance if args.enhance != "predicted" else (way or "database")
-    matcher = {"seqslam": lambda: SeqSLAM(ds=args.ds, enhance=axis, n_jobs=args.n_jobs),
-               "brief-gist": BriefGist,
-               "fabmap": lambda: FabMap(random_state=args.seed)}[args.matcher]()
+    matcher = _evaluation_matcher(args, way)
     direct = aligned_evaluation(matcher, database, queries, args.tolerance)
     result = {"matcher": args.matcher, "params": dict(matcher.get_params()),
               "database": str(args.database), "queries": str(args.queries),
               "model": args.model, "tolerance": args.tolerance, **_metrics(direct)}
-    what = "direct"
     if args.model:
-        from ._prediction_folder import file_sha256, predict_folder
-        from .persistence import load
-
-        source = args.queries if way == "queries" else args.database
-        predicted_dir = Path(args.predictions) if args.predictions else Path(
-            (args.out or "evaluation.json") + ".predicted")
-        for name, folder in (("--database", args.database), ("--queries", args.queries)):
-            if predicted_dir.resolve() == Path(folder).resolve():
-                raise ValueError(f"--predictions {predicted_dir} is the {name} folder")
-        _, _, targets = predict_folder(load(args.model), args.model, source, predicted_dir,
-                                       n_jobs=args.n_jobs, quiet=args.quiet,
-                                       overwrite=args.overwrite)
-        predicted = load_sequence(predicted_dir)
-        position = {name: i for i, name in enumerate(predicted.names)}
-        predicted = predicted[[position[t.name] for t in targets]]  # this run's outputs only
-        if way == "queries":
-            c = aligned_evaluation(matcher, database, predicted, args.tolerance)
-        else:
-            c = aligned_evaluation(matcher, predicted, queries, args.tolerance)
-        swapped = aligned_evaluation(matcher, queries, database, args.tolerance)
-        best = max(direct[0].max_f_score(), swapped[0].max_f_score())
-        result.update(_metrics(c), translate=way, predictions=str(predicted_dir),
-                      model_sha256=file_sha256(args.model),
-                      direct=_metrics(direct), direct_swapped=_metrics(swapped),
-                      vs_best_direct=float(c[0].max_f_score() - best))
-        what = f"translated {way}"
-    print(f"{args.matcher} ({what}): max F-score {result['max_f']:.3f}, recall at 100% "
-          f"precision {result['recall_at_100']:.3f}, AUC {result['average_precision']:.3f}, "
-          f"R@1 {result['recall_at_1']:.3f}, R@5 {result['recall_at_5']:.3f} "
-          f"({len(queries)} queries, tolerance {args.tolerance} frames)")
-    if args.model:
-        print(f"direct: max F-score {result['direct']['max_f']:.3f} (database "
-              f"{args.database}), {result['direct_swapped']['max_f']:.3f} (database "
-              f"{args.queries}); prediction {result['vs_best_direct']:+.3f} over the better")
-        if result["vs_best_direct"] < 0:
-            other = "database" if way == "queries" else "queries"
-            print(f"warning: translated {way} scored below direct matching; try --translate "
-                  f"{other}, or match directly (docs/experiments.md shows when prediction "
-                  "helps)", file=sys.stderr)
+        result.update(_evaluate_prediction(args, matcher, database, queries, way, direct))
+    _print_evaluation(args, result, way, len(queries))
     if args.out:
         write_bytes_atomic(args.out, json.dumps(result, indent=1, default=str).encode())
         print(f"wrote {args.out}")
     return 0
+
+
+def _evaluation_matcher(args, way):
+    from .place_recognition import BriefGist, FabMap, SeqSLAM
+
+    axis = args.enhance if args.enhance != "predicted" else (way or "database")
+    return {"seqslam": lambda: SeqSLAM(ds=args.ds, enhance=axis, n_jobs=args.n_jobs),
+            "brief-gist": BriefGist,
+            "fabmap": lambda: FabMap(random_state=args.seed)}[args.matcher]()
+
+
+def _evaluate_prediction(args, matcher, database, queries, way, direct):
+    """The folder of ``way`` predicted with the model (reusing this model's earlier
+    predictions), matched, beside both direct baselines."""
+    from ._prediction_folder import file_sha256, predict_folder
+    from .datasets import load_sequence
+    from .metrics import aligned_evaluation
+    from .persistence import load
+
+    source = args.queries if way == "queries" else args.database
+    predicted_dir = Path(args.predictions) if args.predictions else Path(
+        (args.out or "evaluation.json") + ".predicted")
+    for name, folder in (("--database", args.database), ("--queries", args.queries)):
+        if predicted_dir.resolve() == Path(folder).resolve():
+            raise ValueError(f"--predictions {predicted_dir} is the {name} folder")
+    _, _, targets = predict_folder(load(args.model), args.model, source, predicted_dir,
+                                   n_jobs=args.n_jobs, quiet=args.quiet,
+                                   overwrite=args.overwrite)
+    predicted = load_sequence(predicted_dir)
+    position = {name: i for i, name in enumerate(predicted.names)}
+    predicted = predicted[[position[t.name] for t in targets]]  # this run's outputs only
+    if way == "queries":
+        c = aligned_evaluation(matcher, database, predicted, args.tolerance)
+    else:
+        c = aligned_evaluation(matcher, predicted, queries, args.tolerance)
+    swapped = aligned_evaluation(matcher, queries, database, args.tolerance)
+    best = max(direct[0].max_f_score(), swapped[0].max_f_score())
+    return dict(_metrics(c), translate=way, predictions=str(predicted_dir),
+                model_sha256=file_sha256(args.model), direct=_metrics(direct),
+                direct_swapped=_metrics(swapped),
+                vs_best_direct=float(c[0].max_f_score() - best))
+
+
+def _print_evaluation(args, result, way, n_queries):
+    what = f"translated {way}" if way else "direct"
+    print(f"{args.matcher} ({what}): max F-score {result['max_f']:.3f}, recall at 100% "
+          f"precision {result['recall_at_100']:.3f}, AUC {result['average_precision']:.3f}, "
+          f"R@1 {result['recall_at_1']:.3f}, R@5 {result['recall_at_5']:.3f} "
+          f"({n_queries} queries, tolerance {args.tolerance} frames)")
+    if not way:
+        return
+    print(f"direct: max F-score {result['direct']['max_f']:.3f} (database "
+          f"{args.database}), {result['direct_swapped']['max_f']:.3f} (database "
+          f"{args.queries}); prediction {result['vs_best_direct']:+.3f} over the better")
+    if result["vs_best_direct"] < 0:
+        other = "database" if way == "queries" else "queries"
+        print(f"warning: translated {way} scored below direct matching; try --translate "
+              f"{other}, or match directly (docs/experiments.md shows when prediction "
+              "helps)", file=sys.stderr)
 
 
 def _metrics(evaluation):

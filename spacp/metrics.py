@@ -120,6 +120,24 @@ def precision_recall(scores, index=None, *, tolerance=5, protocol="single", quer
     >>> c.precision.round(3).tolist(), c.recall.tolist()
     ([1.0, 1.0, 0.5, 0.667], [0.0, 0.25, 0.25, 0.5])
     """
+    scores, index = _check_pr_input(scores, index, tolerance, protocol, hard_tolerance)
+    n_q = len(scores)
+    if index is None:
+        n_db = scores.shape[1]
+    else:
+        n_db = None if database_places is None else len(database_places)
+    qp = _places(n_q, query_places, "query_places")
+    if protocol == "multi":
+        s, correct, gtp = _multi_match(scores, qp, _places(n_db, database_places,
+                                                           "database_places"),
+                                       tolerance, hard_tolerance)
+    else:
+        s, correct, gtp = _single_match(scores, index, qp, n_db, database_places, tolerance)
+    return _curve(s, correct, gtp)
+
+
+def _check_pr_input(scores, index, tolerance, protocol, hard_tolerance):
+    """The checked scores (float64) and candidate indices of :func:`precision_recall`."""
     if protocol not in ("single", "multi"):
         raise ValueError(f"protocol must be 'single' or 'multi', got {protocol!r}")
     _check_tolerance(tolerance, "tolerance")
@@ -133,51 +151,55 @@ def precision_recall(scores, index=None, *, tolerance=5, protocol="single", quer
     scores = scores.astype(np.float64)
     if scores.size == 0:
         raise ValueError(f"scores is empty (shape {scores.shape}): no query to evaluate")
-
     if index is None:
         if scores.ndim != 2:
             raise ValueError(f"scores must be an (n_query, n_database) matrix, got shape {scores.shape}")
-        n_q, n_db = scores.shape
-    else:
-        if protocol == "multi":
-            raise ValueError("the multi-match protocol needs the similarity matrix, not one candidate per query")
-        index = np.asarray(index)
-        if index.dtype.kind not in "iu":
-            raise ValueError(f"index must hold integer database indices, got dtype "
-                             f"{index.dtype}")
-        if scores.ndim != 1 or index.shape != scores.shape:
-            raise ValueError(f"scores and index must be 1-D of the same length, got {scores.shape} and {index.shape}")
-        n_q = len(scores)
-        n_db = None if database_places is None else len(database_places)
-    qp = _places(n_q, query_places, "query_places")
+        return scores, None
     if protocol == "multi":
+        raise ValueError("the multi-match protocol needs the similarity matrix, not one candidate per query")
+    index = np.asarray(index)
+    if index.dtype.kind not in "iu":
+        raise ValueError(f"index must hold integer database indices, got dtype {index.dtype}")
+    if scores.ndim != 1 or index.shape != scores.shape:
+        raise ValueError(f"scores and index must be 1-D of the same length, got {scores.shape} and {index.shape}")
+    return scores, index
+
+
+def _multi_match(scores, qp, dp, tolerance, hard_tolerance):
+    """Every (query, database) score: correct within ``hard_tolerance``, ignored between
+    it and ``tolerance``; every true pair counts in the recall."""
+    dist = np.abs(qp[:, None] - dp[None, :])
+    hard = dist <= hard_tolerance
+    ignore = (dist <= tolerance) & ~hard
+    valid = ~np.isnan(scores) & ~ignore
+    return scores[valid], hard[valid], int(hard.sum())
+
+
+def _single_match(scores, index, qp, n_db, database_places, tolerance):
+    """Every query's best candidate: correct within ``tolerance``; every query with a true
+    match counts in the recall, with or without a candidate."""
+    n_q = len(qp)
+    if index is None:
         dp = _places(n_db, database_places, "database_places")
-        dist = np.abs(qp[:, None] - dp[None, :])
-        hard = dist <= hard_tolerance
-        ignore = (dist <= tolerance) & ~hard
-        valid = ~np.isnan(scores) & ~ignore
-        s = scores[valid]
-        correct = hard[valid]
-        gtp = int(hard.sum())
+        has = ~np.isnan(scores).all(axis=1)
+        best = np.zeros(n_q, dtype=np.int64)
+        best[has] = np.nanargmax(scores[has], axis=1)
+        s_all = np.full(n_q, np.nan)
+        s_all[has] = scores[has, best[has]]
     else:
-        if index is None:
-            dp = _places(n_db, database_places, "database_places")
-            has = ~np.isnan(scores).all(axis=1)
-            best = np.zeros(n_q, dtype=np.int64)
-            best[has] = np.nanargmax(scores[has], axis=1)
-            s_all = np.full(n_q, np.nan)
-            s_all[has] = scores[has, best[has]]
-        else:
-            has = ~np.isnan(scores)
-            best = np.where(has, index, 0).astype(np.int64)
-            s_all = scores
-            dp = np.arange(max(int(best.max()) + 1, n_q)) if database_places is None else np.asarray(database_places)
-            if has.any() and (best[has].min() < 0 or best[has].max() >= len(dp)):
-                raise ValueError("a candidate index lies outside the database")
-        s = s_all[has]
-        correct = np.abs(qp[has] - dp[best[has]]) <= tolerance
-        # every query with a true match counts, with or without a candidate
-        gtp = int((np.abs(qp[:, None] - dp[None, :]) <= tolerance).any(axis=1).sum())
+        has = ~np.isnan(scores)
+        best = np.where(has, index, 0).astype(np.int64)
+        s_all = scores
+        dp = np.arange(max(int(best.max()) + 1, n_q)) if database_places is None else np.asarray(database_places)
+        if has.any() and (best[has].min() < 0 or best[has].max() >= len(dp)):
+            raise ValueError("a candidate index lies outside the database")
+    correct = np.abs(qp[has] - dp[best[has]]) <= tolerance
+    gtp = int((np.abs(qp[:, None] - dp[None, :]) <= tolerance).any(axis=1).sum())
+    return s_all[has], correct, gtp
+
+
+def _curve(s, correct, gtp):
+    """The precision-recall curve of scored decisions, one point per distinct score."""
     order = np.argsort(-s, kind="stable")
     s, correct = s[order], correct[order]
     tp = np.cumsum(correct)

@@ -253,19 +253,9 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         self.node_centers_ = np.asarray(centres, np.float32)
         self.node_first_child_ = np.asarray(first_child, np.int64)
         self.node_n_children_ = np.asarray(n_children, np.int64)
-        # words: the leaves, numbered depth-first
-        word = np.full(len(centres), -1, np.int32)
-        stack, n_words = [0], 0
-        while stack:
-            node = stack.pop()
-            if self.node_n_children_[node] == 0:
-                word[node] = n_words
-                n_words += 1
-            else:
-                f, n = self.node_first_child_[node], self.node_n_children_[node]
-                stack.extend(range(f + n - 1, f - 1, -1))
-        self.node_word_ = word
-        self.n_words_ = n_words
+        self.node_word_ = _number_leaves(self.node_first_child_, self.node_n_children_)
+        self.n_words_ = int(self.node_word_.max()) + 1
+        word = self.node_word_
         leaves = np.flatnonzero(word >= 0)
         self.cluster_centers_ = self.node_centers_[leaves[np.argsort(word[leaves])]]
 
@@ -404,6 +394,21 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         # transform gives word indices (int32), not features in the input's float dtype
         tags.transformer_tags.preserves_dtype = []
         return tags
+
+
+def _number_leaves(first_child, n_children):
+    """The word of every node: the leaves numbered depth-first, -1 inside."""
+    word = np.full(len(n_children), -1, np.int32)
+    stack, n_words = [0], 0
+    while stack:
+        node = stack.pop()
+        if n_children[node] == 0:
+            word[node] = n_words
+            n_words += 1
+        else:
+            f, n = first_child[node], n_children[node]
+            stack.extend(range(f + n - 1, f - 1, -1))
+    return word
 
 
 def quantiser(vocabulary):

@@ -86,70 +86,11 @@ class ChowLiuTree(BaseEstimator):
         self
         """
         self._validate_params()
-        Z = np.asarray(Z)
-        if Z.ndim != 2 or len(Z) < 2:
-            raise ValueError(f"Z must be (n_images >= 2, n_words) binary observations, got {Z.shape}")
-        if Z.dtype != bool:
-            if Z.dtype.kind not in "iuf":
-                raise ValueError(f"Z must hold binary observations, got dtype {Z.dtype}")
-            bad = Z[(Z != 0) & (Z != 1)]
-            if bad.size:
-                raise ValueError(f"Z must hold binary observations (bool, or 0 and 1), got "
-                                 f"{bad[0].item()!r}")
-        Z = Z.astype(np.float64)
-        n, v = Z.shape
-        n1 = Z.sum(axis=0)
-        marginal = 0.98 * n1 / n + 0.01
-        N11 = Z.T @ Z
-        N10 = n1[:, None] - N11
-        N01 = n1[None, :] - N11
-        N00 = n - N11 - N10 - N01
-        pa = np.stack([1 - marginal, marginal])  # P(z=0), P(z=1)
-        mi = np.zeros((v, v))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            for za, zb, N in ((1, 1, N11), (1, 0, N10), (0, 1, N01), (0, 0, N00)):
-                P = N / n
-                term = P * np.log(P / (pa[za][:, None] * pa[zb][None, :]))
-                mi += np.where(P > 0, term, 0.0)
-        np.fill_diagonal(mi, 0.0)
-        self.mutual_information_ = mi
-        self.marginal_ = marginal
-        strong = np.triu(mi >= self.lower_info_bound, 1) & (mi > 0)
-        graph = sparse.csr_matrix((-mi[strong], np.nonzero(strong)), shape=(v, v))
-        mst = minimum_spanning_tree(graph)
-        mst = (mst + mst.T).tocsr()
-        parent = np.full(v, -1, dtype=np.int64)
-        if mst.nnz:
-            coo = sparse.triu(mst).tocoo()
-            strongest = np.argmin(coo.data)  # the most negative weight: the largest MI
-            root = int(min(coo.row[strongest], coo.col[strongest]))
-            seen = np.zeros(v, bool)
-            # orient every component of the forest away from its root (the main root first)
-            order = [root] + [int(r) for r in np.unique(coo.row)] + [int(c) for c in np.unique(coo.col)]
-            for r in order:
-                if seen[r]:
-                    continue
-                nodes, preds = breadth_first_order(mst, r, directed=False, return_predecessors=True)
-                seen[nodes] = True
-                for node in nodes:
-                    if preds[node] >= 0:
-                        parent[node] = preds[node]
-            self.root_ = root
-        else:
-            self.root_ = 0
-        self.parent_ = parent
-        # P(z_q = 1 | z_parent = s), s = 0, 1, smoothed
-        cond = np.empty((v, 2))
-        has = parent >= 0
-        p = parent[has]
-        q = np.flatnonzero(has)
-        for s in (0, 1):
-            zp = Z[:, p] if s == 1 else 1 - Z[:, p]
-            total = zp.sum(axis=0)
-            count = (zp * Z[:, q]).sum(axis=0)
-            cond[has, s] = np.where(total > 0, 0.98 * count / np.maximum(total, 1) + 0.01, 0.01)
-        cond[~has, 0] = cond[~has, 1] = marginal[~has]
-        self.p_given_parent_ = cond
+        Z = _check_binary(Z)
+        self.mutual_information_, self.marginal_ = _mutual_information(Z)
+        self.parent_, self.root_ = _chow_liu_forest(self.mutual_information_,
+                                                    self.lower_info_bound)
+        self.p_given_parent_ = _conditionals(Z, self.parent_, self.marginal_)
         return self
 
     def edges(self):
@@ -157,6 +98,85 @@ class ChowLiuTree(BaseEstimator):
         check_is_fitted(self, "parent_")
         child = np.flatnonzero(self.parent_ >= 0)
         return np.stack([self.parent_[child], child], axis=1)
+
+
+def _check_binary(Z):
+    """Binary observations (n_images >= 2, n_words) as float64, or a ValueError."""
+    Z = np.asarray(Z)
+    if Z.ndim != 2 or len(Z) < 2:
+        raise ValueError(f"Z must be (n_images >= 2, n_words) binary observations, got {Z.shape}")
+    if Z.dtype != bool:
+        if Z.dtype.kind not in "iuf":
+            raise ValueError(f"Z must hold binary observations, got dtype {Z.dtype}")
+        bad = Z[(Z != 0) & (Z != 1)]
+        if bad.size:
+            raise ValueError(f"Z must hold binary observations (bool, or 0 and 1), got "
+                             f"{bad[0].item()!r}")
+    return Z.astype(np.float64)
+
+
+def _mutual_information(Z):
+    """The mutual information of every pair of words (smoothed marginals), and the
+    marginals."""
+    n, v = Z.shape
+    n1 = Z.sum(axis=0)
+    marginal = 0.98 * n1 / n + 0.01
+    N11 = Z.T @ Z
+    N10 = n1[:, None] - N11
+    N01 = n1[None, :] - N11
+    N00 = n - N11 - N10 - N01
+    pa = np.stack([1 - marginal, marginal])  # P(z=0), P(z=1)
+    mi = np.zeros((v, v))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for za, zb, N in ((1, 1, N11), (1, 0, N10), (0, 1, N01), (0, 0, N00)):
+            P = N / n
+            term = P * np.log(P / (pa[za][:, None] * pa[zb][None, :]))
+            mi += np.where(P > 0, term, 0.0)
+    np.fill_diagonal(mi, 0.0)
+    return mi, marginal
+
+
+def _chow_liu_forest(mi, lower_info_bound):
+    """The maximum spanning forest of the pairs with at least ``lower_info_bound`` mutual
+    information, every component oriented away from its root (the main root, the end of the
+    strongest edge, first): (parent of every word or -1, the main root)."""
+    v = len(mi)
+    strong = np.triu(mi >= lower_info_bound, 1) & (mi > 0)
+    graph = sparse.csr_matrix((-mi[strong], np.nonzero(strong)), shape=(v, v))
+    mst = minimum_spanning_tree(graph)
+    mst = (mst + mst.T).tocsr()
+    parent = np.full(v, -1, dtype=np.int64)
+    if not mst.nnz:
+        return parent, 0
+    coo = sparse.triu(mst).tocoo()
+    strongest = np.argmin(coo.data)  # the most negative weight: the largest MI
+    root = int(min(coo.row[strongest], coo.col[strongest]))
+    seen = np.zeros(v, bool)
+    order = [root] + [int(r) for r in np.unique(coo.row)] + [int(c) for c in np.unique(coo.col)]
+    for r in order:
+        if seen[r]:
+            continue
+        nodes, preds = breadth_first_order(mst, r, directed=False, return_predecessors=True)
+        seen[nodes] = True
+        for node in nodes:
+            if preds[node] >= 0:
+                parent[node] = preds[node]
+    return parent, root
+
+
+def _conditionals(Z, parent, marginal):
+    """P(z_q = 1 | z_parent = s) for s = 0, 1, smoothed (a root: its marginal)."""
+    cond = np.empty((Z.shape[1], 2))
+    has = parent >= 0
+    p = parent[has]
+    q = np.flatnonzero(has)
+    for s in (0, 1):
+        zp = Z[:, p] if s == 1 else 1 - Z[:, p]
+        total = zp.sum(axis=0)
+        count = (zp * Z[:, q]).sum(axis=0)
+        cond[has, s] = np.where(total > 0, 0.98 * count / np.maximum(total, 1) + 0.01, 0.01)
+    cond[~has, 0] = cond[~has, 1] = marginal[~has]
+    return cond
 
 
 def _word_tables(tree, p_z_given_e, p_z_given_not_e):
