@@ -5,7 +5,7 @@ import numbers
 
 import numpy as np
 from scipy import sparse
-from sklearn.base import BaseEstimator
+from sklearn.base import BaseEstimator, _fit_context
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted
 
@@ -133,6 +133,7 @@ class TranslationDictionary(BaseEstimator):
         self.mass = mass
         self.n_jobs = n_jobs
 
+    @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, source_word_maps, target_word_maps, source_centers=None, target_centers=None):
         """Count the pixel co-occurrences of source and target words over aligned pairs.
 
@@ -158,7 +159,6 @@ class TranslationDictionary(BaseEstimator):
         ...                             [WordMap(seg, np.array([0, 1]), 2)]).counts_.nnz
         2
         """
-        self._validate_params()
         src, dst = list(source_word_maps), list(target_word_maps)
         if not src:
             raise ValueError("no word maps to count: source_word_maps is empty")

@@ -4,7 +4,7 @@ import os
 
 import numpy as np
 from joblib import effective_n_jobs
-from sklearn.base import BaseEstimator, TransformerMixin, clone
+from sklearn.base import BaseEstimator, TransformerMixin, _fit_context, clone
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import HasMethods
 from sklearn.utils.validation import check_is_fitted
@@ -260,6 +260,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         return state
 
     # ----------------------------------------------------------------------------- fit
+    @_fit_context(prefer_skip_nested_validation=False)
     def fit(self, X, y):
         """Learn vocabularies and dictionary from pixel-aligned image pairs.
 
@@ -286,7 +287,6 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         >>> acp.fit(X, [1 - x for x in X]).vocabulary_target_.n_words_ <= 4
         True
         """
-        self._validate_params()
         src, single = check_images(X, "X")
         dst, _ = check_images(y, "y")
         if single:

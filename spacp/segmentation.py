@@ -16,7 +16,7 @@ import numbers
 
 import cv2
 import numpy as np
-from sklearn.base import BaseEstimator, TransformerMixin
+from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
 from sklearn.utils._param_validation import Interval, StrOptions
 
 from . import _slic
@@ -194,6 +194,7 @@ class SuperpixelSegmenter(TransformerMixin, BaseEstimator):
         self.n_jobs = n_jobs
         self.verbose = verbose
 
+    @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, X=None, y=None):
         """Validate the parameters (nothing is learned); returns self.
 
@@ -211,7 +212,6 @@ class SuperpixelSegmenter(TransformerMixin, BaseEstimator):
         >>> SuperpixelSegmenter(n_segments=50).fit().n_segments
         50
         """
-        self._validate_params()
         return self
 
     def transform(self, X):

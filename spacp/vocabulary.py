@@ -13,7 +13,7 @@ import numbers
 
 import numpy as np
 from scipy import sparse
-from sklearn.base import BaseEstimator, TransformerMixin
+from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import check_is_fitted
@@ -147,6 +147,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         return np.ascontiguousarray(D, dtype=np.float32), features
 
     # ---------------------------------------------------------------------------- fit
+    @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, X, y=None):
         """Build the tree from descriptors; with segmentations, also the word patches.
 
@@ -170,6 +171,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         self._fit(X)
         return self
 
+    @_fit_context(prefer_skip_nested_validation=True)
     def fit_transform(self, X, y=None):
         """Fit, and return the training superpixels' words (as :meth:`transform` would).
 
@@ -202,7 +204,6 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         return maps[0] if isinstance(X, SuperpixelFeatures) else maps
 
     def _fit(self, X):
-        self._validate_params()
         D, features = self._split(X, reset=True)
         self._build_tree(D)
         words = self._descend(D)

@@ -3,7 +3,7 @@
 from dataclasses import dataclass
 
 import numpy as np
-from sklearn.base import BaseEstimator
+from sklearn.base import BaseEstimator, _fit_context
 from sklearn.utils.validation import check_is_fitted
 
 from .._parallel import parallel_map
@@ -122,6 +122,7 @@ class PlaceMatcher(BaseEstimator):
             query_features = query_features.astype(db.dtype)
         return np.ascontiguousarray(query_features)
 
+    @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, X, y=None):
         """Store the database: its features are computed once.
 
@@ -135,7 +136,6 @@ class PlaceMatcher(BaseEstimator):
         -------
         self
         """
-        self._validate_params()
         images, _ = check_images(X, "X")
         self.database_features_ = self._chunked_features(images)
         self.n_database_ = len(images)

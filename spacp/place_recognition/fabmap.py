@@ -28,10 +28,10 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree
 from scipy.special import logsumexp
-from sklearn.base import BaseEstimator
+from sklearn.base import BaseEstimator, _fit_context
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import Interval, StrOptions
-from sklearn.utils.validation import check_is_fitted
+from sklearn.utils.validation import check_is_fitted, validate_data
 
 from .._pixels import to_uint8
 from .._validation import check_images
@@ -73,6 +73,7 @@ class ChowLiuTree(BaseEstimator):
     def __init__(self, lower_info_bound=0.0005):
         self.lower_info_bound = lower_info_bound
 
+    @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, Z, y=None):
         """Learn the tree from binary observations ``Z`` of shape (n_images, n_words).
 
@@ -85,8 +86,7 @@ class ChowLiuTree(BaseEstimator):
         -------
         self
         """
-        self._validate_params()
-        Z = _check_binary(Z)
+        Z = _check_binary(validate_data(self, Z, dtype=None, ensure_min_samples=2))
         self.mutual_information_, self.marginal_ = _mutual_information(Z)
         self.parent_, self.root_ = _chow_liu_forest(self.mutual_information_,
                                                     self.lower_info_bound)
@@ -101,10 +101,7 @@ class ChowLiuTree(BaseEstimator):
 
 
 def _check_binary(Z):
-    """Binary observations (n_images >= 2, n_words) as float64, or a ValueError."""
-    Z = np.asarray(Z)
-    if Z.ndim != 2 or len(Z) < 2:
-        raise ValueError(f"Z must be (n_images >= 2, n_words) binary observations, got {Z.shape}")
+    """Binary observations (a checked 2-D array) as float64, or a ValueError."""
     if Z.dtype != bool:
         if Z.dtype.kind not in "iuf":
             raise ValueError(f"Z must hold binary observations, got dtype {Z.dtype}")
@@ -334,6 +331,7 @@ class FabMap(PlaceMatcher):
                 Z[i, self.vocabulary_.predict(d)] = True
         return Z
 
+    @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, X, y=None, training_images=None):
         """Learn vocabulary and tree (from ``training_images``, else ``X``); store ``X``.
 
@@ -348,7 +346,6 @@ class FabMap(PlaceMatcher):
         -------
         self
         """
-        self._validate_params()
         database, _ = check_images(X, "X")
         train = database if training_images is None else check_images(training_images, "training_images")[0]
         train_desc = self._sift(train)
