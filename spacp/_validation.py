@@ -174,11 +174,8 @@ def validate_descriptor_array(estimator, X, *, reset, finite):
     """A 2-D array of real descriptors through scikit-learn's own validation
     (``validate_data``: shapes, dtypes, sparse and complex input, empty data, and the
     ``n_features_in_`` of ``fit`` kept or checked), as float32 or float64."""
-    try:
-        from sklearn.utils.validation import validate_data
-    except ImportError:  # scikit-learn < 1.6
-        return estimator._validate_data(X, reset=reset, dtype=[np.float64, np.float32],
-                                        force_all_finite=finite)
+    from sklearn.utils.validation import validate_data
+
     return validate_data(estimator, X, reset=reset, dtype=[np.float64, np.float32],
                          ensure_all_finite=finite)
 

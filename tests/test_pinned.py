@@ -16,6 +16,17 @@ import pytest
 PINS = Path(__file__).parent / "data" / "pinned.json"
 
 
+def _environment():
+    """The versions the digests depend on (float rounding in numpy, OpenCV and numba)."""
+    import cv2
+    import numba
+    import scipy
+    import sklearn
+
+    return {"numpy": np.__version__, "opencv": cv2.__version__, "numba": numba.__version__,
+            "scipy": scipy.__version__, "scikit-learn": sklearn.__version__}
+
+
 def _digest(*arrays):
     h = hashlib.sha256()
     for a in arrays:
@@ -70,6 +81,9 @@ def compute():
 @pytest.mark.skipif(not PINS.exists(), reason="no pins recorded")
 def test_outputs_are_bit_identical_to_the_pinned_ones():
     expected = json.loads(PINS.read_text())
+    recorded = expected.pop("environment")
+    if recorded != _environment():  # other libraries round floats differently
+        pytest.skip(f"pins recorded with {recorded}, this is {_environment()}")
     got = compute()
     assert got.keys() == expected.keys()
     changed = [k for k in got if got[k] != expected[k]]
@@ -79,5 +93,5 @@ def test_outputs_are_bit_identical_to_the_pinned_ones():
 if __name__ == "__main__":
     result = compute()
     if "--record" in sys.argv:
-        PINS.write_text(json.dumps(result, indent=1) + "\n")
+        PINS.write_text(json.dumps({"environment": _environment(), **result}, indent=1) + "\n")
     print(json.dumps(result, indent=1))
