@@ -13,6 +13,8 @@ import os
 import statistics
 import time
 
+import numpy as np
+
 
 
 def _median_ms(function, items, repeats):
@@ -55,7 +57,9 @@ def main():
     segs = acp.segmenter_.transform(test)
     feats = [acp.descriptor_.transform(s) for s in segs]
     words = [acp.vocabulary_source_.predict(f) for f in feats]
-    mixed = acp._mixed_patches(acp.dictionary_.effective_mass())
+    patches = acp.vocabulary_target_.word_patches_  # the mixed patch of every source word
+    mixed = (acp.dictionary_.translation_matrix() @ patches.reshape(len(patches), -1)
+             ).astype(np.float32).reshape((-1,) + patches.shape[1:])
     rows = [
         ("predict (the whole frame)", _median_ms(acp.predict, test, args.repeats)),
         ("segment", _median_ms(acp.segmenter_.transform, test, args.repeats)),

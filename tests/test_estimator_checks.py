@@ -94,6 +94,8 @@ IMAGE_FORMS = {
     "check_fit_check_is_fitted": "test_unfitted_estimators_say_so",
     "check_methods_sample_order_invariance": "test_transform_is_per_image",
     "check_methods_subset_invariance": "test_transform_is_per_image",
+    "check_estimators_unfitted": "test_unfitted_estimators_say_so",
+    "check_transformers_unfitted": "test_unfitted_estimators_say_so",
     "check_estimators_empty_data_messages": "tests/test_bad_input.py (empty collections)",
     "check_estimators_nan_inf": "tests/test_bad_input.py (NaN and inf pixels)",
     "check_complex_data": "tests/test_fuzz.py (complex arrays to every entry point)",
@@ -115,6 +117,12 @@ LEFT_OUT = {
     "check_pipeline_consistency": "tests/test_predictor.py runs the predictor in a Pipeline",
     "check_fit_score_takes_y": "only the predictor has score(X, y); test_predictor tests it",
     "check_array_api_input": "array API namespaces (CuPy, torch): spacp computes on NumPy",
+    "check_fit1d": "1-D tables: an image is 2-D or 3-D by definition",
+    "check_transformer_data_not_an_array": "list-like tables: lists of images are the usual "
+                                           "input of every image estimator, tested throughout",
+    "check_transformer_general": "fit_transform against fit then transform: the segmenter and "
+                                 "descriptor are stateless (TransformerMixin's fit_transform)",
+    "check_transformer_n_iter": "no iterative solver in the image estimators",
 }
 
 
@@ -134,25 +142,11 @@ def test_every_data_check_is_run_in_image_form_or_left_out_with_a_reason():
     names = {r["check_name"] for r in ec.check_estimator(
         HierarchicalVocabulary(n_words=4, depth=1, random_state=0), on_fail=None, on_skip=None)}
     covered = set(API_CHECKS) | set(IMAGE_FORMS) | set(LEFT_OUT)
-    missing = names - covered - _GENERIC_CHECKS
+    missing = names - covered
     assert not missing, f"scikit-learn checks neither run nor explained: {sorted(missing)}"
     assert all(reason for reason in LEFT_OUT.values())
 
 
-# checks on a fitted transformer of tables, whose image forms are the tests of each module
-_GENERIC_CHECKS = {
-    "check_transformer_general", "check_transformer_data_not_an_array",
-    "check_transformers_unfitted", "check_transformer_n_iter", "check_transformer_preserve_dtypes",
-    "check_fit1d", "check_fit2d_1sample", "check_get_feature_names_out_error",
-    "check_set_output_transform", "check_global_output_transform_pandas",
-    "check_global_set_output_transform_polars", "check_set_output_transform_pandas",
-    "check_set_output_transform_polars", "check_n_features_in", "check_estimator_sparse_data",
-    "check_requires_y_none", "check_fit_non_negative", "check_estimators_unfitted",
-    "check_sample_weight_equivalence_on_dense_data", "check_sample_weights_not_overwritten",
-    "check_estimator_tags_renamed", "check_transformer_get_feature_names_out",
-    "check_transformer_get_feature_names_out_pandas", "check_estimators_partial_fit_n_features",
-    "check_estimators_empty_data_messages", "check_supervised_y_2d", "check_supervised_y_no_nan",
-}
 
 
 @pytest.fixture(scope="module")
