@@ -46,6 +46,12 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         ``n_words * P * P * 12`` bytes: 10,000 words of 128 x 128 are 2 GB).
     max_iter : int, default=20
         Lloyd iterations per node.
+    max_samples : int or None, default=1000000
+        The tree is built from at most this many descriptors, a uniform sample without
+        replacement drawn with ``random_state`` (as FLANN-style vocabulary trees are
+        trained); every descriptor still gets its word, its count and its share of the word
+        patches. At or below it (and with None) every descriptor trains the tree, and the
+        result is the same as without a cap.
     random_state : int, RandomState or None
         Seeds every node's k-means (each node gets its own stream, so the tree does not
         depend on the order or parallelism of the work).
@@ -62,6 +68,8 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         The most Lloyd iterations any node of the tree ran (at most ``max_iter``).
     n_features_in_ : int
         Descriptor dimensions seen in ``fit``.
+    n_samples_fit_ : int
+        Descriptors the tree was built from (``min(n, max_samples)``).
     cluster_centers_ : ndarray of float32, shape (n_words_, d)
         The leaves, in word order (depth-first).
     node_centers_, node_first_child_, node_n_children_, node_word_ : ndarrays
@@ -89,13 +97,14 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         # 128: 10,000 words of 128 x 128 RGB float32 patches are already 2 GB
         "patch_size": [Interval(numbers.Integral, 1, 128, closed="both")],
         "max_iter": [Interval(numbers.Integral, 1, None, closed="left")],
+        "max_samples": [Interval(numbers.Integral, 1, None, closed="left"), None],
         "random_state": ["random_state"],
         "n_jobs": N_JOBS_CONSTRAINT,
         "verbose": ["verbose"],
     }
 
     def __init__(self, n_words=10000, depth=4, patch_size=16, max_iter=20, random_state=None,
-                 n_jobs=None, verbose=0):
+                 n_jobs=None, verbose=0, max_samples=1_000_000):
         self.n_words = n_words
         self.depth = depth
         self.patch_size = patch_size
@@ -103,6 +112,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         self.random_state = random_state
         self.n_jobs = n_jobs
         self.verbose = verbose
+        self.max_samples = max_samples
 
     # ------------------------------------------------------------------ input handling
     @staticmethod
@@ -205,7 +215,8 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
 
     def _fit(self, X):
         D, features = self._split(X, reset=True)
-        self._build_tree(D)
+        base = check_random_state(self.random_state).randint(0, 2**31 - 1)
+        self._build_tree(self._training_sample(D, base), base, len(D))
         words = self._descend(D)
         self.word_counts_ = np.bincount(words, minlength=self.n_words_).astype(np.int64)
         self.word_patches_ = None
@@ -213,12 +224,21 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
             self.word_patches_ = self._accumulate_patches(features, words)
         return words, features
 
-    def _build_tree(self, D):
+    def _training_sample(self, D, base):
+        """The descriptors the tree is built from: all of them up to ``max_samples``, else a
+        uniform sample (its own random stream, in input order)."""
+        self.n_samples_fit_ = len(D) if self.max_samples is None else min(len(D),
+                                                                          self.max_samples)
+        if self.n_samples_fit_ == len(D):
+            return D
+        rng = np.random.default_rng([base, 0, 1])  # the nodes use [base, node]
+        return D[np.sort(rng.choice(len(D), self.n_samples_fit_, replace=False))]
+
+    def _build_tree(self, D, base, n_total):
         # at least 2 while more than one word is asked (n_words 2..5 at depth 4 round to
         # 1): the n_words limit below then stops the splits, so fewer levels are used
         b = max(2 if self.n_words > 1 else 1, int(round(self.n_words ** (1.0 / self.depth))))
         self.branching_ = b
-        base = check_random_state(self.random_state).randint(0, 2**31 - 1)
         # breadth-first: nodes of one level are built together, children stored contiguously
         centres = [D.mean(axis=0).astype(np.float32)]
         first_child = [0]
@@ -226,7 +246,9 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         level = [(0, np.arange(len(D)))]  # (node id, indices of its points)
         n_leaves = 1
         n_iter = 0
-        with Progress(self.depth, "vocabulary", enabled=self.verbose > 0) as bar:
+        what = f"vocabulary ({len(D):,} descriptors"
+        what += ")" if len(D) == n_total else f" of {n_total:,}, max_samples={self.max_samples:,})"
+        with Progress(self.depth, what, enabled=self.verbose > 0) as bar:
             for _ in range(self.depth):
                 next_level = []
                 for node, idx in level:

@@ -54,7 +54,7 @@ def test_progress_is_one_output_a_stage(executed):
     texts = [o["data"]["text/plain"] for o in progress]
     # describe source, describe target, and each vocabulary's levels and word patches: one
     # output each, updated in place to its end (before: a stderr output for every redraw)
-    assert [t.split(":")[0] for t in texts] == [
+    assert [t.split(":")[0].split(" (")[0] for t in texts] == [
         "describe source", "describe target", "vocabulary", "word patches", "vocabulary",
         "word patches"], texts
     assert all(t.split()[-2].split("/")[0] == t.split()[-2].split("/")[1] for t in texts), \

@@ -197,3 +197,54 @@ def test_n_iter_is_the_most_lloyd_iterations_of_a_node():
     one = HierarchicalVocabulary(n_words=16, depth=2, max_iter=1, random_state=0).fit(X)
     many = HierarchicalVocabulary(n_words=16, depth=2, max_iter=50, random_state=0).fit(X)
     assert one.n_iter_ == 1 and 1 < many.n_iter_ <= 50
+
+
+def test_max_samples_at_or_above_the_data_changes_nothing():
+    X = _blobs(seed=5)
+    ref = HierarchicalVocabulary(n_words=81, max_samples=None, random_state=0).fit(X)
+    for cap in (len(X), len(X) + 1, 10**6):
+        voc = HierarchicalVocabulary(n_words=81, max_samples=cap, random_state=0).fit(X)
+        assert voc.n_samples_fit_ == len(X)
+        np.testing.assert_array_equal(voc.node_centers_, ref.node_centers_)
+        np.testing.assert_array_equal(voc.word_counts_, ref.word_counts_)
+
+
+def test_max_samples_builds_the_tree_from_a_sample_and_words_every_descriptor(capsys):
+    X = _blobs(seed=6)
+    cap = len(X) // 4
+    voc = HierarchicalVocabulary(n_words=81, max_samples=cap, random_state=0, verbose=1)
+    words = voc.fit_transform(X)
+    assert f"{cap:,} descriptors of {len(X):,}, max_samples={cap:,}" in capsys.readouterr().err
+    assert voc.n_samples_fit_ == cap
+    full = HierarchicalVocabulary(n_words=81, max_samples=None, random_state=0).fit(X)
+    assert not np.array_equal(voc.node_centers_, full.node_centers_)  # another training set
+    # every descriptor has its word and is counted, not only the sample
+    np.testing.assert_array_equal(words, voc.predict(X))
+    assert voc.word_counts_.sum() == len(X)
+    np.testing.assert_array_equal(np.bincount(words, minlength=voc.n_words_), voc.word_counts_)
+    # the sample is a deterministic function of random_state, and of nothing else
+    again = HierarchicalVocabulary(n_words=81, max_samples=cap, random_state=0, n_jobs=2).fit(X)
+    np.testing.assert_array_equal(again.node_centers_, voc.node_centers_)
+    other = HierarchicalVocabulary(n_words=81, max_samples=cap, random_state=1).fit(X)
+    assert not np.array_equal(other.node_centers_, voc.node_centers_)
+    # the root's centre is the mean of the training sample, not of every descriptor
+    assert not np.allclose(voc.node_centers_[0], X.mean(axis=0), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(full.node_centers_[0], X.mean(axis=0), rtol=0, atol=1e-5)
+
+
+def test_max_samples_above_the_cap_is_the_same_for_every_n_jobs(small_route):
+    from spacp import AppearanceChangePredictor
+
+    def fit(n_jobs):
+        acp = AppearanceChangePredictor(random_state=0, n_jobs=n_jobs).set_params(
+            segmenter__n_segments=60, vocabulary__n_words=16, vocabulary__max_samples=300)
+        return acp.fit(small_route["summer"][:12], small_route["winter"][:12])
+
+    a, b = fit(1), fit(2)
+    assert a.vocabulary_source_.n_samples_fit_ == 300
+    assert a.vocabulary_source_.word_counts_.sum() > 300  # every superpixel has its word
+    for va, vb in ((a.vocabulary_source_, b.vocabulary_source_),
+                   (a.vocabulary_target_, b.vocabulary_target_)):
+        np.testing.assert_array_equal(va.node_centers_, vb.node_centers_)
+        np.testing.assert_array_equal(va.word_patches_, vb.word_patches_)
+    assert (a.dictionary_.counts_ != b.dictionary_.counts_).nnz == 0
