@@ -53,9 +53,10 @@ def parallel_map(function, arguments, n_jobs=None, verbose=0, progress=None):
     >>> parallel_map(pow, [(2, 3), (3, 2)], n_jobs=2)
     [8, 9]
     """
-    arguments = list(arguments)
+    if n_jobs not in (None, 1):
+        arguments = list(arguments)
     if n_jobs in (None, 1) or len(arguments) <= 1:
-        out = []
+        out = []  # one call after the other, each argument made when it is needed
         for a in arguments:
             out.append(function(*a))
             if progress is not None:

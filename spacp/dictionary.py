@@ -80,6 +80,25 @@ def _count_pairs(pairs, n_a, n_b):
     return m
 
 
+def count_pairs(pairs, n_a, n_b):
+    """Package-internal: the co-occurrence counts of pairs of (source WordMap, target
+    WordMap), as a sparse matrix of integers (source words, target words)."""
+    return _count_pairs([(a.segmentation.labels, np.asarray(a.words), b.segmentation.labels,
+                          np.asarray(b.words), b.segmentation.n_segments) for a, b in pairs],
+                        n_a, n_b)
+
+
+def sum_counts(parts):
+    """Package-internal: the sum of sparse count matrices (integers: the same in any order)."""
+    parts = [sparse.coo_matrix(part) for part in parts]
+    counts = sparse.coo_matrix(
+        (np.concatenate([p.data for p in parts]),
+         (np.concatenate([p.row for p in parts]), np.concatenate([p.col for p in parts]))),
+        shape=parts[0].shape).tocsr()
+    counts.sum_duplicates()
+    return counts
+
+
 class TranslationDictionary(BaseEstimator):
     """Pixel co-occurrences of the words of two conditions, and the mass rule to translate.
 
@@ -182,12 +201,15 @@ class TranslationDictionary(BaseEstimator):
             pairs.append((la, np.asarray(a.words), lb, np.asarray(b.words),
                           b.segmentation.n_segments))
         chunks = [(pairs[c:c + 32], n_a, n_b) for c in range(0, len(pairs), 32)]
-        parts = parallel_map(_count_pairs, chunks, self.n_jobs)
-        counts = parts[0]
-        for part in parts[1:]:
-            counts = counts + part  # integer sums: the same in any order
+        return self._from_counts(sum_counts(parallel_map(_count_pairs, chunks, self.n_jobs)),
+                                 source_centers, target_centers)
+
+    @_fit_context(prefer_skip_nested_validation=True)
+    def _from_counts(self, counts, source_centers=None, target_centers=None):
+        """Package-internal: fit from counted co-occurrences (a sparse matrix of integers
+        of shape (source words, target words)), as a fit streamed pair by pair counts them."""
         self.counts_ = sparse.csr_matrix(counts, dtype=np.int64)
-        self.n_source_words_, self.n_target_words_ = n_a, n_b
+        self.n_source_words_, self.n_target_words_ = self.counts_.shape
         self.source_fallback_ = _fallback(self.counts_, source_centers)
         self.target_fallback_ = _fallback(self.counts_.T.tocsr(), target_centers)
         self._cache = {}

@@ -19,6 +19,7 @@ from .segmentation import SuperpixelSegmenter, segment_prepared
 from .synthesis import paint
 from .types import Segmentation, SuperpixelFeatures
 from .vocabulary import HierarchicalVocabulary, quantiser
+from ._training import fit_streaming
 
 __all__ = ["AppearanceChangePredictor"]
 
@@ -65,6 +66,14 @@ def _render_image(segmenter, descriptor, memory, tree, table, image):
 
 def _render_frame(segmenter, descriptor, memory, tree, table, images, index):
     return _render_image(segmenter, descriptor, memory, tree, table, images[index])
+
+
+def _streams(vocabulary, dictionary):
+    """Whether fit can stream the pairs: spacp's own vocabulary and dictionary (whose
+    ``fit`` the two passes reproduce), not a subclass that changes them."""
+    return (type(vocabulary)._fit is HierarchicalVocabulary._fit
+            and type(vocabulary).fit_transform is HierarchicalVocabulary.fit_transform
+            and type(dictionary).fit is TranslationDictionary.fit)
 
 
 def _check_aligned(src, dst, why):
@@ -304,21 +313,33 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
             seeds = check_random_state(self.random_state).randint(0, 2**31 - 1, size=2)
             self.vocabulary_source_.set_params(random_state=int(seeds[0]))
             self.vocabulary_target_.set_params(random_state=int(seeds[1]))
+        dictionary = clone(self._stage("dictionary"))
+        if _streams(self.vocabulary_source_, dictionary):
+            self.dictionary_ = fit_streaming(self, src, dst, dictionary, self._chunk())
+        else:
+            self.dictionary_ = self._fit_in_memory(src, dst, dictionary)
+        self.__dict__.pop("_patch_cache", None)
+        return self
+
+    def _fit_in_memory(self, src, dst, dictionary):
+        """The stages' own ``fit`` on every image's features, all held in memory (for a
+        vocabulary or a dictionary of another kind than spacp's)."""
         f_src = self._describe(src, "describe source")
         f_dst = self._describe(dst, "describe target")
         # the words of the training superpixels come back from the vocabularies' fit
         maps_src = self.vocabulary_source_.fit_transform(f_src)
         maps_dst = self.vocabulary_target_.fit_transform(f_dst)
-        dictionary = clone(self._stage("dictionary"))
         if getattr(dictionary, "n_jobs", 0) is None:  # count the pairs with our workers
             dictionary.set_params(n_jobs=self.n_jobs)
-        self.dictionary_ = dictionary.fit(
+        return dictionary.fit(
             maps_src, maps_dst,
             source_centers=self.vocabulary_source_.cluster_centers_,
             target_centers=self.vocabulary_target_.cluster_centers_,
         )
-        self.__dict__.pop("_patch_cache", None)
-        return self
+
+    def _chunk(self):
+        """Images a chunk of the per-image work holds (fit's passes, predict)."""
+        return max(8, 16 * effective_n_jobs(self.n_jobs))
 
     # ------------------------------------------------------------------------- predict
     def _render(self, X, vocabulary, table):
@@ -326,7 +347,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         runs start to end in the workers (superpixels, descriptors, words, painting), so
         that only the predictions come back and are kept."""
         images, single = check_images(X, "X")
-        chunk = max(8, 16 * effective_n_jobs(self.n_jobs))
+        chunk = self._chunk()
         tree = quantiser(vocabulary)  # what the workers need of the vocabulary
         out = []
         with Progress(len(images), "predict", enabled=self.verbose > 0) as bar:

@@ -215,24 +215,50 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
 
     def _fit(self, X):
         D, features = self._split(X, reset=True)
-        base = check_random_state(self.random_state).randint(0, 2**31 - 1)
-        self._build_tree(self._training_sample(D, base), base, len(D))
+        sample = _TrainingSample(self.max_samples, self._seed())
+        if features is None:
+            sample.add(D)
+        else:
+            for f in features:
+                sample.add(np.asarray(f.descriptors, np.float32))
+        self._build_from(sample)
         words = self._descend(D)
-        self.word_counts_ = np.bincount(words, minlength=self.n_words_).astype(np.int64)
-        self.word_patches_ = None
-        if features is not None:
-            self.word_patches_ = self._accumulate_patches(features, words)
+        patches = None if features is None else _PatchSums(self.n_words_, self.patch_size)
+        if patches is not None:
+            with Progress(len(features), "word patches", enabled=self.verbose > 0) as bar:
+                offset = 0
+                for f in features:
+                    n = f.segmentation.n_segments
+                    patches.add(*image_patch_sums(f.segmentation, words[offset:offset + n],
+                                                  self.patch_size))
+                    offset += n
+                    bar.update()
+        self._finish(np.bincount(words, minlength=self.n_words_), patches)
         return words, features
 
-    def _training_sample(self, D, base):
-        """The descriptors the tree is built from: all of them up to ``max_samples``, else a
-        uniform sample (its own random stream, in input order)."""
-        self.n_samples_fit_ = len(D) if self.max_samples is None else min(len(D),
-                                                                          self.max_samples)
-        if self.n_samples_fit_ == len(D):
-            return D
-        rng = np.random.default_rng([base, 0, 1])  # the nodes use [base, node]
-        return D[np.sort(rng.choice(len(D), self.n_samples_fit_, replace=False))]
+    def _seed(self):
+        """The base seed of the sample and of every node's k-means."""
+        return check_random_state(self.random_state).randint(0, 2**31 - 1)
+
+    @_fit_context(prefer_skip_nested_validation=True)
+    def _start(self, n_features):
+        """Package-internal, for a fit streamed image by image (the predictor's): the
+        parameters checked, and the :class:`_TrainingSample` to offer every image's
+        descriptors to, in order, before :meth:`_build_from`."""
+        self.n_features_in_ = n_features
+        return _TrainingSample(self.max_samples, self._seed())
+
+    def _build_from(self, sample):
+        """The tree from a complete :class:`_TrainingSample`."""
+        D, n_total = sample.descriptors()
+        self.n_samples_fit_ = len(D)
+        self._build_tree(D, sample.base, n_total)
+
+    def _finish(self, word_counts, patch_sums):
+        """Package-internal: the word counts and the word patches of a fit (the training
+        descriptors' words counted, and a :class:`_PatchSums` or None)."""
+        self.word_counts_ = np.asarray(word_counts, np.int64)
+        self.word_patches_ = None if patch_sums is None else patch_sums.patches()
 
     def _build_tree(self, D, base, n_total):
         # at least 2 while more than one word is asked (n_words 2..5 at depth 4 round to
@@ -255,7 +281,8 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
                     if len(idx) < b or b < 2:
                         continue  # a leaf
                     rng = np.random.default_rng([base, node])
-                    c, labels, iterations = kmeans(D[idx], b, rng, self.max_iter)
+                    points = D if len(idx) == len(D) else D[idx]  # the root: no copy
+                    c, labels, iterations = kmeans(points, b, rng, self.max_iter)
                     n_iter = max(n_iter, iterations)
                     if len(c) < 2 or n_leaves + len(c) - 1 > self.n_words:
                         continue  # all points alike, or more words than asked: a leaf
@@ -288,34 +315,6 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         if bad:
             raise ValueError(f"X has NaN or inf descriptors ({bad} of {len(D)})")
         return words
-
-    def _accumulate_patches(self, features, words):
-        p = self.patch_size
-        total = np.zeros((self.n_words_, p * p * 3))
-        weight = np.zeros((self.n_words_, p * p))
-        offset = 0
-        with Progress(len(features), "word patches", enabled=self.verbose > 0) as bar:
-            for f in features:
-                seg = f.segmentation
-                n = seg.n_segments
-                w_img = words[offset:offset + n]
-                offset += n
-                patches, masks = extract_patches(to_float_rgb(seg.image), seg, p)
-                onehot = sparse.csr_matrix(
-                    (np.ones(n), (w_img, np.arange(n))), shape=(self.n_words_, n))
-                masks = masks.reshape(n, p * p)
-                weighted = (patches.reshape(n, p * p, 3) * masks[:, :, None]).reshape(n, -1)
-                total += onehot @ weighted
-                weight += onehot @ masks
-                bar.update()
-        w = np.repeat(weight, 3, axis=1)
-        patches = np.where(w > 0, total / np.maximum(w, 1e-12), 0.0)
-        # a patch pixel no superpixel of the word covered takes the word's mean colour
-        mean = total.reshape(-1, p * p, 3).sum(1) / np.maximum(weight.sum(1), 1e-12)[:, None]
-        patches = patches.reshape(-1, p * p, 3)
-        empty = weight == 0
-        patches[empty] = np.broadcast_to(mean[:, None, :], patches.shape)[empty]
-        return patches.reshape(-1, p, p, 3).astype(np.float32)
 
     # ----------------------------------------------------------------------- predict
     def predict(self, X):
@@ -432,6 +431,138 @@ def _number_leaves(first_child, n_children):
             f, n = first_child[node], n_children[node]
             stack.extend(range(f + n - 1, f - 1, -1))
     return word
+
+
+class _TrainingSample:
+    """The descriptors a vocabulary tree is built from, collected image by image.
+
+    Every descriptor gets a key, uniform in [0, 1) from its own image's stream
+    (``default_rng([base, 1, image])``), and the ``cap`` descriptors of smallest key are kept:
+    a uniform sample without replacement that does not depend on how the images were
+    chunked or on how many workers described them. Up to ``cap`` descriptors in all, every
+    one is kept, in input order (the tree is then the one of the whole data). Memory: at
+    most ``cap`` descriptors, plus a pending block of at most ``_PENDING`` rows.
+    """
+
+    _PENDING = 1 << 18
+
+    def __init__(self, cap, base):
+        self.cap, self.base = cap, base
+        self.n_images = self.n_total = 0
+        self._blocks = []  # below the cap: every image's descriptors, in order
+        self._pending = []  # above it: (keys, positions, descriptors) not merged yet
+        self._n_pending = 0
+        self._held = None  # above it: (keys, positions, descriptors) of the sample
+
+    def add(self, D):
+        """Offer the descriptors of the next image (float32, shape (n, d))."""
+        image, start = self.n_images, self.n_total
+        self.n_images += 1
+        self.n_total += len(D)
+        if self._held is None:
+            self._blocks.append(D)
+            if self.cap is None or self.n_total <= self.cap:
+                return
+            # the cap is crossed: from here on every descriptor has its key
+            starts = np.cumsum([0] + [len(block) for block in self._blocks])
+            for i, block in enumerate(self._blocks):
+                self._offer(i, starts[i], block)
+            self._blocks = []
+            self._held = self._select(*self._take_pending())
+            return
+        self._offer(image, start, D)
+        if self._n_pending >= self._PENDING:
+            self._merge()
+
+    def _offer(self, image, start, D):
+        keys = np.random.default_rng([self.base, 1, image]).random(len(D))
+        self._pending.append((keys, np.arange(start, start + len(D)), D))
+        self._n_pending += len(D)
+
+    def _take_pending(self):
+        if len(self._pending) == 1:  # one block (a plain array): not copied
+            keys, pos, D = self._pending[0]
+        else:
+            keys, pos, D = (np.concatenate(parts) for parts in zip(*self._pending))
+        self._pending, self._n_pending = [], 0
+        return keys, pos, D
+
+    def _select(self, keys, pos, D):
+        """The ``cap`` entries of smallest key (ties: smallest position), as copies."""
+        keep = _smallest(keys, pos, self.cap)
+        return keys[keep], pos[keep], D[keep]
+
+    def _merge(self):
+        if not self._pending:
+            return
+        keys, pos, D = self._take_pending()
+        hk, hp, hd = self._held
+        both = _smallest(np.concatenate([hk, keys]), np.concatenate([hp, pos]), self.cap)
+        staying = np.zeros(len(hk), bool)
+        staying[both[both < len(hk)]] = True
+        incoming = both[both >= len(hk)] - len(hk)
+        slots = np.flatnonzero(~staying)  # as many as come in: the sample stays full
+        hk[slots], hp[slots], hd[slots] = keys[incoming], pos[incoming], D[incoming]
+
+    def descriptors(self):
+        """(the sample in input order, the number of descriptors offered)."""
+        if self._held is None:
+            return np.concatenate(self._blocks), self.n_total
+        self._merge()
+        _, pos, D = self._held
+        return D[np.argsort(pos)], self.n_total
+
+
+def _smallest(keys, positions, k):
+    """Indices of the ``k`` smallest keys, ties at the threshold broken by position."""
+    if k >= len(keys):
+        return np.arange(len(keys))
+    kth = np.partition(keys, k - 1)[k - 1]
+    below = np.flatnonzero(keys < kth)
+    tied = np.flatnonzero(keys == kth)
+    tied = tied[np.argsort(positions[tied], kind="stable")][:k - len(below)]
+    return np.sort(np.concatenate([below, tied]))
+
+
+class _PatchSums:
+    """The running sums behind the word patches: per word, the masked patch colours and
+    the mask weights of its superpixels, added image by image in training order (so that
+    a fit streamed in chunks adds exactly what an in-memory fit adds)."""
+
+    def __init__(self, n_words, size):
+        self.size = size
+        self.total = np.zeros((n_words, size * size * 3))
+        self.weight = np.zeros((n_words, size * size))
+
+    def add(self, rows, total, weight):
+        """Add one image's sums (from :func:`image_patch_sums`)."""
+        self.total[rows] += total
+        self.weight[rows] += weight
+
+    def patches(self):
+        p, total, weight = self.size, self.total, self.weight
+        w = np.repeat(weight, 3, axis=1)
+        patches = np.where(w > 0, total / np.maximum(w, 1e-12), 0.0)
+        # a patch pixel no superpixel of the word covered takes the word's mean colour
+        mean = total.reshape(-1, p * p, 3).sum(1) / np.maximum(weight.sum(1), 1e-12)[:, None]
+        patches = patches.reshape(-1, p * p, 3)
+        empty = weight == 0
+        patches[empty] = np.broadcast_to(mean[:, None, :], patches.shape)[empty]
+        return patches.reshape(-1, p, p, 3).astype(np.float32)
+
+
+def image_patch_sums(segmentation, words, size):
+    """Package-internal: one image's contribution to the word patches, as
+    ``(words present, their masked colour sums, their mask weight sums)`` (float64, one row
+    a word present), small enough to come back from a worker."""
+    n = segmentation.n_segments
+    patches, masks = extract_patches(to_float_rgb(segmentation.image), segmentation, size)
+    rows, inverse = np.unique(words, return_inverse=True)
+    onehot = sparse.csr_matrix((np.ones(n), (inverse.ravel(), np.arange(n))),
+                               shape=(len(rows), n))
+    masks = masks.reshape(n, size * size)
+    weighted = (patches.reshape(n, size * size, 3) * masks[:, :, None]).reshape(n, -1)
+    return rows, onehot @ weighted, onehot @ masks
 
 
 def quantiser(vocabulary):

@@ -52,11 +52,12 @@ def test_progress_is_one_output_a_stage(executed):
     fit = _cell(executed, "acp.fit(route")
     progress = [o for o in fit.outputs if o.output_type == "display_data"]
     texts = [o["data"]["text/plain"] for o in progress]
-    # describe source, describe target, and each vocabulary's levels and word patches: one
-    # output each, updated in place to its end (before: a stderr output for every redraw)
+    # each condition described and its vocabulary's levels, then the second pass (words,
+    # patches and counts): one output each, updated in place to its end (before: a stderr
+    # output for every redraw)
     assert [t.split(":")[0].split(" (")[0] for t in texts] == [
-        "describe source", "describe target", "vocabulary", "word patches", "vocabulary",
-        "word patches"], texts
+        "describe source", "vocabulary", "describe target", "vocabulary",
+        "words, patches and counts"], texts
     assert all(t.split()[-2].split("/")[0] == t.split()[-2].split("/")[1] for t in texts), \
         "every stage's output shows it finished"
     assert not [o for o in fit.outputs if o.output_type == "stream" and "\r" in o.text]

@@ -1,0 +1,171 @@
+"""Fitting SP-ACP in bounded memory: two passes over the training pairs.
+
+Pass 1, one condition after the other: the images are described in chunks and every
+image's descriptors are offered to its vocabulary's training sample (at most
+``max_samples`` descriptors are held, see ``vocabulary._TrainingSample``); the tree is built
+from the sample. Pass 2 goes over the pairs again, in chunks: every image's features (kept
+from pass 1 when all the label maps fit in ``KEEP_BYTES``, else read back from ``memory=``
+or recomputed), their words, their share of the word patches and the pair's pixel
+co-occurrences. What the fit holds is the two samples, the word-patch sums, the counts and
+one chunk: it does not grow with the number of pairs.
+
+Below the cap the result is bit for bit the one of fitting the stages on every image held in
+memory (the path a vocabulary or a dictionary of another kind takes): the sample is every
+descriptor in order, the patch sums are added image by image in the same order, and the
+counts are integers.
+"""
+
+import numpy as np
+from joblib import effective_n_jobs
+
+from ._parallel import parallel_map
+from ._progress import Progress
+from ._validation import as_memory, image_shapes
+from .dictionary import count_pairs, sum_counts
+from .types import Segmentation, SuperpixelFeatures, WordMap
+from .vocabulary import _PatchSums, image_patch_sums, quantiser
+
+__all__ = ["fit_streaming", "KEEP_BYTES"]
+
+# label maps (int32) of both conditions held between the passes up to this many bytes;
+# beyond it pass 2 reads them from memory= or recomputes them
+KEEP_BYTES = 256 * 2**20
+# pixels a pass-2 task handles (pairs per task: at least one, at most 32)
+_TASK_PIXELS = 2**20
+
+
+# ------------------------------------------------------------------------------- pass 1
+def _describe(segmenter, descriptor, memory, keep, image):
+    """(label map if ``keep`` else None, descriptors) of one image, through the cache."""
+    from .predictor import _described
+
+    if getattr(memory, "location", "") is None:
+        labels, D = _described(segmenter, descriptor, image)
+    else:
+        labels, D = memory.cache(_described)(segmenter, descriptor, image)
+    return (labels if keep else None), D
+
+
+def _describe_frame(segmenter, descriptor, memory, keep, images, index):
+    return _describe(segmenter, descriptor, memory, keep, images[index])
+
+
+def _checked(vocabulary, D, name, d):
+    """One image's descriptors as float32, checked as the vocabulary's fit checks them."""
+    D = np.ascontiguousarray(D, dtype=np.float32)
+    if D.ndim != 2:
+        raise ValueError(f"{name} has descriptors of shape {D.shape}; expected "
+                         "(superpixels, dimensions)")
+    if D.shape[1] != d:
+        raise ValueError(f"{name} has descriptors of shape {D.shape}; the other images' "
+                         f"have {d} dimensions")
+    if not np.isfinite(D).all():
+        raise ValueError(f"{name} has NaN or inf descriptors")
+    vocabulary._check_magnitude(D, name)
+    return D
+
+
+def _build_vocabulary(acp, vocabulary, images, name, keep, chunk):
+    """Pass 1 for one condition: its images described chunk by chunk into the vocabulary's
+    training sample, then the tree; returns the kept label maps and descriptors (or None)."""
+    kept, sample = [] if keep else None, None
+    with Progress(len(images), f"describe {name}", enabled=acp.verbose > 0) as bar:
+        for c in range(0, len(images), chunk):
+            part = acp._map_images(images[c:c + chunk], _describe, _describe_frame, (keep,),
+                                   None)
+            for i, (labels, D) in enumerate(part, start=c):
+                if sample is None:
+                    d = np.shape(D)[-1] if np.ndim(D) else 0
+                    sample = vocabulary._start(d)
+                D = _checked(vocabulary, D, f"{'X' if name == 'source' else 'y'}[{i}]", d)
+                sample.add(D)
+                if keep:
+                    kept.append((labels, D))
+            bar.update(len(part))
+    vocabulary._build_from(sample)
+    return kept
+
+
+# ------------------------------------------------------------------------------- pass 2
+def _features(segmenter, descriptor, memory, image, kept):
+    if kept is None:
+        from .predictor import _features as features
+
+        return features(segmenter, descriptor, memory, image)
+    labels, D = kept
+    return SuperpixelFeatures(Segmentation.from_labels(image, labels), D)
+
+
+def _pair_sums(segmenter, descriptor, memory, trees, size, pairs):
+    """Pass 2 for a few pairs ``(source image, its kept features or None, target image,
+    ...)``: per image its words and patch sums (``size``: the two vocabularies' patch
+    sides), and the pairs' co-occurrence counts."""
+    sums, maps = [], []
+    for image_a, kept_a, image_b, kept_b in pairs:
+        pair = []
+        for tree, p, image, kept in ((trees[0], size[0], image_a, kept_a),
+                                     (trees[1], size[1], image_b, kept_b)):
+            f = _features(segmenter, descriptor, memory, image, kept)
+            words = tree._descend(np.ascontiguousarray(f.descriptors, np.float32))
+            sums.append((words, image_patch_sums(f.segmentation, words, p)))
+            pair.append(WordMap(f.segmentation, words, tree.n_words_))
+        maps.append(pair)
+    return sums, count_pairs(maps, trees[0].n_words_, trees[1].n_words_)
+
+
+def _pair_sums_of_frames(segmenter, descriptor, memory, trees, size, src, dst, indices, kept):
+    pairs = [(src[i], k[0], dst[i], k[1]) for i, k in zip(indices, kept)]
+    return _pair_sums(segmenter, descriptor, memory, trees, size, pairs)
+
+
+def _tasks(acp, src, dst, kept, trees, size, start, stop, per_task):
+    """The pass-2 function and its tasks for pairs ``start:stop``, ``per_task`` pairs each;
+    lazy sequences go to the workers as they are (the workers load the frames)."""
+    args = (acp.segmenter_, acp.descriptor_, as_memory(acp.memory), trees, size)
+    lazy = acp.n_jobs not in (None, 1) and all(
+        getattr(s, "loads_cheaply_elsewhere", False) for s in (src, dst))
+    tasks = []
+    for a in range(start, stop, per_task):
+        idx = range(a, min(a + per_task, stop))
+        k = [(kept[0][i], kept[1][i]) if kept else (None, None) for i in idx]
+        if lazy:
+            tasks.append(args + (src, dst, list(idx), k))
+        else:
+            tasks.append(args + ([(src[i], ka, dst[i], kb) for i, (ka, kb) in zip(idx, k)],))
+    return (_pair_sums_of_frames if lazy else _pair_sums), tasks
+
+
+def fit_streaming(acp, src, dst, dictionary, chunk):
+    """Fit ``acp``'s cloned vocabularies and ``dictionary`` from the checked, aligned
+    collections ``src`` and ``dst`` in two passes (see the module's docstring)."""
+    shapes = image_shapes(src)
+    keep = 2 * 4 * sum(h * w for h, w, *_ in shapes) <= KEEP_BYTES
+    voc_a, voc_b = acp.vocabulary_source_, acp.vocabulary_target_
+    kept_a = _build_vocabulary(acp, voc_a, src, "source", keep, chunk)
+    kept_b = _build_vocabulary(acp, voc_b, dst, "target", keep, chunk)
+    kept = (kept_a, kept_b) if keep else None
+    trees = (quantiser(voc_a), quantiser(voc_b))
+    size = voc_a.patch_size, voc_b.patch_size
+    patches = [_PatchSums(voc_a.n_words_, size[0]), _PatchSums(voc_b.n_words_, size[1])]
+    words = [np.zeros(voc_a.n_words_, np.int64), np.zeros(voc_b.n_words_, np.int64)]
+    counts = []
+    h, w = shapes[0][:2]
+    per_task = int(np.clip(_TASK_PIXELS // max(1, h * w), 1, 32))
+    n_tasks = 2 * effective_n_jobs(acp.n_jobs)
+    with Progress(len(src), "words, patches and counts", enabled=acp.verbose > 0) as bar:
+        for c in range(0, len(src), per_task * n_tasks):
+            stop = min(len(src), c + per_task * n_tasks)
+            function, tasks = _tasks(acp, src, dst, kept, trees, size, c, stop, per_task)
+            for sums, part in parallel_map(function, tasks, acp.n_jobs):
+                for k, (image_words, image_sums) in enumerate(sums):
+                    patches[k % 2].add(*image_sums)
+                    words[k % 2] += np.bincount(image_words, minlength=len(words[k % 2]))
+                counts.append(part)
+                if len(counts) >= 64:
+                    counts = [sum_counts(counts)]
+            bar.update(stop - c)
+    voc_a._finish(words[0], patches[0])
+    voc_b._finish(words[1], patches[1])
+    return dictionary._from_counts(sum_counts(counts),
+                                   source_centers=voc_a.cluster_centers_,
+                                   target_centers=voc_b.cluster_centers_)
