@@ -203,3 +203,61 @@ def _raw_enhanced(db, q, axis, R=10):
         w = M[max(0, i - R // 2): min(M.shape[0], i + R // 2 + 1)]
         out[i] = (M[i] - w.mean(axis=0)) / w.std(axis=0, ddof=1)
     return out if axis == "database" else out.T
+
+
+# ------------------------------------------------------------------ streamed queries
+def _both_paths(ref, qry, **kw):
+    """Matches with the whole matrices in memory and streamed (working_memory too small
+    for them), chunk_size small so that the stream has many chunks."""
+    from sklearn import config_context
+
+    from unittest import mock
+
+    m = SeqSLAM(**kw).fit(ref)
+    whole = m.predict(qry)
+    with mock.patch.object(SeqSLAM, "_chunks_streamed", autospec=True,
+                           side_effect=SeqSLAM._chunks_streamed) as spy:
+        with config_context(working_memory=1e-6):
+            streamed = m.predict(qry)
+    assert spy.call_count == (kw.get("enhance", "database") == "database")
+    return whole, streamed
+
+
+@pytest.mark.parametrize("chunk_size, ds, n_jobs", [(7, 4, 1), (16, 10, 2), (64, 5, 1),
+                                                     (1000, 10, 2)])
+def test_streamed_queries_give_the_matches_and_scores_of_the_whole_matrix(
+        chunk_size, ds, n_jobs):
+    rng = np.random.default_rng(chunk_size)
+    base = rng.integers(0, 256, (90, 16, 24)).astype(np.uint8)
+    qry = np.clip(base[5:85] + rng.normal(0, 50, (80, 16, 24)), 0, 255).astype(np.uint8)
+    whole, streamed = _both_paths(list(base), list(qry), image_size=(16, 24), ds=ds,
+                                  chunk_size=chunk_size, n_jobs=n_jobs)
+    assert (whole.index >= 0).sum() > 60
+    np.testing.assert_array_equal(streamed.index, whole.index)
+    np.testing.assert_array_equal(streamed.score, whole.score)  # bit for bit, NaN included
+
+
+def test_streamed_queries_with_flat_windows_and_against_the_slow_reference():
+    from sklearn import config_context
+
+    rng = np.random.default_rng(9)
+    frames = rng.integers(0, 256, (40, 16, 16)).astype(np.uint8)
+    frames[5:12] = frames[5]
+    frames[0] = 77
+    whole, streamed = _both_paths(list(frames), list(frames[::-1]), image_size=(16, 16), ds=4,
+                                  chunk_size=5)
+    np.testing.assert_array_equal(streamed.index, whole.index)
+    np.testing.assert_array_equal(streamed.score, whole.score)
+    with config_context(working_memory=1e-6):
+        _compare(list(frames), list(frames[::-1]), image_size=(16, 16), ds=4, chunk_size=5)
+
+
+def test_the_enhancement_along_the_queries_keeps_the_whole_matrix():
+    """Only the database enhancement (OpenSeqSLAM's) is streamed; the other two normalise
+    along the queries and take the whole-matrix path whatever working_memory says."""
+    rng = np.random.default_rng(3)
+    base = rng.integers(0, 256, (40, 16, 16)).astype(np.uint8)
+    for enhance in ("queries", "both"):
+        whole, streamed = _both_paths(list(base), list(base[::-1]), image_size=(16, 16), ds=4,
+                                      enhance=enhance, chunk_size=5)
+        np.testing.assert_array_equal(streamed.score, whole.score)

@@ -39,6 +39,24 @@ from .base import Matches, PlaceMatcher
 __all__ = ["SeqSLAM", "velocity_offsets"]
 
 
+def _working_memory():
+    """scikit-learn's ``working_memory`` (MiB, ``sklearn.config_context``) in bytes: the
+    difference and enhanced matrices are held whole up to it, and streamed beyond it."""
+    from sklearn import get_config
+
+    return get_config()["working_memory"] * 2**20
+
+
+def _ready(DDp, n_ref, lo):
+    """An enhanced block ready for the trajectory sums, in place: ``lo`` subtracted (0: it
+    already was), NaN as +inf (decision 9), and the rows past the database +inf."""
+    DD = DDp[:n_ref]
+    if lo:
+        DD -= lo
+    np.copyto(DD, np.inf, where=np.isnan(DD))
+    DDp[n_ref:] = np.inf
+
+
 def velocity_offsets(ds, vmin=0.8, vmax=1.2):
     """OpenSeqSLAM's trajectories: the (even) ds, the velocities and the row offsets.
 
@@ -308,19 +326,55 @@ class SeqSLAM(PlaceMatcher):
         n_ref, n_q = len(self.database_features_), len(query_features)
         if not feasible:
             return iter(()), ds, n_ref, n_q
-        DDp = self._enhanced(query_features, pad=int(offs.max()) + 1)
-        DD = DDp[:n_ref]
-        np.copyto(DD, np.inf, where=np.isnan(DD))
-        DDp[n_ref:] = np.inf
+        pad = int(offs.max()) + 1
+        if self.enhance != "database" or (n_ref + pad) * n_q * 12 <= _working_memory():
+            chunks = self._chunks_in_memory(query_features, offs, h, pad)
+        else:
+            chunks = self._chunks_streamed(query_features, offs, h, pad)
+        return chunks, ds, n_ref, n_q
 
-        def chunks():
-            for c0 in range(h, n_q - h, self.chunk_size):  # queries c0..c1-1, contiguous
-                c1 = min(n_q - h, c0 + self.chunk_size)
-                best = np.empty((n_ref, c1 - c0))
-                self._by_columns(_kernels.trajectories, c1 - c0, DDp, offs, c0 - h, best)
-                yield c0, best
+    def _chunks_in_memory(self, query_features, offs, h, pad):
+        """The start scores of the queries, chunk by chunk, from the whole enhanced matrix."""
+        n_ref, n_q = len(self.database_features_), len(query_features)
+        DDp = self._enhanced(query_features, pad=pad)
+        _ready(DDp, n_ref, 0.0)
+        for c0 in range(h, n_q - h, self.chunk_size):  # queries c0..c1-1, contiguous
+            c1 = min(n_q - h, c0 + self.chunk_size)
+            best = np.empty((n_ref, c1 - c0))
+            self._by_columns(_kernels.trajectories, c1 - c0, DDp, offs, c0 - h, best)
+            yield c0, best
 
-        return chunks(), ds, n_ref, n_q
+    def _chunks_streamed(self, query_features, offs, h, pad):
+        """The same scores, bit for bit, in memory O(database x chunk_size): the enhancement
+        along the database needs only a query's own column, a trajectory ``ds + 1`` columns.
+        Two passes over the queries: the first finds the global minimum of the enhanced
+        matrix (subtracted before the trajectory sums, which are not shift-invariant in
+        floating point), the second enhances every chunk again, with ``ds`` columns of
+        margin, and searches its trajectories."""
+        n_ref, n_q, step = len(self.database_features_), len(query_features), self.chunk_size
+        R = self.database_features_.astype(np.float32)
+        sr = R.sum(axis=1, dtype=np.float64).astype(np.float32)  # exact integers
+
+        def enhanced(a, b):  # columns a..b-1 of the enhanced matrix, pad rows left empty
+            Q = np.asarray(query_features[a:b]).astype(np.float32)
+            sq = Q.sum(axis=1, dtype=np.float64).astype(np.float32)
+            sad = np.empty((n_ref, b - a), np.float32)
+            self._by_columns(_kernels.sad, b - a, R, Q, sr, sq, sad, 1.0)
+            out = np.empty((n_ref + pad, b - a))
+            self._by_columns(_kernels.enhance, b - a, sad, self.contrast_window // 2,
+                             out[:n_ref])
+            return out
+
+        lo = np.nan
+        for a in range(0, n_q, step):
+            lo = np.fmin(lo, np.fmin.reduce(enhanced(a, min(n_q, a + step))[:n_ref], axis=None))
+        for c0 in range(h, n_q - h, step):
+            c1 = min(n_q - h, c0 + step)
+            DDp = enhanced(c0 - h, c1 + h)
+            _ready(DDp, n_ref, 0.0 if np.isnan(lo) else lo)
+            best = np.empty((n_ref, c1 - c0))
+            self._by_columns(_kernels.trajectories, c1 - c0, DDp, offs, 0, best)
+            yield c0, best
 
     def match(self, query_features):
         """Matches from precomputed query features (see :meth:`predict`)."""
