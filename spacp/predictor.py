@@ -115,7 +115,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         settings of a grid search that share them, and a run that was interrupted, do not
         segment an image twice.
     n_jobs : int or None
-        Images processed in parallel through joblib.
+        Images processed in parallel through joblib; also the threads of the vocabularies
+        (tree building, quantisation) whose own ``n_jobs`` is None. Results do not depend
+        on it.
     verbose : int, default=0
         Progress bars on stderr when > 0.
     random_state : int, RandomState or None
@@ -306,6 +308,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         vocabulary = self._stage("vocabulary")
         self.vocabulary_source_ = clone(vocabulary)
         self.vocabulary_target_ = clone(vocabulary)
+        for voc in (self.vocabulary_source_, self.vocabulary_target_):
+            if getattr(voc, "n_jobs", 0) is None:  # build and quantise on our cores
+                voc.set_params(n_jobs=self.n_jobs)
         if self.verbose > 0:  # progress of the k-means levels and the word patches
             self.vocabulary_source_.set_params(verbose=self.verbose)
             self.vocabulary_target_.set_params(verbose=self.verbose)

@@ -10,6 +10,7 @@ word keeps a patch, the mean appearance of its superpixels (see :mod:`spacp.synt
 
 import copy
 import numbers
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from scipy import sparse
@@ -56,7 +57,8 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         Seeds every node's k-means (each node gets its own stream, so the tree does not
         depend on the order or parallelism of the work).
     n_jobs : int or None
-        Threads for quantisation (numba's; -1 for all cores).
+        Threads for building the tree (the nodes of a level in parallel) and for
+        quantisation (numba's); -1 for all cores. The result does not depend on it.
     verbose : int, default=0
         Progress on stderr when > 0.
 
@@ -277,12 +279,10 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         with Progress(self.depth, what, enabled=self.verbose > 0) as bar:
             for _ in range(self.depth):
                 next_level = []
-                for node, idx in level:
-                    if len(idx) < b or b < 2:
+                for (node, idx), split in zip(level, self._split_level(D, level, b, base)):
+                    if split is None:
                         continue  # a leaf
-                    rng = np.random.default_rng([base, node])
-                    points = D if len(idx) == len(D) else D[idx]  # the root: no copy
-                    c, labels, iterations = kmeans(points, b, rng, self.max_iter)
+                    c, labels, iterations = split
                     n_iter = max(n_iter, iterations)
                     if len(c) < 2 or n_leaves + len(c) - 1 > self.n_words:
                         continue  # all points alike, or more words than asked: a leaf
@@ -308,6 +308,23 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         word = self.node_word_
         leaves = np.flatnonzero(word >= 0)
         self.cluster_centers_ = self.node_centers_[leaves[np.argsort(word[leaves])]]
+
+    def _split_level(self, D, level, b, base):
+        """The k-means of every node of a level with at least ``b`` points (None for the
+        others), nodes in ``n_jobs`` threads (the kernels release the GIL); every node has
+        its own random stream, so the tree does not depend on the threads."""
+        def split(item):
+            node, idx = item
+            if len(idx) < b or b < 2:
+                return None
+            points = D if len(idx) == len(D) else D[idx]  # the root: no copy
+            return kmeans(points, b, np.random.default_rng([base, node]), self.max_iter)
+
+        threads = n_threads(self.n_jobs)
+        if threads <= 1 or len(level) <= 1:
+            return [split(item) for item in level]
+        with ThreadPoolExecutor(threads) as pool:
+            return list(pool.map(split, level))
 
     def _descend(self, D):
         words, bad = descend(D, self.node_centers_, self.node_first_child_,
