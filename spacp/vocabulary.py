@@ -155,7 +155,8 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         else:
             features = None
             D = validate_descriptor_array(self, X, reset=reset, finite=check_finite)
-        self._check_magnitude(D, name)
+        if check_finite:  # predict leaves both checks to the descent, which finds them free
+            self._check_magnitude(D, name)
         return np.ascontiguousarray(D, dtype=np.float32), features
 
     # ---------------------------------------------------------------------------- fit
@@ -329,7 +330,8 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
     def _descend(self, D):
         words, bad = descend(D, self.node_centers_, self.node_first_child_,
                              self.node_n_children_, self.node_word_, n_threads(self.n_jobs))
-        if bad:
+        if bad:  # values too large for float32 squares get their own message
+            self._check_magnitude(D[np.isfinite(D).all(axis=1)], "X")
             raise ValueError(f"X has NaN or inf descriptors ({bad} of {len(D)})")
         return words
 

@@ -248,3 +248,19 @@ def test_max_samples_above_the_cap_is_the_same_for_every_n_jobs(small_route):
         np.testing.assert_array_equal(va.node_centers_, vb.node_centers_)
         np.testing.assert_array_equal(va.word_patches_, vb.word_patches_)
     assert (a.dictionary_.counts_ != b.dictionary_.counts_).nnz == 0
+
+
+def test_values_too_large_for_float32_distances_are_refused_in_fit_and_predict():
+    X = np.random.default_rng(0).random((300, 6)).astype(np.float32)
+    big = X.copy()
+    big[7, 2] = 1e30  # finite, but its square overflows float32
+    with pytest.raises(ValueError, match=r"values up to 1e\+30.*rescale"):
+        HierarchicalVocabulary(n_words=9, depth=2, random_state=0).fit(big)
+    voc = HierarchicalVocabulary(n_words=9, depth=2, random_state=0).fit(X)
+    with pytest.raises(ValueError, match=r"values up to 1e\+30.*rescale"):
+        voc.predict(big)
+    nan = X.copy()
+    nan[3, 0] = np.nan
+    with pytest.raises(ValueError, match=r"NaN or inf descriptors \(1 of 300\)"):
+        voc.predict(nan)
+    assert voc.predict(X * 1e6).shape == (300,)  # large but safe: words, no error
