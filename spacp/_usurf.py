@@ -67,66 +67,83 @@ def _kernel(image, cy, cx, scale, g, out):
     wx = np.empty((PATCH, m_max))
     fy = np.empty(PATCH, np.int64)
     fx = np.empty(PATCH, np.int64)
+    cols = np.empty((m_max, PATCH), np.int64)
+    wxt = np.empty((m_max, PATCH))
     tmp = np.empty((PATCH * m_max + m_max, PATCH))
+    o = np.empty(128)  # the descriptor being summed
+    hx = np.empty(PATCH - 1)
+    hy = np.empty(PATCH - 1)
     for q in range(n):
         s = scale[q]
         m = int(np.ceil(s)) + 2
         _weights(cy[q] - 10.5 * s, s, m, fy, wy)
         _weights(cx[q] - 10.5 * s, s, m, fx, wx)
-        # separable area average: first along the columns for every window row ...
+        for t in range(m):
+            for j in range(PATCH):
+                cols[t, j] = min(max(fx[j] + t, 0), w - 1)
+                wxt[t, j] = wx[j, t]
+        # separable area average: first along the columns for every window row (clamped
+        # column indices and weights laid out by tap, so that the loops over the 21 patch
+        # columns vectorise; every sum keeps its order, tap by tap) ...
         r0 = fy[0]
         n_rows = fy[PATCH - 1] + m - r0
         for rr in range(n_rows):
-            row = min(max(r0 + rr, 0), h - 1)
+            row = image[min(max(r0 + rr, 0), h - 1)]
+            tr = tmp[rr]
             for j in range(PATCH):
-                acc = 0.0
-                for t in range(m):
-                    acc += wx[j, t] * image[row, min(max(fx[j] + t, 0), w - 1)]
-                tmp[rr, j] = acc
+                tr[j] = 0.0
+            for t in range(m):
+                ct, wt = cols[t], wxt[t]
+                for j in range(PATCH):
+                    tr[j] += wt[j] * row[ct[j]]
         # ... then along the rows
         inv = 1.0 / (s * s)
         for i in range(PATCH):
             off = fy[i] - r0
+            pr = p[i]
             for j in range(PATCH):
-                acc = 0.0
-                for t in range(m):
-                    acc += wy[i, t] * tmp[off + t, j]
-                p[i, j] = acc * inv
+                pr[j] = 0.0
+            for t in range(m):
+                wt = wy[i, t]
+                tt = tmp[off + t]
+                for j in range(PATCH):
+                    pr[j] += wt * tt[j]
+            for j in range(PATCH):
+                pr[j] *= inv
         # Haar responses, Gaussian weights, the extended sums per 5x5 cell; responses
         # below the rounding noise of the patch are exactly 0 (so that a flat direction,
-        # e.g. rows repeated at the border, does not choose a sign by rounding)
+        # e.g. rows repeated at the border, does not choose a sign by rounding). A row of
+        # responses first (vectorised), then their sums by sign (an index, not a branch)
         tiny = 0.0
         for i in range(PATCH):
             for j in range(PATCH):
                 tiny = max(tiny, abs(p[i, j]))
         tiny *= _NOISE
         for k in range(128):
-            out[q, k] = 0.0
+            o[k] = 0.0
         for i in range(PATCH - 1):
+            p0, p1, gi = p[i], p[i + 1], g[i]
             for j in range(PATCH - 1):
-                dx = p[i, j + 1] - p[i, j] + p[i + 1, j + 1] - p[i + 1, j]
-                dy = p[i + 1, j] - p[i, j] + p[i + 1, j + 1] - p[i, j + 1]
-                dx = 0.0 if abs(dx) <= tiny else dx * g[i, j]
-                dy = 0.0 if abs(dy) <= tiny else dy * g[i, j]
-                base = ((i // 5) * 4 + (j // 5)) * 8
-                if dy >= 0.0:
-                    out[q, base] += dx
-                    out[q, base + 1] += abs(dx)
-                else:
-                    out[q, base + 2] += dx
-                    out[q, base + 3] += abs(dx)
-                if dx >= 0.0:
-                    out[q, base + 4] += dy
-                    out[q, base + 5] += abs(dy)
-                else:
-                    out[q, base + 6] += dy
-                    out[q, base + 7] += abs(dy)
+                dx = p0[j + 1] - p0[j] + p1[j + 1] - p1[j]
+                dy = p1[j] - p0[j] + p1[j + 1] - p0[j + 1]
+                hx[j] = 0.0 if abs(dx) <= tiny else dx * gi[j]
+                hy[j] = 0.0 if abs(dy) <= tiny else dy * gi[j]
+            row_base = (i // 5) * 32
+            for j in range(PATCH - 1):
+                dx, dy = hx[j], hy[j]
+                base = row_base + (j // 5) * 8
+                sy = 0 if dy >= 0.0 else 2
+                sx = 4 if dx >= 0.0 else 6
+                o[base + sy] += dx
+                o[base + sy + 1] += abs(dx)
+                o[base + sx] += dy
+                o[base + sx + 1] += abs(dy)
         norm = 0.0
         for k in range(128):
-            norm += out[q, k] * out[q, k]
+            norm += o[k] * o[k]
         norm = np.sqrt(norm) + _FLT_EPSILON
         for k in range(128):
-            out[q, k] /= norm
+            out[q, k] = o[k] / norm
 
 
 def usurf(image, cy, cx, scale):
