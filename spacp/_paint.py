@@ -1,37 +1,65 @@
 """The compiled kernels of painting (orchestrated by :mod:`spacp.synthesis`): the atlas of
 patches, and where every pixel samples it."""
 
+import numpy as np
 from numba import njit
 
 
 @njit(cache=True, nogil=True)
-def fill_atlas(patches, per_row, atlas):
-    """Tile the patches into the atlas, each with a one-pixel replicated border."""
-    n, size = patches.shape[0], patches.shape[1]
+def fill_atlas(patches, words, per_row, atlas):
+    """Tile ``patches[words[k]]`` for k = 0, 1, ... into the atlas, each with a one-pixel
+    replicated border (the table is read in place, never gathered into a copy)."""
+    size = patches.shape[1]
     tile = size + 2
-    for k in range(n):
+    for k in range(words.shape[0]):
+        src = patches[words[k]]
         oy, ox = (k // per_row) * tile, (k % per_row) * tile
         for i in range(tile):
             si = min(max(i - 1, 0), size - 1)
             for j in range(tile):
                 sj = min(max(j - 1, 0), size - 1)
                 for c in range(3):
-                    atlas[oy + i, ox + j, c] = patches[k, si, sj, c]
+                    atlas[oy + i, ox + j, c] = src[si, sj, c]
 
 
 @njit(cache=True, nogil=True)
 def paint_maps(labels, bbox, size, per_row, map_x, map_y):
     """For every pixel, where in the atlas its superpixel's patch is sampled: the patch
-    resized to the bounding box (pixel-centre convention of cv2.resize)."""
+    resized to the bounding box (pixel-centre convention of cv2.resize). A run of equal
+    labels along a row at a time: its row coordinate once, its columns in a loop that
+    vectorises (the same divisions, so the same maps)."""
     h, w = labels.shape
     tile = size + 2
     for y in range(h):
-        for x in range(w):
-            k = labels[y, x]
+        row = labels[y]
+        x0 = 0
+        while x0 < w:
+            k = row[x0]
+            x1 = x0 + 1
+            while x1 < w and row[x1] == k:
+                x1 += 1
             r0, c0, r1, c1 = bbox[k, 0], bbox[k, 1], bbox[k, 2], bbox[k, 3]
-            u = (x - c0 + 0.5) * size / (c1 - c0) - 0.5
             v = (y - r0 + 0.5) * size / (r1 - r0) - 0.5
-            u = min(max(u, -0.5), size - 0.5)
             v = min(max(v, -0.5), size - 0.5)
-            map_x[y, x] = (k % per_row) * tile + 1.0 + u
-            map_y[y, x] = (k // per_row) * tile + 1.0 + v
+            my = (k // per_row) * tile + 1.0 + v
+            ox = (k % per_row) * tile + 1.0
+            for x in range(x0, x1):
+                u = (x - c0 + 0.5) * size / (c1 - c0) - 0.5
+                u = min(max(u, -0.5), size - 0.5)
+                map_x[y, x] = ox + u
+                map_y[y, x] = my
+            x0 = x1
+
+
+@njit(cache=True, nogil=True)
+def unit_to_integer(image, scale, out):
+    """``floor(clip(image, 0, 1) * scale + 0.5)`` into ``out`` (uint8 or uint16), in float32
+    as numpy computes it, in one pass instead of four (``image`` float32, C-contiguous)."""
+    src = image.ravel()
+    dst = out.ravel()
+    s = np.float32(scale)
+    half = np.float32(0.5)
+    for i in range(src.size):
+        v = src[i]
+        v = np.float32(0.0) if v < 0 else (np.float32(1.0) if v > 1 else v)
+        dst[i] = np.floor(v * s + half)

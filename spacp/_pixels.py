@@ -39,6 +39,13 @@ def to_float_rgb(image):
 
 def from_float(image, like):
     """A float image in [0, 1] in the dtype (and channel count) of the checked ``like``."""
+    if (like.dtype in _INTEGER_MAX and image.dtype == np.float32 and image.ndim == 3
+            and like.shape == image.shape and image.flags.c_contiguous):
+        from ._paint import unit_to_integer  # a prediction's usual way out, in one pass
+
+        out = np.empty(like.shape, like.dtype)
+        unit_to_integer(image, _INTEGER_MAX[like.dtype], out)
+        return out
     image = np.clip(image, 0.0, 1.0)
     if like.ndim == 2:
         image = image.mean(axis=2) if image.ndim == 3 else image

@@ -152,21 +152,28 @@ def enforce_connectivity(labels, min_size):
 
 @njit(cache=True, nogil=True)
 def label_geometry(labels, area, sums, bbox):
-    """Area, coordinate sums and bounding box (end exclusive) of every label."""
+    """Area, coordinate sums and bounding box (end exclusive) of every label, a run of
+    equal labels along a row at a time (integer sums: exact in any grouping)."""
     h, w = labels.shape
     for k in range(bbox.shape[0]):
         bbox[k, 0], bbox[k, 1], bbox[k, 2], bbox[k, 3] = h, w, -1, -1
     for y in range(h):
-        for x in range(w):
-            k = labels[y, x]
-            area[k] += 1
-            sums[k, 0] += y
-            sums[k, 1] += x
+        row = labels[y]
+        x0 = 0
+        while x0 < w:
+            k = row[x0]
+            x1 = x0 + 1
+            while x1 < w and row[x1] == k:
+                x1 += 1
+            n = x1 - x0
+            area[k] += n
+            sums[k, 0] += y * n
+            sums[k, 1] += (x0 + x1 - 1) * n // 2
             bbox[k, 0] = min(bbox[k, 0], y)
-            bbox[k, 1] = min(bbox[k, 1], x)
+            bbox[k, 1] = min(bbox[k, 1], x0)
             bbox[k, 2] = max(bbox[k, 2], y + 1)
-            bbox[k, 3] = max(bbox[k, 3], x + 1)
-
+            bbox[k, 3] = max(bbox[k, 3], x1)
+            x0 = x1
 
 
 def grid_shape(height, width, n_segments):

@@ -60,7 +60,7 @@ def _render_image(segmenter, descriptor, memory, tree, table, image):
     """One image, start to end where this runs: superpixels and descriptors (through the
     cache), their words, and the patches ``table[word]`` painted into the superpixels."""
     f = _features(segmenter, descriptor, memory, image)
-    painted = paint(f.segmentation, table[tree.predict(f)])
+    painted = paint(f.segmentation, table, tree.predict(f))
     return from_float(painted, like=image)
 
 

@@ -93,14 +93,17 @@ def extract_patches(image, segmentation, size=16):
     return patches.reshape(n, size, size, 3), _mask_weights(segmentation, size)
 
 
-def paint(segmentation, patches):
+def paint(segmentation, patches, words=None):
     """Synthesise an image: every superpixel filled with its patch resized to its bounding box.
 
     Parameters
     ----------
     segmentation : Segmentation
-    patches : ndarray of float32, shape (n_segments, P, P, 3)
-        The patch of every superpixel, in [0, 1].
+    patches : ndarray of float32, shape (n_segments, P, P, 3) or (n_words, P, P, 3)
+        The patch of every superpixel, in [0, 1]; with ``words``, a table of patches.
+    words : ndarray of int, shape (n_segments,), optional
+        Superpixel ``k`` is painted with ``patches[words[k]]`` (the same image as
+        ``paint(segmentation, patches[words])``, without gathering the copy).
 
     Returns
     -------
@@ -119,9 +122,19 @@ def paint(segmentation, patches):
     patches = np.asarray(patches)
     if patches.ndim != 4 or patches.shape[1] != patches.shape[2] or patches.shape[3] != 3:
         raise ValueError(f"patches must have shape (n_segments, P, P, 3), got {patches.shape}")
-    n, size = patches.shape[0], patches.shape[1]
-    if n != segmentation.n_segments:
-        raise ValueError(f"{n} patches for {segmentation.n_segments} superpixels")
+    n, size = segmentation.n_segments, patches.shape[1]
+    if words is None:
+        if len(patches) != n:
+            raise ValueError(f"{len(patches)} patches for {n} superpixels")
+        words = np.arange(n)
+    else:
+        words = np.asarray(words)
+        if words.shape != (n,) or words.dtype.kind not in "iu":
+            raise ValueError(f"words must be {n} integers, one a superpixel, got "
+                             f"{words.dtype} of shape {words.shape}")
+        if n and (words.min() < 0 or words.max() >= len(patches)):
+            raise ValueError(f"words must index the {len(patches)} patches, got values "
+                             f"{words.min()}..{words.max()}")
     # an atlas of tiles, each patch with a one-pixel replicated border so that bilinear
     # sampling never mixes two patches; then one remap paints every pixel from its tile
     tile = size + 2
@@ -135,7 +148,8 @@ def paint(segmentation, patches):
                              f"below OpenCV's limit of {_SHRT_MAX} pixels a side; use a "
                              "smaller patch_size or fewer superpixels")
     atlas = np.empty((rows * tile, per_row * tile, 3), np.float32)
-    fill_atlas(np.ascontiguousarray(patches, np.float32), per_row, atlas)
+    fill_atlas(np.ascontiguousarray(patches, np.float32), words.astype(np.int64, copy=False),
+               per_row, atlas)
     h, w = segmentation.labels.shape
     map_x = np.empty((h, w), np.float32)
     map_y = np.empty((h, w), np.float32)
