@@ -9,7 +9,6 @@ SeqSLAM runs in a fresh child process per size, so that its peak RSS is its own.
 import argparse
 import multiprocessing as mp
 import os
-import resource
 import statistics
 import time
 
@@ -27,16 +26,45 @@ def _frames(n, seed=0):
     return np.clip(frames + rng.normal(0, 8, frames.shape), 0, 255).astype(np.uint8)
 
 
+def _rss_mb():
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+class _Peak:
+    """The peak of this process's current RSS, sampled every 20 ms in a thread (the
+    high-water mark of getrusage would include the making of the frames)."""
+
+    def __init__(self):
+        import threading
+
+        self.peak, self._stop = _rss_mb(), threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        while not self._stop.wait(0.02):
+            self.peak = max(self.peak, _rss_mb())
+
+    def stop(self):
+        self._stop.set()
+        self._thread.join()
+        return max(self.peak, _rss_mb())
+
+
 def _seqslam_case(n, ds, queue):
+    import gc
+
     from spacp.place_recognition import SeqSLAM
 
-    db, q = _frames(n), _frames(n, seed=1)
-    SeqSLAM(ds=ds).fit(list(db[:50])).predict(list(q[:50]))  # compile
-    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    db, q = list(_frames(n)), list(_frames(n, seed=1))
+    SeqSLAM(ds=ds).fit(db[:50]).predict(q[:50])  # compile
+    gc.collect()
+    base = _rss_mb()  # the frames (and the libraries)
+    peak = _Peak()
     t = time.perf_counter()
-    SeqSLAM(ds=ds, n_jobs=2).fit(list(db)).predict(list(q))
-    queue.put((time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-               base / 1024))
+    SeqSLAM(ds=ds, n_jobs=2).fit(db).predict(q)
+    queue.put((time.perf_counter() - t, peak.stop(), base))
 
 
 def main():
@@ -50,8 +78,8 @@ def main():
     ctx = mp.get_context("spawn")
 
     print("| SeqSLAM, database = queries | ds | seconds, median (min-max), 2 threads "
-          "| peak RSS MB (before) |")
-    print("|---|---|---|---|")
+          "| peak RSS MB (before: the frames) | above the frames MB |")
+    print("|---|---|---|---|---|")
     for n in args.sizes:
         runs = []
         for _ in range(args.repeats if n <= 3000 else 1):
@@ -63,7 +91,7 @@ def main():
         secs = [r[0] for r in runs]
         peak, base = max(r[1] for r in runs), max(r[2] for r in runs)
         print(f"| {n:,} x {n:,} | 10 | {statistics.median(secs):.2f} ({min(secs):.2f}-"
-              f"{max(secs):.2f}) | {peak:.0f} ({base:.0f}) |", flush=True)
+              f"{max(secs):.2f}) | {peak:.0f} ({base:.0f}) | {peak - base:.0f} |", flush=True)
     if args.seqslam_only:
         return
 

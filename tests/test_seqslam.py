@@ -261,3 +261,38 @@ def test_the_enhancement_along_the_queries_keeps_the_whole_matrix():
         whole, streamed = _both_paths(list(base), list(base[::-1]), image_size=(16, 16), ds=4,
                                       enhance=enhance, chunk_size=5)
         np.testing.assert_array_equal(streamed.score, whole.score)
+
+
+def test_streamed_queries_without_room_for_the_differences_compute_them_twice(monkeypatch):
+    """A full disk while the differences are stored: the same matches, from recomputing."""
+    import errno
+    import tempfile
+
+    real = tempfile.TemporaryFile
+    written = []
+
+    class Full:
+        def __init__(self, *args, **kwargs):
+            self._file = real(*args, **kwargs)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self._file.close()
+
+        def seek(self, *args):
+            return self._file.seek(*args)
+
+        def write(self, data):
+            written.append(len(data))
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(tempfile, "TemporaryFile", Full)
+    rng = np.random.default_rng(5)
+    base = rng.integers(0, 256, (60, 16, 16)).astype(np.uint8)
+    whole, streamed = _both_paths(list(base), list(base[::-1]), image_size=(16, 16), ds=4,
+                                  chunk_size=9)
+    assert written  # the store was tried, and given up
+    np.testing.assert_array_equal(streamed.index, whole.index)
+    np.testing.assert_array_equal(streamed.score, whole.score)

@@ -347,34 +347,57 @@ class SeqSLAM(PlaceMatcher):
     def _chunks_streamed(self, query_features, offs, h, pad):
         """The same scores, bit for bit, in memory O(database x chunk_size): the enhancement
         along the database needs only a query's own column, a trajectory ``ds + 1`` columns.
-        Two passes over the queries: the first finds the global minimum of the enhanced
-        matrix (subtracted before the trajectory sums, which are not shift-invariant in
-        floating point), the second enhances every chunk again, with ``ds`` columns of
-        margin, and searches its trajectories."""
+        Two passes over the queries: the first computes the differences chunk by chunk,
+        keeps them in an anonymous temporary file (4 bytes an entry, exact integers; the
+        file has no name and is gone when the search ends, even if the process is killed)
+        and finds the global minimum of the enhanced matrix, which is subtracted before the
+        trajectory sums (not shift-invariant in floating point); the second reads every
+        chunk back with ``ds`` columns of margin, enhances it again and searches its
+        trajectories. Without room for the file the differences are computed twice."""
+        import tempfile
+
         n_ref, n_q, step = len(self.database_features_), len(query_features), self.chunk_size
         R = self.database_features_.astype(np.float32)
         sr = R.sum(axis=1, dtype=np.float64).astype(np.float32)  # exact integers
 
-        def enhanced(a, b):  # columns a..b-1 of the enhanced matrix, pad rows left empty
+        def difference(a, b):  # the sums of absolute differences of queries a..b-1
             Q = np.asarray(query_features[a:b]).astype(np.float32)
             sq = Q.sum(axis=1, dtype=np.float64).astype(np.float32)
             sad = np.empty((n_ref, b - a), np.float32)
             self._by_columns(_kernels.sad, b - a, R, Q, sr, sq, sad, 1.0)
-            out = np.empty((n_ref + pad, b - a))
-            self._by_columns(_kernels.enhance, b - a, sad, self.contrast_window // 2,
+            return sad
+
+        def enhanced(sad):  # pad rows left empty below
+            out = np.empty((n_ref + pad, sad.shape[1]))
+            self._by_columns(_kernels.enhance, sad.shape[1], sad, self.contrast_window // 2,
                              out[:n_ref])
             return out
 
-        lo = np.nan
-        for a in range(0, n_q, step):
-            lo = np.fmin(lo, np.fmin.reduce(enhanced(a, min(n_q, a + step))[:n_ref], axis=None))
-        for c0 in range(h, n_q - h, step):
-            c1 = min(n_q - h, c0 + step)
-            DDp = enhanced(c0 - h, c1 + h)
-            _ready(DDp, n_ref, 0.0 if np.isnan(lo) else lo)
-            best = np.empty((n_ref, c1 - c0))
-            self._by_columns(_kernels.trajectories, c1 - c0, DDp, offs, 0, best)
-            yield c0, best
+        with tempfile.TemporaryFile(prefix=".spacp-tmp-", suffix="-seqslam.tmp") as store:
+            lo, stored = np.nan, True
+            for a in range(0, n_q, step):
+                sad = difference(a, min(n_q, a + step))
+                if stored:
+                    try:  # query-major: the columns of any range are one run of bytes
+                        store.seek(a * n_ref * 4)
+                        store.write(np.ascontiguousarray(sad.T).tobytes())
+                    except OSError:  # no room: compute them again in the second pass
+                        stored = False
+                lo = np.fmin(lo, np.fmin.reduce(enhanced(sad)[:n_ref], axis=None))
+            for c0 in range(h, n_q - h, step):
+                c1 = min(n_q - h, c0 + step)
+                if stored:
+                    store.seek((c0 - h) * n_ref * 4)
+                    columns = np.fromfile(store, np.float32, (c1 - c0 + 2 * h) * n_ref)
+                    sad = np.ascontiguousarray(columns.reshape(-1, n_ref).T)
+                else:
+                    sad = difference(c0 - h, c1 + h)
+                DDp = enhanced(sad)
+                del sad
+                _ready(DDp, n_ref, 0.0 if np.isnan(lo) else lo)
+                best = np.empty((n_ref, c1 - c0))
+                self._by_columns(_kernels.trajectories, c1 - c0, DDp, offs, 0, best)
+                yield c0, best
 
     def match(self, query_features):
         """Matches from precomputed query features (see :meth:`predict`)."""
