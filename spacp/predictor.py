@@ -113,7 +113,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         Caches every image's segmentation and descriptors on disk (keyed by the image and
         the segmenter and descriptor parameters), as scikit-learn's ``Pipeline(memory=)``:
         settings of a grid search that share them, and a run that was interrupted, do not
-        segment an image twice.
+        segment an image twice; ``fit``'s second pass reads them back instead of computing
+        them again, and a fit that was killed resumes from the images it had described.
     n_jobs : int or None
         Images processed in parallel through joblib; also the threads of the vocabularies
         (tree building, quantisation) whose own ``n_jobs`` is None. Results do not depend
@@ -122,6 +123,15 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         Progress bars on stderr when > 0.
     random_state : int, RandomState or None
         Seeds both vocabularies (each its own stream); None leaves the vocabulary's own.
+
+    ``fit`` streams the pairs in two passes, so that its memory does not grow with their
+    number: each condition is described chunk by chunk into its vocabulary's training
+    sample (at most ``vocabulary.max_samples`` descriptors), then the pairs are read again
+    for the words, the word patches and the dictionary's counts. Between the passes the
+    label maps are kept while they take at most 256 MB (both conditions); beyond that the
+    second pass reads every image's features back from ``memory`` or computes them again.
+    Below ``max_samples`` the model is bit for bit the one of fitting each stage on every
+    image's features at once (docs/performance.md gives the memory model).
 
     The stages are cloned inside ``fit``; a default-constructed predictor already exposes
     their parameters (``segmenter__n_segments``, ``vocabulary__n_words``,

@@ -224,7 +224,7 @@ def _both_paths(ref, qry, **kw):
 
 
 @pytest.mark.parametrize("chunk_size, ds, n_jobs", [(7, 4, 1), (16, 10, 2), (64, 5, 1),
-                                                     (1000, 10, 2)])
+                                                     (1000, 10, 2), (3, 10, 1), (1, 4, 2)])
 def test_streamed_queries_give_the_matches_and_scores_of_the_whole_matrix(
         chunk_size, ds, n_jobs):
     rng = np.random.default_rng(chunk_size)

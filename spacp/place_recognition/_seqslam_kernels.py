@@ -14,13 +14,13 @@ def sad(R, Q, sr, sq, out, scale, q0, q1):
     |a - b| = a + b - 2 min(a, b): one min and one add per element instead of a
     subtraction, an absolute value and an add. Every partial sum is an integer below 2**24,
     exact in float32 in any order. Blocks of 4 database rows x 4 queries keep 16 sums in
-    registers, so that each value loaded is used four times; queries in runs of 32 stay in
-    cache while the database streams past.
+    registers, so that each value loaded is used four times; queries in runs of 128 (1 MB)
+    stay in cache while the database streams past (runs of 32: 15% slower at 35,768 rows).
     """
     n_r, p = R.shape[0], R.shape[1]
     top = n_r - n_r % 4
-    for j0 in range(q0, q1, 32):
-        j1 = min(q1, j0 + 32)
+    for j0 in range(q0, q1, 128):
+        j1 = min(q1, j0 + 128)
         jt = j1 - (j1 - j0) % 4
         for i in range(0, top, 4):
             for j in range(j0, jt, 4):
@@ -150,3 +150,26 @@ def trajectories(DDp, offs, col0, best, c0, c1):
                     acc[c] += row[c]
             for c in range(m):
                 b[c] = min(b[c], acc[c])
+
+
+@njit(cache=True, nogil=True)
+def best_two(S, half, best, best_val, second, j0, j1):
+    """For the columns j0 <= j < j1 of S: the first row of the minimum (``np.argmin``), its
+    value, and the minimum over the rows outside ``best +- half``; row by row, so that
+    the loops over the columns of a row vectorise (S holds no NaN)."""
+    n = S.shape[0]
+    for j in range(j0, j1):
+        best[j] = 0
+        best_val[j] = S[0, j]
+        second[j] = np.inf
+    for i in range(1, n):
+        row = S[i]
+        for j in range(j0, j1):
+            if row[j] < best_val[j]:
+                best_val[j] = row[j]
+                best[j] = i
+    for i in range(n):
+        row = S[i]
+        for j in range(j0, j1):
+            if (i < best[j] - half or i > best[j] + half) and row[j] < second[j]:
+                second[j] = row[j]

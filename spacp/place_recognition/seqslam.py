@@ -117,7 +117,12 @@ class SeqSLAM(PlaceMatcher):
         it must leave database frames outside it (``match_window + 1 < n_database``), or no
         query has a second best and every ratio would be 0, the most confident score.
     chunk_size : int, default=512
-        Queries processed at once (bounds the memory of the search).
+        Queries processed at once. When the whole difference and enhanced matrices
+        (12 bytes an entry) exceed scikit-learn's ``working_memory`` (1 GiB by default,
+        ``sklearn.config_context(working_memory=MiB)``) and ``enhance="database"``, the
+        queries are streamed in chunks of this size: memory O(database x chunk_size), the
+        differences kept in an anonymous temporary file of 4 bytes an entry (``TMPDIR``
+        chooses where; computed twice without room for it), matches and scores identical.
     n_jobs : int or None
         Threads for the difference matrix, the enhancement and the trajectory search (the
         compiled kernels release the GIL and write into shared arrays, so they always run
@@ -367,33 +372,54 @@ class SeqSLAM(PlaceMatcher):
             self._by_columns(_kernels.sad, b - a, R, Q, sr, sq, sad, 1.0)
             return sad
 
-        def enhanced(sad):  # pad rows left empty below
-            out = np.empty((n_ref + pad, sad.shape[1]))
-            self._by_columns(_kernels.enhance, sad.shape[1], sad, self.contrast_window // 2,
-                             out[:n_ref])
+        def enhanced(blocks, width):  # columns side by side, pad rows left empty below
+            out = np.empty((n_ref + pad, width))
+            j = 0
+            for sad in blocks:
+                self._by_columns(_kernels.enhance, sad.shape[1], sad,
+                                 self.contrast_window // 2, out[:n_ref, j:j + sad.shape[1]])
+                j += sad.shape[1]
             return out
 
+        starts = list(range(0, n_q, step))
         with tempfile.TemporaryFile(prefix=".spacp-tmp-", suffix="-seqslam.tmp") as store:
             lo, stored = np.nan, True
-            for a in range(0, n_q, step):
+            for a in starts:  # chunk k of the differences at byte k * step * n_ref * 4
                 sad = difference(a, min(n_q, a + step))
                 if stored:
-                    try:  # query-major: the columns of any range are one run of bytes
+                    try:
                         store.seek(a * n_ref * 4)
-                        store.write(np.ascontiguousarray(sad.T).tobytes())
+                        store.write(sad.data)
                     except OSError:  # no room: compute them again in the second pass
                         stored = False
-                lo = np.fmin(lo, np.fmin.reduce(enhanced(sad)[:n_ref], axis=None))
+                lo = np.fmin(lo, np.fmin.reduce(enhanced([sad], sad.shape[1])[:n_ref],
+                                                axis=None))
+            del sad
+
+            def chunk(k):  # the differences of chunk k, read back or computed again
+                a, b = starts[k], min(n_q, starts[k] + step)
+                if not stored:
+                    return difference(a, b)
+                store.seek(a * n_ref * 4)
+                return np.fromfile(store, np.float32, (b - a) * n_ref).reshape(n_ref, b - a)
+
+            held = {}  # the chunks read and still needed
+
+            def columns(a, b):  # the differences of queries a..b-1, as blocks side by side
+                first, last = a // step, (b - 1) // step
+                for k in [k for k in held if k < first]:
+                    del held[k]
+                blocks = []
+                for k in range(first, last + 1):
+                    if k not in held:
+                        held[k] = chunk(k)
+                    blocks.append(held[k][:, max(a, starts[k]) - starts[k]:
+                                          min(b, starts[k] + step) - starts[k]])
+                return blocks
+
             for c0 in range(h, n_q - h, step):
                 c1 = min(n_q - h, c0 + step)
-                if stored:
-                    store.seek((c0 - h) * n_ref * 4)
-                    columns = np.fromfile(store, np.float32, (c1 - c0 + 2 * h) * n_ref)
-                    sad = np.ascontiguousarray(columns.reshape(-1, n_ref).T)
-                else:
-                    sad = difference(c0 - h, c1 + h)
-                DDp = enhanced(sad)
-                del sad
+                DDp = enhanced(columns(c0 - h, c1 + h), c1 - c0 + 2 * h)
                 _ready(DDp, n_ref, 0.0 if np.isnan(lo) else lo)
                 best = np.empty((n_ref, c1 - c0))
                 self._by_columns(_kernels.trajectories, c1 - c0, DDp, offs, 0, best)
@@ -405,13 +431,12 @@ class SeqSLAM(PlaceMatcher):
         h, half = ds // 2, self.match_window // 2
         index = np.full(n_q, -1, dtype=np.int64)
         score = np.full(n_q, np.nan)
-        rows = np.arange(n_ref)[:, None]
         for c0, S in chunks:
-            cols = np.arange(S.shape[1])
-            best = np.argmin(S, axis=0)  # the first minimum, as MATLAB's min
-            best_val = S[best, cols]
-            outside = (rows < best[None, :] - half) | (rows > best[None, :] + half)
-            second = np.where(outside, S, np.inf).min(axis=0)
+            m = S.shape[1]
+            cols = np.arange(m)
+            # the first minimum (as MATLAB's min) and the best outside the match window
+            best, best_val, second = np.empty(m, np.int64), np.empty(m), np.empty(m)
+            self._by_columns(_kernels.best_two, m, S, half, best, best_val, second)
             with np.errstate(invalid="ignore", divide="ignore"):
                 ratio = np.where(np.isinf(second), 0.0, best_val / second)
             ok = np.isfinite(best_val) & ~np.isnan(ratio)
