@@ -62,9 +62,11 @@ def _fit_case(n, queue):
 
     X = _descriptors(n)
     base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    t = time.perf_counter()
-    voc = HierarchicalVocabulary(n_words=10000, random_state=0).fit(X)
-    fit_s = time.perf_counter() - t
+    fit_s = {}
+    for jobs in (1, 2):  # the same tree on any number of threads
+        t = time.perf_counter()
+        voc = HierarchicalVocabulary(n_words=10000, random_state=0, n_jobs=jobs).fit(X)
+        fit_s[jobs] = time.perf_counter() - t
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     Q = _descriptors(1_000_000, seed=1)
     rates = {}
@@ -102,21 +104,41 @@ def main():
     parser.add_argument("--sizes", type=int, nargs="+", default=[100_000, 1_000_000])
     parser.add_argument("--data", default=os.environ.get("SPACP_DATA"))
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--fit-repeats", type=int, default=3,
+                        help="fresh processes per size (fit and quantisation rows)")
+    parser.add_argument("--no-prediction", action="store_true",
+                        help="skip the model size and the prediction rows")
     args = parser.parse_args()
     ctx = mp.get_context("spawn")
 
-    print("| descriptors | words | fit s | peak RSS MB (before fit) | quantise /s, 1 job | 2 jobs "
-          "| numpy alternative (BLAS per node), 1 process | same words |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| descriptors | words | fit s, 1 thread | 2 threads | peak RSS MB (before fit) | "
+          "quantise /s, 1 job | 2 jobs | numpy alternative (BLAS per node), 1 process | "
+          "same words |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for n in args.sizes:
-        q = ctx.Queue()
-        p = ctx.Process(target=_fit_case, args=(n, q))
-        p.start()
-        fit_s, peak, base, words, rates = q.get()
-        p.join()
-        print(f"| {n:,} | {words} | {fit_s:.1f} | {peak:.0f} ({base:.0f}) | {rates[1]:,.0f} | "
-              f"{rates[2]:,.0f} | {rates['numpy']:,.0f} | {rates['agree']:.4f} |")
+        runs = []
+        for _ in range(args.fit_repeats):
+            q = ctx.Queue()
+            p = ctx.Process(target=_fit_case, args=(n, q))
+            p.start()
+            runs.append(q.get())
+            p.join()
+        words, rates = runs[0][3], [r[4] for r in runs]
 
+        def spread(values, fmt):
+            values = sorted(values)
+            return (f"{format(statistics.median(values), fmt)} ({format(values[0], fmt)}-"
+                    f"{format(values[-1], fmt)})")
+
+        print(f"| {n:,} | {words} | {spread([r[0][1] for r in runs], '.1f')} | "
+              f"{spread([r[0][2] for r in runs], '.1f')} | {max(r[1] for r in runs):.0f} "
+              f"({max(r[2] for r in runs):.0f}) | {spread([r[1] for r in rates], ',.0f')} | "
+              f"{spread([r[2] for r in rates], ',.0f')} | "
+              f"{spread([r['numpy'] for r in rates], ',.0f')} | "
+              f"{min(r['agree'] for r in rates):.4f} |", flush=True)
+
+    if args.no_prediction:
+        return
     size, nnz = _model_size(args.data)
     print(f"\nfitted 10,000-word model (two vocabularies with 16x16 patches, a dictionary of "
           f"{nnz:,} counts): {size:.0f} MB pickled")
