@@ -8,18 +8,22 @@ from numba import njit
 @njit(cache=True, nogil=True)
 def fill_atlas(patches, words, per_row, atlas):
     """Tile ``patches[words[k]]`` for k = 0, 1, ... into the atlas, each with a one-pixel
-    replicated border (the table is read in place, never gathered into a copy)."""
+    replicated border (the table is read in place, never gathered into a copy): every tile
+    row is the patch row, contiguous, between its first and last pixel repeated."""
     size = patches.shape[1]
     tile = size + 2
     for k in range(words.shape[0]):
         src = patches[words[k]]
         oy, ox = (k // per_row) * tile, (k % per_row) * tile
         for i in range(tile):
-            si = min(max(i - 1, 0), size - 1)
-            for j in range(tile):
-                sj = min(max(j - 1, 0), size - 1)
+            row = src[min(max(i - 1, 0), size - 1)]
+            out = atlas[oy + i]
+            for c in range(3):
+                out[ox, c] = row[0, c]
+                out[ox + tile - 1, c] = row[size - 1, c]
+            for j in range(size):
                 for c in range(3):
-                    atlas[oy + i, ox + j, c] = src[si, sj, c]
+                    out[ox + 1 + j, c] = row[j, c]
 
 
 @njit(cache=True, nogil=True)

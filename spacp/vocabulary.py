@@ -524,11 +524,13 @@ class _TrainingSample:
         hk[slots], hp[slots], hd[slots] = keys[incoming], pos[incoming], D[incoming]
 
     def descriptors(self):
-        """(the sample in input order, the number of descriptors offered)."""
+        """(the sample in input order, the number of descriptors offered). The sample is
+        handed over: what it held is released, so that only the ordered copy remains."""
         if self._held is None:
-            return np.concatenate(self._blocks), self.n_total
+            blocks, self._blocks = self._blocks, []
+            return (blocks[0] if len(blocks) == 1 else np.concatenate(blocks)), self.n_total
         self._merge()
-        _, pos, D = self._held
+        (_, pos, D), self._held = self._held, None
         return D[np.argsort(pos)], self.n_total
 
 

@@ -118,11 +118,12 @@ def test_the_training_sample_is_the_cap_smallest_keys_however_it_is_merged(
     sample = _TrainingSample(cap, base=11)
     for b in blocks:
         sample.add(b)
+        if sample._held is not None:  # never more than the cap held, besides the pending
+            assert len(sample._held[0]) == cap and sample._n_pending <= pending + 90
     D, n = sample.descriptors()
     assert n == sum(map(len, blocks))
     np.testing.assert_array_equal(D, _slow_sample(blocks, cap, 11))
-    if cap is not None and cap < n:
-        assert sample._held[0].shape == (cap,)  # never more than the cap held
+    assert sample._held is None and not sample._blocks  # handed over, nothing kept
 
 
 def test_ties_at_the_threshold_go_to_the_earliest_descriptors():
