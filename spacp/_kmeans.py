@@ -173,3 +173,25 @@ def descend(X, centres, first_child, n_children, leaf_word, threads=1):
         return out, int(_descend_threads(X, *args))
     finally:
         numba.set_num_threads(previous)
+
+
+@njit(cache=True, nogil=True)
+def permute_rows(D, order):
+    """``D[:] = D[order]`` in place for a permutation ``order``, cycle by cycle with one row
+    of scratch (a vocabulary's training sample is put in input order without a copy)."""
+    n = D.shape[0]
+    done = np.zeros(n, np.bool_)
+    scratch = np.empty(D.shape[1], D.dtype)
+    for start in range(n):
+        if done[start]:
+            continue
+        scratch[:] = D[start]
+        i = start
+        while True:
+            done[i] = True
+            j = order[i]
+            if j == start:
+                D[i] = scratch
+                break
+            D[i] = D[j]
+            i = j

@@ -4,6 +4,8 @@ patches, and where every pixel samples it."""
 import numpy as np
 from numba import njit
 
+from ._slic import run_end
+
 
 @njit(cache=True, nogil=True)
 def fill_atlas(patches, words, per_row, atlas):
@@ -38,10 +40,7 @@ def paint_maps(labels, bbox, size, per_row, map_x, map_y):
         row = labels[y]
         x0 = 0
         while x0 < w:
-            k = row[x0]
-            x1 = x0 + 1
-            while x1 < w and row[x1] == k:
-                x1 += 1
+            k, x1 = row[x0], run_end(row, x0)
             r0, c0, r1, c1 = bbox[k, 0], bbox[k, 1], bbox[k, 2], bbox[k, 3]
             v = (y - r0 + 0.5) * size / (r1 - r0) - 0.5
             v = min(max(v, -0.5), size - 0.5)

@@ -151,6 +151,15 @@ def enforce_connectivity(labels, min_size):
 
 
 @njit(cache=True, nogil=True)
+def run_end(row, x0):
+    """The end (exclusive) of the run of equal labels that starts at ``row[x0]``."""
+    x1 = x0 + 1
+    while x1 < row.shape[0] and row[x1] == row[x0]:
+        x1 += 1
+    return x1
+
+
+@njit(cache=True, nogil=True)
 def label_geometry(labels, area, sums, bbox):
     """Area, coordinate sums and bounding box (end exclusive) of every label, a run of
     equal labels along a row at a time (integer sums: exact in any grouping)."""
@@ -161,10 +170,7 @@ def label_geometry(labels, area, sums, bbox):
         row = labels[y]
         x0 = 0
         while x0 < w:
-            k = row[x0]
-            x1 = x0 + 1
-            while x1 < w and row[x1] == k:
-                x1 += 1
+            k, x1 = row[x0], run_end(row, x0)
             n = x1 - x0
             area[k] += n
             sums[k, 0] += y * n

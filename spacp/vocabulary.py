@@ -19,7 +19,7 @@ from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import check_is_fitted
 
-from ._kmeans import descend, kmeans
+from ._kmeans import descend, kmeans, permute_rows
 from ._parallel import n_threads
 from ._pixels import to_float_rgb
 from ._progress import Progress
@@ -480,14 +480,8 @@ class _TrainingSample:
         self.n_total += len(D)
         if self._held is None:
             self._blocks.append(D)
-            if self.cap is None or self.n_total <= self.cap:
-                return
-            # the cap is crossed: from here on every descriptor has its key
-            starts = np.cumsum([0] + [len(block) for block in self._blocks])
-            for i, block in enumerate(self._blocks):
-                self._offer(i, starts[i], block)
-            self._blocks = []
-            self._held = self._select(*self._take_pending())
+            if self.cap is not None and self.n_total > self.cap:
+                self._held = self._select_blocks()  # from here on, keys
             return
         self._offer(image, start, D)
         if self._n_pending >= self._PENDING:
@@ -506,10 +500,24 @@ class _TrainingSample:
         self._pending, self._n_pending = [], 0
         return keys, pos, D
 
-    def _select(self, keys, pos, D):
-        """The ``cap`` entries of smallest key (ties: smallest position), as copies."""
-        keep = _smallest(keys, pos, self.cap)
-        return keys[keep], pos[keep], D[keep]
+    def _select_blocks(self):
+        """The sample when the cap is first crossed: the ``cap`` smallest keys of the blocks
+        held so far, their rows copied block by block into the sample (each block let go
+        once copied, so that the two are not held whole at once)."""
+        blocks, self._blocks = self._blocks, []
+        keys = np.concatenate([np.random.default_rng([self.base, 1, i]).random(len(b))
+                               for i, b in enumerate(blocks)])
+        keep = _smallest(keys, np.arange(len(keys)), self.cap)  # sorted positions
+        D = np.empty((len(keep), blocks[0].shape[1]), np.float32)
+        lo, filled = 0, 0
+        for i in range(len(blocks)):
+            block, blocks[i] = blocks[i], None
+            rows = keep[np.searchsorted(keep, lo):np.searchsorted(keep, lo + len(block))] - lo
+            D[filled:filled + len(rows)] = block[rows]
+            filled += len(rows)
+            lo += len(block)
+            del block
+        return keys[keep], keep.astype(np.int64), D
 
     def _merge(self):
         if not self._pending:
@@ -531,7 +539,8 @@ class _TrainingSample:
             return (blocks[0] if len(blocks) == 1 else np.concatenate(blocks)), self.n_total
         self._merge()
         (_, pos, D), self._held = self._held, None
-        return D[np.argsort(pos)], self.n_total
+        permute_rows(D, np.argsort(pos))  # its own copy: reordered in place
+        return D, self.n_total
 
 
 def _smallest(keys, positions, k):

@@ -264,3 +264,16 @@ def test_values_too_large_for_float32_distances_are_refused_in_fit_and_predict()
     with pytest.raises(ValueError, match=r"NaN or inf descriptors \(1 of 300\)"):
         voc.predict(nan)
     assert voc.predict(X * 1e6).shape == (300,)  # large but safe: words, no error
+
+
+def test_rows_are_permuted_in_place_as_fancy_indexing_would():
+    from spacp._kmeans import permute_rows
+
+    rng = np.random.default_rng(3)
+    for n in (0, 1, 2, 7, 300):
+        D = rng.random((n, 5)).astype(np.float32)
+        for order in (np.arange(n), np.arange(n)[::-1].copy(), rng.permutation(n),
+                      np.roll(np.arange(n), 1)):
+            out = D.copy()
+            permute_rows(out, order)
+            np.testing.assert_array_equal(out, D[order])
