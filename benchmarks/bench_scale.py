@@ -134,7 +134,7 @@ class _TreeMonitor:
         return self.peak
 
 
-def _case(fraction, n_jobs, frames, fit_only, queue):
+def _case(fraction, n_jobs, frames, fit_only, max_samples, queue):
     from spacp import AppearanceChangePredictor
     from spacp.metrics import precision_recall
     from spacp.place_recognition import SeqSLAM
@@ -150,7 +150,8 @@ def _case(fraction, n_jobs, frames, fit_only, queue):
     base = _rss_mb()
     monitor = _TreeMonitor()
     acp = AppearanceChangePredictor(n_jobs=n_jobs, random_state=0).set_params(
-        segmenter__n_segments=2500, vocabulary__n_words=10000)
+        segmenter__n_segments=2500, vocabulary__n_words=10000,
+        vocabulary__max_samples=max_samples)
     t = time.perf_counter()
     acp.fit(X, y)
     fit = time.perf_counter() - t
@@ -199,6 +200,8 @@ def main():
     parser.add_argument("--fit-only", type=float, nargs="*", default=[3.0],
                         help="sizes (fractions of the full size) of which only fit is run")
     parser.add_argument("--n-jobs", type=int, default=2)
+    parser.add_argument("--max-samples", type=int, default=1_000_000,
+                        help="the vocabularies' max_samples (0: None, every descriptor)")
     parser.add_argument("--frames", default=os.path.join(tempfile.gettempdir(),
                                                          "spacp-bench-scale-frames"),
                         help="folder of the rendered frames (made once, then reused)")
@@ -217,7 +220,8 @@ def main():
     ctx = mp.get_context("spawn")
     for fraction, fit_only in cases:
         q = ctx.Queue()
-        p = ctx.Process(target=_case, args=(fraction, args.n_jobs, args.frames, fit_only, q))
+        p = ctx.Process(target=_case, args=(fraction, args.n_jobs, args.frames, fit_only,
+                                           args.max_samples or None, q))
         p.start()
         r = q.get()
         p.join(timeout=60)
