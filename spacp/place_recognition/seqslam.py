@@ -253,12 +253,16 @@ class SeqSLAM(PlaceMatcher):
             Parallel(n_jobs=len(blocks), require="sharedmem")(
                 delayed(kernel)(*args, j0, j1) for j0, j1 in blocks)
 
-    def _difference(self, queries, scale=None, dtype=np.float64):
+    def _database32(self):
+        """The database as float32 and its row sums (exact integers), for the SAD kernel."""
         R = self.database_features_.astype(np.float32)
+        return R, R.sum(axis=1, dtype=np.float64).astype(np.float32)
+
+    def _difference(self, queries, scale=None, dtype=np.float64, database=None):
+        R, sr = self._database32() if database is None else database
         Q = np.asarray(queries).astype(np.float32)
         scale = 1.0 / len(R) if scale is None else scale
         D = np.empty((len(R), len(Q)), dtype)
-        sr = R.sum(axis=1, dtype=np.float64).astype(np.float32)  # exact integers
         sq = Q.sum(axis=1, dtype=np.float64).astype(np.float32)
         self._by_columns(_kernels.sad, len(Q), R, Q, sr, sq, D, scale)
         return D
@@ -362,15 +366,10 @@ class SeqSLAM(PlaceMatcher):
         import tempfile
 
         n_ref, n_q, step = len(self.database_features_), len(query_features), self.chunk_size
-        R = self.database_features_.astype(np.float32)
-        sr = R.sum(axis=1, dtype=np.float64).astype(np.float32)  # exact integers
+        database = self._database32()  # once, for every chunk
 
         def difference(a, b):  # the sums of absolute differences of queries a..b-1
-            Q = np.asarray(query_features[a:b]).astype(np.float32)
-            sq = Q.sum(axis=1, dtype=np.float64).astype(np.float32)
-            sad = np.empty((n_ref, b - a), np.float32)
-            self._by_columns(_kernels.sad, b - a, R, Q, sr, sq, sad, 1.0)
-            return sad
+            return self._difference(query_features[a:b], 1.0, np.float32, database)
 
         def enhanced(blocks, width):  # columns side by side, pad rows left empty below
             out = np.empty((n_ref + pad, width))
