@@ -118,7 +118,16 @@ def describe(segmentation, color_bins=10, texture="usurf", include_y=True, weigh
 def describe_prepared(descriptor, segmentation, pixels):
     """Package-internal: the descriptors of one segmentation whose image is already
     converted (:class:`spacp._pixels.Pixels`, the float RGB and Lab the segmenter used),
-    with the parameters of ``descriptor``."""
+    with the parameters of ``descriptor``. A descriptor of another kind (or one whose
+    ``transform`` is overridden) is asked through its own ``transform(segmentation)``,
+    which must return one row per superpixel."""
+    if type(descriptor).transform is not SuperpixelDescriptor.transform:
+        D = np.asarray(descriptor.transform(segmentation))
+        if D.ndim != 2 or len(D) != segmentation.n_segments:
+            raise ValueError(f"{type(descriptor).__name__}.transform(segmentation) must return "
+                             f"one row per superpixel ({segmentation.n_segments}), got shape "
+                             f"{D.shape}")
+        return D
     return _describe_pixels(segmentation, pixels, descriptor.color_bins, descriptor.texture,
                             descriptor.include_y, descriptor._check())
 

@@ -101,9 +101,13 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     Parameters
     ----------
     segmenter : SuperpixelSegmenter or None
-        None: ``SuperpixelSegmenter(n_segments=1000)`` (the paper's Table II).
+        None: ``SuperpixelSegmenter(n_segments=1000)`` (the paper's Table II). Any
+        estimator whose ``transform(image)`` returns a :class:`~spacp.types.Segmentation`
+        of the image works too.
     descriptor : SuperpixelDescriptor or None
-        None: ``SuperpixelDescriptor()`` (Lab histogram, U-SURF, y: 159 dims).
+        None: ``SuperpixelDescriptor()`` (Lab histogram, U-SURF, y: 159 dims). Any
+        estimator whose ``transform(segmentation)`` returns one row per superpixel works
+        too.
     vocabulary : HierarchicalVocabulary or None
         None: ``HierarchicalVocabulary(n_words=10000, depth=4)``; cloned once per condition.
     dictionary : TranslationDictionary or None

@@ -104,7 +104,16 @@ def segment(image, n_segments=1000, compactness=10.0, backend="spacp", max_iter=
 def segment_prepared(segmenter, pixels, index=None):
     """Package-internal: the segmentation of one image already checked and converted
     (:class:`spacp._pixels.Pixels`), with the parameters of ``segmenter``, so that a
-    pipeline validates an image once and converts it to float and Lab once."""
+    pipeline validates an image once and converts it to float and Lab once. A segmenter
+    of another kind (or one whose ``transform`` is overridden) is asked through its own
+    ``transform``, which must return a :class:`Segmentation` of the image."""
+    if type(segmenter).transform is not SuperpixelSegmenter.transform:
+        seg = segmenter.transform(pixels.image)
+        if not isinstance(seg, Segmentation) or seg.labels.shape != pixels.shape:
+            raise ValueError(f"{type(segmenter).__name__}.transform(image) must return a "
+                             f"Segmentation of the image ({pixels.shape[1]}x{pixels.shape[0]}),"
+                             f" got {type(seg).__name__}")
+        return seg
     return _segment_pixels(pixels, index, segmenter.n_segments, segmenter.compactness,
                            segmenter.backend, segmenter.max_iter)
 

@@ -4,7 +4,7 @@ import cv2
 import joblib
 import numpy as np
 import pytest
-from sklearn.base import clone
+from sklearn.base import BaseEstimator, clone
 from sklearn.exceptions import NotFittedError
 from sklearn.model_selection import GridSearchCV, KFold
 from sklearn.utils.estimator_checks import (
@@ -274,3 +274,63 @@ def test_the_vocabulary_fit_gives_the_training_words_to_the_predictor(fitted, ro
     counts = TranslationDictionary().fit(fitted.vocabulary_source_.transform(feats),
                                          fitted.vocabulary_target_.transform(feats_t)).counts_
     assert (counts != fitted.dictionary_.counts_).nnz == 0
+
+
+class _GridSegmenter(BaseEstimator):
+    """A segmenter of another kind: square cells of ``size`` pixels."""
+
+    def __init__(self, size=8):
+        self.size = size
+
+    def transform(self, image):
+        from spacp.types import Segmentation
+
+        h, w = image.shape[:2]
+        cols = -(-w // self.size)
+        yy, xx = np.indices((h, w))
+        return Segmentation.from_labels(image, (yy // self.size) * cols + xx // self.size)
+
+
+class _MeanColour(BaseEstimator):
+    """A descriptor of another kind: the mean RGB of every superpixel."""
+
+    def transform(self, seg):
+        rgb = np.asarray(seg.image, float).reshape(-1, 3)
+        labels = seg.labels.ravel()
+        return np.stack([np.bincount(labels, rgb[:, c], seg.n_segments) / seg.area
+                         for c in range(3)], axis=1)
+
+
+def test_stages_of_another_kind_are_asked_through_their_own_transform(small_route):
+    X, y = list(small_route["summer"][:6]), list(small_route["winter"][:6])
+    acp = AppearanceChangePredictor(segmenter=_GridSegmenter(10), descriptor=_MeanColour(),
+                                    random_state=0).set_params(vocabulary__n_words=9,
+                                                               vocabulary__depth=2)
+    acp.fit(X, y)
+    assert acp.vocabulary_source_.n_features_in_ == 3
+    pred = acp.predict(X[0])
+    assert pred.shape == X[0].shape
+    # the same as the pipeline's steps done by hand with the foreign stages
+    from spacp.synthesis import paint
+
+    seg = _GridSegmenter(10).transform(X[0])
+    words = acp.vocabulary_source_.predict(_MeanColour().transform(seg).astype(np.float32))
+    patches = acp.vocabulary_target_.word_patches_
+    mixed = (acp.dictionary_.translation_matrix() @ patches.reshape(len(patches), -1)
+             .astype(np.float64)).astype(np.float32).reshape(patches.shape)
+    expected = np.floor(np.clip(paint(seg, mixed, words), 0, 1) * 255 + 0.5).astype(np.uint8)
+    np.testing.assert_array_equal(pred, expected)
+
+    class Broken(_GridSegmenter):
+        def transform(self, image):
+            return np.zeros(image.shape[:2], int)
+
+    with pytest.raises(ValueError, match=r"Broken.transform\(image\) must return a Segmentation"):
+        AppearanceChangePredictor(segmenter=Broken()).fit(X, y)
+
+    class Short(_MeanColour):
+        def transform(self, seg):
+            return super().transform(seg)[:-1]
+
+    with pytest.raises(ValueError, match=r"Short.transform\(segmentation\) must return one row"):
+        AppearanceChangePredictor(segmenter=_GridSegmenter(10), descriptor=Short()).fit(X, y)
