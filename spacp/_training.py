@@ -50,21 +50,6 @@ def _describe_frame(segmenter, descriptor, memory, keep, images, index):
     return _describe(segmenter, descriptor, memory, keep, images[index])
 
 
-def _checked(vocabulary, D, name, d):
-    """One image's descriptors as float32, checked as the vocabulary's fit checks them."""
-    D = np.ascontiguousarray(D, dtype=np.float32)
-    if D.ndim != 2:
-        raise ValueError(f"{name} has descriptors of shape {D.shape}; expected "
-                         "(superpixels, dimensions)")
-    if D.shape[1] != d:
-        raise ValueError(f"{name} has descriptors of shape {D.shape}; the other images' "
-                         f"have {d} dimensions")
-    if not np.isfinite(D).all():
-        raise ValueError(f"{name} has NaN or inf descriptors")
-    vocabulary._check_magnitude(D, name)
-    return D
-
-
 def _build_vocabulary(acp, vocabulary, images, name, keep, chunk):
     """Pass 1 for one condition: its images described chunk by chunk into the vocabulary's
     training sample, then the tree; returns the kept label maps and descriptors (or None)."""
@@ -74,10 +59,9 @@ def _build_vocabulary(acp, vocabulary, images, name, keep, chunk):
             part = acp._map_images(images[c:c + chunk], _describe, _describe_frame, (keep,),
                                    None)
             for i, (labels, D) in enumerate(part, start=c):
-                if sample is None:
-                    d = np.shape(D)[-1] if np.ndim(D) else 0
-                    sample = vocabulary._start(d)
-                D = _checked(vocabulary, D, f"{'X' if name == 'source' else 'y'}[{i}]", d)
+                if sample is None:  # the first image's descriptors set the dimensions
+                    sample = vocabulary._start(np.shape(D)[-1] if np.ndim(D) else 0)
+                D = vocabulary._checked_block(D, f"{'X' if name == 'source' else 'y'}[{i}]")
                 sample.add(D)
                 if keep:
                     kept.append((labels, D))

@@ -145,19 +145,31 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
                     raise ValueError(f"{name}[{i}] is a {type(f).__name__}, not "
                                      "SuperpixelFeatures")
             D = np.concatenate([np.asarray(f.descriptors, np.float32) for f in features])
-            if check_finite and not np.isfinite(D).all():
-                raise ValueError(f"{name} has NaN or inf descriptors")
             if reset:
                 self.n_features_in_ = D.shape[1]
-            elif D.shape[1] != self.n_features_in_:
-                raise ValueError(f"{name} has {D.shape[1]} descriptor dimensions, the "
-                                 f"vocabulary was fitted on {self.n_features_in_}")
-        else:
-            features = None
-            D = validate_descriptor_array(self, X, reset=reset, finite=check_finite)
+            return self._checked_block(D, name, check_finite), features
+        D = validate_descriptor_array(self, X, reset=reset, finite=check_finite)
         if check_finite:  # predict leaves both checks to the descent, which finds them free
             self._check_magnitude(D, name)
-        return np.ascontiguousarray(D, dtype=np.float32), features
+        return np.ascontiguousarray(D, dtype=np.float32), None
+
+    def _checked_block(self, D, name, check_finite=True):
+        """Descriptors of superpixels (one image's, or several images' concatenated) as
+        float32, checked as fit and predict need them: 2-D, ``n_features_in_`` columns and,
+        with ``check_finite``, finite and small enough for float32 squared distances (a fit
+        streamed image by image checks each image here, naming it)."""
+        D = np.ascontiguousarray(D, dtype=np.float32)
+        if D.ndim != 2:
+            raise ValueError(f"{name} has descriptors of shape {D.shape}; expected "
+                             "(superpixels, dimensions)")
+        if D.shape[1] != self.n_features_in_:
+            raise ValueError(f"{name} has {D.shape[1]} descriptor dimensions, the "
+                             f"vocabulary has {self.n_features_in_}")
+        if check_finite:
+            if not np.isfinite(D).all():
+                raise ValueError(f"{name} has NaN or inf descriptors")
+            self._check_magnitude(D, name)
+        return D
 
     # ---------------------------------------------------------------------------- fit
     @_fit_context(prefer_skip_nested_validation=True)
