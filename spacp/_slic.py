@@ -82,8 +82,10 @@ def _iterate(lab, cy, cx, step, compactness, n_iter):
     radius = int(np.ceil(step))
     sums = np.zeros((k_n, 5))
     counts = np.zeros(k_n, np.int64)
-    for _ in range(n_iter):
+    for it in range(n_iter):
         _assign(L, A, B, cy, cx, cl, ratio, radius, labels, dist)
+        if it == n_iter - 1:
+            break  # the centres of the last assignment are not needed: only its labels
         sums[:] = 0.0
         counts[:] = 0
         for y in range(h):
