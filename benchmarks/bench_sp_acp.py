@@ -20,6 +20,9 @@ import time
 import numpy as np
 
 
+_QUANTISE_REPEATS = 5  # passes over the 1 M query descriptors in every process
+
+
 def _descriptors(n, seed=0, chunk=100_000):
     """n descriptors around 3,000 random centres, generated in chunks (no temporaries of
     the full size, so that the peak memory of a fit is the fit's own)."""
@@ -73,9 +76,12 @@ def _fit_case(n, queue):
     for jobs in (1, 2):
         voc.set_params(n_jobs=jobs)
         voc.predict(Q[:1000])
-        t = time.perf_counter()
-        voc.predict(Q)
-        rates[jobs] = len(Q) / (time.perf_counter() - t)
+        seconds = []
+        for _ in range(_QUANTISE_REPEATS):  # the median of a few passes: one is noisy
+            t = time.perf_counter()
+            voc.predict(Q)
+            seconds.append(time.perf_counter() - t)
+        rates[jobs] = len(Q) / statistics.median(seconds)
     t = time.perf_counter()
     agree = (numpy_descend(voc, Q[:200_000]) == voc.predict(Q[:200_000])).mean()
     rates["numpy"] = 200_000 / (time.perf_counter() - t)
