@@ -204,3 +204,22 @@ def test_verbose_shows_both_passes(pairs, capsys):
     for what in ("describe source", "describe target", "words, patches and counts",
                  "max_samples=400"):
         assert what in err
+
+
+def _resident_mb():
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * 4096 / 2**20
+
+
+@pytest.mark.skipif(training._malloc_trim() is None, reason="needs glibc's malloc_trim")
+def test_release_free_memory_returns_freed_heap_to_the_os():
+    # what fit runs into: once a large array is freed glibc serves blocks of a few MB from
+    # its heap, and a heap with holes stays resident after the blocks are freed
+    np.ones(24 * 2**20, np.uint8)  # freed at once: the mmap threshold rises to 24 MB
+    blocks = [np.ones(2**20, np.uint8) for _ in range(300)]
+    kept = blocks[::10]  # holes, so that the heap's top cannot simply shrink
+    del blocks
+    before = _resident_mb()
+    training.release_free_memory()
+    assert before - _resident_mb() > 100  # about 270 MB of holes go back
+    assert sum(int(b[0]) for b in kept) == len(kept)  # what is still used is untouched
