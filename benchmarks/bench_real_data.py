@@ -49,7 +49,7 @@ def run_one(data, half, n_segments, n_words, masses, seed):
     from threadpoolctl import threadpool_limits
 
     import spacp
-    from spacp.datasets import load_aligned
+    from spacp.datasets import AlignedDataset, load_aligned, still_frames
     from spacp.experiments import compare_ways, seqslam_matchers, way_summary
 
     with threadpool_limits(1):
@@ -62,16 +62,24 @@ def run_one(data, half, n_segments, n_words, masses, seed):
         acp.fit(S[train], W[train])
         fit_seconds = time.perf_counter() - t
         queries, database = list(S[test]), list(W[test])
+        still = still_frames(AlignedDataset({"summer": S[test], "winter": W[test]}))
+        moving = np.flatnonzero(~still)
         words = acp.word_images(queries)
         out = []
         for mass in masses:
             acp.set_params(dictionary__mass=mass)
-            rows, _ = compare_ways(seqslam_matchers(10), queries, database, acp.predict(queries),
+            predicted = acp.predict(queries)
+            rows, _ = compare_ways(seqslam_matchers(10), queries, database, predicted,
                                    words, names=("summer", "winter"))
+            rows_moving, _ = compare_ways(  # the still test frames left out
+                seqslam_matchers(10), [queries[i] for i in moving],
+                [database[i] for i in moving], [predicted[i] for i in moving],
+                [words[i] for i in moving], names=("summer", "winter"))
             out.append({"half": half, "n_segments": n_segments, "n_words": n_words,
                         "mass": mass, "seed": seed, "n_words_": int(acp.vocabulary_source_.n_words_),
                         "fit_seconds": round(fit_seconds, 1), "summary": way_summary(rows),
-                        "rows": rows})
+                        "rows": rows, "n_still": int(still.sum()),
+                        "summary_moving": way_summary(rows_moving), "rows_moving": rows_moving})
         return out
 
 
@@ -79,11 +87,12 @@ def _key(r):
     return (r["half"], r["n_segments"], r["n_words"], r["mass"], r["seed"])
 
 
-def summarise(records):
-    """Mean and range over seeds and halves, per setting and way."""
+def summarise(records, key="summary"):
+    """Mean and range over seeds and halves, per setting and way (``key``: "summary" for
+    every test frame, "summary_moving" for the moving ones)."""
     groups = {}
     for r in records:
-        for way, s in r["summary"].items():
+        for way, s in r[key].items():
             groups.setdefault((r["n_segments"], r["n_words"], r["mass"], way), []).append(
                 (r["half"], r["seed"], s))
     halves = sorted({h for runs in groups.values() for h, _, _ in runs})
@@ -108,7 +117,7 @@ def summarise(records):
     return "\n".join(lines)
 
 
-def plot(records, path):
+def plot(records, path, key="summary"):
     """The sweep as a picture: the gain over the better direct baseline against the
     superpixel count, one line per word count and mass, both halves apart (mean over seeds,
     bars from the worst to the best seed)."""
@@ -128,9 +137,9 @@ def plot(records, path):
             for words, mass in settings:
                 by_seg = {}
                 for r in records:
-                    if (r["half"], r["n_words"], r["mass"]) == (half, words, mass) and way in r["summary"]:
+                    if (r["half"], r["n_words"], r["mass"]) == (half, words, mass) and way in r[key]:
                         by_seg.setdefault(r["n_segments"], []).append(
-                            r["summary"][way]["vs_best_direct"])
+                            r[key][way]["vs_best_direct"])
                 segs = sorted(by_seg)
                 g = [np.array(by_seg[s]) for s in segs]
                 mean = [v.mean() for v in g]
@@ -143,7 +152,8 @@ def plot(records, path):
             ax.axhline(0.1, color="grey", linewidth=0.8, linestyle=":")
             ax.set_xscale("log", base=2)
             ax.set_xlabel("superpixels a 64x32 frame")
-            ax.set_title(f"translated {way}, tested on the {half} half")
+            ax.set_title(f"translated {way}, tested on the {half} half"
+                         + (", moving frames" if key == "summary_moving" else ""))
             if j == 0:
                 ax.set_ylabel("max F - better direct (SeqSLAM ds=10)")
     axes[0, 0].legend(fontsize="small")
@@ -172,7 +182,8 @@ def main(argv=None):
         for line in out.read_text().splitlines():
             if line.strip():
                 r = json.loads(line)
-                done[_key(r)] = r
+                if "summary_moving" in r:  # records of older runs are measured again
+                    done[_key(r)] = r
     todo = [(h, s, w, seed) for h in a.halves for s in a.segments for w in a.words
             for seed in a.seeds
             if any((h, s, w, m, seed) not in done for m in a.masses)]
@@ -190,13 +201,20 @@ def main(argv=None):
                 print(f"{r['half']:6s} {r['n_segments']:4d} {r['n_words']:5d} {r['mass']:.2f} "
                       f"seed {r['seed']}: " + ", ".join(
                           f"{way} {s['max_f']:.3f} ({s['vs_best_direct']:+.3f})"
-                          for way, s in r["summary"].items()), flush=True)
+                          for way, s in r["summary"].items()) + "; moving frames: " + ", ".join(
+                          f"{way} {s['max_f']:.3f} ({s['vs_best_direct']:+.3f})"
+                          for way, s in r["summary_moving"].items()), flush=True)
     wanted = [r for k, r in done.items() if k[0] in a.halves and k[1] in a.segments
               and k[2] in a.words and k[3] in a.masses and k[4] in a.seeds]
+    print("every test frame:")
     print(summarise(wanted))
+    print("\nthe moving test frames (still ones left out, spacp.datasets.still_frames):")
+    print(summarise(wanted, "summary_moving"))
     if a.plot:
         plot(wanted, a.plot)
-        print(f"wrote {a.plot}")
+        moving = Path(a.plot).with_name(Path(a.plot).stem + "_moving.png")
+        plot(wanted, moving, "summary_moving")
+        print(f"wrote {a.plot} and {moving}")
 
 
 if __name__ == "__main__":

@@ -264,10 +264,14 @@ def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train
     dict
         The content of ``results.json``: ``summary``, ``warnings``, ``table`` and
         ``metrics_table`` (Markdown: the ways, and the recommended way's max F, R@100%P,
-        AUC, R@1 and R@5 beside the better direct baseline's) to print, ``results`` (per matcher: ``ways``, the summary of every way as
+        AUC, R@1 and R@5 beside the better direct baseline's) to print, ``results`` (per
+        matcher: ``ways``, the summary of every way as
         :func:`spacp.experiments.way_summary` gives it, and ``rows``, every row of
-        :func:`spacp.experiments.compare_ways` with its curve), ``data``, ``parameters``,
-        ``timings_seconds``, ``versions``.
+        :func:`spacp.experiments.compare_ways` with its curve), ``moving_frames`` (SeqSLAM
+        ds=10 every way on the test frames that are not still,
+        :func:`spacp.datasets.still_frames`, with ``n_still`` and ``n_moving``; None when
+        no test frame is still), ``data``, ``parameters``, ``timings_seconds``,
+        ``versions``.
 
     Examples
     --------
@@ -290,14 +294,15 @@ def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train
     acp = run.fit()
     predicted, words = run.predict(), run.word_images()
     rows, curves = _match_every_way(run, predicted, words, tolerance, n_jobs, quiet)
+    moving = _match_moving(run, predicted, words, tolerance, n_jobs)
     t = time.perf_counter()
     images = _figures(out, acp, run, curves)
     timings = {"load": load_seconds, **run.seconds, "report": time.perf_counter() - t,
                "total": time.perf_counter() - t_start}
-    results = _results(run, rows, data_label, translate, tolerance, n_jobs, random_state,
-                       timings)
+    results = _results(run, rows, moving, data_label, translate, tolerance, n_jobs,
+                       random_state, timings)
     write_bytes_atomic(out / "results.json", json.dumps(results, indent=1, default=str).encode())
-    tables = (_way_table(rows, translate), _metric_table(rows, translate))
+    tables = (_way_table(_with_moving(rows, moving), translate), _metric_table(rows, translate))
     write_bytes_atomic(out / "report.html", _html(results, tables, images).encode())
     return results
 
@@ -335,6 +340,36 @@ def _match_every_way(run, predicted, words, tolerance, n_jobs, quiet):
     return rows, curves
 
 
+def _match_moving(run, predicted, words, tolerance, n_jobs):
+    """SeqSLAM ds=10 every way on the moving test frames alone (the still ones left out:
+    :func:`spacp.datasets.still_frames`), or None when no test frame is still."""
+    still = run.still_test_frames()
+    if not still.any():
+        return None
+    way_rows, _ = run.ways(seqslam_matchers(10, "predicted", n_jobs), predicted, words,
+                           tolerance=tolerance, moving_only=True)
+    return {"matcher": "SeqSLAM", "ds": 10, "n_still": int(still.sum()),
+            "n_moving": int((~still).sum()), "ways": way_summary(way_rows), "rows": way_rows}
+
+
+def _with_moving(rows, moving):
+    """The rows of the ways table: every matcher, then SeqSLAM on the moving frames."""
+    if moving is None:
+        return rows
+    return rows + [dict(moving, matcher="SeqSLAM, moving frames only")]
+
+
+def _moving_text(moving, translate):
+    if moving is None:
+        return ""
+    w = moving["ways"][translate]
+    return (f" On the {moving['n_moving']} moving test frames alone ({moving['n_still']} "
+            f"still ones left out: the train standing at a station or in a dark tunnel, "
+            f"where no matcher can tell neighbouring frames apart), SeqSLAM ds=10: better "
+            f"direct {w['best_direct']:.3f}, translated {translate} {w['max_f']:.3f} "
+            f"({w['vs_best_direct']:+.3f}).")
+
+
 def _curves_to_plot(name, ds, way_rows, way_curves):
     tag = f"ds={ds} " if ds else ""
     best = max((c for r, c in zip(way_rows, way_curves) if r["input"] == "real"),
@@ -366,7 +401,8 @@ def _figures(out, acp, run, curves):
     return images
 
 
-def _results(run, rows, data_label, translate, tolerance, n_jobs, random_state, timings):
+def _results(run, rows, moving, data_label, translate, tolerance, n_jobs, random_state,
+             timings):
     """The content of results.json."""
     acp, source, target = run.predictor, run.source, run.target
     train, test = run.train, run.test
@@ -375,14 +411,14 @@ def _results(run, rows, data_label, translate, tolerance, n_jobs, random_state, 
                f"{train.start}-{train.stop - 1}, tested on frames {test.start}-{test.stop - 1} "
                f"({len(run.queries)} {source} and {len(run.database)} {target} images, "
                f"tolerance {tolerance} frames), {source} predicted into {target}, every way. "
-               f"{advice}")
+               f"{advice}{_moving_text(moving, translate)}")
     seqslam = {k: v for k, v in SeqSLAM().get_params().items()
                if k not in ("n_jobs", "chunk_size", "ds")}
     return {
         "summary": summary,
         "warnings": warnings,
         "translate": translate,
-        "table": _markdown(_way_table(rows, translate)),
+        "table": _markdown(_way_table(_with_moving(rows, moving), translate)),
         "metrics_table": _markdown(_metric_table(rows, translate)),
         "data": {"source": data_label, "conditions": [source, target],
                  "image_shape": list(run.dataset.image_shape),
@@ -395,6 +431,7 @@ def _results(run, rows, data_label, translate, tolerance, n_jobs, random_state, 
                        "seqslam": seqslam | {"ds": list(_DS)},
                        "n_jobs": n_jobs, "random_state": random_state},
         "results": rows,
+        "moving_frames": moving,
         "timings_seconds": {k: round(v, 3) for k, v in timings.items()},
         "versions": _versions(),
     }

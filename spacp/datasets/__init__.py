@@ -5,12 +5,15 @@
 - :func:`load_sequence` and :func:`load_aligned` read frames from folders, lazily.
 - :func:`extract_frames` and :func:`nordland_splits` reproduce the paper's Nordland protocol;
   :func:`load_nordland` and :func:`data_home` find the real frames.
+- :func:`still_frames` finds the frames where the camera stands still (a stop at a
+  station, a dark tunnel), which no matcher can place to within a few frames.
 """
 
 from .folders import load_aligned, load_sequence
 from .nordland import data_home, extract_frames, load_nordland, nordland_splits, NordlandSplits
 from .route import CONDITIONS, make_route
 from .sequence import AlignedDataset, ImageSequence
+from .still import still_frames
 
 __all__ = [
     "AlignedDataset",
@@ -24,4 +27,5 @@ __all__ = [
     "load_sequence",
     "make_route",
     "nordland_splits",
+    "still_frames",
 ]

@@ -431,6 +431,7 @@ class ExperimentRun:
         self.queries = dataset[self.source][self.test]  # lazy sequences: cheap to hash
         self.database = dataset[self.target][self.test]
         self.seconds = {}
+        self._still = {}
 
     @staticmethod
     def conditions(dataset, source=None, target="winter"):
@@ -478,11 +479,39 @@ class ExperimentRun:
         return self._timed("word images", predictor.word_images, self.queries,
                            condition="source")
 
-    def ways(self, matchers, predicted, words, translate="both", tolerance=5):
-        """:func:`compare_ways` on this run's test frames; returns (rows, curves)."""
-        return self._timed("match", compare_ways, matchers, self.queries, self.database,
-                           predicted, words, translate=translate, tolerance=tolerance,
-                           names=(self.source, self.target))
+    def still_test_frames(self, threshold=2.0):
+        """Which test frames are still (:func:`spacp.datasets.still_frames` of the source
+        and target test frames: a train standing at a station, a dark tunnel), a mask."""
+        key = float(threshold)
+        if key not in self._still:
+            from ..datasets.still import still_frames
+
+            self._still[key] = self._timed(
+                "still frames", still_frames,
+                AlignedDataset({self.source: self.queries, self.target: self.database}),
+                threshold)
+        return self._still[key]
+
+    def ways(self, matchers, predicted, words, translate="both", tolerance=5,
+             moving_only=False):
+        """:func:`compare_ways` on this run's test frames; returns (rows, curves).
+
+        ``moving_only``: the still test frames (:meth:`still_test_frames`) left out of every
+        sequence, the predictions' and the word images' too; each row's ``frames`` says
+        how many frames were matched.
+        """
+        queries, database = self.queries, self.database
+        if moving_only:
+            keep = np.flatnonzero(~self.still_test_frames())
+            queries, database = queries[keep], database[keep]
+            predicted = [predicted[i] for i in keep]
+            words = [words[i] for i in keep]
+        rows, curves = self._timed("match", compare_ways, matchers, queries, database,
+                                   predicted, words, translate=translate,
+                                   tolerance=tolerance, names=(self.source, self.target))
+        for r in rows:
+            r["frames"] = "moving" if moving_only else "all"
+        return rows, curves
 
     def info(self, **more):
         """The run's description for a table's ``info`` (frames, predictor, timings)."""

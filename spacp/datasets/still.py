@@ -1,0 +1,84 @@
+"""Still frames: where the camera does not move, so that appearance cannot tell a frame's place
+from its neighbours'.
+
+A train standing at a station films the same scene for minutes, and a dark tunnel gives
+black frames: in either stretch the frames are (nearly) the same image, and a matcher's
+best match among them is decided by chance, while the ground truth still asks for the frame
+within 5 of the query. No appearance method, with prediction or without, can be right
+there. On the shared Nordland 64x32 frames 262 of 1,783 frames are still in summer or in
+winter (196 of the first half's 891, 66 of the second half's 892), and they hold most of what direct matching
+gets wrong on the first half (docs/experiments.md). The paper leaves the station stop of its
+stretch out ("200 unused frames between"); :func:`still_frames` finds such frames in any
+sequence, so that an evaluation can report the moving frames apart.
+"""
+
+import numbers
+
+import numpy as np
+
+from .sequence import AlignedDataset
+
+__all__ = ["still_frames"]
+
+
+def still_frames(data, threshold=2.0, size=(32, 64)):
+    """Which frames show (nearly) the same image as the frame before them.
+
+    A frame is still when the mean absolute difference between its grey thumbnail and the
+    previous frame's is below ``threshold`` grey levels (of 255) in some condition; the
+    thumbnails are SeqSLAM's (``size``, area interpolation, before patch normalisation). The
+    first frame of a stop (the arrival) is not still, so that every stop keeps one frame.
+    On the Nordland frames the two kinds are far apart: consecutive moving frames differ by
+    26 grey levels (median), still ones by 0.3-1.1.
+
+    Parameters
+    ----------
+    data : AlignedDataset or sequence of images
+        Aligned conditions (a frame is still when it is still in any of them), or one
+        sequence.
+    threshold : float, default=2.0
+        Mean absolute grey difference (0-255) below which a frame counts as still.
+    size : (int, int), default=(32, 64)
+        ``(height, width)`` of the thumbnails compared.
+
+    Returns
+    -------
+    ndarray of bool, shape (n_frames,)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from spacp.datasets import still_frames
+    >>> rng = np.random.default_rng(0)
+    >>> frames = [rng.integers(0, 256, (32, 64), dtype=np.uint8) for _ in range(3)]
+    >>> frames.insert(2, frames[1].copy())      # the train stops for a frame
+    >>> still_frames(frames).tolist()
+    [False, False, True, False]
+    """
+    # imported here: spacp._validation itself imports this package
+    from .._pixels import to_uint8
+    from .._validation import check_image
+    from ..place_recognition._preprocess import thumbnail
+
+    if (not isinstance(threshold, numbers.Real) or isinstance(threshold, bool)
+            or not np.isfinite(threshold) or threshold < 0):
+        raise ValueError(f"threshold must be a number >= 0 (grey levels of 255), got "
+                         f"{threshold!r}")
+    if (not isinstance(size, (tuple, list)) or len(size) != 2
+            or not all(isinstance(v, numbers.Integral) and v > 0 for v in size)):
+        raise ValueError(f"size must be (height, width), two positive integers, got {size!r}")
+    if isinstance(data, AlignedDataset):
+        sequences = [(f"condition {c!r}", data[c]) for c in data.conditions]
+    else:
+        sequences = [(None, data)]
+    n = len(sequences[0][1])
+    still = np.zeros(n, bool)
+    for label, frames in sequences:
+        previous = None
+        for i in range(n):
+            image = to_uint8(check_image(frames[i], i, label))
+            current = thumbnail(image, tuple(size)).astype(np.int16)
+            if previous is not None:
+                still[i] |= np.abs(current - previous).mean() < threshold
+            previous = current
+    return still
