@@ -196,14 +196,26 @@ def _cmd_evaluate(args):
         raise ValueError(f"--queries {args.queries} holds {len(queries)} images but --database "
                          f"{args.database} holds {len(database)}: evaluate matches query i "
                          "against database frame i (aligned sequences)")
+    keep = None
+    if args.moving_only:  # frames that repeat the one before, in either folder, left out
+        import numpy as np
+
+        from .datasets import AlignedDataset, still_frames
+
+        still = still_frames(AlignedDataset({"database": database, "queries": queries}))
+        keep = np.flatnonzero(~still)
+        database, queries = database[keep], queries[keep]
+        print(f"moving frames only: {int(still.sum())} still frames of {len(still)} left out")
     way = args.translate if args.model else None
     matcher = _evaluation_matcher(args, way)
     direct = aligned_evaluation(matcher, database, queries, args.tolerance)
     result = {"matcher": args.matcher, "params": dict(matcher.get_params()),
               "database": str(args.database), "queries": str(args.queries),
-              "model": args.model, "tolerance": args.tolerance, **_metrics(direct)}
+              "model": args.model, "tolerance": args.tolerance,
+              "still_frames_left_out": None if keep is None else int(len(still) - len(keep)),
+              **_metrics(direct)}
     if args.model:
-        result.update(_evaluate_prediction(args, matcher, database, queries, way, direct))
+        result.update(_evaluate_prediction(args, matcher, database, queries, way, direct, keep))
     _print_evaluation(args, result, way, len(queries))
     if args.out:
         write_bytes_atomic(args.out, json.dumps(result, indent=1, default=str).encode())
@@ -220,9 +232,10 @@ def _evaluation_matcher(args, way):
             "fabmap": lambda: FabMap(random_state=args.seed)}[args.matcher]()
 
 
-def _evaluate_prediction(args, matcher, database, queries, way, direct):
+def _evaluate_prediction(args, matcher, database, queries, way, direct, keep):
     """The folder of ``way`` predicted with the model (reusing this model's earlier
-    predictions), matched, beside both direct baselines."""
+    predictions), matched, beside both direct baselines; ``keep``: the frames matched
+    (None: all)."""
     from ._prediction_folder import file_sha256, predict_folder
     from .datasets import load_sequence
     from .metrics import aligned_evaluation
@@ -240,6 +253,8 @@ def _evaluate_prediction(args, matcher, database, queries, way, direct):
     predicted = load_sequence(predicted_dir)
     position = {name: i for i, name in enumerate(predicted.names)}
     predicted = predicted[[position[t.name] for t in targets]]  # this run's outputs only
+    if keep is not None:
+        predicted = predicted[keep]
     if way == "queries":
         c = aligned_evaluation(matcher, database, predicted, args.tolerance)
     else:
@@ -443,6 +458,10 @@ def _add_evaluate(sub):
                    default="predicted",
                    help="SeqSLAM's contrast enhancement axis: along the predicted sequence "
                    "(default; OpenSeqSLAM's, the database, without --model), or as given")
+    p.add_argument("--moving-only", action="store_true",
+                   help="leave out the frames that repeat the one before in either folder "
+                   "(a train standing at a station, a dark tunnel: no matcher can place "
+                   "them to within the tolerance; spacp.datasets.still_frames)")
     p.add_argument("--out", default=None, help="write the results as JSON")
     _run_options(p)
     p.set_defaults(func=_cmd_evaluate)

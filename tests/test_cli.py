@@ -129,6 +129,34 @@ def test_evaluate_translates_the_database(route_dir, model, tmp_path, capsys):
     assert result["params"]["enhance"] == "database"
 
 
+def test_evaluate_moving_only_leaves_the_still_frames_out(route_dir, model, tmp_path, capsys):
+    """A stop of 4 repeated frames: --moving-only matches the other 24 frames, as SeqSLAM
+    fed by hand with them."""
+    from spacp import load
+    from spacp._io import write_image
+    from spacp.datasets import load_sequence
+    from spacp.metrics import aligned_curve
+    from spacp.place_recognition import SeqSLAM
+
+    order = list(range(11)) + [10] * 4 + list(range(11, 24))
+    for c in ("spring", "winter"):
+        frames = load_sequence(route_dir / c)
+        for k, i in enumerate(order):
+            write_image(tmp_path / c / f"{k:05d}.png", frames[i])
+    out = tmp_path / "ev.json"
+    assert main(["evaluate", "--database", str(tmp_path / "spring"), "--queries",
+                 str(tmp_path / "winter"), "--model", str(model), "--translate", "database",
+                 "--ds", "4", "--moving-only", "--out", str(out), "--quiet"]) == 0
+    assert "moving frames only: 4 still frames of 28 left out" in capsys.readouterr().out
+    result = json.loads(out.read_text())
+    assert result["still_frames_left_out"] == 4
+    spring, winter = (load_sequence(route_dir / c) for c in ("spring", "winter"))
+    c = aligned_curve(SeqSLAM(ds=4), load(model).predict(spring), winter)
+    assert result["max_f"] == pytest.approx(c.max_f_score())
+    swapped = aligned_curve(SeqSLAM(ds=4), winter, spring)
+    assert result["direct_swapped"]["max_f"] == pytest.approx(swapped.max_f_score())
+
+
 def test_experiment_command_writes_its_table(route_dir, tmp_path, capsys):
     out = tmp_path / "exp"
     assert main(["experiment", "seqslam-sequence-lengths", "--data", str(route_dir), "--out",
