@@ -127,7 +127,7 @@ def test_moving_only_leaves_the_still_test_frames_out_of_every_sequence(route):
     assert [r["max_f"] for r in rows] == pytest.approx([r["max_f"] for r in by_hand])
     assert {r["frames"] for r in rows} == {"moving"}
     every, _ = run.ways(seqslam_matchers(4), predicted, words)
-    assert {r["frames"] for r in every} == {"all"}
+    assert not any("frames" in r for r in every)
 
 
 @pytest.mark.filterwarnings("ignore:ds=20 needs trajectories")  # 20 test frames

@@ -497,8 +497,8 @@ class ExperimentRun:
         """:func:`compare_ways` on this run's test frames; returns (rows, curves).
 
         ``moving_only``: the still test frames (:meth:`still_test_frames`) left out of every
-        sequence, the predictions' and the word images' too; each row's ``frames`` says
-        how many frames were matched.
+        sequence, the predictions' and the word images' too; its rows say so
+        (``frames="moving"``).
         """
         queries, database = self.queries, self.database
         if moving_only:
@@ -509,8 +509,9 @@ class ExperimentRun:
         rows, curves = self._timed("match", compare_ways, matchers, queries, database,
                                    predicted, words, translate=translate,
                                    tolerance=tolerance, names=(self.source, self.target))
-        for r in rows:
-            r["frames"] = "moving" if moving_only else "all"
+        if moving_only:
+            for r in rows:
+                r["frames"] = "moving"
         return rows, curves
 
     def info(self, **more):
