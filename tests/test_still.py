@@ -78,6 +78,8 @@ def test_every_image_type_gives_the_same_frames_and_none_is_modified(route):
     for variant in (as_float, as_uint16):
         assert still_frames(variant).tolist() == expected.tolist()
     assert still_frames(as_grey)[2]
+    assert still_frames([g[:, :, None] for g in as_grey]).tolist() == still_frames(
+        as_grey).tolist()  # (H, W, 1) as (H, W)
     assert all((a == b).all() for a, b in zip(frames, copies))
 
 

@@ -6,10 +6,11 @@ black frames: in either stretch the frames are (nearly) the same image, and a ma
 best match among them is decided by chance, while the ground truth still asks for the frame
 within 5 of the query. No appearance method, with prediction or without, can be right
 there. On the shared Nordland 64x32 frames 262 of 1,783 frames are still in summer or in
-winter (196 of the first half's 891, 66 of the second half's 892), and they hold most of what direct matching
-gets wrong on the first half (docs/experiments.md). The paper leaves the station stop of its
-stretch out ("200 unused frames between"); :func:`still_frames` finds such frames in any
-sequence, so that an evaluation can report the moving frames apart.
+winter (196 of the first half's 891, 66 of the second half's 892), and they hold most of
+what direct matching gets wrong on the first half (docs/experiments.md). The paper leaves
+the station stop of its stretch out ("200 unused frames between"); :func:`still_frames`
+finds such frames in any sequence, so that an evaluation can report the moving frames
+apart.
 """
 
 import numbers
@@ -77,6 +78,8 @@ def still_frames(data, threshold=2.0, size=(32, 64)):
         previous = None
         for i in range(n):
             image = to_uint8(check_image(frames[i], i, label))
+            if image.ndim == 3 and image.shape[2] == 1:
+                image = image[:, :, 0]
             current = thumbnail(image, tuple(size)).astype(np.int16)
             if previous is not None:
                 still[i] |= np.abs(current - previous).mean() < threshold
