@@ -29,7 +29,7 @@ def still_frames(data, threshold=2.0, size=(32, 64)):
     previous frame's is below ``threshold`` grey levels (of 255) in some condition; the
     thumbnails are SeqSLAM's (``size``, area interpolation, before patch normalisation). The
     first frame of a stop (the arrival) is not still, so that every stop keeps one frame.
-    On the shared Nordland frames consecutive frames differ by 27.5 (summer) and 32.4
+    On the shared Nordland frames consecutive moving frames differ by 27.5 (summer) and 32.4
     (winter) grey levels at the median, 95 % of them by more than 10; the still ones by 0.35
     and 0.63 at the median (a train slowly leaving or reaching a stop lies between: 16
     summer and 42 winter frames from 2 to 5).
