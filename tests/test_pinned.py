@@ -69,6 +69,13 @@ def compute():
             list(winter[20:25]))),
         "float_predict": _digest(acp.predict(np.asarray(test[0], np.float32) / 255)),
     }
+    # nodes of more than _kmeans._SAMPLE points (Lloyd on a sample of them), which the
+    # route above never reaches and real frames always do
+    from spacp import HierarchicalVocabulary
+
+    X = np.random.default_rng(0).random((50_000, 16), dtype=np.float32)
+    voc = HierarchicalVocabulary(n_words=81, depth=2, random_state=0).fit(X)
+    out["vocabulary_large_nodes"] = _digest(voc.node_centers_, voc.predict(X))
     database = list(winter[20:])
     for name, matcher in (("seqslam", SeqSLAM(ds=4)), ("seqslam_queries",
                                                        SeqSLAM(ds=4, enhance="queries")),
