@@ -50,7 +50,7 @@ def release_free_memory():
 
     glibc keeps freed blocks below its mmap threshold (which rises to 32 MB once a large
     array is freed) in its heaps, one per thread, for reuse: after a vocabulary is built
-    from its sample, 680 MB of the process stayed resident that nothing used (measured at
+    from its sample, 676 MB of the process stayed resident that nothing used (measured at
     the paper's full size; 960 -> 285 MB after this call). Called after every chunk of
     pass 1 and after every tree; a no-op where the C library is not glibc.
     """
