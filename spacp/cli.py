@@ -104,10 +104,69 @@ def _positive(text):
     return value
 
 
+def _frame_range(text):
+    """--frames: START:STOP (STOP excluded) or one frame number."""
+    try:
+        if ":" in text:
+            start, stop = text.split(":", 1)
+            frames = range(int(start or 0), int(stop))
+        else:
+            frames = range(int(text), int(text) + 1)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected START:STOP or a frame number, got {text!r}")
+    if not frames:
+        raise argparse.ArgumentTypeError(f"{text!r} holds no frame (STOP must exceed START)")
+    return frames
+
+
+def _fetch(args, frames=None, n_jobs=4, quiet=False):
+    """fetch_nordland for a command; None (after printing the error) when it failed in a
+    way the command's messages do not cover (the network, pooch missing)."""
+    from .datasets import fetch_nordland
+
+    try:
+        return fetch_nordland(data_home=args.data_home, base_url=args.base_url, frames=frames,
+                              n_jobs=n_jobs, verbose=0 if quiet else 1)
+    except (ConnectionError, ImportError) as exc:
+        print(f"spacp {args.command}: error: {exc}", file=sys.stderr)
+        return None
+
+
+def _cmd_fetch(args):
+    folder = _fetch(args, frames=args.frames, n_jobs=args.n_jobs, quiet=args.quiet)
+    if folder is None:
+        return 2
+    print(f"{folder}: the Nordland 64x32 frames (summer/, winter/); run the demo on them "
+          f"with `spacp demo --data nordland"
+          f"{'' if args.data_home is None else ' --data-home ' + str(args.data_home)}`")
+    return 0
+
+
+def _demo_data(args):
+    """--data: a folder, or "nordland" (the frames of the docs' tables, fetched if missing)."""
+    if args.data != "nordland":
+        return args.data
+    from .datasets import load_nordland
+    from .datasets._fetch import TABLE_FRAMES
+
+    folder = _fetch(args, frames=TABLE_FRAMES, quiet=args.quiet)
+    if folder is None:
+        return None
+    from .datasets import AlignedDataset
+
+    dataset = load_nordland(folder.name, data_home=folder.parent, frames=TABLE_FRAMES)
+    return AlignedDataset(dataset.sequences, name=f"{folder}, frames {TABLE_FRAMES.start:05d}"
+                          f"-{TABLE_FRAMES.stop - 1:05d} (the {len(TABLE_FRAMES)} pairs of "
+                          "the docs' tables)")
+
+
 def _cmd_demo(args):
     from .demo import run_demo
 
-    res = run_demo(data=args.data, out=args.out, source=args.source, target=args.target,
+    data = _demo_data(args)
+    if data is None:
+        return 2
+    res = run_demo(data=data, out=args.out, source=args.source, target=args.target,
                    train=args.train, n_frames=args.n_frames, image_size=args.size,
                    translate=args.translate, n_jobs=args.n_jobs, quiet=args.quiet,
                    random_state=args.seed)
@@ -366,7 +425,35 @@ def build_parser():
     _add_experiment(sub)
     _add_route(sub)
     _add_extract_frames(sub)
+    _add_fetch(sub)
     return parser
+
+
+def _data_home_options(p):
+    p.add_argument("--data-home", default=None, metavar="DIR",
+                   help="where the fetched data sets live (default: $SPACP_DATA, else the "
+                   "platform's cache folder, ~/.cache/spacp on Linux)")
+    p.add_argument("--base-url", default=None, metavar="URL",
+                   help="where to download from: an address serving the source repository's "
+                   "files (default: the public repository at the pinned commit)")
+
+
+def _add_fetch(sub):
+    p = sub.add_parser("fetch", help="download the real Nordland 64x32 frames, verified",
+                       description="Download the 3,576 summer/winter pairs of 64x32 Nordland "
+                       "frames (about 18 MB; NRK, CC BY) from their public source into "
+                       "DATA_HOME/nordland_64x32/{summer,winter}/, every file checked against "
+                       "the SHA-256 that ships with spacp. An interrupted fetch resumes; once "
+                       "every file is there, nothing is downloaded.")
+    p.add_argument("dataset", choices=["nordland"])
+    _data_home_options(p)
+    p.add_argument("--frames", type=_frame_range, default=None, metavar="START:STOP",
+                   help="only these frames (STOP excluded; default: all 3,576), e.g. "
+                   "17:1800 for the 1,783 pairs the docs' tables were measured on")
+    p.add_argument("--n-jobs", type=_positive, default=4,
+                   help="files downloaded at a time (default: 4)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=_cmd_fetch)
 
 
 def _add_demo(sub):
@@ -377,7 +464,12 @@ def _add_demo(sub):
                        "folder (plots, montages, results.json, report.html). Without --data: "
                        "the built-in route.")
     p.add_argument("--data", default=None,
-                   help="a folder with one sub-folder of aligned frames per condition")
+                   help="a folder with one sub-folder of aligned frames per condition, or "
+                   "'nordland': the real Nordland 64x32 frames of the docs' tables (frames "
+                   "17-1799 of the public set, 1,783 summer/winter pairs), fetched into the "
+                   "data home first if missing (as `spacp fetch nordland`; a folder named "
+                   "nordland: ./nordland)")
+    _data_home_options(p)
     p.add_argument("--out", default="spacp-demo", help="report folder (default: spacp-demo)")
     p.add_argument("--source", default=None, help="query condition (default: spring or the "
                    "first other than the target)")

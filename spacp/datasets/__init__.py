@@ -4,11 +4,13 @@
   examples and the tests).
 - :func:`load_sequence` and :func:`load_aligned` read frames from folders, lazily.
 - :func:`extract_frames` and :func:`nordland_splits` reproduce the paper's Nordland protocol;
-  :func:`load_nordland` and :func:`data_home` find the real frames.
+  :func:`load_nordland` and :func:`data_home` find the real frames;
+  :func:`fetch_nordland` downloads them (verified) from their public source.
 - :func:`still_frames` finds the frames where the camera stands still (a stop at a
   station, a dark tunnel), which no matcher can place to within a few frames.
 """
 
+from ._fetch import fetch_nordland
 from .folders import load_aligned, load_sequence
 from .nordland import data_home, extract_frames, load_nordland, nordland_splits, NordlandSplits
 from .route import CONDITIONS, make_route
@@ -22,6 +24,7 @@ __all__ = [
     "NordlandSplits",
     "data_home",
     "extract_frames",
+    "fetch_nordland",
     "load_aligned",
     "load_nordland",
     "load_sequence",

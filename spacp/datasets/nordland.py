@@ -10,6 +10,7 @@ import numpy as np
 
 from .._io import write_image
 from .folders import load_aligned
+from .sequence import AlignedDataset
 
 __all__ = ["data_home", "load_nordland", "extract_frames", "nordland_splits", "NordlandSplits"]
 
@@ -23,7 +24,9 @@ def data_home(path=None):
     Parameters
     ----------
     path : str or path, optional
-        Used if given; otherwise the environment variable ``SPACP_DATA``.
+        Used if given; otherwise the environment variable ``SPACP_DATA``; otherwise the
+        platform's cache folder for spacp (``~/.cache/spacp`` on Linux), where
+        ``spacp fetch nordland`` puts the frames, if it exists.
 
     Returns
     -------
@@ -32,7 +35,8 @@ def data_home(path=None):
     Raises
     ------
     FileNotFoundError
-        If neither is set, or the folder does not exist.
+        If the folder does not exist, or none is given, ``SPACP_DATA`` is not set and
+        nothing was fetched into the cache folder (the message says how to get the frames).
 
     Examples
     --------
@@ -45,9 +49,15 @@ def data_home(path=None):
     if path is None:
         path = os.environ.get(DATA_ENV)
         if not path:
-            raise FileNotFoundError(
-                f"no data folder given: pass data_home=... or set the environment variable {DATA_ENV}"
-            )
+            from ._fetch import cache_folder
+
+            path = cache_folder()
+            if not path.is_dir():
+                raise FileNotFoundError(
+                    f"no data folder given: pass data_home=... or set the environment variable "
+                    f"{DATA_ENV}; or get the Nordland frames with one command, `spacp fetch "
+                    f"nordland` (into {path}, found here without either)"
+                )
     path = Path(path).expanduser()
     if not path.is_dir():
         raise FileNotFoundError(f"data folder {path} does not exist")
@@ -55,7 +65,7 @@ def data_home(path=None):
 
 
 def load_nordland(name="nordland_64x32", data_home=None, conditions=("summer", "winter"), *,
-                  check="first"):
+                  check="first", frames=None):
     """Aligned Nordland frames from the data folder (one sub-folder per season).
 
     Parameters
@@ -69,10 +79,22 @@ def load_nordland(name="nordland_64x32", data_home=None, conditions=("summer", "
         Sub-folders to load; frame ``i`` of each shows the same place.
     check : {"all", "first"}, default="first"
         As in :func:`load_sequence`.
+    frames : iterable of int, optional
+        The frame numbers to load (file ``NNNNN.png`` is frame ``NNNNN``), in that order;
+        default every frame of the folder. ``range(17, 1800)`` gives the 1,783 pairs every
+        real-frame table of spacp's docs was measured on, out of the 3,576 that
+        :func:`fetch_nordland` downloads. A frame missing from a condition is an error
+        naming it.
 
     Returns
     -------
     AlignedDataset
+        Frame ``i`` of every condition shows place ``i`` (with ``frames``: the ``i``-th
+        frame asked for).
+
+    See Also
+    --------
+    fetch_nordland : downloads ``nordland_64x32/`` into the data home.
 
     Examples
     --------
@@ -85,11 +107,49 @@ def load_nordland(name="nordland_64x32", data_home=None, conditions=("summer", "
     ...         write_image(f"{root}/mini/{season}/{i:05d}.png", np.zeros((32, 64, 3), np.uint8))
     >>> load_nordland("mini", data_home=root).n_frames
     4
+    >>> load_nordland("mini", data_home=root, frames=range(1, 3))["winter"].names
+    ('00001.png', '00002.png')
     """
     root = globals()["data_home"](data_home) / name
     if not root.is_dir():
-        raise FileNotFoundError(f"no data set {name!r} in {root.parent}")
-    return load_aligned({c: root / c for c in conditions}, check=check, name=name)
+        hint = (" (get it with one command: `spacp fetch nordland`, or "
+                "spacp.datasets.fetch_nordland())" if name == "nordland_64x32" else "")
+        raise FileNotFoundError(f"no data set {name!r} in {root.parent}{hint}")
+    dataset = load_aligned({c: root / c for c in conditions}, check=check, name=name)
+    if frames is None:
+        return dataset
+    return _select_frames(dataset, frames, root)
+
+
+def _select_frames(dataset, frames, root):
+    """The frames numbered ``frames`` (file stems) of every condition, places 0, 1, ..."""
+    if isinstance(frames, (str, bytes)) or not hasattr(frames, "__iter__"):
+        raise TypeError(f"frames must be frame numbers (a range or a list of ints), got "
+                        f"{frames!r}")
+    wanted = []
+    for k in frames:
+        if isinstance(k, bool) or not hasattr(k, "__index__"):
+            raise TypeError(f"frames must hold integers, got {k!r}")
+        wanted.append(int(k))
+    if not wanted:
+        raise ValueError("frames is empty: no frame to load")
+    picked = {}
+    for c, seq in dataset.sequences.items():
+        position = {}
+        for i, file_name in enumerate(seq.names):
+            stem = Path(file_name).stem
+            if stem.isdigit():
+                position.setdefault(int(stem), i)
+        absent = [k for k in wanted if k not in position]
+        if absent:
+            shown = ", ".join(f"{k:05d}" for k in absent[:5]) + (" ..." if len(absent) > 5 else "")
+            raise ValueError(
+                f"{len(absent)} of the {len(wanted)} frames asked for are not in {root / c} "
+                f"(frame {shown}); fetch them with `spacp fetch nordland` or pass frames= "
+                "within the folder's"
+            )
+        picked[c] = seq[[position[k] for k in wanted]]
+    return AlignedDataset(picked, name=dataset.name)
 
 
 class NordlandSplits(NamedTuple):
