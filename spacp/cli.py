@@ -126,7 +126,7 @@ def _fetch(args, frames=None, n_jobs=4, quiet=False):
 
     try:
         return fetch_nordland(data_home=args.data_home, base_url=args.base_url, frames=frames,
-                              n_jobs=n_jobs, verbose=0 if quiet else 1)
+                              n_jobs=n_jobs, retries=args.retries, verbose=0 if quiet else 1)
     except (ConnectionError, ImportError) as exc:
         print(f"spacp {args.command}: error: {exc}", file=sys.stderr)
         return None
@@ -358,8 +358,13 @@ def _cmd_experiment(args):
     from ._io import atomic_path, write_bytes_atomic
     from .datasets import load_aligned
 
-    dataset = load_aligned(args.data, check="first", on_error=args.on_error)
-    _report_skipped(*dataset.sequences.values())
+    if args.data == "nordland":  # the docs' 1,783 pairs, fetched first if missing
+        dataset = _demo_data(args)
+        if dataset is None:
+            return 2
+    else:
+        dataset = load_aligned(args.data, check="first", on_error=args.on_error)
+        _report_skipped(*dataset.sequences.values())
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     function = getattr(experiments, _EXPERIMENTS[args.name])
@@ -436,6 +441,8 @@ def _data_home_options(p):
     p.add_argument("--base-url", default=None, metavar="URL",
                    help="where to download from: an address serving the source repository's "
                    "files (default: the public repository at the pinned commit)")
+    p.add_argument("--retries", type=int, default=2, metavar="N",
+                   help="further attempts at a file whose download failed (default: 2)")
 
 
 def _add_fetch(sub):
@@ -567,7 +574,10 @@ def _add_experiment(sub):
                        "interrupted run resumes.")
     p.add_argument("name", choices=sorted(_EXPERIMENTS))
     p.add_argument("--data", required=True,
-                   help="a folder with one sub-folder of aligned frames per condition")
+                   help="a folder with one sub-folder of aligned frames per condition, or "
+                   "'nordland': the Nordland 64x32 frames of the docs' tables, fetched into "
+                   "the data home first if missing (as for spacp demo)")
+    _data_home_options(p)
     p.add_argument("--out", required=True)
     p.add_argument("--source", default=None)
     p.add_argument("--target", default="winter")

@@ -5,8 +5,9 @@ the source repository's names (``datasets/nordland_trimmed/summer/images-00180.p
 shared ``summer/00017.png``), built in tmp_path from $SPACP_DATA/nordland_64x32; without the
 shared folder these tests skip. No test reaches the internet.
 
-The whole shared range (1,783 pairs, then the demo on them) runs only with
-SPACP_TEST_FULL_FETCH=1 (see test_full_shared_range_is_byte_identical_and_the_demo_runs).
+The whole shared range (1,783 pairs) is fetched and compared byte for byte by default
+(about 8 s); `spacp demo --data nordland` fetching and then running on all of it (about
+2 minutes) only with SPACP_TEST_FULL_FETCH=1.
 """
 
 import hashlib
@@ -14,7 +15,6 @@ import os
 import shutil
 import socket
 import threading
-import time
 from functools import partial
 from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
@@ -357,7 +357,7 @@ def test_cli_fetch_reports_a_dead_server_without_a_traceback(tmp_path, capsys):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     assert main(["fetch", "nordland", "--data-home", str(tmp_path), "--base-url",
-                 f"http://127.0.0.1:{port}/", "--frames", "0:3", "--quiet"]) == 2
+                 f"http://127.0.0.1:{port}/", "--frames", "0:3", "--retries", "0", "--quiet"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("spacp fetch: error: downloading ") and "resume" in err
     assert "Traceback" not in err
@@ -391,26 +391,41 @@ def test_demo_data_nordland_fetches_the_tables_frames_then_runs_on_them(shared64
     assert "all 3566 files present and verified" in capsys.readouterr().err
 
 
-@pytest.mark.skipif(os.environ.get("SPACP_TEST_FULL_FETCH") != "1",
-                    reason="the whole shared range from a local server and the demo on it: "
-                    "set SPACP_TEST_FULL_FETCH=1")
-def test_full_shared_range_is_byte_identical_and_the_demo_runs(shared64, tmp_path,
-                                                                server_factory, capsys):
+def test_full_shared_range_is_byte_identical_to_the_shared_folder(shared64, tmp_path,
+                                                                  server_factory, capsys):
+    """Done-when of issue 25: `spacp fetch nordland` against a local server serving the
+    source's layout gives a folder byte-identical to the shared one (every shared file
+    compared). 3,566 files: about 8 s on the 2-core machine."""
     tree = _serve_tree(shared64, tmp_path / "served", TABLE_FRAMES)
     server = server_factory(tree)
     home = tmp_path / "home"
-    t = time.perf_counter()
     assert main(["fetch", "nordland", "--data-home", str(home), "--base-url", server.url,
-                 "--frames", "17:1800"]) == 0
-    print(f"fetched 3,566 files in {time.perf_counter() - t:.1f} s")
+                 "--frames", "17:1800", "--quiet"]) == 0
+    assert len(server.requests) == 2 * 1783
     for season in ("summer", "winter"):
         shared = sorted(p.name for p in (shared64 / season).iterdir())
+        assert len(shared) == 1783
         assert sorted(p.name for p in (home / "nordland_64x32" / season).iterdir()) == shared
         for name in shared:  # every shared file, byte for byte
             assert (home / "nordland_64x32" / season / name).read_bytes() == \
                 (shared64 / season / name).read_bytes()
-    server.stop()
+    assert _files(home) == _expected_files(TABLE_FRAMES)  # and nothing else
+
+
+@pytest.mark.skipif(os.environ.get("SPACP_TEST_FULL_FETCH") != "1",
+                    reason="the demo on all 1,783 fetched pairs takes about 2 minutes on the "
+                    "2-core machine: set SPACP_TEST_FULL_FETCH=1")
+def test_demo_data_nordland_fetches_then_runs_on_the_whole_shared_range(shared64, tmp_path,
+                                                                        server_factory, capsys):
+    tree = _serve_tree(shared64, tmp_path / "served", TABLE_FRAMES)
+    server = server_factory(tree)
+    home = tmp_path / "home"
     assert main(["demo", "--data", "nordland", "--data-home", str(home), "--base-url",
                  server.url, "--out", str(tmp_path / "rep"), "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "trained summer -> winter" in out and "| SeqSLAM | 10 |" in out
+    assert len(server.requests) == 2 * 1783
+    for season in ("summer", "winter"):
+        for name in ("00017.png", "01799.png"):
+            assert (home / "nordland_64x32" / season / name).read_bytes() == \
+                (shared64 / season / name).read_bytes()

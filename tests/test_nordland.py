@@ -117,7 +117,11 @@ def test_splits():
 
 
 def test_data_home(tmp_path, monkeypatch):
+    from spacp.datasets import _fetch
+
     monkeypatch.delenv("SPACP_DATA", raising=False)
+    # without SPACP_DATA the cache folder (spacp fetch nordland's) is tried: none here
+    monkeypatch.setattr(_fetch, "cache_folder", lambda: tmp_path / "no-cache")
     with pytest.raises(FileNotFoundError, match="SPACP_DATA"):
         data_home()
     monkeypatch.setenv("SPACP_DATA", str(tmp_path))

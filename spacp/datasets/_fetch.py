@@ -157,8 +157,8 @@ def fetch_nordland(name="nordland_64x32", data_home=None, base_url=None, *, fram
         :func:`~spacp.datasets.data_home` also falls back to. Created if missing.
     base_url : str, optional
         The address that serves the source repository's files (a mirror, a local server);
-        default :data:`NORDLAND_URL`, the raw files of ``TimQuelch/seqslam`` at commit
-        ``38311ace``.
+        default: the raw files of the repository ``TimQuelch/seqslam`` at commit
+        ``38311ace3bec3f4acec10c684fd81e28d02143fd``.
     frames : iterable of int, optional
         The frame numbers ``k`` (0 to 3575) to fetch, e.g. ``range(17, 1800)``; default all.
     conditions : sequence of {"summer", "winter"}, default=("summer", "winter")

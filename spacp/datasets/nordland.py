@@ -1,4 +1,4 @@
-"""The Nordland dataset: frames from the NRK videos, the paper's splits, the shared frames."""
+"""The Nordland dataset: frames from the NRK videos, the paper's splits, the fetched frames."""
 
 import os
 import re

@@ -5,7 +5,8 @@ A train standing at a station films the same scene for minutes, and a dark tunne
 black frames: in either stretch the frames are (nearly) the same image, and a matcher's
 best match among them is decided by chance, while the ground truth still asks for the frame
 within 5 of the query. No appearance method, with prediction or without, can be right
-there. On the shared Nordland 64x32 frames 262 of 1,783 frames are still in summer or in
+there. On the Nordland 64x32 frames of the docs' tables (frames 17-1799, fetched with
+`spacp fetch nordland`) 262 of 1,783 frames are still in summer or in
 winter (196 of the first half's 891, 66 of the second half's 892), and they hold most of
 what direct matching gets wrong on the first half (docs/experiments.md). The paper leaves
 the station stop of its stretch out ("200 unused frames between"); :func:`still_frames`
@@ -29,7 +30,7 @@ def still_frames(data, threshold=2.0, size=(32, 64)):
     previous frame's is below ``threshold`` grey levels (of 255) in some condition; the
     thumbnails are SeqSLAM's (``size``, area interpolation, before patch normalisation). The
     first frame of a stop (the arrival) is not still, so that every stop keeps one frame.
-    On the shared Nordland frames consecutive moving frames differ by 27.5 (summer) and 32.4
+    On those Nordland frames consecutive moving frames differ by 27.5 (summer) and 32.4
     (winter) grey levels at the median, 95 % of them by more than 10; the still ones by 0.35
     and 0.63 at the median (a train slowly leaving or reaching a stop lies between: 16
     summer and 42 winter frames from 2 to 5).

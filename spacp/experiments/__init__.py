@@ -1,7 +1,7 @@
 """The paper's experiments as functions of any aligned dataset.
 
-Each takes an :class:`~spacp.datasets.AlignedDataset` (the built-in route, the shared
-Nordland frames, your own extraction of the Nordland videos) and returns a
+Each takes an :class:`~spacp.datasets.AlignedDataset` (the built-in route, the
+Nordland frames of ``spacp fetch nordland``, your own extraction of the Nordland videos) and returns a
 :class:`ResultTable`: tidy rows (setting, max F-score, recall at 100% precision) with the
 precision-recall curve of every row, ready to print (``to_markdown``), save (``to_json``)
 or plot (``plot``).
