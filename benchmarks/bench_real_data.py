@@ -1,7 +1,9 @@
 """SP-ACP on the real Nordland 64x32 frames: the gain of prediction, both ways, with controls,
 over a grid of settings, several seeds and both halves of the frames.
 
-For every half (train on one half of the shared frames, test on the other), superpixel count,
+The frames: 17-1799 of the public set (1,783 pairs, those of README's tables; get them with
+`spacp fetch nordland`, into $SPACP_DATA or the cache folder). For every half (train on one
+half of the frames, test on the other), superpixel count,
 word count and seed, one predictor is fitted summer -> winter; for every translation mass it
 predicts the test summer frames and SeqSLAM (ds=10) matches them both ways
 (`spacp.experiments.compare_ways`): the predictions as the database against the real winter
@@ -10,7 +12,8 @@ baselines, the word images without translation and the best Gaussian blur of the
 frames. SeqSLAM's contrast enhancement runs along the predicted sequence
 (`seqslam_matchers(enhance="predicted")`: OpenSeqSLAM itself for a translated database).
 
-    python benchmarks/bench_real_data.py [--data DIR] [--out results.jsonl] [--n-jobs 2]
+    python benchmarks/bench_real_data.py [--data DIR] [--frames 17:1800|all]
+        [--out results.jsonl] [--n-jobs 2]
         [--segments 64 128 256 400] [--words 256 1296 4096] [--masses 0.75 1.0]
         [--seeds 0 1 2] [--halves first second] [--plot sweep.png]
 
@@ -33,9 +36,24 @@ _HERE = Path(__file__).resolve().parent
 
 
 def _default_data():
-    env = os.environ.get("SPACP_DATA")
-    root = Path(env) if env else _HERE.parent.parent / "shared" / "data"
-    return root / "nordland_64x32"
+    """nordland_64x32 in the data home ($SPACP_DATA, else where spacp fetch puts it)."""
+    from spacp.datasets import data_home
+
+    try:
+        return data_home() / "nordland_64x32"
+    except FileNotFoundError:
+        return Path("nordland_64x32")
+
+
+def _load(data, frames):
+    """The frames numbered ``frames`` (file NNNNN.png is frame NNNNN) of the folder, or all
+    (None): frames 17-1799 of a fetched folder are the shared folder's, in the same order."""
+    from spacp.datasets import load_aligned, load_nordland
+
+    if frames is None:
+        return load_aligned(data)
+    data = Path(data)
+    return load_nordland(data.name, data_home=data.parent, frames=frames, check="all")
 
 
 def _halves(n):
@@ -44,16 +62,16 @@ def _halves(n):
             "second": (slice(0, h), slice(h, n))}  # test on the second half
 
 
-def run_one(data, half, n_segments, n_words, masses, seed):
+def run_one(data, half, n_segments, n_words, masses, seed, frames=range(17, 1800)):
     """One fit, every mass: the rows and the summary of compare_ways."""
     from threadpoolctl import threadpool_limits
 
     import spacp
-    from spacp.datasets import AlignedDataset, load_aligned, still_frames
+    from spacp.datasets import AlignedDataset, still_frames
     from spacp.experiments import compare_ways, seqslam_matchers, way_summary
 
     with threadpool_limits(1):
-        ds = load_aligned(data)
+        ds = _load(data, frames)
         S, W = ds["summer"], ds["winter"]
         train, test = _halves(len(S))[half]
         t = time.perf_counter()
@@ -165,6 +183,9 @@ def plot(records, path, key="summary"):
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--data", default=str(_default_data()))
+    p.add_argument("--frames", default="17:1800",
+                   help="START:STOP, the frame numbers used (default: 17:1800, the 1,783 pairs "
+                   "of README's tables), or 'all' (every frame of --data, in file-name order)")
     p.add_argument("--out", default="bench_real_data.jsonl")
     p.add_argument("--n-jobs", type=int, default=2)
     p.add_argument("--segments", type=int, nargs="+", default=[64, 128, 256, 400])
@@ -175,7 +196,13 @@ def main(argv=None):
     p.add_argument("--plot", default=None, help="write the sweep as a PNG (needs matplotlib)")
     a = p.parse_args(argv)
     if not Path(a.data).is_dir():
-        raise SystemExit(f"no data at {a.data}: pass --data or set SPACP_DATA")
+        raise SystemExit(f"no data at {a.data}: get the frames with `spacp fetch nordland`, "
+                         "or pass --data, or set SPACP_DATA")
+    if a.frames == "all":
+        frames = None
+    else:
+        start, stop = a.frames.split(":")
+        frames = range(int(start), int(stop))
     out = Path(a.out)
     done = {}
     if out.is_file():
@@ -191,7 +218,7 @@ def main(argv=None):
     todo.sort(key=lambda t: -t[1] * np.log(t[2]))
     print(f"{len(todo)} fits to run ({len(done)} results already in {out})", flush=True)
     jobs = Parallel(n_jobs=a.n_jobs, return_as="generator_unordered")(
-        delayed(run_one)(a.data, h, s, w, a.masses, seed) for h, s, w, seed in todo)
+        delayed(run_one)(a.data, h, s, w, a.masses, seed, frames) for h, s, w, seed in todo)
     with open(out, "a") as fh:
         for results in jobs:
             for r in results:

@@ -1,19 +1,20 @@
-"""The paper's experiments on aligned frames (by default the shared Nordland 64x32 frames):
-train on the first pairs, evaluate on the rest, print and save the tables.
+"""The paper's experiments on aligned frames (by default the Nordland 64x32 frames of the docs'
+tables): train on the first pairs, evaluate on the rest, print and save the tables.
 
     python examples/nordland_experiments.py [--data DIR] [--train 600] [--out results]
         [--frames N] [--only seqslam brief pairs sweep]
 
-DIR holds one sub-folder per condition (default: $SPACP_DATA/nordland_64x32).
+DIR holds one sub-folder per condition (or a nordland_64x32/ folder). Default: frames 17-1799
+of nordland_64x32/ in the data home ($SPACP_DATA, else the cache folder), which one command
+downloads: `spacp fetch nordland`.
 """
 
 import argparse
-import os
 from pathlib import Path
 
 from spacp import experiments
 from spacp._io import write_bytes_atomic
-from spacp.datasets import load_aligned
+from spacp.datasets import load_aligned, load_nordland
 
 RUNS = {
     "seqslam": experiments.seqslam_sequence_lengths,
@@ -32,10 +33,13 @@ def main(argv=None):
     parser.add_argument("--only", nargs="+", choices=sorted(RUNS), default=sorted(RUNS))
     parser.add_argument("--n-jobs", type=int, default=None)
     args = parser.parse_args(argv)
-    data = Path(args.data) if args.data else Path(os.environ.get("SPACP_DATA", "../shared/data"))
-    if (data / "nordland_64x32").is_dir():
-        data = data / "nordland_64x32"
-    dataset = load_aligned(data)
+    if args.data:
+        data = Path(args.data)
+        if (data / "nordland_64x32").is_dir():
+            data = data / "nordland_64x32"
+        dataset = load_aligned(data)
+    else:  # the 1,783 pairs of the docs' tables, from the data home (spacp fetch nordland)
+        dataset = load_nordland(frames=range(17, 1800))
     if args.frames:
         dataset = dataset.subset(slice(0, args.frames))
     out = Path(args.out)
