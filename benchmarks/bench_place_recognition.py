@@ -129,7 +129,7 @@ def main():
     from spacp.metrics import precision_recall
     from spacp.place_recognition import SeqSLAM
 
-    d = load_nordland("nordland_64x32", data_home=args.data)
+    d = load_nordland("nordland_64x32", data_home=args.data, frames=range(17, 1800))
     summer, winter = list(d["summer"]), list(d["winter"])
     n = len(summer)
     print(f"\nBaselines without prediction: Nordland 64x32, {n} frames, summer database, winter "

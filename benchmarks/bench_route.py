@@ -70,7 +70,7 @@ def main():
                       ("summer", "night"), ("spring", "winter")):
             print(f"| route seed {seed} | {db} | {q} | {sad_nn_rate(a[db], a[q]):.3f} |")
     if args.nordland:
-        d = load_nordland("nordland_64x32", data_home=args.nordland)
+        d = load_nordland("nordland_64x32", data_home=args.nordland, frames=range(17, 1800))
         for db, q in (("summer", "winter"), ("winter", "summer")):
             print(f"| Nordland 64x32 | {db} | {q} | {sad_nn_rate(d[db], d[q]):.3f} |")
 

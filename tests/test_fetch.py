@@ -189,6 +189,7 @@ def _no_partial_files(home, frames, bad_name):
     table = registry()
     root = home / "nordland_64x32"
     assert not (root / bad_name).exists()
+    assert not (home / ".spacp-fetch-nordland_64x32").exists()  # no temporaries left
     for path in root.rglob("*"):
         if path.is_file():
             season, k = path.parent.name, int(path.stem)

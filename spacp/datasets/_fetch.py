@@ -18,7 +18,7 @@ fetch completes.
 import os
 import shutil
 import sys
-from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from hashlib import sha256
 from importlib import resources
 from pathlib import Path
@@ -279,7 +279,8 @@ def fetch_nordland(name="nordland_64x32", data_home=None, base_url=None, *, fram
         os.replace(path, root / key)  # atomic: the final name gets the complete file only
         return key
 
-    _say(verbose, f"{name}: downloading {len(missing)} files ({there} already there) from "
+    _say(verbose, f"{name}: downloading {len(missing)} file{'s' * (len(missing) != 1)} "
+                  f"({there} already there) from "
                   f"{base_url} into {root}")
     logger = pooch.get_logger()
     level = logger.level
@@ -290,26 +291,28 @@ def fetch_nordland(name="nordland_64x32", data_home=None, base_url=None, *, fram
     try:
         with ThreadPoolExecutor(max_workers=n_jobs) as pool, \
                 Progress(len(missing), f"fetch {name}", enabled=bool(verbose)) as bar:
-            pending = {pool.submit(one, key): key for key in keys}
+            futures = {pool.submit(one, key): key for key in keys}
+            counted = set()
             try:
-                while pending and failure is None:
-                    finished, _ = wait(pending, return_when=FIRST_EXCEPTION)
-                    for future in finished:
-                        key = pending.pop(future)
-                        exc = future.exception()
-                        if exc is None:
-                            done += 1
-                            bar.update()
-                        elif failure is None:
-                            failure = (key, exc)
-            finally:
-                for future in pending:
+                for future in as_completed(futures):
+                    counted.add(future)
+                    exc = future.exception()
+                    if exc is not None:
+                        failure = (futures[future], exc)
+                        break
+                    done += 1
+                    bar.update()
+            finally:  # on a failure or Ctrl-C: nothing new starts, running files finish
+                for future in futures:
                     future.cancel()
-                for future in list(pending):  # those already running finish their file
-                    if not future.cancelled() and future.exception() is None:
+                for future in futures:
+                    if future not in counted and not future.cancelled() \
+                            and future.exception() is None:
                         done += 1
     finally:
         logger.setLevel(level)
+        # spacp's own staging folder: only temporaries pooch already removed, or nothing
+        shutil.rmtree(staging, ignore_errors=True)
     if failure is not None:
         key, exc = failure
         c, k = keys[key]
@@ -327,7 +330,6 @@ def fetch_nordland(name="nordland_64x32", data_home=None, base_url=None, *, fram
                 f"downloading {key} (frame {k}) from {url} failed: {exc}; {kept}"
             ) from None
         raise exc
-    shutil.rmtree(staging, ignore_errors=True)  # spacp's own staging folder, now empty
     _say(verbose, f"{name}: fetched {done} files ({there} already there, verified) into "
                   f"{root}/{{{','.join(conditions)}}}/NNNNN.png; load them with "
                   f"spacp.datasets.load_nordland({name!r}, data_home={str(home)!r})\n"
