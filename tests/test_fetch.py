@@ -6,7 +6,7 @@ shared ``summer/00017.png``), built in tmp_path from $SPACP_DATA/nordland_64x32;
 shared folder these tests skip. No test reaches the internet.
 
 The whole shared range (1,783 pairs) is fetched and compared byte for byte by default
-(about 8 s); `spacp demo --data nordland` fetching and then running on all of it (about
+(about 8 s); `spacp demo --data nordland` fetching and then running on all of it (2-5
 2 minutes) only with SPACP_TEST_FULL_FETCH=1.
 """
 
@@ -414,7 +414,7 @@ def test_full_shared_range_is_byte_identical_to_the_shared_folder(shared64, tmp_
 
 
 @pytest.mark.skipif(os.environ.get("SPACP_TEST_FULL_FETCH") != "1",
-                    reason="the demo on all 1,783 fetched pairs takes about 2 minutes on the "
+                    reason="the demo on all 1,783 fetched pairs takes 2-5 minutes on the "
                     "2-core machine: set SPACP_TEST_FULL_FETCH=1")
 def test_demo_data_nordland_fetches_then_runs_on_the_whole_shared_range(shared64, tmp_path,
                                                                         server_factory, capsys):
