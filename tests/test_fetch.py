@@ -276,6 +276,8 @@ def test_bad_arguments_are_named(tmp_path):
         fetch_nordland(data_home=tmp_path, conditions=["spring"])
     with pytest.raises(ValueError, match="n_jobs must be"):
         fetch_nordland(data_home=tmp_path, n_jobs=0)
+    with pytest.raises(ValueError, match="timeout must be"):
+        fetch_nordland(data_home=tmp_path, timeout=0)
     assert list(tmp_path.iterdir()) == []  # nothing written
 
 

@@ -220,6 +220,8 @@ def fetch_nordland(name="nordland_64x32", data_home=None, base_url=None, *, fram
     for label, value, low in (("n_jobs", n_jobs, 1), ("retries", retries, 0)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise ValueError(f"{label} must be an integer >= {low}, got {value!r}")
+    if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not timeout > 0:
+        raise ValueError(f"timeout must be a positive number of seconds, got {timeout!r}")
     if base_url is None:
         base_url = NORDLAND_URL
     base_url = str(base_url)
