@@ -9,7 +9,8 @@ types that flow between them:
 - :class:`HierarchicalVocabulary` (features to :class:`WordMap`, with word patches)
 - :class:`TranslationDictionary` (source word maps and target word maps to translations)
 
-:func:`save` and :func:`load` keep fitted models.
+:func:`save` and :func:`load` keep fitted models in a file of data only (never code:
+docs/model-format.md); :class:`ModelFileError` is what a damaged or tampered file raises.
 
 Data: :mod:`spacp.datasets`.
 """
@@ -24,6 +25,7 @@ from ._version import __version__
 _EXPORTS = {
     "AppearanceChangePredictor": ".predictor",
     "HierarchicalVocabulary": ".vocabulary",
+    "ModelFileError": ".persistence",
     "Segmentation": ".types",
     "SuperpixelDescriptor": ".descriptors",
     "SuperpixelFeatures": ".types",

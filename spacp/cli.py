@@ -210,7 +210,10 @@ def _cmd_fit(args):
         acp.set_params(dictionary__mass=args.mass)
     acp.fit(X, y)
     acp.set_params(memory=None, verbose=0)  # the model file does not point at the cache
-    save(acp, out)
+    height, width = X.image_shape[:2]
+    save(acp, out, training={"source": str(args.source), "target": str(args.target),
+                             "pairs": len(X), "image_size": f"{width}x{height}",
+                             "seed": args.seed})
     if not args.keep_cache:
         release_cache_folder(cache)  # only what spacp put there
     print(f"wrote {out}: {len(X)} training pairs, {acp.vocabulary_source_.n_words_} source and "
@@ -225,11 +228,96 @@ def _report_skipped(*sequences):
             print(f"skipped {path}: {reason}", file=sys.stderr)
 
 
+def _load_predictor(path, trust_pickle, what):
+    """The AppearanceChangePredictor of a model file, or a clear error naming what the
+    file holds instead (a place matcher, a bare stage)."""
+    from .persistence import load
+    from .predictor import AppearanceChangePredictor
+
+    model = load(path, trust_pickle=trust_pickle)
+    if not isinstance(model, AppearanceChangePredictor):
+        kind = type(model).__name__
+        raise ValueError(f"{path} holds a {kind}, not an appearance change predictor: {what} "
+                         "needs a model written by `spacp fit` (an AppearanceChangePredictor)")
+    return model
+
+
+def _cmd_info(args):
+    import numpy as np
+
+    from .persistence import read_manifest
+
+    m = read_manifest(args.model)
+    arrays = m["arrays"]
+    total = sum(int(np.prod(e["shape"])) * np.dtype(e["dtype"]).itemsize
+                for e in arrays.values())
+    print(f"{args.model}: spacp model file, format version {m['format_version']}, written by "
+          f"spacp {m['spacp_version']}, {m['file_bytes']:,} bytes ({len(arrays)} arrays, "
+          f"{total:,} bytes of array data)")
+    if m.get("training"):
+        print("training: " + ", ".join(f"{k}={_plain(v)}"
+                                       for k, v in m["training"]["dict"].items()))
+    _print_node(m["model"], arrays, "model", 0)
+    return 0
+
+
+def _plain(value):
+    """A manifest value as it reads in Python (tuples and dicts untagged)."""
+    if isinstance(value, dict) and len(value) == 1:
+        (tag, inner), = value.items()
+        if tag == "tuple":
+            return "(" + ", ".join(_plain(v) for v in inner) + ("," if len(inner) == 1 else "") + ")"
+        if tag == "dict":
+            return "{" + ", ".join(f"{k!r}: {_plain(v)}" for k, v in inner.items()) + "}"
+        if tag == "estimator":
+            return inner.get("class", "?") + "(...)"
+        if tag == "array":
+            return f"<array {inner}>"
+    if isinstance(value, list):
+        return "[" + ", ".join(_plain(v) for v in value) + "]"
+    return repr(value)
+
+
+def _print_node(node, arrays, name, depth):
+    import numpy as np
+
+    pad = "  " * depth
+    state = node.get("state") or {}
+    print(f"{pad}{name}: {node.get('class')}{'' if state else ' (no fitted state)'}")
+    simple = {k: v for k, v in node.get("params", {}).items()
+              if not (isinstance(v, dict) and "estimator" in v)}
+    if simple:
+        print(f"{pad}  params: " + ", ".join(f"{k}={_plain(v)}" for k, v in simple.items()))
+    for key, value in node.get("params", {}).items():
+        if isinstance(value, dict) and "estimator" in value:
+            _print_node(value["estimator"], arrays, key, depth + 1)
+    for key, value in state.items():
+        if isinstance(value, dict) and "estimator" in value:
+            _print_node(value["estimator"], arrays, key, depth + 1)
+        elif isinstance(value, dict) and "array" in value:
+            e = arrays[value["array"]]
+            print(f"{pad}  {key}: {np.dtype(e['dtype']).name} array "
+                  f"{'x'.join(map(str, e['shape'])) or 'scalar'}")
+        elif isinstance(value, dict) and "csr" in value:
+            c = value["csr"]
+            print(f"{pad}  {key}: sparse {c['shape'][0]}x{c['shape'][1]}, "
+                  f"{arrays[c['data']]['shape'][0]:,} stored values")
+        else:
+            print(f"{pad}  {key}: {_plain(value)}")
+
+
+def _cmd_convert(args):
+    from .persistence import convert
+
+    out = convert(args.old, args.new, trust_pickle=args.trust_pickle)
+    print(f"wrote {out} in spacp's model format (format version 1)")
+    return 0
+
+
 def _cmd_predict(args):
     from ._prediction_folder import predict_folder
-    from .persistence import load
 
-    model = load(args.model)
+    model = _load_predictor(args.model, args.trust_pickle, "spacp predict")
     written, kept, _ = predict_folder(model, args.model, args.in_dir, args.out_dir,
                                       mass=args.mass, n_jobs=args.n_jobs, quiet=args.quiet,
                                       on_error=args.on_error, overwrite=args.overwrite)
@@ -250,6 +338,9 @@ def _cmd_evaluate(args):
             check_file_path(args.out)
         except ValueError as exc:
             raise ValueError(f"--out: {exc}") from None
+    # the model first: a file of the wrong kind is refused before any work
+    args.loaded_model = (_load_predictor(args.model, args.trust_pickle, "spacp evaluate --model")
+                         if args.model else None)
     database, queries = load_sequence(args.database), load_sequence(args.queries)
     if len(queries) != len(database):
         raise ValueError(f"--queries {args.queries} holds {len(queries)} images but --database "
@@ -298,7 +389,6 @@ def _evaluate_prediction(args, matcher, database, queries, way, direct, keep):
     from ._prediction_folder import file_sha256, predict_folder
     from .datasets import load_sequence
     from .metrics import aligned_evaluation
-    from .persistence import load
 
     source = args.queries if way == "queries" else args.database
     predicted_dir = Path(args.predictions) if args.predictions else Path(
@@ -306,7 +396,7 @@ def _evaluate_prediction(args, matcher, database, queries, way, direct, keep):
     for name, folder in (("--database", args.database), ("--queries", args.queries)):
         if predicted_dir.resolve() == Path(folder).resolve():
             raise ValueError(f"--predictions {predicted_dir} is the {name} folder")
-    _, _, targets = predict_folder(load(args.model), args.model, source, predicted_dir,
+    _, _, targets = predict_folder(args.loaded_model, args.model, source, predicted_dir,
                                    n_jobs=args.n_jobs, quiet=args.quiet,
                                    overwrite=args.overwrite)
     predicted = load_sequence(predicted_dir)
@@ -431,6 +521,7 @@ def build_parser():
     _add_route(sub)
     _add_extract_frames(sub)
     _add_fetch(sub)
+    _add_model_file_commands(sub)
     return parser
 
 
@@ -461,6 +552,26 @@ def _add_fetch(sub):
                    help="files downloaded at a time (default: 4)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_cmd_fetch)
+
+
+_TRUST_HELP = ("also read a model file written before spacp's safe format (a pickle): "
+               "LOADING A PICKLE RUNS CODE FROM THE FILE, so only for files you trust")
+
+
+def _add_model_file_commands(sub):
+    p = sub.add_parser("info", help="what a model file holds, without loading it",
+                       description="Print a model file's classes, parameters, array sizes, "
+                       "format version, the spacp version that wrote it and the training "
+                       "data's summary (if recorded), without loading its arrays.")
+    p.add_argument("model")
+    p.set_defaults(func=_cmd_info)
+    p = sub.add_parser("convert", help="rewrite an old (pickle) model file in the safe format",
+                       description="Read OLD (a model file of any format spacp reads; an old "
+                       "pickle needs --trust-pickle) and write NEW in spacp's model format.")
+    p.add_argument("old")
+    p.add_argument("new")
+    p.add_argument("--trust-pickle", action="store_true", help=_TRUST_HELP)
+    p.set_defaults(func=_cmd_convert)
 
 
 def _add_demo(sub):
@@ -528,6 +639,7 @@ def _add_predict(sub):
     p.add_argument("--overwrite", action="store_true",
                    help="replace outputs in OUT_DIR that this model did not make from these "
                    "inputs (without it, such outputs are refused)")
+    p.add_argument("--trust-pickle", action="store_true", help=_TRUST_HELP)
     _run_options(p, seed=False, on_error=True)
     p.set_defaults(func=_cmd_predict)
 
@@ -542,6 +654,7 @@ def _add_evaluate(sub):
     p.add_argument("--database", required=True)
     p.add_argument("--queries", required=True)
     p.add_argument("--model", default=None)
+    p.add_argument("--trust-pickle", action="store_true", help=_TRUST_HELP)
     p.add_argument("--matcher", choices=["seqslam", "brief-gist", "fabmap"], default="seqslam")
     p.add_argument("--ds", type=_positive, default=10, help="SeqSLAM sequence length")
     p.add_argument("--tolerance", type=int, default=5)

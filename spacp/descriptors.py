@@ -192,6 +192,8 @@ class SuperpixelDescriptor(TransformerMixin, BaseEstimator):
     ['L0', 'usurf0', 'y']
     """
 
+    _spacp_state = {}  # no fitted state: the parameters are the model
+
     _parameter_constraints = {
         "color_bins": [Interval(numbers.Integral, 0, None, closed="left"), None],
         "texture": [StrOptions({"usurf", "sift"}), None],

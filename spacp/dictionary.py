@@ -9,6 +9,7 @@ from sklearn.base import BaseEstimator, _fit_context
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted
 
+from ._model_format import Array, Scalar, Sparse, Transient
 from ._parallel import parallel_map
 from ._validation import N_JOBS_CONSTRAINT
 from .types import WordMap
@@ -147,6 +148,28 @@ class TranslationDictionary(BaseEstimator):
         "mass": [Interval(numbers.Real, 0, 1, closed="right"), StrOptions({"wta"})],
         "n_jobs": N_JOBS_CONSTRAINT,
     }
+
+    # the fitted state in a model file (docs/model-format.md)
+    _spacp_state = {
+        "n_source_words_": Scalar("int", 0),
+        "n_target_words_": Scalar("int", 0),
+        "counts_": Sparse("int64", ("n_source_words_", "n_target_words_")),
+        "source_fallback_": Array("int64", ("n_source_words_",), -1, "n_source_words_"),
+        "target_fallback_": Array("int64", ("n_target_words_",), -1, "n_target_words_"),
+        "_cache": Transient(dict),
+    }
+
+    def _spacp_check_state(self):
+        """For a loaded model file: counts are non-negative, and every fallback is -1 or a
+        word that has counts."""
+        if self.counts_.nnz and self.counts_.data.min() < 0:
+            raise ValueError("counts_ holds negative counts")
+        for name, counts in (("source", self.counts_), ("target", self.counts_.T.tocsr())):
+            seen = np.diff(counts.indptr) > 0
+            fb = getattr(self, f"{name}_fallback_")
+            ok = (fb == -1) | seen[np.maximum(fb, 0)]
+            if not ok.all():
+                raise ValueError(f"{name}_fallback_ points at words without counts")
 
     def __init__(self, mass=1.0, n_jobs=None):
         self.mass = mass

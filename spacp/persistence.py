@@ -1,25 +1,46 @@
-"""Saving and loading fitted models, atomically and with a version check."""
+"""Saving and loading fitted models in spacp's model format: data only, never code.
 
+A model file holds parameters as JSON and arrays as raw typed ``.npy`` members of an
+uncompressed ZIP archive (docs/model-format.md gives the layout byte by byte). Loading
+one never runs code from it: every class name is looked up in a fixed list of spacp's own
+classes, every array's dtype and shape is checked against what its class expects before
+anything is allocated, and index arrays are checked to lie in range before a compiled
+kernel sees them. Model files written before this format (joblib pickles) are refused
+unless their source is trusted explicitly (``trust_pickle=True``).
+"""
+
+import json
+import math
+import mmap
 from pathlib import Path
 
-import joblib
+import numpy as np
 
+from . import _model_format as fmt
 from ._io import atomic_path
+from ._model_format import REGISTRY, Array, ModelFileError, Nested, Scalar, Sparse, Transient
 from ._version import __version__
 
-__all__ = ["save", "load", "IncompatibleModelError"]
+__all__ = ["save", "load", "read_manifest", "convert", "ModelFileError",
+           "IncompatibleModelError"]
 
-_FORMAT = "spacp-model"
+_FORMAT = fmt.FORMAT
+#: arrays of at least this many bytes stay memory-mapped with ``mmap_mode="r"``
+_MMAP_MIN_BYTES = 1 << 20
+# the first bytes of a joblib pickle: a pickle (protocol 2+), or joblib's compressors
+_PICKLE_MAGIC = (b"\x80", b"\x78", b"\x1f\x8b", b"BZh", b"\xfd7zXZ", b"\x5d\x00\x00",
+                 b"\x04\x22\x4d\x18")
 
 
-class IncompatibleModelError(ValueError):
-    """A model file that this version of spacp cannot read.
+class IncompatibleModelError(ModelFileError):
+    """A model file that this version of spacp cannot read: a later format version, or a
+    model written before spacp's safe format (a pickle) without explicit trust.
 
     Examples
     --------
-    >>> from spacp.persistence import IncompatibleModelError
-    >>> issubclass(IncompatibleModelError, ValueError)
-    True
+    >>> from spacp.persistence import IncompatibleModelError, ModelFileError
+    >>> issubclass(IncompatibleModelError, ModelFileError), issubclass(IncompatibleModelError, ValueError)
+    (True, True)
     """
 
 
@@ -28,22 +49,114 @@ def _major_minor(version):
     return tuple(parts[:2])
 
 
-def save(model, path, compress=0):
-    """Save a fitted spacp model (or any estimator) to ``path``, atomically.
+# ============================================================================== saving
+def _schema(cls):
+    schema = getattr(cls, "_spacp_state", None)
+    if not isinstance(schema, dict):
+        raise TypeError(f"{cls.__name__} is registered but declares no _spacp_state schema")
+    return schema
 
-    The file records the spacp version; :func:`load` refuses files of another major.minor
-    version. A reader never sees a half-written file (a temporary file is renamed).
+
+def _refuse_class(obj, where):
+    cls = type(obj)
+    return ValueError(
+        f"{where} is a {cls.__module__}.{cls.__qualname__}, which is not one of spacp's own "
+        f"classes: a spacp model file holds only spacp's estimators ({', '.join(REGISTRY)}), "
+        "so that loading one never runs code. To keep a model with your own stage, save it "
+        "with joblib.dump(model, path) (a pickle: loading it runs code from the file, so "
+        "load such files only from sources you trust)")
+
+
+class _Writer:
+    def __init__(self):
+        self.arrays = {}  # member name -> array
+        self.table = {}  # array name -> {"member", "dtype", "shape"}
+
+    def add_array(self, arr, where, dtype):
+        arr = np.asarray(arr)
+        if arr.dtype != dtype:
+            raise ValueError(f"{where} is an array of {arr.dtype}; spacp's model format "
+                             f"stores it as {dtype} (was it set by hand?)")
+        arr = np.ascontiguousarray(arr, dtype=np.dtype(dtype).newbyteorder("<")
+                                   if arr.dtype.itemsize > 1 else arr.dtype)
+        member = where + ".npy"
+        self.arrays[member] = arr
+        self.table[where] = {"member": member, "dtype": arr.dtype.str, "shape": list(arr.shape)}
+        return {"array": where}
+
+    def estimator(self, est, where):
+        name = fmt.registry_name(est)
+        if name is None:
+            raise _refuse_class(est, where)
+        schema = _schema(type(est))
+        params = {k: fmt.encode_value(v, f"{where}.{k}", encode_estimator=self.estimator)
+                  for k, v in est.get_params(deep=False).items()}
+        state = {}
+        for key, value in vars(est).items():
+            if key in params or isinstance(schema.get(key), Transient):
+                continue
+            if key not in schema:
+                raise ValueError(f"{where} ({name}) has the attribute {key!r}, which spacp's "
+                                 "model format does not describe; it cannot be saved safely")
+            state[key] = self.field(schema[key], value, f"{where}.{key}")
+        return {"class": name, "params": params, "state": state}
+
+    def field(self, field, value, where):
+        if value is None:
+            if field.optional:
+                return None
+            raise ValueError(f"{where} is None")
+        if isinstance(field, Array):
+            if not isinstance(value, np.ndarray):
+                raise ValueError(f"{where} is a {type(value).__name__}, not an ndarray")
+            return self.add_array(value, where, field.dtype)
+        if isinstance(field, Sparse):
+            from scipy import sparse
+
+            if not sparse.issparse(value) or value.format != "csr":
+                raise ValueError(f"{where} is a {type(value).__name__}, not a CSR matrix")
+            index_dtype = value.indices.dtype
+            return {"csr": {
+                "data": self.add_array(value.data, where + ".data", field.dtype)["array"],
+                "indices": self.add_array(value.indices, where + ".indices",
+                                          index_dtype)["array"],
+                "indptr": self.add_array(value.indptr, where + ".indptr",
+                                         value.indptr.dtype)["array"],
+                "shape": [int(s) for s in value.shape]}}
+        if isinstance(field, Nested):
+            return {"estimator": self.estimator(value, where)}
+        return fmt.encode_value(value, where)
+
+
+def save(model, path, *, training=None):
+    """Save a fitted (or unfitted) spacp estimator to ``path`` in spacp's model format.
+
+    The file holds data only (docs/model-format.md): the parameters and the scalar fitted
+    state as JSON, every array as a raw little-endian ``.npy`` member of an uncompressed
+    ZIP archive, a format version and the spacp version that wrote it. It is written
+    atomically (a reader never sees a half-written file) and byte for byte the same for the
+    same model. Only spacp's own estimators can be saved: a pipeline with a stage of your
+    own is refused (save it with joblib, at your own risk).
 
     Parameters
     ----------
-    model : object
+    model : spacp estimator
+        An :class:`~spacp.AppearanceChangePredictor`, one of its stages, or a place
+        matcher of :mod:`spacp.place_recognition` (with its database).
     path : str or path
-    compress : int, default=0
-        joblib compression level (0 to 9).
+    training : dict or None, default=None
+        A small JSON summary of the training data to record (``spacp info`` prints it);
+        ``spacp fit`` records its folders, pairs and image size.
 
     Returns
     -------
     pathlib.Path
+
+    Raises
+    ------
+    ValueError
+        If the model (or a part of it) is not one of spacp's classes, or holds a value the
+        format cannot hold; the file at ``path`` is then left as it was.
 
     Examples
     --------
@@ -55,27 +168,368 @@ def save(model, path, compress=0):
     50
     """
     path = Path(path)
-    payload = {"format": _FORMAT, "spacp_version": __version__, "model": model}
+    if not hasattr(model, "get_params") or isinstance(model, type):
+        raise _refuse_class(model, "the model")
+    writer = _Writer()
+    node = writer.estimator(model, "model")
+    manifest = {"format": _FORMAT, "format_version": fmt.FORMAT_VERSION,
+                "spacp_version": __version__, "byte_order": "little",
+                "training": None if training is None else fmt.encode_value(training, "training"),
+                "model": node, "arrays": writer.table}
     with atomic_path(path) as tmp:
-        joblib.dump(payload, tmp, compress=compress)
+        with open(tmp, "w+b") as fh:
+            fmt.write_archive(fh, manifest, writer.arrays)
+            fmt.seal(fh)
     return path
 
 
-def load(path):
-    """Load a model saved by :func:`save`.
+# ============================================================================= loading
+def _check_path(path):
+    path = Path(path)
+    if path.is_dir():
+        raise ModelFileError(f"{path} is a folder, not a model file")
+    if not path.exists():
+        raise FileNotFoundError(f"model file {path} does not exist")
+    if not path.is_file():
+        raise ModelFileError(f"{path} is not a regular file, not a model file")
+    if path.stat().st_size == 0:
+        raise ModelFileError(f"{path} is an empty file, not a spacp model file")
+    return path
+
+
+def _legacy_error(path):
+    return IncompatibleModelError(
+        f"{path} is an old spacp model file (a pickle, written before spacp's safe model "
+        "format). Loading a pickle runs code from the file: only if you trust where it came "
+        "from, load it with spacp.load(path, trust_pickle=True), or convert it once with "
+        f"`spacp convert {path} NEW.spacp --trust-pickle`")
+
+
+def _load_pickle(path):
+    import joblib
+
+    try:
+        payload = joblib.load(path)
+    except Exception as exc:
+        reason = str(exc) or type(exc).__name__
+        raise ModelFileError(f"{path} is not a readable spacp model file: {reason}") from None
+    if not isinstance(payload, dict) or payload.get("format") != _FORMAT:
+        raise ModelFileError(f"{path} is not a spacp model file (use joblib.load for plain "
+                             "pickles)")
+    version = payload.get("spacp_version")
+    if _major_minor(version) != _major_minor(__version__):
+        raise IncompatibleModelError(
+            f"{path} is a pickle written by spacp {version}; this is spacp {__version__}, "
+            f"which reads pickles of version {'.'.join(_major_minor(__version__))}.x only: "
+            f"convert it with spacp {version} (`spacp convert`), or refit the model")
+    return payload["model"]
+
+
+def _open(path):
+    """(mmap of the file, its Archive, its manifest), the file's checksum and the
+    manifest's format checked."""
+    path = _check_path(path)
+    with open(path, "rb") as fh:
+        head = fh.read(8)
+        if head[:4] != b"PK\x03\x04":
+            raise _legacy_error(path) if head.startswith(_PICKLE_MAGIC) else ModelFileError(
+                f"{path} is not a spacp model file (it is neither a spacp model archive nor "
+                "an old pickle model)")
+        buf = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+    try:
+        fmt.check_seal(buf, path)
+        archive = fmt.Archive(buf, path)
+        manifest = _parse_manifest(archive.read(fmt.MANIFEST, fmt.MAX_MANIFEST), path)
+        if set(archive.members) != {fmt.MANIFEST} | {
+                e["member"] for e in manifest["arrays"].values()}:
+            raise ModelFileError(f"{path}: its members and the manifest's array table differ")
+    except BaseException:
+        buf.close()
+        raise
+    return buf, archive, manifest
+
+
+def _no_constant(name):
+    raise ValueError(f"{name} is not a JSON number")
+
+
+def _parse_manifest(data, path):
+    try:
+        manifest = json.loads(data.decode("utf-8"), parse_constant=_no_constant)
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise ModelFileError(f"{path}: manifest.json is not valid JSON ({exc})") from None
+    if not isinstance(manifest, dict) or manifest.get("format") != _FORMAT:
+        raise ModelFileError(f"{path} is a ZIP archive but not a spacp model file (its "
+                             "manifest.json does not say format \"spacp-model\")")
+    version = manifest.get("format_version")
+    writer = manifest.get("spacp_version")
+    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+        raise ModelFileError(f"{path}: format_version {fmt._short(version)} is not a format "
+                             "version")
+    if version > fmt.FORMAT_VERSION:
+        raise IncompatibleModelError(
+            f"{path} is in spacp model format version {version} (written by spacp "
+            f"{fmt._short(writer)}); this spacp ({__version__}) reads format version "
+            f"{fmt.FORMAT_VERSION}: upgrade spacp to load it")
+    if manifest.get("byte_order") != "little":
+        raise ModelFileError(f"{path}: byte_order {fmt._short(manifest.get('byte_order'))} "
+                             "(spacp writes \"little\")")
+    arrays = manifest.get("arrays")
+    if not isinstance(arrays, dict):
+        raise ModelFileError(f"{path}: the manifest has no array table")
+    for name, entry in arrays.items():
+        fmt.check_name(name, path)
+        if not (isinstance(entry, dict) and entry.get("member") == name + ".npy"
+                and entry.get("dtype") in fmt.DTYPES and isinstance(entry.get("shape"), list)
+                and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0
+                        for s in entry["shape"])):
+            raise ModelFileError(f"{path}: array {name!r} has the entry {fmt._short(entry)}; "
+                                 "expected a member NAME.npy, a dtype of "
+                                 f"{sorted(fmt.DTYPES)} and a shape of non-negative ints")
+    if not isinstance(manifest.get("model"), dict):
+        raise ModelFileError(f"{path}: the manifest has no model")
+    return manifest
+
+
+class _Reader:
+    """Decodes the estimator tree of a manifest, checking it against the schemas."""
+
+    def __init__(self, path, archive, manifest, mmap_mode):
+        self.path, self.archive, self.mmap_mode = path, archive, mmap_mode
+        self.table = manifest["arrays"]
+        self.used = set()
+
+    def error(self, where, what):
+        return ModelFileError(f"{self.path}: {where} {what}")
+
+    def estimator(self, node, where):
+        if not isinstance(node, dict) or set(node) != {"class", "params", "state"} or \
+                not isinstance(node["params"], dict) or not isinstance(node["state"], dict):
+            raise self.error(where, f"is {fmt._short(node)}; expected an estimator "
+                             "{\"class\", \"params\", \"state\"}")
+        name = node["class"]
+        cls = fmt.registered_class(name)
+        if cls is None:
+            raise self.error(where, f"names the class {fmt._short(name)}, which is not one of "
+                             f"spacp's classes ({', '.join(REGISTRY)}); a model file can "
+                             "name only these")
+        allowed = set(cls._get_param_names())
+        unknown = sorted(set(node["params"]) - allowed)
+        if unknown:
+            raise self.error(where, f"({name}) has unknown parameters {unknown}")
+        params = {k: fmt.decode_value(v, f"{self.path}: {where}.{k}", self.nested_param)
+                  for k, v in node["params"].items()}
+        try:
+            est = cls(**params)
+        except Exception as exc:  # an __init__ only stores; anything else is the file's
+            raise self.error(where, f"({name}) cannot be constructed: {exc}") from None
+        self.fill(est, name, node["state"], params, where)
+        return est
+
+    def nested_param(self, node, where):
+        return self.estimator(node, where.split(": ", 1)[-1])
+
+    def fill(self, est, name, state, params, where):
+        schema = _schema(type(est))
+        stored = {k: f for k, f in schema.items() if not isinstance(f, Transient)}
+        unknown = sorted(set(state) - set(stored))
+        if unknown:
+            raise self.error(where, f"({name}) has state {unknown} that {name} does not have")
+        if state:
+            missing = sorted(set(stored) - set(state))
+            if missing:
+                raise self.error(where, f"({name}) is fitted but lacks {missing}")
+        symbols = {}
+        values = {}
+        order = sorted(state, key=lambda k: isinstance(stored[k], (Array, Sparse)))
+        for key in order:  # scalars first: shapes may refer to them
+            values[key] = self.field(stored[key], state[key], f"{where}.{key}", symbols,
+                                     values, params)
+        for key, value in values.items():
+            setattr(est, key, value)
+        if state:
+            for key, field in schema.items():
+                if isinstance(field, Transient) and field.factory is not None:
+                    setattr(est, key, field.factory())
+        try:
+            if hasattr(est, "_validate_params"):
+                est._validate_params()
+            if state and hasattr(est, "_spacp_check_state"):
+                est._spacp_check_state()
+        except ModelFileError:
+            raise
+        except Exception as exc:
+            raise self.error(where, f"({name}) is not a valid {name}: {exc}") from None
+
+    def symbol(self, sym, symbols, values, params, where):
+        if isinstance(sym, int):
+            return sym
+        for source in (symbols, values, params):
+            if sym in source:
+                value = source[sym]
+                if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                    raise self.error(where, f"depends on {sym}={fmt._short(value)}, which is "
+                                     "not a non-negative int")
+                return value
+        return None
+
+    def dims(self, shape, spec, symbols, values, params, where, dtype_name):
+        if len(shape) != len(spec):
+            raise self.error(where, f"has shape {tuple(shape)}; expected {len(spec)} "
+                             f"dimensions ({', '.join(map(str, spec))}) of {dtype_name}")
+        for n, s in zip(shape, spec):
+            want = self.symbol(s, symbols, values, params, where)
+            if want is None:
+                symbols[s] = n
+            elif want != n:
+                raise self.error(where, f"has shape {tuple(shape)}; expected "
+                                 f"({', '.join(map(str, spec))}) with {s}={want}")
+
+    def entry(self, ref, where):
+        if not isinstance(ref, dict) or set(ref) != {"array"} or ref["array"] not in self.table:
+            raise self.error(where, f"is {fmt._short(ref)}; expected a reference "
+                             "{\"array\": NAME} to an array of the table")
+        name = ref["array"]
+        if name in self.used:
+            raise self.error(where, f"refers to array {name!r}, already used elsewhere")
+        self.used.add(name)
+        e = self.table[name]
+        return e["member"], np.dtype(e["dtype"]), e["shape"]
+
+    def read(self, member, dtype, shape):
+        big = math.prod(shape) * dtype.itemsize >= _MMAP_MIN_BYTES
+        return self.archive.array(member, dtype, shape,
+                                  copy=not (self.mmap_mode == "r" and big))
+
+    def bounds(self, arr, low, high, symbols, values, params, where):
+        if arr.size == 0 or (low is None and high is None):
+            return
+        lo, hi = int(arr.min()), int(arr.max())
+        if low is not None:
+            low = self.symbol(low, symbols, values, params, where)
+        if high is not None:
+            high = self.symbol(high, symbols, values, params, where)
+        if (low is not None and lo < low) or (high is not None and hi >= high):
+            raise self.error(where, f"holds values in [{lo}, {hi}]; they must lie in "
+                             f"[{'-inf' if low is None else low}, "
+                             f"{'inf' if high is None else high})")
+
+    def field(self, field, raw, where, symbols, values, params):
+        if raw is None:
+            if field.optional:
+                return None
+            raise self.error(where, "is missing (null)")
+        if isinstance(field, Array):
+            member, dtype, shape = self.entry(raw, where)
+            if dtype.newbyteorder("<") != field.dtype.newbyteorder("<"):
+                raise self.error(where, f"is an array of {dtype}; expected {field.dtype}")
+            self.dims(shape, field.shape, symbols, values, params, where, field.dtype)
+            arr = self.read(member, dtype, shape)
+            self.bounds(arr, field.low, field.high, symbols, values, params, where)
+            return arr
+        if isinstance(field, Sparse):
+            return self.sparse(field, raw, where, symbols, values, params)
+        if isinstance(field, Nested):
+            if not isinstance(raw, dict) or set(raw) != {"estimator"}:
+                raise self.error(where, f"is {fmt._short(raw)}; expected an estimator")
+            inner = raw["estimator"]
+            kind = inner.get("class") if isinstance(inner, dict) else None
+            if field.classes is not None and kind not in field.classes:
+                raise self.error(where, f"is a {fmt._short(kind)}; expected "
+                                 f"{' or '.join(field.classes)}")
+            return self.estimator(raw["estimator"], where)
+        value = fmt.decode_value(raw, f"{self.path}: {where}")
+        if isinstance(field, Scalar):
+            kinds = {"int": int, "float": (int, float), "bool": bool, "str": str}
+            ok = isinstance(value, kinds[field.kind]) and (
+                field.kind == "bool" or not isinstance(value, bool))
+            if not ok:
+                raise self.error(where, f"is {fmt._short(raw)}; expected a {field.kind}")
+            if field.kind in ("int", "float"):
+                low = self.symbol(field.low, symbols, values, params, where) \
+                    if field.low is not None else None
+                high = self.symbol(field.high, symbols, values, params, where) \
+                    if field.high is not None else None
+                if (low is not None and value < low) or (high is not None and value >= high):
+                    raise self.error(where, f"is {value}; it must lie in "
+                                     f"[{field.low}, {field.high if high is None else high})")
+            if field.kind == "float":
+                value = float(value)
+        return value
+
+    def sparse(self, field, raw, where, symbols, values, params):
+        from scipy import sparse
+
+        inner = raw.get("csr") if isinstance(raw, dict) and set(raw) == {"csr"} else None
+        if not isinstance(inner, dict) or set(inner) != {"data", "indices", "indptr", "shape"}:
+            raise self.error(where, f"is {fmt._short(raw)}; expected a CSR matrix")
+        shape = inner["shape"]
+        if not (isinstance(shape, list) and len(shape) == 2 and all(
+                isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in shape)):
+            raise self.error(where, f"has the shape {fmt._short(shape)}")
+        self.dims(shape, field.shape, symbols, values, params, where, "a sparse matrix")
+        parts = {}
+        for key in ("data", "indices", "indptr"):
+            member, dtype, dshape = self.entry({"array": inner[key]}
+                                               if isinstance(inner[key], str) else inner[key],
+                                               f"{where}.{key}")
+            want = field.dtype if key == "data" else None
+            if want is not None and dtype.newbyteorder("<") != want.newbyteorder("<"):
+                raise self.error(f"{where}.{key}", f"is an array of {dtype}; expected {want}")
+            if key != "data" and dtype.str not in ("<i4", "<i8"):
+                raise self.error(f"{where}.{key}", f"is an array of {dtype}; expected int32 "
+                                 "or int64")
+            if len(dshape) != 1:
+                raise self.error(f"{where}.{key}", f"has shape {tuple(dshape)}; expected 1-D")
+            parts[key] = (member, dtype, dshape)
+        n_rows, n_cols = shape
+        nnz = parts["data"][2][0]
+        if parts["indices"][2][0] != nnz or parts["indptr"][2][0] != n_rows + 1:
+            raise self.error(where, f"has {nnz} values, {parts['indices'][2][0]} indices and "
+                             f"{parts['indptr'][2][0]} row pointers; a CSR matrix of {n_rows} "
+                             f"rows needs as many indices as values and {n_rows + 1} pointers")
+        data, indices, indptr = (self.read(*parts[k]) for k in ("data", "indices", "indptr"))
+        if indptr[0] != 0 or indptr[-1] != nnz or (np.diff(indptr) < 0).any():
+            raise self.error(where, "has row pointers that do not rise from 0 to the number "
+                             "of values")
+        self.bounds(indices, 0, n_cols, symbols, values, params, f"{where}.indices")
+        m = sparse.csr_matrix((n_rows, n_cols), dtype=data.dtype)
+        m.data, m.indices, m.indptr = data, indices, indptr
+        return m
+
+
+def load(path, *, trust_pickle=False, mmap_mode=None):
+    """Load a model saved by :func:`save`; nothing in the file is executed.
+
+    The file's checksum, format version, every class name (against the list of spacp's
+    own classes), every parameter, and every array's dtype, shape and index range
+    (against what its class expects) are checked: a damaged or tampered file is a
+    :class:`ModelFileError` naming the file and what is wrong, never a crash later.
 
     Parameters
     ----------
     path : str or path
+    trust_pickle : bool, default=False
+        Also load a model file written before spacp's safe format (a joblib pickle).
+        **Loading a pickle runs code from the file**: pass True only for files from a
+        source you trust (``spacp convert`` turns them into the safe format once).
+    mmap_mode : None or "r", default=None
+        "r": arrays of 1 MB and more (word patches, vocabulary trees) are read-only
+        memory maps of the file instead of copies, shared by every process that loads it.
 
     Returns
     -------
-    object
+    estimator
 
     Raises
     ------
+    ModelFileError
+        The file is not a valid spacp model file (truncated, damaged, tampered, a
+        folder, empty, of an unknown kind).
     IncompatibleModelError
-        If the file is not a spacp model, or was written by an incompatible spacp version.
+        A later format version, or an old pickle without ``trust_pickle``.
+    FileNotFoundError
+        There is no file at ``path``.
 
     Examples
     --------
@@ -86,20 +540,90 @@ def load(path):
     >>> spacp.load(path).mass
     0.5
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"model file {path} does not exist")
+    if mmap_mode not in (None, "r"):
+        raise ValueError(f"mmap_mode must be None or 'r', got {mmap_mode!r}")
+    path = _check_path(path)
+    if trust_pickle:
+        with open(path, "rb") as fh:
+            if fh.read(4) != b"PK\x03\x04":
+                return _load_pickle(path)
+    buf, archive, manifest = _open(path)
     try:
-        payload = joblib.load(path)
-    except Exception as exc:
-        raise IncompatibleModelError(f"{path} is not a readable spacp model file: {exc}") from None
-    if not isinstance(payload, dict) or payload.get("format") != _FORMAT:
-        raise IncompatibleModelError(f"{path} is not a spacp model file (use joblib.load for plain pickles)")
-    version = payload.get("spacp_version")
-    if _major_minor(version) != _major_minor(__version__):
-        raise IncompatibleModelError(
-            f"{path} was written by spacp {version}; this is spacp {__version__}, which reads "
-            f"models of version {'.'.join(_major_minor(__version__))}.x only: refit the model "
-            f"or install spacp {version}"
-        )
-    return payload["model"]
+        reader = _Reader(path, archive, manifest, mmap_mode)
+        model = reader.estimator(manifest["model"], "model")
+        if reader.used != set(manifest["arrays"]):
+            raise ModelFileError(f"{path}: arrays {sorted(set(manifest['arrays']) - reader.used)}"
+                                 " are in the table but no estimator uses them")
+    except RecursionError:
+        raise ModelFileError(f"{path}: the manifest nests too deeply") from None
+    finally:
+        del archive
+        if mmap_mode is None:
+            try:
+                buf.close()
+            except BufferError:  # a view is still alive somewhere: the mmap closes with it
+                pass
+    return model
+
+
+def read_manifest(path):
+    """What a model file holds, without loading its arrays: the parsed manifest.
+
+    Parameters
+    ----------
+    path : str or path
+
+    Returns
+    -------
+    dict
+        ``format_version``, ``spacp_version`` (the version that wrote it), ``training``
+        (a summary of the training data, or None), ``model`` (the estimator tree: class,
+        params, state) and ``arrays`` (every array's member, dtype and shape); also
+        ``file_bytes``.
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> import spacp
+    >>> from spacp.persistence import read_manifest
+    >>> path = os.path.join(tempfile.mkdtemp(), "model.spacp")
+    >>> _ = spacp.save(spacp.TranslationDictionary(mass=0.5), path)
+    >>> m = read_manifest(path)
+    >>> m["format_version"], m["model"]["class"], m["model"]["params"]["mass"]
+    (1, 'TranslationDictionary', 0.5)
+    """
+    buf, archive, manifest = _open(path)
+    manifest["file_bytes"] = len(buf)
+    del archive
+    buf.close()
+    return manifest
+
+
+def convert(source, destination, *, trust_pickle=False):
+    """Rewrite a model file in the current format (an old pickle needs ``trust_pickle``).
+
+    Parameters
+    ----------
+    source, destination : str or path
+    trust_pickle : bool, default=False
+        Needed to read a pickle: **it runs code from the file**.
+
+    Returns
+    -------
+    pathlib.Path
+
+    Examples
+    --------
+    >>> import tempfile, os, joblib
+    >>> import spacp
+    >>> from spacp.persistence import convert
+    >>> d = tempfile.mkdtemp()
+    >>> old = os.path.join(d, "old.spacp")
+    >>> _ = joblib.dump({"format": "spacp-model", "spacp_version": spacp.__version__,
+    ...                  "model": spacp.TranslationDictionary(mass=0.25)}, old)
+    >>> new = convert(old, os.path.join(d, "new.spacp"), trust_pickle=True)
+    >>> spacp.load(new).mass
+    0.25
+    """
+    return save(load(source, trust_pickle=trust_pickle), destination)
+

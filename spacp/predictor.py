@@ -9,6 +9,7 @@ from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import HasMethods
 from sklearn.utils.validation import check_is_fitted
 
+from ._model_format import Nested, Transient
 from ._parallel import parallel_map
 from ._pixels import from_float, prepare, to_float_rgb
 from ._progress import Progress
@@ -171,6 +172,29 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         "verbose": ["verbose"],
         "random_state": ["random_state"],
     }
+
+    # the fitted state in a model file (docs/model-format.md): spacp's own stages only
+    _spacp_state = {
+        "segmenter_": Nested(("SuperpixelSegmenter",)),
+        "descriptor_": Nested(("SuperpixelDescriptor",)),
+        "vocabulary_source_": Nested(("HierarchicalVocabulary",)),
+        "vocabulary_target_": Nested(("HierarchicalVocabulary",)),
+        "dictionary_": Nested(("TranslationDictionary",)),
+        "_patch_cache": Transient(),
+    }
+
+    def _spacp_check_state(self):
+        """For a loaded model file: the stages fit together."""
+        src, dst, d = self.vocabulary_source_, self.vocabulary_target_, self.dictionary_
+        for name, voc in (("source", src), ("target", dst)):
+            if not hasattr(voc, "node_centers_") or getattr(voc, "word_patches_", None) is None:
+                raise ValueError(f"vocabulary_{name}_ is not fitted with word patches")
+        if (d.n_source_words_, d.n_target_words_) != (src.n_words_, dst.n_words_):
+            raise ValueError(f"dictionary_ translates {d.n_source_words_} into "
+                             f"{d.n_target_words_} words; the vocabularies have "
+                             f"{src.n_words_} and {dst.n_words_}")
+        if src.n_features_in_ != dst.n_features_in_:
+            raise ValueError("the two vocabularies have descriptors of different dimensions")
 
     def __init__(self, segmenter=None, descriptor=None, vocabulary=None, dictionary=None,
                  memory=None, n_jobs=None, verbose=0, random_state=None):

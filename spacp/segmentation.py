@@ -185,6 +185,8 @@ class SuperpixelSegmenter(TransformerMixin, BaseEstimator):
     (2, True)
     """
 
+    _spacp_state = {}  # no fitted state: the parameters are the model
+
     _parameter_constraints = {
         "n_segments": [Interval(numbers.Integral, 1, None, closed="left")],
         "compactness": [Interval(numbers.Real, 0, None, closed="neither")],

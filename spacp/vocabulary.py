@@ -20,6 +20,7 @@ from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import check_is_fitted
 
 from ._kmeans import descend, kmeans, permute_rows
+from ._model_format import Array, Scalar
 from ._parallel import n_threads
 from ._pixels import to_float_rgb
 from ._progress import Progress
@@ -104,6 +105,57 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         "n_jobs": N_JOBS_CONSTRAINT,
         "verbose": ["verbose"],
     }
+
+    # the fitted state in a model file (docs/model-format.md): the tree breadth-first,
+    # children contiguous, words the leaves numbered depth-first
+    _spacp_state = {
+        "n_features_in_": Scalar("int", 1),
+        "n_samples_fit_": Scalar("int", 1),
+        "branching_": Scalar("int", 1),
+        "n_iter_": Scalar("int", 0),
+        "n_words_": Scalar("int", 1),
+        "node_centers_": Array("float32", ("n_nodes", "n_features_in_")),
+        "node_first_child_": Array("int64", ("n_nodes",), 0, "n_nodes"),
+        "node_n_children_": Array("int64", ("n_nodes",), 0, "n_nodes"),
+        "node_word_": Array("int32", ("n_nodes",), -1, "n_words_"),
+        "cluster_centers_": Array("float32", ("n_words_", "n_features_in_")),
+        "word_counts_": Array("int64", ("n_words_",), 0),
+        "word_patches_": Array("float32", ("n_words_", "patch_size", "patch_size", 3),
+                               optional=True),
+    }
+
+    def _spacp_check_state(self):
+        """The invariants the descent kernel relies on, for a loaded model file: every
+        inner node's children come after it, inside the node table, and every node but the
+        root is the child of exactly one node; the leaves, and only they, carry the words
+        0..n_words_-1; the word centres are the leaves' centres."""
+        first, count, word = self.node_first_child_, self.node_n_children_, self.node_word_
+        n = len(first)
+        inner = np.flatnonzero(count > 0)
+        if np.any(first[inner] <= inner) or np.any(first[inner] + count[inner] > n):
+            raise ValueError("node_first_child_ and node_n_children_ do not describe a tree "
+                             "(a node's children must follow it inside the node table)")
+        if int(count[inner].sum()) != n - 1:
+            raise ValueError("the tree's child ranges do not cover every node but the root "
+                             "exactly once")
+        starts = np.repeat(first[inner] - np.cumsum(count[inner]) + count[inner],
+                           count[inner])
+        children = starts + np.arange(int(count[inner].sum()))
+        if not np.array_equal(np.sort(children), np.arange(1, n)):
+            raise ValueError("the tree's child ranges do not cover every node but the root "
+                             "exactly once")
+        leaves = np.flatnonzero(count == 0)
+        if np.any(word[inner] != -1) or not np.array_equal(np.sort(word[leaves]),
+                                                             np.arange(self.n_words_)):
+            raise ValueError(f"node_word_ must number the {len(leaves)} leaves 0..n_words_-1 "
+                             f"(n_words_={self.n_words_}) and be -1 inside")
+        if not np.isfinite(self.node_centers_).all():
+            raise ValueError("node_centers_ holds NaN or inf")
+        if not np.array_equal(self.cluster_centers_,
+                              self.node_centers_[leaves[np.argsort(word[leaves])]]):
+            raise ValueError("cluster_centers_ are not the leaves' centres")
+        if self.word_patches_ is not None and not np.isfinite(self.word_patches_).all():
+            raise ValueError("word_patches_ holds NaN or inf")
 
     def __init__(self, n_words=10000, depth=4, patch_size=16, max_iter=20, random_state=None,
                  n_jobs=None, verbose=0, max_samples=1_000_000):

@@ -7,6 +7,7 @@ from sklearn.base import BaseEstimator, _fit_context
 from sklearn.utils.validation import check_is_fitted
 
 from .._parallel import parallel_map
+from .._model_format import Array, Scalar, Value
 from .._validation import check_images
 
 __all__ = ["Matches", "PlaceMatcher"]
@@ -80,6 +81,33 @@ class PlaceMatcher(BaseEstimator):
 
     #: parameters that shape the features; changing one after ``fit`` needs a new ``fit``
     _feature_parameters = ()
+
+    @staticmethod
+    def _database_state(dtype):
+        """The model-file schema of a matcher whose fitted state is its database (the
+        features of every database image, rows in route order) and the settings that
+        shaped them: a subclass's ``_spacp_state``."""
+        return {"database_features_": Array(dtype, ("n_database_", "n_features")),
+                "n_database_": Scalar("int", 1),
+                "feature_settings_": Value()}
+
+    def _spacp_check_state(self):
+        """For a loaded model file: the settings are the parameters', and the database
+        features are what ``transform`` gives (columns and dtype)."""
+        if not isinstance(getattr(self, "feature_settings_", None), dict) or \
+                set(self.feature_settings_) != set(self._feature_settings()):
+            raise ValueError(f"feature_settings_ must be a dict of "
+                             f"{sorted(self._feature_settings())}")
+        self._check_feature_settings()
+        self._check_database_columns()
+
+    def _check_database_columns(self):
+        probe = self._features([np.zeros((64, 64, 3), np.uint8)])
+        db = self.database_features_
+        if probe.shape[1:] != db.shape[1:] or probe.dtype != db.dtype:
+            raise ValueError(f"database_features_ is {db.dtype} of shape {db.shape}; these "
+                             f"parameters give {probe.dtype} features of shape "
+                             f"(n,) + {probe.shape[1:]}")
 
     def _feature_settings(self):
         return {k: getattr(self, k) for k in self._feature_parameters}

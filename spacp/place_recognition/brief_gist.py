@@ -115,6 +115,8 @@ class BriefGist(PlaceMatcher):
     [0, 1, 2, 3, 4]
     """
 
+    _spacp_state = PlaceMatcher._database_state("uint8")  # docs/model-format.md
+
     _parameter_constraints = {
         # 57: BRIEF's border; 2048: a 12 MiB image a channel, far past any use
         "size": [Interval(numbers.Integral, 57, 2048, closed="both")],

@@ -33,6 +33,7 @@ from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from .._model_format import Array, Nested, Scalar
 from .._pixels import to_uint8
 from .._validation import check_images
 from ..vocabulary import HierarchicalVocabulary
@@ -69,6 +70,16 @@ class ChowLiuTree(BaseEstimator):
     """
 
     _parameter_constraints = {"lower_info_bound": [Interval(numbers.Real, 0, None, closed="left")]}
+
+    # the fitted state in a model file (docs/model-format.md)
+    _spacp_state = {
+        "n_features_in_": Scalar("int", 1),
+        "mutual_information_": Array("float64", ("n_features_in_", "n_features_in_")),
+        "marginal_": Array("float64", ("n_features_in_",)),
+        "parent_": Array("int64", ("n_features_in_",), -1, "n_features_in_"),
+        "root_": Scalar("int", 0, "n_features_in_"),
+        "p_given_parent_": Array("float64", ("n_features_in_", 2)),
+    }
 
     def __init__(self, lower_info_bound=0.0005):
         self.lower_info_bound = lower_info_bound
@@ -283,6 +294,27 @@ class FabMap(PlaceMatcher):
     >>> fm.predict(route["summer"][3:5]).index.tolist()
     [3, 4]
     """
+
+    # the fitted state in a model file (docs/model-format.md)
+    _spacp_state = {
+        "vocabulary_": Nested(("HierarchicalVocabulary",)),
+        "tree_": Nested(("ChowLiuTree",)),
+        "training_observations_": Array("bool", ("n_training", "n_words_")),
+        "database_features_": Array("bool", ("n_database_", "n_words_")),
+        "n_database_": Scalar("int", 1),
+        "_sample_seed": Scalar("int", 0),
+    }
+
+    def _spacp_check_state(self):
+        """For a loaded model file: vocabulary, tree and observations agree in words."""
+        n = self.vocabulary_.n_words_
+        if self.tree_.n_features_in_ != n or self.training_observations_.shape[1] != n or \
+                self.database_features_.shape[1] != n:
+            raise ValueError(f"the vocabulary has {n} words but the Chow-Liu tree has "
+                             f"{self.tree_.n_features_in_} and the observations "
+                             f"{self.training_observations_.shape[1]}")
+        if self.vocabulary_.n_features_in_ != 128:
+            raise ValueError("the vocabulary is not one of SIFT descriptors (128 dimensions)")
 
     _parameter_constraints = {
         "n_words": [Interval(numbers.Integral, 2, None, closed="left")],

@@ -150,6 +150,8 @@ class SeqSLAM(PlaceMatcher):
     (True, 36)
     """
 
+    _spacp_state = PlaceMatcher._database_state("uint8")  # docs/model-format.md
+
     _parameter_constraints = {
         "image_size": [tuple, list],
         "patch_size": [Interval(numbers.Integral, 1, None, closed="left")],
