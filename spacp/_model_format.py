@@ -219,6 +219,14 @@ def write_archive(fh, manifest, arrays):
     """Write the archive to an open binary file ``fh``: ``arrays`` maps a member name to a
     C-contiguous little-endian array; every array's data starts at a multiple of 64."""
     zf = zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_STORED, allowZip64=True)
+    try:
+        _write_members(zf, fh, manifest, arrays)
+    except BaseException:
+        zf.fp = None  # abandoned (the caller removes the file): nothing more is written
+        raise
+
+
+def _write_members(zf, fh, manifest, arrays):
     data = json.dumps(manifest, indent=1, sort_keys=True, allow_nan=False).encode("utf-8")
     info = zipfile.ZipInfo(MANIFEST, date_time=(1980, 1, 1, 0, 0, 0))
     info.external_attr = 0o644 << 16
@@ -266,6 +274,10 @@ def check_seal(buf, where):
     comment = bytes(buf[n - COMMENT_LEN:])
     if sig != b"PK\x05\x06" or comment_len != COMMENT_LEN or \
             not comment.startswith(COMMENT_PREFIX):
+        if b"PK\x05\x06" in bytes(buf[max(0, n - (1 << 16) - _EOCD.size):]) and \
+                COMMENT_PREFIX not in bytes(buf[max(0, n - (1 << 16)):]):
+            raise ModelFileError(f"{where} is a ZIP archive but not a spacp model file (it "
+                                 "has no spacp checksum record)")
         raise ModelFileError(f"{where} is truncated or damaged: it does not end with spacp's "
                              "checksum record")
     want = comment[len(COMMENT_PREFIX):]

@@ -269,7 +269,7 @@ def _parse_manifest(data, path):
     if version > fmt.FORMAT_VERSION:
         raise IncompatibleModelError(
             f"{path} is in spacp model format version {version} (written by spacp "
-            f"{fmt._short(writer)}); this spacp ({__version__}) reads format version "
+            f"{fmt._short(str(writer))[1:-1]}); this spacp ({__version__}) reads format version "
             f"{fmt.FORMAT_VERSION}: upgrade spacp to load it")
     if manifest.get("byte_order") != "little":
         raise ModelFileError(f"{path}: byte_order {fmt._short(manifest.get('byte_order'))} "
@@ -434,6 +434,8 @@ class _Reader:
                 raise self.error(where, f"is {fmt._short(raw)}; expected an estimator")
             inner = raw["estimator"]
             kind = inner.get("class") if isinstance(inner, dict) else None
+            if fmt.registered_class(kind) is None:
+                return self.estimator(inner, where)  # refused, naming the class
             if field.classes is not None and kind not in field.classes:
                 raise self.error(where, f"is a {fmt._short(kind)}; expected "
                                  f"{' or '.join(field.classes)}")

@@ -194,11 +194,13 @@ def test_model_files(tmp_path, fitted, monkeypatch):
     import spacp.persistence as persistence
 
     monkeypatch.setattr(persistence, "__version__", "9.9.0")
-    with pytest.raises(IncompatibleModelError, match="0.1"):
+    assert spacp.load(path).vocabulary_source_.n_words_ == fitted.vocabulary_source_.n_words_
+    monkeypatch.setattr(persistence.fmt, "FORMAT_VERSION", 0)
+    with pytest.raises(IncompatibleModelError, match="format version 1.*upgrade spacp"):
         spacp.load(path)
     monkeypatch.undo()
     (tmp_path / "junk.spacp").write_bytes(b"not a model at all")
-    with pytest.raises(IncompatibleModelError, match="junk.spacp"):
+    with pytest.raises(spacp.ModelFileError, match="junk.spacp"):
         spacp.load(tmp_path / "junk.spacp")
     with pytest.raises(FileNotFoundError, match="missing.spacp"):
         spacp.load(tmp_path / "missing.spacp")

@@ -1,0 +1,539 @@
+"""The model file format (issue #22): data only, checked on load, stable across versions."""
+
+import hashlib
+import io
+import json
+import os
+import pickle
+import struct
+import tracemalloc
+import zipfile
+from pathlib import Path
+
+import joblib
+import numpy as np
+import pytest
+from scipy import sparse
+
+import spacp
+from spacp import _model_format as fmt
+from spacp.cli import main
+from spacp.datasets import make_route
+from spacp.persistence import IncompatibleModelError, ModelFileError, read_manifest
+from spacp.place_recognition import BriefGist, ChowLiuTree, FabMap, SeqSLAM
+
+DATA = Path(__file__).parent / "data"
+COMMITTED = DATA / "model-format-1.spacp"
+COMMITTED_IO = DATA / "model-format-1-io.npz"
+COMMITTED_DIGEST = "4abaa943192090d72174709eb51e4a5afa912b6dbee62acda8c915d23cd9bb16"
+
+
+@pytest.fixture(scope="module")
+def route():
+    return make_route(n_frames=8, image_size=(32, 48), conditions=("summer", "winter"),
+                      random_state=0)
+
+
+@pytest.fixture(scope="module")
+def acp(route):
+    return spacp.AppearanceChangePredictor(random_state=0).set_params(
+        segmenter__n_segments=20, vocabulary__n_words=8, vocabulary__patch_size=8).fit(
+        list(route["summer"]), list(route["winter"]))
+
+
+@pytest.fixture(scope="module")
+def model_file(acp, tmp_path_factory):
+    return spacp.save(acp, tmp_path_factory.mktemp("model") / "m.spacp")
+
+
+# ----------------------------------------------------------------- helpers: raw files
+def read_raw(path):
+    """(manifest, {member: array}) of a model file, read without spacp's loader."""
+    with zipfile.ZipFile(path) as zf:
+        manifest = json.loads(zf.read("manifest.json"))
+        arrays = {n: np.load(io.BytesIO(zf.read(n)), allow_pickle=False)
+                  for n in zf.namelist() if n != "manifest.json"}
+    return manifest, arrays
+
+
+def write_raw(path, manifest, members):
+    """A sealed file of ``manifest`` and raw members (bytes, or arrays written as spacp
+    writes them): what a tamperer with spacp's source can make."""
+    arrays = {k: v for k, v in members.items() if isinstance(v, np.ndarray)}
+    with open(path, "w+b") as fh:
+        fmt.write_archive(fh, manifest, arrays)
+    raw = {k: v for k, v in members.items() if not isinstance(v, np.ndarray)}
+    if raw:  # append raw members by rewriting the archive with zipfile
+        with zipfile.ZipFile(path) as zf:
+            kept = {n: zf.read(n) for n in zf.namelist()}
+        kept.update(raw)
+        with zipfile.ZipFile(path, "w", zipfile.ZIP_STORED) as zf:
+            for name, data in kept.items():
+                zf.writestr(name, data)
+            zf.comment = fmt.COMMENT_PREFIX + b"00000000"
+    with open(path, "r+b") as fh:
+        fmt.seal(fh)
+    return path
+
+
+def tampered(src, dst, edit):
+    manifest, arrays = read_raw(src)
+    edit(manifest, arrays)
+    return write_raw(dst, manifest, arrays)
+
+
+class Evil:
+    """Pickles to a call that creates ``marker`` (the issue's __reduce__ payload)."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (os.system, (f"echo PWNED > {self.marker}",))
+
+
+# -------------------------------------------------------------------- round trips
+def _same_state(a, b):
+    """Every attribute of two estimators equal, arrays of the same dtype, bit for bit."""
+    assert type(a) is type(b)
+    assert a.get_params(deep=False).keys() == b.get_params(deep=False).keys()
+    for key, value in vars(a).items():
+        if key in ("_cache", "_patch_cache"):
+            continue
+        other = vars(b)[key]
+        if isinstance(value, np.ndarray):
+            assert value.dtype == other.dtype and value.shape == other.shape, key
+            np.testing.assert_array_equal(value, other, err_msg=key)
+        elif sparse.issparse(value):
+            assert (value != other).nnz == 0 and value.dtype == other.dtype, key
+            for part in ("data", "indices", "indptr"):
+                np.testing.assert_array_equal(getattr(value, part), getattr(other, part))
+                assert getattr(value, part).dtype == getattr(other, part).dtype
+        elif hasattr(value, "get_params"):
+            _same_state(value, other)
+        else:
+            assert value == other and type(value) is type(other), key
+
+
+def _round_trip(est, tmp_path, name="m.spacp"):
+    loaded = spacp.load(spacp.save(est, tmp_path / name))
+    _same_state(est, loaded)
+    return loaded
+
+
+def test_predictor_and_inverse_round_trip_bit_identically(acp, route, tmp_path):
+    X = list(route["summer"])[:3]
+    loaded = _round_trip(acp, tmp_path)
+    for a, b in zip(acp.predict(X), loaded.predict(X)):
+        np.testing.assert_array_equal(a, b)
+    for a, b in zip(acp.word_images(X, "target"), loaded.word_images(X, "target")):
+        np.testing.assert_array_equal(a, b)
+    inv = acp.inverse()
+    inv_loaded = _round_trip(inv, tmp_path, "inv.spacp")
+    W = list(route["winter"])[:3]
+    for a, b in zip(inv.predict(W), inv_loaded.predict(W)):
+        np.testing.assert_array_equal(a, b)
+    # the same model gives the same bytes (a prediction folder's record of the model holds)
+    assert spacp.save(acp, tmp_path / "again.spacp").read_bytes() == \
+        (tmp_path / "m.spacp").read_bytes()
+
+
+def test_every_stage_round_trips(acp, route, tmp_path):
+    image = route["summer"][0]
+    seg = _round_trip(acp.segmenter_, tmp_path, "seg.spacp")
+    np.testing.assert_array_equal(seg.transform(image).labels,
+                                  acp.segmenter_.transform(image).labels)
+    desc = _round_trip(acp.descriptor_, tmp_path, "desc.spacp")
+    s = acp.segmenter_.transform(image)
+    np.testing.assert_array_equal(desc.transform(s), acp.descriptor_.transform(s))
+    voc = _round_trip(acp.vocabulary_source_, tmp_path, "voc.spacp")
+    D = np.random.default_rng(0).random((200, 159)).astype(np.float32)
+    np.testing.assert_array_equal(voc.predict(D), acp.vocabulary_source_.predict(D))
+    dic = _round_trip(acp.dictionary_, tmp_path, "dict.spacp")
+    for mass in (1.0, 0.5, "wta"):
+        assert (dic.translation_matrix(mass) != acp.dictionary_.translation_matrix(mass)).nnz == 0
+    # unfitted estimators, and a vocabulary fitted on a plain array (no patches)
+    for est in (spacp.AppearanceChangePredictor(), spacp.HierarchicalVocabulary(n_words=5),
+                spacp.HierarchicalVocabulary(n_words=9, depth=2, random_state=0).fit(D)):
+        _round_trip(est, tmp_path, "x.spacp")
+
+
+@pytest.mark.parametrize("make", [
+    lambda: SeqSLAM(ds=3, match_window=1),
+    lambda: BriefGist(n_tiles=2),
+    lambda: FabMap(n_words=16, image_width=48, random_state=0),
+], ids=["SeqSLAM", "BriefGist", "FabMap"])
+def test_every_matcher_round_trips_with_its_database(make, route, tmp_path):
+    matcher = make().fit(list(route["winter"]))
+    loaded = _round_trip(matcher, tmp_path)
+    queries = list(route["summer"])
+    np.testing.assert_array_equal(loaded.decision_function(queries),
+                                  matcher.decision_function(queries))
+    if isinstance(matcher, FabMap):
+        _round_trip(matcher.tree_, tmp_path, "tree.spacp")
+
+
+def test_every_registered_class_declares_a_schema():
+    for name in fmt.REGISTRY:
+        cls = fmt.registered_class(name)
+        assert cls is not None and isinstance(cls._spacp_state, dict), name
+
+
+def test_memory_mapped_load_predicts_the_same(acp, route, tmp_path):
+    big = spacp.AppearanceChangePredictor(random_state=0).set_params(
+        segmenter__n_segments=20, vocabulary__n_words=8, vocabulary__patch_size=128)
+    big.fit(list(route["summer"])[:3], list(route["winter"])[:3])  # 8 x 128 x 128 x 3 floats
+    path = spacp.save(big, tmp_path / "big.spacp")
+    mapped = spacp.load(path, mmap_mode="r")
+    patches = mapped.vocabulary_target_.word_patches_
+    assert not patches.flags.writeable and not patches.flags.owndata
+    assert mapped.vocabulary_target_.node_word_.flags.writeable  # small arrays are copies
+    X = list(route["summer"])[3:5]
+    for a, b in zip(big.predict(X), mapped.predict(X)):
+        np.testing.assert_array_equal(a, b)
+    # every array's data starts at a multiple of 64 bytes of the file
+    data = path.read_bytes()
+    with zipfile.ZipFile(path) as zf:
+        for info in zf.infolist()[1:]:
+            start = info.header_offset + 30 + len(info.filename) + len(info.extra)
+            (hlen,) = struct.unpack_from("<H", data, start + 8)
+            assert (start + 10 + hlen) % 64 == 0, info.filename
+    with pytest.raises(ValueError, match="mmap_mode"):
+        spacp.load(path, mmap_mode="r+")
+
+
+# ------------------------------------------------- the committed file, forever
+def test_the_committed_model_file_loads_and_predicts_as_recorded():
+    model = spacp.load(COMMITTED)
+    recorded = np.load(COMMITTED_IO, allow_pickle=False)
+    pred = np.stack(model.predict(list(recorded["inputs"])))
+    np.testing.assert_array_equal(pred, recorded["predictions"])
+    assert hashlib.sha256(pred.tobytes()).hexdigest() == COMMITTED_DIGEST
+    m = read_manifest(COMMITTED)
+    assert m["format_version"] == 1 and m["spacp_version"] == "0.1.0"
+    assert COMMITTED.stat().st_size < 64_000
+
+
+# ----------------------------------------------------------------- refused: code
+def test_the_issues_pickle_is_refused_and_nothing_runs(tmp_path, acp, route, capsys):
+    marker = tmp_path / "pwned.txt"
+    evil = tmp_path / "evil.spacp"
+    joblib.dump({"format": "spacp-model", "spacp_version": "0.1.0", "model": Evil(marker)},
+                evil)
+    with pytest.raises(IncompatibleModelError, match=r"trust_pickle=True.*spacp convert"):
+        spacp.load(evil)
+    for argv in (["predict", str(evil), str(tmp_path / "in"), str(tmp_path / "out")],
+                 ["evaluate", "--database", "x", "--queries", "y", "--model", str(evil)],
+                 ["info", str(evil)], ["convert", str(evil), str(tmp_path / "new.spacp")]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert "--trust-pickle" in err and len(err.strip().splitlines()) == 1
+    assert not marker.exists() and not (tmp_path / "out").exists()
+    # a compressed joblib pickle is recognised as one too
+    joblib.dump({"format": "spacp-model", "model": Evil(marker)}, tmp_path / "z.spacp",
+                compress=3)
+    with pytest.raises(IncompatibleModelError, match="pickle"):
+        spacp.load(tmp_path / "z.spacp")
+    assert not marker.exists()
+
+
+def test_old_pickles_load_and_convert_with_explicit_trust(acp, route, tmp_path, capsys):
+    old = tmp_path / "old.spacp"
+    joblib.dump({"format": "spacp-model", "spacp_version": spacp.__version__, "model": acp},
+                old)
+    with pytest.raises(IncompatibleModelError):
+        spacp.load(old)
+    X = list(route["summer"])[:2]
+    expected = acp.predict(X)
+    for a, b in zip(spacp.load(old, trust_pickle=True).predict(X), expected):
+        np.testing.assert_array_equal(a, b)
+    new = tmp_path / "new.spacp"
+    assert main(["convert", str(old), str(new)]) == 2 and not new.exists()
+    assert main(["convert", str(old), str(new), "--trust-pickle"]) == 0
+    for a, b in zip(spacp.load(new).predict(X), expected):
+        np.testing.assert_array_equal(a, b)
+    capsys.readouterr()
+    assert main(["predict", str(old), str(tmp_path / "nowhere"), str(tmp_path / "o")]) == 2
+    assert "--trust-pickle" in capsys.readouterr().err
+    joblib.dump({"format": "spacp-model", "spacp_version": "0.0.1", "model": acp},
+                tmp_path / "older.spacp")
+    with pytest.raises(IncompatibleModelError, match="written by spacp 0.0.1"):
+        spacp.load(tmp_path / "older.spacp", trust_pickle=True)
+
+
+def test_saving_refuses_what_the_format_cannot_hold(acp, route, tmp_path):
+    class MySegmenter(spacp.SuperpixelSegmenter):
+        pass
+
+    mine = spacp.AppearanceChangePredictor(segmenter=MySegmenter(n_segments=20))
+    path = tmp_path / "m.spacp"
+    path.write_bytes(b"before")
+    with pytest.raises(ValueError, match=r"MySegmenter.*not one of spacp's own.*joblib"):
+        spacp.save(mine, path)
+    marker = tmp_path / "pwned.txt"
+    with pytest.raises(ValueError, match="Evil"):  # a parameter: never pickled silently
+        spacp.save(spacp.TranslationDictionary(mass=Evil(marker)), path)
+    with pytest.raises(ValueError, match="RandomState"):
+        spacp.save(spacp.HierarchicalVocabulary(random_state=np.random.RandomState(0)), path)
+    with pytest.raises(ValueError, match="not one of spacp's own"):
+        spacp.save({"a": 1}, path)
+    odd = spacp.load(spacp.save(acp, tmp_path / "ok.spacp"))
+    odd.extra_ = 1  # state the format does not describe
+    with pytest.raises(ValueError, match="extra_"):
+        spacp.save(odd, path)
+    assert path.read_bytes() == b"before" and not marker.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.spacp", "ok.spacp"]
+
+
+def test_payloads_inside_a_model_file_are_refused_and_nothing_runs(model_file, tmp_path):
+    marker = tmp_path / "pwned.txt"
+    payload = pickle.dumps(Evil(marker))
+
+    def param(manifest, arrays):  # a "value" that a pickle-minded loader would unpickle
+        manifest["model"]["params"]["random_state"] = {"pickle": payload.hex()}
+
+    def class_name(name):
+        def edit(manifest, arrays):
+            manifest["model"]["state"]["dictionary_"]["estimator"]["class"] = name
+        return edit
+
+    def nested_class(manifest, arrays):
+        manifest["model"]["params"]["segmenter"] = {"estimator": {
+            "class": "os.system", "params": {"command": f"echo PWNED > {marker}"},
+            "state": {}}}
+
+    def object_dtype(manifest, arrays):
+        name = "model.dictionary_.source_fallback_"
+        manifest["arrays"][name]["dtype"] = "|O"
+
+    cases = [("param", param, "not a value of the model format"),
+             ("os.system", class_name("os.system"), "not one of spacp's classes"),
+             ("posix.system", class_name("posix.system"), "not one of spacp's classes"),
+             ("__reduce__", class_name("__reduce__"), "not one of spacp's classes"),
+             ("nested", nested_class, "not one of spacp's classes"),
+             ("object dtype", object_dtype, "dtype")]
+    for name, edit, message in cases:
+        path = tampered(model_file, tmp_path / f"{name}.spacp", edit)
+        with pytest.raises(ModelFileError, match=message):
+            spacp.load(path)
+    # an .npy member of object dtype holding the pickle (as np.save(allow_pickle=True) makes)
+    manifest, arrays = read_raw(model_file)
+    member = "model.dictionary_.source_fallback_.npy"
+    buf = io.BytesIO()
+    np.save(buf, np.array([Evil(marker)], dtype=object), allow_pickle=True)
+    arrays[member] = buf.getvalue()
+    path = write_raw(tmp_path / "npy.spacp", manifest, arrays)
+    with pytest.raises(ModelFileError, match="object and other dtypes are refused"):
+        spacp.load(path)
+    manifest["arrays"]["model.dictionary_.source_fallback_"].update(dtype="|O", shape=[1])
+    path = write_raw(tmp_path / "npy2.spacp", manifest, arrays)
+    with pytest.raises(ModelFileError, match="dtype"):
+        spacp.load(path)
+    assert not marker.exists()
+
+
+# --------------------------------------------------------------- refused: damage
+def _edit_array(name, fn):
+    def edit(manifest, arrays):
+        member = name + ".npy"
+        arrays[member] = fn(arrays[member])
+        manifest["arrays"][name].update(dtype=arrays[member].dtype.str,
+                                        shape=list(arrays[member].shape))
+    return edit
+
+
+def _set(value):
+    def fn(a):
+        a = a.copy()
+        a.flat[0] = value
+        return a
+    return fn
+
+
+VOC = "model.vocabulary_source_"
+TAMPERED = [
+    ("wrong shape", _edit_array(f"{VOC}.node_centers_", lambda a: a[:, :-1].copy()),
+     r"node_centers_ has shape \(15, 158\); expected \(n_nodes, n_features_in_\) with "
+     "n_features_in_=159"),
+    ("patches of another size", _edit_array(f"{VOC}.word_patches_", lambda a: a[:, :4, :4]),
+     "patch_size=8"),
+    ("wrong dtype", _edit_array(f"{VOC}.node_centers_", lambda a: a.astype(np.float64)),
+     "node_centers_ is an array of float64; expected float32"),
+    ("child out of range", _edit_array(f"{VOC}.node_first_child_", _set(10 ** 9)),
+     r"node_first_child_ holds values in \[.*, 1000000000\]; they must lie in \[0, 15\)"),
+    ("word out of range", _edit_array(f"{VOC}.node_word_", _set(-7)),
+     r"node_word_ holds values in \[-7"),
+    ("a cycle in the tree", _edit_array(f"{VOC}.node_first_child_", _set(0)),
+     "do not describe a tree"),
+    ("NaN centres", _edit_array(f"{VOC}.node_centers_", _set(np.nan)), "NaN"),
+    ("dictionary column out of range",
+     _edit_array("model.dictionary_.counts_.indices", _set(99)), r"must lie in \[0, 8\)"),
+    ("dictionary rows", _edit_array("model.dictionary_.counts_.indptr", _set(3)),
+     "row pointers"),
+    ("huge declared size", lambda m, a: m["arrays"][f"{VOC}.word_patches_"].update(
+        shape=[2 ** 40, 8, 8, 3]), "n_words_=8"),
+    ("huge declared, consistent", lambda m, a: (
+        m["arrays"][f"{VOC}.word_counts_"].update(shape=[2 ** 40]),
+        m["arrays"][f"{VOC}.cluster_centers_"].update(shape=[2 ** 40, 159]),
+        m["arrays"][f"{VOC}.word_patches_"].update(shape=[2 ** 40, 8, 8, 3]),
+        m["model"]["state"]["vocabulary_source_"]["estimator"]["state"].update(
+            n_words_=2 ** 40)), "declares"),
+    ("unknown class", lambda m, a: m["model"].update({"class": "Pipeline"}),
+     "'Pipeline', which is not one of spacp's classes"),
+    ("future format", lambda m, a: m.update(format_version=2, spacp_version="9.0.0"),
+     "format version 2 .*spacp 9.0.0.*upgrade spacp"),
+    ("unknown parameter", lambda m, a: m["model"]["params"].update(colour=1),
+     r"unknown parameters \['colour'\]"),
+    ("invalid parameter", lambda m, a: m["model"]["params"]["segmenter"]["estimator"][
+        "params"].update(n_segments="many"), "n_segments"),
+    ("missing state", lambda m, a: m["model"]["state"].pop("dictionary_"),
+     r"lacks \['dictionary_'\]"),
+    ("words disagree", lambda m, a: m["model"]["state"]["dictionary_"]["estimator"][
+        "state"].update(n_source_words_=9), "n_source_words_=9|9"),
+    ("not a spacp manifest", lambda m, a: m.update(format="other"), "not a spacp model"),
+]
+
+
+@pytest.mark.parametrize("name, edit, message", TAMPERED, ids=[c[0] for c in TAMPERED])
+def test_tampered_files_give_their_own_clear_error(name, edit, message, model_file, tmp_path):
+    path = tampered(model_file, tmp_path / "t.spacp", edit)
+    tracemalloc.start()
+    try:
+        with pytest.raises(ModelFileError, match=message) as exc:
+            spacp.load(path)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert str(path) in str(exc.value)
+    assert peak < 8 * path.stat().st_size + (1 << 20)
+
+
+def test_damaged_files(model_file, tmp_path, capsys):
+    data = model_file.read_bytes()
+    cases = {"truncated": (data[:len(data) // 2], "truncated"),
+             "one byte changed": (data[:500] + bytes([data[500] ^ 1]) + data[501:],
+                                  "checksum does not match"),
+             "junk": (b"not a model at all", "not a spacp model file"),
+             "empty": (b"", "empty file"),
+             "a plain zip": (None, "not a spacp model file")}
+    for name, (content, message) in cases.items():
+        path = tmp_path / f"{name}.spacp"
+        if content is None:
+            with zipfile.ZipFile(path, "w") as zf:
+                zf.writestr("a.txt", "hello")
+        else:
+            path.write_bytes(content)
+        with pytest.raises(ModelFileError, match=message):
+            spacp.load(path)
+    with pytest.raises(ModelFileError, match="is a folder, not a model file"):
+        spacp.load(tmp_path)
+    with pytest.raises(FileNotFoundError, match="missing.spacp"):
+        spacp.load(tmp_path / "missing.spacp")
+    # issue #21 item 10 through the command line
+    assert main(["predict", str(tmp_path), str(tmp_path), str(tmp_path / "o")]) == 2
+    assert f"{tmp_path} is a folder, not a model file" in capsys.readouterr().err
+    assert main(["predict", str(tmp_path / "empty.spacp"), str(tmp_path), "o"]) == 2
+    err = capsys.readouterr().err
+    assert "empty.spacp is an empty file" in err
+    assert not err.rstrip().endswith(":")
+
+
+# ----------------------------------------------------------------------- fuzz
+def _mutate(rng, data):
+    data = bytearray(data)
+    kind = rng.integers(4)
+    if kind == 0:  # flip bytes
+        for _ in range(int(rng.integers(1, 4))):
+            data[int(rng.integers(len(data)))] = int(rng.integers(256))
+    elif kind == 1:  # truncate
+        data = data[:int(rng.integers(len(data)))]
+    elif kind == 2:  # insert junk
+        at = int(rng.integers(len(data)))
+        data[at:at] = bytes(rng.integers(0, 256, int(rng.integers(1, 64)), dtype=np.uint8))
+    else:  # a large little-endian number written somewhere (a declared size)
+        at = int(rng.integers(len(data) - 8))
+        data[at:at + 8] = struct.pack("<Q", int(rng.integers(1, 2 ** 62)))
+    return bytes(data)
+
+
+def test_fuzz_random_mutations_fail_cleanly_with_bounded_memory(tmp_path):
+    """Mutated copies of the committed file: as they are, every one is spacp's error (the
+    file's checksum); resealed (the checksum recomputed, as a tamperer would), every one
+    is spacp's error or a model that loads, and none allocates more than a small factor of
+    the file's size."""
+    data = COMMITTED.read_bytes()
+    size = len(data)
+    rng = np.random.default_rng(22)
+    spacp.load(COMMITTED)  # imports and first-use costs outside the measurement
+    outcomes = {"refused": 0, "loaded": 0}
+    path = tmp_path / "f.spacp"
+    for case in range(400):
+        mutated = _mutate(rng, data)
+        if mutated == data:
+            continue
+        path.write_bytes(mutated)
+        resealed = case % 2 == 1
+        if resealed and len(mutated) > 30:
+            with open(path, "r+b") as fh:
+                fh.seek(-fmt.COMMENT_LEN, 2)
+                fh.write(fmt.COMMENT_PREFIX + b"00000000")
+                fmt.seal(fh)
+        tracemalloc.start()
+        try:
+            try:
+                spacp.load(path)
+                outcomes["loaded"] += 1
+                assert resealed, f"case {case}: a mutated file loaded without its checksum"
+            except ModelFileError as exc:
+                assert str(path) in str(exc), exc
+                outcomes["refused"] += 1
+            peak = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+        assert peak < 4 * size + (256 << 10), (case, peak, size)
+    assert outcomes["refused"] > 300, outcomes
+
+
+# ---------------------------------------------------------------- the command line
+def test_info_prints_what_a_file_holds_without_loading_it(capsys, monkeypatch):
+    import spacp._model_format as mf
+
+    def no_arrays(*args, **kwargs):
+        raise AssertionError("info read an array")
+
+    monkeypatch.setattr(mf.Archive, "array", no_arrays)
+    assert main(["info", str(COMMITTED)]) == 0
+    out = capsys.readouterr().out
+    assert "format version 1, written by spacp 0.1.0" in out
+    assert "model: AppearanceChangePredictor" in out
+    assert "word_patches_: float32 array 8x8x8x3" in out
+    assert "node_centers_: float32 array 15x159" in out
+    assert "training: " in out and "pairs=6" in out
+    assert "counts_: sparse 8x8" in out and "n_segments=20" in out
+
+
+def test_predict_and_evaluate_name_the_kind_they_need(route, tmp_path, capsys):
+    seq = spacp.save(SeqSLAM(ds=3, match_window=1).fit(list(route["winter"])),
+                     tmp_path / "seq.spacp")
+    voc = spacp.save(spacp.load(COMMITTED).vocabulary_source_, tmp_path / "voc.spacp")
+    for path, kind in ((seq, "SeqSLAM"), (voc, "HierarchicalVocabulary")):
+        assert main(["predict", str(path), str(tmp_path), str(tmp_path / "out")]) == 2
+        err = capsys.readouterr().err
+        assert f"holds a {kind}, not an appearance change predictor" in err
+        assert "spacp fit" in err
+        assert main(["evaluate", "--database", str(tmp_path / "a"), "--queries",
+                     str(tmp_path / "b"), "--model", str(path)]) == 2
+        assert f"holds a {kind}" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_fit_records_its_training_data(tmp_path):
+    assert main(["route", "--out", str(tmp_path / "r"), "--n-frames", "4", "--size", "48x32",
+                 "--conditions", "summer", "winter", "--quiet"]) == 0
+    out = tmp_path / "m.spacp"
+    assert main(["fit", "--source", str(tmp_path / "r" / "summer"), "--target",
+                 str(tmp_path / "r" / "winter"), "-o", str(out), "--n-words", "4",
+                 "--n-superpixels", "10", "--quiet"]) == 0
+    training = read_manifest(out)["training"]["dict"]
+    assert training["pairs"] == 4 and training["image_size"] == "48x32"
+    assert training["source"] == str(tmp_path / "r" / "summer")
