@@ -135,6 +135,27 @@ class Value(Field):
     dicts of them (no arrays, no estimators)."""
 
 
+class Derived:
+    """State that is a function of the rest (``getattr(estimator, method)()``): not stored,
+    computed on load after every check; saving checks that it still is that function."""
+
+    def __init__(self, method):
+        self.method = method
+
+
+def narrowest(arr):
+    """An integer array in the smallest integer dtype that holds its values (unsigned
+    first), so that a file holds only the bytes its values need; others unchanged."""
+    if arr.dtype.kind not in "iu" or arr.size == 0:
+        return arr
+    lo, hi = int(arr.min()), int(arr.max())
+    for dtype in (np.uint8, np.int8, np.uint16, np.int16, np.uint32, np.int32):
+        info = np.iinfo(dtype)
+        if info.min <= lo and hi <= info.max:
+            return arr if np.dtype(dtype).itemsize >= arr.dtype.itemsize else arr.astype(dtype)
+    return arr
+
+
 class Transient:
     """State recomputed on demand (caches): not stored; ``factory()`` on load, or absent
     when ``factory`` is None."""
@@ -281,7 +302,9 @@ def check_seal(buf, where):
         raise ModelFileError(f"{where} is truncated or damaged: it does not end with spacp's "
                              "checksum record")
     want = comment[len(COMMENT_PREFIX):]
-    if zlib.crc32(buf[:n - 8]) & 0xFFFFFFFF != _hex(want, where):
+    with memoryview(buf) as whole, whole[:n - 8] as covered:  # no copy of the file
+        crc = zlib.crc32(covered) & 0xFFFFFFFF
+    if crc != _hex(want, where):
         raise ModelFileError(f"{where} is damaged: its checksum does not match its contents "
                              "(the file was changed or truncated after spacp wrote it)")
 

@@ -164,8 +164,9 @@ class TranslationDictionary(BaseEstimator):
         word that has counts."""
         if self.counts_.nnz and self.counts_.data.min() < 0:
             raise ValueError("counts_ holds negative counts")
-        for name, counts in (("source", self.counts_), ("target", self.counts_.T.tocsr())):
-            seen = np.diff(counts.indptr) > 0
+        seen_source = np.diff(self.counts_.indptr) > 0
+        seen_target = np.bincount(self.counts_.indices, minlength=self.n_target_words_) > 0
+        for name, seen in (("source", seen_source), ("target", seen_target)):
             fb = getattr(self, f"{name}_fallback_")
             ok = (fb == -1) | seen[np.maximum(fb, 0)]
             if not ok.all():

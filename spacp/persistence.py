@@ -18,7 +18,8 @@ import numpy as np
 
 from . import _model_format as fmt
 from ._io import atomic_path
-from ._model_format import REGISTRY, Array, ModelFileError, Nested, Scalar, Sparse, Transient
+from ._model_format import (REGISTRY, Array, Derived, ModelFileError, Nested, Scalar, Sparse,
+                            Transient)
 from ._version import __version__
 
 __all__ = ["save", "load", "read_manifest", "convert", "ModelFileError",
@@ -72,11 +73,13 @@ class _Writer:
         self.arrays = {}  # member name -> array
         self.table = {}  # array name -> {"member", "dtype", "shape"}
 
-    def add_array(self, arr, where, dtype):
+    def add_array(self, arr, where, dtype, narrow=False):
         arr = np.asarray(arr)
         if arr.dtype != dtype:
             raise ValueError(f"{where} is an array of {arr.dtype}; spacp's model format "
                              f"stores it as {dtype} (was it set by hand?)")
+        if narrow:
+            arr = fmt.narrowest(arr)
         arr = np.ascontiguousarray(arr, dtype=np.dtype(dtype).newbyteorder("<")
                                    if arr.dtype.itemsize > 1 else arr.dtype)
         member = where + ".npy"
@@ -95,6 +98,11 @@ class _Writer:
         for key, value in vars(est).items():
             if key in params or isinstance(schema.get(key), Transient):
                 continue
+            if isinstance(schema.get(key), Derived):
+                if not _same(value, getattr(est, schema[key].method)()):
+                    raise ValueError(f"{where}.{key} is not what {name} derives from the rest "
+                                     "of its state (was it set by hand?)")
+                continue
             if key not in schema:
                 raise ValueError(f"{where} ({name}) has the attribute {key!r}, which spacp's "
                                  "model format does not describe; it cannot be saved safely")
@@ -109,7 +117,7 @@ class _Writer:
         if isinstance(field, Array):
             if not isinstance(value, np.ndarray):
                 raise ValueError(f"{where} is a {type(value).__name__}, not an ndarray")
-            return self.add_array(value, where, field.dtype)
+            return self.add_array(value, where, field.dtype, narrow=True)
         if isinstance(field, Sparse):
             from scipy import sparse
 
@@ -117,7 +125,8 @@ class _Writer:
                 raise ValueError(f"{where} is a {type(value).__name__}, not a CSR matrix")
             index_dtype = value.indices.dtype
             return {"csr": {
-                "data": self.add_array(value.data, where + ".data", field.dtype)["array"],
+                "data": self.add_array(value.data, where + ".data", field.dtype,
+                                       narrow=True)["array"],
                 "indices": self.add_array(value.indices, where + ".indices",
                                           index_dtype)["array"],
                 "indptr": self.add_array(value.indptr, where + ".indptr",
@@ -126,6 +135,11 @@ class _Writer:
         if isinstance(field, Nested):
             return {"estimator": self.estimator(value, where)}
         return fmt.encode_value(value, where)
+
+
+def _same(a, b):
+    return isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.dtype == b.dtype \
+        and np.array_equal(a, b)
 
 
 def save(model, path, *, training=None):
@@ -331,7 +345,7 @@ class _Reader:
 
     def fill(self, est, name, state, params, where):
         schema = _schema(type(est))
-        stored = {k: f for k, f in schema.items() if not isinstance(f, Transient)}
+        stored = {k: f for k, f in schema.items() if not isinstance(f, (Transient, Derived))}
         unknown = sorted(set(state) - set(stored))
         if unknown:
             raise self.error(where, f"({name}) has state {unknown} that {name} does not have")
@@ -356,6 +370,10 @@ class _Reader:
                 est._validate_params()
             if state and hasattr(est, "_spacp_check_state"):
                 est._spacp_check_state()
+            if state:
+                for key, field in schema.items():
+                    if isinstance(field, Derived):
+                        setattr(est, key, getattr(est, field.method)())
         except ModelFileError:
             raise
         except Exception as exc:
@@ -396,6 +414,24 @@ class _Reader:
         e = self.table[name]
         return e["member"], np.dtype(e["dtype"]), e["shape"]
 
+    def check_dtype(self, stored, want, where):
+        """The stored dtype is the schema's, or for integers any integer dtype (spacp
+        stores integer arrays in the smallest that holds their values)."""
+        if stored.newbyteorder("<") == want.newbyteorder("<"):
+            return
+        if not (stored.kind in "iu" and want.kind in "iu"):
+            raise self.error(where, f"is an array of {stored}; expected {want}")
+
+    def widen(self, arr, want, where):
+        """An integer array stored narrower, in the schema's dtype (its values checked to
+        fit, so that nothing wraps around)."""
+        if arr.dtype == want:
+            return arr
+        info = np.iinfo(want)
+        if arr.size and (int(arr.min()) < info.min or int(arr.max()) > info.max):
+            raise self.error(where, f"holds values beyond {want}")
+        return arr.astype(want)
+
     def read(self, member, dtype, shape):
         big = math.prod(shape) * dtype.itemsize >= _MMAP_MIN_BYTES
         return self.archive.array(member, dtype, shape,
@@ -421,10 +457,9 @@ class _Reader:
             raise self.error(where, "is missing (null)")
         if isinstance(field, Array):
             member, dtype, shape = self.entry(raw, where)
-            if dtype.newbyteorder("<") != field.dtype.newbyteorder("<"):
-                raise self.error(where, f"is an array of {dtype}; expected {field.dtype}")
+            self.check_dtype(dtype, field.dtype, where)
             self.dims(shape, field.shape, symbols, values, params, where, field.dtype)
-            arr = self.read(member, dtype, shape)
+            arr = self.widen(self.read(member, dtype, shape), field.dtype, where)
             self.bounds(arr, field.low, field.high, symbols, values, params, where)
             return arr
         if isinstance(field, Sparse):
@@ -475,9 +510,8 @@ class _Reader:
             member, dtype, dshape = self.entry({"array": inner[key]}
                                                if isinstance(inner[key], str) else inner[key],
                                                f"{where}.{key}")
-            want = field.dtype if key == "data" else None
-            if want is not None and dtype.newbyteorder("<") != want.newbyteorder("<"):
-                raise self.error(f"{where}.{key}", f"is an array of {dtype}; expected {want}")
+            if key == "data":
+                self.check_dtype(dtype, field.dtype, f"{where}.{key}")
             if key != "data" and dtype.str not in ("<i4", "<i8"):
                 raise self.error(f"{where}.{key}", f"is an array of {dtype}; expected int32 "
                                  "or int64")
@@ -491,6 +525,7 @@ class _Reader:
                              f"{parts['indptr'][2][0]} row pointers; a CSR matrix of {n_rows} "
                              f"rows needs as many indices as values and {n_rows + 1} pointers")
         data, indices, indptr = (self.read(*parts[k]) for k in ("data", "indices", "indptr"))
+        data = self.widen(data, field.dtype, f"{where}.data")
         if indptr[0] != 0 or indptr[-1] != nnz or (np.diff(indptr) < 0).any():
             raise self.error(where, "has row pointers that do not rise from 0 to the number "
                              "of values")

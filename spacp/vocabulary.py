@@ -20,7 +20,7 @@ from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import check_is_fitted
 
 from ._kmeans import descend, kmeans, permute_rows
-from ._model_format import Array, Scalar
+from ._model_format import Array, Derived, Scalar
 from ._parallel import n_threads
 from ._pixels import to_float_rgb
 from ._progress import Progress
@@ -118,7 +118,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         "node_first_child_": Array("int64", ("n_nodes",), 0, "n_nodes"),
         "node_n_children_": Array("int64", ("n_nodes",), 0, "n_nodes"),
         "node_word_": Array("int32", ("n_nodes",), -1, "n_words_"),
-        "cluster_centers_": Array("float32", ("n_words_", "n_features_in_")),
+        "cluster_centers_": Derived("_leaf_centers"),  # the leaves' node_centers_
         "word_counts_": Array("int64", ("n_words_",), 0),
         "word_patches_": Array("float32", ("n_words_", "patch_size", "patch_size", 3),
                                optional=True),
@@ -149,13 +149,16 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
                                                              np.arange(self.n_words_)):
             raise ValueError(f"node_word_ must number the {len(leaves)} leaves 0..n_words_-1 "
                              f"(n_words_={self.n_words_}) and be -1 inside")
-        if not np.isfinite(self.node_centers_).all():
+        if not _finite(self.node_centers_):
             raise ValueError("node_centers_ holds NaN or inf")
-        if not np.array_equal(self.cluster_centers_,
-                              self.node_centers_[leaves[np.argsort(word[leaves])]]):
-            raise ValueError("cluster_centers_ are not the leaves' centres")
-        if self.word_patches_ is not None and not np.isfinite(self.word_patches_).all():
+        if self.word_patches_ is not None and not _finite(self.word_patches_):
             raise ValueError("word_patches_ holds NaN or inf")
+
+    def _leaf_centers(self):
+        """The centres of the leaves in word order (``cluster_centers_``)."""
+        word = self.node_word_
+        leaves = np.flatnonzero(word >= 0)
+        return self.node_centers_[leaves[np.argsort(word[leaves])]]
 
     def __init__(self, n_words=10000, depth=4, patch_size=16, max_iter=20, random_state=None,
                  n_jobs=None, verbose=0, max_samples=1_000_000):
@@ -370,9 +373,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         self.node_n_children_ = np.asarray(n_children, np.int64)
         self.node_word_ = _number_leaves(self.node_first_child_, self.node_n_children_)
         self.n_words_ = int(self.node_word_.max()) + 1
-        word = self.node_word_
-        leaves = np.flatnonzero(word >= 0)
-        self.cluster_centers_ = self.node_centers_[leaves[np.argsort(word[leaves])]]
+        self.cluster_centers_ = self._leaf_centers()
 
     def _split_level(self, D, level, b, base):
         """The k-means of every node of a level with at least ``b`` points (None for the
@@ -499,6 +500,11 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         # transform gives word indices (int32), not features in the input's float dtype
         tags.transformer_tags.preserves_dtype = []
         return tags
+
+
+def _finite(a):
+    """Whether a float32 array holds no NaN or inf (a float64 sum: one pass, no mask)."""
+    return bool(np.isfinite(np.add.reduce(a.ravel(), dtype=np.float64)))
 
 
 def _number_leaves(first_child, n_children):

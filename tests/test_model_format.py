@@ -344,7 +344,7 @@ def _edit_array(name, fn):
 
 def _set(value):
     def fn(a):
-        a = a.copy()
+        a = a.astype(np.int64 if a.dtype.kind in "iu" else a.dtype)
         a.flat[0] = value
         return a
     return fn
@@ -374,7 +374,6 @@ TAMPERED = [
         shape=[2 ** 40, 8, 8, 3]), "n_words_=8"),
     ("huge declared, consistent", lambda m, a: (
         m["arrays"][f"{VOC}.word_counts_"].update(shape=[2 ** 40]),
-        m["arrays"][f"{VOC}.cluster_centers_"].update(shape=[2 ** 40, 159]),
         m["arrays"][f"{VOC}.word_patches_"].update(shape=[2 ** 40, 8, 8, 3]),
         m["model"]["state"]["vocabulary_source_"]["estimator"]["state"].update(
             n_words_=2 ** 40)), "declares"),
