@@ -80,7 +80,7 @@ class _Writer:
                              f"stores it as {dtype} (was it set by hand?)")
         if narrow:
             arr = fmt.narrowest(arr)
-        arr = np.ascontiguousarray(arr, dtype=np.dtype(dtype).newbyteorder("<")
+        arr = np.ascontiguousarray(arr, dtype=arr.dtype.newbyteorder("<")
                                    if arr.dtype.itemsize > 1 else arr.dtype)
         member = where + ".npy"
         self.arrays[member] = arr
