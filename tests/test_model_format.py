@@ -536,3 +536,31 @@ def test_fit_records_its_training_data(tmp_path):
     training = read_manifest(out)["training"]["dict"]
     assert training["pairs"] == 4 and training["image_size"] == "48x32"
     assert training["source"] == str(tmp_path / "r" / "summer")
+
+
+@pytest.mark.parametrize("make, edit, message", [
+    (lambda: SeqSLAM(ds=3, match_window=1), lambda m, a: m["model"]["params"].update(
+        image_size={"tuple": [100000, 100000]}), "image_size"),
+    (lambda: SeqSLAM(ds=3, match_window=1), lambda m, a: (
+        m["model"]["params"].update(image_size={"tuple": [16, 32]}),
+        m["model"]["state"]["feature_settings_"]["dict"].update(
+            image_size={"tuple": [16, 32]})), "give 512 feature columns"),
+    (lambda: BriefGist(), lambda m, a: m["model"]["params"].update(n_tiles=2),
+     "n_tiles=2 but the database was fitted with n_tiles=1"),
+    (lambda: FabMap(n_words=16, image_width=48, random_state=0), lambda m, a: m["model"][
+        "state"]["tree_"]["estimator"]["state"]["parent_"].update(), None),
+], ids=["SeqSLAM huge size", "SeqSLAM columns", "BriefGist settings", "FabMap intact"])
+def test_tampered_matchers(make, edit, message, route, tmp_path):
+    path = spacp.save(make().fit(list(route["winter"])), tmp_path / "m.spacp")
+    path = tampered(path, tmp_path / "t.spacp", edit)
+    tracemalloc.start()
+    try:
+        if message is None:
+            spacp.load(path)
+        else:
+            with pytest.raises(ModelFileError, match=message):
+                spacp.load(path)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 8 * path.stat().st_size + (1 << 20)

@@ -102,12 +102,15 @@ class PlaceMatcher(BaseEstimator):
         self._check_database_columns()
 
     def _check_database_columns(self):
-        probe = self._features([np.zeros((64, 64, 3), np.uint8)])
+        """The database's columns against ``_feature_columns()`` (computed from the
+        parameters, never from an image: a tampered size allocates nothing)."""
+        columns = getattr(self, "_feature_columns", None)
+        if columns is None:
+            return
         db = self.database_features_
-        if probe.shape[1:] != db.shape[1:] or probe.dtype != db.dtype:
-            raise ValueError(f"database_features_ is {db.dtype} of shape {db.shape}; these "
-                             f"parameters give {probe.dtype} features of shape "
-                             f"(n,) + {probe.shape[1:]}")
+        if db.ndim != 2 or db.shape[1] != columns():
+            raise ValueError(f"database_features_ has shape {db.shape}; these parameters "
+                             f"give {columns()} feature columns")
 
     def _feature_settings(self):
         return {k: getattr(self, k) for k in self._feature_parameters}

@@ -133,6 +133,10 @@ class BriefGist(PlaceMatcher):
 
     _feature_parameters = ("size", "bytes_per_channel", "color", "n_tiles")
 
+    def _feature_columns(self):
+        channels = 3 if self.color == "opponent" else 1
+        return int(self.n_tiles) ** 2 * channels * int(self.bytes_per_channel)
+
     def _features(self, images):
         n_bytes = int(self.bytes_per_channel)
         if n_bytes not in (16, 32, 64):

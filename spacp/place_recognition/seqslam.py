@@ -182,6 +182,10 @@ class SeqSLAM(PlaceMatcher):
 
     _feature_parameters = ("image_size", "patch_size")
 
+    def _feature_columns(self):
+        h, w = check_size(self.image_size, "image_size")
+        return h * w
+
     def _features(self, images):
         if self.vmax < self.vmin:
             raise ValueError(f"vmax={self.vmax} is below vmin={self.vmin}")
