@@ -31,7 +31,7 @@ COMMENT_LEN = len(COMMENT_PREFIX) + 8
 _EOCD = struct.Struct("<4s4H2LH")  # the ZIP end of central directory record (22 bytes)
 _LOCAL = struct.Struct("<4s5H3L2H")  # a ZIP local file header (30 bytes)
 _PAD_ID = 0xD935  # the extra-field id zip aligners use for padding
-MAX_MANIFEST = 64 << 20  # bytes: a manifest is a few KB
+MAX_MANIFEST = 1 << 20  # bytes: a manifest is a few KB (the full-size model's: 8 KB)
 MAX_NPY_HEADER = 4096
 
 #: spacp's own classes, the only ones a model file may name: class name -> module.
@@ -249,6 +249,9 @@ def write_archive(fh, manifest, arrays):
 
 def _write_members(zf, fh, manifest, arrays):
     data = json.dumps(manifest, indent=1, sort_keys=True, allow_nan=False).encode("utf-8")
+    if len(data) > MAX_MANIFEST:
+        raise ValueError(f"the model's manifest would take {len(data):,} bytes, more than the "
+                         f"{MAX_MANIFEST:,} a model file allows (a large training summary?)")
     info = zipfile.ZipInfo(MANIFEST, date_time=(1980, 1, 1, 0, 0, 0))
     info.external_attr = 0o644 << 16
     zf.writestr(info, data)

@@ -92,8 +92,11 @@ class _Writer:
         if name is None:
             raise _refuse_class(est, where)
         schema = _schema(type(est))
+        params = est.get_params(deep=False)
+        if "memory" in params:  # a file never names a folder to write a cache into
+            params["memory"] = None
         params = {k: fmt.encode_value(v, f"{where}.{k}", encode_estimator=self.estimator)
-                  for k, v in est.get_params(deep=False).items()}
+                  for k, v in params.items()}
         state = {}
         for key, value in vars(est).items():
             if key in params or isinstance(schema.get(key), Transient):

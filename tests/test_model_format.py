@@ -564,3 +564,9 @@ def test_tampered_matchers(make, edit, message, route, tmp_path):
     finally:
         tracemalloc.stop()
     assert peak < 8 * path.stat().st_size + (1 << 20)
+
+
+def test_a_model_file_names_no_cache_folder(acp, tmp_path):
+    with_cache = spacp.AppearanceChangePredictor(memory=str(tmp_path / "cache"))
+    assert spacp.load(spacp.save(with_cache, tmp_path / "m.spacp")).memory is None
+    assert with_cache.memory == str(tmp_path / "cache")  # the saved model is not changed
