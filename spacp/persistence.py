@@ -358,8 +358,14 @@ class _Reader:
                 raise self.error(where, f"({name}) is fitted but lacks {missing}")
         symbols = {}
         values = {}
-        order = sorted(state, key=lambda k: isinstance(stored[k], (Array, Sparse)))
-        for key in order:  # scalars first: shapes may refer to them
+        def rank(key):  # scalars first (shapes and bounds refer to them), then arrays
+            f = stored[key]
+            if isinstance(f, (Array, Sparse)):
+                return 2
+            return 1 if isinstance(getattr(f, "low", None), str) or \
+                isinstance(getattr(f, "high", None), str) else 0
+
+        for key in sorted(state, key=rank):
             values[key] = self.field(stored[key], state[key], f"{where}.{key}", symbols,
                                      values, params)
         for key, value in values.items():
@@ -440,14 +446,20 @@ class _Reader:
         return self.archive.array(member, dtype, shape,
                                   copy=not (self.mmap_mode == "r" and big))
 
+    def bound(self, sym, symbols, values, params, where):
+        if sym is None:
+            return None
+        value = self.symbol(sym, symbols, values, params, where)
+        if value is None:
+            raise self.error(where, f"is bounded by {sym}, which the state does not give")
+        return value
+
     def bounds(self, arr, low, high, symbols, values, params, where):
         if arr.size == 0 or (low is None and high is None):
             return
         lo, hi = int(arr.min()), int(arr.max())
-        if low is not None:
-            low = self.symbol(low, symbols, values, params, where)
-        if high is not None:
-            high = self.symbol(high, symbols, values, params, where)
+        low = self.bound(low, symbols, values, params, where)
+        high = self.bound(high, symbols, values, params, where)
         if (low is not None and lo < low) or (high is not None and hi >= high):
             raise self.error(where, f"holds values in [{lo}, {hi}]; they must lie in "
                              f"[{'-inf' if low is None else low}, "
@@ -486,10 +498,8 @@ class _Reader:
             if not ok:
                 raise self.error(where, f"is {fmt._short(raw)}; expected a {field.kind}")
             if field.kind in ("int", "float"):
-                low = self.symbol(field.low, symbols, values, params, where) \
-                    if field.low is not None else None
-                high = self.symbol(field.high, symbols, values, params, where) \
-                    if field.high is not None else None
+                low = self.bound(field.low, symbols, values, params, where)
+                high = self.bound(field.high, symbols, values, params, where)
                 if (low is not None and value < low) or (high is not None and value >= high):
                     raise self.error(where, f"is {value}; it must lie in "
                                      f"[{field.low}, {field.high if high is None else high})")

@@ -549,7 +549,11 @@ def test_fit_records_its_training_data(tmp_path):
      "n_tiles=2 but the database was fitted with n_tiles=1"),
     (lambda: FabMap(n_words=16, image_width=48, random_state=0), lambda m, a: m["model"][
         "state"]["tree_"]["estimator"]["state"]["parent_"].update(), None),
-], ids=["SeqSLAM huge size", "SeqSLAM columns", "BriefGist settings", "FabMap intact"])
+    (lambda: FabMap(n_words=16, image_width=48, random_state=0), lambda m, a: m["model"][
+        "state"]["tree_"]["estimator"]["state"].update(root_=99), r"root_ is 99; it must lie "
+        r"in \[0, 16\)"),
+], ids=["SeqSLAM huge size", "SeqSLAM columns", "BriefGist settings", "FabMap intact",
+        "FabMap root"])
 def test_tampered_matchers(make, edit, message, route, tmp_path):
     path = spacp.save(make().fit(list(route["winter"])), tmp_path / "m.spacp")
     path = tampered(path, tmp_path / "t.spacp", edit)
