@@ -20,7 +20,7 @@ from spacp import _model_format as fmt
 from spacp.cli import main
 from spacp.datasets import make_route
 from spacp.persistence import IncompatibleModelError, ModelFileError, read_manifest
-from spacp.place_recognition import BriefGist, ChowLiuTree, FabMap, SeqSLAM
+from spacp.place_recognition import BriefGist, FabMap, SeqSLAM
 
 DATA = Path(__file__).parent / "data"
 COMMITTED = DATA / "model-format-1.spacp"
