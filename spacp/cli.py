@@ -255,9 +255,12 @@ def _cmd_info(args):
           f"spacp {m['spacp_version']}, {m['file_bytes']:,} bytes ({len(arrays)} arrays, "
           f"{total:,} bytes of array data)")
     if m.get("training"):
-        print("training: " + ", ".join(f"{k}={_plain(v)}"
-                                       for k, v in m["training"]["dict"].items()))
-    _print_node(m["model"], arrays, "model", 0)
+        print("training: " + ", ".join(f"{k}={v!r}" for k, v in m["training"].items()))
+    try:
+        _print_node(m["model"], arrays, "model", 0)
+    except (KeyError, TypeError, AttributeError, IndexError) as exc:
+        raise ValueError(f"{args.model}: the manifest's estimator tree is malformed ({exc!r}); "
+                         "spacp.load would refuse the file") from None
     return 0
 
 

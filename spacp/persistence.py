@@ -305,6 +305,10 @@ def _parse_manifest(data, path):
                                  f"{sorted(fmt.DTYPES)} and a shape of non-negative ints")
     if not isinstance(manifest.get("model"), dict):
         raise ModelFileError(f"{path}: the manifest has no model")
+    training = fmt.decode_value(manifest.get("training"), f"{path}: training")
+    if training is not None and not isinstance(training, dict):
+        raise ModelFileError(f"{path}: the training summary is not a dict")
+    manifest["training"] = training
     return manifest
 
 
@@ -627,7 +631,7 @@ def read_manifest(path):
     -------
     dict
         ``format_version``, ``spacp_version`` (the version that wrote it), ``training``
-        (a summary of the training data, or None), ``model`` (the estimator tree: class,
+        (a summary of the training data as a dict, or None), ``model`` (the estimator tree: class,
         params, state) and ``arrays`` (every array's member, dtype and shape); also
         ``file_bytes``.
 

@@ -455,11 +455,11 @@ def _mutate(rng, data):
     return bytes(data)
 
 
-def test_fuzz_random_mutations_fail_cleanly_with_bounded_memory(tmp_path):
+def test_fuzz_random_mutations_fail_cleanly_with_bounded_memory(tmp_path, capsys):
     """Mutated copies of the committed file: as they are, every one is spacp's error (the
     file's checksum); resealed (the checksum recomputed, as a tamperer would), every one
     is spacp's error or a model that loads, and none allocates more than a small factor of
-    the file's size."""
+    the file's size; ``spacp info`` answers every one with exit 0 or 2."""
     data = COMMITTED.read_bytes()
     size = len(data)
     rng = np.random.default_rng(22)
@@ -490,6 +490,7 @@ def test_fuzz_random_mutations_fail_cleanly_with_bounded_memory(tmp_path):
         finally:
             tracemalloc.stop()
         assert peak < 4 * size + (256 << 10), (case, peak, size)
+        assert main(["info", str(path)]) in (0, 2)  # a clean answer, never a traceback
     assert outcomes["refused"] > 300, outcomes
 
 
@@ -533,7 +534,7 @@ def test_fit_records_its_training_data(tmp_path):
     assert main(["fit", "--source", str(tmp_path / "r" / "summer"), "--target",
                  str(tmp_path / "r" / "winter"), "-o", str(out), "--n-words", "4",
                  "--n-superpixels", "10", "--quiet"]) == 0
-    training = read_manifest(out)["training"]["dict"]
+    training = read_manifest(out)["training"]
     assert training["pairs"] == 4 and training["image_size"] == "48x32"
     assert training["source"] == str(tmp_path / "r" / "summer")
 
