@@ -17,7 +17,7 @@ loading it from spacp's format (every schema check) and predicting a frame.
 ``spacp.save`` and ``spacp.load`` (and ``mmap_mode="r"``). Medians of ``--repeats`` loads
 each, the file in the page cache (warm), in this process.
 
-    python benchmarks/bench_model_file.py [--repeats 5] [--nnz 2000000] [--dir DIR]
+    python benchmarks/bench_model_file.py [--repeats 5] [--nnz 3000000] [--dir DIR]
 """
 
 import argparse
@@ -87,8 +87,9 @@ def _median(function, repeats):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--nnz", type=int, default=2_000_000,
-                        help="stored counts of the dictionary (default: 2,000,000)")
+    parser.add_argument("--nnz", type=int, default=3_000_000,
+                        help="stored counts of the dictionary (default: 3,000,000, as "
+                        "docs/sp_acp.md records for a fitted 10,000-word model)")
     parser.add_argument("--dir", default=None, help="where to write the files (default: a "
                         "temporary folder, removed afterwards)")
     args = parser.parse_args()
