@@ -255,6 +255,15 @@ def test_old_pickles_load_and_convert_with_explicit_trust(acp, route, tmp_path, 
     capsys.readouterr()
     assert main(["predict", str(old), str(tmp_path / "nowhere"), str(tmp_path / "o")]) == 2
     assert "--trust-pickle" in capsys.readouterr().err
+    from spacp._io import write_image
+    from spacp.datasets import load_sequence
+
+    for i, image in enumerate(X):
+        write_image(tmp_path / "in" / f"{i:05d}.png", image)
+    assert main(["predict", str(old), str(tmp_path / "in"), str(tmp_path / "o"), "--quiet",
+                 "--trust-pickle"]) == 0
+    for a, b in zip(load_sequence(tmp_path / "o"), expected):
+        np.testing.assert_array_equal(a, b)
     joblib.dump({"format": "spacp-model", "spacp_version": "0.0.1", "model": acp},
                 tmp_path / "older.spacp")
     with pytest.raises(IncompatibleModelError, match="written by spacp 0.0.1"):
