@@ -584,3 +584,69 @@ def test_a_model_file_names_no_cache_folder(acp, tmp_path):
     with_cache = spacp.AppearanceChangePredictor(memory=str(tmp_path / "cache"))
     assert spacp.load(spacp.save(with_cache, tmp_path / "m.spacp")).memory is None
     assert with_cache.memory == str(tmp_path / "cache")  # the saved model is not changed
+
+
+def test_the_documented_layout_is_enough_to_read_a_model_without_spacp():
+    """docs/model-format.md's layout, followed by hand (the ZIP's local headers, the .npy
+    headers, the tree and the dictionary), gives spacp's words and translations."""
+    import ast
+    import zlib
+
+    data = COMMITTED.read_bytes()
+    assert data[-20:-8] == b"spacp-crc32:"
+    assert int(data[-8:], 16) == zlib.crc32(data[:-8])
+    with zipfile.ZipFile(io.BytesIO(data)) as zf:
+        offsets = {i.filename: i.header_offset for i in zf.infolist()}
+
+    def member(name):
+        at = offsets[name]
+        assert data[at:at + 4] == b"PK\x03\x04" and struct.unpack_from("<H", data, at + 8)[0] == 0
+        name_len, extra_len = struct.unpack_from("<HH", data, at + 26)
+        return at + 30 + name_len + extra_len
+
+    start = member("manifest.json")
+    (size,) = struct.unpack_from("<L", data, offsets["manifest.json"] + 22)
+    manifest = json.loads(data[start:start + size])
+
+    def array(name):
+        start = member(manifest["arrays"][name]["member"])
+        assert data[start:start + 8] == b"\x93NUMPY\x01\x00"
+        (hlen,) = struct.unpack_from("<H", data, start + 8)
+        header = ast.literal_eval(data[start + 10:start + 10 + hlen].decode("latin1"))
+        assert (start + 10 + hlen) % 64 == 0 and not header["fortran_order"]
+        count = int(np.prod(header["shape"]))
+        return np.frombuffer(data, np.dtype(header["descr"]), count,
+                             start + 10 + hlen).reshape(header["shape"])
+
+    voc = "model.vocabulary_source_"
+    centres = array(f"{voc}.node_centers_")
+    first, n_children = array(f"{voc}.node_first_child_"), array(f"{voc}.node_n_children_")
+    word_of = array(f"{voc}.node_word_")
+
+    def word(x):
+        node = 0
+        while n_children[node] > 0:
+            children = range(int(first[node]), int(first[node]) + int(n_children[node]))
+            node = min(children, key=lambda c: float(((centres[c] - x) ** 2).sum()))
+        return int(word_of[node])
+
+    model = spacp.load(COMMITTED)
+    X = np.random.default_rng(0).random((50, centres.shape[1])).astype(np.float32)
+    assert [word(x) for x in X] == model.vocabulary_source_.predict(X).tolist()
+    d = "model.dictionary_.counts_"
+    csr = manifest["model"]["state"]["dictionary_"]["estimator"]["state"]["counts_"]["csr"]
+    values, columns, rows = (array(f"{d}.{k}").astype(np.int64)
+                             for k in ("data", "indices", "indptr"))
+    fallback = array("model.dictionary_.source_fallback_").astype(np.int64)
+    T = np.zeros(csr["shape"])
+    for a in range(csr["shape"][0]):
+        r = fallback[a]
+        if r < 0:
+            continue
+        T[a, columns[rows[r]:rows[r + 1]]] = values[rows[r]:rows[r + 1]]
+        T[a] /= T[a].sum()
+    expected = model.dictionary_.translation_matrix(1.0).toarray()
+    seen = fallback >= 0
+    np.testing.assert_allclose(T[seen], expected[seen], rtol=1e-12)
+    patches = array("model.vocabulary_target_.word_patches_")
+    np.testing.assert_array_equal(patches, model.vocabulary_target_.word_patches_)
