@@ -14,6 +14,16 @@ queries that get no candidate at all* (SeqSLAM's first and last ds/2).
 **Multi match** (``protocol="multi"``): every entry ``S[i, j] >= t`` of the similarity matrix
 is a positive; entries within ``hard_tolerance`` of the truth are the ground truth (the recall
 denominator), entries within ``tolerance`` but not ``hard_tolerance`` are ignored.
+
+**Any ground truth**: every metric also takes ``ground_truth=`` (a :class:`GroundTruth`, a
+boolean ``(n_query, n_database)`` matrix of hard positives, or the positive database
+indices of every query) and ``ground_truth_soft=`` (pairs neither right nor wrong, as
+VPR_Tutorial's ``GTsoft``); :meth:`GroundTruth.from_positions` makes one from positions
+and a radius in metres (or latitude/longitude). Every form becomes one
+:class:`GroundTruth`, validated in one place; aligned sequences are one form of it.
+
+**Ties** are pessimistic (a tied wrong candidate ranks first), and a query whose
+similarities are all equal raises a :class:`TiedSimilarityWarning`.
 """
 
 import numbers
@@ -21,7 +31,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PRCurve", "PlaceRecognitionScorer", "TRANSLATE_WAYS", "aligned_curve",
+from . import _ground_truth as _gt
+from ._ground_truth import GroundTruth, TiedSimilarityWarning
+
+__all__ = ["GroundTruth", "PRCurve", "PlaceRecognitionScorer", "TRANSLATE_WAYS",
+           "TiedSimilarityWarning", "aligned_curve",
            "aligned_evaluation", "average_precision", "check_translate", "precision_recall",
            "max_f_score",
            "recall_at_k", "recall_at_precision"]
@@ -71,17 +85,9 @@ def _check_tolerance(value, name):
         raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
 
 
-def _places(n, places, name):
-    if places is None:
-        return np.arange(n)
-    places = np.asarray(places)
-    if places.shape != (n,):
-        raise ValueError(f"{name} must have {n} entries, got shape {places.shape}")
-    return places
-
-
 def precision_recall(scores, index=None, *, tolerance=5, protocol="single", query_places=None,
-                     database_places=None, hard_tolerance=0):
+                     database_places=None, hard_tolerance=0, ground_truth=None,
+                     ground_truth_soft=None, n_database=None):
     """The precision-recall curve of a place recogniser's output.
 
     Parameters
@@ -93,19 +99,41 @@ def precision_recall(scores, index=None, *, tolerance=5, protocol="single", quer
     index : ndarray of int, optional
         The database index of every query's candidate (-1 or any value where ``scores`` is
         NaN). Given by matchers with their own choice of candidate, such as SeqSLAM. Only
-        for the single-match protocol.
+        for the single-match protocol. The database's size is then not in ``scores``:
+        give ``n_database``, ``database_places`` or ``ground_truth``.
     tolerance : int, default=5
-        Frames either side that count as the same place.
+        Frames either side that count as the same place (not used with ``ground_truth``).
     protocol : {"single", "multi"}, default="single"
-    query_places, database_places : array_like of int, optional
+    query_places, database_places : array_like of numbers, optional
         The place of every query and database frame; default ``0..n-1`` (aligned sequences).
     hard_tolerance : int, default=0
-        Multi-match protocol only: the true matches (the rest of the tolerance band is
-        ignored).
+        Multi-match protocol with places only: the true matches (the rest of the
+        tolerance band is ignored).
+    ground_truth : GroundTruth, bool matrix or list of lists, optional
+        Instead of places: a :class:`GroundTruth`, a boolean ``(n_query, n_database)``
+        matrix of hard positives (VPR_Tutorial's ``GThard``, transposed), or the positive
+        database indices of every query (VPR-Bench). See :class:`GroundTruth` for
+        positions with a radius.
+    ground_truth_soft : bool matrix or list of lists, optional
+        Soft positives (VPR_Tutorial's ``GTsoft``): a pair that is soft but not hard is
+        left out of the evaluation, neither right nor wrong (as VPR_Tutorial's
+        ``createPR``, which lowers such similarities to the minimum).
+    n_database : int, optional
+        The database's size with ``index`` (else from ``database_places`` or
+        ``ground_truth``).
 
     Returns
     -------
     PRCurve
+
+    Notes
+    -----
+    Ties (single match from a similarity matrix): when a query's largest similarity is
+    shared by several database frames, the match counts as right only if every one of
+    them is a hard positive (pessimistic: a matcher that cannot tell the places apart gets
+    no credit from where the truth happens to lie); a query whose candidates are all equal
+    raises a :class:`TiedSimilarityWarning`. Ties between queries are one step of the
+    exact sweep. With ``index`` the matcher's own choice is scored as it is.
 
     Examples
     --------
@@ -116,23 +144,44 @@ def precision_recall(scores, index=None, *, tolerance=5, protocol="single", quer
     >>> from spacp.metrics import precision_recall
     >>> scores = np.array([0.9, 0.7, np.nan, 0.4])
     >>> index = np.array([0, 20, -1, 3])
-    >>> c = precision_recall(scores, index, tolerance=1, database_places=np.arange(40))
+    >>> c = precision_recall(scores, index, tolerance=1, n_database=40)
     >>> c.precision.round(3).tolist(), c.recall.tolist()
     ([1.0, 1.0, 0.5, 0.667], [0.0, 0.25, 0.25, 0.5])
+
+    The same ground truth as lists of positive database indices:
+
+    >>> positives = [[0, 1], [0, 1, 2], [1, 2, 3], [2, 3, 4]]
+    >>> precision_recall(scores, index, ground_truth=positives, n_database=40).recall.tolist()
+    [0.0, 0.25, 0.25, 0.5]
     """
     scores, index = _check_pr_input(scores, index, tolerance, protocol, hard_tolerance)
     n_q = len(scores)
+    if n_database is not None:
+        n_database = _gt._check_count(n_database, "n_database")
     if index is None:
+        if n_database is not None and n_database != scores.shape[1]:
+            raise ValueError(f"n_database={n_database} but scores has {scores.shape[1]} "
+                             "columns")
         n_db = scores.shape[1]
+    elif n_database is not None:
+        n_db = n_database
     else:
-        n_db = None if database_places is None else len(database_places)
-    qp = _places(n_q, query_places, "query_places")
+        n_db = None if database_places is None else len(np.atleast_1d(database_places))
+    if ground_truth is not None and hard_tolerance != 0:
+        raise ValueError("hard_tolerance is for places; with ground_truth give the ignored "
+                         "pairs as ground_truth_soft")
+    if protocol == "multi" and ground_truth is None:
+        gt = _gt.resolve(n_q, n_db, tolerance=hard_tolerance, soft_tolerance=tolerance,
+                         query_places=query_places, database_places=database_places)
+    else:
+        gt = _gt.resolve(n_q, n_db, ground_truth, ground_truth_soft, tolerance=tolerance,
+                         query_places=query_places, database_places=database_places)
     if protocol == "multi":
-        s, correct, gtp = _multi_match(scores, qp, _places(n_db, database_places,
-                                                           "database_places"),
-                                       tolerance, hard_tolerance)
+        s, correct, gtp = _multi_match(scores, gt)
+    elif index is None:
+        s, correct, gtp = _single_match_matrix(scores, gt)
     else:
-        s, correct, gtp = _single_match(scores, index, qp, n_db, database_places, tolerance)
+        s, correct, gtp = _single_match_index(scores, index, gt)
     return _curve(s, correct, gtp)
 
 
@@ -165,37 +214,54 @@ def _check_pr_input(scores, index, tolerance, protocol, hard_tolerance):
     return scores, index
 
 
-def _multi_match(scores, qp, dp, tolerance, hard_tolerance):
-    """Every (query, database) score: correct within ``hard_tolerance``, ignored between
-    it and ``tolerance``; every true pair counts in the recall."""
-    dist = np.abs(qp[:, None] - dp[None, :])
-    hard = dist <= hard_tolerance
-    ignore = (dist <= tolerance) & ~hard
-    valid = ~np.isnan(scores) & ~ignore
-    return scores[valid], hard[valid], int(hard.sum())
+def _without_ignored(S, gt):
+    """A float copy of the similarity matrix with the ignored (soft-only) pairs NaN: they
+    are no candidates."""
+    S = np.array(S, dtype=np.float64)
+    if gt.n_ignored:
+        rows, cols = gt._split(gt._ignore)
+        S[rows, cols] = np.nan
+    return S
 
 
-def _single_match(scores, index, qp, n_db, database_places, tolerance):
-    """Every query's best candidate: correct within ``tolerance``; every query with a true
-    match counts in the recall, with or without a candidate."""
-    n_q = len(qp)
-    if index is None:
-        dp = _places(n_db, database_places, "database_places")
-        has = ~np.isnan(scores).all(axis=1)
-        best = np.zeros(n_q, dtype=np.int64)
-        best[has] = np.nanargmax(scores[has], axis=1)
-        s_all = np.full(n_q, np.nan)
-        s_all[has] = scores[has, best[has]]
-    else:
-        has = ~np.isnan(scores)
-        best = np.where(has, index, 0).astype(np.int64)
-        s_all = scores
-        dp = np.arange(max(int(best.max()) + 1, n_q)) if database_places is None else np.asarray(database_places)
-        if has.any() and (best[has].min() < 0 or best[has].max() >= len(dp)):
-            raise ValueError("a candidate index lies outside the database")
-    correct = np.abs(qp[has] - dp[best[has]]) <= tolerance
-    gtp = int((np.abs(qp[:, None] - dp[None, :]) <= tolerance).any(axis=1).sum())
-    return s_all[has], correct, gtp
+def _multi_match(scores, gt):
+    """Every (query, database) score: correct when a hard positive, ignored when soft
+    only; every hard positive counts in the recall."""
+    S = _without_ignored(scores, gt)
+    _gt.warn_if_tied(S)
+    valid = ~np.isnan(S)
+    return S[valid], gt.to_matrix()[valid], gt.n_hard
+
+
+def _single_match_matrix(scores, gt):
+    """Every query's best candidate, correct when every database frame tied at its score
+    is a hard positive (pessimistic ties); every query with a hard positive counts in the
+    recall, with or without a candidate."""
+    S = _without_ignored(scores, gt)
+    _gt.warn_if_tied(S)
+    n_q = len(S)
+    has = ~np.isnan(S).all(axis=1)
+    best = np.full(n_q, np.nan)
+    best[has] = np.nanmax(S[has], axis=1)
+    n_tied = np.sum(S == best[:, None], axis=1)
+    rows, cols = gt._split(gt._hard)
+    n_hard_tied = np.bincount(rows[S[rows, cols] == best[rows]], minlength=n_q)
+    correct = has & (n_tied == n_hard_tied)
+    return best[has], correct[has], int(gt.has_positive().sum())
+
+
+def _single_match_index(scores, index, gt):
+    """Every query's own candidate: correct when a hard positive, left out when soft
+    only (neither right nor wrong)."""
+    has = ~np.isnan(scores)
+    if has.any() and (index[has].min() < 0 or index[has].max() >= gt.n_database):
+        raise ValueError(f"a candidate index lies outside the database (0..{gt.n_database - 1})")
+    queries = np.flatnonzero(has)
+    candidates = index[has].astype(np.int64)
+    keep = ~gt.is_ignored(queries, candidates)
+    queries, candidates = queries[keep], candidates[keep]
+    return (scores[queries], gt.is_hard(queries, candidates),
+            int(gt.has_positive().sum()))
 
 
 def _curve(s, correct, gtp):
@@ -288,7 +354,7 @@ def average_precision(curve):
 
 
 def recall_at_k(similarity, k=(1, 5, 10), *, tolerance=5, query_places=None,
-                database_places=None):
+                database_places=None, ground_truth=None, ground_truth_soft=None):
     """Recall@K: the share of queries with a true match among their K most similar
     database frames (VPR_Tutorial's ``recallAtK``).
 
@@ -298,16 +364,29 @@ def recall_at_k(similarity, k=(1, 5, 10), *, tolerance=5, query_places=None,
         Higher = more similar (a matcher's ``decision_function``); NaN entries are no
         candidates, so a query whose entries are all NaN counts as a miss.
     k : int or sequence of int, default=(1, 5, 10)
+        Positive integers (a float such as ``1.0`` is refused: say ``1``).
     tolerance : int, default=5
-        A database frame within ``tolerance`` places of the query's is a true match.
-    query_places, database_places : array_like of int, optional
+        A database frame within ``tolerance`` places of the query's is a true match (not
+        used with ``ground_truth``).
+    query_places, database_places : array_like of numbers, optional
         Default ``0..n-1`` (aligned sequences).
+    ground_truth, ground_truth_soft : optional
+        As in :func:`precision_recall`: a :class:`GroundTruth`, a boolean matrix or lists
+        of positive database indices; soft-only pairs are no candidates.
 
     Returns
     -------
     float or dict of int to float
         One recall per K (a float for an int ``k``); every query with a true match counts
         in the denominator.
+
+    Notes
+    -----
+    Ties are pessimistic: a query's first true match ranks after every wrong candidate
+    whose similarity is at least its own, so a constant similarity matrix scores 0 for
+    every K below the number of wrong candidates (not the share of the truth that lies
+    at low indices), and a :class:`TiedSimilarityWarning` names the queries whose
+    similarities are all equal.
 
     Examples
     --------
@@ -316,12 +395,20 @@ def recall_at_k(similarity, k=(1, 5, 10), *, tolerance=5, query_places=None,
     >>> S = np.array([[0.9, 0.1, 0.0], [0.8, 0.1, 0.7], [0.0, 0.2, 0.1]])
     >>> recall_at_k(S, k=(1, 2), tolerance=0)
     {1: 0.3333333333333333, 2: 0.6666666666666666}
+    >>> recall_at_k(S, k=1, ground_truth=[[0], [2], [1]])
+    0.6666666666666666
     """
     single = isinstance(k, numbers.Integral) and not isinstance(k, bool)
-    ks = [k] if single else list(k)
+    if single:
+        ks = [k]
+    elif isinstance(k, (str, bytes)) or not hasattr(k, "__iter__"):
+        ks = None
+    else:
+        ks = list(k)
     if not ks or not all(isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= 1
                          for v in ks):
-        raise ValueError(f"k must be a positive integer or a sequence of them, got {k!r}")
+        raise ValueError(f"k must be a positive integer or a sequence of them (such as 1 "
+                         f"or (1, 5, 10)), got {k!r}")
     _check_tolerance(tolerance, "tolerance")
     S = np.asarray(similarity)
     if S.dtype.kind not in "biuf":
@@ -329,30 +416,40 @@ def recall_at_k(similarity, k=(1, 5, 10), *, tolerance=5, query_places=None,
     if S.ndim != 2 or S.size == 0:
         raise ValueError(f"similarity must be a non-empty (n_query, n_database) matrix, got "
                          f"shape {S.shape}")
-    S = S.astype(np.float64)
     n_q, n_db = S.shape
-    qp = _places(n_q, query_places, "query_places")
-    dp = _places(n_db, database_places, "database_places")
-    truth = np.abs(qp[:, None] - dp[None, :]) <= tolerance
-    has_truth = truth.any(axis=1)
-    # rank every row, NaN last (never a candidate); ties keep the database order
-    order = np.argsort(np.where(np.isnan(S), np.inf, -S), axis=1, kind="stable")
-    ranked_truth = np.take_along_axis(truth & ~np.isnan(S), order, axis=1)
-    first_hit = np.where(ranked_truth.any(axis=1), ranked_truth.argmax(axis=1), n_db)
+    gt = _gt.resolve(n_q, n_db, ground_truth, ground_truth_soft, tolerance=tolerance,
+                     query_places=query_places, database_places=database_places)
+    S = _without_ignored(S, gt)
+    _gt.warn_if_tied(S)
+    rows, cols = gt._split(gt._hard)
+    values = S[rows, cols]
+    best = np.full(n_q, -np.inf)
+    ok = ~np.isnan(values)
+    np.maximum.at(best, rows[ok], values[ok])
+    found = np.isfinite(best) | np.bincount(rows[ok & (values == -np.inf)], minlength=n_q).astype(bool)
+    # wrong candidates at or above the best true match (pessimistic ties)
+    at_or_above = np.sum(S >= best[:, None], axis=1)
+    true_at_or_above = np.bincount(rows[ok & (values >= best[rows])], minlength=n_q)
+    rank = np.where(found, at_or_above - true_at_or_above, n_db)
+    has_truth = gt.has_positive()
     denominator = max(1, int(has_truth.sum()))
-    out = {int(v): float(np.sum(first_hit[has_truth] < v) / denominator) for v in ks}
+    out = {int(v): float(np.sum(rank[has_truth] < v) / denominator) for v in ks}
     return out[int(ks[0])] if single else out
 
 
-def aligned_curve(matcher, database, queries, tolerance=5):
+def aligned_curve(matcher, database, queries, tolerance=5, *, ground_truth=None,
+                  ground_truth_soft=None):
     """The precision-recall curve of ``matcher`` (cloned) matching aligned sequences:
-    query ``i`` shows the place of database frame ``i``.
+    query ``i`` shows the place of database frame ``i`` (or, with ``ground_truth``, the
+    places it says: the sequences need not be aligned then).
 
     Parameters
     ----------
     matcher : PlaceMatcher
     database, queries : list of images (or ImageSequence), aligned
     tolerance : int, default=5
+    ground_truth, ground_truth_soft : optional
+        As in :func:`precision_recall`, of shape ``(len(queries), len(database))``.
 
     Returns
     -------
@@ -372,7 +469,8 @@ def aligned_curve(matcher, database, queries, tolerance=5):
 
     matches = clone(matcher).fit(database).predict(queries)
     return precision_recall(matches.score, matches.index, tolerance=tolerance,
-                            database_places=np.arange(len(database)))
+                            n_database=len(database), ground_truth=ground_truth,
+                            ground_truth_soft=ground_truth_soft)
 
 
 _SCORER_METRICS = ("max_f", "recall_at_100", "average_precision", "recall_at_1", "recall_at_5",
@@ -407,7 +505,8 @@ def check_translate(translate, allow_both=False):
     return translate
 
 
-def aligned_evaluation(matcher, database, queries, tolerance=5, k=(1, 5)):
+def aligned_evaluation(matcher, database, queries, tolerance=5, k=(1, 5), *,
+                       ground_truth=None, ground_truth_soft=None):
     """:func:`aligned_curve` and :func:`recall_at_k` of one matching, the query features
     computed once: the single best matches give the curve, the similarity matrix Recall@K.
 
@@ -417,6 +516,9 @@ def aligned_evaluation(matcher, database, queries, tolerance=5, k=(1, 5)):
     database, queries : list of images (or ImageSequence), aligned
     tolerance : int, default=5
     k : sequence of int, default=(1, 5)
+    ground_truth, ground_truth_soft : optional
+        As in :func:`precision_recall`, of shape ``(len(queries), len(database))``
+        (then the sequences need not be aligned).
 
     Returns
     -------
@@ -438,10 +540,11 @@ def aligned_evaluation(matcher, database, queries, tolerance=5, k=(1, 5)):
 
     m = clone(matcher).fit(database)
     features = m.transform(queries)
+    gt = _gt.resolve(len(queries), len(database), ground_truth, ground_truth_soft,
+                     tolerance=tolerance)
     matches = m.match(features)
-    curve = precision_recall(matches.score, matches.index, tolerance=tolerance,
-                             database_places=np.arange(len(database)))
-    return curve, recall_at_k(m.similarity(features), tuple(k), tolerance=tolerance)
+    curve = precision_recall(matches.score, matches.index, ground_truth=gt)
+    return curve, recall_at_k(m.similarity(features), tuple(k), ground_truth=gt)
 
 
 class PlaceRecognitionScorer:
@@ -471,6 +574,12 @@ class PlaceRecognitionScorer:
         from the matcher's single best match per query (``predict``); Recall@K from its
         similarity matrix (``decision_function``).
     translate : {"database", "queries"}, default="database"
+    ground_truth, ground_truth_soft : optional
+        As in :func:`precision_recall`: which database frames show every query's place,
+        of shape ``(n_query, n_database)`` of the matching this ``translate`` makes
+        (``(len(y), len(X))`` for ``"database"``, ``(len(X), len(y))`` for
+        ``"queries"``); default: aligned within ``tolerance``. A fixed matrix describes
+        the whole ``X``, ``y``: it does not follow a cross-validation split.
 
     Examples
     --------
@@ -488,7 +597,8 @@ class PlaceRecognitionScorer:
     ...     assert 0.0 <= scorer(acp, route["summer"], route["winter"]) <= 1.0
     """
 
-    def __init__(self, matcher, tolerance=5, metric="max_f", translate="database"):
+    def __init__(self, matcher, tolerance=5, metric="max_f", translate="database",
+                 ground_truth=None, ground_truth_soft=None):
         if metric not in _SCORER_METRICS:
             raise ValueError(f"metric must be one of {', '.join(map(repr, _SCORER_METRICS))}, "
                              f"got {metric!r}")
@@ -496,6 +606,8 @@ class PlaceRecognitionScorer:
         self.tolerance = tolerance
         self.metric = metric
         self.translate = check_translate(translate)
+        self.ground_truth = ground_truth
+        self.ground_truth_soft = ground_truth_soft
 
     def _sequences(self, predictor, X, y):
         """(database, queries) of this way."""
@@ -505,7 +617,9 @@ class PlaceRecognitionScorer:
 
     def curve(self, predictor, X, y):
         """The precision-recall curve behind the score."""
-        return aligned_curve(self.matcher, *self._sequences(predictor, X, y), self.tolerance)
+        return aligned_curve(self.matcher, *self._sequences(predictor, X, y), self.tolerance,
+                             ground_truth=self.ground_truth,
+                             ground_truth_soft=self.ground_truth_soft)
 
     def __call__(self, predictor, X, y):
         if self.metric.startswith("recall_at_") and self.metric != "recall_at_100":
@@ -513,7 +627,9 @@ class PlaceRecognitionScorer:
 
             database, queries = self._sequences(predictor, X, y)
             S = clone(self.matcher).fit(database).decision_function(queries)
-            return recall_at_k(S, int(self.metric.rsplit("_", 1)[1]), tolerance=self.tolerance)
+            return recall_at_k(S, int(self.metric.rsplit("_", 1)[1]), tolerance=self.tolerance,
+                               ground_truth=self.ground_truth,
+                               ground_truth_soft=self.ground_truth_soft)
         c = self.curve(predictor, X, y)
         if self.metric == "max_f":
             return c.max_f_score()

@@ -19,9 +19,11 @@ def test_worked_example_with_ties_and_missing_candidates():
 
 
 def test_all_right_and_all_wrong():
-    right = precision_recall(np.array([3.0, 2.0, 1.0]), np.array([0, 1, 2]), tolerance=0)
+    right = precision_recall(np.array([3.0, 2.0, 1.0]), np.array([0, 1, 2]), tolerance=0,
+                             n_database=3)
     assert right.max_f_score() == 1.0 and right.recall_at_precision(1.0) == 1.0
-    wrong = precision_recall(np.array([3.0, 2.0, 1.0]), np.array([2, 0, 0]), tolerance=0)
+    wrong = precision_recall(np.array([3.0, 2.0, 1.0]), np.array([2, 0, 0]), tolerance=0,
+                             n_database=3)
     assert wrong.max_f_score() == 0.0 and wrong.recall_at_precision(1.0) == 0.0
     none = precision_recall(np.full(3, np.nan), np.full(3, -1), database_places=np.arange(3))
     assert none.max_f_score() == 0.0 and none.precision.tolist() == [1.0]

@@ -6,6 +6,7 @@ import numpy as np
 from sklearn.base import BaseEstimator, _fit_context
 from sklearn.utils.validation import check_is_fitted
 
+from .._ground_truth import warn_if_tied
 from .._parallel import parallel_map
 from .._validation import check_images
 
@@ -202,8 +203,13 @@ class PlaceMatcher(BaseEstimator):
         return self.match(self.transform(X))
 
     def match(self, query_features):
-        """:meth:`predict` from precomputed query features."""
+        """:meth:`predict` from precomputed query features.
+
+        A query whose similarities are all equal (an all-black frame) gets the lowest
+        database index, and a :class:`~spacp.metrics.TiedSimilarityWarning` says that its
+        match is arbitrary."""
         S = self.similarity(self._check_query_features(query_features))
+        warn_if_tied(S)  # an all-black query: its match is the lowest index, arbitrary
         has = ~np.isnan(S).all(axis=1)
         index = np.full(len(S), -1, dtype=np.int64)
         score = np.full(len(S), np.nan)
