@@ -485,6 +485,67 @@ class GroundTruth:
         out[self._hard // self.n_database] = True
         return out
 
+    def take(self, queries=None, database=None):
+        """The ground truth of a subset of the queries and of the database frames (in the
+        order given), as when frames are left out.
+
+        Parameters
+        ----------
+        queries, database : array_like of int, optional
+            Positions kept; default all.
+
+        Returns
+        -------
+        GroundTruth
+
+        Examples
+        --------
+        >>> from spacp.metrics import GroundTruth
+        >>> GroundTruth.aligned(5, tolerance=0).take(database=[4, 3]).positives(3).tolist()
+        [1]
+        """
+        def mapping(keep, n, name):
+            keep = np.arange(n) if keep is None else np.asarray(keep)
+            if keep.ndim != 1 or keep.size == 0 or keep.dtype.kind not in "iu":
+                raise ValueError(f"{name} must be a non-empty 1-D array of positions")
+            if keep.min() < 0 or keep.max() >= n or len(np.unique(keep)) != len(keep):
+                raise ValueError(f"{name} must be distinct positions in 0..{n - 1}")
+            new = np.full(n, -1, np.int64)
+            new[keep] = np.arange(len(keep))
+            return new, len(keep)
+
+        new_q, n_q = mapping(queries, self.n_query, "queries")
+        new_d, n_d = mapping(database, self.n_database, "database")
+
+        def moved(keys):
+            r, c = self._split(keys)
+            r, c = new_q[r], new_d[c]
+            ok = (r >= 0) & (c >= 0)
+            return r[ok] * n_d + c[ok]
+
+        return GroundTruth(n_q, n_d, moved(self._hard), moved(self._ignore))
+
+    def transpose(self):
+        """The same pairs with the roles swapped: ``(n_database, n_query)``, for a
+        matching with the database as queries.
+
+        Returns
+        -------
+        GroundTruth
+
+        Examples
+        --------
+        >>> from spacp.metrics import GroundTruth
+        >>> GroundTruth.from_lists([[0, 1]], 2).transpose().positives(1).tolist()
+        [0]
+        """
+        def swapped(keys):
+            r, c = self._split(keys)
+            return c * self.n_query + r
+
+        return GroundTruth(self.n_database, self.n_query, swapped(self._hard),
+                           swapped(self._ignore))
+
     def _contains(self, keys, rows, cols):
         rows, cols = np.asarray(rows, np.int64), np.asarray(cols, np.int64)
         wanted = rows * self.n_database + cols

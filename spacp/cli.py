@@ -251,10 +251,13 @@ def _cmd_evaluate(args):
         except ValueError as exc:
             raise ValueError(f"--out: {exc}") from None
     database, queries = load_sequence(args.database), load_sequence(args.queries)
-    if len(queries) != len(database):
+    gt = _evaluation_ground_truth(args, database, queries)
+    tolerance = 5 if args.tolerance is None else args.tolerance
+    if gt is None and len(queries) != len(database):
         raise ValueError(f"--queries {args.queries} holds {len(queries)} images but --database "
                          f"{args.database} holds {len(database)}: evaluate matches query i "
-                         "against database frame i (aligned sequences)")
+                         "against database frame i (aligned sequences); for folders that "
+                         "are not aligned give --ground-truth")
     keep = None
     if args.moving_only:  # frames that repeat the one before, in either folder, left out
         import numpy as np
@@ -267,19 +270,71 @@ def _cmd_evaluate(args):
         print(f"moving frames only: {int(still.sum())} still frames of {len(still)} left out")
     way = args.translate if args.model else None
     matcher = _evaluation_matcher(args, way)
-    direct = aligned_evaluation(matcher, database, queries, args.tolerance)
+    direct = aligned_evaluation(matcher, database, queries, tolerance, ground_truth=gt)
     result = {"matcher": args.matcher, "params": dict(matcher.get_params()),
               "database": str(args.database), "queries": str(args.queries),
-              "model": args.model, "tolerance": args.tolerance,
+              "model": args.model, "tolerance": None if gt is not None else tolerance,
+              "ground_truth": args.ground_truth,
               "still_frames_left_out": None if keep is None else int(len(still) - len(keep)),
               **_metrics(direct)}
     if args.model:
-        result.update(_evaluate_prediction(args, matcher, database, queries, way, direct, keep))
+        result.update(_evaluate_prediction(args, matcher, database, queries, way, direct, keep,
+                                           gt, tolerance))
     _print_evaluation(args, result, way, len(queries))
     if args.out:
         write_bytes_atomic(args.out, json.dumps(result, indent=1, default=str).encode())
         print(f"wrote {args.out}")
     return 0
+
+
+def _evaluation_ground_truth(args, database, queries):
+    """The GroundTruth of --ground-truth (None: aligned folders), checked against the
+    folders and the options that only aligned folders take."""
+    if not args.ground_truth:
+        for option, value in (("--radius", args.radius), ("--soft-radius", args.soft_radius)):
+            if value is not None:
+                raise ValueError(f"{option} is for --ground-truth with a CSV of positions")
+        return None
+    from .datasets import benchmarks
+
+    if args.tolerance is not None:
+        raise ValueError("--tolerance is for aligned folders; with --ground-truth the file "
+                         "says which database images show every query's place")
+    if args.moving_only:
+        raise ValueError("--moving-only needs aligned folders (frame i of both showing one "
+                         "place); it cannot be used with --ground-truth")
+    path = Path(args.ground_truth)
+    suffix = path.suffix.lower()
+    if suffix != ".csv" and (args.radius is not None or args.soft_radius is not None):
+        raise ValueError("--radius and --soft-radius are for a CSV of positions")
+    if suffix == ".csv":
+        if args.radius is None:
+            raise ValueError(f"--ground-truth {path} is a CSV of positions: give --radius "
+                             "(metres; 25 is the usual choice)")
+        return benchmarks.positions_ground_truth(database, queries, path, args.radius,
+                                                 soft_radius=args.soft_radius)
+    if suffix == ".npz":
+        gt = benchmarks.read_vpr_tutorial_ground_truth(path)
+    elif suffix == ".npy":
+        array = benchmarks._read_npy(path)
+        if array.dtype == bool:
+            from .metrics import GroundTruth
+
+            gt = GroundTruth.from_matrix(array)
+        else:
+            from .metrics import GroundTruth
+
+            gt = GroundTruth.from_lists(benchmarks.read_vpr_bench_ground_truth(path),
+                                        len(database))
+    else:
+        raise ValueError(f"--ground-truth {path}: expected a .npy (VPR-Bench's "
+                         "ground_truth_new.npy, or a boolean (query, database) matrix), a "
+                         ".npz (VPR_Tutorial's GT.npz: GThard, GTsoft) or a .csv of positions")
+    if gt.shape != (len(queries), len(database)):
+        raise ValueError(f"--ground-truth {path} describes {gt.shape[0]} queries and "
+                         f"{gt.shape[1]} database images, but --queries {args.queries} holds "
+                         f"{len(queries)} and --database {args.database} {len(database)}")
+    return gt
 
 
 def _evaluation_matcher(args, way):
@@ -291,7 +346,8 @@ def _evaluation_matcher(args, way):
             "fabmap": lambda: FabMap(random_state=args.seed)}[args.matcher]()
 
 
-def _evaluate_prediction(args, matcher, database, queries, way, direct, keep):
+def _evaluate_prediction(args, matcher, database, queries, way, direct, keep, gt=None,
+                         tolerance=5):
     """The folder of ``way`` predicted with the model (reusing this model's earlier
     predictions), matched, beside both direct baselines; ``keep``: the frames matched
     (None: all)."""
@@ -315,10 +371,11 @@ def _evaluate_prediction(args, matcher, database, queries, way, direct, keep):
     if keep is not None:
         predicted = predicted[keep]
     if way == "queries":
-        c = aligned_evaluation(matcher, database, predicted, args.tolerance)
+        c = aligned_evaluation(matcher, database, predicted, tolerance, ground_truth=gt)
     else:
-        c = aligned_evaluation(matcher, predicted, queries, args.tolerance)
-    swapped = aligned_evaluation(matcher, queries, database, args.tolerance)
+        c = aligned_evaluation(matcher, predicted, queries, tolerance, ground_truth=gt)
+    swapped = aligned_evaluation(matcher, queries, database, tolerance,
+                                 ground_truth=None if gt is None else gt.transpose())
     best = max(direct[0].max_f_score(), swapped[0].max_f_score())
     return dict(_metrics(c), translate=way, predictions=str(predicted_dir),
                 model_sha256=file_sha256(args.model), direct=_metrics(direct),
@@ -331,7 +388,9 @@ def _print_evaluation(args, result, way, n_queries):
     print(f"{args.matcher} ({what}): max F-score {result['max_f']:.3f}, recall at 100% "
           f"precision {result['recall_at_100']:.3f}, AUC {result['average_precision']:.3f}, "
           f"R@1 {result['recall_at_1']:.3f}, R@5 {result['recall_at_5']:.3f} "
-          f"({n_queries} queries, tolerance {args.tolerance} frames)")
+          f"({n_queries} queries, "
+          + (f"ground truth {args.ground_truth})" if args.ground_truth else
+             f"tolerance {5 if args.tolerance is None else args.tolerance} frames)"))
     if not way:
         return
     print(f"direct: max F-score {result['direct']['max_f']:.3f} (database "
@@ -544,7 +603,21 @@ def _add_evaluate(sub):
     p.add_argument("--model", default=None)
     p.add_argument("--matcher", choices=["seqslam", "brief-gist", "fabmap"], default="seqslam")
     p.add_argument("--ds", type=_positive, default=10, help="SeqSLAM sequence length")
-    p.add_argument("--tolerance", type=int, default=5)
+    p.add_argument("--tolerance", type=int, default=None,
+                   help="aligned folders: frames either side that show the same place "
+                   "(default: 5)")
+    p.add_argument("--ground-truth", default=None, metavar="FILE",
+                   help="which database images show every query's place, when the folders "
+                   "are not aligned: VPR-Bench's ground_truth_new.npy (read without running "
+                   "code from it), a boolean (query, database) .npy matrix, VPR_Tutorial's "
+                   "GT.npz (GThard, GTsoft) or a CSV of positions (image,x,y or "
+                   "image,latitude,longitude, paths relative to the CSV) with --radius")
+    p.add_argument("--radius", type=float, default=None,
+                   help="with a CSV of positions: metres within which a database image "
+                   "shows the query's place")
+    p.add_argument("--soft-radius", type=float, default=None,
+                   help="with a CSV of positions: pairs within it but not --radius count "
+                   "neither right nor wrong")
     p.add_argument("--predictions", default=None,
                    help="folder for the predictions (default: OUT.predicted); predictions "
                    "of this model from the same inputs in it are reused")

@@ -6,11 +6,17 @@
 - :func:`extract_frames` and :func:`nordland_splits` reproduce the paper's Nordland protocol;
   :func:`load_nordland` and :func:`data_home` find the real frames;
   :func:`fetch_nordland` downloads them (verified) from their public source.
+- :func:`load_vpr_bench`, :func:`load_vpr_tutorial` and :func:`load_with_positions` read
+  the field's dataset layouts with their ground truth (a
+  :class:`~spacp.metrics.GroundTruth`); :func:`read_vpr_bench_ground_truth` reads
+  VPR-Bench's pickled ``ground_truth_new.npy`` without running code from it.
 - :func:`still_frames` finds the frames where the camera stands still (a stop at a
   station, a dark tunnel), which no matcher can place to within a few frames.
 """
 
 from ._fetch import fetch_nordland
+from .benchmarks import (load_vpr_bench, load_vpr_tutorial, load_with_positions,
+                         read_vpr_bench_ground_truth)
 from .folders import load_aligned, load_sequence
 from .nordland import data_home, extract_frames, load_nordland, nordland_splits, NordlandSplits
 from .route import CONDITIONS, make_route
@@ -28,7 +34,11 @@ __all__ = [
     "load_aligned",
     "load_nordland",
     "load_sequence",
+    "load_vpr_bench",
+    "load_vpr_tutorial",
+    "load_with_positions",
     "make_route",
     "nordland_splits",
+    "read_vpr_bench_ground_truth",
     "still_frames",
 ]

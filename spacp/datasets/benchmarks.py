@@ -1,0 +1,449 @@
+"""The field's dataset layouts: VPR-Bench, VPR_Tutorial, and folders with a CSV of
+positions. Each loader gives lazy :class:`ImageSequence` s (the same validation and errors
+as :func:`load_aligned`) and a :class:`~spacp.metrics.GroundTruth`.
+
+VPR-Bench's ``ground_truth_new.npy`` is an object array, that is a pickle inside ``.npy``;
+:func:`read_vpr_bench_ground_truth` reads it without running code from it: its unpickler
+admits only what such a file holds (NumPy arrays, their dtypes and scalars; lists and
+integers are pickle's own), and anything else (a function to call, a class to build) is an
+error naming the file.
+"""
+
+import csv
+import io
+import os
+import pickle
+from pathlib import Path
+
+import numpy as np
+
+from .._ground_truth import GroundTruth
+from .folders import load_sequence
+
+__all__ = ["load_vpr_bench", "load_vpr_tutorial", "load_with_positions",
+           "read_vpr_bench_ground_truth"]
+
+
+def _numpy_reconstructors():
+    try:  # NumPy 2
+        from numpy._core.multiarray import _reconstruct, scalar
+    except ImportError:  # pragma: no cover - NumPy 1.x
+        from numpy.core.multiarray import _reconstruct, scalar
+    return _reconstruct, scalar
+
+
+class _Refused(pickle.UnpicklingError):
+    """A global or a reference a ground-truth file never holds."""
+
+
+class _ArrayUnpickler(pickle.Unpickler):
+    """Admits only the globals a pickled object array of integers and lists needs."""
+
+    def __init__(self, file, path):
+        super().__init__(file)
+        reconstruct, scalar = _numpy_reconstructors()
+        self._path = path
+        self._allowed = {
+            ("numpy", "ndarray"): np.ndarray,
+            ("numpy", "dtype"): np.dtype,
+        }
+        for module in ("numpy.core.multiarray", "numpy._core.multiarray"):
+            self._allowed[(module, "_reconstruct")] = reconstruct
+            self._allowed[(module, "scalar")] = scalar
+
+    def find_class(self, module, name):
+        try:
+            return self._allowed[(module, name)]
+        except KeyError:
+            raise _Refused(
+                f"{self._path} asks to load {module}.{name}, which a ground-truth file "
+                "never holds; refused (nothing from the file was run)") from None
+
+    def persistent_load(self, pid):
+        raise _Refused(f"{self._path} holds a persistent reference; refused")
+
+
+def _read_npy(path):
+    """The array of a ``.npy`` file; object arrays through the restricted unpickler."""
+    from numpy.lib import format as npy_format
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"ground-truth file {path} does not exist")
+    with open(path, "rb") as fp:
+        try:
+            version = npy_format.read_magic(fp)
+            if version == (1, 0):
+                shape, fortran, dtype = npy_format.read_array_header_1_0(fp)
+            else:
+                shape, fortran, dtype = npy_format.read_array_header_2_0(fp)
+        except (ValueError, OSError, SyntaxError) as exc:
+            raise ValueError(f"{path} is not a readable .npy file ({exc})") from None
+        if not dtype.hasobject:
+            fp.seek(0)
+            try:
+                return np.load(fp, allow_pickle=False)
+            except (ValueError, OSError, EOFError) as exc:
+                raise ValueError(f"{path} is not a readable .npy file ({exc})") from None
+        try:
+            array = _ArrayUnpickler(fp, path).load()
+        except _Refused as exc:
+            raise ValueError(str(exc)) from None
+        except Exception as exc:  # a truncated or malformed pickle: never a traceback
+            raise ValueError(f"{path} holds a malformed object array ({type(exc).__name__}: "
+                             f"{exc})") from None
+    if not isinstance(array, np.ndarray):
+        raise ValueError(f"{path} holds a {type(array).__name__}, not an array")
+    if array.shape != tuple(shape):
+        raise ValueError(f"{path}: its header says shape {tuple(shape)} but it holds "
+                         f"{array.shape}")
+    return array
+
+
+def _as_indices(value, where):
+    """The database indices of one VPR-Bench row (a list, an array or one integer)."""
+    if isinstance(value, (bool, np.bool_)) or isinstance(value, (str, bytes)):
+        raise ValueError(f"{where}: expected database indices, got {value!r}")
+    if isinstance(value, (int, np.integer)):
+        return np.array([int(value)], np.int64)
+    if isinstance(value, np.ndarray) and value.dtype == object:
+        value = list(value.ravel())
+    if isinstance(value, (list, tuple)):
+        if not all(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+                   for v in value):
+            raise ValueError(f"{where}: expected a list of integer database indices")
+        return np.array([int(v) for v in value], np.int64)
+    if isinstance(value, np.ndarray) and (value.dtype.kind in "iu" or value.size == 0):
+        return value.astype(np.int64).ravel()
+    raise ValueError(f"{where}: expected a list of integer database indices, got "
+                     f"{type(value).__name__}")
+
+
+def read_vpr_bench_ground_truth(path):
+    """The positive database indices of every query from VPR-Bench's
+    ``ground_truth_new.npy``, read without running code from the file.
+
+    The file is an object array of shape ``(n_query, 2)``, each row ``[query index,
+    positives]`` (a list or array of database indices, or one index). Only NumPy arrays,
+    dtypes, scalars, lists and integers are admitted by the unpickler; a file that asks for
+    anything else (``os.system``, a class with ``__reduce__``) is refused with a
+    ``ValueError`` before any of it runs. A plain (not object) integer array of shape
+    ``(n_query, 2)`` (one positive a query) is read too.
+
+    Parameters
+    ----------
+    path : str or path
+
+    Returns
+    -------
+    list of ndarray of int
+        ``positives[i]``: the database indices that show query ``i``.
+
+    Examples
+    --------
+    >>> import numpy as np, tempfile
+    >>> from spacp.datasets import read_vpr_bench_ground_truth
+    >>> rows = np.empty((2, 2), dtype=object)
+    >>> rows[0], rows[1] = [0, [0, 1]], [1, [2]]
+    >>> path = tempfile.mkdtemp() + "/ground_truth_new.npy"
+    >>> np.save(path, rows, allow_pickle=True)     # as VPR-Bench writes it
+    >>> [p.tolist() for p in read_vpr_bench_ground_truth(path)]
+    [[0, 1], [2]]
+    """
+    array = _read_npy(path)
+    if array.ndim != 2 or array.shape[1] != 2 or array.shape[0] < 1:
+        raise ValueError(f"{path} has shape {array.shape}; VPR-Bench's ground truth is "
+                         "(n_query, 2): rows of [query index, positive database indices]")
+    if array.dtype != object and array.dtype.kind not in "iu":
+        raise ValueError(f"{path} holds {array.dtype}; expected query and database indices")
+    n_q = len(array)
+    positives = [None] * n_q
+    for row in range(n_q):
+        q = array[row, 0]
+        if isinstance(q, (bool, np.bool_)) or not isinstance(q, (int, np.integer)):
+            raise ValueError(f"{path}, row {row}: the query index is {q!r}, not an integer")
+        q = int(q)
+        if not 0 <= q < n_q:
+            raise ValueError(f"{path}, row {row}: query index {q} outside 0..{n_q - 1}")
+        if positives[q] is not None:
+            raise ValueError(f"{path}: query {q} has two rows")
+        positives[q] = _as_indices(array[row, 1], f"{path}, row {row}")
+    return positives
+
+
+def _kept(seq):
+    """The positions (in its folder) of the frames a loaded sequence kept."""
+    return np.asarray(seq._indices, np.int64)
+
+
+def _paths(seq):
+    return [seq._loader.paths[i] for i in _kept(seq)]
+
+
+def _restrict(gt, queries, database):
+    """The ground truth of the frames the loaders kept (``on_error="skip"``)."""
+    q, d = _kept(queries), _kept(database)
+    if len(q) == gt.n_query and len(d) == gt.n_database:
+        return gt
+    return gt.take(queries=q, database=d)
+
+
+def load_vpr_bench(folder, *, check="all", on_error="raise"):
+    """A VPR-Bench dataset folder: ``ref/`` (the database), ``query/`` (the queries), both
+    in file-name order, and ``ground_truth_new.npy``.
+
+    Parameters
+    ----------
+    folder : str or path
+    check, on_error :
+        As in :func:`load_sequence`; a skipped image leaves the ground truth with it.
+
+    Returns
+    -------
+    database, queries : ImageSequence
+        Lazily loaded.
+    ground_truth : GroundTruth
+        ``(len(queries), len(database))``.
+
+    Examples
+    --------
+    >>> import numpy as np, tempfile
+    >>> from spacp._io import write_image
+    >>> from spacp.datasets import load_vpr_bench
+    >>> root = tempfile.mkdtemp()
+    >>> for part, n in (("ref", 3), ("query", 2)):
+    ...     for i in range(n):
+    ...         write_image(f"{root}/{part}/{i}.png", np.full((8, 8, 3), i, np.uint8))
+    >>> rows = np.empty((2, 2), dtype=object)
+    >>> rows[0], rows[1] = [0, [0]], [1, [1, 2]]
+    >>> np.save(f"{root}/ground_truth_new.npy", rows, allow_pickle=True)
+    >>> database, queries, gt = load_vpr_bench(root)
+    >>> len(database), len(queries), gt.positives(1).tolist()
+    (3, 2, [1, 2])
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"VPR-Bench folder {folder} does not exist or is not a folder")
+    for part in ("ref", "query", "ground_truth_new.npy"):
+        if not (folder / part).exists():
+            raise FileNotFoundError(f"{folder} has no {part}: a VPR-Bench folder holds ref/ "
+                                    "(the database), query/ and ground_truth_new.npy")
+    database = load_sequence(folder / "ref", check=check, on_error=on_error)
+    queries = load_sequence(folder / "query", check=check, on_error=on_error)
+    positives = read_vpr_bench_ground_truth(folder / "ground_truth_new.npy")
+    n_db, n_q = len(database._loader.paths), len(queries._loader.paths)
+    if len(positives) != n_q:
+        raise ValueError(f"{folder / 'ground_truth_new.npy'} has {len(positives)} queries but "
+                         f"{folder / 'query'} holds {n_q} images")
+    for i, p in enumerate(positives):
+        if p.size and (p.min() < 0 or p.max() >= n_db):
+            raise ValueError(f"{folder / 'ground_truth_new.npy'}: query {i} names database "
+                             f"image {int(p.max() if p.max() >= n_db else p.min())} but "
+                             f"{folder / 'ref'} holds {n_db} images")
+    gt = GroundTruth.from_lists(positives, n_db)
+    return database, queries, _restrict(gt, queries, database)
+
+
+def read_vpr_tutorial_ground_truth(path):
+    """``GThard`` (and ``GTsoft``) of a VPR_Tutorial ``GT.npz``, as a GroundTruth
+    ``(n_query, n_database)``: VPR_Tutorial's matrices are ``(n_database, n_query)``."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"ground-truth file {path} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if "GThard" not in data.files:
+                raise ValueError(f"{path} has no GThard (it holds {', '.join(data.files)}); "
+                                 "a VPR_Tutorial GT.npz holds GThard and GTsoft")
+            hard = np.asarray(data["GThard"])
+            soft = np.asarray(data["GTsoft"]) if "GTsoft" in data.files else None
+    except (OSError, EOFError) as exc:
+        raise ValueError(f"{path} is not a readable .npz file ({exc})") from None
+    except ValueError as exc:
+        if str(path) in str(exc):
+            raise
+        raise ValueError(f"{path}: {exc}") from None
+    try:
+        return GroundTruth.from_matrix(hard.T, None if soft is None else soft.T)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+
+
+def load_vpr_tutorial(folder, database, queries, *, ground_truth="GT.npz", check="all",
+                      on_error="raise"):
+    """A VPR_Tutorial-style dataset folder: two image folders and ``GT.npz`` with
+    ``GThard`` and ``GTsoft`` of shape ``(n_database, n_query)`` (VPR_Tutorial's
+    orientation; transposed here).
+
+    Parameters
+    ----------
+    folder : str or path
+    database, queries : str
+        The image sub-folders (for StLucia ``"100909_0845"`` and ``"180809_1545"``; for
+        SFU ``"dry"`` and ``"jan"``), or paths.
+    ground_truth : str or path, default="GT.npz"
+        Relative to ``folder``.
+    check, on_error :
+        As in :func:`load_sequence`.
+
+    Returns
+    -------
+    database, queries : ImageSequence
+    ground_truth : GroundTruth
+        Hard positives, and the soft-only pairs ignored by the metrics.
+
+    Examples
+    --------
+    >>> import numpy as np, tempfile
+    >>> from spacp._io import write_image
+    >>> from spacp.datasets import load_vpr_tutorial
+    >>> root = tempfile.mkdtemp()
+    >>> for part in ("day", "night"):
+    ...     for i in range(3):
+    ...         write_image(f"{root}/{part}/{i}.jpg", np.full((8, 8, 3), 9 * i, np.uint8))
+    >>> hard = np.eye(3, dtype=bool)
+    >>> np.savez(f"{root}/GT.npz", GThard=hard, GTsoft=hard | np.eye(3, k=1, dtype=bool))
+    >>> db, q, gt = load_vpr_tutorial(root, "day", "night")
+    >>> gt.n_hard, gt.n_ignored
+    (3, 2)
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"dataset folder {folder} does not exist or is not a folder")
+    db = load_sequence(folder / database, check=check, on_error=on_error)
+    q = load_sequence(folder / queries, check=check, on_error=on_error)
+    gt = read_vpr_tutorial_ground_truth(folder / ground_truth)
+    want = (len(q._loader.paths), len(db._loader.paths))
+    if gt.shape != want:
+        raise ValueError(f"{folder / ground_truth} is (database, query) = "
+                         f"{gt.shape[::-1]} but {folder / database} holds {want[1]} and "
+                         f"{folder / queries} {want[0]} images")
+    return db, q, _restrict(gt, q, db)
+
+
+_LATLON = (("latitude", "longitude"), ("lat", "lon"), ("lat", "lng"))
+_XYZ = (("x", "y", "z"), ("x", "y"), ("easting", "northing"), ("utm_east", "utm_north"))
+
+
+def read_positions_csv(path):
+    """``({resolved image path: position}, metric)`` of a CSV with a header: ``image`` and
+    either ``x, y[, z]`` (metres) or ``latitude, longitude`` (degrees)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"positions file {path} does not exist")
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except (UnicodeDecodeError, OSError) as exc:
+        raise ValueError(f"{path} is not a readable CSV file ({exc})") from None
+    rows = list(csv.reader(io.StringIO(text)))
+    if not rows:
+        raise ValueError(f"{path} is empty; expected a header such as image,x,y or "
+                         "image,latitude,longitude")
+    header = [h.strip().lower() for h in rows[0]]
+    if "image" not in header:
+        raise ValueError(f"{path}: the header {rows[0]} has no 'image' column")
+    for names, metric in [(n, "haversine") for n in _LATLON] + [(n, "euclidean") for n in _XYZ]:
+        if all(n in header for n in names):
+            columns = [header.index(n) for n in names]
+            break
+    else:
+        raise ValueError(f"{path}: the header {rows[0]} names no coordinates; expected x,y "
+                         "(or x,y,z) in metres, or latitude,longitude in degrees")
+    image_col = header.index("image")
+    positions = {}
+    for line, row in enumerate(rows[1:], start=2):
+        if not row or not any(cell.strip() for cell in row):
+            continue
+        if len(row) < len(header):
+            raise ValueError(f"{path}, line {line}: {len(row)} fields, the header has "
+                             f"{len(header)}")
+        name = row[image_col].strip()
+        try:
+            value = [float(row[c]) for c in columns]
+        except ValueError:
+            raise ValueError(f"{path}, line {line}: a coordinate of {name} is not a "
+                             f"number: {[row[c] for c in columns]}") from None
+        if not np.isfinite(value).all():
+            raise ValueError(f"{path}, line {line}: a coordinate of {name} is not finite")
+        image = Path(name)
+        key = os.path.normcase(str((image if image.is_absolute() else path.parent / image)
+                                   .resolve()))
+        if key in positions:
+            raise ValueError(f"{path}, line {line}: {name} has a second row")
+        positions[key] = value
+    return positions, metric
+
+
+def load_with_positions(database, queries, positions, radius, *, soft_radius=None,
+                        check="all", on_error="raise"):
+    """Two image folders and a CSV of the position of every image: a database image
+    within ``radius`` metres of a query's position shows its place (as Pittsburgh, Tokyo
+    24/7 or MSLS evaluate, at 25 m).
+
+    Parameters
+    ----------
+    database, queries : str or path
+        Image folders (file-name order).
+    positions : str or path
+        A CSV file with a header: ``image`` (the image's path relative to the CSV's folder,
+        such as ``database/0001.png``, or absolute) and either ``x, y`` (or ``x, y, z``)
+        in metres or ``latitude, longitude`` in degrees (great-circle distance). Every
+        image of both folders needs one row.
+    radius : float
+        Metres.
+    soft_radius : float, optional
+        Pairs within it but not within ``radius`` are ignored (neither right nor wrong).
+    check, on_error :
+        As in :func:`load_sequence`.
+
+    Returns
+    -------
+    database, queries : ImageSequence
+    ground_truth : GroundTruth
+
+    Examples
+    --------
+    >>> import numpy as np, tempfile
+    >>> from spacp._io import write_image
+    >>> from spacp.datasets import load_with_positions
+    >>> root = tempfile.mkdtemp()
+    >>> lines = ["image,x,y"]
+    >>> for part in ("database", "queries"):
+    ...     for i in range(3):
+    ...         write_image(f"{root}/{part}/{i}.png", np.full((8, 8, 3), i, np.uint8))
+    ...         lines.append(f"{part}/{i}.png,{10 * i + (part == 'queries')},0")
+    >>> _ = open(f"{root}/positions.csv", "w").write("\\n".join(lines))
+    >>> db, q, gt = load_with_positions(f"{root}/database", f"{root}/queries",
+    ...                                 f"{root}/positions.csv", radius=5)
+    >>> [gt.positives(i).tolist() for i in range(3)]
+    [[0], [1], [2]]
+    """
+    db = load_sequence(database, check=check, on_error=on_error)
+    q = load_sequence(queries, check=check, on_error=on_error)
+    return db, q, positions_ground_truth(db, q, positions, radius, soft_radius=soft_radius)
+
+
+def positions_ground_truth(database, queries, positions, radius, *, soft_radius=None):
+    """The GroundTruth of two loaded folders (``load_sequence``) from a CSV of positions,
+    as :func:`load_with_positions`."""
+    table, metric = read_positions_csv(positions)
+
+    def coordinates(seq, what):
+        out, missing = [], []
+        for p in seq._loader.paths:
+            key = os.path.normcase(str(Path(p).resolve()))
+            if key in table:
+                out.append(table.pop(key))
+            else:
+                missing.append(p)
+        if missing:
+            raise ValueError(f"{positions} has no position for {len(missing)} {what} "
+                             f"image(s), the first {missing[0]}")
+        return np.array(out)
+
+    dp, qp = coordinates(database, "database"), coordinates(queries, "query")
+    if table:
+        raise ValueError(f"{positions} has {len(table)} row(s) of images in neither "
+                         f"folder, the first {next(iter(table))}")
+    gt = GroundTruth.from_positions(qp, dp, radius, soft_radius=soft_radius, metric=metric)
+    return _restrict(gt, queries, database)

@@ -1,0 +1,283 @@
+"""The field's layouts (issue 25): VPR-Bench (its pickled ground truth read without running
+code), VPR_Tutorial, folders with a CSV of positions, and `spacp evaluate --ground-truth`
+end to end from the command line."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from spacp._io import write_image
+from spacp.cli import main
+from spacp.datasets import (load_sequence, load_vpr_bench, load_vpr_tutorial,
+                            load_with_positions, make_route, read_vpr_bench_ground_truth)
+from spacp.metrics import GroundTruth, aligned_evaluation, precision_recall, recall_at_k
+from spacp.place_recognition import BriefGist, FabMap, SeqSLAM
+
+N_DB = 20
+QUERY_PLACES = np.arange(3, 17)  # 14 queries, not aligned with the 20 database frames
+
+
+def _vpr_bench_rows(positives):
+    """An object array as VPR-Bench writes ground_truth_new.npy: rows [query, positives],
+    the positives lists or integer arrays."""
+    rows = np.empty((len(positives), 2), dtype=object)
+    for i, p in enumerate(positives):
+        rows[i, 0] = i
+        rows[i, 1] = list(p) if i % 2 else np.asarray(p, np.int64)
+    return rows
+
+
+@pytest.fixture(scope="module")
+def vpr_bench(tmp_path_factory):
+    root = tmp_path_factory.mktemp("vprbench")
+    route = make_route(n_frames=N_DB, image_size=(48, 85), conditions=("summer", "winter"),
+                       random_state=1)
+    for j in range(N_DB):
+        write_image(root / "ref" / f"image{j}.png", route["summer"][j])  # natural order
+    for i, place in enumerate(QUERY_PLACES):
+        write_image(root / "query" / f"q{i:03d}.png", route["winter"][place])
+    positives = [[j for j in range(N_DB) if abs(j - place) <= 2] for place in QUERY_PLACES]
+    np.save(root / "ground_truth_new.npy", _vpr_bench_rows(positives), allow_pickle=True)
+    return root, positives
+
+
+def test_load_vpr_bench(vpr_bench):
+    root, positives = vpr_bench
+    database, queries, gt = load_vpr_bench(root)
+    assert (len(database), len(queries), gt.shape) == (N_DB, 14, (14, N_DB))
+    assert database.names[:3] == ("image0.png", "image1.png", "image2.png")
+    assert [gt.positives(i).tolist() for i in range(14)] == positives
+    assert [p.tolist() for p in read_vpr_bench_ground_truth(root / "ground_truth_new.npy")] \
+        == positives
+    np.testing.assert_array_equal(queries[2], load_sequence(root / "query")[2])
+
+
+def test_evaluate_a_vpr_bench_folder_from_the_command_line(vpr_bench, tmp_path):
+    root, positives = vpr_bench
+    database, queries = load_sequence(root / "ref"), load_sequence(root / "query")
+    truth = np.zeros((14, N_DB), bool)
+    for i, p in enumerate(positives):
+        truth[i, p] = True
+    for matcher, m, extra in (("brief-gist", BriefGist(), []),
+                              ("seqslam", SeqSLAM(ds=4), ["--ds", "4"]),
+                              ("fabmap", FabMap(random_state=0), [])):
+        out = tmp_path / f"{matcher}.json"
+        run = subprocess.run(
+            [sys.executable, "-m", "spacp", "evaluate", "--database", str(root / "ref"),
+             "--queries", str(root / "query"), "--ground-truth",
+             str(root / "ground_truth_new.npy"), "--matcher", matcher, "--quiet",
+             "--out", str(out)] + extra, capture_output=True, text=True, timeout=300)
+        assert run.returncode == 0, run.stderr
+        assert "14 queries, ground truth" in run.stdout
+        result = json.loads(out.read_text())
+        curve, recall = aligned_evaluation(m, database, queries, ground_truth=truth)
+        assert result["max_f"] == pytest.approx(curve.max_f_score())
+        assert result["recall_at_1"] == pytest.approx(recall[1])
+        # Recall@1 by hand: every most similar database image is a positive (ties count
+        # against the matcher)
+        S = m.fit(database).decision_function(queries)
+        hits = [bool(np.isfinite(S[i]).any()) and truth[i, S[i] == np.nanmax(S[i])].all()
+                for i in range(14)]
+        assert result["recall_at_1"] == pytest.approx(np.mean(hits))
+        assert result["ground_truth"] == str(root / "ground_truth_new.npy")
+
+
+def test_evaluate_with_a_model_and_a_ground_truth(vpr_bench, tmp_path, capsys):
+    from spacp import AppearanceChangePredictor, load
+    from spacp.persistence import save
+
+    root, positives = vpr_bench
+    route = make_route(n_frames=12, image_size=(48, 85), conditions=("summer", "winter"),
+                       random_state=5)
+    acp = AppearanceChangePredictor(random_state=0).set_params(
+        segmenter__n_segments=40, vocabulary__n_words=8).fit(route["winter"], route["summer"])
+    save(acp, tmp_path / "m.spacp")
+    out = tmp_path / "ev.json"
+    # the queries (winter) are predicted into summer, the database's condition
+    assert main(["evaluate", "--database", str(root / "ref"), "--queries", str(root / "query"),
+                 "--ground-truth", str(root / "ground_truth_new.npy"), "--matcher",
+                 "brief-gist", "--model", str(tmp_path / "m.spacp"), "--out", str(out),
+                 "--quiet"]) == 0
+    result = json.loads(out.read_text())
+    database, queries = load_sequence(root / "ref"), load_sequence(root / "query")
+    gt = GroundTruth.from_lists(positives, N_DB)
+    predicted = load(tmp_path / "m.spacp").predict(queries)
+    curve, _ = aligned_evaluation(BriefGist(), database, predicted, ground_truth=gt)
+    assert result["max_f"] == pytest.approx(curve.max_f_score())
+    swapped, _ = aligned_evaluation(BriefGist(), queries, database,
+                                    ground_truth=gt.transpose())
+    assert result["direct_swapped"]["max_f"] == pytest.approx(swapped.max_f_score())
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--tolerance", "3"], "--tolerance is for aligned folders"),
+    (["--moving-only"], "--moving-only needs aligned folders"),
+    (["--radius", "5"], "--radius and --soft-radius are for a CSV"),
+])
+def test_evaluate_ground_truth_refuses_aligned_only_options(vpr_bench, args, match, capsys):
+    root, _ = vpr_bench
+    assert main(["evaluate", "--database", str(root / "ref"), "--queries", str(root / "query"),
+                 "--ground-truth", str(root / "ground_truth_new.npy"), "--quiet"] + args) == 2
+    assert match in capsys.readouterr().err
+
+
+def test_evaluate_refuses_a_ground_truth_of_other_folders(vpr_bench, tmp_path, capsys):
+    root, positives = vpr_bench
+    np.save(tmp_path / "gt.npy", _vpr_bench_rows(positives[:10]), allow_pickle=True)
+    assert main(["evaluate", "--database", str(root / "ref"), "--queries", str(root / "query"),
+                 "--ground-truth", str(tmp_path / "gt.npy"), "--quiet"]) == 2
+    assert "describes 10 queries and 20 database images" in capsys.readouterr().err
+
+
+class _Payload:
+    """Unpickling this runs its __reduce__: a call that writes a file."""
+
+    def __init__(self, how, marker):
+        self.how, self.marker = how, marker
+
+    def __reduce__(self):
+        if self.how == "system":
+            return (os.system, (f"touch {self.marker}",))
+        return (open, (self.marker, "w"))
+
+
+@pytest.mark.parametrize("how", ["system", "open"])
+def test_a_crafted_ground_truth_runs_nothing(tmp_path, how):
+    marker = tmp_path / "pwned"
+    rows = np.empty((2, 2), dtype=object)
+    rows[0] = [0, [0]]
+    rows[1] = [1, _Payload(how, marker)]
+    path = tmp_path / "ground_truth_new.npy"
+    np.save(path, rows, allow_pickle=True)
+    with pytest.raises(ValueError, match=r"ground_truth_new.npy asks to load .*(system|open)"
+                                         r".*refused \(nothing from the file was run\)"):
+        read_vpr_bench_ground_truth(path)
+    assert not marker.exists()
+    # the file is a real threat: numpy's own loader with allow_pickle runs it
+    np.load(path, allow_pickle=True)
+    assert marker.exists()
+
+
+def test_malformed_ground_truth_files_are_named(tmp_path):
+    good = tmp_path / "g.npy"
+    np.save(good, _vpr_bench_rows([[0], [1]]), allow_pickle=True)
+    data = good.read_bytes()
+    cut = tmp_path / "cut.npy"
+    cut.write_bytes(data[:len(data) - 20])
+    with pytest.raises(ValueError, match="cut.npy holds a malformed object array"):
+        read_vpr_bench_ground_truth(cut)
+    junk = tmp_path / "junk.npy"
+    junk.write_bytes(b"not a numpy file at all")
+    with pytest.raises(ValueError, match="junk.npy is not a readable .npy file"):
+        read_vpr_bench_ground_truth(junk)
+    rows = _vpr_bench_rows([[0], [1]])
+    rows[1, 0] = 0
+    np.save(tmp_path / "twice.npy", rows, allow_pickle=True)
+    with pytest.raises(ValueError, match="query 0 has two rows"):
+        read_vpr_bench_ground_truth(tmp_path / "twice.npy")
+    rows = _vpr_bench_rows([[0], [1]])
+    rows[1, 1] = ["a"]
+    np.save(tmp_path / "text.npy", rows, allow_pickle=True)
+    with pytest.raises(ValueError, match="row 1: expected a list of integer database indices"):
+        read_vpr_bench_ground_truth(tmp_path / "text.npy")
+    np.save(tmp_path / "flat.npy", np.arange(4))
+    with pytest.raises(ValueError, match=r"has shape \(4,\)"):
+        read_vpr_bench_ground_truth(tmp_path / "flat.npy")
+
+
+def test_load_vpr_bench_errors(vpr_bench, tmp_path):
+    root, positives = vpr_bench
+    with pytest.raises(FileNotFoundError, match="has no ref"):
+        load_vpr_bench(tmp_path)
+    (tmp_path / "ref").mkdir()
+    (tmp_path / "query").mkdir()
+    for j in range(3):
+        write_image(tmp_path / "ref" / f"{j}.png", np.zeros((8, 8, 3), np.uint8))
+        write_image(tmp_path / "query" / f"{j}.png", np.zeros((8, 8, 3), np.uint8))
+    np.save(tmp_path / "ground_truth_new.npy", _vpr_bench_rows([[0], [1], [5]]),
+            allow_pickle=True)
+    with pytest.raises(ValueError, match="query 2 names database image 5 but .*ref holds 3"):
+        load_vpr_bench(tmp_path)
+    np.save(tmp_path / "ground_truth_new.npy", _vpr_bench_rows([[0], [1]]), allow_pickle=True)
+    with pytest.raises(ValueError, match="has 2 queries but .*query holds 3 images"):
+        load_vpr_bench(tmp_path)
+    # a broken image, skipped: the ground truth leaves it out with it
+    np.save(tmp_path / "ground_truth_new.npy", _vpr_bench_rows([[0], [1, 2], [2]]),
+            allow_pickle=True)
+    (tmp_path / "ref" / "1.png").write_bytes(b"broken")
+    with pytest.raises(ValueError, match="1.png"):
+        load_vpr_bench(tmp_path)
+    with pytest.warns(UserWarning, match="skipped"):
+        db, q, gt = load_vpr_bench(tmp_path, on_error="skip")
+    assert len(db) == 2 and [gt.positives(i).tolist() for i in range(3)] == [[0], [1], [1]]
+
+
+def test_load_vpr_tutorial_transposes_its_database_by_query_matrices(tmp_path):
+    for part, n in (("day", 5), ("night", 3)):
+        for i in range(n):
+            write_image(tmp_path / part / f"{i}.jpg", np.full((8, 8, 3), 40 * i, np.uint8))
+    hard = np.zeros((5, 3), bool)  # (database, query), VPR_Tutorial's orientation
+    hard[[0, 2, 4], [0, 1, 2]] = True
+    soft = hard.copy()
+    soft[1, 0] = soft[3, 1] = True
+    np.savez(tmp_path / "GT.npz", GThard=hard, GTsoft=soft)
+    db, q, gt = load_vpr_tutorial(tmp_path, "day", "night")
+    assert (len(db), len(q), gt.shape) == (5, 3, (3, 5))
+    np.testing.assert_array_equal(gt.to_matrix(), hard.T)
+    np.testing.assert_array_equal(gt.to_matrix(soft=True), (soft & ~hard).T)
+    np.savez(tmp_path / "bad.npz", GThard=hard.T, GTsoft=soft.T)
+    with pytest.raises(ValueError, match=r"bad.npz is \(database, query\) = \(3, 5\)"):
+        load_vpr_tutorial(tmp_path, "day", "night", ground_truth="bad.npz")
+    np.savez(tmp_path / "other.npz", S=hard)
+    with pytest.raises(ValueError, match="other.npz has no GThard"):
+        load_vpr_tutorial(tmp_path, "day", "night", ground_truth="other.npz")
+    # the command line reads the same file
+    out = tmp_path / "ev.json"
+    assert main(["evaluate", "--database", str(tmp_path / "day"), "--queries",
+                 str(tmp_path / "night"), "--ground-truth", str(tmp_path / "GT.npz"),
+                 "--matcher", "brief-gist", "--out", str(out), "--quiet"]) == 0
+    S = BriefGist().fit(db).decision_function(q)
+    expected = precision_recall(S, ground_truth=hard.T, ground_truth_soft=soft.T)
+    assert json.loads(out.read_text())["recall_at_1"] == pytest.approx(
+        recall_at_k(S, 1, ground_truth=hard.T, ground_truth_soft=soft.T))
+    assert expected.recall[-1] <= 1
+
+
+def test_load_with_positions_from_a_csv(tmp_path):
+    lines = ["image,latitude,longitude"]
+    step = 0.0001  # about 11.1 m of latitude
+    for part, n, offset in (("database", 6, 0.0), ("queries", 4, 0.3)):
+        for i in range(n):
+            write_image(tmp_path / part / f"{i}.png", np.full((8, 8, 3), 30 * i, np.uint8))
+            lines.append(f"{part}/{i}.png,{55 + (i + offset) * step},13.0")
+    (tmp_path / "gps.csv").write_text("\n".join(lines) + "\n")
+    db, q, gt = load_with_positions(tmp_path / "database", tmp_path / "queries",
+                                    tmp_path / "gps.csv", radius=5)  # 3.3 m, the next 7.8 m
+    assert [gt.positives(i).tolist() for i in range(4)] == [[0], [1], [2], [3]]
+    _, _, gt = load_with_positions(tmp_path / "database", tmp_path / "queries",
+                                   tmp_path / "gps.csv", radius=5, soft_radius=10)
+    assert gt.to_matrix(soft=True)[1].tolist() == [False, False, True, False, False, False]
+    out = tmp_path / "ev.json"
+    assert main(["evaluate", "--database", str(tmp_path / "database"), "--queries",
+                 str(tmp_path / "queries"), "--ground-truth", str(tmp_path / "gps.csv"),
+                 "--radius", "5", "--matcher", "brief-gist", "--out", str(out),
+                 "--quiet"]) == 0
+    S = BriefGist().fit(db).decision_function(q)
+    assert json.loads(out.read_text())["recall_at_1"] == pytest.approx(
+        recall_at_k(S, 1, ground_truth=np.eye(4, 6, dtype=bool)))
+    (tmp_path / "gps.csv").write_text("\n".join(lines[:-1]) + "\n")
+    with pytest.raises(ValueError, match="no position for 1 query image"):
+        load_with_positions(tmp_path / "database", tmp_path / "queries",
+                            tmp_path / "gps.csv", radius=10)
+    (tmp_path / "gps.csv").write_text("\n".join(lines + ["elsewhere/x.png,55,13"]) + "\n")
+    with pytest.raises(ValueError, match="1 row.* of images in neither folder"):
+        load_with_positions(tmp_path / "database", tmp_path / "queries",
+                            tmp_path / "gps.csv", radius=10)
+    (tmp_path / "gps.csv").write_text("image,a,b\n")
+    with pytest.raises(ValueError, match="names no coordinates"):
+        load_with_positions(tmp_path / "database", tmp_path / "queries",
+                            tmp_path / "gps.csv", radius=10)
