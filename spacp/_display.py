@@ -61,17 +61,40 @@ def word_colours(words):
     return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)[0]
 
 
+def _as_1d(values, dtype):
+    """A 1-D array of whatever a Matches field holds (None, a scalar, a ragged list...):
+    entries that are not numbers become NaN (scores) or stay objects (indices)."""
+    try:
+        return np.atleast_1d(np.asarray(values, dtype=dtype)).ravel()
+    except (TypeError, ValueError):
+        if values is None:
+            return np.zeros(0, dtype)
+        out = []
+        for v in (values if hasattr(values, "__iter__") else [values]):
+            try:
+                out.append(dtype(v) if dtype is float else v)
+            except (TypeError, ValueError):
+                out.append(np.nan if dtype is float else v)
+        return np.asarray(out, dtype=float if dtype is float else object)
+
+
 def matches_html(matches, rows=5):
-    """A compact summary of a :class:`~spacp.place_recognition.Matches`."""
-    index, score = np.asarray(matches.index), np.asarray(matches.score, float)
+    """A compact summary of a :class:`~spacp.place_recognition.Matches` (whatever its
+    fields hold: a display never raises)."""
+    index = _as_1d(getattr(matches, "index", None), object)
+    score = _as_1d(getattr(matches, "score", None), float)
     has = ~np.isnan(score)
+    n = min(len(index), len(score))
     cells = []
-    for i in range(min(rows, len(index))):
-        match, value = (index[i], f"{score[i]:.4g}") if has[i] else ("-", "no candidate")
+    for i in range(min(rows, n)):
+        match, value = ((html.escape(str(index[i])), f"{score[i]:.4g}") if has[i]
+                        else ("-", "no candidate"))
         cells.append(f"<tr><td>{i}</td><td>{match}</td><td>{value}</td></tr>")
     head = "".join(cells)
     stats = (f"score min {np.min(score[has]):.4g}, median {np.median(score[has]):.4g}, "
              f"max {np.max(score[has]):.4g}" if has.any() else "no scores")
-    return (f"<div><b>Matches</b>: {len(index)} queries, {int(has.sum())} with a candidate; "
-            f"{stats}<table><tr><th>query</th><th>database</th><th>score</th></tr>{head}"
-            f"</table>{'…' if len(index) > rows else ''}</div>")
+    odd = ("" if len(index) == len(score) else
+           f" (<b>index has {len(index)} entries but score {len(score)}</b>)")
+    return (f"<div><b>Matches</b>: {len(index)} queries, {int(has.sum())} with a candidate"
+            f"{odd}; {stats}<table><tr><th>query</th><th>database</th><th>score</th></tr>"
+            f"{head}</table>{'…' if n > rows else ''}</div>")

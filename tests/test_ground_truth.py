@@ -327,3 +327,60 @@ def test_matchers_warn_when_a_querys_similarities_are_all_equal():
     with warnings.catch_warnings():
         warnings.simplefilter("error", TiedSimilarityWarning)
         BriefGist().fit(frames).predict(frames)  # distinct frames: no warning
+
+
+def test_still_frames_of_an_iterator_or_a_mapping():
+    from spacp.datasets import still_frames
+
+    rng = np.random.default_rng(0)
+    frames = [rng.integers(0, 256, (32, 64), dtype=np.uint8) for _ in range(3)]
+    frames.insert(2, frames[1].copy())
+    expected = still_frames(frames).tolist()
+    assert expected == [False, False, True, False]
+    assert still_frames(iter(frames)).tolist() == expected
+    assert still_frames(f for f in frames).tolist() == expected
+    other = [f.copy() for f in frames]
+    other[1] = other[0].copy()  # still in the second condition only
+    assert still_frames({"summer": frames, "winter": other}).tolist() == [False, True, True,
+                                                                          False]
+    with pytest.raises(ValueError, match="same number of frames"):
+        still_frames({"summer": frames, "winter": frames[:2]})
+    for bad in (5, "frames", {}):
+        with pytest.raises(ValueError, match="data"):
+            still_frames(bad)
+
+
+def test_result_table_to_json_is_valid_json():
+    import json
+
+    from spacp.experiments import ResultTable
+    from spacp.metrics import PRCurve
+
+    c = PRCurve(np.array([1.0, np.nan]), np.array([0.0, 0.5]), np.array([np.inf, 0.0]))
+    t = ResultTable("t", [{"max_f": float("nan"), "r": np.float32("inf"), "a": np.arange(2)}],
+                    [c], info={"x": np.nan, "arr": np.array([1.5, np.nan])})
+
+    def refuse(constant):
+        raise ValueError(f"not JSON: {constant}")
+
+    data = json.loads(t.to_json(), parse_constant=refuse)
+    assert data["rows"] == [{"max_f": None, "r": None, "a": [0, 1]}]
+    assert data["curves"][0]["precision"] == [1.0, None]
+    assert data["info"] == {"x": None, "arr": [1.5, None]}
+
+
+def test_displays_of_odd_contents_do_not_raise():
+    from spacp.experiments import ResultTable
+    from spacp.metrics import PRCurve
+    from spacp.place_recognition import Matches
+
+    c = PRCurve(np.array([1.0, 0.5]), np.array([0.0, 0.5]), np.array([np.inf, 0.0]))
+    odd = ResultTable(7, [{1: None, "ds": None, "input": None, "max_f": None}], [c])
+    assert "<th>1</th>" in odd._repr_html_() and "| 1 | ds |" in odd.to_markdown()
+    html = ResultTable("x", [{"ds": 1}], ["not a curve"])._repr_html_()
+    assert html.startswith("<div>") and html.endswith("</div>") and "(no plot: " in html
+    for index, score in (([1, 2, 3], [0.5]), ([0], [0.5, 0.2, np.nan]), (None, None),
+                         (4, 0.5), (["a", None], [None, "x"]), (np.arange(9), np.ones(9))):
+        text = Matches(index, score)._repr_html_()
+        assert text.startswith("<div><b>Matches</b>")
+    assert "index has 3 entries but score 1" in Matches([1, 2, 3], [0.5])._repr_html_()

@@ -15,6 +15,7 @@ apart.
 """
 
 import numbers
+from collections.abc import Iterable, Mapping
 
 import numpy as np
 
@@ -37,9 +38,10 @@ def still_frames(data, threshold=2.0, size=(32, 64)):
 
     Parameters
     ----------
-    data : AlignedDataset or sequence of images
-        Aligned conditions (a frame is still when it is still in any of them), or one
-        sequence.
+    data : AlignedDataset, mapping of str to sequence of images, or sequence of images
+        Aligned conditions (a frame is still when it is still in any of them; a mapping
+        ``{condition: frames}`` is read the same way), or one sequence (an iterator is
+        read once, frame by frame).
     threshold : float, default=2.0
         Mean absolute grey difference (0-255) below which a frame counts as still.
     size : (int, int), default=(32, 64)
@@ -73,18 +75,35 @@ def still_frames(data, threshold=2.0, size=(32, 64)):
         raise ValueError(f"size must be (height, width), two positive integers, got {size!r}")
     if isinstance(data, AlignedDataset):
         sequences = [(f"condition {c!r}", data[c]) for c in data.conditions]
-    else:
+    elif isinstance(data, Mapping):  # {condition: frames}, as load_aligned's mapping
+        if not data:
+            raise ValueError("data is an empty mapping: expected {condition: frames}")
+        sequences = [(f"condition {c!r}", frames) for c, frames in data.items()]
+    elif isinstance(data, (str, bytes)) or not isinstance(data, Iterable):
+        raise ValueError(f"data must be an AlignedDataset, a mapping {{condition: frames}} "
+                         f"or a sequence of images, got {type(data).__name__}")
+    else:  # a sequence, an array of frames, or an iterator (read once, frame by frame)
         sequences = [(None, data)]
-    n = len(sequences[0][1])
-    still = np.zeros(n, bool)
+    flags = {}
     for label, frames in sequences:
-        previous = None
-        for i in range(n):
-            image = to_uint8(check_image(frames[i], i, label))
+        if isinstance(frames, (str, bytes)) or not isinstance(frames, Iterable):
+            raise ValueError(f"{label or 'data'} must be a sequence of images, got "
+                             f"{type(frames).__name__}")
+        if isinstance(frames, np.ndarray) and frames.ndim < 3:
+            raise ValueError(f"{label or 'data'} must be a sequence of images, got an "
+                             f"array of shape {frames.shape}")
+        previous, still = None, []
+        for i, frame in enumerate(frames):
+            image = to_uint8(check_image(frame, i, label))
             if image.ndim == 3 and image.shape[2] == 1:
                 image = image[:, :, 0]
             current = thumbnail(image, tuple(size)).astype(np.int16)
-            if previous is not None:
-                still[i] |= np.abs(current - previous).mean() < threshold
+            still.append(previous is not None
+                         and np.abs(current - previous).mean() < threshold)
             previous = current
-    return still
+        flags[label] = np.array(still, bool)
+    lengths = {label: len(f) for label, f in flags.items()}
+    if len(set(lengths.values())) != 1:
+        raise ValueError("aligned conditions must hold the same number of frames, got "
+                         + ", ".join(f"{label}: {n}" for label, n in lengths.items()))
+    return np.logical_or.reduce(list(flags.values()))

@@ -7,13 +7,17 @@ import numpy as np
 
 
 def _plain(value):
-    """A JSON-friendly copy of a row value (numpy scalars become Python numbers)."""
+    """A JSON-friendly copy of a row value: numpy scalars and arrays become Python numbers
+    and lists, NaN and infinities ``None`` (JSON has neither)."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
     if isinstance(value, (np.integer,)):
         return int(value)
-    if isinstance(value, (np.floating,)):
-        return float(value)
-    if isinstance(value, (np.bool_,)):
-        return bool(value)
+    if isinstance(value, (float, np.floating)):
+        value = float(value)
+        return value if np.isfinite(value) else None
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
     if isinstance(value, dict):
         return {str(k): _plain(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
@@ -90,13 +94,16 @@ class ResultTable:
         return {
             "name": self.name,
             "rows": [_plain(r) for r in self.rows],
-            "curves": [{"recall": c.recall.tolist(), "precision": c.precision.tolist()}
+            "curves": [{"recall": _plain(c.recall), "precision": _plain(c.precision)}
                        for c in self.curves],
             "info": _plain(self.info),
         }
 
     def to_json(self, **kwargs):
-        """:meth:`to_dict` as a JSON string."""
+        """:meth:`to_dict` as a JSON string: valid JSON (NaN and infinities become
+        ``null``; anything else JSON does not know becomes its ``str``)."""
+        kwargs.setdefault("allow_nan", False)
+        kwargs.setdefault("default", str)
         return json.dumps(self.to_dict(), **kwargs)
 
     def to_pandas(self):
@@ -109,7 +116,7 @@ class ResultTable:
 
     def to_markdown(self):
         """The rows as a Markdown table (floats with three decimals, booleans yes/no)."""
-        lines = ["| " + " | ".join(self.columns) + " |",
+        lines = ["| " + " | ".join(map(str, self.columns)) + " |",
                  "|" + "---|" * len(self.columns)]
         lines += ["| " + " | ".join(_cell(r[c]) for c in self.columns) + " |" for r in self.rows]
         return "\n".join(lines)
@@ -122,10 +129,10 @@ class ResultTable:
         def cell(v):
             return html.escape(_cell(v))
 
-        head = "".join(f"<th>{html.escape(c)}</th>" for c in self.columns)
+        head = "".join(f"<th>{html.escape(str(c))}</th>" for c in self.columns)
         body = "".join("<tr>" + "".join(f"<td>{cell(r[c])}</td>" for c in self.columns)
                        + "</tr>" for r in self.rows)
-        out = (f"<div><b>{html.escape(self.name)}</b>: {len(self)} rows"
+        out = (f"<div><b>{html.escape(str(self.name))}</b>: {len(self)} rows"
                f"<table><tr>{head}</tr>{body}</table>")
         if self.curves:
             try:
@@ -139,11 +146,16 @@ class ResultTable:
             with matplotlib.rc_context({"backend": "Agg"}):
                 import matplotlib.pyplot as plt
 
-                ax = self.plot()
+                try:
+                    ax = self.plot()
+                except Exception as exc:  # a picture never raises: odd curves, odd rows
+                    plt.close("all")
+                    return out + f"<p>(no plot: {html.escape(str(exc))})</p></div>"
                 buf = io.BytesIO()
                 ax.figure.savefig(buf, format="png", dpi=80)
                 plt.close(ax.figure)
-            out += png_html(buf.getvalue(), alt=f"precision-recall curves of {self.name}")
+            out += png_html(buf.getvalue(),
+                            alt=f"precision-recall curves of {html.escape(str(self.name))}")
         return out + "</div>"
 
     def plot(self, ax=None, group="ds", title=None):
@@ -184,7 +196,10 @@ def _cell(v):
         return "yes" if v else "no"
     if isinstance(v, (float, np.floating)):
         return f"{v:.3f}"
-    return str(v)
+    try:
+        return str(v)
+    except Exception:  # an object whose __str__ fails: the table still shows
+        return f"<{type(v).__name__}>"
 
 
 def _short(v):
