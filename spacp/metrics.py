@@ -112,8 +112,9 @@ def precision_recall(scores, index=None, *, tolerance=5, protocol="single", quer
     ground_truth : GroundTruth, bool matrix or list of lists, optional
         Instead of places: a :class:`GroundTruth`, a boolean ``(n_query, n_database)``
         matrix of hard positives (VPR_Tutorial's ``GThard``, transposed), or the positive
-        database indices of every query (VPR-Bench). See :class:`GroundTruth` for
-        positions with a radius.
+        database indices of every query (VPR-Bench's, as
+        :func:`spacp.datasets.read_vpr_bench_ground_truth` reads them). See
+        :class:`GroundTruth` for positions with a radius.
     ground_truth_soft : bool matrix or list of lists, optional
         Soft positives (VPR_Tutorial's ``GTsoft``): a pair that is soft but not hard is
         left out of the evaluation, neither right nor wrong (as VPR_Tutorial's
@@ -277,12 +278,29 @@ def _curve(s, correct, gtp):
     return PRCurve(precision, recall, np.r_[np.inf, thr])
 
 
-def max_f_score(curve):
+def _as_curve(curve, index, kwargs, name):
+    """A PRCurve as it is, or the curve of scores (with ``index`` and the keyword
+    arguments of :func:`precision_recall`: ``ground_truth=`` and the rest)."""
+    if isinstance(curve, PRCurve):
+        if index is not None or kwargs:
+            raise ValueError(f"{name}: the curve is given; index and "
+                             f"{', '.join(sorted(kwargs)) or 'the ground truth'} are for "
+                             "scores")
+        return curve
+    return precision_recall(curve, index, **kwargs)
+
+
+def max_f_score(curve, index=None, **kwargs):
     """The largest F1 score ``2 P R / (P + R)`` over the points of a curve.
 
     Parameters
     ----------
-    curve : PRCurve
+    curve : PRCurve, or scores
+        A curve, or what :func:`precision_recall` takes (a similarity matrix, or scores
+        with ``index``), with its keyword arguments (``ground_truth=``, ...).
+    index : ndarray of int, optional
+    **kwargs
+        Of :func:`precision_recall`, for scores.
 
     Returns
     -------
@@ -294,20 +312,27 @@ def max_f_score(curve):
     >>> from spacp.metrics import PRCurve, max_f_score
     >>> max_f_score(PRCurve(np.array([1.0, 0.5]), np.array([0.0, 1.0]), np.array([np.inf, 0])))
     0.6666666666666666
+    >>> max_f_score(np.array([[0.9, 0.1], [0.8, 0.2]]), ground_truth=[[0], [1]])
+    0.6666666666666666
     """
+    curve = _as_curve(curve, index, kwargs, "max_f_score")
     p, r = curve.precision, curve.recall
     with np.errstate(invalid="ignore", divide="ignore"):
         f = np.where(p + r > 0, 2 * p * r / (p + r), 0.0)
     return float(f.max()) if f.size else 0.0
 
 
-def recall_at_precision(curve, precision=1.0):
+def recall_at_precision(curve, precision=1.0, *, index=None, **kwargs):
     """The largest recall among the points whose precision is at least ``precision``.
 
     Parameters
     ----------
-    curve : PRCurve
+    curve : PRCurve, or scores
+        As in :func:`max_f_score`.
     precision : float, default=1.0
+    index : ndarray of int, optional
+    **kwargs
+        Of :func:`precision_recall` (``ground_truth=``, ...), for scores.
 
     Returns
     -------
@@ -321,19 +346,26 @@ def recall_at_precision(curve, precision=1.0):
     >>> c = PRCurve(np.array([1.0, 1.0, 0.5]), np.array([0.0, 0.3, 0.6]), np.array([np.inf, 2, 1]))
     >>> recall_at_precision(c, 1.0), recall_at_precision(c, 0.5)
     (0.3, 0.6)
+    >>> recall_at_precision(np.array([[0.9, 0.1], [0.8, 0.2]]), ground_truth=[[0], [1]])
+    0.5
     """
+    curve = _as_curve(curve, index, kwargs, "recall_at_precision")
     ok = curve.precision >= precision - 1e-12
     return float(curve.recall[ok].max()) if ok.any() else 0.0
 
 
-def average_precision(curve):
+def average_precision(curve, index=None, **kwargs):
     """The area under a precision-recall curve: ``sum_k (R_k - R_{k-1}) P_k`` over its
     points (the step interpolation of scikit-learn's ``average_precision_score``), with
     spacp's recall, whose denominator counts every query that has a true match.
 
     Parameters
     ----------
-    curve : PRCurve
+    curve : PRCurve, or scores
+        As in :func:`max_f_score`.
+    index : ndarray of int, optional
+    **kwargs
+        Of :func:`precision_recall` (``ground_truth=``, ...), for scores.
 
     Returns
     -------
@@ -348,7 +380,10 @@ def average_precision(curve):
     >>> c = PRCurve(np.array([1.0, 1.0, 0.5]), np.array([0.0, 0.5, 0.5]), np.array([np.inf, 2, 1]))
     >>> average_precision(c)
     0.5
+    >>> average_precision(np.array([[0.9, 0.1], [0.8, 0.2]]), ground_truth=[[0], [1]])
+    0.5
     """
+    curve = _as_curve(curve, index, kwargs, "average_precision")
     r, p = np.asarray(curve.recall, float), np.asarray(curve.precision, float)
     return float(np.sum(np.diff(r) * p[1:])) if r.size > 1 else 0.0
 

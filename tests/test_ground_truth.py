@@ -8,8 +8,9 @@ import warnings
 import numpy as np
 import pytest
 
-from spacp.metrics import (GroundTruth, TiedSimilarityWarning, average_precision,
-                           precision_recall, recall_at_k)
+from spacp.metrics import (GroundTruth, PlaceRecognitionScorer, TiedSimilarityWarning,
+                           average_precision, max_f_score, precision_recall, recall_at_k,
+                           recall_at_precision)
 
 # -- slow references -------------------------------------------------------------------
 
@@ -73,9 +74,10 @@ def ref_recall_at_k(S, hard, k, soft=None):
 # -- VPR_Tutorial's evaluation (evaluation/metrics.py), re-derived ---------------------
 
 
-def vpr_tutorial_create_pr(S_in, GThard, GTsoft=None, matching="multi", n_thresh=100):
+def vpr_tutorial_create_pr(S_in, GThard, GTsoft=None, matching="multi", n_thresh=100,
+                           thresholds=None):
     """createPR: S, GT are (n_database, n_query); soft-only similarities lowered to the
-    minimum; linearly spaced thresholds from max to min."""
+    minimum; linearly spaced thresholds from max to min (or the ones given)."""
     GT = GThard.astype(bool)
     S = S_in.copy()
     if GTsoft is not None:
@@ -87,7 +89,7 @@ def vpr_tutorial_create_pr(S_in, GThard, GTsoft=None, matching="multi", n_thresh
     else:
         GTP = np.count_nonzero(GT)
     P, R, T = [1.0], [0.0], [np.inf]
-    for t in np.linspace(S.max(), S.min(), n_thresh):
+    for t in (np.linspace(S.max(), S.min(), n_thresh) if thresholds is None else thresholds):
         B = S >= t
         TP, FP = np.count_nonzero(GT & B), np.count_nonzero(~GT & B)
         P.append(TP / (TP + FP))
@@ -164,6 +166,20 @@ def test_against_vpr_tutorials_formulas(seed):
     for k in (1, 3, 5):
         assert recall_at_k(S, k, ground_truth=hard, ground_truth_soft=soft) == \
             pytest.approx(vpr_tutorial_recall_at_k(S.T, hard.T, soft.T, k))
+    # recallAt100precision (the largest recall where P == 1), with every distinct score as
+    # a threshold (spacp's exact sweep): equal
+    for matching in ("single", "multi"):
+        c = precision_recall(S, protocol=matching, ground_truth=hard)
+        P, R, _ = vpr_tutorial_create_pr(S.T, hard.T, None, matching,
+                                         thresholds=c.thresholds[1:])
+        assert recall_at_precision(c) == pytest.approx(R[P == 1].max())
+        assert recall_at_precision(S, protocol=matching, ground_truth=hard) == \
+            recall_at_precision(c)
+        assert max_f_score(S, protocol=matching, ground_truth=hard) == c.max_f_score()
+        assert average_precision(S, protocol=matching, ground_truth=hard) == \
+            average_precision(c)
+    with pytest.raises(ValueError, match="the curve is given"):
+        max_f_score(c, ground_truth=hard)
 
 
 def _aligned_forms(n, tol=5):
@@ -209,6 +225,37 @@ def test_aligned_written_as_matrix_lists_and_positions_give_identical_curves():
     P, R = ref_single(S, ref_aligned(n, n, 5))
     np.testing.assert_allclose(legacy.precision, P)
     np.testing.assert_allclose(legacy.recall, R)
+
+
+class _Identity:
+    """A predictor that predicts its input: the scorer's matching without a model."""
+
+    def predict(self, X):
+        return list(X)
+
+
+def test_the_scorer_takes_every_form():
+    from spacp.place_recognition import BriefGist
+
+    rng = np.random.default_rng(0)
+    base = [rng.integers(0, 256, (40, 40, 3), dtype=np.uint8) for _ in range(12)]
+    X = [np.clip(f.astype(int) + rng.integers(-40, 40, f.shape), 0, 255).astype(np.uint8)
+         for f in base]
+    forms = _aligned_forms(12, tol=1)
+    for metric in ("max_f", "recall_at_1", "average_precision"):
+        for way in ("database", "queries"):
+            legacy = PlaceRecognitionScorer(BriefGist(), tolerance=1, metric=metric,
+                                            translate=way)(_Identity(), X, base)
+            for name, gt in forms.items():
+                got = PlaceRecognitionScorer(BriefGist(), metric=metric, translate=way,
+                                             ground_truth=gt)(_Identity(), X, base)
+                assert got == legacy, (metric, way, name)
+    # a ground truth that puts every place elsewhere scores nothing
+    shifted = [[(i + 6) % 12] for i in range(12)]
+    assert PlaceRecognitionScorer(BriefGist(), metric="recall_at_1", ground_truth=shifted)(
+        _Identity(), X, base) < PlaceRecognitionScorer(BriefGist(), tolerance=0,
+                                                       metric="recall_at_1")(
+        _Identity(), X, base)
 
 
 def test_positions_against_loops():
