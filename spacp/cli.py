@@ -324,7 +324,7 @@ def _evaluation_ground_truth(args, database, queries):
         else:
             from .metrics import GroundTruth
 
-            gt = GroundTruth.from_lists(benchmarks.read_vpr_bench_ground_truth(path),
+            gt = GroundTruth.from_lists(benchmarks._positives_of_rows(array, path),
                                         len(database))
     else:
         raise ValueError(f"--ground-truth {path}: expected a .npy (VPR-Bench's "

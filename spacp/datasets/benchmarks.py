@@ -150,7 +150,11 @@ def read_vpr_bench_ground_truth(path):
     >>> [p.tolist() for p in read_vpr_bench_ground_truth(path)]
     [[0, 1], [2]]
     """
-    array = _read_npy(path)
+    return _positives_of_rows(_read_npy(path), path)
+
+
+def _positives_of_rows(array, path):
+    """The positives per query of VPR-Bench's rows ``[query index, positives]``."""
     if array.ndim != 2 or array.shape[1] != 2 or array.shape[0] < 1:
         raise ValueError(f"{path} has shape {array.shape}; VPR-Bench's ground truth is "
                          "(n_query, 2): rows of [query index, positive database indices]")
