@@ -96,8 +96,17 @@ def _numbers(values, name, ndim):
     return array
 
 
+def _sorted_unique(values):
+    """Sorted distinct int64 values (a sort; NumPy 2's hashing ``np.unique`` is several
+    times slower on millions of keys)."""
+    values = np.sort(np.asarray(values, np.int64).ravel())
+    if values.size < 2:
+        return values
+    return values[np.r_[True, values[1:] != values[:-1]]]
+
+
 def _keys(rows, cols, n_database):
-    return np.unique(np.asarray(rows, np.int64) * n_database + np.asarray(cols, np.int64))
+    return _sorted_unique(np.asarray(rows, np.int64) * n_database + np.asarray(cols, np.int64))
 
 
 def _pairs_1d(qp, dp, tolerance):
@@ -196,9 +205,10 @@ class GroundTruth:
     def __init__(self, n_query, n_database, hard_keys, ignore_keys=()):
         self.n_query = _check_count(n_query, "n_query")
         self.n_database = _check_count(n_database, "n_database")
-        self._hard = np.unique(np.asarray(hard_keys, np.int64))
-        ignore = np.unique(np.asarray(ignore_keys, np.int64))
-        self._ignore = np.setdiff1d(ignore, self._hard, assume_unique=True)
+        self._hard = _sorted_unique(hard_keys)
+        ignore = _sorted_unique(ignore_keys)
+        self._ignore = ignore[~self._contains(self._hard, ignore // max(self.n_database, 1),
+                                              ignore % max(self.n_database, 1))]
         size = self.n_query * self.n_database
         for keys in (self._hard, self._ignore):
             if keys.size and (keys[0] < 0 or keys[-1] >= size):
@@ -508,7 +518,7 @@ class GroundTruth:
             keep = np.arange(n) if keep is None else np.asarray(keep)
             if keep.ndim != 1 or keep.size == 0 or keep.dtype.kind not in "iu":
                 raise ValueError(f"{name} must be a non-empty 1-D array of positions")
-            if keep.min() < 0 or keep.max() >= n or len(np.unique(keep)) != len(keep):
+            if keep.min() < 0 or keep.max() >= n or len(_sorted_unique(keep)) != len(keep):
                 raise ValueError(f"{name} must be distinct positions in 0..{n - 1}")
             new = np.full(n, -1, np.int64)
             new[keep] = np.arange(len(keep))

@@ -281,3 +281,20 @@ def test_load_with_positions_from_a_csv(tmp_path):
     with pytest.raises(ValueError, match="names no coordinates"):
         load_with_positions(tmp_path / "database", tmp_path / "queries",
                             tmp_path / "gps.csv", radius=10)
+
+
+def test_evaluate_reads_a_boolean_matrix_npy_as_the_lists(vpr_bench, tmp_path):
+    root, positives = vpr_bench
+    truth = np.zeros((14, N_DB), bool)
+    for i, p in enumerate(positives):
+        truth[i, p] = True
+    np.save(tmp_path / "truth.npy", truth)
+    results = []
+    for gt in (tmp_path / "truth.npy", root / "ground_truth_new.npy"):
+        out = tmp_path / f"{gt.stem}.json"
+        assert main(["evaluate", "--database", str(root / "ref"), "--queries",
+                     str(root / "query"), "--ground-truth", str(gt), "--matcher", "brief-gist",
+                     "--out", str(out), "--quiet"]) == 0
+        result = json.loads(out.read_text())
+        results.append({k: result[k] for k in ("max_f", "recall_at_1", "recall_at_5", "curve")})
+    assert results[0] == results[1]
