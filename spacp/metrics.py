@@ -27,6 +27,7 @@ similarities are all equal raises a :class:`TiedSimilarityWarning`.
 """
 
 import numbers
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -215,10 +216,11 @@ def _check_pr_input(scores, index, tolerance, protocol, hard_tolerance):
     return scores, index
 
 
-def _without_ignored(S, gt):
-    """A float copy of the similarity matrix with the ignored (soft-only) pairs NaN: they
-    are no candidates."""
-    S = np.array(S, dtype=np.float64)
+def _without_ignored(S, gt, copy=True):
+    """The similarity matrix as float64 with the ignored (soft-only) pairs NaN: they are
+    no candidates (a copy when there are any, or when ``copy``)."""
+    S = (np.array(S, dtype=np.float64) if copy or gt.n_ignored
+         else np.asarray(S, dtype=np.float64))
     if gt.n_ignored:
         rows, cols = gt._split(gt._ignore)
         S[rows, cols] = np.nan
@@ -228,7 +230,7 @@ def _without_ignored(S, gt):
 def _multi_match(scores, gt):
     """Every (query, database) score: correct when a hard positive, ignored when soft
     only; every hard positive counts in the recall."""
-    S = _without_ignored(scores, gt)
+    S = _without_ignored(scores, gt, copy=False)  # scores: already this call's copy
     _gt.warn_if_tied(S)
     valid = ~np.isnan(S)
     return S[valid], gt.to_matrix()[valid], gt.n_hard
@@ -238,12 +240,13 @@ def _single_match_matrix(scores, gt):
     """Every query's best candidate, correct when every database frame tied at its score
     is a hard positive (pessimistic ties); every query with a hard positive counts in the
     recall, with or without a candidate."""
-    S = _without_ignored(scores, gt)
+    S = _without_ignored(scores, gt, copy=False)  # scores: already this call's copy
     _gt.warn_if_tied(S)
     n_q = len(S)
-    has = ~np.isnan(S).all(axis=1)
-    best = np.full(n_q, np.nan)
-    best[has] = np.nanmax(S[has], axis=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # rows without candidate: NaN
+        best = np.nanmax(S, axis=1)
+    has = ~np.isnan(best)
     n_tied = np.sum(S == best[:, None], axis=1)
     rows, cols = gt._split(gt._hard)
     n_hard_tied = np.bincount(rows[S[rows, cols] == best[rows]], minlength=n_q)
@@ -454,7 +457,7 @@ def recall_at_k(similarity, k=(1, 5, 10), *, tolerance=5, query_places=None,
     n_q, n_db = S.shape
     gt = _gt.resolve(n_q, n_db, ground_truth, ground_truth_soft, tolerance=tolerance,
                      query_places=query_places, database_places=database_places)
-    S = _without_ignored(S, gt)
+    S = _without_ignored(S, gt, copy=False)  # read only here
     _gt.warn_if_tied(S)
     rows, cols = gt._split(gt._hard)
     values = S[rows, cols]

@@ -132,6 +132,7 @@ def test_matrix_and_soft_against_the_slow_reference(seed):
     S, hard, soft = _random_problem(seed)
     S[0, 3] = np.nan
     S[2, :5] = S[2].max() + 1  # a tie at the best: pessimistic
+    before = S.copy()
     for sft in (None, soft):
         c = precision_recall(S, ground_truth=hard, ground_truth_soft=sft)
         P, R = ref_single(S, hard, sft)
@@ -144,6 +145,7 @@ def test_matrix_and_soft_against_the_slow_reference(seed):
         for k in (1, 2, 5):
             assert recall_at_k(S, k, ground_truth=hard, ground_truth_soft=sft) == \
                 pytest.approx(ref_recall_at_k(S, hard, k, sft))
+    np.testing.assert_array_equal(S, before)  # nothing the user passed is modified
 
 
 @pytest.mark.parametrize("seed", range(3))
