@@ -12,6 +12,9 @@ import numpy as np
 
 #: pictures of small frames are enlarged (nearest neighbour) to about this many pixels wide
 _DISPLAY_WIDTH = 320
+#: no side of a frame's picture is longer than this: larger frames are shrunk (and small
+#: ones enlarged no further), so a picture stays small whatever the frames
+_DISPLAY_MAX = 640
 
 
 def encode_png(rgb):
@@ -31,10 +34,29 @@ def png_html(png, alt=""):
     return f'<img src="data:image/png;base64,{data}" alt="{html.escape(alt)}">'
 
 
+def _resample(array, height, width):
+    """``array`` resampled (nearest) to ``height`` x ``width`` by index arithmetic (works
+    for any dtype: labels as well as pixels)."""
+    rows = (np.arange(height) * array.shape[0]) // height
+    cols = (np.arange(width) * array.shape[1]) // width
+    return array[rows][:, cols]
+
+
 def enlarge(rgb, labels=None):
-    """Small frames enlarged by a whole factor (nearest), so that a notebook shows them at
-    about ``_DISPLAY_WIDTH`` pixels; the label map the same way."""
-    factor = max(1, _DISPLAY_WIDTH // max(1, rgb.shape[1]))
+    """A frame fitted for a notebook's picture, and the label map the same way: small
+    frames enlarged by a whole factor (nearest) to about ``_DISPLAY_WIDTH`` pixels wide,
+    neither side beyond ``_DISPLAY_MAX``; large frames shrunk (nearest) so that the longer
+    side is ``_DISPLAY_MAX``. The work is bounded by the picture's size, not the frame's."""
+    rgb = np.asarray(rgb)
+    h, w = max(1, rgb.shape[0]), max(1, rgb.shape[1])
+    if max(h, w) > _DISPLAY_MAX:
+        scale = _DISPLAY_MAX / max(h, w)
+        size = max(1, round(h * scale)), max(1, round(w * scale))
+        rgb = _resample(rgb, *size)
+        if labels is not None:
+            labels = _resample(np.asarray(labels), *size)
+        return rgb, labels
+    factor = max(1, min(_DISPLAY_WIDTH // w, _DISPLAY_MAX // h))
     if factor > 1:
         rgb = np.repeat(np.repeat(rgb, factor, axis=0), factor, axis=1)
         if labels is not None:

@@ -11,7 +11,8 @@ def image_grid(rows, col_labels=None, row_labels=None, gap=4, background=255):
     ----------
     rows : list of list of ndarray
         ``rows[i][j]`` is the image in row ``i``, column ``j`` (uint8 RGB, any sizes; each
-        cell is as large as the largest image).
+        cell is as large as the largest image). No image at all gives a small picture
+        saying "empty".
     col_labels, row_labels : list of str, optional
     gap : int, default=4
         Pixels between cells.
@@ -28,12 +29,18 @@ def image_grid(rows, col_labels=None, row_labels=None, gap=4, background=255):
     >>> image_grid([[tile, tile], [tile, tile]], col_labels=["a", "b"]).shape[2]
     3
     """
+    rows = [list(row) for row in rows]
+    if not any(rows):  # an empty sequence or dataset: a picture that says so
+        out = np.full((40, 160, 3), background, np.uint8)
+        cv2.putText(out, "empty", (50, 26), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1,
+                    cv2.LINE_AA)
+        return out
     ch = max(im.shape[0] for row in rows for im in row)
     cw = max(im.shape[1] for row in rows for im in row)
     ncols = max(len(row) for row in rows)
     scale = max(0.35, min(1.0, cw / 400))
     text_h = int(22 * scale) + 6 if col_labels else 0
-    text_w = int(9 * scale * max((len(s) for s in row_labels), default=0)) + 8 if row_labels else 0
+    text_w = int(9 * scale * max((len(str(s)) for s in row_labels), default=0)) + 8 if row_labels else 0
     H = text_h + len(rows) * (ch + gap) + gap
     W = text_w + ncols * (cw + gap) + gap
     out = np.full((H, W, 3), background, np.uint8)

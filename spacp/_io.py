@@ -1,6 +1,7 @@
 """Reading and writing images and files: atomic writes, errors that name the file."""
 
 import contextlib
+import hashlib
 import json
 import os
 import re
@@ -67,7 +68,7 @@ def atomic_path(path):
     path = Path(path)
     check_file_path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=_TMP_PREFIX, suffix=f"-{path.name}{_TMP_SUFFIX}",
+    fd, tmp = tempfile.mkstemp(prefix=_TMP_PREFIX, suffix=f"-{_short(path.name)}{_TMP_SUFFIX}",
                                dir=path.parent)
     os.close(fd)
     try:
@@ -79,6 +80,26 @@ def atomic_path(path):
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+#: the longest file name (in bytes) of the common file systems; a temporary name stays below
+_NAME_MAX = 255
+#: the bytes a temporary name adds to (its part of) the name: prefix, 8 random, "-", suffix
+_TMP_EXTRA = len(_TMP_PREFIX) + 8 + 1 + len(_TMP_SUFFIX)
+
+
+def _short(name):
+    """``name``, cut (at a character boundary) so that the temporary name built from it
+    fits in ``_NAME_MAX`` bytes: a file name of 255 bytes can still be written."""
+    room = _NAME_MAX - _TMP_EXTRA
+    if len(os.fsencode(name)) <= room:
+        return name
+    out = ""
+    for ch in name:
+        if len(os.fsencode(out + ch)) > room:
+            break
+        out += ch
+    return out or "x"
 
 
 def _umask():
@@ -107,49 +128,190 @@ def remove_stale_temporaries(folder):
 CACHE_MARK = ".spacp-cache.json"
 
 
+def _identity(path):
+    """``[device, inode]`` of a folder: what a copy of it (or a mark copied into another
+    folder) does not share."""
+    st = os.stat(path)
+    return [int(st.st_dev), int(st.st_ino)]
+
+
+def _own_mark(path):
+    """The mark of ``path`` if it proves the folder a cache of spacp's (written by
+    :func:`claim_cache_folder` for this very folder), else None; also whether a mark is
+    there at all."""
+    mark = path / CACHE_MARK
+    if not mark.is_file():
+        return None, False
+    try:
+        content = json.loads(mark.read_text())
+    except (OSError, ValueError):
+        return None, True
+    if (not isinstance(content, dict) or content.get("spacp_cache") is not True
+            or content.get("folder") != _identity(path)):
+        return None, True  # forged, edited, or copied here from another folder
+    return content, True
+
+
 def claim_cache_folder(path):
     """Make ``path`` a cache folder of spacp's, or refuse: returns the folder.
 
     A missing folder is created and marked as created by spacp; an empty one is marked as
     used by spacp; one that carries spacp's mark already (an interrupted run) is reused.
-    A non-empty folder without the mark is refused: it is somebody else's, and spacp will
-    neither fill it nor, later, remove anything from it.
+    The mark records the folder's identity (device and inode), so a mark copied into
+    another folder, or written by hand, proves nothing: such a folder is refused, as is a
+    non-empty folder without the mark. It is somebody else's, and spacp will neither fill
+    it nor, later, remove anything from it.
     """
     path = Path(path)
     mark = path / CACHE_MARK
     check_folder_path(path, "cache")
-    if mark.is_file():
+    own, marked = _own_mark(path) if path.is_dir() else (None, False)
+    if own is not None:
         return path
+    if marked:
+        raise ValueError(f"cache folder {path} holds a {CACHE_MARK} that spacp did not write "
+                         "for this folder (copied from another folder, or edited); spacp "
+                         "uses and cleans only caches it created: give an empty or new folder")
     created = not path.exists()
     if not created and any(path.iterdir()):
         raise ValueError(f"cache folder {path} is not empty and is not a spacp cache (no "
                          f"{CACHE_MARK} in it); give an empty or new folder")
     path.mkdir(parents=True, exist_ok=True)
-    write_bytes_atomic(mark, json.dumps({"spacp_cache": True, "created": created}).encode())
+    write_bytes_atomic(mark, json.dumps({"spacp_cache": True, "created": created,
+                                         "folder": _identity(path)}).encode())
     return path
 
 
 def release_cache_folder(path):
     """Remove what spacp put into a cache folder claimed by :func:`claim_cache_folder`: its
-    mark and the cache entries (``joblib/`` and joblib's ``.gitignore``); the folder itself only if spacp created it
-    and nothing else is in it. Anything else in the folder stays."""
+    mark and the cache entries (``joblib/`` and joblib's ``.gitignore``); the folder itself
+    only if spacp created it and nothing else is in it. Anything else in the folder stays,
+    and a folder whose mark does not prove it spacp's (see :func:`claim_cache_folder`)
+    is left as it is."""
     path = Path(path)
-    mark = path / CACHE_MARK
-    if not mark.is_file():
+    own, _ = _own_mark(path) if path.is_dir() else (None, False)
+    if own is None:
         return
-    try:
-        created = bool(json.loads(mark.read_text()).get("created"))
-    except (OSError, ValueError):
-        created = False
+    created = bool(own.get("created"))
     shutil.rmtree(path / "joblib", ignore_errors=True)
     ignore = path / ".gitignore"  # joblib's own, if it wrote one
     with contextlib.suppress(OSError):
         if ignore.read_text().startswith("# Created by joblib"):
             ignore.unlink()
-    mark.unlink()
+    (path / CACHE_MARK).unlink()
     if created:
         with contextlib.suppress(OSError):
             path.rmdir()  # only if empty
+
+
+def check_writable(path):
+    """A clear error, before any work, when the file ``path`` cannot be created: it is a
+    folder, an ancestor is a file, or the nearest existing folder does not take new files
+    (tried with a temporary file of spacp's, removed at once)."""
+    path = Path(path)
+    check_file_path(path)
+    folder = next((p for p in path.absolute().parents if p.exists()), None)
+    if folder is None:
+        return
+    try:
+        fd, probe = tempfile.mkstemp(prefix=_TMP_PREFIX, suffix=f"-probe{_TMP_SUFFIX}",
+                                     dir=folder)
+    except OSError as exc:
+        raise ValueError(f"cannot write {path}: {folder} does not take new files "
+                         f"({exc.strerror or exc})") from None
+    os.close(fd)
+    os.unlink(probe)
+
+
+class FolderInUseError(ValueError):
+    """Another process of spacp is writing into the folder."""
+
+
+#: the lock file of a folder that a run of spacp writes into (held for the whole run)
+LOCK_NAME = ".spacp-lock"
+
+
+@contextlib.contextmanager
+def folder_lock(folder, what="folder"):
+    """Hold the lock of ``folder`` (created if missing) for the ``with`` block, or raise
+    :class:`FolderInUseError` at once if another process holds it.
+
+    An operating-system lock (``fcntl.flock``) on ``folder/.spacp-lock``: released by the
+    system when the process ends, however it ends, so a killed run never blocks the next.
+    Without ``fcntl``, the lock file is created exclusively and holds the process id; a
+    file whose process is gone is taken over. The lock file is removed on leaving.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    lock = folder / LOCK_NAME
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        fcntl = None
+    if fcntl is None:  # pragma: no cover
+        with _pid_lock(lock, folder, what):
+            yield
+        return
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = _read_pid(fd)
+            os.close(fd)
+            raise FolderInUseError(
+                f"{what} {folder} is in use by another spacp run"
+                f"{f' (process {holder})' if holder else ''}; wait for it to finish, or "
+                "write into another folder") from None
+        try:  # the file may have been removed by the run that held it before: retry
+            same = os.path.samestat(os.fstat(fd), os.stat(lock))
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        os.ftruncate(fd, 0)
+        os.write(fd, str(os.getpid()).encode())
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(lock)
+        os.close(fd)
+
+
+def _read_pid(fd):
+    with contextlib.suppress(OSError, ValueError):
+        return int(os.pread(fd, 32, 0).decode().strip() or 0) or None
+    return None
+
+
+@contextlib.contextmanager
+def _pid_lock(lock, folder, what):  # pragma: no cover - platforms without fcntl
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_WRONLY | os.O_CREAT | os.O_EXCL)
+            break
+        except FileExistsError:
+            try:
+                pid = int(lock.read_text().strip())
+                os.kill(pid, 0)
+            except (OSError, ValueError):  # its process is gone: a killed run's
+                with contextlib.suppress(OSError):
+                    lock.unlink()
+                continue
+            raise FolderInUseError(f"{what} {folder} is in use by another spacp run (process "
+                                   f"{pid}); wait for it to finish, or write into another "
+                                   "folder") from None
+    else:
+        raise FolderInUseError(f"{what} {folder} is in use by another spacp run")
+    os.write(fd, str(os.getpid()).encode())
+    os.close(fd)
+    try:
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            lock.unlink()
 
 
 def write_bytes_atomic(path, data):
@@ -162,7 +324,8 @@ def write_bytes_atomic(path, data):
 
 
 def write_image(path, image):
-    """Write a uint8 (or uint16) RGB or grey image atomically; the suffix chooses the format."""
+    """Write a uint8 (or uint16) RGB or grey image atomically; the suffix chooses the format.
+    Returns the SHA-256 (hex) of the bytes written."""
     path = Path(path)
     image = np.asarray(image)
     if image.ndim == 3 and image.shape[2] == 3:
@@ -170,11 +333,127 @@ def write_image(path, image):
     ok, buf = cv2.imencode(path.suffix or ".png", image)
     if not ok:
         raise ValueError(f"could not encode an image of shape {image.shape} as {path.suffix!r}")
-    write_bytes_atomic(path, buf.tobytes())
+    data = buf.tobytes()
+    write_bytes_atomic(path, data)
+    return hashlib.sha256(data).hexdigest()
+
+
+#: the environment variable that raises (or lowers) the largest image spacp decodes
+MAX_PIXELS_VARIABLE = "SPACP_MAX_IMAGE_PIXELS"
+#: the default of that limit: 100 megapixels, far above any camera's frame (854x480 is
+#: 0.4 megapixels, a 50-megapixel still camera half the limit)
+DEFAULT_MAX_IMAGE_PIXELS = 100_000_000
+
+
+def max_image_pixels():
+    """The largest image (width times height) that spacp decodes or makes:
+    ``SPACP_MAX_IMAGE_PIXELS`` if set, else 100 million."""
+    text = os.environ.get(MAX_PIXELS_VARIABLE)
+    if text is None or not text.strip():
+        return DEFAULT_MAX_IMAGE_PIXELS
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise ValueError(f"the environment variable {MAX_PIXELS_VARIABLE} must be a positive "
+                         f"number of pixels, got {text!r}")
+    return value
+
+
+def check_image_pixels(width, height, what):
+    """A ValueError naming ``what`` if a ``width`` x ``height`` image exceeds the limit."""
+    limit = max_image_pixels()
+    if int(width) * int(height) > limit:
+        raise ValueError(
+            f"{what} is {width}x{height} pixels ({int(width) * int(height) / 1e6:.0f} "
+            f"megapixels), above the limit of {limit / 1e6:g} megapixels; set the "
+            f"environment variable {MAX_PIXELS_VARIABLE} to a larger number of pixels to "
+            "allow it")
+
+
+def _jpeg_size(data):
+    """(width, height) of the first frame header of a JPEG, or None."""
+    i, n = 2, len(data)
+    while i + 4 <= n:
+        if data[i] != 0xFF:
+            return None
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill byte
+            i += 1
+            continue
+        if marker in (0x01, 0xD8) or 0xD0 <= marker <= 0xD7:  # no length
+            i += 2
+            continue
+        if marker in (0xD9, 0xDA):  # end of image, start of scan: no frame header before
+            return None
+        length = int.from_bytes(data[i + 2:i + 4], "big")
+        if marker in (0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD,
+                      0xCE, 0xCF):
+            if i + 9 > n:
+                return None
+            return int.from_bytes(data[i + 7:i + 9], "big"), int.from_bytes(data[i + 5:i + 7], "big")
+        if length < 2:
+            return None
+        i += 2 + length
+    return None
+
+
+def _pnm_size(data):
+    tokens, i = [], 2
+    text = bytes(data[:4096])
+    while len(tokens) < 2 and i < len(text):
+        c = text[i:i + 1]
+        if c == b"#":
+            j = text.find(b"\n", i)
+            i = len(text) if j < 0 else j + 1
+        elif c.isspace():
+            i += 1
+        else:
+            j = i
+            while j < len(text) and text[j:j + 1].isdigit():
+                j += 1
+            if j == i:
+                return None
+            tokens.append(int(text[i:j]))
+            i = j
+    return tuple(tokens) if len(tokens) == 2 else None
+
+
+def image_header_size(data):
+    """``(width, height)`` that an image file's header declares, read without decoding
+    (PNG, JPEG, BMP, WebP, PPM/PGM), or None for another or an unreadable header."""
+    head = bytes(data[:64])
+    if head.startswith(b"\x89PNG\r\n\x1a\n") and len(head) >= 24:
+        return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+    if head.startswith(b"\xff\xd8"):
+        return _jpeg_size(bytes(data[:1 << 20]))
+    if head.startswith(b"BM") and len(head) >= 26:
+        return (abs(int.from_bytes(head[18:22], "little", signed=True)),
+                abs(int.from_bytes(head[22:26], "little", signed=True)))
+    if head[:4] == b"RIFF" and head[8:12] == b"WEBP" and len(head) >= 30:
+        kind = head[12:16]
+        if kind == b"VP8X":
+            return (int.from_bytes(head[24:27], "little") + 1,
+                    int.from_bytes(head[27:30], "little") + 1)
+        if kind == b"VP8 ":
+            return (int.from_bytes(head[26:28], "little") & 0x3FFF,
+                    int.from_bytes(head[28:30], "little") & 0x3FFF)
+        if kind == b"VP8L":
+            bits = int.from_bytes(head[21:25], "little")
+            return (bits & 0x3FFF) + 1, ((bits >> 14) & 0x3FFF) + 1
+    if head[:1] == b"P" and head[1:2] in (b"2", b"3", b"5", b"6"):
+        return _pnm_size(data)
+    return None
 
 
 def decode_image(path):
     """Decode an image file to uint8 RGB ``(H, W, 3)``; also return what was converted.
+
+    The size the file's header declares is checked before anything is decoded (PNG,
+    JPEG, BMP, WebP, PPM/PGM): an image of more than ``SPACP_MAX_IMAGE_PIXELS`` pixels
+    (default 100 million) is refused, so that a small file declaring a huge image cannot
+    take the memory and the time of decoding it.
 
     Returns
     -------
@@ -186,16 +465,30 @@ def decode_image(path):
     Raises
     ------
     ImageReadError
-        Naming the file, if it is missing, truncated, corrupt or not an image.
+        Naming the file, if it is missing, truncated, corrupt, not an image, or larger
+        than the limit.
     """
     path = Path(path)
     try:
         data = np.fromfile(path, dtype=np.uint8)
     except OSError as exc:
         raise ImageReadError(f"cannot read image file {path}: {exc.strerror or exc}") from None
-    image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    size = image_header_size(data)
+    if size is not None:
+        try:
+            check_image_pixels(*size, f"image file {path}")
+        except ValueError as exc:
+            raise ImageReadError(str(exc)) from None
+    try:
+        image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    except cv2.error as exc:  # OpenCV's own limits and decoder failures
+        lines = str(exc).strip().splitlines() or ["decoder error"]
+        reason = re.sub(r"^OpenCV\([^)]*\)\s*\S+:\d+:\s*error:\s*", "", lines[-1])
+        raise ImageReadError(f"cannot decode image file {path}: {reason}") from None
     if image is None:
         raise ImageReadError(f"cannot decode image file {path}: truncated, corrupt or not an image")
+    if image.ndim not in (2, 3) or min(image.shape[:2]) < 1:
+        raise ImageReadError(f"cannot decode image file {path}: an image of shape {image.shape}")
     notes = []
     if image.dtype == np.uint16:
         image = to_uint8(image)
@@ -208,6 +501,8 @@ def decode_image(path):
     if image.ndim == 2 or image.shape[2] == 1:
         image = np.repeat(image.reshape(image.shape[0], image.shape[1], 1), 3, axis=2)
         notes.append("grey")
+    elif image.shape[2] != 3:
+        raise ImageReadError(f"image file {path} has {image.shape[2]} channels")
     else:
         image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
     return image, tuple(notes)

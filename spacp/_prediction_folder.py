@@ -1,48 +1,29 @@
 """Predicting a folder of images into another, resumably and with provenance.
 
-The output folder keeps a manifest (``.spacp-predictions.json``): the content hash of the
-model file, the translation mass, and for every prediction the input file it came from
-(name and content hash). A rerun keeps an existing prediction only if the manifest says
-that this model, at this mass, made it from this very input; a file it cannot vouch for
-(another model's prediction, somebody else's image) is refused with an error naming it,
-or replaced when the caller asks to overwrite. The run's entries are recorded (once) before
-any image is written, and images are written atomically: an entry whose image exists is
-done, one without is redone, so a killed run resumes exactly.
+The output folder keeps a manifest (``.spacp-predictions.json``, an
+:class:`~spacp._provenance.OutputRecord`): the content hash of the model file, the
+translation mass, and for every prediction the input file it came from (name and content
+hash) and, once the image is written, the SHA-256 of the image itself. A rerun keeps an
+existing prediction only if the manifest proves that this model, at this mass, made it
+from this very input and that the file is still what was written; a file it cannot vouch
+for (another model's prediction, somebody else's image, one an interrupted
+``--overwrite`` run had not replaced yet) is refused with an error naming it, or replaced
+when the caller asks to overwrite. The whole run holds the folder's lock, so two runs
+never write into one folder at once.
 """
 
-import hashlib
-import json
 import sys
 from collections import defaultdict
 from pathlib import Path
 
-from ._io import check_folder_path, remove_stale_temporaries, write_bytes_atomic, write_image
+from ._io import (IMAGE_SUFFIXES, check_folder_path, folder_lock, remove_stale_temporaries,
+                  write_image)
 from ._progress import Progress
+from ._provenance import OutputRecord, file_sha256
+
+__all__ = ["predict_folder", "file_sha256"]
 
 MANIFEST = ".spacp-predictions.json"
-
-
-def file_sha256(path, block=1 << 20):
-    """The SHA-256 of a file's bytes, as hex."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(block), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
-
-
-def _read_manifest(out_dir):
-    path = out_dir / MANIFEST
-    if not path.is_file():
-        return None
-    try:
-        manifest = json.loads(path.read_text())
-        if not isinstance(manifest.get("outputs"), dict):
-            raise ValueError("no outputs")
-        return manifest
-    except (OSError, ValueError, AttributeError) as exc:
-        raise ValueError(f"{path} is not a readable spacp prediction manifest ({exc}); "
-                         "remove it, or predict into another folder") from None
 
 
 def _check_out_dir(out_dir, in_dir):
@@ -65,11 +46,13 @@ def _targets(images, in_dir, out_dir):
 
 
 def predict_folder(model, model_path, in_dir, out_dir, mass=None, n_jobs=None, quiet=False,
-                   batch=16, on_error="raise", overwrite=False):
+                   batch=16, on_error="raise", overwrite=False, only_outputs=False):
     """Predict every image of ``in_dir`` into ``out_dir`` (same stems, PNG).
 
     Predictions this model already made from the same inputs are kept (an interrupted run
     resumes); outputs of anything else are refused, or replaced with ``overwrite``.
+    ``only_outputs``: refuse an ``out_dir`` holding images other than the outputs (a
+    folder that is read back as a sequence).
 
     Returns
     -------
@@ -93,37 +76,62 @@ def predict_folder(model, model_path, in_dir, out_dir, mass=None, n_jobs=None, q
     inputs = [Path(in_dir) / name for name in images.names]
     entries = [{"input": p.name, "input_sha256": file_sha256(p)} for p in inputs]
 
-    manifest = _read_manifest(out_dir) if out_dir.is_dir() else None
-    same_model = manifest is not None and all(manifest.get(k) == v for k, v in provenance.items())
-    known = manifest["outputs"] if same_model else {}
+    created = not out_dir.exists()
+    try:
+        with folder_lock(out_dir, "OUT_DIR"):
+            return _predict_locked(model, images, targets, entries, provenance, out_dir,
+                                   quiet, batch, overwrite, only_outputs)
+    except BaseException:
+        if created:  # refused or failed before anything was written: leave no folder
+            _remove_if_empty(out_dir)
+        raise
+
+
+def _remove_if_empty(folder):
+    try:
+        folder.rmdir()
+    except OSError:
+        pass
+
+
+def _predict_locked(model, images, targets, entries, provenance, out_dir, quiet, batch,
+                    overwrite, only_outputs):
+    record = OutputRecord(out_dir, MANIFEST, provenance, "prediction")
+    if only_outputs:
+        names = {t.name for t in targets}
+        others = sorted(p.name for p in out_dir.iterdir()
+                        if p.is_file() and not p.name.startswith(".")
+                        and p.suffix.lower() in IMAGE_SUFFIXES and p.name not in names)
+        if others:
+            raise ValueError(f"the predictions folder {out_dir} holds images that are not "
+                             f"predictions of these inputs ({others[0]}"
+                             f"{', ...' if len(others) > 1 else ''}); the predictions are "
+                             "read back as a folder: give an empty or new folder")
     todo, foreign = [], []
     for i, target in enumerate(targets):
-        if not target.exists():
-            todo.append(i)
-        elif known.get(target.name) == entries[i]:
-            continue  # this model made it from this input: resume
-        elif overwrite:
+        state = record.status(target, entries[i])
+        if state == "keep":
+            continue  # this model made it from this input, and it is unchanged: resume
+        if state in ("missing", "redo") or overwrite:
             todo.append(i)
         else:
             foreign.append(target)
     if foreign:
-        why = ("made by another model or mass" if manifest is not None and not same_model
+        why = ("made by another model or mass" if record.existed and not record.same
                else "not predicted by spacp from these inputs")
         raise ValueError(f"OUT_DIR {out_dir} already holds {len(foreign)} of the outputs "
                          f"({foreign[0].name}{', ...' if len(foreign) > 1 else ''}), {why}; "
                          "use --overwrite to replace them, or another folder")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    remove_stale_temporaries(out_dir)  # spacp's own, left by a killed run
-    outputs = dict(known)
-    for i in todo:  # recorded first, once: an image on disk is always vouched for, and an
-        outputs[targets[i].name] = entries[i]  # entry without its image is simply redone
-    write_bytes_atomic(out_dir / MANIFEST, json.dumps(
-        dict(provenance, outputs=outputs), indent=1).encode())
+    remove_stale_temporaries(out_dir)  # spacp's own, left by a killed run (none is running)
     with Progress(len(images), "predict", enabled=not quiet) as bar:
         bar.update(len(images) - len(todo))
         for b in range(0, len(todo), batch):
             idx = todo[b:b + batch]
+            record.pending([targets[i] for i in idx], [entries[i] for i in idx])
             for i, image in zip(idx, model.predict(images[idx])):  # errors name the file
-                write_image(targets[i], image)
+                record.done(targets[i], write_image(targets[i], image), entries[i])
+            record.save()  # only now are these images vouched for
             bar.update(len(idx))
+    if not todo and not record.path.exists():
+        record.save()
     return len(todo), len(images) - len(todo), targets

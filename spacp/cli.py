@@ -11,44 +11,97 @@ def _size(text):
     """--size: WIDTHxHEIGHT for every command, as (height, width)."""
     from ._validation import parse_size
 
+    from ._io import check_image_pixels
+
     try:
-        return parse_size(text, "--size")
+        height, width = parse_size(text, "--size")
+        check_image_pixels(width, height, f"--size {text}")
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+    return height, width
 
 
 def _cmd_route(args):
+    from ._io import check_folder_path, folder_lock
+
+    out = Path(args.out)
+    check_folder_path(out, "--out")
+    with folder_lock(out, "--out"):
+        return _route_locked(args, out)
+
+
+def _route_locked(args, out):
+    """``spacp route`` under the lock of ``--out``: each condition folder records what made
+    its frames (the route's size and seed, the condition): a rerun keeps the frames of the
+    same route, redoes (or removes) those spacp made for another, and refuses files that
+    spacp did not make."""
     import numpy as np
 
     from ._imaging import image_grid
-    from ._io import write_image
+    from ._io import remove_stale_temporaries, write_image
     from ._progress import Progress
+    from ._provenance import OutputRecord
     from .datasets import make_route
+    from .datasets.nordland import _RECORD_EVERY, FRAMES_MANIFEST
 
     route = make_route(
         n_frames=args.n_frames, image_size=args.size, conditions=args.conditions,
         random_state=args.seed, lazy=True,
     )
-    out = Path(args.out)
-    written = skipped = 0
+    identity = {"route_size": list(args.size), "route_seed": args.seed}
+    records = {c: OutputRecord(out / c, FRAMES_MANIFEST, dict(identity, condition=c), "frame")
+               for c in route.conditions}
+    montage = out / "montage.png"
+    montage_record = OutputRecord(out, ".spacp-route.json", dict(
+        identity, conditions=list(route.conditions), n_frames=route.n_frames), "route")
+    paths = {c: [out / c / f"{name}.png" for name in route[c].names] for c in route.conditions}
+    states = {}
+    for path, record in [(p, records[c]) for c in route.conditions for p in paths[c]] + [
+            (montage, montage_record)]:
+        states[path] = record.status(path)
+        if states[path] == "foreign":
+            raise ValueError(f"{path} is in the way: a file that spacp did not write for a "
+                             "route (or that changed since); move it away, or give another --out")
+    written = skipped = replaced = 0
     with Progress(route.n_frames, "route", enabled=not args.quiet) as bar:
-        for i in range(route.n_frames):
-            for c in route.conditions:  # frame-major: the conditions share the geometry
-                path = out / c / f"{route[c].names[i]}.png"
-                if path.exists():  # an earlier, interrupted run wrote it
-                    skipped += 1
-                else:
-                    write_image(path, route[c][i])
-                    written += 1
-            bar.update()
+        for c in route.conditions:
+            remove_stale_temporaries(out / c)
+        for b in range(0, route.n_frames, _RECORD_EVERY):
+            block = range(b, min(b + _RECORD_EVERY, route.n_frames))
+            for c in route.conditions:
+                todo = [paths[c][i] for i in block if states[paths[c][i]] != "keep"]
+                if todo:
+                    records[c].pending(todo)
+            for i in block:
+                for c in route.conditions:  # frame-major: the conditions share the geometry
+                    path = paths[c][i]
+                    if states[path] == "keep":  # an earlier, interrupted run wrote it
+                        skipped += 1
+                    else:
+                        records[c].done(path, write_image(path, route[c][i]))
+                        written += 1
+                        replaced += states[path] == "ours"
+                bar.update()
+            for c in route.conditions:
+                records[c].save()
+    for c in route.conditions:  # frames spacp made for another route, beyond this one's
+        record, names = records[c], {p.name for p in paths[c]}
+        if not record.same:
+            for name in [n for n in record.old if n not in names]:
+                if record.status(out / c / name) == "ours":
+                    (out / c / name).unlink()
+                    replaced += 1
     places = np.unique(np.linspace(0, route.n_frames - 1, min(4, route.n_frames)).astype(int))
     grid = image_grid(
         [[route[c][i] for c in route.conditions] for i in places],
         col_labels=list(route.conditions), row_labels=[f"place {i}" for i in places],
     )
-    write_image(out / "montage.png", grid)
+    montage_record.pending([montage])
+    montage_record.done(montage, write_image(montage, grid))
+    montage_record.save()
+    note = f"; replaced {replaced} files of a route with other settings" if replaced else ""
     print(f"wrote {written} frames ({skipped} already there) of {len(route.conditions)} "
-          f"conditions to {out}/<condition>/, and {out / 'montage.png'}")
+          f"conditions to {out}/<condition>/, and {montage}{note}")
     return 0
 
 
@@ -79,6 +132,9 @@ def _fraction_or_count(text):
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number of frames or a fraction, got {text!r}")
+    if not 0 < value < float("inf"):  # inf and nan too
+        raise argparse.ArgumentTypeError(f"expected a positive number of frames or a fraction "
+                                         f"in (0, 1), got {text!r}")
     return int(value) if value >= 1 and value == int(value) else value
 
 
@@ -181,21 +237,24 @@ def _cmd_demo(args):
 
 
 def _cmd_fit(args):
-    from ._io import check_file_path, claim_cache_folder, release_cache_folder
+    from ._io import check_writable, claim_cache_folder, release_cache_folder
     from .datasets import load_aligned
     from .experiments import default_predictor
     from .persistence import save
 
     out = Path(args.output)
     try:
-        check_file_path(out)
+        check_writable(out)
     except ValueError as exc:
         raise ValueError(f"-o: {exc}") from None
+    cache = Path(args.cache) if args.cache else out.with_name(out.name + ".cache")
+    if cache.absolute() == out.absolute() or out.absolute() in cache.absolute().parents:
+        raise ValueError(f"-o {out} and --cache {cache} are the same path (or the cache lies "
+                         "inside the model file's path): give the cache another folder")
     pairs = load_aligned({"--source": args.source, "--target": args.target},
                          on_error=args.on_error)
     X, y = pairs["--source"], pairs["--target"]
     _report_skipped(X, y)
-    cache = Path(args.cache) if args.cache else out.with_name(out.name + ".cache")
     try:
         claim_cache_folder(cache)  # refuses a folder that is not spacp's own
     except ValueError as exc:
@@ -332,19 +391,21 @@ def _cmd_predict(args):
 def _cmd_evaluate(args):
     import json
 
-    from ._io import check_file_path, write_bytes_atomic
+    from ._io import check_writable, write_bytes_atomic
     from .datasets import load_sequence
     from .metrics import aligned_evaluation
 
     if args.out:
         try:
-            check_file_path(args.out)
+            check_writable(args.out)
         except ValueError as exc:
             raise ValueError(f"--out: {exc}") from None
     # the model first: a file of the wrong kind is refused before any work
     args.loaded_model = (_load_predictor(args.model, args.trust_pickle, "spacp evaluate --model")
                          if args.model else None)
     database, queries = load_sequence(args.database), load_sequence(args.queries)
+    if args.model:
+        _check_predictions_folder(args, queries if args.translate == "queries" else database)
     gt = _evaluation_ground_truth(args, database, queries)
     tolerance = 5 if args.tolerance is None else args.tolerance
     if gt is None and len(queries) != len(database):
@@ -440,6 +501,34 @@ def _evaluation_matcher(args, way):
             "fabmap": lambda: FabMap(random_state=args.seed)}[args.matcher]()
 
 
+def _predictions_dir(args):
+    return Path(args.predictions) if args.predictions else Path(
+        (args.out or "evaluation.json") + ".predicted")
+
+
+def _check_predictions_folder(args, source):
+    """Before any work: the predictions folder is not an input, not a file, and holds no
+    images but the predictions of ``source`` (it is read back as a sequence)."""
+    from ._io import IMAGE_SUFFIXES, check_folder_path
+
+    predicted_dir = _predictions_dir(args)
+    check_folder_path(predicted_dir, "--predictions")
+    for name, folder in (("--database", args.database), ("--queries", args.queries)):
+        if predicted_dir.resolve() == Path(folder).resolve():
+            raise ValueError(f"--predictions {predicted_dir} is the {name} folder")
+    if not predicted_dir.is_dir():
+        return
+    names = {Path(n).stem + ".png" for n in source.names}
+    others = sorted(p.name for p in predicted_dir.iterdir()
+                    if p.is_file() and not p.name.startswith(".")
+                    and p.suffix.lower() in IMAGE_SUFFIXES and p.name not in names)
+    if others:
+        raise ValueError(f"--predictions {predicted_dir} holds images that are not predictions "
+                         f"of the inputs ({others[0]}{', ...' if len(others) > 1 else ''}); "
+                         "the predictions are read back as a folder: give an empty or new "
+                         "folder")
+
+
 def _evaluate_prediction(args, matcher, database, queries, way, direct, keep, gt=None,
                          tolerance=5):
     """The folder of ``way`` predicted with the model (reusing this model's earlier
@@ -450,14 +539,13 @@ def _evaluate_prediction(args, matcher, database, queries, way, direct, keep, gt
     from .metrics import aligned_evaluation
 
     source = args.queries if way == "queries" else args.database
-    predicted_dir = Path(args.predictions) if args.predictions else Path(
-        (args.out or "evaluation.json") + ".predicted")
+    predicted_dir = _predictions_dir(args)
     for name, folder in (("--database", args.database), ("--queries", args.queries)):
         if predicted_dir.resolve() == Path(folder).resolve():
             raise ValueError(f"--predictions {predicted_dir} is the {name} folder")
     _, _, targets = predict_folder(args.loaded_model, args.model, source, predicted_dir,
                                    n_jobs=args.n_jobs, quiet=args.quiet,
-                                   overwrite=args.overwrite)
+                                   overwrite=args.overwrite, only_outputs=True)
     predicted = load_sequence(predicted_dir)
     position = {name: i for i, name in enumerate(predicted.names)}
     predicted = predicted[[position[t.name] for t in targets]]  # this run's outputs only
@@ -507,9 +595,12 @@ def _metrics(evaluation):
 
 def _cmd_experiment(args):
     from . import experiments
-    from ._io import atomic_path, write_bytes_atomic
+    from ._io import atomic_path, check_folder_path, check_writable, write_bytes_atomic
     from .datasets import load_aligned
 
+    check_folder_path(args.out, "--out")
+    for suffix in (".json", ".md", ".png"):
+        check_writable(Path(args.out) / f"{args.name}{suffix}")
     if args.data == "nordland":  # the docs' 1,783 pairs, fetched first if missing
         dataset = _demo_data(args)
         if dataset is None:
@@ -787,7 +878,8 @@ def _add_route(sub):
                        description="Render the built-in route: one folder of PNG frames per "
                        "condition, frame i of every condition showing place i, and montage.png.")
     p.add_argument("--out", default="spacp-route", help="output folder (default: spacp-route)")
-    p.add_argument("--n-frames", type=int, default=200, help="frames per condition (default: 200)")
+    p.add_argument("--n-frames", type=_positive, default=200,
+                   help="frames per condition (default: 200)")
     p.add_argument("--size", type=_size, default=(240, 427),
                    help="WIDTHxHEIGHT of the frames (default: 427x240)")
     p.add_argument("--conditions", nargs="+", default=["spring", "summer", "fall", "winter", "night"],
@@ -827,8 +919,15 @@ def main(argv=None):
         print(f"spacp {args.command}: error: {message}", file=sys.stderr)
         return 2
     except OSError as exc:  # a file system's answer: name the path and what to do
+        import errno
+
         where = f"{exc.filename}: " if exc.filename else ""
         what = exc.strerror or str(exc)
+        if exc.errno == errno.ENAMETOOLONG:
+            print(f"spacp {args.command}: error: {where}{what}: the file system does not take "
+                  "a name this long; rename the file (or choose a shorter path)",
+                  file=sys.stderr)
+            return 2
         print(f"spacp {args.command}: error: {where}{what}; check the path, its permissions "
               "and the free space, then run the same command again (finished work is kept)",
               file=sys.stderr)

@@ -68,7 +68,8 @@ def test_rerun_skips_and_resumes(video, tmp_path):
     assert files[0].stat().st_mtime_ns == 1  # untouched: not rewritten
     assert all(files[k].stat().st_mtime_ns == mtimes[files[k]] for k in (1, 2, 3, 5))
     assert _decode(load_sequence(tmp_path)[4]) == 20 and _decode(load_sequence(tmp_path)[9]) == 45
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp files
+    # no temporary files: only the record of what made the frames
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == [".spacp-frames.json"]
 
 
 def test_seeking_gives_the_same_frames(video, tmp_path, monkeypatch):

@@ -248,7 +248,10 @@ def _frame_size(size):
     if isinstance(size, str):
         from .._validation import parse_size  # (_validation imports this package)
 
+        from .._io import check_image_pixels
+
         height, width = parse_size(size)
+        check_image_pixels(width, height, f"size {size!r}")
         return width, height
     try:
         w, h = (int(s) for s in size)
@@ -256,6 +259,9 @@ def _frame_size(size):
         raise ValueError(f"size must be 'WIDTHxHEIGHT' or (width, height), got {size!r}") from None
     if w < 1 or h < 1:
         raise ValueError(f"size must be positive, got {size!r}")
+    from .._io import check_image_pixels
+
+    check_image_pixels(w, h, f"size {size!r}")
     return w, h
 
 
@@ -277,9 +283,17 @@ class _FrameReader:
             raise ValueError(f"the video {video} does not report its frame rate")
         self.n_frames = int(self.cap.get(cv2.CAP_PROP_FRAME_COUNT)) or None
         self.position = 0  # the index of the frame the capture returns next
+        self.last = (None, None)  # the last frame read, and its index
 
     def read(self, j):
-        """Source frame ``j`` (BGR), or None past the end."""
+        """Source frame ``j`` (BGR), or None past the end. Asked again for the frame just
+        read (an output rate above the video's: two output times nearest to one source
+        frame), it returns that frame again, as avconv repeats it."""
+        if j == self.last[0]:
+            return self.last[1]
+        if j < self.position:  # behind: seek back (never the case for increasing times)
+            self.cap.set(cv2.CAP_PROP_POS_FRAMES, j)
+            self.position = j
         if j - self.position > _SEEK_GAP:
             self.cap.set(cv2.CAP_PROP_POS_FRAMES, j)
             self.position = j
@@ -289,6 +303,7 @@ class _FrameReader:
         if not ok or self.position != j:
             return None
         self.position += 1
+        self.last = (j, frame)
         return frame
 
     def close(self):
@@ -366,32 +381,103 @@ def extract_frames(video, out_dir, fps=2.0, start=0.0, duration=None, size=(854,
     video = Path(video)
     if not video.is_file():
         raise FileNotFoundError(f"video file {video} does not exist")
-    reader = _FrameReader(video)
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    files = []
+    from .._io import check_folder_path, folder_lock
+
+    check_folder_path(out_dir, "out_dir")
+    st = video.stat()
+    identity = {"video": video.name, "video_bytes": int(st.st_size),
+                "video_mtime_ns": int(st.st_mtime_ns), "fps": fps, "start": start_s,
+                "end": end_s, "size": None if out_size is None else list(out_size),
+                "pattern": pattern}
+    reader = _FrameReader(video)
     try:
-        for k, t in _frame_times(start_s, end_s, fps):
-            j = int(np.floor(t * reader.fps + 0.5))  # the nearest source frame
-            if reader.n_frames is not None and j >= reader.n_frames:
-                break
-            path = out_dir / pattern.format(k + 1)
-            if not path.exists():  # else written by an earlier run
-                frame = reader.read(j)
-                if frame is None:
-                    break
-                _write_frame(path, frame, out_size)
-            files.append(path)
-            if verbose:
-                print(f"\rextract-frames: {len(files)} frames ({t:.1f} s)", end="", file=sys.stderr)
-        if verbose:
-            print(file=sys.stderr)
+        with folder_lock(out_dir, "out_dir"):
+            files, replaced = _extract_locked(reader, out_dir, identity, start_s, end_s, fps,
+                                              out_size, pattern, verbose)
     finally:
         reader.close()
+    if replaced and verbose:
+        print(f"extract-frames: replaced {replaced} frames of an earlier extraction with "
+              "other settings", file=sys.stderr)
     return files
+
+
+#: the manifest of a folder of extracted (or rendered) frames
+FRAMES_MANIFEST = ".spacp-frames.json"
+#: frames written between two updates of the manifest
+_RECORD_EVERY = 32
+
+
+def _extract_locked(reader, out_dir, identity, start_s, end_s, fps, out_size, pattern,
+                    verbose):
+    """extract_frames under the folder's lock: the frames, and how many files of another
+    extraction (proven spacp's by the manifest) were replaced or removed."""
+    import sys
+
+    from .._io import remove_stale_temporaries, write_image
+    from .._provenance import OutputRecord
+
+    record = OutputRecord(out_dir, FRAMES_MANIFEST, identity, "frame")
+    times = []
+    for k, t in _frame_times(start_s, end_s, fps):
+        j = int(np.floor(t * reader.fps + 0.5))  # the nearest source frame
+        if reader.n_frames is not None and j >= reader.n_frames:
+            break
+        if reader.n_frames is None and end_s is None and k >= 1_000_000:
+            break  # (a video that reports no length and no --duration: bounded)
+        times.append((k, t, j))
+    # every output in the way is checked before any frame is written
+    paths = [out_dir / pattern.format(k + 1) for k, _, _ in times]
+    states = {}
+    for path in paths:
+        if path.exists() or path.is_symlink():
+            states[path] = record.status(path)
+            if states[path] == "foreign":
+                raise ValueError(
+                    f"{path} is in the way: a file that spacp did not extract (or that "
+                    "changed since); move it away, or extract into another folder")
+    remove_stale_temporaries(out_dir)
+    files, batch, replaced = [], [], 0
+
+    def flush():
+        record.save()
+        batch.clear()
+
+    for (k, t, j), path in zip(times, paths):
+        state = states.get(path, "missing")
+        if state != "keep":
+            if not batch:  # the next files to write, recorded before they are written
+                window = paths[len(files):len(files) + _RECORD_EVERY]
+                record.pending([q for q in window if states.get(q, "missing") != "keep"])
+            frame = reader.read(j)
+            if frame is None:
+                break  # the video ends before its reported length
+            record.done(path, _write_frame(path, frame, out_size))
+            replaced += state == "ours"
+            batch.append(path)
+            if len(batch) >= _RECORD_EVERY:
+                flush()
+        files.append(path)
+        if verbose:
+            print(f"\rextract-frames: {len(files)} frames ({t:.1f} s)", end="", file=sys.stderr)
+    if verbose:
+        print(file=sys.stderr)
+    # pending entries that were not written (the video ended early) are dropped
+    names = {p.name for p in files}
+    for name in [n for n, e in record.outputs.items() if "sha256" not in e and n not in names]:
+        record.drop(name)
+    if not record.same:  # frames of an earlier extraction with other settings: spacp's own
+        for name in list(record.old):  # (proven by their hash) and not written now, removed
+            path = out_dir / name
+            if name not in names and record.status(path) == "ours":
+                path.unlink()
+                replaced += 1
+    flush()
+    return files, replaced
 
 
 def _write_frame(path, bgr, out_size):
     if out_size is not None and (bgr.shape[1], bgr.shape[0]) != out_size:
         bgr = cv2.resize(bgr, out_size, interpolation=cv2.INTER_AREA)
-    write_image(path, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+    return write_image(path, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))

@@ -672,9 +672,12 @@ def make_route(
     """
     from .._validation import check_size  # (_validation imports this package)
 
+    from .._io import check_image_pixels
+
     h, w = check_size(image_size, "image_size")
     if h < 8 or w < 8:
         raise ValueError(f"image_size must be at least (8, 8), got {(h, w)}")
+    check_image_pixels(w, h, f"image_size {(h, w)}")
     if isinstance(conditions, str):
         conditions = (conditions,)
     conditions = tuple(conditions)
