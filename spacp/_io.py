@@ -207,9 +207,15 @@ def release_cache_folder(path):
 def check_writable(path):
     """A clear error, before any work, when the file ``path`` cannot be created: it is a
     folder, an ancestor is a file, or the nearest existing folder does not take new files
-    (tried with a temporary file of spacp's, removed at once)."""
+    (tried with a temporary file of spacp's, removed at once), or its name is longer than
+    a file system takes."""
     path = Path(path)
     check_file_path(path)
+    for part in path.parts:
+        if len(os.fsencode(part)) > _NAME_MAX:
+            raise ValueError(f"cannot write {path}: the name {part[:40]}... is "
+                             f"{len(os.fsencode(part))} bytes long, too long for a file system "
+                             f"(at most {_NAME_MAX})")
     folder = next((p for p in path.absolute().parents if p.exists()), None)
     if folder is None:
         return

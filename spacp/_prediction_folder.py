@@ -128,9 +128,11 @@ def _predict_locked(model, images, targets, entries, provenance, out_dir, quiet,
         for b in range(0, len(todo), batch):
             idx = todo[b:b + batch]
             record.pending([targets[i] for i in idx], [entries[i] for i in idx])
-            for i, image in zip(idx, model.predict(images[idx])):  # errors name the file
-                record.done(targets[i], write_image(targets[i], image), entries[i])
-            record.save()  # only now are these images vouched for
+            try:
+                for i, image in zip(idx, model.predict(images[idx])):  # errors name the file
+                    record.done(targets[i], write_image(targets[i], image), entries[i])
+            finally:  # (interrupted too: the images written so far are vouched for)
+                record.save()  # only now are these images vouched for
             bar.update(len(idx))
     if not todo and not record.path.exists():
         record.save()

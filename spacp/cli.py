@@ -72,18 +72,20 @@ def _route_locked(args, out):
                 todo = [paths[c][i] for i in block if states[paths[c][i]] != "keep"]
                 if todo:
                     records[c].pending(todo)
-            for i in block:
-                for c in route.conditions:  # frame-major: the conditions share the geometry
-                    path = paths[c][i]
-                    if states[path] == "keep":  # an earlier, interrupted run wrote it
-                        skipped += 1
-                    else:
-                        records[c].done(path, write_image(path, route[c][i]))
-                        written += 1
-                        replaced += states[path] == "ours"
-                bar.update()
-            for c in route.conditions:
-                records[c].save()
+            try:
+                for i in block:
+                    for c in route.conditions:  # frame-major: the conditions share the geometry
+                        path = paths[c][i]
+                        if states[path] == "keep":  # an earlier, interrupted run wrote it
+                            skipped += 1
+                        else:
+                            records[c].done(path, write_image(path, route[c][i]))
+                            written += 1
+                            replaced += states[path] == "ours"
+                    bar.update()
+            finally:  # (interrupted too: the frames written so far are vouched for)
+                for c in route.conditions:
+                    records[c].save()
     for c in route.conditions:  # frames spacp made for another route, beyond this one's
         record, names = records[c], {p.name for p in paths[c]}
         if not record.same:
@@ -133,8 +135,8 @@ def _fraction_or_count(text):
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number of frames or a fraction, got {text!r}")
     if not 0 < value < float("inf"):  # inf and nan too
-        raise argparse.ArgumentTypeError(f"expected a positive number of frames or a fraction "
-                                         f"in (0, 1), got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected a positive, finite number of frames or "
+                                         f"fraction of them, got {text!r}")
     return int(value) if value >= 1 and value == int(value) else value
 
 

@@ -444,23 +444,28 @@ def _extract_locked(reader, out_dir, identity, start_s, end_s, fps, out_size, pa
         record.save()
         batch.clear()
 
-    for (k, t, j), path in zip(times, paths):
-        state = states.get(path, "missing")
-        if state != "keep":
-            if not batch:  # the next files to write, recorded before they are written
-                window = paths[len(files):len(files) + _RECORD_EVERY]
-                record.pending([q for q in window if states.get(q, "missing") != "keep"])
-            frame = reader.read(j)
-            if frame is None:
-                break  # the video ends before its reported length
-            record.done(path, _write_frame(path, frame, out_size))
-            replaced += state == "ours"
-            batch.append(path)
-            if len(batch) >= _RECORD_EVERY:
-                flush()
-        files.append(path)
-        if verbose:
-            print(f"\rextract-frames: {len(files)} frames ({t:.1f} s)", end="", file=sys.stderr)
+    try:
+        for (k, t, j), path in zip(times, paths):
+            state = states.get(path, "missing")
+            if state != "keep":
+                if not batch:  # the next files to write, recorded before they are written
+                    window = paths[len(files):len(files) + _RECORD_EVERY]
+                    record.pending([q for q in window if states.get(q, "missing") != "keep"])
+                frame = reader.read(j)
+                if frame is None:
+                    break  # the video ends before its reported length
+                record.done(path, _write_frame(path, frame, out_size))
+                replaced += state == "ours"
+                batch.append(path)
+                if len(batch) >= _RECORD_EVERY:
+                    flush()
+            files.append(path)
+            if verbose:
+                print(f"\rextract-frames: {len(files)} frames ({t:.1f} s)", end="",
+                      file=sys.stderr)
+    except BaseException:
+        record.save()  # (interrupted: the frames written so far are vouched for)
+        raise
     if verbose:
         print(file=sys.stderr)
     # pending entries that were not written (the video ended early) are dropped
