@@ -6,6 +6,8 @@ parameter validation), with a message: never an error from inside numpy, numba, 
 joblib.
 """
 
+import os
+import sys
 import traceback
 import warnings
 from pathlib import Path
@@ -29,6 +31,8 @@ SPACP_DIR = str(Path(spacp.__file__).parent)
 #: scikit-learn's own checks: parameter validation and check_is_fitted
 SKLEARN_CHECKS = ("sklearn/utils/_param_validation.py", "sklearn/utils/validation.py")
 N_CASES = 400
+#: random command lines (most are refused within milliseconds; a few succeed)
+N_CLI_CASES = int(os.environ.get("SPACP_FUZZ_CLI_CASES", 120))
 
 DTYPES = [np.uint8, np.uint16, np.int8, np.int32, np.int64, np.float16, np.float32,
           np.float64, bool, np.complex64, object, ">u2", ">f8"]
@@ -282,3 +286,231 @@ def test_every_entry_point_fails_cleanly_or_succeeds(fitted, tmp_path):
     assert not failures, "\n".join(failures[:40]) + f"\n({len(failures)} in all)"
     # the fuzzer reaches both outcomes at every entry (not only refusals)
     assert outcomes["ok"] > 100 and outcomes["refused"] > 100, outcomes
+
+
+# ------------------------------------------------------------------ image files
+def _valid_image_files():
+    """Small valid PNG and JPEG files: grey, RGB, RGBA and 16-bit."""
+    import cv2
+
+    rng = np.random.default_rng(7)
+    rgb = (rng.random((12, 17, 3)) * 255).astype(np.uint8)
+    files = [(".png", rgb), (".png", rgb[:, :, 0]), (".png", np.dstack([rgb, rgb[:, :, :1]])),
+             (".png", (rng.random((9, 11)) * 65535).astype(np.uint16)), (".jpg", rgb),
+             (".jpg", rgb[:, :, 0])]
+    return [(ext, cv2.imencode(ext, im)[1].tobytes()) for ext, im in files]
+
+
+def _declare_size(data, width, height):
+    """``data`` with the width and height of its header replaced (PNG IHDR, JPEG SOF)."""
+    import struct
+
+    data = bytearray(data)
+    if data.startswith(b"\x89PNG"):
+        data[16:24] = struct.pack(">II", width & 0xFFFFFFFF, height & 0xFFFFFFFF)
+    else:
+        sof = max(data.find(b"\xff\xc0"), data.find(b"\xff\xc2"))
+        if sof > 0:
+            data[sof + 5:sof + 9] = struct.pack(">HH", min(height, 65535), min(width, 65535))
+    return bytes(data)
+
+
+def _mutate(rng, data):
+    choice = rng.integers(5)
+    data = bytearray(data)
+    if choice == 0:  # a few random bytes anywhere
+        for pos in rng.integers(0, len(data), int(rng.integers(1, 8))):
+            data[pos] = int(rng.integers(256))
+    elif choice == 1:  # truncated
+        data = data[:int(rng.integers(0, len(data)))]
+    elif choice == 2:  # random junk appended or inserted
+        pos = int(rng.integers(0, len(data)))
+        data[pos:pos] = bytes(rng.integers(0, 256, int(rng.integers(1, 64)), dtype=np.uint8))
+    else:  # a declared size up to 2^31 (log-uniform), maybe with a byte flipped as well
+        w, h = (int(np.exp(rng.uniform(0, np.log(2**31)))) for _ in range(2))
+        data = bytearray(_declare_size(bytes(data), w, h))
+        if choice == 4:
+            data[int(rng.integers(0, len(data)))] ^= 0xFF
+    return bytes(data)
+
+
+def test_mutated_image_files_decode_or_fail_naming_the_file(tmp_path):
+    """Random byte mutations of valid PNG and JPEG files, declared sizes up to 2^31: every
+    file decodes to a uint8 RGB image or raises ImageReadError naming it (never a
+    traceback from OpenCV, never a huge allocation: the header is read first)."""
+    from spacp._io import ImageReadError, decode_image
+
+    rng = np.random.default_rng(21)
+    valid = _valid_image_files()
+    failures, outcomes = [], {"ok": 0, "refused": 0}
+    for case in range(240):
+        ext, data = valid[case % len(valid)]
+        path = tmp_path / f"case{case}{ext}"
+        path.write_bytes(_mutate(rng, data))
+        try:
+            image, _ = decode_image(path)
+            assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
+            outcomes["ok"] += 1
+        except ImageReadError as exc:
+            outcomes["refused"] += 1
+            if str(path) not in str(exc):
+                failures.append(f"case {case}: the error does not name the file: {exc}")
+        except Exception as exc:  # noqa: BLE001 - the point of the test
+            failures.append(f"case {case}: {type(exc).__name__}: {str(exc)[:200]}")
+        path.unlink()
+    assert not failures, "\n".join(failures[:20])
+    assert outcomes["ok"] > 20 and outcomes["refused"] > 60, outcomes
+
+
+# ------------------------------------------------------------------ the command line
+@pytest.fixture(scope="module")
+def cli_files(tmp_path_factory, fitted):
+    """What random command lines point at: a tiny route, a model, a video, junk."""
+    import cv2
+
+    from spacp._io import write_image
+    from spacp.datasets import make_route
+
+    root = tmp_path_factory.mktemp("cli")
+    route = make_route(n_frames=6, image_size=(24, 32), conditions=("summer", "winter"),
+                       random_state=0)
+    for c in route.conditions:
+        for i, im in enumerate(route[c]):
+            write_image(root / "route" / c / f"{i:03d}.png", im)
+    (root / "empty").mkdir()
+    (root / "text.txt").write_text("not an image")
+    (root / "notes").mkdir()
+    (root / "notes" / "a.png").write_bytes(b"not a png")
+    writer = cv2.VideoWriter(str(root / "v.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 5, (32, 24))
+    for i in range(10):
+        writer.write(np.full((24, 32, 3), 20 * i, np.uint8))
+    writer.release()
+    return {"root": root, "model": fitted["model"]}
+
+
+_JUNK_ARGS = ["", "-1", "0", "nan", "inf", "-inf", "1e400", "x", "1x", "0x0", "99999999999999999999",
+              "--", "-", "é", "a" * 300, "1.5", "3x2"]
+
+
+def _cli_argv(rng, files, out):
+    """A random argument vector: a command (or junk), its options with plausible or junk
+    values, paths that exist, are missing, are files or folders of the wrong kind."""
+    root = files["root"]
+    paths = [root / "route" / "summer", root / "route" / "winter", root / "route", root / "empty",
+             root / "text.txt", root / "notes", root / "missing", files["model"], root / "v.avi"]
+
+    def path():
+        return str(paths[rng.integers(len(paths))]) if rng.random() < 0.8 else \
+            _JUNK_ARGS[rng.integers(len(_JUNK_ARGS))]
+
+    def pick(options):
+        if rng.random() < 0.9:
+            return str(options[rng.integers(len(options))])
+        return _JUNK_ARGS[rng.integers(len(_JUNK_ARGS))]
+
+    small = {"--size": ["32x24", "48x32", "24x32", "8x8", "100000x100000"],
+             "--n-frames": [4, 6, 8], "--seed": [0, 1, -1], "--n-jobs": [1, -1, 0, None],
+             "--train": [0.5, 3, 0.25, 7, 0], "--gap": [0, 1, -1], "--ds": [2, 4, 10],
+             "--tolerance": [0, 2, -1], "--fps": [1, 2, 0.5, 0, 1e6],
+             "--start": ["0", "1", "00:00:01", "99"], "--duration": ["1", "2", "0"],
+             "--mass": ["wta", "0.5", "1", "2", "0"], "--n-words": [4, 8, 0],
+             "--n-superpixels": [8, 12, 0], "--source": ["summer", "winter", "autumn"],
+             "--target": ["winter", "summer"], "--translate": ["database", "queries", "both"],
+             "--matcher": ["seqslam", "brief-gist", "fabmap"], "--on-error": ["raise", "skip"],
+             "--enhance": ["predicted", "database", "both"],
+             "--conditions": ["summer", "winter", "night"]}
+    flags = {"predict": ["--overwrite"], "evaluate": ["--overwrite", "--moving-only"],
+             "fit": ["--keep-cache"]}
+    commands = {
+        "route": ([], ["--out", "--n-frames", "--size", "--conditions", "--seed"]),
+        "extract-frames": (["video", "out"], ["--fps", "--start", "--duration", "--size"]),
+        "predict": (["model", "in", "out"], ["--mass", "--n-jobs", "--on-error"]),
+        "evaluate": ([], ["--database", "--queries", "--model", "--matcher", "--ds",
+                          "--tolerance", "--translate", "--enhance", "--out", "--predictions"]),
+        "fit": ([], ["--source", "--target", "-o", "--n-words", "--n-superpixels", "--mass",
+                     "--cache", "--on-error"]),
+        "experiment": (["name"], ["--data", "--out", "--train", "--gap", "--source", "--target",
+                                  "--translate"]),
+        "demo": ([], ["--data", "--out", "--train", "--n-frames", "--size", "--source",
+                      "--target"]),
+    }
+    if rng.random() < 0.04:
+        return [_JUNK_ARGS[rng.integers(len(_JUNK_ARGS))]]
+    name = list(commands)[rng.integers(len(commands))]
+    positional, options = commands[name]
+    argv = [name]
+    for kind in positional:
+        if rng.random() < 0.1:
+            continue  # a missing argument
+        if kind == "out":
+            argv.append(str(out))
+        elif kind == "name":
+            argv.append(pick(["season-pairs", "brief-gist-variants", "nope"]))
+        else:
+            argv.append(path())
+    required = {"--database", "--queries", "--source", "--target", "-o", "--data", "--out"}
+    for option in options:
+        if rng.random() < (0.08 if option in required and name != "demo" else 0.5):
+            continue
+        if option in ("--out", "-o", "--cache", "--predictions"):
+            argv += [option, str(out / option.strip("-")) if rng.random() < 0.7 else path()]
+        elif option in ("--database", "--queries", "--model", "--data") or option in (
+                "--source", "--target") and name == "fit":
+            argv += [option, path() if option != "--model" else str(files["model"])]
+        else:
+            argv += [option, pick(small[option])]
+    # the heavy commands need a small workload to succeed within seconds
+    if name == "demo":
+        argv += ["--n-frames", "8", "--size", "32x24"]
+    if name == "route":
+        argv += ["--n-frames", pick([2, 3]), "--size", "32x24"]
+    argv += [f for f in flags.get(name, []) if rng.random() < 0.3]
+    if rng.random() < 0.03:
+        argv.append("--bogus")
+    return argv + ["--quiet"]
+
+
+def test_random_command_lines_exit_0_or_2_with_a_one_line_error(cli_files, tmp_path,
+                                                                monkeypatch):
+    """Random argument vectors for every command: each exits 0, or 2 with one line that
+    says what is wrong (argparse's usage lines may come before it), never a traceback."""
+    import contextlib
+    import io
+
+    from spacp.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    rng = np.random.default_rng(int(os.environ.get("SPACP_FUZZ_SEED", 2121)))
+    failures, codes = [], {}
+    for case in range(N_CLI_CASES):
+        out = tmp_path / f"out{case}"
+        argv = _cli_argv(rng, cli_files, out)
+        if os.environ.get("SPACP_FUZZ_VERBOSE"):
+            print(argv, file=sys.__stderr__)
+        stdout, stderr = io.StringIO(), io.StringIO()
+        try:
+            with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr), \
+                    warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                try:
+                    code = main(argv)
+                except SystemExit as exc:  # argparse: --help, --version, usage errors
+                    code = exc.code
+        except Exception as exc:  # noqa: BLE001 - the point of the test
+            failures.append(f"{argv}: {type(exc).__name__}: {str(exc)[:200]}")
+            continue
+        codes[code] = codes.get(code, 0) + 1
+        err = stderr.getvalue()
+        lines = [line for line in err.splitlines() if line.strip()]
+        if code not in (0, 2):
+            failures.append(f"{argv}: exit {code}: {err[-300:]}")
+        elif "Traceback" in err:
+            failures.append(f"{argv}: a traceback: {err[-300:]}")
+        elif code == 2:
+            errors = [line for line in lines if ": error: " in line]
+            if len(errors) != 1 or lines[-1] != errors[0]:
+                failures.append(f"{argv}: not one closing error line: {err[-300:]!r}")
+            elif os.environ.get("SPACP_FUZZ_VERBOSE"):
+                print("   ", errors[0][:160], file=sys.__stderr__)
+    assert not failures, "\n".join(failures[:20]) + f"\n({len(failures)} in all)"
+    assert codes.get(0, 0) >= 3 and codes.get(2, 0) >= 30, codes

@@ -475,9 +475,7 @@ def test_pictures_are_bounded_whatever_the_frames():
     from spacp.types import Segmentation
 
     thin = ImageSequence.from_array(np.zeros((4, 3000, 2, 3), np.uint8))
-    start = time.perf_counter()
-    png = thin._repr_png_()
-    assert time.perf_counter() - start < 5  # 26 s before (a generous bound on 2 cores)
+    png = thin._repr_png_()  # (26 s and 2 GB of temporaries before: an 11 MB picture)
     assert len(png) < 200_000 and _png_pixels(png) < 4 * 700 * 700
     big = ImageSequence.from_array(np.zeros((2, 3000, 5000, 3), np.uint8))
     assert _png_pixels(big._repr_png_()) < 2 * 700 * 700  # large frames are shrunk

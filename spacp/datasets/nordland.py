@@ -392,6 +392,10 @@ def extract_frames(video, out_dir, fps=2.0, start=0.0, duration=None, size=(854,
                 "pattern": pattern}
     reader = _FrameReader(video)
     try:
+        if fps > _MAX_OVERSAMPLING * reader.fps:
+            raise ValueError(f"fps={fps:g} is more than {_MAX_OVERSAMPLING} times the video's "
+                             f"{reader.fps:g} frames a second: every source frame would be written "
+                             f"{fps / reader.fps:.0f} times")
         with folder_lock(out_dir, "out_dir"):
             files, replaced = _extract_locked(reader, out_dir, identity, start_s, end_s, fps,
                                               out_size, pattern, verbose)
@@ -405,6 +409,8 @@ def extract_frames(video, out_dir, fps=2.0, start=0.0, duration=None, size=(854,
 
 #: the manifest of a folder of extracted (or rendered) frames
 FRAMES_MANIFEST = ".spacp-frames.json"
+#: the largest output rate, in multiples of the video's (above, frames would only repeat)
+_MAX_OVERSAMPLING = 100
 #: frames written between two updates of the manifest
 _RECORD_EVERY = 32
 

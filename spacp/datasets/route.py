@@ -596,9 +596,13 @@ def _check_seed(random_state):
     )
 
 
+#: the longest route make_route renders (139 hours of a ride at 2 frames a second)
+MAX_ROUTE_FRAMES = 1_000_000
+
+
 @validate_params(
     {
-        "n_frames": [Interval(numbers.Integral, 1, None, closed="left")],
+        "n_frames": [Interval(numbers.Integral, 1, MAX_ROUTE_FRAMES, closed="both")],
         "image_size": [tuple, list],
         "conditions": [str, tuple, list],
         "step": [Interval(numbers.Real, 0, None, closed="neither")],
@@ -609,6 +613,7 @@ def _check_seed(random_state):
     },
     prefer_skip_nested_validation=True,
 )
+
 def make_route(
     n_frames=200,
     image_size=(120, 214),
@@ -670,9 +675,8 @@ def make_route(
     >>> summer.shape, bool((summer != winter).any())
     ((48, 85, 3), True)
     """
-    from .._validation import check_size  # (_validation imports this package)
-
     from .._io import check_image_pixels
+    from .._validation import check_size  # (_validation imports this package)
 
     h, w = check_size(image_size, "image_size")
     if h < 8 or w < 8:
