@@ -330,8 +330,13 @@ def write_bytes_atomic(path, data):
 
 
 def write_image(path, image):
-    """Write a uint8 (or uint16) RGB or grey image atomically; the suffix chooses the format.
-    Returns the SHA-256 (hex) of the bytes written."""
+    """Write a uint8 (or uint16) RGB or grey image atomically; the suffix chooses the format."""
+    write_image_hashed(path, image)
+
+
+def write_image_hashed(path, image):
+    """:func:`write_image`, returning the SHA-256 (hex) of the bytes written (what a
+    manifest records to prove the file spacp's)."""
     path = Path(path)
     image = np.asarray(image)
     if image.ndim == 3 and image.shape[2] == 3:

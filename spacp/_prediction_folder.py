@@ -17,7 +17,7 @@ from collections import defaultdict
 from pathlib import Path
 
 from ._io import (IMAGE_SUFFIXES, check_folder_path, folder_lock, remove_stale_temporaries,
-                  write_image)
+                  write_image_hashed)
 from ._progress import Progress
 from ._provenance import OutputRecord, file_sha256
 
@@ -130,7 +130,7 @@ def _predict_locked(model, images, targets, entries, provenance, out_dir, quiet,
             record.pending([targets[i] for i in idx], [entries[i] for i in idx])
             try:
                 for i, image in zip(idx, model.predict(images[idx])):  # errors name the file
-                    record.done(targets[i], write_image(targets[i], image), entries[i])
+                    record.done(targets[i], write_image_hashed(targets[i], image), entries[i])
             finally:  # (interrupted too: the images written so far are vouched for)
                 record.save()  # only now are these images vouched for
             bar.update(len(idx))

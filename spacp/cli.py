@@ -38,7 +38,7 @@ def _route_locked(args, out):
     import numpy as np
 
     from ._imaging import image_grid
-    from ._io import remove_stale_temporaries, write_image
+    from ._io import remove_stale_temporaries, write_image_hashed
     from ._progress import Progress
     from ._provenance import OutputRecord
     from .datasets import make_route
@@ -79,7 +79,7 @@ def _route_locked(args, out):
                         if states[path] == "keep":  # an earlier, interrupted run wrote it
                             skipped += 1
                         else:
-                            records[c].done(path, write_image(path, route[c][i]))
+                            records[c].done(path, write_image_hashed(path, route[c][i]))
                             written += 1
                             replaced += states[path] == "ours"
                     bar.update()
@@ -99,7 +99,7 @@ def _route_locked(args, out):
         col_labels=list(route.conditions), row_labels=[f"place {i}" for i in places],
     )
     montage_record.pending([montage])
-    montage_record.done(montage, write_image(montage, grid))
+    montage_record.done(montage, write_image_hashed(montage, grid))
     montage_record.save()
     note = f"; replaced {replaced} files of a route with other settings" if replaced else ""
     print(f"wrote {written} frames ({skipped} already there) of {len(route.conditions)} "

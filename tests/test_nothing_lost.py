@@ -81,7 +81,8 @@ class _Interrupt:
     def __init__(self, monkeypatch, k):
         import spacp._prediction_folder as pf
 
-        self.n, self.k, real = 0, k, pf.write_image
+        name = "write_image_hashed" if hasattr(pf, "write_image_hashed") else "write_image"
+        self.n, self.k, real = 0, k, getattr(pf, name)
 
         def write(path, image):
             if self.n == self.k:
@@ -89,8 +90,8 @@ class _Interrupt:
             self.n += 1
             return real(path, image)
 
-        monkeypatch.setattr(pf, "write_image", write)
-        self.undo = lambda: monkeypatch.setattr(pf, "write_image", real)
+        monkeypatch.setattr(pf, name, write)
+        self.undo = lambda: monkeypatch.setattr(pf, name, real)
 
 
 # ------------------------------------------------ 1. a resumed --overwrite run

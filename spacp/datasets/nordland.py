@@ -421,7 +421,7 @@ def _extract_locked(reader, out_dir, identity, start_s, end_s, fps, out_size, pa
     extraction (proven spacp's by the manifest) were replaced or removed."""
     import sys
 
-    from .._io import remove_stale_temporaries, write_image
+    from .._io import remove_stale_temporaries
     from .._provenance import OutputRecord
 
     record = OutputRecord(out_dir, FRAMES_MANIFEST, identity, "frame")
@@ -491,4 +491,6 @@ def _extract_locked(reader, out_dir, identity, start_s, end_s, fps, out_size, pa
 def _write_frame(path, bgr, out_size):
     if out_size is not None and (bgr.shape[1], bgr.shape[0]) != out_size:
         bgr = cv2.resize(bgr, out_size, interpolation=cv2.INTER_AREA)
-    return write_image(path, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+    from .._io import write_image_hashed
+
+    return write_image_hashed(path, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
