@@ -226,7 +226,8 @@ def check_writable(path):
         raise ValueError(f"cannot write {path}: {folder} does not take new files "
                          f"({exc.strerror or exc})") from None
     os.close(fd)
-    os.unlink(probe)
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(probe)
 
 
 class FolderInUseError(ValueError):
@@ -403,7 +404,8 @@ def _jpeg_size(data):
                       0xCE, 0xCF):
             if i + 9 > n:
                 return None
-            return int.from_bytes(data[i + 7:i + 9], "big"), int.from_bytes(data[i + 5:i + 7], "big")
+            width = int.from_bytes(data[i + 7:i + 9], "big")
+            return width, int.from_bytes(data[i + 5:i + 7], "big")
         if length < 2:
             return None
         i += 2 + length
