@@ -222,7 +222,7 @@ def _cmd_demo(args):
     from .demo import run_demo
 
     data = _demo_data(args)
-    if data is None:
+    if data is None and args.data == "nordland":  # the fetch failed (and said why)
         return 2
     res = run_demo(data=data, out=args.out, source=args.source, target=args.target,
                    train=args.train, n_frames=args.n_frames, image_size=args.size,
