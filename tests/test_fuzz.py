@@ -419,8 +419,9 @@ def _cli_argv(rng, files, out):
              "--matcher": ["seqslam", "brief-gist", "fabmap"], "--on-error": ["raise", "skip"],
              "--enhance": ["predicted", "database", "both"],
              "--conditions": ["summer", "winter", "night"]}
-    flags = {"predict": ["--overwrite"], "evaluate": ["--overwrite", "--moving-only"],
-             "fit": ["--keep-cache"]}
+    flags = {"predict": ["--overwrite", "--trust-pickle"],
+             "evaluate": ["--overwrite", "--moving-only", "--trust-pickle"],
+             "fit": ["--keep-cache"], "convert": ["--trust-pickle"]}
     commands = {
         "route": ([], ["--out", "--n-frames", "--size", "--conditions", "--seed"]),
         "extract-frames": (["video", "out"], ["--fps", "--start", "--duration", "--size"]),
@@ -433,7 +434,10 @@ def _cli_argv(rng, files, out):
                                   "--translate"]),
         "demo": ([], ["--data", "--out", "--train", "--n-frames", "--size", "--source",
                       "--target"]),
+        "info": (["model"], []),
+        "convert": (["model", "out"], []),
     }
+    # (spacp fetch downloads: its failures are tested against a local server in test_fetch)
     if rng.random() < 0.04:
         return [_JUNK_ARGS[rng.integers(len(_JUNK_ARGS))]]
     name = list(commands)[rng.integers(len(commands))]
@@ -444,6 +448,8 @@ def _cli_argv(rng, files, out):
             continue  # a missing argument
         if kind == "out":
             argv.append(str(out))
+        elif kind == "model":
+            argv.append(str(files["model"]) if rng.random() < 0.6 else path())
         elif kind == "name":
             argv.append(pick(["season-pairs", "brief-gist-variants", "nope"]))
         else:
@@ -467,7 +473,7 @@ def _cli_argv(rng, files, out):
     argv += [f for f in flags.get(name, []) if rng.random() < 0.3]
     if rng.random() < 0.03:
         argv.append("--bogus")
-    return argv + ["--quiet"]
+    return argv + (["--quiet"] if name not in ("info", "convert") else [])
 
 
 def test_random_command_lines_exit_0_or_2_with_a_one_line_error(cli_files, tmp_path,
