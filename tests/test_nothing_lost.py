@@ -502,7 +502,7 @@ def test_displays_with_odd_contents_do_not_raise():
               Matches(np.array([0, 1]), np.array(["x", None], object)),
               Matches(np.arange(3), np.array([np.nan, 1.0, 2.0]))):
         assert "<b>Matches</b>" in m._repr_html_()
-    assert "index of 3 and score of 1" in Matches([1, 2, 3], [0.5])._repr_html_()
+    assert "index has 3 entries but score 1" in Matches([1, 2, 3], [0.5])._repr_html_()
     curve = PRCurve(np.array([1.0, 0.5]), np.array([0.0, 0.5]), np.array([np.inf, 0.0]))
     for rows in ([{1: None, "ds": None}], [{"max_f": None}], [{0: 1.0}]):
         assert "<table>" in ResultTable("t", rows, [curve])._repr_html_()
