@@ -9,6 +9,8 @@ Every matcher follows one API (:class:`PlaceMatcher`): ``fit(database_images)``,
 from .base import Matches, PlaceMatcher
 from .brief_gist import BriefGist
 from .fabmap import ChowLiuTree, FabMap
+from .online import OnlineMatches, OnlineSeqSLAM
 from .seqslam import SeqSLAM
 
-__all__ = ["BriefGist", "ChowLiuTree", "FabMap", "Matches", "PlaceMatcher", "SeqSLAM"]
+__all__ = ["BriefGist", "ChowLiuTree", "FabMap", "Matches", "OnlineMatches", "OnlineSeqSLAM",
+           "PlaceMatcher", "SeqSLAM"]
