@@ -584,6 +584,9 @@ def build_parser():
     _add_extract_frames(sub)
     _add_fetch(sub)
     _add_model_file_commands(sub)
+    from ._localise import add_parsers as _add_localise  # spacp map, spacp localise
+
+    _add_localise(sub)
     return parser
 
 

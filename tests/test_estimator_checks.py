@@ -27,7 +27,7 @@ from spacp import (
     TranslationDictionary,
 )
 from spacp.datasets import make_route
-from spacp.place_recognition import BriefGist, FabMap, SeqSLAM
+from spacp.place_recognition import BriefGist, FabMap, OnlineSeqSLAM, SeqSLAM
 from spacp.place_recognition.fabmap import ChowLiuTree
 
 _CONTINUOUS = ("its input is binary observations (word present or not); the check fits it "
@@ -75,6 +75,7 @@ def test_chow_liu_tree_on_binary_data_behaves_as_the_left_out_checks_ask():
 IMAGE_ESTIMATORS = [
     SuperpixelSegmenter(n_segments=30), SuperpixelDescriptor(), TranslationDictionary(),
     AppearanceChangePredictor(random_state=0), SeqSLAM(ds=4), BriefGist(), FabMap(random_state=0),
+    OnlineSeqSLAM(ds=4),
 ]
 #: scikit-learn's checks that need no data: the estimator API itself
 API_CHECKS = (

@@ -238,9 +238,9 @@ def test_from_a_fitted_seqslam(route):
 def test_bad_input(route):
     db, queries = route
     online = OnlineSeqSLAM().fit(list(db))
-    with pytest.raises(ValueError, match=r"frame 0 has shape \(16, 64\).*\(32, 64\).*size"):
+    with pytest.raises(ValueError, match=r"frame 0 has shape \(16, 64\).*\(32, 64\) \(a different size"):
         online.update(queries[0][:16])
-    with pytest.raises(ValueError, match=r"frame 0 has shape \(32, 64, 3\).*channels"):
+    with pytest.raises(ValueError, match=r"frame 0 has shape \(32, 64, 3\).*number of channels"):
         online.update(np.repeat(queries[0][..., None], 3, axis=2))
     with pytest.raises(ValueError, match=r"frames\[1\]: frame 0 has shape"):
         online.update_many([queries[0], queries[0][:, :32]])

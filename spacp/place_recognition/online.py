@@ -157,7 +157,7 @@ enhance, n_jobs
     Examples
     --------
     >>> import numpy as np
-    >>> from spacp.place_recognition import OnlineSeqSLAM, SeqSLAM
+    >>> from spacp.place_recognition import OnlineMatches, OnlineSeqSLAM, SeqSLAM
     >>> rng = np.random.default_rng(0)
     >>> frames = rng.integers(0, 256, (40, 32, 64), dtype=np.uint8)
     >>> noisy = np.clip(frames + rng.integers(-20, 20, frames.shape), 0, 255).astype(np.uint8)
@@ -327,10 +327,11 @@ enhance, n_jobs
         frame = check_image(frame, t)
         expected = tuple(int(v) for v in self.frame_shape_)
         if expected and frame.shape != expected:
-            what = "channels" if frame.shape[:2] == expected[:2] else "size"
+            what = ("a different number of channels" if frame.shape[:2] == expected[:2]
+                    else "a different size")
             raise ValueError(f"frame {t} has shape {frame.shape} but the map's frames have "
-                             f"shape {expected} (another {what}): stream frames from the "
-                             "camera the map was made for")
+                             f"shape {expected} ({what}): stream frames from the camera the "
+                             "map was made for")
         return frame
 
     # ------------------------------------------------------------------- one column
