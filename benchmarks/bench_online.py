@@ -61,8 +61,8 @@ def _latency_child(n, threads, frames, queue):
     online.set_params(n_jobs=threads).reset()
     rng = np.random.default_rng(1)
     stream = rng.integers(0, 256, (frames + 30, 32, 64), dtype=np.uint8)
-    rss0 = _rss_mb()
     online.update_many(list(stream[:30]))  # warm-up (compiled kernels from the cache)
+    rss0 = _rss_mb()
     times = []
     for f in stream[30:]:
         t = time.perf_counter()
@@ -88,7 +88,29 @@ def _latency_child(n, threads, frames, queue):
                "p90": 1000 * float(np.percentile(times, 90)),
                "floor_ms": 1000 * float(np.median(floor)),
                "database_mb": R.nbytes / 2**20, "stream_mb": online.stream_nbytes() / 2**20,
-               "rss_growth_mb": _rss_mb() - rss0})
+               "rss_growth_mb": _rss_mb() - rss0, "parts": _parts(online, stream[0])})
+
+
+def _parts(online, frame):
+    """The median ms of a frame's steps: features, differences, enhancement, search."""
+    from spacp.place_recognition import _online_kernels as k
+
+    n = len(online._db)
+    q = online._features_of([frame])[0]
+    sad, col = online._sad[0], online._dd[0]
+    steps = {"features": lambda: online._features_of([frame]),
+             "differences": lambda: online._threads(k.sad_column, n, online._db, q, sad),
+             "enhancement": lambda: online._threads(k.enhance_column, n, sad, 5, col[:n]),
+             "search": lambda: online._search(online._n_decided - 1)}
+    out = {}
+    for name, step in steps.items():
+        times = []
+        for _ in range(15):
+            t = time.perf_counter()
+            step()
+            times.append(time.perf_counter() - t)
+        out[name] = 1000 * float(np.median(times))
+    return out
 
 
 def run_latency(sizes, threads, frames):
@@ -103,12 +125,13 @@ def run_latency(sizes, threads, frames):
             p.join()
             r = rows[-1]
             print(f"  {n} frames, {k} thread(s): {r['ms']:.2f} ms a frame", flush=True)
-    print("\n| database frames | threads | ms a frame (median) | p90 | read the database "
-          "once (floor) | database MB | held for the stream MB | RSS growth over the "
-          "stream MB |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("\n| database frames | threads | ms a frame (median) | p90 | features / "
+          "differences / enhancement / search ms | read the database once (floor) ms | "
+          "database MB | held for the stream MB | RSS growth over the stream MB |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['n']:,} | {r['threads']} | {r['ms']:.2f} | {r['p90']:.2f} | "
+        parts = " / ".join(f"{v:.2f}" for v in r["parts"].values())
+        print(f"| {r['n']:,} | {r['threads']} | {r['ms']:.2f} | {r['p90']:.2f} | {parts} | "
               f"{r['floor_ms']:.2f} | {r['database_mb']:.1f} | {r['stream_mb']:.2f} | "
               f"{r['rss_growth_mb']:+.1f} |")
     return rows
@@ -237,7 +260,9 @@ def run_deployment(data, model_path):
         print(f"| {name} | {f:.4f} | {r1:.4f} | {'' if lib is None else f'{lib:.4f}'} |")
     same = int(np.sum(m_on.index == m_b.index))
     print(f"online (centred) matches identical to the batch's: {same} / {nq}; trailing "
-          f"matches equal to the centred ones: {int(np.sum(trailing.index == m_on.index))}")
+          f"matches equal to the centred ones: {int(np.sum(trailing.index == m_on.index))}, "
+          f"more than 5 frames apart: "
+          f"{int(np.sum(np.abs(trailing.index - m_on.index) > 5))}")
     return rows
 
 

@@ -92,6 +92,20 @@ def test_batches_of_any_size_give_the_same_answers(route):
             np.testing.assert_array_equal(getattr(m, field), getattr(one, field))
 
 
+def test_predict_streams_a_copy(route):
+    db, queries = route
+    online = OnlineSeqSLAM(ds=4, trajectory="trailing").fit(list(db))
+    first = online.update_many(list(queries[:7]))
+    m = online.predict(list(queries))
+    assert online.n_seen_ == 7  # its own stream untouched
+    fresh = _stream(OnlineSeqSLAM(ds=4, trajectory="trailing").fit(list(db)), queries)
+    np.testing.assert_array_equal(m.index, fresh.index)
+    np.testing.assert_array_equal(m.score, fresh.score)
+    rest = OnlineMatches.concatenate([first, _stream(online, queries[7:])])  # goes on
+    assert rest.query.tolist() == list(range(len(queries)))
+    np.testing.assert_array_equal(rest.index, fresh.index)
+
+
 def test_latency_centred_and_along_queries(route):
     db, queries = route
     for enhance, latency in (("database", 5), ("queries", 10), ("both", 10)):

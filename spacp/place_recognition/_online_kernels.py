@@ -76,21 +76,23 @@ def ready_column(col, offset, n_ref):
 def trajectories_column(ring, slots, offs, best, s0, s1):
     """best[s] = min over velocities k of sum_t ring[slots[t], s + offs[k, t]] for the
     starts s0 <= s < s1: the batch's ``trajectories`` for one query, the sums run over t in
-    the same order."""
+    the same order. Starts in blocks of 1,024, so that the ds + 1 columns' rows a block
+    reads stay in cache over the velocities."""
     n_v, n_t = offs.shape
-    m = s1 - s0
-    acc = np.empty(m)
-    b = best[s0:s1]
-    b[:] = np.inf
-    for k in range(n_v):
-        col = ring[slots[0]]
-        o = offs[k, 0]
-        for c in range(m):
-            acc[c] = col[s0 + c + o]
-        for t in range(1, n_t):
-            col = ring[slots[t]]
-            o = offs[k, t]
+    acc = np.empty(min(1024, max(0, s1 - s0)))
+    for b0 in range(s0, s1, 1024):
+        m = min(1024, s1 - b0)
+        b = best[b0:b0 + m]
+        b[:] = np.inf
+        for k in range(n_v):
+            col = ring[slots[0]]
+            o = b0 + offs[k, 0]
             for c in range(m):
-                acc[c] += col[s0 + c + o]
-        for c in range(m):
-            b[c] = min(b[c], acc[c])
+                acc[c] = col[c + o]
+            for t in range(1, n_t):
+                col = ring[slots[t]]
+                o = b0 + offs[k, t]
+                for c in range(m):
+                    acc[c] += col[c + o]
+            for c in range(m):
+                b[c] = min(b[c], acc[c])

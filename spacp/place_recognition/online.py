@@ -22,6 +22,7 @@ from sklearn.utils.validation import check_is_fitted
 from .._parallel import n_threads
 from .._validation import check_image
 from . import _online_kernels as _k
+from .base import Matches
 from .seqslam import SeqSLAM, velocity_offsets
 
 __all__ = ["OnlineMatches", "OnlineSeqSLAM"]
@@ -517,6 +518,24 @@ enhance, n_jobs
         parts.append(self._decide(final=True))
         self._finished = True
         return OnlineMatches.concatenate(parts)
+
+    def match(self, query_features):
+        """:meth:`predict` from precomputed query features: the queries streamed through
+        a fresh copy of this matcher (this one's stream is left as it is), every query's
+        decision gathered into :class:`~spacp.place_recognition.Matches`, so that the
+        evaluation tools (``spacp.metrics.aligned_evaluation``, the scorer) measure the
+        online answer, ``trajectory`` and score included. (``decision_function`` stays
+        the batch's similarity of centred trajectories.)"""
+        import copy
+
+        query_features = self._check_query_features(query_features)
+        if len(query_features) == 0:
+            raise ValueError("no query: a stream of zero frames")
+        stream = copy.copy(self).reset()
+        parts = [stream._add_features(q) for q in query_features]
+        parts.append(stream.finish())
+        m = OnlineMatches.concatenate(parts)
+        return Matches(m.index, m.score)
 
     #: the stream's state, made again by reset(): never saved with the map
     _stream_attributes = ("_ds", "_offs", "_half", "_across", "_lag", "_h", "_pad", "_db",
