@@ -273,6 +273,13 @@ def test_bad_input(route):
         OnlineSeqSLAM(match_window=20).fit(list(db[:15]))
     with pytest.raises(ValueError, match="trajectory"):
         OnlineSeqSLAM(trajectory="causal").fit(list(db))
+    online = OnlineSeqSLAM().fit(list(db))
+    online.update(queries[0])
+    online.set_params(image_size=(16, 32))  # the features would not fit the map's
+    with pytest.raises(ValueError, match="image_size changed since the stream started"):
+        online.update(queries[1])
+    with pytest.raises(ValueError, match="image_size=.*fitted with"):
+        online.reset()
     frozen = db.copy()
     OnlineSeqSLAM().fit(list(db)).update_many(list(db[:12]))
     np.testing.assert_array_equal(db, frozen)  # nothing the user passed is modified

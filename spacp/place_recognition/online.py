@@ -244,7 +244,7 @@ enhance, n_jobs
             raise TypeError(f"from_matcher needs a fitted SeqSLAM, got "
                             f"{type(matcher).__name__}")
         check_is_fitted(matcher, "database_features_")
-        names = SeqSLAM().get_params()
+        names = cls().get_params()
         online = cls(**{k: v for k, v in matcher.get_params().items() if k in names})
         online.set_params(**params)
         online._validate_params()
@@ -310,6 +310,7 @@ enhance, n_jobs
         self._n_enhanced = 0  # enhanced columns in the ring so far (0 .. n_seen_)
         self._n_decided = 0
         self._finished = False
+        self._params = self.get_params()  # the rings are shaped for these
         return self
 
     def stream_nbytes(self):
@@ -351,7 +352,10 @@ enhance, n_jobs
     def _add_features(self, q):
         """One query's features in: its differences, and every enhanced column they
         complete; returns what is decided."""
-        n_ref = len(self._db)
+        n_ref, p = self._db.shape
+        if q.shape != (p,) or q.dtype != np.uint8:  # never a kernel past its arrays' ends
+            raise ValueError(f"query features of shape {q.shape} ({q.dtype}); the map's are "
+                             f"({p},) uint8")
         j = self.n_seen_
         slot = self._sad[j % len(self._sad)]
         self._threads(_k.sad_column, n_ref, self._db, q, slot)
@@ -486,6 +490,10 @@ enhance, n_jobs
             self.reset()
         if self._finished:
             raise ValueError("the stream was finished: call reset() to start another")
+        changed = [k for k, v in self.get_params().items() if self._params.get(k) != v]
+        if changed:
+            raise ValueError(f"{', '.join(changed)} changed since the stream started: call "
+                             "reset() to start a stream with the new parameters")
 
     def finish(self):
         """End the stream: the queries still waiting for frames that will not come.
@@ -540,7 +548,7 @@ enhance, n_jobs
     #: the stream's state, made again by reset(): never saved with the map
     _stream_attributes = ("_ds", "_offs", "_half", "_across", "_lag", "_h", "_pad", "_db",
                           "_dd", "_win", "_sad", "_work", "_offset", "_n_enhanced",
-                          "_n_decided", "_finished", "n_seen_", "latency_")
+                          "_n_decided", "_finished", "_params", "n_seen_", "latency_")
 
     def __getstate__(self):
         """Only the parameters and the fitted state are saved (the stream's rings are
