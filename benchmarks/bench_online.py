@@ -68,6 +68,7 @@ def _latency_child(n, threads, frames, queue):
         t = time.perf_counter()
         online.update(f)
         times.append(time.perf_counter() - t)
+    growth = _rss_mb() - rss0
 
     @njit(cache=False, nogil=True)
     def read(R):  # every byte of the database, once: the floor of a frame
@@ -88,7 +89,7 @@ def _latency_child(n, threads, frames, queue):
                "p90": 1000 * float(np.percentile(times, 90)),
                "floor_ms": 1000 * float(np.median(floor)),
                "database_mb": R.nbytes / 2**20, "stream_mb": online.stream_nbytes() / 2**20,
-               "rss_growth_mb": _rss_mb() - rss0, "parts": _parts(online, stream[0])})
+               "rss_growth_mb": growth, "parts": _parts(online, stream[0])})
 
 
 def _parts(online, frame):
@@ -125,6 +126,7 @@ def run_latency(sizes, threads, frames):
             p.join()
             r = rows[-1]
             print(f"  {n} frames, {k} thread(s): {r['ms']:.2f} ms a frame", flush=True)
+    print(f"\nload average at the end: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print("\n| database frames | threads | ms a frame (median) | p90 | features / "
           "differences / enhancement / search ms | read the database once (floor) ms | "
           "database MB | held for the stream MB | RSS growth over the stream MB |")
@@ -138,6 +140,9 @@ def run_latency(sizes, threads, frames):
 
 
 def run_memory(n, frames):
+    from spacp.place_recognition import OnlineSeqSLAM  # noqa: F401 (imported before the map)
+
+    rss_start = _rss_mb()
     online = _synthetic_map(n)
     online.reset()
     rng = np.random.default_rng(2)
@@ -150,7 +155,11 @@ def run_memory(n, frames):
         online.update_many(list(block))
         rows.append((done, _rss_mb() - rss0, online.stream_nbytes() / 2**20))
     seconds = time.perf_counter() - t0
-    print(f"\n{frames:,} frames against {n:,} database frames in {seconds:.0f} s")
+    above = _rss_mb() - rss_start - online.database_features_.nbytes / 2**20
+    print(f"\n{frames:,} frames against {n:,} database frames in {seconds:.0f} s; the "
+          f"process's RSS above what it held before the map, minus the map's features: "
+          f"{above:.1f} MB (the stream's rings, the compiled kernels, a block of 1,000 "
+          "frames being fed)")
     print("| frames streamed | RSS growth MB | held for the stream MB |")
     print("|---|---|---|")
     for done, growth, held in rows[:: max(1, len(rows) // 10)] + [rows[-1]]:

@@ -146,9 +146,10 @@ enhance, n_jobs
     history. The best start, and so every match, is the batch's (a shift of every
     entry changes each trajectory sum by the same ``(ds + 1) * shift``; the two can
     differ only where two starts tie to the last bit); the ratio differs from the
-    batch's by the difference between the bound and the matrix's actual minimum (about
-    0.2 at the defaults), which leaves the precision-recall curve within 0.01 max F on the
-    real Nordland frames (docs/place_recognition.md).
+    batch's as far as the matrix's actual minimum lies above the bound: any window of ten
+    alike frames and one different one reaches it, and on the real Nordland route the
+    scores agree to 4 decimals along either axis (up to 0.02 with ``"both"``), max F
+    identical (docs/place_recognition.md).
 
     **Bounded memory.** The matcher holds the database's features, a ring of the last
     ``ds + 1`` enhanced columns (float64, ``n_database + pad`` rows) and, along the
