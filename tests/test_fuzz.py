@@ -22,7 +22,7 @@ from spacp import (
 )
 from spacp.metrics import precision_recall
 from spacp.persistence import IncompatibleModelError, load, save
-from spacp.place_recognition import BriefGist, FabMap, SeqSLAM
+from spacp.place_recognition import BriefGist, FabMap, OnlineSeqSLAM, SeqSLAM
 
 ALLOWED = (ValueError, TypeError, NotFittedError, IncompatibleModelError)
 SPACP_DIR = str(Path(spacp.__file__).parent)
@@ -224,6 +224,10 @@ def _entry_points(f, tmp):
         ).predict, ([f["frames"], _images(r, 32, 64)][r.integers(2)],))),
         ("seqslam.match", lambda r: (f["seqslam"].match, (
             [f["seqslam"].database_features_, _image(r), _descriptors(r, 2048)][r.integers(3)],))),
+        ("online.update", lambda r: (OnlineSeqSLAM(ds=4).fit(f["frames"]).update,
+                                     ([_image(r), f["frames"][0]][r.integers(2)],))),
+        ("online.update_many", lambda r: (OnlineSeqSLAM(ds=4).fit(f["frames"]).update_many,
+                                          ([_images(r), f["frames"], _image(r)][r.integers(3)],))),
         ("brief_gist.fit", lambda r: (with_params(
             BriefGist(), ["size", "n_tiles", "bytes_per_channel", "color"], r).fit,
             (_images(r),))),
