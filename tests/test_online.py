@@ -280,6 +280,12 @@ def test_bad_input(route):
         online.update(queries[1])
     with pytest.raises(ValueError, match="image_size=.*fitted with"):
         online.reset()
+    other = OnlineSeqSLAM().fit(list(db))
+    other.database_features_ = spacp.place_recognition.BriefGist().fit(
+        list(db[:3])).database_features_  # a map of another matcher
+    with pytest.raises(ValueError, match="database_features_ is a uint8 array of shape "
+                                         r"\(3, 96\); expected uint8 \(n_database, 2048\)"):
+        other.reset()
     frozen = db.copy()
     OnlineSeqSLAM().fit(list(db)).update_many(list(db[:12]))
     np.testing.assert_array_equal(db, frozen)  # nothing the user passed is modified

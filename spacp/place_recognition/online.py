@@ -268,7 +268,16 @@ enhance, n_jobs
         """The settings against the database, once (what the batch checks at match)."""
         if self.vmax < self.vmin:
             raise ValueError(f"vmax={self.vmax} is below vmin={self.vmin}")
-        n_ref = len(self.database_features_)
+        db = self.database_features_
+        h, w = (int(v) for v in self.feature_settings_["image_size"])
+        if not isinstance(db, np.ndarray) or db.dtype != np.uint8 or db.ndim != 2 \
+                or db.shape[1] != h * w:
+            what = (f"{db.dtype} array of shape {db.shape}" if isinstance(db, np.ndarray)
+                    else type(db).__name__)
+            raise ValueError(f"the map's database_features_ is a {what}; expected uint8 "
+                             f"(n_database, {h * w}): SeqSLAM's patch-normalised "
+                             f"{h}x{w} thumbnails (a map of another matcher?)")
+        n_ref = len(db)
         if n_ref < 2:
             raise ValueError(f"OnlineSeqSLAM needs a database of at least 2 frames, got "
                              f"{n_ref}: one row has no spread to enhance")
@@ -301,6 +310,7 @@ enhance, n_jobs
         self._win = 2 * self._half + 1
         self._sad = np.empty((self._win if self._across else 1, n_ref), np.float32)
         self._work = np.empty(n_ref)  # the enhancement's output, the trajectory scores
+
         def bound(w):  # the lowest z-score (ddof=1) of one of w samples (Samuelson)
             return (w - 1) / math.sqrt(w)
 
