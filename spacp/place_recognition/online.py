@@ -10,7 +10,7 @@ whole enhanced matrix subtracted before the trajectory sums, is replaced by a fi
 """
 
 import math
-import numbers
+import os
 import warnings
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -85,10 +85,12 @@ _POOLS = {}
 
 
 def _pool(n):
-    """A thread pool of n threads, made once per process (the kernels release the GIL)."""
-    if n not in _POOLS:
-        _POOLS[n] = ThreadPoolExecutor(n, thread_name_prefix="spacp-online")
-    return _POOLS[n]
+    """A thread pool of n threads, made once per process (the kernels release the GIL; a
+    forked child makes its own: its parent's threads do not exist in it)."""
+    key = (os.getpid(), n)
+    if key not in _POOLS:
+        _POOLS[key] = ThreadPoolExecutor(n, thread_name_prefix="spacp-online")
+    return _POOLS[key]
 
 
 class OnlineSeqSLAM(SeqSLAM):
