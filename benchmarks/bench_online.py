@@ -255,7 +255,13 @@ def run_deployment(data, model_path):
                                                         k=(1,))[1],
               "batch, direct swapped (winter map, summer stream)": recall_at_k(
                   swapped.decision_function(summer), k=(1,))[1]}
+    # the other way of using a prediction: the real winter frames the map, the summer
+    # frames translated one by one the stream, enhanced along it (the predicted sequence)
+    q_on, _ = _online(OnlineSeqSLAM(enhance="queries").fit(winter), map_frames)
+    q_b = SeqSLAM(enhance="queries").fit(winter).predict(map_frames)
     for name, m in (("online, translated map (centred)", m_on),
+                    ("online, translated stream, winter map (enhance=queries)", q_on),
+                    ("batch, translated stream, winter map (enhance=queries)", q_b),
                     ("online, translated map (trailing)", trailing),
                     ("batch, translated map", m_b), ("batch, direct (summer map)", m_d),
                     ("batch, direct swapped (winter map, summer stream)", m_s)):
@@ -267,6 +273,8 @@ def run_deployment(data, model_path):
     print("|---|---|---|---|")
     for name, f, r1, lib in rows:
         print(f"| {name} | {f:.4f} | {r1:.4f} | {'' if lib is None else f'{lib:.4f}'} |")
+    print(f"translated stream: online matches identical to the batch's: "
+          f"{int(np.sum(q_on.index == q_b.index))} / {nq}")
     same = int(np.sum(m_on.index == m_b.index))
     print(f"online (centred) matches identical to the batch's: {same} / {nq}; trailing "
           f"matches equal to the centred ones: {int(np.sum(trailing.index == m_on.index))}, "
