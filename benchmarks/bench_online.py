@@ -63,11 +63,12 @@ def _latency_child(n, threads, frames, queue):
     stream = rng.integers(0, 256, (frames + 30, 32, 64), dtype=np.uint8)
     online.update_many(list(stream[:30]))  # warm-up (compiled kernels from the cache)
     rss0 = _rss_mb()
-    times = []
+    times, cpu = [], []
     for f in stream[30:]:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         online.update(f)
         times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
     growth = _rss_mb() - rss0
 
     @njit(cache=False, nogil=True)
@@ -86,6 +87,7 @@ def _latency_child(n, threads, frames, queue):
         read(R)
         floor.append(time.perf_counter() - t)
     queue.put({"n": n, "threads": threads, "ms": 1000 * float(np.median(times)),
+               "cpu_ms": 1000 * float(np.median(cpu)),
                "p90": 1000 * float(np.percentile(times, 90)),
                "floor_ms": 1000 * float(np.median(floor)),
                "database_mb": R.nbytes / 2**20, "stream_mb": online.stream_nbytes() / 2**20,
@@ -127,13 +129,15 @@ def run_latency(sizes, threads, frames):
             r = rows[-1]
             print(f"  {n} frames, {k} thread(s): {r['ms']:.2f} ms a frame", flush=True)
     print(f"\nload average at the end: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    print("\n| database frames | threads | ms a frame (median) | p90 | features / "
+    print("\n| database frames | threads | ms a frame (median) | p90 | CPU ms a frame "
+          "(median, all threads) | features / "
           "differences / enhancement / search ms | read the database once (floor) ms | "
           "database MB | held for the stream MB | RSS growth over the stream MB |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         parts = " / ".join(f"{v:.2f}" for v in r["parts"].values())
-        print(f"| {r['n']:,} | {r['threads']} | {r['ms']:.2f} | {r['p90']:.2f} | {parts} | "
+        print(f"| {r['n']:,} | {r['threads']} | {r['ms']:.2f} | {r['p90']:.2f} | "
+              f"{r['cpu_ms']:.2f} | {parts} | "
               f"{r['floor_ms']:.2f} | {r['database_mb']:.1f} | {r['stream_mb']:.2f} | "
               f"{r['rss_growth_mb']:+.1f} |")
     return rows
