@@ -1,6 +1,7 @@
 """``spacp map`` and ``spacp localise``: build a map once, localise a stream against it."""
 
 import json
+import signal
 import sys
 import time
 from pathlib import Path
@@ -104,7 +105,6 @@ def cmd_localise(args):
     names = {}  # query number -> frame name, until the query is decided
     seen = decided = matched = 0
     times = []
-    interrupted = False
     out = sys.stdout
 
     def emit(result):
@@ -114,8 +114,17 @@ def cmd_localise(args):
             decided += 1
             matched += int(row[1] >= 0)
 
+    # Ctrl-C sets a flag that the loop reads between frames: no frame is half matched and
+    # no decided query goes unprinted (a KeyboardInterrupt could fall between the two)
+    stop = []
+    try:
+        previous = signal.signal(signal.SIGINT, lambda *_: stop.append(True))
+    except ValueError:  # not the main thread: Ctrl-C stays a KeyboardInterrupt
+        previous = None
     try:
         for name, frame in frames:
+            if stop:
+                break
             names[seen] = name
             t = time.perf_counter()
             try:
@@ -126,9 +135,14 @@ def cmd_localise(args):
             times.append(time.perf_counter() - t)
             seen += 1
             emit(result)
-        emit(online.finish())
+        if not stop:
+            emit(online.finish())
     except KeyboardInterrupt:
-        interrupted = True
+        stop.append(True)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+    interrupted = bool(stop)
     summary = {"frames": seen, "decided": decided, "matched": matched,
                "pending": seen - decided, "latency_frames": int(online.latency_),
                "median_ms_per_frame": round(1000 * float(np.median(times)), 3) if times else None,
