@@ -43,6 +43,7 @@ REGISTRY = {
     "HierarchicalVocabulary": "spacp.vocabulary",
     "TranslationDictionary": "spacp.dictionary",
     "SeqSLAM": "spacp.place_recognition.seqslam",
+    "OnlineSeqSLAM": "spacp.place_recognition.online",
     "BriefGist": "spacp.place_recognition.brief_gist",
     "FabMap": "spacp.place_recognition.fabmap",
     "ChowLiuTree": "spacp.place_recognition.fabmap",

@@ -19,6 +19,7 @@ import numpy as np
 from sklearn.utils._param_validation import StrOptions
 from sklearn.utils.validation import check_is_fitted
 
+from .._model_format import Array, Transient
 from .._parallel import n_threads
 from .._validation import check_image
 from . import _online_kernels as _k
@@ -177,6 +178,17 @@ enhance, n_jobs
     >>> bool((m.index == batch.index[2:]).all())
     True
     """
+
+    #: the model-file schema (docs/model-format.md): SeqSLAM's database, the frame shape;
+    #: the stream's state is never stored (made again by ``reset`` on loading)
+    _spacp_state = {
+        **SeqSLAM._spacp_state,
+        "frame_shape_": Array("int64", ("frame_ndim",), 0),
+        **{key: Transient() for key in (
+            "_ds", "_offs", "_half", "_across", "_lag", "_h", "_pad", "_db", "_dd", "_win",
+            "_sad", "_work", "_offset", "_n_enhanced", "_n_decided", "_finished", "_params",
+            "n_seen_", "latency_")},
+    }
 
     _parameter_constraints = {
         **SeqSLAM._parameter_constraints,
@@ -559,15 +571,24 @@ enhance, n_jobs
         return Matches(m.index, m.score)
 
     #: the stream's state, made again by reset(): never saved with the map
-    _stream_attributes = ("_ds", "_offs", "_half", "_across", "_lag", "_h", "_pad", "_db",
-                          "_dd", "_win", "_sad", "_work", "_offset", "_n_enhanced",
-                          "_n_decided", "_finished", "_params", "n_seen_", "latency_")
+    _stream_attributes = tuple(k for k, f in _spacp_state.items() if isinstance(f, Transient))
 
     def __getstate__(self):
         """Only the parameters and the fitted state are saved (the stream's rings are
         made again on loading)."""
         state = super().__getstate__()
         return {k: v for k, v in state.items() if k not in self._stream_attributes}
+
+    def _spacp_check_state(self):
+        """A loaded map: SeqSLAM's checks, the frame shape, then a fresh stream."""
+        super()._spacp_check_state()
+        shape = self.frame_shape_
+        if shape.ndim != 1 or len(shape) not in (0, 2, 3) or (len(shape) and (
+                shape[:2].min() < 2 or (len(shape) == 3 and shape[2] not in (1, 3)))):
+            raise ValueError(f"frame_shape_ {shape.tolist()} is not the shape of an image "
+                             "((H, W) or (H, W, 1 or 3), or empty)")
+        self._check_map()
+        self.reset()
 
     def __setstate__(self, state):
         super().__setstate__(state)
