@@ -232,6 +232,9 @@ def test_save_load_round_trip(tmp_path, route):
     again = _stream(loaded, queries)
     np.testing.assert_array_equal(again.index, fresh.index)
     np.testing.assert_array_equal(again.score, fresh.score)
+    loaded.frame_shape_ = np.array([1, 64])  # a tampered map: refused, naming the field
+    with pytest.raises(ValueError, match=r"frame_shape_ \[1, 64\] is not the shape"):
+        loaded._spacp_check_state()
     # the file holds the map, not the stream's rings
     assert (tmp_path / "map.spacp").stat().st_size < online.database_features_.nbytes + 20_000
 
