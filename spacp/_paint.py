@@ -55,14 +55,18 @@ def paint_maps(labels, bbox, size, per_row, map_x, map_y):
 
 
 @njit(cache=True, nogil=True)
-def unit_to_integer(image, scale, out):
+def unit_to_integer(image, scale, out, thresholds, dither):
     """``floor(clip(image, 0, 1) * scale + 0.5)`` into ``out`` (uint8 or uint16), in float32
-    as numpy computes it, in one pass instead of four (``image`` float32, C-contiguous)."""
-    src = image.ravel()
-    dst = out.ravel()
+    as numpy computes it, in one pass instead of four (``image`` float32 (H, W, C),
+    C-contiguous); with ``dither``, ``+ thresholds[y % 8, x % 8]`` instead of ``+ 0.5``
+    (ordered dithering, capped at ``scale``)."""
+    h, w, c = image.shape
     s = np.float32(scale)
     half = np.float32(0.5)
-    for i in range(src.size):
-        v = src[i]
-        v = np.float32(0.0) if v < 0 else (np.float32(1.0) if v > 1 else v)
-        dst[i] = np.floor(v * s + half)
+    for y in range(h):
+        for x in range(w):
+            t = thresholds[y % 8, x % 8] if dither else half
+            for k in range(c):
+                v = image[y, x, k]
+                v = np.float32(0.0) if v < 0 else (np.float32(1.0) if v > 1 else v)
+                out[y, x, k] = min(np.floor(v * s + t), s)

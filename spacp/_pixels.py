@@ -6,7 +6,8 @@ on CIE Lab (float32, L in [0, 100]); the place recognisers work on uint8. Every 
 between these lives here, so that each is done one way only:
 
 - :func:`to_float_rgb`, :func:`from_float`: float32 RGB in [0, 1] and back to the caller's
-  dtype and channel count (round half up for integers);
+  dtype and channel count (round half up for integers, or ordered dithering with
+  ``dither=True``: :data:`BAYER_THRESHOLDS`);
 - :func:`to_uint8`, :func:`to_rgb_uint8`: 8 bits (uint16 by ``(v + 128) // 257``, floats by
   ``floor(255 v + 1/2)`` in their own precision);
 - :func:`to_lab`, :func:`grey255`: the colour spaces of segmentation and description;
@@ -24,6 +25,27 @@ _INTEGER_MAX = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}
 _GREY_WEIGHTS = np.array([0.299, 0.587, 0.114]) * 255.0
 
 
+def _bayer(n):
+    """The ``n x n`` Bayer index matrix (n a power of 2): 0 .. n*n - 1, each once."""
+    b = np.zeros((1, 1), np.int64)
+    while b.shape[0] < n:
+        b = np.block([[4 * b, 4 * b + 2], [4 * b + 3, 4 * b + 1]])
+    return b
+
+
+# ordered dithering's thresholds: floor(v + t) with t = (index + 1/2) / 64 of an 8 x 8 Bayer
+# matrix tiled from the top left (pixel (y, x) takes t[y % 8, x % 8]); a region whose value
+# lies between two integer levels keeps its mean to 1/64 of a level instead of rounding to
+# one flat level (docs/experiments.md: flat blocks and SeqSLAM's patch normalisation)
+BAYER_THRESHOLDS = ((_bayer(8) + 0.5) / 64).astype(np.float32)
+
+
+def dither_thresholds(height, width):
+    """The thresholds of ordered dithering for an image of ``height x width`` (float32)."""
+    reps = (-(-height // 8), -(-width // 8))
+    return np.tile(BAYER_THRESHOLDS, reps)[:height, :width]
+
+
 def to_float_rgb(image):
     """float32 RGB in [0, 1] of a checked image (a new array; the input is untouched)."""
     if image.dtype in _INTEGER_MAX:
@@ -37,14 +59,19 @@ def to_float_rgb(image):
     return out
 
 
-def from_float(image, like):
-    """A float image in [0, 1] in the dtype (and channel count) of the checked ``like``."""
+def from_float(image, like, dither=False):
+    """A float image in [0, 1] in the dtype (and channel count) of the checked ``like``.
+
+    Integer dtypes take ``floor(v * max + 1/2)`` or, with ``dither``, ordered dithering
+    ``floor(v * max + t)`` with the thresholds ``t`` of :data:`BAYER_THRESHOLDS` (the same
+    mean, no flat blocks where the float image varies by less than a level). Float
+    dtypes are never dithered."""
     if (like.dtype in _INTEGER_MAX and image.dtype == np.float32 and image.ndim == 3
             and like.shape == image.shape and image.flags.c_contiguous):
         from ._paint import unit_to_integer  # a prediction's usual way out, in one pass
 
         out = np.empty(like.shape, like.dtype)
-        unit_to_integer(image, _INTEGER_MAX[like.dtype], out)
+        unit_to_integer(image, _INTEGER_MAX[like.dtype], out, BAYER_THRESHOLDS, bool(dither))
         return out
     image = np.clip(image, 0.0, 1.0)
     if like.ndim == 2:
@@ -53,7 +80,12 @@ def from_float(image, like):
         image = image.mean(axis=2, keepdims=True)
     if like.dtype in _INTEGER_MAX:
         scale = _INTEGER_MAX[like.dtype]
-        return np.floor(image * scale + 0.5).astype(like.dtype)
+        if not dither:
+            return np.floor(image * scale + 0.5).astype(like.dtype)
+        t = dither_thresholds(*image.shape[:2])
+        t = t[:, :, None] if image.ndim == 3 else t
+        return np.minimum(np.floor(image.astype(np.float32) * np.float32(scale) + t),
+                          scale).astype(like.dtype)
     return image.astype(like.dtype)
 
 

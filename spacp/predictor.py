@@ -57,16 +57,17 @@ def _features_of_frame(segmenter, descriptor, memory, images, index):
     return _features(segmenter, descriptor, memory, images[index])
 
 
-def _render_image(segmenter, descriptor, memory, tree, table, image):
+def _render_image(segmenter, descriptor, memory, tree, table, dither, image):
     """One image, start to end where this runs: superpixels and descriptors (through the
-    cache), their words, and the patches ``table[word]`` painted into the superpixels."""
+    cache), their words, and the patches ``table[word]`` painted into the superpixels,
+    returned in the image's dtype (integers by ordered dithering with ``dither``)."""
     f = _features(segmenter, descriptor, memory, image)
     painted = paint(f.segmentation, table, tree.predict(f))
-    return from_float(painted, like=image)
+    return from_float(painted, like=image, dither=dither)
 
 
-def _render_frame(segmenter, descriptor, memory, tree, table, images, index):
-    return _render_image(segmenter, descriptor, memory, tree, table, images[index])
+def _render_frame(segmenter, descriptor, memory, tree, table, dither, images, index):
+    return _render_image(segmenter, descriptor, memory, tree, table, dither, images[index])
 
 
 def _streams(vocabulary, dictionary):
@@ -128,6 +129,17 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         Progress bars on stderr when > 0.
     random_state : int, RandomState or None
         Seeds both vocabularies (each its own stream); None leaves the vocabulary's own.
+    dither : bool, default=True
+        How a prediction (and a word image) becomes the caller's integer dtype: ordered
+        dithering (an 8 x 8 Bayer matrix of thresholds tiled from the top left,
+        deterministic) when True, rounding when False. A prediction is a mix of word
+        patches, smoother than a real frame: where it varies by less than a grey level,
+        rounding makes whole blocks one flat level, which contrast-normalising matchers
+        (SeqSLAM's patch normalisation maps a constant 8 x 8 block to 0, every other block
+        to about 127) turn into the largest difference a frame can have; which blocks
+        come out flat depended on the vocabularies' seed (docs/experiments.md, "The seed
+        lottery"). Dithering keeps the float prediction's mean to 1/64 of a level and
+        makes no such blocks. Float outputs are never dithered.
 
     ``fit`` streams the pairs in two passes, so that its memory does not grow with their
     number: each condition is described chunk by chunk into its vocabulary's training
@@ -171,6 +183,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         "n_jobs": N_JOBS_CONSTRAINT,
         "verbose": ["verbose"],
         "random_state": ["random_state"],
+        "dither": ["boolean"],
     }
 
     # the fitted state in a model file (docs/model-format.md): spacp's own stages only
@@ -197,7 +210,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
             raise ValueError("the two vocabularies have descriptors of different dimensions")
 
     def __init__(self, segmenter=None, descriptor=None, vocabulary=None, dictionary=None,
-                 memory=None, n_jobs=None, verbose=0, random_state=None):
+                 memory=None, n_jobs=None, verbose=0, random_state=None, dither=True):
         self.segmenter = segmenter
         self.descriptor = descriptor
         self.vocabulary = vocabulary
@@ -206,6 +219,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         self.n_jobs = n_jobs
         self.verbose = verbose
         self.random_state = random_state
+        self.dither = dither
 
     # ----------------------------------------------------- nested parameters of None stages
     def _stage(self, name):
@@ -396,7 +410,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         with Progress(len(images), "predict", enabled=self.verbose > 0) as bar:
             for c in range(0, len(images), chunk):
                 out += self._map_images(images[c:c + chunk], _render_image, _render_frame,
-                                        (tree, table), None)
+                                        (tree, table, bool(self.dither)), None)
                 bar.update(min(chunk, len(images) - c))
         return out[0] if single else out
 

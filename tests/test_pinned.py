@@ -54,8 +54,13 @@ def compute():
         segmenter__n_segments=120, vocabulary__n_words=81, dictionary__mass=0.75)
     acp.fit(summer[:20], winter[:20])
     test = list(summer[20:])
+    # issue 23 made ordered dithering the default way to integers; rounding (dither=False)
+    # must still give the predictions pinned before it, bit for bit
+    rounded = _digest(*acp.set_params(dither=False).predict(test))
+    acp.set_params(dither=True)
     predicted = acp.predict(test)
     out = {
+        "predict_rounded": rounded,
         "words_source": _digest(acp.vocabulary_source_.cluster_centers_,
                                 acp.vocabulary_source_.word_patches_),
         "words_target": _digest(acp.vocabulary_target_.cluster_centers_,
