@@ -340,6 +340,10 @@ class _Reader:
             raise self.error(where, f"({name}) has unknown parameters {unknown}")
         params = {k: fmt.decode_value(v, f"{self.path}: {where}.{k}", self.nested_param)
                   for k, v in node["params"].items()}
+        # a parameter added after a file was written: the value that gives that file's
+        # behaviour, not today's default (a file predicts as it did when it was written)
+        for key, value in getattr(cls, "_spacp_params_before", {}).items():
+            params.setdefault(key, value)
         try:
             est = cls(**params)
         except Exception as exc:  # an __init__ only stores; anything else is the file's

@@ -187,6 +187,10 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     }
 
     # the fitted state in a model file (docs/model-format.md): spacp's own stages only
+    # parameters added after model format 1's first files, with the value those files
+    # predict with (persistence fills them in when a file does not hold them)
+    _spacp_params_before = {"dither": False}
+
     _spacp_state = {
         "segmenter_": Nested(("SuperpixelSegmenter",)),
         "descriptor_": Nested(("SuperpixelDescriptor",)),

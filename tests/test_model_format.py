@@ -650,3 +650,16 @@ def test_the_documented_layout_is_enough_to_read_a_model_without_spacp():
     np.testing.assert_allclose(T[seen], expected[seen], rtol=1e-12)
     patches = array("model.vocabulary_target_.word_patches_")
     np.testing.assert_array_equal(patches, model.vocabulary_target_.word_patches_)
+
+
+def test_a_parameter_added_later_takes_the_value_older_files_predicted_with(acp, tmp_path):
+    """The committed file predates ``dither``: it loads with dither=False (and predicts as
+    recorded, above); a file written now keeps the value it was saved with."""
+    assert spacp.load(COMMITTED).dither is False
+    assert acp.dither is True  # today's default
+    try:
+        for value in (True, False):
+            path = spacp.save(acp.set_params(dither=value), tmp_path / f"d{value}.spacp")
+            assert spacp.load(path).dither is value
+    finally:
+        acp.set_params(dither=True)
