@@ -318,7 +318,11 @@ def test_stages_of_another_kind_are_asked_through_their_own_transform(small_rout
     patches = acp.vocabulary_target_.word_patches_
     mixed = (acp.dictionary_.translation_matrix() @ patches.reshape(len(patches), -1)
              .astype(np.float64)).astype(np.float32).reshape(patches.shape)
-    expected = np.floor(np.clip(paint(seg, mixed, words), 0, 1) * 255 + 0.5).astype(np.uint8)
+    from spacp._pixels import dither_thresholds  # checked against a slow Bayer reference
+
+    painted = np.clip(paint(seg, mixed, words), 0, 1).astype(np.float32)
+    t = dither_thresholds(*painted.shape[:2])[:, :, None]
+    expected = np.minimum(np.floor(painted * np.float32(255) + t), 255).astype(np.uint8)
     np.testing.assert_array_equal(pred, expected)
 
     class Broken(_GridSegmenter):

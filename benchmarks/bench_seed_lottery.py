@@ -1,0 +1,191 @@
+"""The seed lottery (issue 23): SP-ACP's gain over direct matching, fold by fold and seed by
+seed, with the predictions rounded to uint8 (``dither=False``, spacp 0.1) and dithered
+(``dither=True``, the default since 0.2), on the real Nordland 64x32 frames.
+
+The frames (``spacp fetch nordland``, frames 17-1799, or ``--data DIR``) are cut into six
+folds in route order; for every fold and seed, ``default_predictor`` is fitted summer ->
+winter on the other five sixths (1,486 pairs) and predicts the fold's summer frames, once
+rounded and once dithered (the same fitted model: dithering only changes how the float
+prediction becomes uint8). SeqSLAM ds = 10 matches them both ways through
+`spacp.experiments.compare_ways` (enhancement along the predicted sequence), beside the
+better direct baseline and the word images without translation, on every test frame and
+on the moving ones (`spacp.datasets.still_frames`). It also counts the flat 8 x 8 blocks of
+the predictions' SeqSLAM thumbnails: blocks that OpenSeqSLAM's patch normalisation maps to
+0 while a real frame's block maps to about 127 (docs/experiments.md, "The seed lottery").
+
+    python benchmarks/bench_seed_lottery.py [--data DIR] [--folds 0 1 2 3 4 5]
+        [--seeds 0 1 2 3 4] [--out lottery.jsonl] [--n-jobs 2] [--figure FOLD SEED SEED PATH]
+
+Every finished (fold, seed) is appended to ``--out`` (JSON lines), so an interrupted run
+resumes; the table printed at the end gives, per fold, every seed's max F and the spread
+over seeds (max - min) with and without dithering. A fit of 1,486 pairs takes about a
+minute on two idle cores.
+"""
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+N_FOLDS = 6
+
+
+def _default_data():
+    from spacp.datasets import data_home
+
+    try:
+        return Path(data_home()) / "nordland_64x32"
+    except FileNotFoundError:  # no data home yet: main() says how to get the frames
+        return Path("nordland_64x32")
+
+
+def folds(n):
+    """(train indices, test indices) of the six folds in route order."""
+    bounds = np.linspace(0, n, N_FOLDS + 1).round().astype(int)
+    for k in range(N_FOLDS):
+        test = np.arange(bounds[k], bounds[k + 1])
+        yield np.setdiff1d(np.arange(n), test), test
+
+
+def flat_blocks(images, patch=8):
+    """The share of patch x patch blocks of the images' SeqSLAM thumbnails that are flat."""
+    from spacp.place_recognition._preprocess import thumbnail
+
+    g = np.stack([thumbnail(x, (32, 64)) for x in images]).astype(np.int16)
+    h, w = g.shape[1] // patch * patch, g.shape[2] // patch * patch
+    b = g[:, :h, :w].reshape(len(g), h // patch, patch, w // patch, patch)
+    return float((b.max(axis=(2, 4)) == b.min(axis=(2, 4))).mean())
+
+
+def run_one(data, fold, seed, n_jobs):
+    from spacp.datasets import AlignedDataset, load_aligned, still_frames
+    from spacp.experiments import compare_ways, default_predictor, seqslam_matchers
+
+    ds = load_aligned(data)
+    S, W = ds["summer"], ds["winter"]
+    train, test = list(folds(len(S)))[fold]
+    queries, database = [S[i] for i in test], [W[i] for i in test]
+    still = still_frames(AlignedDataset({"summer": S[test[0]:test[-1] + 1],
+                                         "winter": W[test[0]:test[-1] + 1]}))
+    moving = np.flatnonzero(~still)
+    t = time.perf_counter()
+    acp = default_predictor(S[0].shape, len(train), random_state=seed, n_jobs=n_jobs)
+    acp.fit([S[i] for i in train], [W[i] for i in train])
+    record = {"fold": fold, "seed": seed, "n_train": len(train), "n_test": len(test),
+              "n_moving": len(moving), "fit_seconds": round(time.perf_counter() - t, 1)}
+    for dither in (False, True):
+        acp.set_params(dither=dither)
+        predicted, words = acp.predict(queries), acp.word_images(queries)
+        out = {"flat_blocks": round(flat_blocks(predicted), 5)}
+        for name, idx in (("all", np.arange(len(test))), ("moving", moving)):
+            pick = lambda seq: [seq[i] for i in idx]  # noqa: E731
+            rows, _ = compare_ways(seqslam_matchers(10), pick(queries), pick(database),
+                                   pick(predicted), pick(words), names=("summer", "winter"))
+
+            def best(inp, way):
+                return round(max(r["max_f"] for r in rows
+                                 if r["input"] == inp and r["translate"] == way), 3)
+
+            out[name] = {"direct": round(max(r["max_f"] for r in rows if r["input"] == "real"), 3),
+                         "database": best("predicted", "database"),
+                         "queries": best("predicted", "queries"),
+                         "word_images": best("word images", "database")}
+        record["dither" if dither else "rounded"] = out
+    return record
+
+
+def table(records):
+    lines = ["| fold | frames | better direct | way | rounded: per seed | spread | dithered: per seed "
+             "| spread | flat blocks rounded / dithered |", "|---|---|---|---|---|---|---|---|---|"]
+    for fold in sorted({r["fold"] for r in records}):
+        rs = sorted((r for r in records if r["fold"] == fold), key=lambda r: r["seed"])
+        for frames in ("all", "moving"):
+            for way in ("database", "queries"):
+                a = [r["rounded"][frames][way] for r in rs]
+                b = [r["dither"][frames][way] for r in rs]
+                flat = (f"{np.mean([r['rounded']['flat_blocks'] for r in rs]):.4f} / "
+                        f"{np.mean([r['dither']['flat_blocks'] for r in rs]):.4f}")
+                lines.append(f"| {fold} | {frames} | {rs[0]['rounded'][frames]['direct']:.3f} | {way} "
+                             f"| {' '.join(f'{v:.3f}' for v in a)} | {max(a) - min(a):.3f} "
+                             f"| {' '.join(f'{v:.3f}' for v in b)} | {max(b) - min(b):.3f} | {flat} |")
+    return "\n".join(lines)
+
+
+def figure(data, fold, seeds, path):
+    """Real summer and winter, and two seeds' predictions rounded and dithered, with
+    SeqSLAM's patch-normalised thumbnails under each, for the fold's frames with the most
+    flat blocks in the first seed's rounded predictions."""
+    import cv2
+
+    from spacp.datasets import load_aligned
+    from spacp.experiments import default_predictor
+    from spacp.place_recognition._preprocess import patch_normalise, thumbnail
+
+    ds = load_aligned(data)
+    S, W = ds["summer"], ds["winter"]
+    train, test = list(folds(len(S)))[fold]
+    models = []
+    for seed in seeds:
+        acp = default_predictor(S[0].shape, len(train), random_state=seed, n_jobs=2)
+        models.append(acp.fit([S[i] for i in train], [W[i] for i in train]))
+    models[0].set_params(dither=False)
+    rounded = models[0].predict([S[i] for i in test])
+    score = [flat_blocks([p]) for p in rounded]
+    pick = list(np.argsort(score)[::-1][:2]) + [len(test) // 3, 2 * len(test) // 3]
+    rows = []
+    for i in pick:
+        k = test[i]
+        ims = [S[k], W[k]]
+        for m in models:
+            for dither in (False, True):
+                ims.append(m.set_params(dither=dither).predict(S[k]))
+        grey = [thumbnail(x, (32, 64)) for x in ims]
+        norm = [np.clip((patch_normalise(x).astype(int) - 127) * 40 + 127, 0, 255).astype(np.uint8)
+                for x in grey]
+        rows += [np.hstack([np.pad(x, 1, constant_values=255) for x in line])
+                 for line in (grey, norm)]
+    img = cv2.resize(np.vstack(rows), None, fx=3, fy=3, interpolation=cv2.INTER_NEAREST)
+    cv2.imwrite(str(path), img)
+    return [int(test[i]) for i in pick]
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--data", type=Path, default=None)
+    p.add_argument("--folds", type=int, nargs="+", default=list(range(N_FOLDS)))
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    p.add_argument("--out", type=Path, default=Path("lottery.jsonl"))
+    p.add_argument("--n-jobs", type=int, default=2)
+    p.add_argument("--figure", nargs=4, metavar=("FOLD", "SEED", "SEED", "PATH"))
+    a = p.parse_args(argv)
+    data = a.data or _default_data()
+    if not Path(data).is_dir():
+        p.error(f"no frames in {data}: run `spacp fetch nordland` first, or give --data")
+    if a.figure:
+        fold, s1, s2, path = a.figure
+        print("frames", figure(data, int(fold), (int(s1), int(s2)), path))
+        return
+    done = {}
+    if a.out.exists():
+        for line in a.out.read_text().splitlines():
+            r = json.loads(line)
+            done[(r["fold"], r["seed"])] = r
+    for fold in a.folds:
+        for seed in a.seeds:
+            if (fold, seed) in done:
+                continue
+            r = run_one(data, fold, seed, a.n_jobs)
+            done[(fold, seed)] = r
+            with open(a.out, "a") as fh:
+                fh.write(json.dumps(r) + "\n")
+                fh.flush()
+                os.fsync(fh.fileno())
+            print(json.dumps(r), flush=True)
+    print(table([r for k, r in done.items() if k[0] in a.folds and k[1] in a.seeds]))
+
+
+if __name__ == "__main__":
+    main()
