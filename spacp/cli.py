@@ -184,7 +184,8 @@ def _fetch(args, frames=None, n_jobs=4, quiet=False):
 
     try:
         return fetch_nordland(data_home=args.data_home, base_url=args.base_url, frames=frames,
-                              n_jobs=n_jobs, retries=args.retries, verbose=0 if quiet else 1)
+                              n_jobs=n_jobs, retries=args.retries, timeout=args.timeout,
+                              verbose=0 if quiet else 1)
     except (ConnectionError, ImportError) as exc:
         print(f"spacp {args.command}: error: {exc}", file=sys.stderr)
         return None
@@ -692,6 +693,9 @@ def _data_home_options(p):
                    "files (default: the public repository at the pinned commit)")
     p.add_argument("--retries", type=int, default=2, metavar="N",
                    help="further attempts at a file whose download failed (default: 2)")
+    p.add_argument("--timeout", type=float, default=60, metavar="SECONDS",
+                   help="seconds to wait for the server to connect or send more of a file "
+                   "(default: 60)")
 
 
 def _add_fetch(sub):

@@ -15,6 +15,7 @@ import os
 import shutil
 import socket
 import threading
+import time
 from functools import partial
 from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
@@ -63,6 +64,8 @@ class _Handler(SimpleHTTPRequestHandler):
         with server.lock:
             server.requests.append(self.path)
             count = len(server.requests)
+        if server.delay:
+            time.sleep(server.delay)
         if server.die_after is not None and count > server.die_after:
             self.close_connection = True
             self.connection.shutdown(socket.SHUT_RDWR)  # the server is gone for this request
@@ -82,12 +85,14 @@ class _Handler(SimpleHTTPRequestHandler):
 
 
 class Server:
-    def __init__(self, directory, die_after=None, lie=()):
+    def __init__(self, directory, die_after=None, lie=(), delay=0.0):
         self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), partial(_Handler, directory=str(directory)))
         self.httpd.lock = threading.Lock()
         self.httpd.requests = []
         self.httpd.die_after = die_after
         self.httpd.lie = set(lie)
+        self.httpd.delay = delay  # seconds before each answer
+        self.httpd.handle_error = lambda *args: None  # a client gone (killed, timed out)
         self.httpd.daemon_threads = True
         self.thread = threading.Thread(target=self.httpd.serve_forever, daemon=True)
         self.thread.start()
@@ -189,7 +194,7 @@ def _no_partial_files(home, frames, bad_name):
     table = registry()
     root = home / "nordland_64x32"
     assert not (root / bad_name).exists()
-    assert not (home / ".spacp-fetch-nordland_64x32").exists()  # no temporaries left
+    assert not list(home.glob(".spacp-fetch-*"))  # no staging folder, no temporaries left
     for path in root.rglob("*"):
         if path.is_file():
             season, k = path.parent.name, int(path.stem)
@@ -432,3 +437,173 @@ def test_demo_data_nordland_fetches_then_runs_on_the_whole_shared_range(shared64
         for name in ("00017.png", "01799.png"):
             assert (home / "nordland_64x32" / season / name).read_bytes() == \
                 (shared64 / season / name).read_bytes()
+
+
+# --- a hostile user's cases (each failed before its fix) ------------------------------------
+
+def test_two_fetches_into_one_data_home_at_once_both_complete(tree, tmp_path, server_factory):
+    """Each fetch stages in a folder of its own: the first to finish used to remove the
+    shared staging folder under the other's downloads ("No such file or directory")."""
+    server = server_factory(tree, delay=0.05)
+    home = tmp_path / "home"
+    errors = []
+
+    def run(frames):
+        try:
+            fetch_nordland(data_home=home, base_url=server.url, frames=frames, n_jobs=2,
+                           retries=0, verbose=0)
+        except Exception as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=run, args=(f,)) for f in (FRAMES[:4], FRAMES)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert errors == []
+    assert _files(home) == _expected_files(FRAMES)
+    _no_partial_files(home, FRAMES, "summer/nothing.png")
+
+
+def test_fetched_files_get_the_umasks_permissions_not_private_ones(tree, tmp_path,
+                                                                    server_factory):
+    """pooch's temporaries are 0600: a data home shared by a lab was unreadable to others."""
+    server = server_factory(tree)
+    home = tmp_path / "home"
+    old = os.umask(0o022)
+    try:
+        fetch_nordland(data_home=home, base_url=server.url, frames=FRAMES[:2], verbose=0)
+    finally:
+        os.umask(old)
+    modes = {(home / n).stat().st_mode & 0o777 for n in _files(home)}
+    assert modes == {0o644}
+
+
+def test_a_killed_fetch_resumes_and_its_staging_folder_is_removed_user_files_kept(
+        tree, tmp_path, server_factory):
+    """SIGKILL in the middle (a real process), then the same command: complete, verified,
+    the killed fetch's staging folder gone, and nothing of the user's touched."""
+    import signal
+    import subprocess
+    import sys
+
+    server = server_factory(tree, delay=0.1)
+    home = tmp_path / "home"
+    mine = {home / "notes.txt": b"mine", home / "nordland_64x32" / "summer" / "README": b"r",
+            home / ".spacp-fetch-nordland_64x32-mine" / "x.png": b"not spacp's"}
+    for path, data in mine.items():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(data)
+    command = [sys.executable, "-m", "spacp", "fetch", "nordland", "--data-home", str(home),
+               "--base-url", server.url, "--frames", f"{FRAMES.start}:{FRAMES.stop}",
+               "--n-jobs", "2", "--quiet"]
+    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and len(list(home.rglob("0*.png"))) < 4:
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait(30)
+    staged = list(home.glob(".spacp-fetch-nordland_64x32-*"))
+    assert len(staged) == 2  # the killed fetch's, and the user's own look-alike
+    kept = [n for n in _files(home) if n.startswith("nordland_64x32/") and n.endswith(".png")]
+    assert 4 <= len(kept) < 48
+    server.httpd.delay = 0.0
+    fetch_nordland(data_home=home, base_url=server.url, frames=FRAMES, verbose=0)
+    assert [n for n in _files(home) if n.endswith(".png") and n.startswith("nordland")] == \
+        _expected_files(FRAMES)
+    table = registry()
+    for k in FRAMES:  # every file verified
+        for season in ("summer", "winter"):
+            path = home / "nordland_64x32" / season / f"{k:05d}.png"
+            assert _sha(path) == table[source_name(season, k)]
+    assert sorted(home.glob(".spacp-fetch-nordland_64x32-*")) == \
+        [home / ".spacp-fetch-nordland_64x32-mine"]  # no .lock: not spacp's, kept
+    for path, data in mine.items():
+        assert path.read_bytes() == data
+
+
+def test_bad_base_urls_are_refused_before_anything_is_written(tmp_path):
+    for url in ("file:///tmp/mirror/", "garbage", "", "http://", "ftp://host/x/",
+                "http://host/?token=1", "127.0.0.1:8000/"):
+        with pytest.raises(ValueError, match="base_url must be an http:// or https://"):
+            fetch_nordland(data_home=tmp_path, base_url=url, frames=[17], verbose=0)
+    assert list(tmp_path.iterdir()) == []
+    assert main(["fetch", "nordland", "--data-home", str(tmp_path), "--base-url", "garbage",
+                 "--frames", "17:18"]) == 2
+
+
+def test_a_404_says_base_url_is_wrong_not_to_run_again(tree, tmp_path, server_factory):
+    server = server_factory(tree)
+    with pytest.raises(ConnectionError) as info:
+        fetch_nordland(data_home=tmp_path, base_url=server.url + "mirror/", frames=[17],
+                       retries=0, verbose=0)
+    message = str(info.value)
+    assert "answered 404" in message and "does not serve the source repository" in message
+    assert "resume" not in message
+
+
+def test_a_silent_server_times_out_as_the_command_line_says(tree, tmp_path, server_factory,
+                                                          capsys):
+    server = server_factory(tree, delay=5)
+    home = tmp_path / "home"
+    start = time.monotonic()
+    assert main(["fetch", "nordland", "--data-home", str(home), "--base-url", server.url,
+                 "--frames", "17:18", "--retries", "0", "--timeout", "0.3", "--n-jobs", "2",
+                 "--quiet"]) == 2
+    assert time.monotonic() - start < 4
+    err = capsys.readouterr().err
+    assert "timed out" in err.lower() and "resume" in err
+    assert not list(home.rglob("*.png"))
+
+
+def test_data_homes_that_are_files_or_blank_are_named(tmp_path, monkeypatch):
+    from spacp.datasets import data_home
+    from spacp.datasets import _fetch
+
+    a_file = tmp_path / "afile"
+    a_file.write_bytes(b"x")
+    with pytest.raises(ValueError, match=r"afile is a file, not a folder"):
+        fetch_nordland(data_home=a_file, frames=[17], verbose=0)
+    (tmp_path / "h" / "nordland_64x32").mkdir(parents=True)
+    (tmp_path / "h" / "nordland_64x32" / "winter").write_bytes(b"y")
+    with pytest.raises(ValueError, match=r"winter is a file, not a folder"):
+        fetch_nordland(data_home=tmp_path / "h", frames=[17], verbose=0)
+    assert a_file.read_bytes() == b"x"
+    assert (tmp_path / "h" / "nordland_64x32" / "winter").read_bytes() == b"y"
+    with pytest.raises(ValueError, match="data_home is empty"):
+        fetch_nordland(data_home="", frames=[17], verbose=0)
+    with pytest.raises(FileNotFoundError, match="is a file, not a folder"):
+        data_home(a_file)
+    monkeypatch.setenv("SPACP_DATA", "  ")  # blank: as unset, not a folder named "  "
+    monkeypatch.setattr(_fetch, "cache_folder", lambda: tmp_path / "cache")
+    assert _fetch._home(None) == tmp_path / "cache"
+    with pytest.raises(FileNotFoundError, match="spacp fetch nordland"):
+        data_home()
+
+
+def test_repeated_conditions_are_fetched_once(tree, tmp_path, server_factory, capsys):
+    server = server_factory(tree)
+    fetch_nordland(data_home=tmp_path, base_url=server.url, frames=[17],
+                   conditions=["summer", "summer"])
+    assert len(server.requests) == 1
+    assert "downloading 1 file (" in capsys.readouterr().err
+
+
+def test_load_nordland_refuses_seasons_holding_different_frames(tree, tmp_path,
+                                                                server_factory):
+    """A partial fetch (summer 17-21, winter 18-22: five files each) used to load as five
+    'pairs', each summer frame beside the winter frame of the next place."""
+    server = server_factory(tree)
+    home = tmp_path / "home"
+    fetch_nordland(data_home=home, base_url=server.url, frames=range(17, 22),
+                   conditions=["summer"], verbose=0)
+    fetch_nordland(data_home=home, base_url=server.url, frames=range(18, 23),
+                   conditions=["winter"], verbose=0)
+    with pytest.raises(ValueError, match=r"summer/ lacks 1 \(00022\); winter/ lacks 1 "
+                                         r"\(00017\).*spacp fetch nordland"):
+        load_nordland(data_home=home)
+    data = load_nordland(data_home=home, frames=range(18, 22))  # the frames both hold
+    assert data["summer"].names == data["winter"].names == \
+        ("00018.png", "00019.png", "00020.png", "00021.png")

@@ -9,19 +9,24 @@ file names, frame ``k`` being the source's ``images-{10 * (k + 1):05d}.png``, th
 
 The downloads go through pooch (the optional extra ``spacp[data]``): each file is streamed to
 a temporary file, its hash checked, and only then moved. spacp has pooch write into a staging
-folder of its own (``<data home>/.spacp-fetch-nordland_64x32/``) and moves each verified file
+folder of its own, one per fetch (``<data home>/.spacp-fetch-nordland_64x32-XXXXXXXX/``, so two
+fetches into one data home at once do not share temporaries), and moves each verified file
 from there onto its final name with one atomic rename, so the data folder never holds a
-partial or unverified file under a frame's name; the staging folder is removed when the
-fetch completes.
+partial or unverified file under a frame's name. The staging folder is removed when the
+fetch ends; one left by a killed fetch (its lock, held while a fetch runs, is free) is
+removed by the next fetch into that data home. Fetched files get the permissions the umask
+gives a new file (pooch's temporaries are private to their owner).
 """
 
 import os
 import shutil
 import sys
+import tempfile
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from hashlib import sha256
 from importlib import resources
 from pathlib import Path
+from urllib.parse import urlsplit
 
 __all__ = ["fetch_nordland", "NORDLAND_URL"]
 
@@ -115,8 +120,77 @@ def _frames(frames):
 
 def _home(data_home):
     if data_home is None:
-        data_home = os.environ.get("SPACP_DATA") or cache_folder()
+        env = os.environ.get("SPACP_DATA", "")
+        data_home = env if env.strip() else cache_folder()  # blank: unset
+    elif not str(data_home).strip():
+        raise ValueError(f"data_home is empty ({data_home!r}): pass a folder, or None for "
+                         "$SPACP_DATA, else the platform's cache folder")
     return Path(data_home).expanduser()
+
+
+def _check_base_url(base_url):
+    """``base_url`` as a string ending in "/", or a ValueError naming what is wrong."""
+    base_url = str(base_url)
+    parts = urlsplit(base_url)
+    if parts.scheme.lower() not in ("http", "https") or not parts.netloc \
+            or parts.query or parts.fragment:
+        raise ValueError(
+            f"base_url must be an http:// or https:// address of the source repository's "
+            f"root (the folder that holds datasets/nordland_trimmed/), without a query or "
+            f"fragment, got {base_url!r}; e.g. {NORDLAND_URL}"
+        )
+    return base_url if base_url.endswith("/") else base_url + "/"
+
+
+def _check_folders(home, root, conditions):
+    """A clear error if the data home, or a folder the frames go into, is not a folder."""
+    for path in (home, root, *(root / c for c in conditions)):
+        if path.exists() and not path.is_dir():
+            raise ValueError(f"{path} is a file, not a folder: the frames go into "
+                             f"{root}/{{{','.join(conditions)}}}/; move it away, or pass "
+                             "another data_home")
+
+
+def _lock(fh):
+    """Hold an exclusive lock on the open file ``fh``; False if another process holds it
+    (or the platform has no such locks)."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no stale staging folder is ever removed
+        return False
+    try:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return False
+    return True
+
+
+def _new_staging(home, name):
+    """A staging folder of this fetch's own (removed by it at the end), locked while it
+    runs; staging folders of fetches that were killed (their lock free) are removed."""
+    prefix = f".spacp-fetch-{name}-"
+    for old in home.glob(prefix + "*"):
+        marker = old / ".lock"
+        if not old.is_dir() or old.is_symlink() or not marker.is_file():
+            continue  # not one spacp made
+        try:
+            with open(marker, "a") as fh:
+                stale = _lock(fh)
+        except OSError:
+            continue
+        if stale:
+            shutil.rmtree(old, ignore_errors=True)
+    staging = Path(tempfile.mkdtemp(prefix=prefix, dir=home))
+    fh = open(staging / ".lock-new", "w")
+    _lock(fh)
+    os.replace(staging / ".lock-new", staging / ".lock")  # visible once already locked
+    return staging, fh
+
+
+def _umask():
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def _digest(path):
@@ -165,7 +239,7 @@ def fetch_nordland(name="nordland_64x32", data_home=None, base_url=None, *, fram
     n_jobs : int, default=4
         Files downloaded at a time (threads).
     timeout : float, default=60
-        Seconds to wait for the server, per request.
+        Seconds to wait for the server to connect or to send more of a file.
     retries : int, default=2
         Further attempts at a file whose download failed or did not match its hash.
     verbose : int, default=1
@@ -182,10 +256,12 @@ def fetch_nordland(name="nordland_64x32", data_home=None, base_url=None, *, fram
     ValueError
         A downloaded file does not match its SHA-256 (the message names it and its address),
         or a file already under a frame's name differs from the registry (spacp never
-        replaces a file it did not write).
+        replaces a file it did not write); ``base_url`` is not an http(s) address; the data
+        home (or a folder the frames go into) is a file.
     ConnectionError
-        The server could not be reached or broke off; the frames fetched so far are kept, and
-        running the same call again resumes.
+        The server could not be reached or broke off (the frames fetched so far are kept,
+        and running the same call again resumes), or it answered a file with an HTTP 4xx
+        error (``base_url`` does not serve the source repository's files).
     ImportError
         A download is needed and pooch is not installed (``pip install "spacp[data]"``).
 
@@ -210,7 +286,7 @@ def fetch_nordland(name="nordland_64x32", data_home=None, base_url=None, *, fram
     table = registry(name)
     if isinstance(conditions, str):
         conditions = (conditions,)
-    conditions = tuple(conditions)
+    conditions = tuple(dict.fromkeys(conditions))  # in order, without repeats
     for c in conditions:
         if c not in _SEASONS:
             raise ValueError(f"no condition {c!r} in {name}; it has {list(_SEASONS)}")
@@ -220,15 +296,13 @@ def fetch_nordland(name="nordland_64x32", data_home=None, base_url=None, *, fram
     for label, value, low in (("n_jobs", n_jobs, 1), ("retries", retries, 0)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise ValueError(f"{label} must be an integer >= {low}, got {value!r}")
-    if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not timeout > 0:
+    if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) \
+            or not 0 < timeout < float("inf"):
         raise ValueError(f"timeout must be a positive number of seconds, got {timeout!r}")
-    if base_url is None:
-        base_url = NORDLAND_URL
-    base_url = str(base_url)
-    if not base_url.endswith("/"):
-        base_url += "/"
+    base_url = _check_base_url(NORDLAND_URL if base_url is None else base_url)
     home = _home(data_home)
     root = home / name
+    _check_folders(home, root, conditions)
 
     wanted = [(c, k) for c in conditions for k in ks]
     missing, differ = [], []
@@ -263,21 +337,30 @@ def fetch_nordland(name="nordland_64x32", data_home=None, base_url=None, *, fram
         ) from None
     import requests
 
-    staging = home / f".spacp-fetch-{name}"
     keys = {f"{c}/{k:05d}.png": (c, k) for c, k in missing}
-    fetcher = pooch.create(
-        path=staging, base_url=base_url,
-        registry={key: f"sha256:{table[source_name(c, k)]}" for key, (c, k) in keys.items()},
-        urls={key: base_url + source_name(c, k) for key, (c, k) in keys.items()},
-        retry_if_failed=retries,
-    )
-    for c in conditions:  # made here: pooch's own makedirs races between threads
+    for c in conditions:
         (root / c).mkdir(parents=True, exist_ok=True)
-        (staging / c).mkdir(parents=True, exist_ok=True)
+    mode = 0o666 & ~_umask()  # a new file's permissions (pooch's temporaries are 0600)
+    staging, lock = _new_staging(home, name)
+    try:
+        fetcher = pooch.create(
+            path=staging, base_url=base_url,
+            registry={key: f"sha256:{table[source_name(c, k)]}"
+                      for key, (c, k) in keys.items()},
+            urls={key: base_url + source_name(c, k) for key, (c, k) in keys.items()},
+            retry_if_failed=retries,
+        )
+        for c in conditions:  # made here: pooch's own makedirs races between threads
+            (staging / c).mkdir(parents=True, exist_ok=True)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        lock.close()
+        raise
     downloader = pooch.HTTPDownloader(timeout=timeout, progressbar=False)
 
     def one(key):
         path = fetcher.fetch(key, downloader=downloader)  # verified, or raises
+        os.chmod(path, mode)
         os.replace(path, root / key)  # atomic: the final name gets the complete file only
         return key
 
@@ -313,8 +396,9 @@ def fetch_nordland(name="nordland_64x32", data_home=None, base_url=None, *, fram
                         done += 1
     finally:
         logger.setLevel(level)
-        # spacp's own staging folder: only temporaries pooch already removed, or nothing
+        # this fetch's own staging folder: temporaries pooch left (a failure), or nothing
         shutil.rmtree(staging, ignore_errors=True)
+        lock.close()
     if failure is not None:
         key, exc = failure
         c, k = keys[key]
@@ -326,6 +410,15 @@ def fetch_nordland(name="nordland_64x32", data_home=None, base_url=None, *, fram
                 f"{key} (frame {k}), downloaded from {url}, does not match its SHA-256 in "
                 f"spacp's registry: {exc} Nothing was written under {root / key}; {kept}, "
                 "or check that base_url serves the source repository's files"
+            ) from None
+        status = getattr(getattr(exc, "response", None), "status_code", None)
+        if isinstance(exc, requests.exceptions.HTTPError) and status is not None \
+                and 400 <= status < 500:  # running again will not help
+            raise ConnectionError(
+                f"the server answered {status} for {key} (frame {k}) at {url}: base_url "
+                f"({base_url}) does not serve the source repository's files (it must be the "
+                f"repository's root, holding {_SOURCE_DIR}/); {there + done} of "
+                f"{len(wanted)} files are in {root} (all verified)"
             ) from None
         if isinstance(exc, requests.exceptions.RequestException):
             raise ConnectionError(

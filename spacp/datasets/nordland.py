@@ -8,7 +8,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from .._io import write_image
+from .._io import IMAGE_SUFFIXES, write_image
 from .folders import load_aligned
 from .sequence import AlignedDataset
 
@@ -47,8 +47,8 @@ def data_home(path=None):
     True
     """
     if path is None:
-        path = os.environ.get(DATA_ENV)
-        if not path:
+        path = os.environ.get(DATA_ENV, "")
+        if not path.strip():  # unset, empty or blank
             from ._fetch import cache_folder
 
             path = cache_folder()
@@ -58,9 +58,13 @@ def data_home(path=None):
                     f"{DATA_ENV}; or get the Nordland frames with one command, `spacp fetch "
                     f"nordland` (into {path}, found here without either)"
                 )
+    if not str(path).strip():
+        raise FileNotFoundError(f"the data folder is empty ({str(path)!r}): pass a folder, or "
+                                f"None for ${DATA_ENV}")
     path = Path(path).expanduser()
     if not path.is_dir():
-        raise FileNotFoundError(f"data folder {path} does not exist")
+        state = "is a file, not a folder" if path.exists() else "does not exist"
+        raise FileNotFoundError(f"data folder {path} {state}")
     return path
 
 
@@ -115,10 +119,41 @@ def load_nordland(name="nordland_64x32", data_home=None, conditions=("summer", "
         hint = (" (get it with one command: `spacp fetch nordland`, or "
                 "spacp.datasets.fetch_nordland())" if name == "nordland_64x32" else "")
         raise FileNotFoundError(f"no data set {name!r} in {root.parent}{hint}")
+    if frames is None:
+        _same_frames(root, conditions)
     dataset = load_aligned({c: root / c for c in conditions}, check=check, name=name)
     if frames is None:
         return dataset
     return _select_frames(dataset, frames, root)
+
+
+def _same_frames(root, conditions):
+    """Every condition holds the same frame numbers, when all its images are numbered
+    (``NNNNN.png``): a partial fetch (one season further than the other) would otherwise be
+    paired by position, frame ``i`` of one season with another place in the next."""
+    numbers = {}
+    for c in conditions:
+        folder = root / c
+        if not folder.is_dir():
+            return  # load_aligned names it
+        stems = [p.stem for p in folder.iterdir()
+                 if p.suffix.lower() in IMAGE_SUFFIXES and not p.name.startswith(".")]
+        if not stems or not all(s.isdigit() for s in stems):
+            return  # not frames numbered by place: aligned by position, as load_aligned does
+        numbers[c] = {int(s) for s in stems}
+    union = set().union(*numbers.values())
+    lacking = {c: sorted(union - got) for c, got in numbers.items() if union - got}
+    if lacking:
+        parts = []
+        for c, absent in lacking.items():
+            shown = ", ".join(f"{k:05d}" for k in absent[:3]) + (" ..." if len(absent) > 3 else "")
+            parts.append(f"{c}/ lacks {len(absent)} ({shown})")
+        raise ValueError(
+            f"the conditions of {root} hold different frames ({'; '.join(parts)}), so frame i "
+            "of one would be paired with another place in the other: an interrupted or partial "
+            "fetch? complete it with `spacp fetch nordland` (spacp.datasets.fetch_nordland), "
+            "or pass frames= with frames every condition holds"
+        )
 
 
 def _select_frames(dataset, frames, root):
