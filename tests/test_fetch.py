@@ -607,3 +607,25 @@ def test_load_nordland_refuses_seasons_holding_different_frames(tree, tmp_path,
     data = load_nordland(data_home=home, frames=range(18, 22))  # the frames both hold
     assert data["summer"].names == data["winter"].names == \
         ("00018.png", "00019.png", "00020.png", "00021.png")
+
+
+def test_a_users_own_images_in_the_folder_are_kept_and_named_never_paired(tree, tmp_path,
+                                                                          server_factory):
+    """A stray image of the user's (summer/cover.png) used to break loading by number
+    ("aligned conditions must hold the same number of images") and, with a winter one too,
+    to shift every pair after it; fetch leaves it alone, frames= ignores it, and loading
+    every frame names it."""
+    server = server_factory(tree)
+    home = tmp_path / "home"
+    fetch_nordland(data_home=home, base_url=server.url, frames=FRAMES, verbose=0)
+    root = home / "nordland_64x32"
+    for season in ("summer", "winter"):  # equal counts: position pairing would not notice
+        shutil.copyfile(root / season / "00040.png", root / season / "cover.png")
+    (root / "summer" / "notes.txt").write_text("mine")
+    data = load_nordland(data_home=home, frames=FRAMES)
+    assert data["summer"].names == data["winter"].names == \
+        tuple(f"{k:05d}.png" for k in FRAMES)
+    with pytest.raises(ValueError, match=r"summer holds numbered frames .* \(cover\.png\)"):
+        load_nordland(data_home=home)
+    assert fetch_nordland(data_home=home, base_url=server.url, frames=FRAMES, verbose=0) == root
+    assert (root / "summer" / "cover.png").is_file() and (root / "summer" / "notes.txt").is_file()

@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 
 from .._io import IMAGE_SUFFIXES, write_image
-from .folders import load_aligned
+from .folders import load_aligned, load_sequence
 from .sequence import AlignedDataset
 
 __all__ = ["data_home", "load_nordland", "extract_frames", "nordland_splits", "NordlandSplits"]
@@ -121,10 +121,13 @@ def load_nordland(name="nordland_64x32", data_home=None, conditions=("summer", "
         raise FileNotFoundError(f"no data set {name!r} in {root.parent}{hint}")
     if frames is None:
         _same_frames(root, conditions)
-    dataset = load_aligned({c: root / c for c in conditions}, check=check, name=name)
-    if frames is None:
-        return dataset
-    return _select_frames(dataset, frames, root)
+        return load_aligned({c: root / c for c in conditions}, check=check, name=name)
+    for c in conditions:
+        if not (root / c).is_dir():
+            raise FileNotFoundError(f"no folder {root / c}")
+    # frames picked by number: other files of a folder (a user's own) do not matter
+    sequences = {str(c): load_sequence(root / c, check=check) for c in conditions}
+    return _select_frames(sequences, frames, root, name)
 
 
 def _same_frames(root, conditions):
@@ -136,11 +139,19 @@ def _same_frames(root, conditions):
         folder = root / c
         if not folder.is_dir():
             return  # load_aligned names it
-        stems = [p.stem for p in folder.iterdir()
-                 if p.suffix.lower() in IMAGE_SUFFIXES and not p.name.startswith(".")]
-        if not stems or not all(s.isdigit() for s in stems):
+        images = [p for p in folder.iterdir()
+                  if p.suffix.lower() in IMAGE_SUFFIXES and not p.name.startswith(".")]
+        numbered = {int(p.stem) for p in images if p.stem.isdigit()}
+        if not numbered:
             return  # not frames numbered by place: aligned by position, as load_aligned does
-        numbers[c] = {int(s) for s in stems}
+        strays = sorted(p.name for p in images if not p.stem.isdigit())
+        if strays:
+            raise ValueError(
+                f"{folder} holds numbered frames (NNNNN.png) and other images "
+                f"({', '.join(strays[:3])}{' ...' if len(strays) > 3 else ''}), which would "
+                "shift the pairing of every frame after them: move those away, or pass "
+                "frames= to load frames by number")
+        numbers[c] = numbered
     union = set().union(*numbers.values())
     lacking = {c: sorted(union - got) for c, got in numbers.items() if union - got}
     if lacking:
@@ -156,7 +167,7 @@ def _same_frames(root, conditions):
         )
 
 
-def _select_frames(dataset, frames, root):
+def _select_frames(sequences, frames, root, name):
     """The frames numbered ``frames`` (file stems) of every condition, places 0, 1, ..."""
     if isinstance(frames, (str, bytes)) or not hasattr(frames, "__iter__"):
         raise TypeError(f"frames must be frame numbers (a range or a list of ints), got "
@@ -169,7 +180,7 @@ def _select_frames(dataset, frames, root):
     if not wanted:
         raise ValueError("frames is empty: no frame to load")
     picked = {}
-    for c, seq in dataset.sequences.items():
+    for c, seq in sequences.items():
         position = {}
         for i, file_name in enumerate(seq.names):
             stem = Path(file_name).stem
@@ -184,7 +195,7 @@ def _select_frames(dataset, frames, root):
                 "within the folder's"
             )
         picked[c] = seq[[position[k] for k in wanted]]
-    return AlignedDataset(picked, name=dataset.name)
+    return AlignedDataset(picked, name=name)
 
 
 class NordlandSplits(NamedTuple):
