@@ -629,3 +629,5 @@ def test_a_users_own_images_in_the_folder_are_kept_and_named_never_paired(tree, 
         load_nordland(data_home=home)
     assert fetch_nordland(data_home=home, base_url=server.url, frames=FRAMES, verbose=0) == root
     assert (root / "summer" / "cover.png").is_file() and (root / "summer" / "notes.txt").is_file()
+    (root / "winter" / "cover.png").unlink()  # one season's stray: `demo --data nordland`
+    assert load_nordland(data_home=home, frames=FRAMES[:3])["winter"].names[-1] == "00019.png"

@@ -88,7 +88,10 @@ def load_nordland(name="nordland_64x32", data_home=None, conditions=("summer", "
         default every frame of the folder. ``range(17, 1800)`` gives the 1,783 pairs every
         real-frame table of spacp's docs was measured on, out of the 3,576 that
         :func:`fetch_nordland` downloads. A frame missing from a condition is an error
-        naming it.
+        naming it; other files of the folders do not matter. Without ``frames``, folders of
+        numbered frames (``NNNNN.png``) must hold the same numbers in every condition and no
+        other image (an error names the difference: a partial fetch, a stray image), since
+        frames are paired by position.
 
     Returns
     -------
