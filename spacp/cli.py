@@ -163,11 +163,13 @@ def _positive(text):
 
 
 def _frame_range(text):
-    """--frames: START:STOP (STOP excluded) or one frame number."""
+    """--frames: START:STOP (STOP excluded; START: to the last frame) or one frame number."""
+    from .datasets._fetch import N_SOURCE_FRAMES
+
     try:
         if ":" in text:
             start, stop = text.split(":", 1)
-            frames = range(int(start or 0), int(stop))
+            frames = range(int(start or 0), int(stop) if stop.strip() else N_SOURCE_FRAMES)
         else:
             frames = range(int(text), int(text) + 1)
     except ValueError:
@@ -708,8 +710,8 @@ def _add_fetch(sub):
     p.add_argument("dataset", choices=["nordland"])
     _data_home_options(p)
     p.add_argument("--frames", type=_frame_range, default=None, metavar="START:STOP",
-                   help="only these frames (STOP excluded; default: all 3,576), e.g. "
-                   "17:1800 for the 1,783 pairs the docs' tables were measured on")
+                   help="only these frames (STOP excluded, START: to the last; default: all "
+                   "3,576), e.g. 17:1800 for the 1,783 pairs the docs' tables were measured on")
     p.add_argument("--n-jobs", type=_positive, default=4,
                    help="files downloaded at a time (default: 4)")
     p.add_argument("--quiet", action="store_true", help="no progress output")

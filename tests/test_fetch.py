@@ -631,3 +631,27 @@ def test_a_users_own_images_in_the_folder_are_kept_and_named_never_paired(tree, 
     assert (root / "summer" / "cover.png").is_file() and (root / "summer" / "notes.txt").is_file()
     (root / "winter" / "cover.png").unlink()  # one season's stray: `demo --data nordland`
     assert load_nordland(data_home=home, frames=FRAMES[:3])["winter"].names[-1] == "00019.png"
+
+
+def test_cli_frames_odd_values(tmp_path, capsys):
+    """Reversed, negative, out of range, non-numeric: one line naming the value, exit 2,
+    nothing written; START: means to the last frame (it used to be refused)."""
+    from spacp.cli import _frame_range
+
+    for text, message, by_argparse in (
+            ("5:3", "holds no frame", True), ("abc", "expected START:STOP", True),
+            ("1:2:3", "expected START:STOP", True), ("x:", "expected START:STOP", True),
+            ("-5", "frame -5 does not exist", False),
+            ("0:99999", "frame 3576 does not exist", False)):
+        argv = ["fetch", "nordland", "--data-home", str(tmp_path), "--frames=" + text, "--quiet",
+                "--base-url", "http://127.0.0.1:9/"]  # never the internet, whatever happens
+        if by_argparse:
+            with pytest.raises(SystemExit) as info:
+                main(argv)
+            assert info.value.code == 2
+        else:
+            assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err, (text, err)
+    assert list(tmp_path.iterdir()) == []
+    assert _frame_range("3570:") == range(3570, N_SOURCE_FRAMES)

@@ -188,6 +188,15 @@ def _new_staging(home, name):
 
 
 def _umask():
+    """The process's umask: read where the system shows it (Linux), as setting it to read it
+    back would briefly change it for every thread."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
