@@ -16,7 +16,6 @@ import time
 import numpy as np
 
 
-
 def _median_ms(function, items, repeats):
     times = []
     for _ in range(repeats):

@@ -19,7 +19,6 @@ import time
 
 import numpy as np
 
-
 _QUANTISE_REPEATS = 5  # passes over the 1 M query descriptors in every process
 
 

@@ -16,18 +16,18 @@ import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
-from scipy import ndimage  # noqa: E402
-from threadpoolctl import threadpool_limits  # noqa: E402
+import cv2
+import numpy as np
+from scipy import ndimage
+from threadpoolctl import threadpool_limits
 
-from spacp import SuperpixelDescriptor  # noqa: E402
-from spacp._usurf import PATCH, _G  # noqa: E402
-from spacp._validation import to_float_rgb  # noqa: E402
-from spacp.datasets import load_nordland  # noqa: E402
-from spacp.descriptors import surf_scale  # noqa: E402
-from spacp.plotting import segmentation_boundaries  # noqa: E402
-from spacp.segmentation import BACKENDS, segment  # noqa: E402
+from spacp import SuperpixelDescriptor
+from spacp._usurf import _G, PATCH
+from spacp._validation import to_float_rgb
+from spacp.datasets import load_nordland
+from spacp.descriptors import surf_scale
+from spacp.plotting import segmentation_boundaries
+from spacp.segmentation import BACKENDS, segment
 
 
 def boundary_recall(image, labels, tolerance=2):

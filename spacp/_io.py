@@ -323,11 +323,10 @@ def _pid_lock(lock, folder, what):  # pragma: no cover - platforms without fcntl
 
 def write_bytes_atomic(path, data):
     """Write ``data`` to ``path`` atomically."""
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
 
 
 def write_image(path, image):

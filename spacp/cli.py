@@ -133,7 +133,7 @@ def _fraction_or_count(text):
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of frames or a fraction, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected a number of frames or a fraction, got {text!r}") from None
     if not 0 < value < float("inf"):  # inf and nan too
         raise argparse.ArgumentTypeError(f"expected a positive, finite number of frames or "
                                          f"fraction of them, got {text!r}")
@@ -146,7 +146,7 @@ def _mass(text):
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected 'wta' or a number in (0, 1], got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected 'wta' or a number in (0, 1], got {text!r}") from None
     if not 0 < value <= 1:
         raise argparse.ArgumentTypeError(f"mass must be 'wta' or in (0, 1], got {value}")
     return value
@@ -156,7 +156,7 @@ def _positive(text):
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
     return value

@@ -47,8 +47,8 @@ def prediction_montage(predictor, queries, targets, n_rows=4):
     >>> prediction_montage(acp, route["summer"], route["winter"], n_rows=2).dtype
     dtype('uint8')
     """
-    from ._pixels import to_rgb_uint8
     from ._imaging import image_grid
+    from ._pixels import to_rgb_uint8
 
     idx = np.unique(np.linspace(0, len(queries) - 1, n_rows).astype(int))
     q = [queries[int(i)] for i in idx]

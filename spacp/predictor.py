@@ -13,6 +13,7 @@ from ._model_format import Nested, Transient
 from ._parallel import parallel_map
 from ._pixels import from_float, prepare, to_float_rgb
 from ._progress import Progress
+from ._training import fit_streaming
 from ._validation import N_JOBS_CONSTRAINT, as_memory, check_images, image_shapes
 from .descriptors import SuperpixelDescriptor, describe_prepared
 from .dictionary import TranslationDictionary
@@ -20,7 +21,6 @@ from .segmentation import SuperpixelSegmenter, segment_prepared
 from .synthesis import paint
 from .types import Segmentation, SuperpixelFeatures
 from .vocabulary import HierarchicalVocabulary, quantiser
-from ._training import fit_streaming
 
 __all__ = ["AppearanceChangePredictor"]
 

@@ -7,8 +7,9 @@ Every backend receives the same input, the image in CIE Lab as float32 with L in
 distance with its ``ruler`` = m; scikit-image's ``slic`` first rescales its input by the
 global intensity range R, so it is given m / R, which leaves the same distance up to a
 constant factor. So m means the same on every backend and for grey and colour input
-alike. Each backend's own way of turning a requested count into a grid is calibrated so that the actual count lands near ``n_segments``; the count is reported per
-image. Afterwards every segmentation is relabelled so that its labels are 0..n-1 and every
+alike. Each backend's own way of turning a requested count into a grid is calibrated so
+that the actual count lands near ``n_segments``; the count is reported per image.
+Afterwards every segmentation is relabelled so that its labels are 0..n-1 and every
 segment is 4-connected.
 """
 

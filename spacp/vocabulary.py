@@ -9,6 +9,7 @@ word keeps a patch, the mean appearance of its superpixels (see :mod:`spacp.synt
 """
 
 import copy
+import itertools
 import numbers
 from concurrent.futures import ThreadPoolExecutor
 
@@ -428,7 +429,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         if features is None:
             return words
         bounds = np.cumsum([0] + [f.segmentation.n_segments for f in features])
-        out = [words[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+        out = [words[a:b] for a, b in itertools.pairwise(bounds)]
         return out[0] if single else out
 
     def word_maps(self, features, words):

@@ -10,7 +10,10 @@ from sklearn.utils._param_validation import InvalidParameterError
 
 import spacp
 from spacp import (
-    AppearanceChangePredictor, HierarchicalVocabulary, SuperpixelDescriptor, SuperpixelSegmenter,
+    AppearanceChangePredictor,
+    HierarchicalVocabulary,
+    SuperpixelDescriptor,
+    SuperpixelSegmenter,
     TranslationDictionary,
 )
 from spacp.metrics import precision_recall

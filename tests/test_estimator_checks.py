@@ -23,7 +23,10 @@ from sklearn.utils import estimator_checks as ec
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from spacp import (
-    AppearanceChangePredictor, HierarchicalVocabulary, SuperpixelDescriptor, SuperpixelSegmenter,
+    AppearanceChangePredictor,
+    HierarchicalVocabulary,
+    SuperpixelDescriptor,
+    SuperpixelSegmenter,
     TranslationDictionary,
 )
 from spacp.datasets import make_route

@@ -6,7 +6,11 @@ import pytest
 from spacp import AppearanceChangePredictor
 from spacp.datasets import make_route
 from spacp.experiments import (
-    ResultTable, brief_gist_variants, default_predictor, parameter_sweep, season_pairs,
+    ResultTable,
+    brief_gist_variants,
+    default_predictor,
+    parameter_sweep,
+    season_pairs,
     seqslam_sequence_lengths,
 )
 from spacp.experiments._protocol import split

@@ -19,7 +19,10 @@ from sklearn.exceptions import NotFittedError
 
 import spacp
 from spacp import (
-    AppearanceChangePredictor, HierarchicalVocabulary, SuperpixelDescriptor, SuperpixelSegmenter,
+    AppearanceChangePredictor,
+    HierarchicalVocabulary,
+    SuperpixelDescriptor,
+    SuperpixelSegmenter,
     TranslationDictionary,
 )
 from spacp.metrics import precision_recall
@@ -82,7 +85,7 @@ def _image(rng):
     shape = [(), (w,), (h, w), (h, w, 1), (h, w, 2), (h, w, 3), (h, w, 3), (h, w, 3),
              (h, w, 4), (2, h, w, 3)][rng.integers(10)]
     dtype = np.dtype(DTYPES[rng.integers(len(DTYPES))])
-    if dtype == object:
+    if dtype.kind == "O":
         a = np.empty(shape, object)
         a[...] = 1
         return a
@@ -280,7 +283,7 @@ def test_every_entry_point_fails_cleanly_or_succeeds(fitted, tmp_path):
                 where = traceback.extract_tb(exc.__traceback__)[-1]
                 failures.append(f"case {case} {name}: {type(exc).__name__} from "
                                 f"{where.filename}:{where.lineno}: {str(exc)[:300]}")
-        except Exception as exc:  # noqa: BLE001 - the point of the test
+        except Exception as exc:
             where = traceback.extract_tb(exc.__traceback__)[-1]
             failures.append(f"case {case} {name}: {type(exc).__name__} from "
                             f"{where.filename}:{where.lineno}: {str(exc)[:300]}")

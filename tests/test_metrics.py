@@ -179,7 +179,7 @@ def test_average_precision_equals_scikit_learns_rescaled():
     from spacp.metrics import average_precision
 
     rng = np.random.default_rng(3)
-    for trial in range(20):
+    for _trial in range(20):
         n = 60
         scores = np.round(rng.random(n), 1)  # many ties
         scores[rng.random(n) < 0.2] = np.nan  # queries without candidate

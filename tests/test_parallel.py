@@ -65,11 +65,10 @@ def test_dask_cluster_gives_identical_results(data, serial):
     distributed = pytest.importorskip("dask.distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster, \
-            distributed.Client(cluster):
-        with parallel_config(backend="dask"):
-            model = _fit(*data, n_jobs=2)
-            _assert_same_model(serial, model, data[0][16:])
-            matches = BriefGist().fit(data[1]).predict(model.predict(data[0][16:]))
+            distributed.Client(cluster), parallel_config(backend="dask"):
+        model = _fit(*data, n_jobs=2)
+        _assert_same_model(serial, model, data[0][16:])
+        matches = BriefGist().fit(data[1]).predict(model.predict(data[0][16:]))
     expected = BriefGist().fit(data[1]).predict(serial.predict(data[0][16:]))
     np.testing.assert_array_equal(matches.index, expected.index)
 

@@ -209,16 +209,15 @@ def _raw_enhanced(db, q, axis, R=10):
 def _both_paths(ref, qry, **kw):
     """Matches with the whole matrices in memory and streamed (working_memory too small
     for them), chunk_size small so that the stream has many chunks."""
-    from sklearn import config_context
-
     from unittest import mock
+
+    from sklearn import config_context
 
     m = SeqSLAM(**kw).fit(ref)
     whole = m.predict(qry)
     with mock.patch.object(SeqSLAM, "_chunks_streamed", autospec=True,
-                           side_effect=SeqSLAM._chunks_streamed) as spy:
-        with config_context(working_memory=1e-6):
-            streamed = m.predict(qry)
+                           side_effect=SeqSLAM._chunks_streamed) as spy, config_context(working_memory=1e-6):
+        streamed = m.predict(qry)
     assert spy.call_count == (kw.get("enhance", "database") == "database")
     return whole, streamed
 

@@ -1,8 +1,8 @@
 import cv2
 import numpy as np
 import pytest
-from sklearn.utils.estimator_checks import parametrize_with_checks
 from sklearn.exceptions import NotFittedError
+from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from spacp import HierarchicalVocabulary, SuperpixelDescriptor, SuperpixelSegmenter
 from spacp.vocabulary import SuperpixelFeatures, WordMap

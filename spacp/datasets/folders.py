@@ -6,7 +6,7 @@ import warnings
 from collections.abc import Mapping
 from pathlib import Path
 
-from .._io import IMAGE_SUFFIXES, ImageReadError, _NOTES, decode_image
+from .._io import _NOTES, IMAGE_SUFFIXES, ImageReadError, decode_image
 from .sequence import AlignedDataset, ImageSequence
 
 __all__ = ["load_sequence", "load_aligned"]

@@ -182,7 +182,7 @@ _LOOK = {
 class _Scene:
     """Condition-independent description of one frame: what is where."""
 
-    __slots__ = ("material", "x", "y", "obj", "upper", "altitude", "haze", "tex")
+    __slots__ = ("altitude", "haze", "material", "obj", "tex", "upper", "x", "y")
 
 
 def _cells(x, cell, seed, n):

@@ -17,9 +17,7 @@ or plot (``plot``).
   which the functions above and ``spacp demo`` share.
 """
 
-from ._protocol import (
-    ExperimentRun, blur_images, compare_ways, default_predictor, seqslam_matchers, way_summary,
-)
+from ._protocol import ExperimentRun, blur_images, compare_ways, default_predictor, seqslam_matchers, way_summary
 from ._table import ResultTable
 from .studies import brief_gist_variants, parameter_sweep, season_pairs, seqslam_sequence_lengths
 

@@ -289,7 +289,9 @@ def compare_ways(matchers, source, target, predicted, word_images, *, translate=
     >>> rows, curves = compare_ways(seqslam_matchers(4), S[20:], W[20:], acp.predict(S[20:]),
     ...                             acp.word_images(S[20:]), names=("summer", "winter"))
     >>> [(r["translate"], r["database"], r["input"]) for r in rows][:5]
-    [('database', 'summer', 'real'), ('database', 'summer', 'predicted'), ('database', 'summer', 'word images'), ('database', 'summer', 'blurred'), ('database', 'winter', 'real')]
+    [('database', 'summer', 'real'), ('database', 'summer', 'predicted'),
+     ('database', 'summer', 'word images'), ('database', 'summer', 'blurred'),
+     ('database', 'winter', 'real')]
     >>> sorted(way_summary(rows)["database"])
     ['best_direct', 'max_f', 'vs_best_direct', 'vs_blur', 'vs_word_images']
     """

@@ -70,7 +70,8 @@ def seqslam_sequence_lengths(dataset, *, ds=(2, 4, 6, 10, 20), source=None, targ
     -------
     ResultTable
         Columns ``matcher, ds, translate, database, input, max_f, recall_at_100,
-        average_precision, recall_at_1, recall_at_5, sigma, vs_best_direct``; ``info["summary"][ds]`` gives, for every way, the gain over
+        average_precision, recall_at_1, recall_at_5, sigma, vs_best_direct``;
+        ``info["summary"][ds]`` gives, for every way, the gain over
         the better direct baseline and what translation adds over the controls.
 
     Examples
@@ -142,7 +143,8 @@ def brief_gist_variants(dataset, *, source=None, target="winter", train=0.25, ga
     >>> acp = default_predictor(route.image_shape, 15).set_params(vocabulary__n_words=16)
     >>> table = brief_gist_variants(route, train=15, predictor=acp, translate="queries")
     >>> table.column("variant")
-    ['direct', 'predicted', 'word images', 'blurred', 'direct', 'predicted, WTA', 'predicted vs word images', 'predicted, without y']
+    ['direct', 'predicted', 'word images', 'blurred', 'direct', 'predicted, WTA',
+     'predicted vs word images', 'predicted, without y']
     """
     run = ExperimentRun(dataset, source, target, train, gap, predictor, memory, n_jobs, verbose,
                random_state)

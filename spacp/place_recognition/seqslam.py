@@ -432,7 +432,7 @@ class SeqSLAM(PlaceMatcher):
 
     def match(self, query_features):
         """Matches from precomputed query features (see :meth:`predict`)."""
-        chunks, ds, n_ref, n_q = self._search(query_features)
+        chunks, ds, _n_ref, n_q = self._search(query_features)
         h, half = ds // 2, self.match_window // 2
         index = np.full(n_q, -1, dtype=np.int64)
         score = np.full(n_q, np.nan)
