@@ -66,11 +66,19 @@ def enlarge(rgb, labels=None):
 
 def boundaries(rgb, labels, colour=(255, 220, 0)):
     """``rgb`` with the pixels where the label changes (to the right or below) drawn."""
-    from .plotting import segmentation_boundaries  # numpy only: matplotlib stays unloaded
-
     out = rgb.copy()
-    out[segmentation_boundaries(labels)] = colour
+    out[boundary_mask(labels)] = colour
     return out
+
+
+def boundary_mask(labels):
+    """Boolean mask of the pixels whose right or lower neighbour has another label
+    (:func:`spacp.plotting.segmentation_boundaries`)."""
+    labels = np.asarray(labels)
+    edge = np.zeros(labels.shape, bool)
+    edge[:, :-1] |= labels[:, :-1] != labels[:, 1:]
+    edge[:-1, :] |= labels[:-1, :] != labels[1:, :]
+    return edge
 
 
 def word_colours(words):

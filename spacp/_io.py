@@ -521,7 +521,7 @@ def decode_image(path):
 
 
 #: what decode_image converted, in words for warnings
-_NOTES = {
+NOTES = {
     "grey": "grey image promoted to RGB",
     "alpha": "alpha channel ignored",
     "16-bit": "16-bit image scaled to 8 bits",

@@ -2,7 +2,9 @@
 
 import multiprocessing
 
-from joblib import Parallel, delayed
+import cv2
+from joblib import Parallel, delayed, effective_n_jobs
+from threadpoolctl import threadpool_limits
 
 _worker_limited = False
 
@@ -14,9 +16,6 @@ def _limit_worker_threads():
     global _worker_limited
     if _worker_limited or multiprocessing.parent_process() is None:
         return
-    import cv2
-    from threadpoolctl import threadpool_limits
-
     cv2.setNumThreads(1)
     threadpool_limits(1)
     _worker_limited = True
@@ -75,6 +74,4 @@ def n_threads(n_jobs):
     means how many cores an estimator may use whether the work is split into joblib
     workers (per image) or into threads of one kernel (vocabulary descent, SeqSLAM's
     difference matrix)."""
-    from joblib import effective_n_jobs
-
     return 1 if n_jobs in (None, 1) else max(1, effective_n_jobs(n_jobs))

@@ -68,7 +68,8 @@ def from_float(image, like, dither=False):
     dtypes are never dithered."""
     if (like.dtype in _INTEGER_MAX and image.dtype == np.float32 and image.ndim == 3
             and like.shape == image.shape and image.flags.c_contiguous):
-        from ._paint import unit_to_integer  # a prediction's usual way out, in one pass
+        # light: numba's kernel is loaded for a prediction's usual way out (one pass) only
+        from ._paint import unit_to_integer
 
         out = np.empty(like.shape, like.dtype)
         unit_to_integer(image, _INTEGER_MAX[like.dtype], out, BAYER_THRESHOLDS, bool(dither))

@@ -20,6 +20,7 @@ from ._io import (IMAGE_SUFFIXES, check_folder_path, folder_lock, remove_stale_t
                   write_image_hashed)
 from ._progress import Progress
 from ._provenance import OutputRecord, file_sha256
+from .datasets import load_sequence
 
 __all__ = ["predict_folder", "file_sha256"]
 
@@ -60,8 +61,6 @@ def predict_folder(model, model_path, in_dir, out_dir, mass=None, n_jobs=None, q
     targets : list of Path
         The prediction of every input, in the inputs' order.
     """
-    from .datasets import load_sequence
-
     out_dir = Path(out_dir)
     _check_out_dir(out_dir, in_dir)
     images = load_sequence(in_dir, on_error=on_error)

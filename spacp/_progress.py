@@ -81,7 +81,7 @@ class Progress:
         self._shown = self.done
         text = self._text(now)
         if self._mode == "notebook":
-            from IPython.display import display
+            from IPython.display import display  # optional: only inside Jupyter
 
             if self._handle is None:
                 self._handle = display({"text/plain": text}, raw=True, display_id=True)

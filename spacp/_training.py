@@ -21,6 +21,8 @@ import functools
 import numpy as np
 from joblib import effective_n_jobs
 
+from ._image_features import _described
+from ._image_features import _features as features
 from ._parallel import parallel_map
 from ._progress import Progress
 from ._validation import as_memory, image_shapes
@@ -62,8 +64,6 @@ def release_free_memory():
 # ------------------------------------------------------------------------------- pass 1
 def _describe(segmenter, descriptor, memory, keep, image):
     """(label map if ``keep`` else None, descriptors) of one image, through the cache."""
-    from .predictor import _described
-
     if getattr(memory, "location", "") is None:
         labels, D = _described(segmenter, descriptor, image)
     else:
@@ -102,8 +102,6 @@ def _build_vocabulary(acp, vocabulary, images, name, keep, chunk):
 # ------------------------------------------------------------------------------- pass 2
 def _features(segmenter, descriptor, memory, image, kept):
     if kept is None:
-        from .predictor import _features as features
-
         return features(segmenter, descriptor, memory, image)
     labels, D = kept
     return SuperpixelFeatures(Segmentation.from_labels(image, labels), D)

@@ -7,12 +7,15 @@ passed.
 """
 
 import numbers
+import os
+import re
 from collections.abc import Sequence
 
 import numpy as np
 from sklearn.utils._param_validation import Interval
+from sklearn.utils.validation import check_memory, validate_data
 
-from .datasets.sequence import ImageSequence
+from ._sequence import ImageSequence
 
 #: the ``n_jobs`` constraint of every estimator: joblib's meaning, 0 excluded (it has none)
 N_JOBS_CONSTRAINT = [Interval(numbers.Integral, None, -1, closed="right"),
@@ -159,10 +162,6 @@ def check_images(images, name="images"):
 
 def as_memory(memory):
     """A joblib.Memory from None, a folder (str or path) or a Memory-like object."""
-    import os
-
-    from sklearn.utils.validation import check_memory
-
     if isinstance(memory, (str, os.PathLike)):
         memory = os.fspath(memory)
         if os.path.exists(memory) and not os.path.isdir(memory):
@@ -174,8 +173,6 @@ def validate_descriptor_array(estimator, X, *, reset, finite):
     """A 2-D array of real descriptors through scikit-learn's own validation
     (``validate_data``: shapes, dtypes, sparse and complex input, empty data, and the
     ``n_features_in_`` of ``fit`` kept or checked), as float32 or float64."""
-    from sklearn.utils.validation import validate_data
-
     return validate_data(estimator, X, reset=reset, dtype=[np.float64, np.float32],
                          ensure_all_finite=finite)
 
@@ -194,8 +191,6 @@ def parse_size(value, name="size"):
     video tools and the paper write frame sizes): the one order of every size spacp reads
     from text. A portrait size is taken for the other order and refused, naming both
     readings (the frames of a train ride are landscape)."""
-    import re
-
     m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", str(value))
     if not m:
         raise ValueError(f"{name} must be WIDTHxHEIGHT such as 854x480, got {value!r}")

@@ -22,18 +22,22 @@ import time
 from pathlib import Path
 
 import cv2
+import joblib
+import numba
 import numpy as np
+import scipy
+import sklearn
 
 from ._imaging import image_grid
 from ._io import atomic_path, write_bytes_atomic, write_image
 from ._progress import Progress
+from ._sequence import AlignedDataset, ImageSequence
 from ._version import __version__
-from .datasets import ImageSequence, load_aligned, make_route
-from .datasets.sequence import AlignedDataset
+from .datasets import load_aligned, make_route
 from .experiments import ExperimentRun, seqslam_matchers, way_summary
 from .metrics import check_translate
 from .place_recognition import BriefGist, SeqSLAM
-from .plotting import prediction_montage
+from .plotting import plot_precision_recall, prediction_montage
 
 __all__ = ["run_demo"]
 
@@ -41,11 +45,7 @@ _DS = (4, 10, 20)
 
 
 def _versions():
-    import joblib
-    import numba
-    import scipy
-    import skimage
-    import sklearn
+    import skimage  # light: scikit-image is loaded only for its version number
 
     return {"spacp": __version__, "python": platform.python_version(), "numpy": np.__version__,
             "scipy": scipy.__version__, "scikit-image": skimage.__version__,
@@ -106,14 +106,12 @@ def _word_pairs_sheet(acp, n_rows=10, n_targets=4, cell=56):
 
 def _plot_curves(curves, path):
     try:
-        import matplotlib
+        import matplotlib  # optional: spacp[plot]
 
         matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        import matplotlib.pyplot as plt  # optional: spacp[plot]
     except ImportError:
         return False
-    from .plotting import plot_precision_recall
-
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
     plot_precision_recall([c for c in curves if c["matcher"] == "SeqSLAM"], ax=axes[0],
                           title="SeqSLAM")

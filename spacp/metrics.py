@@ -503,7 +503,7 @@ def aligned_curve(matcher, database, queries, tolerance=5, *, ground_truth=None,
     >>> aligned_curve(BriefGist(), frames, frames, tolerance=0).max_f_score()
     1.0
     """
-    from sklearn.base import clone
+    from sklearn.base import clone  # light: spacp.metrics loads scikit-learn only here
 
     matches = clone(matcher).fit(database).predict(queries)
     return precision_recall(matches.score, matches.index, tolerance=tolerance,
@@ -574,7 +574,7 @@ def aligned_evaluation(matcher, database, queries, tolerance=5, k=(1, 5), *,
     >>> curve.max_f_score(), recall
     (1.0, {1: 1.0, 5: 1.0})
     """
-    from sklearn.base import clone
+    from sklearn.base import clone  # light: spacp.metrics loads scikit-learn only here
 
     m = clone(matcher).fit(database)
     features = m.transform(queries)
@@ -661,7 +661,7 @@ class PlaceRecognitionScorer:
 
     def __call__(self, predictor, X, y):
         if self.metric.startswith("recall_at_") and self.metric != "recall_at_100":
-            from sklearn.base import clone
+            from sklearn.base import clone  # light: spacp.metrics loads scikit-learn only here
 
             database, queries = self._sequences(predictor, X, y)
             S = clone(self.matcher).fit(database).decision_function(queries)

@@ -5,13 +5,18 @@ Install it with ``pip install "spacp[plot]"``.
 
 import numpy as np
 
+from ._display import boundary_mask
+from ._imaging import image_grid
+from ._pixels import to_float_rgb, to_rgb_uint8
+from ._validation import check_image
+
 __all__ = ["plot_precision_recall", "prediction_montage", "show_segmentation",
            "segmentation_boundaries"]
 
 
 def _pyplot():
     try:
-        import matplotlib.pyplot as plt
+        import matplotlib.pyplot as plt  # optional: spacp[plot]
     except ImportError:  # pragma: no cover - depends on the environment
         raise ImportError(
             "spacp.plotting needs matplotlib: pip install 'spacp[plot]'"
@@ -47,9 +52,6 @@ def prediction_montage(predictor, queries, targets, n_rows=4):
     >>> prediction_montage(acp, route["summer"], route["winter"], n_rows=2).dtype
     dtype('uint8')
     """
-    from ._imaging import image_grid
-    from ._pixels import to_rgb_uint8
-
     idx = np.unique(np.linspace(0, len(queries) - 1, n_rows).astype(int))
     q = [queries[int(i)] for i in idx]
     t = [targets[int(i)] for i in idx]
@@ -77,11 +79,7 @@ def segmentation_boundaries(labels):
     >>> segmentation_boundaries(np.array([[0, 0, 1], [0, 0, 1]])).astype(int).tolist()
     [[0, 1, 0], [0, 1, 0]]
     """
-    labels = np.asarray(labels)
-    edge = np.zeros(labels.shape, bool)
-    edge[:, :-1] |= labels[:, :-1] != labels[:, 1:]
-    edge[:-1, :] |= labels[:-1, :] != labels[1:, :]
-    return edge
+    return boundary_mask(labels)
 
 
 def show_segmentation(image, segmentation, ax=None, color=(1.0, 0.0, 0.0), title=None):
@@ -116,9 +114,6 @@ def show_segmentation(image, segmentation, ax=None, color=(1.0, 0.0, 0.0), title
     >>> ax.get_title()
     '6 superpixels'
     """
-    from ._pixels import to_float_rgb
-    from ._validation import check_image
-
     plt = _pyplot()
     labels = getattr(segmentation, "labels", segmentation)
     labels = np.asarray(labels)

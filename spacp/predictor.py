@@ -9,17 +9,17 @@ from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import HasMethods
 from sklearn.utils.validation import check_is_fitted
 
+from ._image_features import _features
 from ._model_format import Nested, Transient
 from ._parallel import parallel_map
-from ._pixels import from_float, prepare, to_float_rgb
+from ._pixels import from_float, to_float_rgb
 from ._progress import Progress
 from ._training import fit_streaming
 from ._validation import N_JOBS_CONSTRAINT, as_memory, check_images, image_shapes
-from .descriptors import SuperpixelDescriptor, describe_prepared
+from .descriptors import SuperpixelDescriptor
 from .dictionary import TranslationDictionary
-from .segmentation import SuperpixelSegmenter, segment_prepared
+from .segmentation import SuperpixelSegmenter
 from .synthesis import paint
-from .types import Segmentation, SuperpixelFeatures
 from .vocabulary import HierarchicalVocabulary, quantiser
 
 __all__ = ["AppearanceChangePredictor"]
@@ -31,26 +31,6 @@ _DEFAULTS = {
     "vocabulary": lambda: HierarchicalVocabulary(n_words=10000, depth=4),
     "dictionary": lambda: TranslationDictionary(mass=1.0),
 }
-
-
-def _described(segmenter, descriptor, image):
-    """The label map and the descriptors of one checked image: what the cache keeps (the
-    image itself is not pickled again inside the result). The image is converted to float
-    RGB and Lab once, for the segmenter and the descriptor alike."""
-    pixels = prepare(image)
-    seg = segment_prepared(segmenter, pixels)
-    return seg.labels, describe_prepared(descriptor, seg, pixels)
-
-
-def _features(segmenter, descriptor, memory, image):
-    """The :class:`SuperpixelFeatures` of one checked image, through ``memory``'s cache
-    when it has a location (the geometry is recomputed from the cached labels)."""
-    if getattr(memory, "location", "") is None:  # joblib.Memory(None): no cache
-        pixels = prepare(image)
-        seg = segment_prepared(segmenter, pixels)
-        return SuperpixelFeatures(seg, describe_prepared(descriptor, seg, pixels))
-    labels, descriptors = memory.cache(_described)(segmenter, descriptor, image)
-    return SuperpixelFeatures(Segmentation.from_labels(image, labels), descriptors)
 
 
 def _features_of_frame(segmenter, descriptor, memory, images, index):

@@ -46,14 +46,14 @@ def _opencv(lab, n_segments, compactness, max_iter, algorithm):
 
 
 def _skimage_grid_count(h, w, n):
-    from skimage.util import regular_grid
+    from skimage.util import regular_grid  # light: scikit-image only for its backend
 
     slices = regular_grid((1, h, w), n)
     return int(np.prod([len(range(*s.indices(d))) for s, d in zip(slices, (1, h, w))]))
 
 
 def _skimage(lab, n_segments, compactness, max_iter):
-    from skimage.segmentation import slic
+    from skimage.segmentation import slic  # light: scikit-image only for its backend
 
     h, w = lab.shape[:2]
     # scikit-image turns a request into a grid of its own; ask for the nearest grid

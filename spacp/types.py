@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._display import boundaries, encode_png, enlarge, word_colours
 from ._pixels import to_rgb_uint8
 from ._slic import label_geometry
 
@@ -98,8 +99,6 @@ class Segmentation:
 
     def _repr_png_(self):
         """The superpixel boundaries over the image, as a notebook shows it (PNG bytes)."""
-        from ._display import boundaries, encode_png, enlarge
-
         rgb, labels = enlarge(to_rgb_uint8(self.image), self.labels)
         return encode_png(boundaries(rgb, labels))
 
@@ -167,8 +166,6 @@ class WordMap:
     def _repr_png_(self):
         """Every superpixel in its word's colour (the same colour for a word in every
         picture), with the superpixel boundaries: PNG bytes, as a notebook shows it."""
-        from ._display import boundaries, encode_png, enlarge, word_colours
-
         rgb, labels = enlarge(word_colours(self.words)[self.segmentation.labels],
                               self.segmentation.labels)
         return encode_png(boundaries(rgb, labels, colour=(40, 40, 40)))

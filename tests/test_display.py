@@ -89,9 +89,12 @@ def test_matches_and_result_table_html(route):
 
 def test_pictures_are_computed_only_when_displayed(route, monkeypatch):
     import spacp._display as display
+    import spacp._sequence
+    import spacp.types
 
     calls = []
-    monkeypatch.setattr(display, "encode_png", lambda *a: calls.append(a) or b"")
+    for module in (display, spacp.types, spacp._sequence):  # wherever a picture is encoded
+        monkeypatch.setattr(module, "encode_png", lambda *a: calls.append(a) or b"")
     acp = AppearanceChangePredictor(random_state=0).set_params(
         segmenter__n_segments=20, vocabulary__n_words=16).fit(route["summer"], route["winter"])
     seg = acp.segmenter_.transform(route["summer"][0])

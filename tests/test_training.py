@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from joblib import parallel_config
 
+import spacp._image_features as features_module
 import spacp._training as training
 import spacp.predictor as predictor_module
 from spacp import AppearanceChangePredictor
@@ -137,13 +138,13 @@ def test_ties_at_the_threshold_go_to_the_earliest_descriptors():
 class _Counter:
     def __init__(self, monkeypatch):
         self.n = 0
-        real = predictor_module.segment_prepared
+        real = features_module.segment_prepared
 
         def counting(*args):
             self.n += 1
             return real(*args)
 
-        monkeypatch.setattr(predictor_module, "segment_prepared", counting)
+        monkeypatch.setattr(features_module, "segment_prepared", counting)
 
 
 def test_pass_2_reads_memory_or_recomputes_but_never_keeps_label_maps_past_the_budget(
@@ -184,7 +185,7 @@ def test_a_killed_fit_resumes_from_memory(pairs, in_memory, monkeypatch, tmp_pat
 
 def test_bad_descriptors_are_named_by_image(pairs, monkeypatch):
     X, y = pairs
-    real, bad = predictor_module.describe_prepared, float(np.asarray(y[3]).mean())
+    real, bad = features_module.describe_prepared, float(np.asarray(y[3]).mean())
 
     def broken(descriptor, seg, pixels):
         D = real(descriptor, seg, pixels)
@@ -193,7 +194,7 @@ def test_bad_descriptors_are_named_by_image(pairs, monkeypatch):
             D[0, 0] = np.nan
         return D
 
-    monkeypatch.setattr(predictor_module, "describe_prepared", broken)
+    monkeypatch.setattr(features_module, "describe_prepared", broken)
     with pytest.raises(ValueError, match=r"y\[3\] has NaN or inf descriptors"):
         _acp().fit(X, y)
 

@@ -6,8 +6,8 @@ import warnings
 from collections.abc import Mapping
 from pathlib import Path
 
-from .._io import _NOTES, IMAGE_SUFFIXES, ImageReadError, decode_image
-from .sequence import AlignedDataset, ImageSequence
+from .._io import IMAGE_SUFFIXES, NOTES, ImageReadError, decode_image
+from .._sequence import AlignedDataset, ImageSequence
 
 __all__ = ["load_sequence", "load_aligned"]
 
@@ -100,7 +100,7 @@ def load_sequence(folder, *, check="all", on_error="raise"):
     """
     paths, shape, bad, notes = _scan(folder, check, on_error)
     for note in sorted(notes):
-        warnings.warn(f"images in {folder}: {_NOTES[note]}", UserWarning, stacklevel=2)
+        warnings.warn(f"images in {folder}: {NOTES[note]}", UserWarning, stacklevel=2)
     return _sequence(paths, shape, bad, {p for p, _, _ in bad})
 
 
@@ -210,7 +210,7 @@ def load_aligned(folders, *, check="all", name="", on_error="raise"):
                        "condition") for pos in sorted(drop - own)]
             sequences[c] = _sequence(paths, shape, bad + others, drop)
             for note in sorted(notes):
-                warnings.warn(f"images in {folders[c]}: {_NOTES[note]}", UserWarning,
+                warnings.warn(f"images in {folders[c]}: {NOTES[note]}", UserWarning,
                               stacklevel=2)
     else:
         sequences = {str(c): load_sequence(f, check=check) for c, f in folders.items()}

@@ -2,6 +2,7 @@
 
 import os
 import re
+import sys
 from pathlib import Path
 from typing import NamedTuple
 
@@ -9,6 +10,7 @@ import cv2
 import numpy as np
 
 from .._io import IMAGE_SUFFIXES, write_image
+from .._validation import parse_size
 from .folders import load_aligned, load_sequence
 from .sequence import AlignedDataset
 
@@ -295,10 +297,6 @@ def _seconds(value, label):
 def _frame_size(size):
     """``(width, height)`` for cv2.resize from "WIDTHxHEIGHT" or (width, height)."""
     if isinstance(size, str):
-        from .._validation import parse_size  # (_validation imports this package)
-
-        from .._io import check_image_pixels
-
         height, width = parse_size(size)
         check_image_pixels(width, height, f"size {size!r}")
         return width, height
@@ -419,8 +417,6 @@ def extract_frames(video, out_dir, fps=2.0, start=0.0, duration=None, size=(854,
     >>> [f.name for f in files]
     ['image-00001.png', 'image-00002.png', 'image-00003.png', 'image-00004.png', 'image-00005.png', 'image-00006.png']
     """
-    import sys
-
     fps = float(fps)
     if not np.isfinite(fps) or fps <= 0:
         raise ValueError(f"fps must be a positive number, got {fps!r}")

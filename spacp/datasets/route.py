@@ -22,8 +22,9 @@ import cv2
 import numpy as np
 from sklearn.utils._param_validation import Interval, validate_params
 
+from .._sequence import AlignedDataset, ImageSequence
+from .._validation import check_size
 from ._noise import fbm, hash01
-from .sequence import AlignedDataset, ImageSequence
 
 __all__ = ["make_route", "CONDITIONS"]
 
@@ -675,9 +676,6 @@ def make_route(
     >>> summer.shape, bool((summer != winter).any())
     ((48, 85, 3), True)
     """
-    from .._io import check_image_pixels
-    from .._validation import check_size  # (_validation imports this package)
-
     h, w = check_size(image_size, "image_size")
     if h < 8 or w < 8:
         raise ValueError(f"image_size must be at least (8, 8), got {(h, w)}")

@@ -19,7 +19,10 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
-from .sequence import AlignedDataset
+from .._pixels import to_uint8
+from .._preprocess import thumbnail
+from .._sequence import AlignedDataset
+from .._validation import check_image
 
 __all__ = ["still_frames"]
 
@@ -61,11 +64,6 @@ def still_frames(data, threshold=2.0, size=(32, 64)):
     >>> still_frames(frames).tolist()
     [False, False, True, False]
     """
-    # imported here: spacp._validation itself imports this package
-    from .._pixels import to_uint8
-    from .._validation import check_image
-    from ..place_recognition._preprocess import thumbnail
-
     if (not isinstance(threshold, numbers.Real) or isinstance(threshold, bool)
             or not np.isfinite(threshold) or threshold < 0):
         raise ValueError(f"threshold must be a number >= 0 (grey levels of 255), got "

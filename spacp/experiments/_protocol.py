@@ -8,10 +8,12 @@ import cv2
 import numpy as np
 from sklearn.base import clone
 
-from ..datasets.sequence import AlignedDataset
+from .._sequence import AlignedDataset
+from ..datasets.still import still_frames
 from ..descriptors import SuperpixelDescriptor
 from ..dictionary import TranslationDictionary
 from ..metrics import TRANSLATE_WAYS, aligned_evaluation, check_translate
+from ..place_recognition import SeqSLAM
 from ..predictor import AppearanceChangePredictor
 from ..segmentation import SuperpixelSegmenter
 from ..vocabulary import HierarchicalVocabulary
@@ -232,8 +234,6 @@ def seqslam_matchers(ds=10, enhance="predicted", n_jobs=None, **params):
     else:
         raise ValueError(f"enhance must be 'predicted', 'database', 'queries' or 'both', got "
                          f"{enhance!r}")
-    from ..place_recognition import SeqSLAM
-
     return {way: SeqSLAM(ds=ds, enhance=axis, n_jobs=n_jobs, **params)
             for way, axis in axes.items()}
 
@@ -486,8 +486,6 @@ class ExperimentRun:
         and target test frames: a train standing at a station, a dark tunnel), a mask."""
         key = float(threshold)
         if key not in self._still:
-            from ..datasets.still import still_frames
-
             self._still[key] = self._timed(
                 "still frames", still_frames,
                 AlignedDataset({self.source: self.queries, self.target: self.database}),

@@ -1,9 +1,14 @@
 """The tidy result of an experiment: one row per measurement, with its curve kept aside."""
 
+import html
+import io
 import json
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from .._display import png_html
+from ..plotting import plot_precision_recall
 
 
 def _plain(value):
@@ -109,7 +114,7 @@ class ResultTable:
     def to_pandas(self):
         """The rows as a pandas DataFrame (pandas is not a dependency of spacp)."""
         try:
-            import pandas as pd
+            import pandas as pd  # optional: not a dependency of spacp
         except ImportError:  # pragma: no cover - depends on the environment
             raise ImportError("to_pandas needs pandas: pip install pandas") from None
         return pd.DataFrame(self.rows)
@@ -124,8 +129,6 @@ class ResultTable:
     def _repr_html_(self):
         """The table (as :meth:`to_markdown` formats it) and, when matplotlib is installed,
         its precision-recall curves as an inline picture: what a notebook shows."""
-        import html
-
         def cell(v):
             return html.escape(_cell(v))
 
@@ -136,15 +139,11 @@ class ResultTable:
                f"<table><tr>{head}</tr>{body}</table>")
         if self.curves:
             try:
-                import matplotlib
+                import matplotlib  # optional: spacp[plot]
             except ImportError:
                 return out + "</div>"
-            import io
-
-            from .._display import png_html
-
             with matplotlib.rc_context({"backend": "Agg"}):
-                import matplotlib.pyplot as plt
+                import matplotlib.pyplot as plt  # optional: spacp[plot]
 
                 try:
                     ax = self.plot()
@@ -167,8 +166,6 @@ class ResultTable:
         -------
         matplotlib.axes.Axes
         """
-        from ..plotting import plot_precision_recall
-
         entries = []
         for row, curve in zip(self.rows, self.curves):
             if row.get("input") in ("word images", "blurred"):

@@ -6,6 +6,7 @@ import numpy as np
 from sklearn.base import BaseEstimator, _fit_context
 from sklearn.utils.validation import check_is_fitted
 
+from .._display import matches_html
 from .._ground_truth import warn_if_tied
 from .._parallel import parallel_map
 from .._model_format import Array, Scalar, Value
@@ -44,8 +45,6 @@ class Matches:
 
     def _repr_html_(self):
         """A compact summary for notebooks: counts, the score range, the first matches."""
-        from .._display import matches_html
-
         return matches_html(self)
 
 

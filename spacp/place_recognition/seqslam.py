@@ -22,18 +22,20 @@ Reference section 1.2 and decisions 1 and 9:
 """
 
 import numbers
+import tempfile
 import warnings
 
 import numpy as np
 from joblib import Parallel, delayed
+from sklearn import get_config
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted
 
 from .._parallel import n_threads
 from .._pixels import to_uint8
+from .._preprocess import patch_normalise, thumbnail, to_grey_uint8
 from .._validation import N_JOBS_CONSTRAINT, check_size
 from . import _seqslam_kernels as _kernels
-from ._preprocess import patch_normalise, thumbnail, to_grey_uint8
 from .base import Matches, PlaceMatcher
 
 __all__ = ["SeqSLAM", "velocity_offsets"]
@@ -42,8 +44,6 @@ __all__ = ["SeqSLAM", "velocity_offsets"]
 def _working_memory():
     """scikit-learn's ``working_memory`` (MiB, ``sklearn.config_context``) in bytes: the
     difference and enhanced matrices are held whole up to it, and streamed beyond it."""
-    from sklearn import get_config
-
     return get_config()["working_memory"] * 2**20
 
 
@@ -369,8 +369,6 @@ class SeqSLAM(PlaceMatcher):
         trajectory sums (not shift-invariant in floating point); the second reads every
         chunk back with ``ds`` columns of margin, enhances it again and searches its
         trajectories. Without room for the file the differences are computed twice."""
-        import tempfile
-
         n_ref, n_q, step = len(self.database_features_), len(query_features), self.chunk_size
         database = self._database32()  # once, for every chunk
 
