@@ -1,4 +1,7 @@
-"""Grid search over SP-ACP's parameters, scored by place recognition (SeqSLAM's max F-score),
+"""Grid search scored by place recognition
+=======================================
+
+Grid search over SP-ACP's parameters, scored by place recognition (SeqSLAM's max F-score),
 with a cache so that settings sharing a superpixel count segment every image once.
 
     python examples/grid_search.py [--frames 160] [--size 60 107] [--cache spacp-cache]
@@ -15,7 +18,7 @@ from spacp.place_recognition import SeqSLAM
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=(__doc__ or "").partition("\n")[0])
     parser.add_argument("--frames", type=int, default=160)
     parser.add_argument("--size", type=int, nargs=2, default=(60, 107))
     parser.add_argument("--cache", default="spacp-cache")

@@ -1,4 +1,7 @@
-"""The paper's experiments on aligned frames (by default the Nordland 64x32 frames of the docs'
+"""The paper's experiments on the Nordland frames
+==============================================
+
+The paper's experiments on aligned frames (by default the Nordland 64x32 frames of the docs'
 tables): train on the first pairs, evaluate on the rest, print and save the tables.
 
     python examples/nordland_experiments.py [--data DIR] [--train 600] [--out results]
@@ -25,7 +28,7 @@ RUNS = {
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=(__doc__ or "").partition("\n")[0])
     parser.add_argument("--data", default=None)
     parser.add_argument("--train", type=int, default=600)
     parser.add_argument("--frames", type=int, default=None, help="use only the first frames")

@@ -1,4 +1,7 @@
-"""The paper's Fig. 9 on real frames: train SP-ACP summer -> winter on the first pairs of the
+"""The paper's Fig. 9 on real frames
+=================================
+
+The paper's Fig. 9 on real frames: train SP-ACP summer -> winter on the first pairs of the
 shared 854x480 Nordland frames, predict the others, and save a montage of
 query | its word image | WTA prediction | full prediction | target's word image | target.
 
@@ -18,7 +21,7 @@ from spacp.datasets import load_nordland
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=(__doc__ or "").partition("\n")[0])
     parser.add_argument("--data", default=None)
     parser.add_argument("--name", default="nordland_854x480")
     parser.add_argument("--train", type=int, default=14)

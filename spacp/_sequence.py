@@ -63,7 +63,7 @@ class ImageSequence(Sequence):
     (2, (8, 10, 3))
     """
 
-    #: ``(path, reason)`` of every file a loader left out (``on_error="skip"``)
+    #: The ``(path, reason)`` of every file a loader left out (``on_error="skip"``).
     skipped = ()
 
     def __init__(self, loader, names, image_shape, indices=None):

@@ -8,7 +8,7 @@ The default layout is the paper's Table II (reference decision 4), 159 dimension
   histogram summing to 1;
 - **texture**: the 128-dim extended upright SURF descriptor over the whole superpixel, the
   keypoint at its centroid, scale ``s = max(bbox width, bbox height) / 20`` (see
-  :mod:`spacp._usurf` for the exact definition), computed on the grey image;
+  ``spacp._usurf`` for the exact definition), computed on the grey image;
 - **y**: the row of the centroid divided by the image height.
 
 ``weights`` scales the three blocks. The defaults (1.0, 1.5, 4.0) were measured, not

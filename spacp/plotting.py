@@ -88,7 +88,7 @@ def show_segmentation(image, segmentation, ax=None, color=(1.0, 0.0, 0.0), title
     Parameters
     ----------
     image : ndarray
-        uint8, uint16 or float in [0, 1]; grey or RGB.
+        The image: uint8, uint16 or float in [0, 1]; grey or RGB.
     segmentation : Segmentation or ndarray of int
         A :class:`~spacp.Segmentation` of the image, or its label map.
     ax : matplotlib Axes, optional

@@ -121,6 +121,14 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         lottery"). Dithering keeps the float prediction's mean to 1/64 of a level and
         makes no such blocks. Float outputs are never dithered.
 
+    Attributes
+    ----------
+    segmenter_, descriptor_ : the fitted stages
+    vocabulary_source_, vocabulary_target_ : HierarchicalVocabulary
+    dictionary_ : TranslationDictionary
+
+    Notes
+    -----
     ``fit`` streams the pairs in two passes, so that its memory does not grow with their
     number: each condition is described chunk by chunk into its vocabulary's training
     sample (at most ``vocabulary.max_samples`` descriptors), then the pairs are read again
@@ -133,12 +141,6 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     The stages are cloned inside ``fit``; a default-constructed predictor already exposes
     their parameters (``segmenter__n_segments``, ``vocabulary__n_words``,
     ``dictionary__mass``, ...), so grid searches over them work as they are.
-
-    Attributes
-    ----------
-    segmenter_, descriptor_ : the fitted stages
-    vocabulary_source_, vocabulary_target_ : HierarchicalVocabulary
-    dictionary_ : TranslationDictionary
 
     Examples
     --------

@@ -1,4 +1,4 @@
-"""SLIC superpixels: :class:`SuperpixelSegmenter` and :func:`segment` (giving
+"""SLIC superpixels: :class:`~spacp.SuperpixelSegmenter` and :func:`~spacp.segmentation.segment` (giving
 :class:`~spacp.types.Segmentation`, defined in :mod:`spacp.types` and exported here too).
 
 Every backend receives the same input, the image in CIE Lab as float32 with L in [0, 100]
@@ -74,7 +74,7 @@ def segment(image, n_segments=1000, compactness=10.0, backend="spacp", max_iter=
     Parameters
     ----------
     image : ndarray
-        uint8, uint16 or float in [0, 1]; grey ``(H, W)`` or RGB ``(H, W, 3)``.
+        The image: uint8, uint16 or float in [0, 1]; grey ``(H, W)`` or RGB ``(H, W, 3)``.
     n_segments : int, default=1000
         The requested number of superpixels; the actual number is close to it (within a
         few percent on 854x480 frames) and is reported as ``n_segments`` of the result.
@@ -107,7 +107,7 @@ def segment_prepared(segmenter, pixels, index=None):
     (:class:`spacp._pixels.Pixels`), with the parameters of ``segmenter``, so that a
     pipeline validates an image once and converts it to float and Lab once. A segmenter
     of another kind (or one whose ``transform`` is overridden) is asked through its own
-    ``transform``, which must return a :class:`Segmentation` of the image."""
+    ``transform``, which must return a :class:`~spacp.types.Segmentation` of the image."""
     if type(segmenter).transform is not SuperpixelSegmenter.transform:
         seg = segmenter.transform(pixels.image)
         if not isinstance(seg, Segmentation) or seg.labels.shape != pixels.shape:
@@ -149,7 +149,7 @@ def _segment_pixels(pixels, index, n_segments, compactness, backend, max_iter):
 class SuperpixelSegmenter(TransformerMixin, BaseEstimator):
     """Segment images into SLIC superpixels (a scikit-learn transformer).
 
-    ``transform(images)`` returns one :class:`Segmentation` per image: the label map
+    ``transform(images)`` returns one :class:`~spacp.types.Segmentation` per image: the label map
     (labels 0..n-1, every segment connected), the actual number of segments and every
     segment's area, centroid and bounding box. It is stateless: ``fit`` only validates
     the parameters.

@@ -74,15 +74,15 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         Descriptor dimensions seen in ``fit``.
     n_samples_fit_ : int
         Descriptors the tree was built from (``min(n, max_samples)``).
-    cluster_centers_ : ndarray of float32, shape (n_words_, d)
+    cluster_centers_ : ndarray of float32, shape (``n_words_``, d)
         The leaves, in word order (depth-first).
     node_centers_, node_first_child_, node_n_children_, node_word_ : ndarrays
         The tree: every node's centre, the index of its first child (children are
         contiguous), its number of children (0 for a leaf) and its word (-1 inside).
-    word_counts_ : ndarray of int64, shape (n_words_,)
+    word_counts_ : ndarray of int64, shape (``n_words_``,)
         Training descriptors per word. (The training descriptors' own words are training-time
         state and are not kept: :meth:`fit_transform` returns them.)
-    word_patches_ : ndarray of float32, shape (n_words_, P, P, 3) or None
+    word_patches_ : ndarray of float32, shape (``n_words_``, P, P, 3) or None
         Mean appearance of every word (RGB in [0, 1]); None when fitted on a plain array.
 
     Examples

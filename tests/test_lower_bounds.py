@@ -25,7 +25,8 @@ def _bounds():
         requirements += extra
     bounds = {"python": project["requires-python"].removeprefix(">=")}
     for req in requirements:
-        match = re.fullmatch(r"([A-Za-z0-9_.-]+)(\[[^]]*\])?>=([0-9.]+)", req.replace(" ", ""))
+        match = re.fullmatch(r"([A-Za-z0-9_.-]+)(\[[^]]*\])?>=([0-9.]+)(,<[0-9.]+)?",
+                             req.replace(" ", ""))
         assert match, f"pyproject.toml: {req!r} has no plain '>=' lower bound"
         name = match[1].lower()
         assert bounds.get(name, match[3]) == match[3], \

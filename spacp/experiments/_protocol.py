@@ -386,7 +386,7 @@ class ExperimentRun:
     ----------
     dataset : AlignedDataset
     source, target : str or None
-        The conditions (:func:`check_dataset`: None picks ``"spring"`` or the first other).
+        The conditions (``check_dataset``: None picks ``"spring"`` or the first other).
     train : int or float
         Training pairs: the first frames, a count or a fraction.
     gap : int

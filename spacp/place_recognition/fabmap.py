@@ -401,7 +401,7 @@ class FabMap(PlaceMatcher):
         return self._observe(self._sift(images))
 
     def log_posterior(self, query_features):
-        """log P(place | query) over ``[new place, database places]``: (n_query, 1 + n_db).
+        """The log P(place | query) over ``[new place, database places]``: (n_query, 1 + n_db).
 
         Parameters
         ----------

@@ -429,7 +429,7 @@ class SeqSLAM(PlaceMatcher):
                 yield c0, best
 
     def match(self, query_features):
-        """Matches from precomputed query features (see :meth:`predict`)."""
+        """Matches from precomputed query features (see :meth:`~spacp.place_recognition.PlaceMatcher.predict`)."""
         chunks, ds, _n_ref, n_q = self._search(query_features)
         h, half = ds // 2, self.match_window // 2
         index = np.full(n_q, -1, dtype=np.int64)
