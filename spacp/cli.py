@@ -6,6 +6,10 @@ from pathlib import Path
 
 from ._version import __version__
 
+# light: every command imports what it runs inside its own function, so that `spacp --help`
+# and `spacp --version` load no numerical library (0.6 s, against 6 s for the modules the
+# commands use, measured on the 2-core development machine); docs/architecture.md
+
 
 def _size(text):
     """--size: WIDTHxHEIGHT for every command, as (height, width)."""
