@@ -25,7 +25,6 @@ word images and over the blur.
 
 import argparse
 import json
-import os
 import time
 from pathlib import Path
 

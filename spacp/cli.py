@@ -177,7 +177,8 @@ def _frame_range(text):
         else:
             frames = range(int(text), int(text) + 1)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected START:STOP or a frame number, got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected START:STOP or a frame number, got {text!r}") from None
     if not frames:
         raise argparse.ArgumentTypeError(f"{text!r} holds no frame (STOP must exceed START)")
     return frames
@@ -211,8 +212,7 @@ def _demo_data(args):
     """--data: a folder, or "nordland" (the frames of the docs' tables, fetched if missing)."""
     if args.data != "nordland":
         return args.data
-    from .datasets import load_nordland
-    from .datasets._fetch import TABLE_FRAMES
+    from .datasets import TABLE_FRAMES, load_nordland
 
     folder = _fetch(args, frames=TABLE_FRAMES, quiet=args.quiet)
     if folder is None:

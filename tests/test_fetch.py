@@ -24,9 +24,7 @@ import pytest
 
 from spacp.cli import main
 from spacp.datasets import fetch_nordland, load_nordland
-from spacp.datasets._fetch import (
-    N_SOURCE_FRAMES, NORDLAND_URL, TABLE_FRAMES, cache_folder, registry, source_name,
-)
+from spacp.datasets._fetch import N_SOURCE_FRAMES, NORDLAND_URL, TABLE_FRAMES, cache_folder, registry, source_name
 
 pooch = pytest.importorskip("pooch")
 
@@ -303,8 +301,7 @@ def test_without_pooch_the_error_names_the_extra(tmp_path, monkeypatch):
 
 
 def test_data_home_default_is_spacp_data_then_the_cache_folder(tmp_path, monkeypatch):
-    from spacp.datasets import data_home
-    from spacp.datasets import _fetch
+    from spacp.datasets import _fetch, data_home
 
     try:
         import platformdirs

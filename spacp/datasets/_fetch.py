@@ -28,6 +28,8 @@ from importlib import resources
 from pathlib import Path
 from urllib.parse import urlsplit
 
+from .._progress import Progress
+
 __all__ = ["fetch_nordland", "NORDLAND_URL"]
 
 #: the raw-file address of the repository and commit that serve the 64x32 frames
@@ -379,7 +381,6 @@ def fetch_nordland(name="nordland_64x32", data_home=None, base_url=None, *, fram
     logger = pooch.get_logger()
     level = logger.level
     logger.setLevel("WARNING")  # not one line per file
-    from .._progress import Progress
 
     done, failure = 0, None
     try:

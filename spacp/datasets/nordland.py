@@ -10,9 +10,10 @@ import cv2
 import numpy as np
 
 from .._io import IMAGE_SUFFIXES, write_image
+from .._sequence import AlignedDataset
 from .._validation import parse_size
+from . import _fetch
 from .folders import load_aligned, load_sequence
-from .sequence import AlignedDataset
 
 __all__ = ["data_home", "load_nordland", "extract_frames", "nordland_splits", "NordlandSplits"]
 
@@ -51,9 +52,7 @@ def data_home(path=None):
     if path is None:
         path = os.environ.get(DATA_ENV, "")
         if not path.strip():  # unset, empty or blank
-            from ._fetch import cache_folder
-
-            path = cache_folder()
+            path = _fetch.cache_folder()
             if not path.is_dir():
                 raise FileNotFoundError(
                     f"no data folder given: pass data_home=... or set the environment variable "
@@ -103,7 +102,7 @@ def load_nordland(name="nordland_64x32", data_home=None, conditions=("summer", "
 
     See Also
     --------
-    fetch_nordland : downloads ``nordland_64x32/`` into the data home.
+    fetch_nordland : Downloads ``nordland_64x32/`` into the data home.
 
     Examples
     --------
