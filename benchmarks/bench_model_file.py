@@ -30,8 +30,9 @@ import numpy as np
 
 
 def full_size_model(nnz, seed=0):
-    import spacp
     from scipy import sparse
+
+    import spacp
     from spacp.datasets import make_route
     from spacp.vocabulary import _number_leaves
 
@@ -95,6 +96,7 @@ def main():
     args = parser.parse_args()
 
     import joblib
+
     import spacp
 
     t = time.perf_counter()
@@ -117,7 +119,7 @@ def main():
                  _median(lambda: spacp.load(new), args.repeats)),
                 ("after: spacp format, mmap_mode='r'", os.path.getsize(new), None,
                  _median(lambda: spacp.load(new, mmap_mode="r"), args.repeats))]
-        arrays = sum(e["shape"] and int(np.prod(e["shape"])) * np.dtype(e["dtype"]).itemsize
+        arrays = sum((e["shape"] and int(np.prod(e["shape"])) * np.dtype(e["dtype"]).itemsize)
                      or 0 for e in spacp.persistence.read_manifest(new)["arrays"].values())
     print(f"array data: {arrays:,} bytes; medians of {args.repeats} (min-max), warm cache")
     print("| file | bytes | save s | load s |")

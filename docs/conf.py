@@ -46,9 +46,9 @@ autodoc_typehints = "none"
 
 def _documented_elsewhere():
     """{module: names}: the classes a module of the reference re-exports from another module
-    of the reference that ``spacp`` exports too (``spacp.segmentation.Segmentation`` is
+    that ``spacp`` exports too (``spacp.segmentation.Segmentation`` is
     ``spacp.types.Segmentation`` and ``spacp.Segmentation``), left off its page: Sphinx
-    describes an object once under each name, and a third name is one too many."""
+    describes an object under its own module's name and one more, not a third."""
     import importlib
     import re
 
@@ -59,8 +59,7 @@ def _documented_elsewhere():
         classes = {attr: getattr(module, attr) for attr in module.__all__
                    if isinstance(getattr(module, attr), type)}
         out[name] = [attr for attr, cls in classes.items()
-                     if cls.__module__ != name and cls.__module__ in listed
-                     and attr in spacp.__all__]
+                     if cls.__module__ != name and attr in spacp.__all__]
     return out
 
 
@@ -97,7 +96,8 @@ numpydoc_xref_param_type = False
 # --- the pages: Markdown through MyST
 myst_heading_anchors = 3
 myst_enable_extensions = ["dollarmath"]
-suppress_warnings = ["myst.header"]  # pages start at "#" and skip levels in places
+# pages start at "#" and skip levels in places; docs/model-format.md shows JSON with "..."
+suppress_warnings = ["myst.header", "misc.highlighting_failure"]
 
 # --- the gallery: examples/ with their output; the quick ones run in every build
 sphinx_gallery_conf = {

@@ -231,7 +231,7 @@ def _short(value, n=80):
 def npy_header(dtype, shape):
     """The .npy (version 1.0) header of a C-ordered array: magic, version, header length,
     and the dict padded with spaces and a newline to a multiple of 64 bytes."""
-    text = "{'descr': %r, 'fortran_order': False, 'shape': %r, }" % (dtype.str, tuple(shape))
+    text = "{'descr': %r, 'fortran_order': False, 'shape': %r, }" % (dtype.str, tuple(shape))  # noqa: UP031 - numpy's own header format
     total = 10 + len(text) + 1
     text += " " * ((-total) % ALIGN) + "\n"
     return b"\x93NUMPY\x01\x00" + struct.pack("<H", len(text)) + text.encode("latin1")

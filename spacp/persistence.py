@@ -18,8 +18,7 @@ import numpy as np
 
 from . import _model_format as fmt
 from ._io import atomic_path
-from ._model_format import (REGISTRY, Array, Derived, ModelFileError, Nested, Scalar, Sparse,
-                            Transient)
+from ._model_format import REGISTRY, Array, Derived, ModelFileError, Nested, Scalar, Sparse, Transient
 from ._version import __version__
 
 __all__ = ["save", "load", "read_manifest", "convert", "ModelFileError",
@@ -193,10 +192,9 @@ def save(model, path, *, training=None):
                 "spacp_version": __version__, "byte_order": "little",
                 "training": None if training is None else fmt.encode_value(training, "training"),
                 "model": node, "arrays": writer.table}
-    with atomic_path(path) as tmp:
-        with open(tmp, "w+b") as fh:
-            fmt.write_archive(fh, manifest, writer.arrays)
-            fmt.seal(fh)
+    with atomic_path(path) as tmp, open(tmp, "w+b") as fh:
+        fmt.write_archive(fh, manifest, writer.arrays)
+        fmt.seal(fh)
     return path
 
 
@@ -562,7 +560,7 @@ def load(path, *, trust_pickle=False, mmap_mode=None):
     The file's checksum, format version, every class name (against the list of spacp's
     own classes), every parameter, and every array's dtype, shape and index range
     (against what its class expects) are checked: a damaged or tampered file is a
-    :class:`ModelFileError` naming the file and what is wrong, never a crash later.
+    :class:`~spacp.ModelFileError` naming the file and what is wrong, never a crash later.
 
     Parameters
     ----------
@@ -617,7 +615,7 @@ def load(path, *, trust_pickle=False, mmap_mode=None):
     finally:
         del archive
         if mmap_mode is None:
-            try:
+            try:  # noqa: SIM105 - the reason is said on the except
                 buf.close()
             except BufferError:  # a view is still alive somewhere: the mmap closes with it
                 pass

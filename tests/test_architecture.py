@@ -25,7 +25,7 @@ LAYERS = [
                    "conversion, image files, parallel work, progress, notebook pictures",
      ["spacp._version", "spacp._slic", "spacp._paint", "spacp._histogram", "spacp._kmeans",
       "spacp._usurf", "spacp._preprocess", "spacp._pixels", "spacp._imaging", "spacp._display",
-      "spacp._io", "spacp._parallel", "spacp._progress"]),
+      "spacp._io", "spacp._parallel", "spacp._progress", "spacp._model_format"]),
     ("types", "the values every stage passes on: images sequences and aligned datasets, "
               "segmentations, features, word maps",
      ["spacp._sequence", "spacp.types"]),

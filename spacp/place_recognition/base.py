@@ -8,8 +8,8 @@ from sklearn.utils.validation import check_is_fitted
 
 from .._display import matches_html
 from .._ground_truth import warn_if_tied
-from .._parallel import parallel_map
 from .._model_format import Array, Scalar, Value
+from .._parallel import parallel_map
 from .._validation import check_images
 
 __all__ = ["Matches", "PlaceMatcher"]
