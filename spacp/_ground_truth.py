@@ -217,14 +217,17 @@ class GroundTruth:
 
     @property
     def shape(self):
+        """The ``(n_query, n_database)`` of the matrices this ground truth scores."""
         return (self.n_query, self.n_database)
 
     @property
     def n_hard(self):
+        """The number of true (query, database) pairs."""
         return int(self._hard.size)
 
     @property
     def n_ignored(self):
+        """The number of (query, database) pairs left out of the scoring."""
         return int(self._ignore.size)
 
     def __eq__(self, other):
@@ -565,9 +568,11 @@ class GroundTruth:
         return keys[pos] == wanted
 
     def is_hard(self, rows, cols):
+        """Whether each (``rows[i]``, ``cols[i]``) pair is a true match, as a bool array."""
         return self._contains(self._hard, rows, cols)
 
     def is_ignored(self, rows, cols):
+        """Whether each (``rows[i]``, ``cols[i]``) pair is left out of the scoring."""
         return self._contains(self._ignore, rows, cols)
 
     def _split(self, keys):

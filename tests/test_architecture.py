@@ -27,8 +27,8 @@ LAYERS = [
       "spacp._usurf", "spacp._preprocess", "spacp._pixels", "spacp._imaging", "spacp._display",
       "spacp._io", "spacp._parallel", "spacp._progress", "spacp._model_format"]),
     ("types", "the values every stage passes on: images sequences and aligned datasets, "
-              "segmentations, features, word maps",
-     ["spacp._sequence", "spacp.types"]),
+              "segmentations, features, word maps, ground truth",
+     ["spacp._sequence", "spacp.types", "spacp._ground_truth"]),
     ("validation", "the checks of images, sequences and parameters at every entry point",
      ["spacp._validation"]),
     ("estimators", "SP-ACP's stages and predictor, the place recognisers, metrics, model "

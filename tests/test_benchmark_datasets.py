@@ -12,8 +12,14 @@ import pytest
 
 from spacp._io import write_image
 from spacp.cli import main
-from spacp.datasets import (load_sequence, load_vpr_bench, load_vpr_tutorial,
-                            load_with_positions, make_route, read_vpr_bench_ground_truth)
+from spacp.datasets import (
+    load_sequence,
+    load_vpr_bench,
+    load_vpr_tutorial,
+    load_with_positions,
+    make_route,
+    read_vpr_bench_ground_truth,
+)
 from spacp.metrics import GroundTruth, aligned_evaluation, precision_recall, recall_at_k
 from spacp.place_recognition import BriefGist, FabMap, SeqSLAM
 
@@ -190,7 +196,7 @@ def test_malformed_ground_truth_files_are_named(tmp_path):
 
 
 def test_load_vpr_bench_errors(vpr_bench, tmp_path):
-    root, positives = vpr_bench
+    _root, _positives = vpr_bench
     with pytest.raises(FileNotFoundError, match="has no ref"):
         load_vpr_bench(tmp_path)
     (tmp_path / "ref").mkdir()
@@ -212,7 +218,7 @@ def test_load_vpr_bench_errors(vpr_bench, tmp_path):
     with pytest.raises(ValueError, match="1.png"):
         load_vpr_bench(tmp_path)
     with pytest.warns(UserWarning, match="skipped"):
-        db, q, gt = load_vpr_bench(tmp_path, on_error="skip")
+        db, _q, gt = load_vpr_bench(tmp_path, on_error="skip")
     assert len(db) == 2 and [gt.positives(i).tolist() for i in range(3)] == [[0], [1], [1]]
 
 

@@ -8,9 +8,16 @@ import warnings
 import numpy as np
 import pytest
 
-from spacp.metrics import (GroundTruth, PlaceRecognitionScorer, TiedSimilarityWarning,
-                           average_precision, max_f_score, precision_recall, recall_at_k,
-                           recall_at_precision)
+from spacp.metrics import (
+    GroundTruth,
+    PlaceRecognitionScorer,
+    TiedSimilarityWarning,
+    average_precision,
+    max_f_score,
+    precision_recall,
+    recall_at_k,
+    recall_at_precision,
+)
 
 # -- slow references -------------------------------------------------------------------
 

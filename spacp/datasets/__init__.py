@@ -17,8 +17,7 @@
 from .._sequence import AlignedDataset, ImageSequence
 from ._fetch import TABLE_FRAMES as TABLE_FRAMES  # the frames of the docs' tables (the CLI)
 from ._fetch import fetch_nordland
-from .benchmarks import (load_vpr_bench, load_vpr_tutorial, load_with_positions,
-                         read_vpr_bench_ground_truth)
+from .benchmarks import load_vpr_bench, load_vpr_tutorial, load_with_positions, read_vpr_bench_ground_truth
 from .folders import load_aligned, load_sequence
 from .nordland import NordlandSplits, data_home, extract_frames, load_nordland, nordland_splits
 from .route import CONDITIONS, make_route

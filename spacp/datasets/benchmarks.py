@@ -74,9 +74,9 @@ def _read_npy(path):
         try:
             version = npy_format.read_magic(fp)
             if version == (1, 0):
-                shape, fortran, dtype = npy_format.read_array_header_1_0(fp)
+                shape, _fortran, dtype = npy_format.read_array_header_1_0(fp)
             else:
-                shape, fortran, dtype = npy_format.read_array_header_2_0(fp)
+                shape, _fortran, dtype = npy_format.read_array_header_2_0(fp)
         except (ValueError, OSError, SyntaxError) as exc:
             raise ValueError(f"{path} is not a readable .npy file ({exc})") from None
         if not dtype.hasobject:
@@ -102,7 +102,7 @@ def _read_npy(path):
 
 def _as_indices(value, where):
     """The database indices of one VPR-Bench row (a list, an array or one integer)."""
-    if isinstance(value, (bool, np.bool_)) or isinstance(value, (str, bytes)):
+    if isinstance(value, (bool, np.bool_, str, bytes)):
         raise ValueError(f"{where}: expected database indices, got {value!r}")
     if isinstance(value, (int, np.integer)):
         return np.array([int(value)], np.int64)
@@ -346,7 +346,7 @@ def read_positions_csv(path):
     header = [h.strip().lower() for h in rows[0]]
     if "image" not in header:
         raise ValueError(f"{path}: the header {rows[0]} has no 'image' column")
-    for names, metric in [(n, "haversine") for n in _LATLON] + [(n, "euclidean") for n in _XYZ]:
+    for names, metric in [(n, "haversine") for n in _LATLON] + [(n, "euclidean") for n in _XYZ]:  # noqa: B007 - metric is returned after the break
         if all(n in header for n in names):
             columns = [header.index(n) for n in names]
             break
