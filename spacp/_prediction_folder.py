@@ -16,8 +16,7 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-from ._io import (IMAGE_SUFFIXES, check_folder_path, folder_lock, remove_stale_temporaries,
-                  write_image_hashed)
+from ._io import IMAGE_SUFFIXES, check_folder_path, folder_lock, remove_stale_temporaries, write_image_hashed
 from ._progress import Progress
 from ._provenance import OutputRecord, file_sha256
 from .datasets import load_sequence

@@ -13,9 +13,8 @@ from ._version import __version__
 
 def _size(text):
     """--size: WIDTHxHEIGHT for every command, as (height, width)."""
-    from ._validation import parse_size
-
     from ._io import check_image_pixels
+    from ._validation import parse_size
 
     try:
         height, width = parse_size(text, "--size")
@@ -46,7 +45,7 @@ def _route_locked(args, out):
     from ._progress import Progress
     from ._provenance import OutputRecord
     from .datasets import make_route
-    from .datasets.nordland import _RECORD_EVERY, FRAMES_MANIFEST
+    from .datasets.nordland import FRAMES_MANIFEST, RECORD_EVERY
 
     route = make_route(
         n_frames=args.n_frames, image_size=args.size, conditions=args.conditions,
@@ -70,8 +69,8 @@ def _route_locked(args, out):
     with Progress(route.n_frames, "route", enabled=not args.quiet) as bar:
         for c in route.conditions:
             remove_stale_temporaries(out / c)
-        for b in range(0, route.n_frames, _RECORD_EVERY):
-            block = range(b, min(b + _RECORD_EVERY, route.n_frames))
+        for b in range(0, route.n_frames, RECORD_EVERY):
+            block = range(b, min(b + RECORD_EVERY, route.n_frames))
             for c in route.conditions:
                 todo = [paths[c][i] for i in block if states[paths[c][i]] != "keep"]
                 if todo:

@@ -615,7 +615,7 @@ def load(path, *, trust_pickle=False, mmap_mode=None):
     finally:
         del archive
         if mmap_mode is None:
-            try:  # noqa: SIM105 - the reason is said on the except
+            try:
                 buf.close()
             except BufferError:  # a view is still alive somewhere: the mmap closes with it
                 pass

@@ -25,7 +25,8 @@ LAYERS = [
                    "conversion, image files, parallel work, progress, notebook pictures",
      ["spacp._version", "spacp._slic", "spacp._paint", "spacp._histogram", "spacp._kmeans",
       "spacp._usurf", "spacp._preprocess", "spacp._pixels", "spacp._imaging", "spacp._display",
-      "spacp._io", "spacp._parallel", "spacp._progress", "spacp._model_format"]),
+      "spacp._io", "spacp._parallel", "spacp._progress", "spacp._model_format",
+      "spacp._provenance"]),
     ("types", "the values every stage passes on: images sequences and aligned datasets, "
               "segmentations, features, word maps, ground truth",
      ["spacp._sequence", "spacp.types", "spacp._ground_truth"]),
@@ -42,7 +43,7 @@ LAYERS = [
      ["spacp.datasets", "spacp.datasets.*", "spacp.experiments", "spacp.experiments.*",
       "spacp.demo", "spacp._prediction_folder"]),
     ("command line", "the spacp command and the package's lazy front door",
-     ["spacp.cli", "spacp.__main__", "spacp"]),
+     ["spacp.cli", "spacp._localise", "spacp.__main__", "spacp"]),
 ]
 
 
@@ -257,9 +258,9 @@ def test_the_checks_catch_what_they_are_for():
 
 
 # Function-level imports of spacp's own modules that stay, with the reason; any other one
-# fails test_function_level_imports_of_spacp_are_listed. spacp.cli imports what each command
-# runs inside the command (so that `spacp --help` and `spacp --version` load nothing else) and
-# is left out of the count.
+# fails test_function_level_imports_of_spacp_are_listed. The command line (spacp.cli,
+# spacp._localise) imports what each command runs inside the command (so that `spacp --help`
+# and `spacp --version` load nothing else) and is left out of the count.
 FUNCTION_LEVEL = {
     ("spacp._pixels", "spacp._paint"): "light: numba's kernel only for a prediction's way out",
 }
@@ -279,8 +280,9 @@ def function_level_imports(known):
 
 def test_function_level_imports_of_spacp_are_listed():
     known, _ = graph()
+    top = len(LAYERS) - 1  # the command line: see FUNCTION_LEVEL
     found = [(a, b, line) for a, b, line in function_level_imports(known)
-             if a != "spacp.cli" and (a, b) not in FUNCTION_LEVEL]
+             if layer_of(a) != top and (a, b) not in FUNCTION_LEVEL]
     assert not found, (
         "function-level imports of spacp modules: "
         + ", ".join(f"{a}:{line} imports {b}" for a, b, line in found)

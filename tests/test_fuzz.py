@@ -362,7 +362,7 @@ def test_mutated_image_files_decode_or_fail_naming_the_file(tmp_path):
             outcomes["refused"] += 1
             if str(path) not in str(exc):
                 failures.append(f"case {case}: the error does not name the file: {exc}")
-        except Exception as exc:  # noqa: BLE001 - the point of the test
+        except Exception as exc:
             failures.append(f"case {case}: {type(exc).__name__}: {str(exc)[:200]}")
         path.unlink()
     assert not failures, "\n".join(failures[:20])
@@ -467,8 +467,8 @@ def _cli_argv(rng, files, out):
             continue
         if option in ("--out", "-o", "--cache", "--predictions"):
             argv += [option, str(out / option.strip("-")) if rng.random() < 0.7 else path()]
-        elif option in ("--database", "--queries", "--model", "--data") or option in (
-                "--source", "--target") and name == "fit":
+        elif option in ("--database", "--queries", "--model", "--data") or (option in (
+                "--source", "--target") and name == "fit"):
             argv += [option, path() if option != "--model" else str(files["model"])]
         else:
             argv += [option, pick(small[option])]
@@ -509,7 +509,7 @@ def test_random_command_lines_exit_0_or_2_with_a_one_line_error(cli_files, tmp_p
                     code = main(argv)
                 except SystemExit as exc:  # argparse: --help, --version, usage errors
                     code = exc.code
-        except Exception as exc:  # noqa: BLE001 - the point of the test
+        except Exception as exc:
             failures.append(f"{argv}: {type(exc).__name__}: {str(exc)[:200]}")
             continue
         codes[code] = codes.get(code, 0) + 1

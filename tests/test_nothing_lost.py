@@ -383,7 +383,7 @@ def _png_declaring(width, height):
 
 
 def _jpeg_declaring(width, height):
-    ok, buf = cv2.imencode(".jpg", np.zeros((24, 32, 3), np.uint8))
+    _ok, buf = cv2.imencode(".jpg", np.zeros((24, 32, 3), np.uint8))
     data = bytearray(buf.tobytes())
     sof = data.index(b"\xff\xc0")
     data[sof + 5:sof + 9] = struct.pack(">HH", height, width)

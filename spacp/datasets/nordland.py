@@ -9,7 +9,15 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from .._io import IMAGE_SUFFIXES, write_image
+from .._io import (
+    IMAGE_SUFFIXES,
+    check_folder_path,
+    check_image_pixels,
+    folder_lock,
+    remove_stale_temporaries,
+    write_image_hashed,
+)
+from .._provenance import OutputRecord
 from .._sequence import AlignedDataset
 from .._validation import parse_size
 from . import _fetch
@@ -305,8 +313,6 @@ def _frame_size(size):
         raise ValueError(f"size must be 'WIDTHxHEIGHT' or (width, height), got {size!r}") from None
     if w < 1 or h < 1:
         raise ValueError(f"size must be positive, got {size!r}")
-    from .._io import check_image_pixels
-
     check_image_pixels(w, h, f"size {size!r}")
     return w, h
 
@@ -426,8 +432,6 @@ def extract_frames(video, out_dir, fps=2.0, start=0.0, duration=None, size=(854,
     if not video.is_file():
         raise FileNotFoundError(f"video file {video} does not exist")
     out_dir = Path(out_dir)
-    from .._io import check_folder_path, folder_lock
-
     check_folder_path(out_dir, "out_dir")
     st = video.stat()
     identity = {"video": video.name, "video_bytes": int(st.st_size),
@@ -456,7 +460,7 @@ FRAMES_MANIFEST = ".spacp-frames.json"
 #: the largest output rate, in multiples of the video's (above, frames would only repeat)
 _MAX_OVERSAMPLING = 100
 #: frames written between two updates of the manifest
-_RECORD_EVERY = 32
+RECORD_EVERY = 32
 
 
 def _extract_locked(reader, out_dir, identity, start_s, end_s, fps, out_size, pattern,
@@ -464,9 +468,6 @@ def _extract_locked(reader, out_dir, identity, start_s, end_s, fps, out_size, pa
     """extract_frames under the folder's lock: the frames, and how many files of another
     extraction (proven spacp's by the manifest) were replaced or removed."""
     import sys
-
-    from .._io import remove_stale_temporaries
-    from .._provenance import OutputRecord
 
     record = OutputRecord(out_dir, FRAMES_MANIFEST, identity, "frame")
     times = []
@@ -495,11 +496,11 @@ def _extract_locked(reader, out_dir, identity, start_s, end_s, fps, out_size, pa
         batch.clear()
 
     try:
-        for (k, t, j), path in zip(times, paths):
+        for (_k, t, j), path in zip(times, paths):
             state = states.get(path, "missing")
             if state != "keep":
                 if not batch:  # the next files to write, recorded before they are written
-                    window = paths[len(files):len(files) + _RECORD_EVERY]
+                    window = paths[len(files):len(files) + RECORD_EVERY]
                     record.pending([q for q in window if states.get(q, "missing") != "keep"])
                 frame = reader.read(j)
                 if frame is None:
@@ -507,7 +508,7 @@ def _extract_locked(reader, out_dir, identity, start_s, end_s, fps, out_size, pa
                 record.done(path, _write_frame(path, frame, out_size))
                 replaced += state == "ours"
                 batch.append(path)
-                if len(batch) >= _RECORD_EVERY:
+                if len(batch) >= RECORD_EVERY:
                     flush()
             files.append(path)
             if verbose:
@@ -535,6 +536,4 @@ def _extract_locked(reader, out_dir, identity, start_s, end_s, fps, out_size, pa
 def _write_frame(path, bgr, out_size):
     if out_size is not None and (bgr.shape[1], bgr.shape[0]) != out_size:
         bgr = cv2.resize(bgr, out_size, interpolation=cv2.INTER_AREA)
-    from .._io import write_image_hashed
-
     return write_image_hashed(path, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))

@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 from sklearn.utils._param_validation import Interval, validate_params
 
+from .._io import check_image_pixels
 from .._sequence import AlignedDataset, ImageSequence
 from .._validation import check_size
 from ._noise import fbm, hash01

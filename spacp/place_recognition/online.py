@@ -487,7 +487,7 @@ enhance, n_jobs
         OnlineMatches
         """
         self._check_stream()
-        if isinstance(frames, np.ndarray) and frames.ndim < 3 or (
+        if (isinstance(frames, np.ndarray) and frames.ndim < 3) or (
                 isinstance(frames, np.ndarray) and len(self.frame_shape_)
                 and frames.shape == tuple(int(v) for v in self.frame_shape_)):
             raise ValueError(f"update_many takes a sequence of frames, got one array of shape "
@@ -553,12 +553,13 @@ enhance, n_jobs
         return OnlineMatches.concatenate(parts)
 
     def match(self, query_features):
-        """:meth:`predict` from precomputed query features: the queries streamed through
-        a fresh copy of this matcher (this one's stream is left as it is), every query's
-        decision gathered into :class:`~spacp.place_recognition.Matches`, so that the
-        evaluation tools (``spacp.metrics.aligned_evaluation``, the scorer) measure the
-        online answer, ``trajectory`` and score included. (``decision_function`` stays
-        the batch's similarity of centred trajectories.)"""
+        """:meth:`~spacp.place_recognition.PlaceMatcher.predict` from precomputed query
+        features: the queries streamed through a fresh copy of this matcher (this one's
+        stream is left as it is), every query's decision gathered into
+        :class:`~spacp.place_recognition.Matches`, so that the evaluation tools
+        (``spacp.metrics.aligned_evaluation``, the scorer) measure the
+        online answer, ``trajectory`` and score included (``decision_function`` stays
+        the batch's similarity of centred trajectories)."""
         import copy
 
         query_features = self._check_query_features(query_features)
