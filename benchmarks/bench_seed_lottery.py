@@ -81,7 +81,7 @@ def run_one(data, fold, seed, n_jobs):
         predicted, words = acp.predict(queries), acp.word_images(queries)
         out = {"flat_blocks": round(flat_blocks(predicted), 5)}
         for name, idx in (("all", np.arange(len(test))), ("moving", moving)):
-            pick = lambda seq: [seq[i] for i in idx]  # noqa: E731
+            pick = lambda seq: [seq[i] for i in idx]
             rows, _ = compare_ways(seqslam_matchers(10), pick(queries), pick(database),
                                    pick(predicted), pick(words), names=("summer", "winter"))
 

@@ -110,7 +110,8 @@ def test_dithered_conversion_equals_a_pixel_by_pixel_reference():
 def test_dithering_keeps_a_blocks_mean_and_leaves_no_flat_block_where_values_vary():
     """A smooth region a fraction of a level above an integer: rounding makes it one flat
     level (which OpenSeqSLAM's patch normalisation maps to 0 while a real frame's block maps
-    to about 127); dithering keeps its mean to 1/64 of a level (1/32 here, the values varying inside a block) and varies."""
+    to about 127); dithering keeps its mean to 1/64 of a level (1/32 here, the values varying
+    inside a block) and varies."""
     from spacp._pixels import from_float
     from spacp.place_recognition._preprocess import patch_normalise
 
