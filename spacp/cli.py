@@ -167,7 +167,7 @@ def _positive(text):
 
 def _frame_range(text):
     """--frames: START:STOP (STOP excluded; START: to the last frame) or one frame number."""
-    from .datasets._fetch import N_SOURCE_FRAMES
+    from .datasets import N_SOURCE_FRAMES
 
     try:
         if ":" in text:

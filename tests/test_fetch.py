@@ -449,7 +449,7 @@ def test_two_fetches_into_one_data_home_at_once_both_complete(tree, tmp_path, se
         try:
             fetch_nordland(data_home=home, base_url=server.url, frames=frames, n_jobs=2,
                            retries=0, verbose=0)
-        except Exception as exc:  # noqa: BLE001 - reported below
+        except Exception as exc:
             errors.append(exc)
 
     threads = [threading.Thread(target=run, args=(f,)) for f in (FRAMES[:4], FRAMES)]
@@ -556,8 +556,7 @@ def test_a_silent_server_times_out_as_the_command_line_says(tree, tmp_path, serv
 
 
 def test_data_homes_that_are_files_or_blank_are_named(tmp_path, monkeypatch):
-    from spacp.datasets import data_home
-    from spacp.datasets import _fetch
+    from spacp.datasets import _fetch, data_home
 
     a_file = tmp_path / "afile"
     a_file.write_bytes(b"x")

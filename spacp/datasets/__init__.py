@@ -15,6 +15,7 @@
 """
 
 from .._sequence import AlignedDataset, ImageSequence
+from ._fetch import N_SOURCE_FRAMES as N_SOURCE_FRAMES  # the source's frame count (the CLI)
 from ._fetch import TABLE_FRAMES as TABLE_FRAMES  # the frames of the docs' tables (the CLI)
 from ._fetch import fetch_nordland
 from .benchmarks import load_vpr_bench, load_vpr_tutorial, load_with_positions, read_vpr_bench_ground_truth

@@ -183,7 +183,7 @@ def _new_staging(home, name):
         if stale:
             shutil.rmtree(old, ignore_errors=True)
     staging = Path(tempfile.mkdtemp(prefix=prefix, dir=home))
-    fh = open(staging / ".lock-new", "w")
+    fh = open(staging / ".lock-new", "w")  # noqa: SIM115 - held open: the lock, returned
     _lock(fh)
     os.replace(staging / ".lock-new", staging / ".lock")  # visible once already locked
     return staging, fh
