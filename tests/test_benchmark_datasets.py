@@ -298,3 +298,93 @@ def test_evaluate_reads_a_boolean_matrix_npy_as_the_lists(vpr_bench, tmp_path):
         result = json.loads(out.read_text())
         results.append({k: result[k] for k in ("max_f", "recall_at_1", "recall_at_5", "curve")})
     assert results[0] == results[1]
+
+
+# -- hostile round (issue 25, second half): files that crash, exhaust memory or overflow --
+
+def _write_object_npy(path, obj, shape):
+    """An .npy of object dtype whose header says ``shape`` and whose pickle is ``obj``."""
+    import pickle
+
+    from numpy.lib import format as npy_format
+
+    with open(path, "wb") as fp:
+        npy_format.write_array_header_1_0(fp, {"descr": "|O", "fortran_order": False,
+                                               "shape": shape})
+        fp.write(pickle.dumps(obj, protocol=3))
+
+
+class _ArrayState:
+    """Pickles as numpy's own reconstruct of an ndarray, with a forged state."""
+
+    def __init__(self, state):
+        self.state = state
+
+    def __reduce__(self):
+        try:
+            from numpy._core.multiarray import _reconstruct
+        except ImportError:  # pragma: no cover - NumPy 1.x
+            from numpy.core.multiarray import _reconstruct
+        return (_reconstruct, (np.ndarray, (0,), b"b"), self.state)
+
+
+_FORGED_STATES = [
+    (1, (200_000_000, 2), np.dtype("O"), False, []),       # segfaulted numpy (286 bytes)
+    (1, (10**9, 2), np.dtype("O"), False, []),             # 16 GB of pointers
+    (1, (10**9, 2), np.dtype("i8"), False, b""),
+    (1, (2, 2), np.dtype("O"), False, [0, [1], 1]),        # one item short
+    (1, (2, 2), np.dtype([("a", "O")]), False, [0, 1, 2, 3]),
+    (1, (2, 2), np.dtype("O"), False, "abcd"),
+    (7,),
+]
+
+
+def test_a_forged_array_state_is_refused_before_numpy_allocates_it(tmp_path):
+    """A few hundred bytes declaring a huge object array crashed the interpreter
+    (numpy's ``__setstate__`` allocates, then reads past the short list): checked first.
+    In a child process, so that the old crash fails the test instead of ending the run."""
+    paths = []
+    for i, state in enumerate(_FORGED_STATES):
+        paths.append(str(tmp_path / f"gt{i}.npy"))
+        _write_object_npy(paths[-1], _ArrayState(state), (2, 2))
+    code = ("import sys; from spacp.datasets import read_vpr_bench_ground_truth as r\n"
+            "for p in sys.argv[1:]:\n    try:\n        r(p)\n"
+            "    except ValueError as e:\n        print('refused:', e)\n")
+    out = subprocess.run([sys.executable, "-c", code, *paths], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-500:]
+    lines = out.stdout.splitlines()
+    assert len(lines) == len(paths), out.stdout
+    for line, path in zip(lines, paths):
+        assert line.startswith(f"refused: {path} holds ") and "refused" in line[9:], line
+    # a good file with nested integer arrays still reads, as plain ndarrays
+    good = tmp_path / "good.npy"
+    np.save(good, _vpr_bench_rows([[0, 1], [1], [2, 0]]), allow_pickle=True)
+    read = read_vpr_bench_ground_truth(good)
+    assert [p.tolist() for p in read] == [[0, 1], [1], [0, 2]] or \
+        [p.tolist() for p in read] == [[0, 1], [1], [2, 0]]
+    assert all(type(p) is np.ndarray for p in read)
+
+
+def test_a_numeric_npy_whose_header_promises_more_than_the_file_holds(tmp_path):
+    """A 200-byte file whose header says 16 GB of int64: refused from its size, without
+    numpy allocating (a MemoryError traceback before)."""
+    from numpy.lib import format as npy_format
+
+    path = tmp_path / "gt.npy"
+    with open(path, "wb") as fp:
+        npy_format.write_array_header_1_0(fp, {"descr": "<i8", "fortran_order": False,
+                                               "shape": (10**9, 2)})
+        fp.write(b"\0" * 64)
+    with pytest.raises(ValueError, match=r"gt.npy .*16000000000 bytes.*holds 64"):
+        read_vpr_bench_ground_truth(path)
+
+
+@pytest.mark.parametrize("value", [[2**70], np.array([2**64 - 1], np.uint64), 2**63, [-2**70]])
+def test_positives_beyond_int64_are_named_not_an_overflow(tmp_path, value):
+    rows = _vpr_bench_rows([[0], [1]])
+    rows[1, 1] = value
+    np.save(tmp_path / "gt.npy", rows, allow_pickle=True)
+    with pytest.raises(ValueError, match=r"gt.npy, row 1: the database index -?\d{19,} is "
+                                         "not a possible index"):
+        read_vpr_bench_ground_truth(tmp_path / "gt.npy")

@@ -36,6 +36,34 @@ class _Refused(pickle.UnpicklingError):
     """A global or a reference a ground-truth file never holds."""
 
 
+class _CheckedArray(np.ndarray):
+    """What the unpickler builds for numpy's ``_reconstruct``: its ``__setstate__`` checks
+    the state against the data the file really holds before numpy allocates the array
+    (numpy allocates the declared shape first: a few hundred bytes declaring 2e8 objects
+    with an empty list crashed the interpreter)."""
+
+    def __setstate__(self, state):
+        if not isinstance(state, tuple) or len(state) not in (4, 5):
+            raise _Refused("an array state that numpy never writes")
+        shape, dtype, data = state[-4], state[-3], state[-1]
+        if (not isinstance(shape, tuple) or len(shape) > 32
+                or not all(type(n) is int and 0 <= n for n in shape)):
+            raise _Refused(f"an array of shape {shape!r}")
+        if (not isinstance(dtype, np.dtype) or dtype.kind not in "biuO"
+                or dtype.subdtype is not None or dtype.names is not None):
+            raise _Refused(f"an array of dtype {dtype}")
+        size = int(np.prod(shape, dtype=object))
+        if dtype.hasobject:
+            if not isinstance(data, list) or len(data) != size:
+                raise _Refused(f"an object array of shape {shape} whose state holds "
+                               f"{len(data) if isinstance(data, list) else type(data).__name__}"
+                               " items")
+        elif not isinstance(data, bytes) or len(data) != size * dtype.itemsize:
+            raise _Refused(f"an array of shape {shape} and dtype {dtype} whose data is not "
+                           f"its {size * dtype.itemsize} bytes")
+        super().__setstate__(state)
+
+
 class _ArrayUnpickler(pickle.Unpickler):
     """Admits only the globals a pickled object array of integers and lists needs."""
 
@@ -43,13 +71,24 @@ class _ArrayUnpickler(pickle.Unpickler):
         super().__init__(file)
         reconstruct, scalar = _numpy_reconstructors()
         self._path = path
+
+        def checked_reconstruct(subtype, shape, dtype_code):
+            if subtype is not np.ndarray:
+                raise _Refused(f"an array of type {subtype!r}")
+            return reconstruct(_CheckedArray, shape, dtype_code)
+
+        def checked_scalar(dtype, *args):
+            if not isinstance(dtype, np.dtype) or dtype.kind not in "biu":
+                raise _Refused(f"a scalar of dtype {dtype}")
+            return scalar(dtype, *args)
+
         self._allowed = {
             ("numpy", "ndarray"): np.ndarray,
             ("numpy", "dtype"): np.dtype,
         }
         for module in ("numpy.core.multiarray", "numpy._core.multiarray"):
-            self._allowed[(module, "_reconstruct")] = reconstruct
-            self._allowed[(module, "scalar")] = scalar
+            self._allowed[(module, "_reconstruct")] = checked_reconstruct
+            self._allowed[(module, "scalar")] = checked_scalar
 
     def find_class(self, module, name):
         try:
@@ -80,6 +119,11 @@ def _read_npy(path):
         except (ValueError, OSError, SyntaxError) as exc:
             raise ValueError(f"{path} is not a readable .npy file ({exc})") from None
         if not dtype.hasobject:
+            needed = int(np.prod(shape, dtype=object)) * dtype.itemsize
+            held = os.fstat(fp.fileno()).st_size - fp.tell()
+            if needed != held:  # checked before numpy allocates what the header promises
+                raise ValueError(f"{path} is not a readable .npy file (its header promises "
+                                 f"{needed} bytes of data, the file holds {held})")
             fp.seek(0)
             try:
                 return np.load(fp, allow_pickle=False)
@@ -88,16 +132,24 @@ def _read_npy(path):
         try:
             array = _ArrayUnpickler(fp, path).load()
         except _Refused as exc:
-            raise ValueError(str(exc)) from None
+            message = str(exc)
+            if str(path) not in message:
+                message = (f"{path} holds {message}, which a ground-truth file never holds; "
+                           "refused")
+            raise ValueError(message) from None
         except Exception as exc:  # a truncated or malformed pickle: never a traceback
             raise ValueError(f"{path} holds a malformed object array ({type(exc).__name__}: "
                              f"{exc})") from None
     if not isinstance(array, np.ndarray):
         raise ValueError(f"{path} holds a {type(array).__name__}, not an array")
+    array = array.view(np.ndarray)
     if array.shape != tuple(shape):
         raise ValueError(f"{path}: its header says shape {tuple(shape)} but it holds "
                          f"{array.shape}")
     return array
+
+
+_INT64_MIN, _INT64_MAX = int(np.iinfo(np.int64).min), int(np.iinfo(np.int64).max)
 
 
 def _as_indices(value, where):
@@ -105,16 +157,23 @@ def _as_indices(value, where):
     if isinstance(value, (bool, np.bool_)) or isinstance(value, (str, bytes)):
         raise ValueError(f"{where}: expected database indices, got {value!r}")
     if isinstance(value, (int, np.integer)):
-        return np.array([int(value)], np.int64)
+        value = [value]
     if isinstance(value, np.ndarray) and value.dtype == object:
         value = list(value.ravel())
     if isinstance(value, (list, tuple)):
         if not all(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
                    for v in value):
             raise ValueError(f"{where}: expected a list of integer database indices")
-        return np.array([int(v) for v in value], np.int64)
+        value = [int(v) for v in value]
+        for v in value:  # beyond int64 (numpy's OverflowError, or a silent wrap-around)
+            if not _INT64_MIN <= v <= _INT64_MAX:
+                raise ValueError(f"{where}: the database index {v} is not a possible index")
+        return np.array(value, np.int64)
     if isinstance(value, np.ndarray) and (value.dtype.kind in "iu" or value.size == 0):
-        return value.astype(np.int64).ravel()
+        if value.dtype.kind == "u" and value.size and value.max() > _INT64_MAX:
+            raise ValueError(f"{where}: the database index {int(value.max())} is not a "
+                             "possible index")
+        return np.asarray(value, np.int64).ravel()  # a plain ndarray (not _CheckedArray)
     raise ValueError(f"{where}: expected a list of integer database indices, got "
                      f"{type(value).__name__}")
 
