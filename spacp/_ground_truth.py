@@ -706,8 +706,10 @@ def resolve(n_query, n_database, ground_truth=None, ground_truth_soft=None, *, t
             gt = GroundTruth.from_lists(ground_truth, n_database, ground_truth_soft)
     if gt.n_query != n_query or (n_database is not None and gt.n_database != n_database):
         want = f"({n_query}, {n_database})" if n_database is not None else f"{n_query} queries"
+        hint = (" (transposed? the ground truth is (n_query, n_database), as the scores)"
+                if n_database is not None and gt.shape == (n_database, n_query) else "")
         raise ValueError(f"ground_truth describes {gt.shape} (query, database) pairs but the "
-                         f"scores are {want}")
+                         f"scores are {want}" + hint)
     return gt
 
 

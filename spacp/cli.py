@@ -450,11 +450,18 @@ def _cmd_evaluate(args):
 def _evaluation_ground_truth(args, database, queries):
     """The GroundTruth of --ground-truth (None: aligned folders), checked against the
     folders and the options that only aligned folders take."""
-    if not args.ground_truth:
+    if args.ground_truth is None:
         for option, value in (("--radius", args.radius), ("--soft-radius", args.soft_radius)):
             if value is not None:
                 raise ValueError(f"{option} is for --ground-truth with a CSV of positions")
         return None
+    for option, value in (("--radius", args.radius), ("--soft-radius", args.soft_radius)):
+        if value is not None and not 0 <= value < float("inf"):
+            raise ValueError(f"{option} must be a finite number >= 0, got {value}")
+    if args.radius is not None and args.soft_radius is not None \
+            and args.soft_radius < args.radius:
+        raise ValueError(f"--soft-radius {args.soft_radius} is smaller than --radius "
+                         f"{args.radius}")
     from .datasets import benchmarks
 
     if args.tolerance is not None:
@@ -474,13 +481,18 @@ def _evaluation_ground_truth(args, database, queries):
         return benchmarks.positions_ground_truth(database, queries, path, args.radius,
                                                  soft_radius=args.soft_radius)
     if suffix == ".npz":
-        gt = benchmarks.read_vpr_tutorial_ground_truth(path)
+        gt = benchmarks.read_vpr_tutorial_ground_truth(path,
+                                                       shape=(len(queries), len(database)))
     elif suffix == ".npy":
         array = benchmarks._read_npy(path)
-        if array.dtype == bool:
-            from .metrics import GroundTruth
+        if array.dtype == bool or (array.dtype != object and array.ndim == 2
+                                   and array.shape[1] != 2):
+            from .metrics import GroundTruth  # a matrix (numbers: 0 or 1, checked there)
 
-            gt = GroundTruth.from_matrix(array)
+            try:
+                gt = GroundTruth.from_matrix(array)
+            except ValueError as exc:
+                raise ValueError(f"--ground-truth {path}: {exc}") from None
         else:
             from .metrics import GroundTruth
 
@@ -491,9 +503,12 @@ def _evaluation_ground_truth(args, database, queries):
                          "ground_truth_new.npy, or a boolean (query, database) matrix), a "
                          ".npz (VPR_Tutorial's GT.npz: GThard, GTsoft) or a .csv of positions")
     if gt.shape != (len(queries), len(database)):
+        hint = (" (transposed? a matrix is (query, database))"
+                if gt.shape == (len(database), len(queries)) else "")
         raise ValueError(f"--ground-truth {path} describes {gt.shape[0]} queries and "
                          f"{gt.shape[1]} database images, but --queries {args.queries} holds "
-                         f"{len(queries)} and --database {args.database} {len(database)}")
+                         f"{len(queries)} and --database {args.database} {len(database)}"
+                         + hint)
     return gt
 
 

@@ -388,3 +388,109 @@ def test_positives_beyond_int64_are_named_not_an_overflow(tmp_path, value):
     with pytest.raises(ValueError, match=r"gt.npy, row 1: the database index -?\d{19,} is "
                                          "not a possible index"):
         read_vpr_bench_ground_truth(tmp_path / "gt.npy")
+
+
+def _npz_member_promising(path, shape, data=b"\0" * 16):
+    """A GT.npz whose GThard's header promises ``shape`` (booleans) over ``data``."""
+    import io
+    import zipfile
+
+    from numpy.lib import format as npy_format
+
+    member = io.BytesIO()
+    npy_format.write_array_header_1_0(member, {"descr": "|b1", "fortran_order": False,
+                                               "shape": shape})
+    member.write(data)
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("GThard.npy", member.getvalue())
+
+
+def test_a_gt_npz_promising_gigabytes_is_refused_before_it_is_read(vpr_bench, tmp_path, capsys):
+    """A 300-byte GT.npz whose GThard says 100000 x 100000: a MemoryError traceback before;
+    a 40000 x 40000 one (1.6 GB of zeros, 1.5 MB compressed) for folders of 14 and 20
+    images is refused from its header, before 1.6 GB is decompressed."""
+    from spacp.datasets.benchmarks import read_vpr_tutorial_ground_truth
+
+    root, _ = vpr_bench
+    bomb = tmp_path / "GT.npz"
+    _npz_member_promising(bomb, (100_000, 100_000))
+    with pytest.raises(ValueError, match=r"GT.npz: GThard.npy .*promises 10000000000 bytes"):
+        read_vpr_tutorial_ground_truth(bomb)
+    assert main(["evaluate", "--database", str(root / "ref"), "--queries", str(root / "query"),
+                 "--ground-truth", str(bomb), "--quiet"]) == 2
+    assert "promises 10000000000 bytes" in capsys.readouterr().err
+    # a well-formed member of the wrong shape: refused from the header
+    wrong = tmp_path / "wrong.npz"
+    _npz_member_promising(wrong, (4000, 4000), b"\0" * 16_000_000)
+    with pytest.raises(ValueError, match=r"wrong.npz is \(database, query\) = \(4000, 4000\) "
+                                         r"\(its GThard\) but the folders hold 20 and 14"):
+        read_vpr_tutorial_ground_truth(wrong, shape=(14, 20))
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.int64, float])
+def test_evaluate_reads_a_numeric_0_1_matrix_npy(vpr_bench, tmp_path, capsys, dtype):
+    """The metrics take a 0/1 matrix of numbers; the command line said "VPR-Bench's ground
+    truth is (n_query, 2)". A NaN or a 2 in it is refused naming the values."""
+    root, positives = vpr_bench
+    truth = np.zeros((len(positives), N_DB), dtype)
+    for i, p in enumerate(positives):
+        truth[i, p] = 1
+    np.save(tmp_path / "truth.npy", truth)
+    out = []
+    for gt in (tmp_path / "truth.npy", root / "ground_truth_new.npy"):
+        assert main(["evaluate", "--database", str(root / "ref"), "--queries",
+                     str(root / "query"), "--ground-truth", str(gt), "--matcher",
+                     "brief-gist", "--quiet"]) == 0
+        out.append(capsys.readouterr().out.split("(")[0])
+    assert out[0] == out[1]
+    truth[0, 0] = 2
+    np.save(tmp_path / "bad.npy", truth)
+    assert main(["evaluate", "--database", str(root / "ref"), "--queries", str(root / "query"),
+                 "--ground-truth", str(tmp_path / "bad.npy"), "--quiet"]) == 2
+    assert "must hold booleans (0 or 1)" in capsys.readouterr().err
+
+
+def test_evaluate_says_a_transposed_matrix_is_transposed(vpr_bench, tmp_path, capsys):
+    root, positives = vpr_bench
+    truth = np.zeros((len(positives), N_DB), bool)
+    for i, p in enumerate(positives):
+        truth[i, p] = True
+    np.save(tmp_path / "t.npy", truth.T)
+    assert main(["evaluate", "--database", str(root / "ref"), "--queries", str(root / "query"),
+                 "--ground-truth", str(tmp_path / "t.npy"), "--quiet"]) == 2
+    assert "transposed" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="transposed"):
+        recall_at_k(np.zeros((3, 5)), 1, ground_truth=np.eye(5, 3, dtype=bool))
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--radius", "-1"], r"--radius must be a finite number >= 0, got -1"),
+    (["--radius", "nan"], r"--radius must be a finite number >= 0, got nan"),
+    (["--radius", "5", "--soft-radius", "inf"], r"--soft-radius must be a finite number"),
+    (["--radius", "5", "--soft-radius", "2"], r"--soft-radius 2.0 is smaller than --radius"),
+])
+def test_evaluate_names_the_radius_options(tmp_path, capsys, args, match):
+    import re
+
+    for part in ("db", "q"):
+        write_image(tmp_path / part / "0.png", np.zeros((8, 8, 3), np.uint8))
+    (tmp_path / "p.csv").write_text("image,x,y\ndb/0.png,0,0\nq/0.png,1,0\n")
+    assert main(["evaluate", "--database", str(tmp_path / "db"), "--queries",
+                 str(tmp_path / "q"), "--ground-truth", str(tmp_path / "p.csv"),
+                 "--quiet"] + args) == 2
+    assert re.search(match, capsys.readouterr().err)
+
+
+def test_positions_csv_errors_name_the_file_and_semicolons_are_read(tmp_path):
+    for part in ("db", "q"):
+        write_image(tmp_path / part / "0.png", np.zeros((8, 8, 3), np.uint8))
+    csv_file = tmp_path / "p.csv"
+    csv_file.write_text("image,latitude,longitude\ndb/0.png,55.7,13.1\nq/0.png,95,13.1\n")
+    with pytest.raises(ValueError, match=r"p.csv: query_positions: a latitude outside"):
+        load_with_positions(tmp_path / "db", tmp_path / "q", csv_file, radius=25)
+    csv_file.write_text("image;x;y\ndb/0.png;0;0\nq/0.png;3;0\n")  # a spreadsheet's export
+    _, _, gt = load_with_positions(tmp_path / "db", tmp_path / "q", csv_file, radius=5)
+    assert gt.positives(0).tolist() == [0]
+    csv_file.write_text("image;x;y\ndb/0.png;0,5;0\nq/0.png;3;0\n")  # a decimal comma
+    with pytest.raises(ValueError, match=r"line 2: a coordinate of db/0.png is not a number"):
+        load_with_positions(tmp_path / "db", tmp_path / "q", csv_file, radius=5)

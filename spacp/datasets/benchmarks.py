@@ -307,12 +307,54 @@ def load_vpr_bench(folder, *, check="all", on_error="raise"):
     return database, queries, _restrict(gt, queries, database)
 
 
-def read_vpr_tutorial_ground_truth(path):
+def _check_npz_members(path, shape):
+    """Every ``.npy`` member's header against its uncompressed size (and, given ``shape``
+    ``(n_query, n_database)``, GThard's and GTsoft's against the folders), before numpy
+    allocates or decompresses what a header promises."""
+    import zipfile
+
+    from numpy.lib import format as npy_format
+
+    try:
+        archive = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError):
+        return  # not a zip: np.load's own error, named below
+    with archive:
+        for info in archive.infolist():
+            if not info.filename.endswith(".npy"):
+                continue
+            try:
+                with archive.open(info) as fp:
+                    version = npy_format.read_magic(fp)
+                    read = (npy_format.read_array_header_1_0 if version == (1, 0)
+                            else npy_format.read_array_header_2_0)
+                    member_shape, _, dtype = read(fp)
+                    offset = fp.tell()
+            except Exception as exc:  # a broken member: np.load says so below
+                raise ValueError(f"{path}: {info.filename} is not a readable .npy "
+                                 f"({type(exc).__name__}: {exc})") from None
+            needed = int(np.prod(member_shape, dtype=object)) * dtype.itemsize
+            if not dtype.hasobject and needed != info.file_size - offset:
+                raise ValueError(f"{path}: {info.filename} is not a readable .npy (its header "
+                                 f"promises {needed} bytes of data, it holds "
+                                 f"{info.file_size - offset})")
+            name = info.filename[:-4]
+            if shape is not None and name in ("GThard", "GTsoft") \
+                    and tuple(member_shape) != (shape[1], shape[0]):
+                raise ValueError(f"{path} is (database, query) = {tuple(member_shape)} "
+                                 f"(its {name}) but the folders hold {shape[1]} and "
+                                 f"{shape[0]} images")
+
+
+def read_vpr_tutorial_ground_truth(path, shape=None):
     """``GThard`` (and ``GTsoft``) of a VPR_Tutorial ``GT.npz``, as a GroundTruth
-    ``(n_query, n_database)``: VPR_Tutorial's matrices are ``(n_database, n_query)``."""
+    ``(n_query, n_database)``: VPR_Tutorial's matrices are ``(n_database, n_query)``.
+    ``shape``: the ``(n_query, n_database)`` the folders hold, checked from the headers
+    before anything is decompressed."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"ground-truth file {path} does not exist")
+    _check_npz_members(path, shape)
     try:
         with np.load(path, allow_pickle=False) as data:
             if "GThard" not in data.files:
@@ -375,8 +417,8 @@ def load_vpr_tutorial(folder, database, queries, *, ground_truth="GT.npz", check
         raise FileNotFoundError(f"dataset folder {folder} does not exist or is not a folder")
     db = load_sequence(folder / database, check=check, on_error=on_error)
     q = load_sequence(folder / queries, check=check, on_error=on_error)
-    gt = read_vpr_tutorial_ground_truth(folder / ground_truth)
     want = (len(q._loader.paths), len(db._loader.paths))
+    gt = read_vpr_tutorial_ground_truth(folder / ground_truth, shape=want)
     if gt.shape != want:
         raise ValueError(f"{folder / ground_truth} is (database, query) = "
                          f"{gt.shape[::-1]} but {folder / database} holds {want[1]} and "
@@ -398,7 +440,9 @@ def read_positions_csv(path):
         text = path.read_text(encoding="utf-8-sig")
     except (UnicodeDecodeError, OSError) as exc:
         raise ValueError(f"{path} is not a readable CSV file ({exc})") from None
-    rows = list(csv.reader(io.StringIO(text)))
+    first = text.split("\n", 1)[0]
+    delimiter = next((d for d in (",", ";", "\t") if d in first), ",")  # a spreadsheet's ;
+    rows = list(csv.reader(io.StringIO(text), delimiter=delimiter))
     if not rows:
         raise ValueError(f"{path} is empty; expected a header such as image,x,y or "
                          "image,latitude,longitude")
@@ -489,6 +533,10 @@ def load_with_positions(database, queries, positions, radius, *, soft_radius=Non
 def positions_ground_truth(database, queries, positions, radius, *, soft_radius=None):
     """The GroundTruth of two loaded folders (``load_sequence``) from a CSV of positions,
     as :func:`load_with_positions`."""
+    from .._ground_truth import _check_radius
+
+    radius = _check_radius(radius, "radius")
+    soft_radius = _check_radius(soft_radius, "soft_radius", allow_none=True)
     table, metric = read_positions_csv(positions)
 
     def coordinates(seq, what):
@@ -508,5 +556,9 @@ def positions_ground_truth(database, queries, positions, radius, *, soft_radius=
     if table:
         raise ValueError(f"{positions} has {len(table)} row(s) of images in neither "
                          f"folder, the first {next(iter(table))}")
-    gt = GroundTruth.from_positions(qp, dp, radius, soft_radius=soft_radius, metric=metric)
+    try:
+        gt = GroundTruth.from_positions(qp, dp, radius, soft_radius=soft_radius,
+                                        metric=metric)
+    except ValueError as exc:
+        raise ValueError(f"{positions}: {exc}") from None
     return _restrict(gt, queries, database)
