@@ -66,7 +66,7 @@ def _check_count(value, name):
     return int(value)
 
 
-def _check_radius(value, name, allow_none=False):
+def check_radius(value, name, allow_none=False):
     if value is None and allow_none:
         return None
     if (isinstance(value, bool) or not isinstance(value, numbers.Real)
@@ -350,8 +350,8 @@ class GroundTruth:
         """
         if metric not in _METRICS:
             raise ValueError(f"metric must be one of {_METRICS}, got {metric!r}")
-        radius = _check_radius(radius, "radius")
-        soft_radius = _check_radius(soft_radius, "soft_radius", allow_none=True)
+        radius = check_radius(radius, "radius")
+        soft_radius = check_radius(soft_radius, "soft_radius", allow_none=True)
         if soft_radius is not None and soft_radius < radius:
             raise ValueError(f"soft_radius={soft_radius} is smaller than radius={radius}")
         q = _positions(query_positions, "query_positions", metric)
@@ -393,8 +393,8 @@ class GroundTruth:
         >>> GroundTruth.from_places([0, 7], [0, 2, 4, 6, 8], tolerance=1).positives(1).tolist()
         [3, 4]
         """
-        tolerance = _check_radius(tolerance, "tolerance")
-        soft_tolerance = _check_radius(soft_tolerance, "soft_tolerance", allow_none=True)
+        tolerance = check_radius(tolerance, "tolerance")
+        soft_tolerance = check_radius(soft_tolerance, "soft_tolerance", allow_none=True)
         if soft_tolerance is not None and soft_tolerance < tolerance:
             raise ValueError(f"soft_tolerance={soft_tolerance} is smaller than "
                              f"tolerance={tolerance}")
@@ -678,7 +678,7 @@ def resolve(n_query, n_database, ground_truth=None, ground_truth_soft=None, *, t
                              "tell how many database frames there are)")
         qp = np.arange(n_query) if query_places is None else query_places
         dp = np.arange(n_database) if database_places is None else database_places
-        _check_radius(tolerance, "tolerance")
+        check_radius(tolerance, "tolerance")
         gt = GroundTruth.from_places(qp, dp, tolerance, soft_tolerance=soft_tolerance)
         if gt.n_query != n_query:
             raise ValueError(f"query_places must have {n_query} entries, got {gt.n_query}")

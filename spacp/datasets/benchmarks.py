@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._ground_truth import GroundTruth
+from .._ground_truth import GroundTruth, check_radius
 from .folders import load_sequence
 
 __all__ = ["load_vpr_bench", "load_vpr_tutorial", "load_with_positions",
@@ -533,10 +533,8 @@ def load_with_positions(database, queries, positions, radius, *, soft_radius=Non
 def positions_ground_truth(database, queries, positions, radius, *, soft_radius=None):
     """The GroundTruth of two loaded folders (``load_sequence``) from a CSV of positions,
     as :func:`load_with_positions`."""
-    from .._ground_truth import _check_radius
-
-    radius = _check_radius(radius, "radius")
-    soft_radius = _check_radius(soft_radius, "soft_radius", allow_none=True)
+    radius = check_radius(radius, "radius")
+    soft_radius = check_radius(soft_radius, "soft_radius", allow_none=True)
     table, metric = read_positions_csv(positions)
 
     def coordinates(seq, what):
