@@ -376,6 +376,21 @@ class Archive:
         """The array of a ``.npy`` member: its header must declare exactly ``dtype`` and
         ``shape`` (from the manifest, checked against the schema), and the member must hold
         exactly that many bytes, before anything is allocated."""
+        start, size, hlen = self.header(member, dtype, shape)
+        count = math.prod(shape)
+        if size - 10 - hlen != count * dtype.itemsize:
+            raise ModelFileError(f"{self.where}: member {member!r} holds {size - 10 - hlen} "
+                                 f"bytes of data; {dtype.str} {tuple(shape)} needs "
+                                 f"{count * dtype.itemsize}")
+        view = np.frombuffer(self.buf, dtype=dtype, count=count,
+                             offset=start + 10 + hlen).reshape(shape)
+        if not dtype.isnative:
+            return view.astype(dtype.newbyteorder("="))
+        return view.copy() if copy else view
+
+    def header(self, member, dtype, shape):
+        """(start, size, header length) of a ``.npy`` member whose header declares exactly
+        ``dtype`` and ``shape``."""
         if member not in self.members:
             raise ModelFileError(f"{self.where} has no member {member!r}")
         start, size, _ = self.members[member]
@@ -392,16 +407,7 @@ class Archive:
             raise ModelFileError(f"{self.where}: member {member!r} has the header {text}; "
                                  f"the manifest declares dtype {dtype.str} and shape "
                                  f"{tuple(shape)} (object and other dtypes are refused)")
-        count = math.prod(shape)
-        if size - 10 - hlen != count * dtype.itemsize:
-            raise ModelFileError(f"{self.where}: member {member!r} holds {size - 10 - hlen} "
-                                 f"bytes of data; {dtype.str} {tuple(shape)} needs "
-                                 f"{count * dtype.itemsize}")
-        view = np.frombuffer(self.buf, dtype=dtype, count=count,
-                             offset=start + 10 + hlen).reshape(shape)
-        if not dtype.isnative:
-            return view.astype(dtype.newbyteorder("="))
-        return view.copy() if copy else view
+        return start, size, hlen
 
 
 class _Reader:

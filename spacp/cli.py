@@ -310,14 +310,16 @@ def _load_predictor(path, trust_pickle, what):
 
 
 def _cmd_info(args):
+    import math
+
     import numpy as np
 
     from .persistence import read_manifest
 
     m = read_manifest(args.model)
     arrays = m["arrays"]
-    total = sum(int(np.prod(e["shape"])) * np.dtype(e["dtype"]).itemsize
-                for e in arrays.values())
+    total = sum(math.prod(e["shape"]) * np.dtype(e["dtype"]).itemsize
+                for e in arrays.values())  # math.prod: numpy's would wrap around
     print(f"{args.model}: spacp model file, format version {m['format_version']}, written by "
           f"spacp {m['spacp_version']}, {m['file_bytes']:,} bytes ({len(arrays)} arrays, "
           f"{total:,} bytes of array data)")

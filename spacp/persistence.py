@@ -258,10 +258,32 @@ def _open(path):
         if set(archive.members) != {fmt.MANIFEST} | {
                 e["member"] for e in manifest["arrays"].values()}:
             raise ModelFileError(f"{path}: its members and the manifest's array table differ")
+        for name, entry in manifest["arrays"].items():
+            _check_entry_size(path, archive, name, entry)
     except BaseException:
         buf.close()
         raise
     return buf, archive, manifest
+
+
+def _check_entry_size(path, archive, name, entry):
+    """An array's declared shape fits what numpy can hold and is exactly its member's size
+    (so that nothing is allocated, and ``spacp info`` reports nothing, beyond the file)."""
+    dtype, shape = np.dtype(entry["dtype"]), entry["shape"]
+    extent = dtype.itemsize
+    for s in shape:  # stops at the first overflow: a long list of huge ints costs nothing
+        extent *= max(s, 1) if s < 1 << 62 else 1 << 62
+        if extent >= 1 << 62:
+            break
+    if extent >= 1 << 62:
+        raise ModelFileError(f"{path}: array {name!r} declares the shape {fmt._short(shape)}, "
+                             "beyond what any array can have")
+    _, size, _ = archive.header(entry["member"], dtype, shape)
+    want = len(fmt.npy_header(dtype, shape)) + math.prod(shape) * dtype.itemsize
+    if size != want:
+        raise ModelFileError(f"{path}: array {name!r} declares {dtype.str} "
+                             f"{fmt._short(shape)}, {want:,} bytes with its header; its member "
+                             f"holds {size:,}")
 
 
 def _no_constant(name):

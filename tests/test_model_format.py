@@ -3,8 +3,10 @@
 import hashlib
 import io
 import json
+import math
 import os
 import pickle
+import re
 import struct
 import tracemalloc
 import zipfile
@@ -380,7 +382,8 @@ TAMPERED = [
     ("dictionary rows", _edit_array("model.dictionary_.counts_.indptr", _set(3)),
      "row pointers"),
     ("huge declared size", lambda m, a: m["arrays"][f"{VOC}.word_patches_"].update(
-        shape=[2 ** 40, 8, 8, 3]), "n_words_=8"),
+        shape=[2 ** 40, 8, 8, 3]), r"the manifest declares dtype <f4 and shape "
+     r"\(1099511627776, 8, 8, 3\)"),
     ("huge declared, consistent", lambda m, a: (
         m["arrays"][f"{VOC}.word_counts_"].update(shape=[2 ** 40]),
         m["arrays"][f"{VOC}.word_patches_"].update(shape=[2 ** 40, 8, 8, 3]),
@@ -663,3 +666,54 @@ def test_a_parameter_added_later_takes_the_value_older_files_predicted_with(acp,
             assert spacp.load(path).dither is value
     finally:
         acp.set_params(dither=True)
+
+
+# ------------------------------------------------- hostile files (review of issue #22)
+def _raw_member(manifest, arrays, name, shape):
+    """Replace array ``name`` by a raw .npy member that declares ``shape`` and holds no data
+    (consistent with its header, as a tamperer writes it)."""
+    entry = manifest["arrays"][name]
+    entry["shape"] = list(shape)
+    arrays[name + ".npy"] = fmt.npy_header(np.dtype(entry["dtype"]), shape)
+
+
+@pytest.mark.parametrize("dims", [2 ** 62, 2 ** 70], ids=["2^62", "2^70"])
+def test_an_empty_array_with_a_dimension_beyond_numpy_is_refused(dims, model_file, tmp_path,
+                                                                  capsys):
+    """Shape (0, 2**70): zero bytes of data, so no size check catches it, and numpy's reshape
+    raised its own "Maximum allowed dimension exceeded" naming no file."""
+    def edit(m, a):
+        m["model"]["state"]["vocabulary_source_"]["estimator"]["state"]["n_features_in_"] = dims
+        _raw_member(m, a, f"{VOC}.node_centers_", (0, dims))
+        for part in ("node_first_child_", "node_n_children_", "node_word_"):
+            _raw_member(m, a, f"{VOC}.{part}", (0,))
+
+    path = tampered(model_file, tmp_path / "t.spacp", edit)
+    with pytest.raises(ModelFileError, match=r"node_centers_' declares the shape \[0, \d+\], "
+                       "beyond what any array can have") as exc:
+        spacp.load(path)
+    assert str(path) in str(exc.value)
+    assert main(["info", str(path)]) == 2
+    assert "beyond what any array can have" in capsys.readouterr().err
+
+
+def test_info_refuses_a_declared_shape_its_member_does_not_hold(model_file, tmp_path, capsys):
+    """A shape of 2**32 x 2**32 wrapped around to 0 bytes in numpy's product, so `spacp info`
+    printed a wrong total and exit code 0; a shape its member does not hold is refused too."""
+    for shape, message in (((2 ** 32, 2 ** 32), r"declares the shape \[4294967296, 4294967296\], "
+                            "beyond what any array can have"),
+                           ((2 ** 20, 2 ** 20), r"word_counts_' declares \|u1 \[1048576, 1048576\],"
+                            r" 1,099,511,627,904 bytes with its header; its member holds 128")):
+        def edit(m, a):
+            _raw_member(m, a, f"{VOC}.word_counts_", shape)
+
+        path = tampered(model_file, tmp_path / "t.spacp", edit)
+        assert main(["info", str(path)]) == 2
+        err = capsys.readouterr().err
+        assert str(path) in err and re.search(message, err), err
+        with pytest.raises(ModelFileError, match=message):
+            spacp.load(path)
+    assert main(["info", str(model_file)]) == 0
+    total = sum(math.prod(e["shape"]) * np.dtype(e["dtype"]).itemsize
+                for e in read_manifest(model_file)["arrays"].values())
+    assert f"{total:,} bytes of array data" in capsys.readouterr().out
