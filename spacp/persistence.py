@@ -286,6 +286,25 @@ def _check_entry_size(path, archive, name, entry):
                              f"holds {size:,}")
 
 
+#: how deeply a manifest's JSON may nest (spacp's own nest about 10 levels); deeper is refused
+#: before any recursive step (decoding, ``spacp info``'s printing) could exhaust the stack
+MAX_DEPTH = 64
+
+
+def _depth(value):
+    """How deeply a parsed JSON value nests (without recursion; stops past MAX_DEPTH)."""
+    deepest, stack = 0, [(value, 1)]
+    while stack:
+        value, depth = stack.pop()
+        if isinstance(value, (dict, list)):
+            deepest = max(deepest, depth)
+            if deepest > MAX_DEPTH:
+                return deepest
+            stack.extend((v, depth + 1) for v in (value.values() if isinstance(value, dict)
+                                                  else value))
+    return deepest
+
+
 def _no_constant(name):
     raise ValueError(f"{name} is not a JSON number")
 
@@ -295,6 +314,10 @@ def _parse_manifest(data, path):
         manifest = json.loads(data.decode("utf-8"), parse_constant=_no_constant)
     except (UnicodeDecodeError, ValueError, RecursionError) as exc:
         raise ModelFileError(f"{path}: manifest.json is not valid JSON ({exc})") from None
+    depth = _depth(manifest)
+    if depth > MAX_DEPTH:
+        raise ModelFileError(f"{path}: manifest.json nests more than {MAX_DEPTH} levels deep "
+                             "(spacp's own nest about 10)")
     if not isinstance(manifest, dict) or manifest.get("format") != _FORMAT:
         raise ModelFileError(f"{path} is a ZIP archive but not a spacp model file (its "
                              "manifest.json does not say format \"spacp-model\")")

@@ -717,3 +717,31 @@ def test_info_refuses_a_declared_shape_its_member_does_not_hold(model_file, tmp_
     total = sum(math.prod(e["shape"]) * np.dtype(e["dtype"]).itemsize
                 for e in read_manifest(model_file)["arrays"].values())
     assert f"{total:,} bytes of array data" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("where", ["training", "parameter", "estimators"])
+def test_a_deeply_nested_manifest_is_refused_before_anything_recurses(where, model_file, tmp_path,
+                                                                      capsys):
+    """600 nested lists parsed as JSON, then exhausted the stack in the decoder (load) or in
+    `spacp info`'s printing: RecursionError and a traceback."""
+    def edit(m, a):
+        inner = 1
+        for _ in range(600):
+            inner = [inner]
+        if where == "training":
+            m["training"] = {"dict": {"deep": inner}}
+        elif where == "parameter":
+            m["model"]["params"]["random_state"] = inner
+        else:
+            node = {"class": "SuperpixelSegmenter", "params": {}, "state": {}}
+            for _ in range(150):
+                node = {"class": "SuperpixelSegmenter", "params": {"n_segments": {
+                    "estimator": node}}, "state": {}}
+            m["model"]["params"]["segmenter"] = {"estimator": node}
+
+    path = tampered(model_file, tmp_path / "t.spacp", edit)
+    message = "manifest.json nests more than 64 levels deep"
+    with pytest.raises(ModelFileError, match=message):
+        spacp.load(path)
+    assert main(["info", str(path)]) == 2
+    assert f"{path}: {message}" in capsys.readouterr().err
