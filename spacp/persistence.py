@@ -97,7 +97,9 @@ class _Writer:
         params = {k: fmt.encode_value(v, f"{where}.{k}", encode_estimator=self.estimator)
                   for k, v in params.items()}
         state = {}
-        for key, value in vars(est).items():
+        # attributes in name order: a model's bytes do not depend on the order its attributes
+        # were set in (a loaded model sets them in another order than fit did)
+        for key, value in sorted(vars(est).items()):
             if key in params or isinstance(schema.get(key), Transient):
                 continue
             if isinstance(schema.get(key), Derived):
@@ -192,9 +194,14 @@ def save(model, path, *, training=None):
                 "spacp_version": __version__, "byte_order": "little",
                 "training": None if training is None else fmt.encode_value(training, "training"),
                 "model": node, "arrays": writer.table}
-    with atomic_path(path) as tmp, open(tmp, "w+b") as fh:
-        fmt.write_archive(fh, manifest, writer.arrays)
-        fmt.seal(fh)
+    try:
+        with atomic_path(path) as tmp, open(tmp, "w+b") as fh:
+            fmt.write_archive(fh, manifest, writer.arrays)
+            fmt.seal(fh)
+    except OSError as exc:  # a full disk, a read-only folder: name the model file, not a
+        # temporary one (the file at ``path`` is left as it was)
+        raise OSError(exc.errno, f"cannot write the model file ({exc.strerror or exc})",
+                      str(path)) from None
     return path
 
 
@@ -703,6 +710,9 @@ def read_manifest(path):
 def convert(source, destination, *, trust_pickle=False):
     """Rewrite a model file in the current format (an old pickle needs ``trust_pickle``).
 
+    A file already in spacp's format keeps its training summary. ``destination`` may be
+    ``source`` itself: it is replaced atomically, after the model has been read.
+
     Parameters
     ----------
     source, destination : str or path
@@ -726,5 +736,10 @@ def convert(source, destination, *, trust_pickle=False):
     >>> spacp.load(new).mass
     0.25
     """
-    return save(load(source, trust_pickle=trust_pickle), destination)
+    model = load(source, trust_pickle=trust_pickle)
+    with open(_check_path(source), "rb") as fh:
+        safe = fh.read(4) == b"PK\x03\x04"
+    # a file already in the safe format keeps its training summary (a pickle has none)
+    training = read_manifest(source)["training"] if safe else None
+    return save(model, destination, training=training)
 

@@ -745,3 +745,51 @@ def test_a_deeply_nested_manifest_is_refused_before_anything_recurses(where, mod
         spacp.load(path)
     assert main(["info", str(path)]) == 2
     assert f"{path}: {message}" in capsys.readouterr().err
+
+
+def test_convert_keeps_the_training_summary_and_may_rewrite_its_own_input(acp, tmp_path,
+                                                                          capsys):
+    """`spacp convert m.spacp m.spacp` dropped what `spacp fit` recorded of the training data."""
+    training = {"source": "r/summer", "target": "r/winter", "pairs": 8}
+    path = spacp.save(acp, tmp_path / "m.spacp", training=training)
+    before = path.read_bytes()
+    assert main(["convert", str(path), str(path)]) == 0
+    assert path.read_bytes() == before
+    assert read_manifest(path)["training"] == training
+    assert main(["info", str(path)]) == 0
+    assert "pairs=8" in capsys.readouterr().out
+    assert [p.name for p in tmp_path.iterdir()] == ["m.spacp"]
+
+
+def test_a_failed_write_names_the_model_file_and_keeps_the_old_one(acp, tmp_path, capsys,
+                                                                   monkeypatch):
+    """A full disk raised OSError without a file name, so the command line said only
+    "error: No space left on device"; a read-only folder named spacp's temporary file."""
+    import errno
+    import tempfile
+
+    path = spacp.save(spacp.TranslationDictionary(), tmp_path / "m.spacp")
+    before = path.read_bytes()
+
+    def full(zf, fh, manifest, arrays):
+        fh.write(b"x" * 1000)
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(fmt, "_write_members", full)
+    with pytest.raises(OSError, match="No space left") as exc:
+        spacp.save(acp, path)
+    assert exc.value.filename == str(path) and exc.value.errno == errno.ENOSPC
+    assert main(["convert", str(path), str(path)]) == 2
+    assert f"{path}: cannot write the model file (No space left on device)" in \
+        capsys.readouterr().err
+    assert path.read_bytes() == before and [p.name for p in tmp_path.iterdir()] == ["m.spacp"]
+    monkeypatch.undo()
+
+    def read_only(*args, dir=None, **kwargs):
+        raise PermissionError(errno.EACCES, "Permission denied",
+                              os.path.join(dir, ".spacp-tmp-abcdefgh-m.spacp.tmp"))
+
+    monkeypatch.setattr(tempfile, "mkstemp", read_only)
+    with pytest.raises(PermissionError) as exc:
+        spacp.save(acp, tmp_path / "ro" / "m.spacp")
+    assert exc.value.filename == str(tmp_path / "ro" / "m.spacp")
