@@ -499,10 +499,14 @@ class _Reader:
             raise self.error(where, f"holds values beyond {want}")
         return arr.astype(want)
 
-    def read(self, member, dtype, shape):
+    def read(self, member, dtype, shape, index=False):
+        """An array of the file; with ``mmap_mode="r"`` a large one stays a view of the
+        mapped file, unless it holds indices (``index``): those are always copied, so that
+        their checked range cannot change under a compiled kernel if the file is rewritten
+        in place later."""
         big = math.prod(shape) * dtype.itemsize >= _MMAP_MIN_BYTES
         return self.archive.array(member, dtype, shape,
-                                  copy=not (self.mmap_mode == "r" and big))
+                                  copy=not (self.mmap_mode == "r" and big and not index))
 
     def bound(self, sym, symbols, values, params, where):
         if sym is None:
@@ -532,7 +536,8 @@ class _Reader:
             member, dtype, shape = self.entry(raw, where)
             self.check_dtype(dtype, field.dtype, where)
             self.dims(shape, field.shape, symbols, values, params, where, field.dtype)
-            arr = self.widen(self.read(member, dtype, shape), field.dtype, where)
+            index = field.low is not None or field.high is not None
+            arr = self.widen(self.read(member, dtype, shape, index), field.dtype, where)
             self.bounds(arr, field.low, field.high, symbols, values, params, where)
             return arr
         if isinstance(field, Sparse):
@@ -595,7 +600,8 @@ class _Reader:
             raise self.error(where, f"has {nnz} values, {parts['indices'][2][0]} indices and "
                              f"{parts['indptr'][2][0]} row pointers; a CSR matrix of {n_rows} "
                              f"rows needs as many indices as values and {n_rows + 1} pointers")
-        data, indices, indptr = (self.read(*parts[k]) for k in ("data", "indices", "indptr"))
+        data, indices, indptr = (self.read(*parts[k], index=k != "data")
+                                 for k in ("data", "indices", "indptr"))
         data = self.widen(data, field.dtype, f"{where}.data")
         if indptr[0] != 0 or indptr[-1] != nnz or (np.diff(indptr) < 0).any():
             raise self.error(where, "has row pointers that do not rise from 0 to the number "
@@ -623,7 +629,9 @@ def load(path, *, trust_pickle=False, mmap_mode=None):
         source you trust (``spacp convert`` turns them into the safe format once).
     mmap_mode : None or "r", default=None
         "r": arrays of 1 MB and more (word patches, vocabulary trees) are read-only
-        memory maps of the file instead of copies, shared by every process that loads it.
+        memory maps of the file instead of copies, shared by every process that loads it
+        (index arrays are still copied). The file must then not be rewritten in place
+        while the model is in use (``spacp.save`` replaces files atomically, which is safe).
 
     Returns
     -------

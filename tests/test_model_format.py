@@ -793,3 +793,27 @@ def test_a_failed_write_names_the_model_file_and_keeps_the_old_one(acp, tmp_path
     with pytest.raises(PermissionError) as exc:
         spacp.save(acp, tmp_path / "ro" / "m.spacp")
     assert exc.value.filename == str(tmp_path / "ro" / "m.spacp")
+
+
+def test_memory_mapping_never_maps_index_arrays(tmp_path):
+    """With mmap_mode="r" the dictionary's 1.5 MB of column indices stayed a view of the
+    file: rewriting the file in place afterwards (cp onto it) changed indices that load had
+    checked to lie in range, under scipy's compiled kernels. Index arrays are copies now;
+    the counts (plain data) stay mapped."""
+    n, nnz = 2000, 400_000
+    rng = np.random.default_rng(0)
+    rows = np.sort(rng.integers(0, n, nnz))
+    cols = rng.integers(0, n, nnz)
+    counts = sparse.csr_matrix((np.full(nnz, 2 ** 40, np.int64), (rows, cols)), shape=(n, n))
+    counts.sum_duplicates()
+    d = spacp.TranslationDictionary()
+    d.n_source_words_ = d.n_target_words_ = n
+    d.counts_ = counts
+    d.source_fallback_ = d.target_fallback_ = np.full(n, -1, np.int64)
+    d._cache = {}
+    path = spacp.save(d, tmp_path / "d.spacp")
+    loaded = spacp.load(path, mmap_mode="r").counts_
+    assert loaded.indices.nbytes >= 1 << 20 and loaded.indices.dtype == np.int32
+    assert loaded.indices.flags.writeable and loaded.indptr.flags.writeable  # copies
+    assert not loaded.data.flags.writeable  # a read-only view of the mapped file
+    assert (loaded != counts).nnz == 0
