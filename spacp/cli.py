@@ -306,6 +306,9 @@ def _load_predictor(path, trust_pickle, what):
         kind = type(model).__name__
         raise ValueError(f"{path} holds a {kind}, not an appearance change predictor: {what} "
                          "needs a model written by `spacp fit` (an AppearanceChangePredictor)")
+    if not hasattr(model, "dictionary_"):
+        raise ValueError(f"{path} holds an AppearanceChangePredictor that was never fitted: "
+                         f"{what} needs a trained model (`spacp fit` writes one)")
     return model
 
 

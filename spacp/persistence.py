@@ -239,12 +239,20 @@ def _load_pickle(path):
         raise ModelFileError(f"{path} is not a spacp model file (use joblib.load for plain "
                              "pickles)")
     version = payload.get("spacp_version")
+    if not isinstance(version, str):
+        raise ModelFileError(f"{path} is a pickle that does not say which spacp wrote it "
+                             "(no spacp_version): not a model file spacp wrote")
     if _major_minor(version) != _major_minor(__version__):
         raise IncompatibleModelError(
             f"{path} is a pickle written by spacp {version}; this is spacp {__version__}, "
             f"which reads pickles of version {'.'.join(_major_minor(__version__))}.x only: "
             f"convert it with spacp {version} (`spacp convert`), or refit the model")
-    return payload["model"]
+    model = payload.get("model")
+    if not hasattr(model, "get_params") or isinstance(model, type):
+        raise ModelFileError(f"{path} is a pickle whose model is "
+                             f"{'missing' if model is None else 'a ' + type(model).__name__}, "
+                             "not a spacp estimator")
+    return model
 
 
 def _open(path):
@@ -628,7 +636,7 @@ def load(path, *, trust_pickle=False, mmap_mode=None):
         **Loading a pickle runs code from the file**: pass True only for files from a
         source you trust (``spacp convert`` turns them into the safe format once).
     mmap_mode : None or "r", default=None
-        "r": arrays of 1 MB and more (word patches, vocabulary trees) are read-only
+        "r": arrays of 1 MB and more (word patches, node centres) are read-only
         memory maps of the file instead of copies, shared by every process that loads it
         (index arrays are still copied). The file must then not be rewritten in place
         while the model is in use (``spacp.save`` replaces files atomically, which is safe).

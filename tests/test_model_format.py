@@ -817,3 +817,33 @@ def test_memory_mapping_never_maps_index_arrays(tmp_path):
     assert loaded.indices.flags.writeable and loaded.indptr.flags.writeable  # copies
     assert not loaded.data.flags.writeable  # a read-only view of the mapped file
     assert (loaded != counts).nnz == 0
+
+
+def test_trusted_pickles_that_are_not_spacp_models_are_refused_clearly(tmp_path):
+    """With trust_pickle=True a payload without a model raised KeyError('model'), one with no
+    spacp_version said "written by spacp None ... convert it with spacp None", and one whose
+    model was 42 loaded as 42."""
+    path = tmp_path / "old.spacp"
+    cases = [({"format": "spacp-model", "spacp_version": spacp.__version__},
+              "a pickle whose model is missing, not a spacp estimator"),
+             ({"format": "spacp-model", "spacp_version": spacp.__version__, "model": 42},
+              "a pickle whose model is a int, not a spacp estimator"),
+             ({"format": "spacp-model", "model": spacp.TranslationDictionary()},
+              "does not say which spacp wrote it")]
+    for payload, message in cases:
+        joblib.dump(payload, path)
+        with pytest.raises(ModelFileError, match=message) as exc:
+            spacp.load(path, trust_pickle=True)
+        assert str(path) in str(exc.value)
+        assert main(["convert", str(path), str(tmp_path / "new.spacp"), "--trust-pickle"]) == 2
+    assert not (tmp_path / "new.spacp").exists()
+
+
+def test_predict_refuses_an_unfitted_predictor_naming_the_file(tmp_path, capsys):
+    """An unfitted AppearanceChangePredictor (a valid file) gave scikit-learn's "This
+    AppearanceChangePredictor instance is not fitted yet", naming no file."""
+    path = spacp.save(spacp.AppearanceChangePredictor(), tmp_path / "unfitted.spacp")
+    assert main(["predict", str(path), str(tmp_path), str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert f"{path} holds an AppearanceChangePredictor that was never fitted" in err
+    assert "spacp fit" in err and not (tmp_path / "out").exists()
