@@ -194,6 +194,12 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                              f"{src.n_words_} and {dst.n_words_}")
         if src.n_features_in_ != dst.n_features_in_:
             raise ValueError("the two vocabularies have descriptors of different dimensions")
+        desc = self.descriptor_  # its columns, counted as get_feature_names_out lists them
+        n = 3 * (desc.color_bins or 0) + (128 if desc.texture is not None else 0) + \
+            (1 if desc.include_y else 0)
+        if n != src.n_features_in_:
+            raise ValueError(f"descriptor_ describes a superpixel with {n} numbers; the "
+                             f"vocabularies were built from {src.n_features_in_}")
 
     def __init__(self, segmenter=None, descriptor=None, vocabulary=None, dictionary=None,
                  memory=None, n_jobs=None, verbose=0, random_state=None, dither=True):

@@ -847,3 +847,18 @@ def test_predict_refuses_an_unfitted_predictor_naming_the_file(tmp_path, capsys)
     err = capsys.readouterr().err
     assert f"{path} holds an AppearanceChangePredictor that was never fitted" in err
     assert "spacp fit" in err and not (tmp_path / "out").exists()
+
+
+def test_a_descriptor_that_disagrees_with_the_vocabularies_is_refused_at_load(model_file,
+                                                                              tmp_path):
+    """descriptor_.color_bins=5 (144 numbers, the vocabularies' 159) loaded, and failed only
+    at predict, naming no file."""
+    def edit(m, a):
+        m["model"]["state"]["descriptor_"]["estimator"]["params"]["color_bins"] = 5
+
+    path = tampered(model_file, tmp_path / "t.spacp", edit)
+    with pytest.raises(ModelFileError, match="descriptor_ describes a superpixel with 144 "
+                       "numbers; the vocabularies were built from 159") as exc:
+        spacp.load(path)
+    assert str(path) in str(exc.value)
+    assert len(spacp.load(model_file).descriptor_.get_feature_names_out()) == 159
