@@ -396,6 +396,10 @@ class _Reader:
         unknown = sorted(set(node["params"]) - allowed)
         if unknown:
             raise self.error(where, f"({name}) has unknown parameters {unknown}")
+        if node["params"].get("memory") is not None:  # spacp saves memory=None, always
+            raise self.error(where, f"({name}) names the cache folder memory="
+                             f"{fmt._short(node['params']['memory'], 300)}; a model file never "
+                             "names a folder to write into (spacp saves memory=None)")
         params = {k: fmt.decode_value(v, f"{self.path}: {where}.{k}", self.nested_param)
                   for k, v in node["params"].items()}
         # a parameter added after a file was written: the value that gives that file's

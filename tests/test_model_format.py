@@ -862,3 +862,19 @@ def test_a_descriptor_that_disagrees_with_the_vocabularies_is_refused_at_load(mo
         spacp.load(path)
     assert str(path) in str(exc.value)
     assert len(spacp.load(model_file).descriptor_.get_feature_names_out()) == 159
+
+
+def test_a_file_naming_a_cache_folder_is_refused(model_file, tmp_path, route):
+    """memory="/some/folder" in a file loaded, and predict then wrote joblib's cache there:
+    a file could make spacp write into any folder."""
+    folder = tmp_path / "written-by-the-file"
+
+    def edit(m, a):
+        m["model"]["params"]["memory"] = str(folder)
+
+    path = tampered(model_file, tmp_path / "t.spacp", edit)
+    with pytest.raises(ModelFileError, match="names the cache folder memory=.*written-by-the-"
+                       "file.*; a model file never names a folder to write into") as exc:
+        spacp.load(path)
+    assert str(path) in str(exc.value)
+    assert not folder.exists()
