@@ -577,7 +577,8 @@ class _Reader:
                 high = self.bound(field.high, symbols, values, params, where)
                 if (low is not None and value < low) or (high is not None and value >= high):
                     raise self.error(where, f"is {value}; it must lie in "
-                                     f"[{field.low}, {field.high if high is None else high})")
+                                     f"[{'-inf' if low is None else low}, "
+                                     f"{'inf' if high is None else high})")
             if field.kind == "float":
                 value = float(value)
         return value

@@ -878,3 +878,17 @@ def test_a_file_naming_a_cache_folder_is_refused(model_file, tmp_path, route):
         spacp.load(path)
     assert str(path) in str(exc.value)
     assert not folder.exists()
+
+
+def test_a_scalar_out_of_range_names_its_range(route, tmp_path):
+    """An empty database said "it must lie in [1, None)"."""
+    path = spacp.save(SeqSLAM(ds=3, match_window=1).fit(list(route["winter"])),
+                      tmp_path / "seq.spacp")
+
+    def edit(m, a):
+        m["model"]["state"]["n_database_"] = 0
+        _raw_member(m, a, "model.database_features_", (0, 2048))
+
+    bad = tampered(path, tmp_path / "t.spacp", edit)
+    with pytest.raises(ModelFileError, match=r"model.n_database_ is 0; it must lie in \[1, inf\)"):
+        spacp.load(bad)
