@@ -306,18 +306,23 @@ def _load_predictor(path, trust_pickle, what):
         kind = type(model).__name__
         raise ValueError(f"{path} holds a {kind}, not an appearance change predictor: {what} "
                          "needs a model written by `spacp fit` (an AppearanceChangePredictor)")
+    if not hasattr(model, "dictionary_"):
+        raise ValueError(f"{path} holds an AppearanceChangePredictor that was never fitted: "
+                         f"{what} needs a trained model (`spacp fit` writes one)")
     return model
 
 
 def _cmd_info(args):
+    import math
+
     import numpy as np
 
     from .persistence import read_manifest
 
     m = read_manifest(args.model)
     arrays = m["arrays"]
-    total = sum(int(np.prod(e["shape"])) * np.dtype(e["dtype"]).itemsize
-                for e in arrays.values())
+    total = sum(math.prod(e["shape"]) * np.dtype(e["dtype"]).itemsize
+                for e in arrays.values())  # math.prod: numpy's would wrap around
     print(f"{args.model}: spacp model file, format version {m['format_version']}, written by "
           f"spacp {m['spacp_version']}, {m['file_bytes']:,} bytes ({len(arrays)} arrays, "
           f"{total:,} bytes of array data)")

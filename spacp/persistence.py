@@ -97,7 +97,9 @@ class _Writer:
         params = {k: fmt.encode_value(v, f"{where}.{k}", encode_estimator=self.estimator)
                   for k, v in params.items()}
         state = {}
-        for key, value in vars(est).items():
+        # attributes in name order: a model's bytes do not depend on the order its attributes
+        # were set in (a loaded model sets them in another order than fit did)
+        for key, value in sorted(vars(est).items()):
             if key in params or isinstance(schema.get(key), Transient):
                 continue
             if isinstance(schema.get(key), Derived):
@@ -192,9 +194,14 @@ def save(model, path, *, training=None):
                 "spacp_version": __version__, "byte_order": "little",
                 "training": None if training is None else fmt.encode_value(training, "training"),
                 "model": node, "arrays": writer.table}
-    with atomic_path(path) as tmp, open(tmp, "w+b") as fh:
-        fmt.write_archive(fh, manifest, writer.arrays)
-        fmt.seal(fh)
+    try:
+        with atomic_path(path) as tmp, open(tmp, "w+b") as fh:
+            fmt.write_archive(fh, manifest, writer.arrays)
+            fmt.seal(fh)
+    except OSError as exc:  # a full disk, a read-only folder: name the model file, not a
+        # temporary one (the file at ``path`` is left as it was)
+        raise OSError(exc.errno, f"cannot write the model file ({exc.strerror or exc})",
+                      str(path)) from None
     return path
 
 
@@ -232,12 +239,20 @@ def _load_pickle(path):
         raise ModelFileError(f"{path} is not a spacp model file (use joblib.load for plain "
                              "pickles)")
     version = payload.get("spacp_version")
+    if not isinstance(version, str):
+        raise ModelFileError(f"{path} is a pickle that does not say which spacp wrote it "
+                             "(no spacp_version): not a model file spacp wrote")
     if _major_minor(version) != _major_minor(__version__):
         raise IncompatibleModelError(
             f"{path} is a pickle written by spacp {version}; this is spacp {__version__}, "
             f"which reads pickles of version {'.'.join(_major_minor(__version__))}.x only: "
             f"convert it with spacp {version} (`spacp convert`), or refit the model")
-    return payload["model"]
+    model = payload.get("model")
+    if not hasattr(model, "get_params") or isinstance(model, type):
+        raise ModelFileError(f"{path} is a pickle whose model is "
+                             f"{'missing' if model is None else 'a ' + type(model).__name__}, "
+                             "not a spacp estimator")
+    return model
 
 
 def _open(path):
@@ -258,10 +273,51 @@ def _open(path):
         if set(archive.members) != {fmt.MANIFEST} | {
                 e["member"] for e in manifest["arrays"].values()}:
             raise ModelFileError(f"{path}: its members and the manifest's array table differ")
+        for name, entry in manifest["arrays"].items():
+            _check_entry_size(path, archive, name, entry)
     except BaseException:
         buf.close()
         raise
     return buf, archive, manifest
+
+
+def _check_entry_size(path, archive, name, entry):
+    """An array's declared shape fits what numpy can hold and is exactly its member's size
+    (so that nothing is allocated, and ``spacp info`` reports nothing, beyond the file)."""
+    dtype, shape = np.dtype(entry["dtype"]), entry["shape"]
+    extent = dtype.itemsize
+    for s in shape:  # stops at the first overflow: a long list of huge ints costs nothing
+        extent *= max(s, 1) if s < 1 << 62 else 1 << 62
+        if extent >= 1 << 62:
+            break
+    if extent >= 1 << 62:
+        raise ModelFileError(f"{path}: array {name!r} declares the shape {fmt._short(shape)}, "
+                             "beyond what any array can have")
+    _, size, _ = archive.header(entry["member"], dtype, shape)
+    want = len(fmt.npy_header(dtype, shape)) + math.prod(shape) * dtype.itemsize
+    if size != want:
+        raise ModelFileError(f"{path}: array {name!r} declares {dtype.str} "
+                             f"{fmt._short(shape)}, {want:,} bytes with its header; its member "
+                             f"holds {size:,}")
+
+
+#: how deeply a manifest's JSON may nest (spacp's own nest about 10 levels); deeper is refused
+#: before any recursive step (decoding, ``spacp info``'s printing) could exhaust the stack
+MAX_DEPTH = 64
+
+
+def _depth(value):
+    """How deeply a parsed JSON value nests (without recursion; stops past MAX_DEPTH)."""
+    deepest, stack = 0, [(value, 1)]
+    while stack:
+        value, depth = stack.pop()
+        if isinstance(value, (dict, list)):
+            deepest = max(deepest, depth)
+            if deepest > MAX_DEPTH:
+                return deepest
+            stack.extend((v, depth + 1) for v in (value.values() if isinstance(value, dict)
+                                                  else value))
+    return deepest
 
 
 def _no_constant(name):
@@ -273,6 +329,10 @@ def _parse_manifest(data, path):
         manifest = json.loads(data.decode("utf-8"), parse_constant=_no_constant)
     except (UnicodeDecodeError, ValueError, RecursionError) as exc:
         raise ModelFileError(f"{path}: manifest.json is not valid JSON ({exc})") from None
+    depth = _depth(manifest)
+    if depth > MAX_DEPTH:
+        raise ModelFileError(f"{path}: manifest.json nests more than {MAX_DEPTH} levels deep "
+                             "(spacp's own nest about 10)")
     if not isinstance(manifest, dict) or manifest.get("format") != _FORMAT:
         raise ModelFileError(f"{path} is a ZIP archive but not a spacp model file (its "
                              "manifest.json does not say format \"spacp-model\")")
@@ -336,6 +396,10 @@ class _Reader:
         unknown = sorted(set(node["params"]) - allowed)
         if unknown:
             raise self.error(where, f"({name}) has unknown parameters {unknown}")
+        if node["params"].get("memory") is not None:  # spacp saves memory=None, always
+            raise self.error(where, f"({name}) names the cache folder memory="
+                             f"{fmt._short(node['params']['memory'], 300)}; a model file never "
+                             "names a folder to write into (spacp saves memory=None)")
         params = {k: fmt.decode_value(v, f"{self.path}: {where}.{k}", self.nested_param)
                   for k, v in node["params"].items()}
         # a parameter added after a file was written: the value that gives that file's
@@ -447,10 +511,14 @@ class _Reader:
             raise self.error(where, f"holds values beyond {want}")
         return arr.astype(want)
 
-    def read(self, member, dtype, shape):
+    def read(self, member, dtype, shape, index=False):
+        """An array of the file; with ``mmap_mode="r"`` a large one stays a view of the
+        mapped file, unless it holds indices (``index``): those are always copied, so that
+        their checked range cannot change under a compiled kernel if the file is rewritten
+        in place later."""
         big = math.prod(shape) * dtype.itemsize >= _MMAP_MIN_BYTES
         return self.archive.array(member, dtype, shape,
-                                  copy=not (self.mmap_mode == "r" and big))
+                                  copy=not (self.mmap_mode == "r" and big and not index))
 
     def bound(self, sym, symbols, values, params, where):
         if sym is None:
@@ -480,7 +548,8 @@ class _Reader:
             member, dtype, shape = self.entry(raw, where)
             self.check_dtype(dtype, field.dtype, where)
             self.dims(shape, field.shape, symbols, values, params, where, field.dtype)
-            arr = self.widen(self.read(member, dtype, shape), field.dtype, where)
+            index = field.low is not None or field.high is not None
+            arr = self.widen(self.read(member, dtype, shape, index), field.dtype, where)
             self.bounds(arr, field.low, field.high, symbols, values, params, where)
             return arr
         if isinstance(field, Sparse):
@@ -508,7 +577,8 @@ class _Reader:
                 high = self.bound(field.high, symbols, values, params, where)
                 if (low is not None and value < low) or (high is not None and value >= high):
                     raise self.error(where, f"is {value}; it must lie in "
-                                     f"[{field.low}, {field.high if high is None else high})")
+                                     f"[{'-inf' if low is None else low}, "
+                                     f"{'inf' if high is None else high})")
             if field.kind == "float":
                 value = float(value)
         return value
@@ -543,7 +613,8 @@ class _Reader:
             raise self.error(where, f"has {nnz} values, {parts['indices'][2][0]} indices and "
                              f"{parts['indptr'][2][0]} row pointers; a CSR matrix of {n_rows} "
                              f"rows needs as many indices as values and {n_rows + 1} pointers")
-        data, indices, indptr = (self.read(*parts[k]) for k in ("data", "indices", "indptr"))
+        data, indices, indptr = (self.read(*parts[k], index=k != "data")
+                                 for k in ("data", "indices", "indptr"))
         data = self.widen(data, field.dtype, f"{where}.data")
         if indptr[0] != 0 or indptr[-1] != nnz or (np.diff(indptr) < 0).any():
             raise self.error(where, "has row pointers that do not rise from 0 to the number "
@@ -570,8 +641,10 @@ def load(path, *, trust_pickle=False, mmap_mode=None):
         **Loading a pickle runs code from the file**: pass True only for files from a
         source you trust (``spacp convert`` turns them into the safe format once).
     mmap_mode : None or "r", default=None
-        "r": arrays of 1 MB and more (word patches, vocabulary trees) are read-only
-        memory maps of the file instead of copies, shared by every process that loads it.
+        "r": arrays of 1 MB and more (word patches, node centres) are read-only
+        memory maps of the file instead of copies, shared by every process that loads it
+        (index arrays are still copied). The file must then not be rewritten in place
+        while the model is in use (``spacp.save`` replaces files atomically, which is safe).
 
     Returns
     -------
@@ -658,6 +731,9 @@ def read_manifest(path):
 def convert(source, destination, *, trust_pickle=False):
     """Rewrite a model file in the current format (an old pickle needs ``trust_pickle``).
 
+    A file already in spacp's format keeps its training summary. ``destination`` may be
+    ``source`` itself: it is replaced atomically, after the model has been read.
+
     Parameters
     ----------
     source, destination : str or path
@@ -681,5 +757,10 @@ def convert(source, destination, *, trust_pickle=False):
     >>> spacp.load(new).mass
     0.25
     """
-    return save(load(source, trust_pickle=trust_pickle), destination)
+    model = load(source, trust_pickle=trust_pickle)
+    with open(_check_path(source), "rb") as fh:
+        safe = fh.read(4) == b"PK\x03\x04"
+    # a file already in the safe format keeps its training summary (a pickle has none)
+    training = read_manifest(source)["training"] if safe else None
+    return save(model, destination, training=training)
 

@@ -3,8 +3,10 @@
 import hashlib
 import io
 import json
+import math
 import os
 import pickle
+import re
 import struct
 import tracemalloc
 import zipfile
@@ -380,7 +382,8 @@ TAMPERED = [
     ("dictionary rows", _edit_array("model.dictionary_.counts_.indptr", _set(3)),
      "row pointers"),
     ("huge declared size", lambda m, a: m["arrays"][f"{VOC}.word_patches_"].update(
-        shape=[2 ** 40, 8, 8, 3]), "n_words_=8"),
+        shape=[2 ** 40, 8, 8, 3]), r"the manifest declares dtype <f4 and shape "
+     r"\(1099511627776, 8, 8, 3\)"),
     ("huge declared, consistent", lambda m, a: (
         m["arrays"][f"{VOC}.word_counts_"].update(shape=[2 ** 40]),
         m["arrays"][f"{VOC}.word_patches_"].update(shape=[2 ** 40, 8, 8, 3]),
@@ -663,3 +666,229 @@ def test_a_parameter_added_later_takes_the_value_older_files_predicted_with(acp,
             assert spacp.load(path).dither is value
     finally:
         acp.set_params(dither=True)
+
+
+# ------------------------------------------------- hostile files (review of issue #22)
+def _raw_member(manifest, arrays, name, shape):
+    """Replace array ``name`` by a raw .npy member that declares ``shape`` and holds no data
+    (consistent with its header, as a tamperer writes it)."""
+    entry = manifest["arrays"][name]
+    entry["shape"] = list(shape)
+    arrays[name + ".npy"] = fmt.npy_header(np.dtype(entry["dtype"]), shape)
+
+
+@pytest.mark.parametrize("dims", [2 ** 62, 2 ** 70], ids=["2^62", "2^70"])
+def test_an_empty_array_with_a_dimension_beyond_numpy_is_refused(dims, model_file, tmp_path,
+                                                                  capsys):
+    """Shape (0, 2**70): zero bytes of data, so no size check catches it, and numpy's reshape
+    raised its own "Maximum allowed dimension exceeded" naming no file."""
+    def edit(m, a):
+        m["model"]["state"]["vocabulary_source_"]["estimator"]["state"]["n_features_in_"] = dims
+        _raw_member(m, a, f"{VOC}.node_centers_", (0, dims))
+        for part in ("node_first_child_", "node_n_children_", "node_word_"):
+            _raw_member(m, a, f"{VOC}.{part}", (0,))
+
+    path = tampered(model_file, tmp_path / "t.spacp", edit)
+    with pytest.raises(ModelFileError, match=r"node_centers_' declares the shape \[0, \d+\], "
+                       "beyond what any array can have") as exc:
+        spacp.load(path)
+    assert str(path) in str(exc.value)
+    assert main(["info", str(path)]) == 2
+    assert "beyond what any array can have" in capsys.readouterr().err
+
+
+def test_info_refuses_a_declared_shape_its_member_does_not_hold(model_file, tmp_path, capsys):
+    """A shape of 2**32 x 2**32 wrapped around to 0 bytes in numpy's product, so `spacp info`
+    printed a wrong total and exit code 0; a shape its member does not hold is refused too."""
+    for shape, message in (((2 ** 32, 2 ** 32), r"declares the shape \[4294967296, 4294967296\], "
+                            "beyond what any array can have"),
+                           ((2 ** 20, 2 ** 20), r"word_counts_' declares \|u1 \[1048576, 1048576\],"
+                            r" 1,099,511,627,904 bytes with its header; its member holds 128")):
+        def edit(m, a):
+            _raw_member(m, a, f"{VOC}.word_counts_", shape)
+
+        path = tampered(model_file, tmp_path / "t.spacp", edit)
+        assert main(["info", str(path)]) == 2
+        err = capsys.readouterr().err
+        assert str(path) in err and re.search(message, err), err
+        with pytest.raises(ModelFileError, match=message):
+            spacp.load(path)
+    assert main(["info", str(model_file)]) == 0
+    total = sum(math.prod(e["shape"]) * np.dtype(e["dtype"]).itemsize
+                for e in read_manifest(model_file)["arrays"].values())
+    assert f"{total:,} bytes of array data" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("where", ["training", "parameter", "estimators"])
+def test_a_deeply_nested_manifest_is_refused_before_anything_recurses(where, model_file, tmp_path,
+                                                                      capsys):
+    """600 nested lists parsed as JSON, then exhausted the stack in the decoder (load) or in
+    `spacp info`'s printing: RecursionError and a traceback."""
+    def edit(m, a):
+        inner = 1
+        for _ in range(600):
+            inner = [inner]
+        if where == "training":
+            m["training"] = {"dict": {"deep": inner}}
+        elif where == "parameter":
+            m["model"]["params"]["random_state"] = inner
+        else:
+            node = {"class": "SuperpixelSegmenter", "params": {}, "state": {}}
+            for _ in range(150):
+                node = {"class": "SuperpixelSegmenter", "params": {"n_segments": {
+                    "estimator": node}}, "state": {}}
+            m["model"]["params"]["segmenter"] = {"estimator": node}
+
+    path = tampered(model_file, tmp_path / "t.spacp", edit)
+    message = "manifest.json nests more than 64 levels deep"
+    with pytest.raises(ModelFileError, match=message):
+        spacp.load(path)
+    assert main(["info", str(path)]) == 2
+    assert f"{path}: {message}" in capsys.readouterr().err
+
+
+def test_convert_keeps_the_training_summary_and_may_rewrite_its_own_input(acp, tmp_path,
+                                                                          capsys):
+    """`spacp convert m.spacp m.spacp` dropped what `spacp fit` recorded of the training data."""
+    training = {"source": "r/summer", "target": "r/winter", "pairs": 8}
+    path = spacp.save(acp, tmp_path / "m.spacp", training=training)
+    before = path.read_bytes()
+    assert main(["convert", str(path), str(path)]) == 0
+    assert path.read_bytes() == before
+    assert read_manifest(path)["training"] == training
+    assert main(["info", str(path)]) == 0
+    assert "pairs=8" in capsys.readouterr().out
+    assert [p.name for p in tmp_path.iterdir()] == ["m.spacp"]
+
+
+def test_a_failed_write_names_the_model_file_and_keeps_the_old_one(acp, tmp_path, capsys,
+                                                                   monkeypatch):
+    """A full disk raised OSError without a file name, so the command line said only
+    "error: No space left on device"; a read-only folder named spacp's temporary file."""
+    import errno
+    import tempfile
+
+    path = spacp.save(spacp.TranslationDictionary(), tmp_path / "m.spacp")
+    before = path.read_bytes()
+
+    def full(zf, fh, manifest, arrays):
+        fh.write(b"x" * 1000)
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(fmt, "_write_members", full)
+    with pytest.raises(OSError, match="No space left") as exc:
+        spacp.save(acp, path)
+    assert exc.value.filename == str(path) and exc.value.errno == errno.ENOSPC
+    assert main(["convert", str(path), str(path)]) == 2
+    assert f"{path}: cannot write the model file (No space left on device)" in \
+        capsys.readouterr().err
+    assert path.read_bytes() == before and [p.name for p in tmp_path.iterdir()] == ["m.spacp"]
+    monkeypatch.undo()
+
+    def read_only(*args, dir=None, **kwargs):
+        raise PermissionError(errno.EACCES, "Permission denied",
+                              os.path.join(dir, ".spacp-tmp-abcdefgh-m.spacp.tmp"))
+
+    monkeypatch.setattr(tempfile, "mkstemp", read_only)
+    with pytest.raises(PermissionError) as exc:
+        spacp.save(acp, tmp_path / "ro" / "m.spacp")
+    assert exc.value.filename == str(tmp_path / "ro" / "m.spacp")
+
+
+def test_memory_mapping_never_maps_index_arrays(tmp_path):
+    """With mmap_mode="r" the dictionary's 1.5 MB of column indices stayed a view of the
+    file: rewriting the file in place afterwards (cp onto it) changed indices that load had
+    checked to lie in range, under scipy's compiled kernels. Index arrays are copies now;
+    the counts (plain data) stay mapped."""
+    n, nnz = 2000, 400_000
+    rng = np.random.default_rng(0)
+    rows = np.sort(rng.integers(0, n, nnz))
+    cols = rng.integers(0, n, nnz)
+    counts = sparse.csr_matrix((np.full(nnz, 2 ** 40, np.int64), (rows, cols)), shape=(n, n))
+    counts.sum_duplicates()
+    d = spacp.TranslationDictionary()
+    d.n_source_words_ = d.n_target_words_ = n
+    d.counts_ = counts
+    d.source_fallback_ = d.target_fallback_ = np.full(n, -1, np.int64)
+    d._cache = {}
+    path = spacp.save(d, tmp_path / "d.spacp")
+    loaded = spacp.load(path, mmap_mode="r").counts_
+    assert loaded.indices.nbytes >= 1 << 20 and loaded.indices.dtype == np.int32
+    assert loaded.indices.flags.writeable and loaded.indptr.flags.writeable  # copies
+    assert not loaded.data.flags.writeable  # a read-only view of the mapped file
+    assert (loaded != counts).nnz == 0
+
+
+def test_trusted_pickles_that_are_not_spacp_models_are_refused_clearly(tmp_path):
+    """With trust_pickle=True a payload without a model raised KeyError('model'), one with no
+    spacp_version said "written by spacp None ... convert it with spacp None", and one whose
+    model was 42 loaded as 42."""
+    path = tmp_path / "old.spacp"
+    cases = [({"format": "spacp-model", "spacp_version": spacp.__version__},
+              "a pickle whose model is missing, not a spacp estimator"),
+             ({"format": "spacp-model", "spacp_version": spacp.__version__, "model": 42},
+              "a pickle whose model is a int, not a spacp estimator"),
+             ({"format": "spacp-model", "model": spacp.TranslationDictionary()},
+              "does not say which spacp wrote it")]
+    for payload, message in cases:
+        joblib.dump(payload, path)
+        with pytest.raises(ModelFileError, match=message) as exc:
+            spacp.load(path, trust_pickle=True)
+        assert str(path) in str(exc.value)
+        assert main(["convert", str(path), str(tmp_path / "new.spacp"), "--trust-pickle"]) == 2
+    assert not (tmp_path / "new.spacp").exists()
+
+
+def test_predict_refuses_an_unfitted_predictor_naming_the_file(tmp_path, capsys):
+    """An unfitted AppearanceChangePredictor (a valid file) gave scikit-learn's "This
+    AppearanceChangePredictor instance is not fitted yet", naming no file."""
+    path = spacp.save(spacp.AppearanceChangePredictor(), tmp_path / "unfitted.spacp")
+    assert main(["predict", str(path), str(tmp_path), str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert f"{path} holds an AppearanceChangePredictor that was never fitted" in err
+    assert "spacp fit" in err and not (tmp_path / "out").exists()
+
+
+def test_a_descriptor_that_disagrees_with_the_vocabularies_is_refused_at_load(model_file,
+                                                                              tmp_path):
+    """descriptor_.color_bins=5 (144 numbers, the vocabularies' 159) loaded, and failed only
+    at predict, naming no file."""
+    def edit(m, a):
+        m["model"]["state"]["descriptor_"]["estimator"]["params"]["color_bins"] = 5
+
+    path = tampered(model_file, tmp_path / "t.spacp", edit)
+    with pytest.raises(ModelFileError, match="descriptor_ describes a superpixel with 144 "
+                       "numbers; the vocabularies were built from 159") as exc:
+        spacp.load(path)
+    assert str(path) in str(exc.value)
+    assert len(spacp.load(model_file).descriptor_.get_feature_names_out()) == 159
+
+
+def test_a_file_naming_a_cache_folder_is_refused(model_file, tmp_path, route):
+    """memory="/some/folder" in a file loaded, and predict then wrote joblib's cache there:
+    a file could make spacp write into any folder."""
+    folder = tmp_path / "written-by-the-file"
+
+    def edit(m, a):
+        m["model"]["params"]["memory"] = str(folder)
+
+    path = tampered(model_file, tmp_path / "t.spacp", edit)
+    with pytest.raises(ModelFileError, match="names the cache folder memory=.*written-by-the-"
+                       "file.*; a model file never names a folder to write into") as exc:
+        spacp.load(path)
+    assert str(path) in str(exc.value)
+    assert not folder.exists()
+
+
+def test_a_scalar_out_of_range_names_its_range(route, tmp_path):
+    """An empty database said "it must lie in [1, None)"."""
+    path = spacp.save(SeqSLAM(ds=3, match_window=1).fit(list(route["winter"])),
+                      tmp_path / "seq.spacp")
+
+    def edit(m, a):
+        m["model"]["state"]["n_database_"] = 0
+        _raw_member(m, a, "model.database_features_", (0, 2048))
+
+    bad = tampered(path, tmp_path / "t.spacp", edit)
+    with pytest.raises(ModelFileError, match=r"model.n_database_ is 0; it must lie in \[1, inf\)"):
+        spacp.load(bad)
