@@ -260,7 +260,7 @@ def folder_lock(folder, what="folder"):
             yield
         return
     while True:
-        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
+        fd = _open_lock(lock, folder, what)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
@@ -278,13 +278,43 @@ def folder_lock(folder, what="folder"):
             break
         os.close(fd)
     try:
-        os.ftruncate(fd, 0)
-        os.write(fd, str(os.getpid()).encode())
+        with contextlib.suppress(OSError):  # (a read-only lock file keeps what it holds)
+            os.ftruncate(fd, 0)
+            os.write(fd, str(os.getpid()).encode())
         yield
     finally:
         with contextlib.suppress(OSError):
             os.unlink(lock)
         os.close(fd)
+
+
+def _open_lock(lock, folder, what):
+    """A descriptor of the lock file ``lock`` (created if missing). A lock path that is a
+    symbolic link or not an ordinary file is refused: spacp never writes through it to
+    another file (``O_NOFOLLOW``), nor removes somebody else's folder. A lock file that
+    cannot be written (read-only) is locked as it is, read-only."""
+    def refuse(kind):
+        return ValueError(f"{what} {folder} holds {lock.name}, which is {kind}, not the "
+                          "lock file spacp writes there; remove it (spacp creates its lock "
+                          "itself), or write into another folder")
+    if lock.is_symlink():
+        raise refuse("a symbolic link")
+    if lock.exists() and not lock.is_file():
+        raise refuse("a folder" if lock.is_dir() else "not an ordinary file")
+    flags = os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)
+    try:
+        try:
+            return os.open(lock, os.O_RDWR | flags, 0o666 & ~_umask())
+        except PermissionError:
+            if not lock.is_file():
+                raise
+            return os.open(lock, os.O_RDONLY | flags)
+    except OSError as exc:
+        if lock.is_symlink():  # (appeared meanwhile: O_NOFOLLOW refused it)
+            raise refuse("a symbolic link") from None
+        if lock.exists() and not lock.is_file():
+            raise refuse("not an ordinary file") from None
+        raise
 
 
 def _read_pid(fd):
@@ -368,19 +398,25 @@ def max_image_pixels():
         value = 0
     if value < 1:
         raise ValueError(f"the environment variable {MAX_PIXELS_VARIABLE} must be a positive "
-                         f"number of pixels, got {text!r}")
+                         f"whole number of pixels written in digits (e.g. 200000000), got "
+                         f"{text!r}")
     return value
 
 
 def check_image_pixels(width, height, what):
     """A ValueError naming ``what`` if a ``width`` x ``height`` image exceeds the limit."""
     limit = max_image_pixels()
-    if int(width) * int(height) > limit:
+    pixels = int(width) * int(height)
+    if pixels > limit:
         raise ValueError(
-            f"{what} is {width}x{height} pixels ({int(width) * int(height) / 1e6:.0f} "
-            f"megapixels), above the limit of {limit / 1e6:g} megapixels; set the "
-            f"environment variable {MAX_PIXELS_VARIABLE} to a larger number of pixels to "
-            "allow it")
+            f"{what} is {width}x{height} pixels ({_pixel_count(pixels)}), above the limit "
+            f"of {_pixel_count(limit)}; set the environment variable {MAX_PIXELS_VARIABLE} "
+            "to a larger number of pixels to allow it")
+
+
+def _pixel_count(n):
+    """``n`` pixels in words: megapixels when that reads well, else the exact count."""
+    return f"{n / 1e6:.3g} megapixels" if n >= 1_000_000 else f"{n} pixels"
 
 
 def _jpeg_size(data):
@@ -411,6 +447,31 @@ def _jpeg_size(data):
     return None
 
 
+def _tiff_size(data):
+    """(width, height) of the first image (IFD) of a TIFF, or None."""
+    order = "little" if data[:2] == b"II" else "big"
+
+    def num(at, size):
+        return int.from_bytes(data[at:at + size], order) if at + size <= len(data) else None
+
+    ifd = num(4, 4)
+    count = num(ifd, 2) if ifd is not None else None
+    if count is None:
+        return None
+    size = {}
+    for k in range(min(count, 4096)):
+        at = ifd + 2 + 12 * k
+        tag, kind = num(at, 2), num(at + 2, 2)
+        if tag is None or kind is None:
+            return None
+        if tag in (256, 257):
+            value = num(at + 8, 2) if kind == 3 else num(at + 8, 4)
+            if value is None:
+                return None
+            size[tag] = value
+    return (size[256], size[257]) if len(size) == 2 else None
+
+
 def _pnm_size(data):
     tokens, i = [], 2
     text = bytes(data[:4096])
@@ -434,12 +495,19 @@ def _pnm_size(data):
 
 def image_header_size(data):
     """``(width, height)`` that an image file's header declares, read without decoding
-    (PNG, JPEG, BMP, WebP, PPM/PGM), or None for another or an unreadable header."""
+    (PNG, JPEG, BMP, WebP, PPM/PGM, GIF, TIFF), or None for another or an unreadable
+    header."""
     head = bytes(data[:64])
     if head.startswith(b"\x89PNG\r\n\x1a\n") and len(head) >= 24:
+        if head[12:16] != b"IHDR":  # not a PNG: IHDR comes first (the decoder refuses it)
+            return None
         return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
-    if head.startswith(b"\xff\xd8"):
-        return _jpeg_size(bytes(data[:1 << 20]))
+    if head.startswith(b"\xff\xd8"):  # (the whole file: a frame header may follow 1 MB
+        return _jpeg_size(bytes(data))   # of other segments)
+    if head[:6] in (b"GIF87a", b"GIF89a") and len(head) >= 10:
+        return int.from_bytes(head[6:8], "little"), int.from_bytes(head[8:10], "little")
+    if head[:4] in (b"II*\0", b"MM\0*"):
+        return _tiff_size(bytes(data[:1 << 24]))
     if head.startswith(b"BM") and len(head) >= 26:
         return (abs(int.from_bytes(head[18:22], "little", signed=True)),
                 abs(int.from_bytes(head[22:26], "little", signed=True)))
@@ -463,7 +531,7 @@ def decode_image(path):
     """Decode an image file to uint8 RGB ``(H, W, 3)``; also return what was converted.
 
     The size the file's header declares is checked before anything is decoded (PNG,
-    JPEG, BMP, WebP, PPM/PGM): an image of more than ``SPACP_MAX_IMAGE_PIXELS`` pixels
+    JPEG, BMP, WebP, PPM/PGM, GIF, TIFF): an image of more than ``SPACP_MAX_IMAGE_PIXELS`` pixels
     (default 100 million) is refused, so that a small file declaring a huge image cannot
     take the memory and the time of decoding it.
 

@@ -55,6 +55,10 @@ class OutputRecord:
         self.outputs = dict(self.old) if self.same else {}
 
     def _read(self):
+        if self.path.is_symlink() or (self.path.exists() and not self.path.is_file()):
+            raise ValueError(f"{self.path} is not a spacp {self.kind} manifest (it is "
+                             f"{'a symbolic link' if self.path.is_symlink() else 'a folder'}, "
+                             "not a file spacp wrote); remove it, or write into another folder")
         if not self.path.is_file():
             return None
         try:
@@ -64,6 +68,10 @@ class OutputRecord:
             if not all(isinstance(e, dict) for e in manifest["outputs"].values()):
                 raise ValueError("an entry is not an object")
             return manifest
+        except RecursionError:
+            raise ValueError(f"{self.path} is not a readable spacp {self.kind} manifest "
+                             "(nested too deeply); remove it, or write into another "
+                             "folder") from None
         except (OSError, ValueError) as exc:
             raise ValueError(f"{self.path} is not a readable spacp {self.kind} manifest ({exc}); "
                              "remove it, or write into another folder") from None
@@ -76,6 +84,9 @@ class OutputRecord:
         path = Path(path)
         if not path.exists() and not path.is_symlink():
             return "missing"
+        if path.is_dir() and not path.is_symlink():  # nothing replaces a folder
+            raise ValueError(f"{path} is a folder where spacp is to write a file (an output); "
+                             "move it away, or write into another folder")
         if path.is_symlink() or not path.is_file():
             return "foreign"
         entry = self.old.get(path.name)
