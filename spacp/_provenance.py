@@ -104,6 +104,17 @@ class OutputRecord:
             return "ours"  # there was no file: the one there now is the interrupted run's
         return "foreign"  # the file it was to replace, or one changed since: unproven
 
+    def removable(self, path):
+        """Whether spacp may delete ``path`` (a file of another identity that this run does
+        not write): only a file whose bytes are those a done entry recorded. A pending entry
+        proves nothing about the file found in its place (a hand-edited manifest could name
+        any file of the user's), so it is enough to replace such a file, never to delete
+        it."""
+        path = Path(path)
+        entry = self.old.get(path.name)
+        return (entry is not None and entry.get("sha256") is not None
+                and self.status(path) == "ours")
+
     def forget_other_identity(self):
         """Start this identity's manifest afresh (the old entries are not carried over)."""
         self.outputs = {}

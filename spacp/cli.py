@@ -93,7 +93,7 @@ def _route_locked(args, out):
         record, names = records[c], {p.name for p in paths[c]}
         if not record.same:
             for name in [n for n in record.old if n not in names]:
-                if record.status(out / c / name) == "ours":
+                if record.removable(out / c / name):
                     (out / c / name).unlink()
                     replaced += 1
     places = np.unique(np.linspace(0, route.n_frames - 1, min(4, route.n_frames)).astype(int))

@@ -156,3 +156,19 @@ def test_header_sizes_of_real_files_and_of_a_png_without_ihdr_first():
     late = (b"\x89PNG\r\n\x1a\n" + _chunk(b"tEXt", b"a\0b")
             + _chunk(b"IHDR", struct.pack(">IIBBBBB", 4, 4, 8, 0, 0, 0, 0)))
     assert image_header_size(late) is None  # was (1627415260, 1235368704)
+
+
+def test_a_hand_edited_frame_record_deletes_no_users_file(tmp_path, capsys):
+    """A pending entry of another route naming a user's file made the rerun delete it."""
+    args = ["route", "--out", str(tmp_path), "--n-frames", "3", "--size", "16x16",
+            "--conditions", "summer", "--quiet"]
+    assert main(args) == 0
+    notes = tmp_path / "summer" / "notes.png"
+    notes.write_text("the user's")
+    manifest = tmp_path / "summer" / ".spacp-frames.json"
+    content = json.loads(manifest.read_text())
+    content["route_seed"] = 99  # "another route"
+    content["outputs"]["notes.png"] = {"replaces": None}  # "about to be written"
+    manifest.write_text(json.dumps(content))
+    assert main(args) == 0
+    assert notes.read_text() == "the user's"

@@ -526,7 +526,7 @@ def _extract_locked(reader, out_dir, identity, start_s, end_s, fps, out_size, pa
     if not record.same:  # frames of an earlier extraction with other settings: spacp's own
         for name in list(record.old):  # (proven by their hash) and not written now, removed
             path = out_dir / name
-            if name not in names and record.status(path) == "ours":
+            if name not in names and record.removable(path):
                 path.unlink()
                 replaced += 1
     flush()
