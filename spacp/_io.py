@@ -502,8 +502,11 @@ def image_header_size(data):
         if head[12:16] != b"IHDR":  # not a PNG: IHDR comes first (the decoder refuses it)
             return None
         return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
-    if head.startswith(b"\xff\xd8"):  # (the whole file: a frame header may follow 1 MB
-        return _jpeg_size(bytes(data))   # of other segments)
+    if head.startswith(b"\xff\xd8"):  # the whole file (no copy): a frame header may follow
+        # megabytes of other segments
+        if isinstance(data, (bytes, bytearray, memoryview)):
+            return _jpeg_size(memoryview(data).cast("B"))
+        return _jpeg_size(memoryview(np.ascontiguousarray(data, np.uint8).reshape(-1)))
     if head[:6] in (b"GIF87a", b"GIF89a") and len(head) >= 10:
         return int.from_bytes(head[6:8], "little"), int.from_bytes(head[8:10], "little")
     if head[:4] in (b"II*\0", b"MM\0*"):

@@ -148,6 +148,7 @@ def test_header_sizes_of_real_files_and_of_a_png_without_ihdr_first():
     for ext in (".png", ".jpg", ".bmp", ".webp", ".ppm", ".tif"):
         ok, data = cv2.imencode(ext, np.zeros((13, 21, 3), np.uint8))
         assert image_header_size(data) == (21, 13), ext
+        assert image_header_size(data.tobytes()) == (21, 13), ext
     ok, data = cv2.imencode(".jpg", np.zeros((13, 21, 3), np.uint8),
                             [cv2.IMWRITE_JPEG_PROGRESSIVE, 1])
     assert image_header_size(data) == (21, 13)
