@@ -966,6 +966,11 @@ def main(argv=None):
               "and the free space, then run the same command again (finished work is kept)",
               file=sys.stderr)
         return 2
+    except MemoryError:  # (a raised SPACP_MAX_IMAGE_PIXELS, a --size the machine cannot hold)
+        print(f"spacp {args.command}: error: out of memory; use smaller images (--size) or "
+              "fewer of them, or leave SPACP_MAX_IMAGE_PIXELS at a size this machine holds "
+              "(finished work is kept)", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"spacp {args.command}: interrupted; run the same command again to resume",
               file=sys.stderr)

@@ -173,3 +173,17 @@ def test_a_hand_edited_frame_record_deletes_no_users_file(tmp_path, capsys):
     manifest.write_text(json.dumps(content))
     assert main(args) == 0
     assert notes.read_text() == "the user's"
+
+
+def test_running_out_of_memory_is_a_message_not_a_traceback(tmp_path, monkeypatch, capsys):
+    # with SPACP_MAX_IMAGE_PIXELS raised, route --size 60000x60000 ended in numpy's
+    # _ArrayMemoryError traceback
+    import spacp.datasets
+
+    def no_memory(*args, **kwargs):
+        raise MemoryError("Unable to allocate 3.35 GiB")
+
+    monkeypatch.setattr(spacp.datasets, "make_route", no_memory)
+    assert main(["route", "--out", str(tmp_path / "r"), "--n-frames", "2", "--size", "16x16",
+                 "--conditions", "summer", "--quiet"]) == 2
+    assert "out of memory; use smaller images (--size)" in capsys.readouterr().err
