@@ -309,7 +309,7 @@ def _open_lock(lock, folder, what):
             if not lock.is_file():
                 raise
             return os.open(lock, os.O_RDONLY | flags)
-    except OSError as exc:
+    except OSError:
         if lock.is_symlink():  # (appeared meanwhile: O_NOFOLLOW refused it)
             raise refuse("a symbolic link") from None
         if lock.exists() and not lock.is_file():

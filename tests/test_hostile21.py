@@ -14,7 +14,6 @@ from spacp._io import ImageReadError, decode_image, folder_lock, image_header_si
 from spacp._provenance import OutputRecord
 from spacp.cli import main
 
-
 # --- the lock file -------------------------------------------------------------------------
 
 def test_a_lock_that_is_a_symlink_is_refused_and_nothing_is_written_through_it(tmp_path):
@@ -25,9 +24,9 @@ def test_a_lock_that_is_a_symlink_is_refused_and_nothing_is_written_through_it(t
         folder = tmp_path / name
         folder.mkdir()
         (folder / ".spacp-lock").symlink_to(target)
-        with pytest.raises(ValueError, match=r"\.spacp-lock, which is a symbolic link"):
-            with folder_lock(folder, "OUT_DIR"):
-                pass
+        with pytest.raises(ValueError, match=r"\.spacp-lock, which is a symbolic link"), \
+                folder_lock(folder, "OUT_DIR"):
+            pass
         assert (folder / ".spacp-lock").is_symlink()  # the user's link is left
     assert outside.read_text() == "precious"  # was truncated to the process id
     assert not dangling.exists()  # was created outside the folder
@@ -35,15 +34,14 @@ def test_a_lock_that_is_a_symlink_is_refused_and_nothing_is_written_through_it(t
 
 def test_a_lock_that_is_a_folder_or_a_fifo_is_named(tmp_path):
     (tmp_path / "a" / ".spacp-lock").mkdir(parents=True)
-    with pytest.raises(ValueError, match="which is a folder"):
-        with folder_lock(tmp_path / "a"):
-            pass
+    with pytest.raises(ValueError, match="which is a folder"), folder_lock(tmp_path / "a"):
+        pass
     assert (tmp_path / "a" / ".spacp-lock").is_dir()
     (tmp_path / "b").mkdir()
     os.mkfifo(tmp_path / "b" / ".spacp-lock")
-    with pytest.raises(ValueError, match="not an ordinary file"):  # (did not hang)
-        with folder_lock(tmp_path / "b"):
-            pass
+    with pytest.raises(ValueError, match="not an ordinary file"), \
+            folder_lock(tmp_path / "b"):  # (did not hang)
+        pass
 
 
 def test_a_stale_read_only_lock_file_does_not_block(tmp_path):
@@ -88,7 +86,7 @@ def test_a_folder_in_place_of_an_output_fails_before_anything_is_written(tmp_pat
 # --- the pixel limit -----------------------------------------------------------------------
 
 def test_the_limit_message_counts_pixels_when_small(tmp_path, monkeypatch):
-    ok, data = cv2.imencode(".png", np.zeros((32, 48, 3), np.uint8))
+    _, data = cv2.imencode(".png", np.zeros((32, 48, 3), np.uint8))
     (tmp_path / "a.png").write_bytes(data.tobytes())
     monkeypatch.setenv("SPACP_MAX_IMAGE_PIXELS", "12")
     with pytest.raises(ImageReadError, match=r"48x32 pixels \(1536 pixels\), above the limit "
@@ -121,7 +119,7 @@ def _tiff(w, h):
 
 def _jpeg_after_padding(w, h):
     """A JPEG whose frame header follows 1.3 MB of application segments."""
-    ok, data = cv2.imencode(".jpg", np.zeros((8, 8, 3), np.uint8))
+    _, data = cv2.imencode(".jpg", np.zeros((8, 8, 3), np.uint8))
     data = bytearray(data.tobytes())
     i = 2
     while data[i + 1] not in (0xC0, 0xC2):
@@ -146,10 +144,10 @@ def test_odd_formats_declaring_a_huge_image_are_refused_before_decoding(tmp_path
 
 def test_header_sizes_of_real_files_and_of_a_png_without_ihdr_first():
     for ext in (".png", ".jpg", ".bmp", ".webp", ".ppm", ".tif"):
-        ok, data = cv2.imencode(ext, np.zeros((13, 21, 3), np.uint8))
+        _, data = cv2.imencode(ext, np.zeros((13, 21, 3), np.uint8))
         assert image_header_size(data) == (21, 13), ext
         assert image_header_size(data.tobytes()) == (21, 13), ext
-    ok, data = cv2.imencode(".jpg", np.zeros((13, 21, 3), np.uint8),
+    _, data = cv2.imencode(".jpg", np.zeros((13, 21, 3), np.uint8),
                             [cv2.IMWRITE_JPEG_PROGRESSIVE, 1])
     assert image_header_size(data) == (21, 13)
     assert image_header_size(_gif(5, 7)) == (5, 7)
