@@ -259,7 +259,7 @@ def test_bad_input(route):
         online.update(queries[0][:16])
     with pytest.raises(ValueError, match=r"frame 0 has shape \(32, 64, 3\).*number of channels"):
         online.update(np.repeat(queries[0][..., None], 3, axis=2))
-    with pytest.raises(ValueError, match=r"frames\[1\]: frame 0 has shape"):
+    with pytest.raises(ValueError, match=r"frames\[1\]: frame 1 has shape"):
         online.update_many([queries[0], queries[0][:, :32]])
     with pytest.raises(ValueError, match="one array of shape"):
         online.update_many(queries[0])
@@ -292,3 +292,36 @@ def test_bad_input(route):
     frozen = db.copy()
     OnlineSeqSLAM().fit(list(db)).update_many(list(db[:12]))
     np.testing.assert_array_equal(db, frozen)  # nothing the user passed is modified
+
+
+def test_update_many_refuses_a_bad_frame_before_feeding_any(route):
+    """A bad frame late in a long batch used to leave the earlier 256-frame blocks fed and
+    their decided queries lost with the exception; now nothing is fed."""
+    db, queries = route
+    online = OnlineSeqSLAM(ds=4).fit(list(db))
+    online.update_many(list(queries[:3]))
+    long = [queries[i % len(queries)] for i in range(300)]
+    bad = long[:290] + [queries[0][:16]] + long[291:]
+    with pytest.raises(ValueError, match=r"frames\[290\]: frame 293 has shape \(16, 64\)"):
+        online.update_many(bad)
+    assert online.n_seen_ == 3
+    rest = OnlineMatches.concatenate([online.update_many(list(queries[3:])), online.finish()])
+    batch = SeqSLAM(ds=4).fit(list(db)).predict(list(queries))
+    np.testing.assert_array_equal(rest.query, np.arange(1, len(queries)))
+    np.testing.assert_array_equal(rest.index, batch.index[1:])
+
+
+def test_update_many_takes_an_iterator_and_update_names_a_batch(route):
+    db, queries = route
+    online = OnlineSeqSLAM(ds=4).fit(list(db))
+    m = OnlineMatches.concatenate([online.update_many(iter(list(queries))), online.finish()])
+    np.testing.assert_array_equal(m.index, SeqSLAM(ds=4).fit(list(db)).predict(
+        list(queries)).index)
+    online.reset()
+    with pytest.raises(TypeError, match="sequence of frames.*got NoneType"):
+        online.update_many(None)
+    with pytest.raises(ValueError, match="update takes one frame, got 3 frames.*update_many"):
+        online.update(list(queries[:3]))
+    with pytest.raises(ValueError, match="update takes one frame, got 3 frames"):
+        online.update(queries[:3])  # an (n, H, W) stack of grey frames
+    assert online.n_seen_ == 0

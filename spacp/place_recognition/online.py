@@ -349,8 +349,8 @@ enhance, n_jobs
         check_is_fitted(self, "database_features_")
         return int(sum(a.nbytes for a in (self._dd, self._sad, self._work, self._offs)))
 
-    def _check_frame(self, frame):
-        t = self.n_seen_
+    def _check_frame(self, frame, ahead=0):
+        t = self.n_seen_ + ahead  # the frame's number in the stream
         frame = check_image(frame, t)
         expected = tuple(int(v) for v in self.frame_shape_)
         if expected and frame.shape != expected:
@@ -472,6 +472,13 @@ enhance, n_jobs
             ``t - latency_`` once frame t is in; empty before).
         """
         self._check_stream()
+        if isinstance(frame, (list, tuple)) and frame and all(
+                isinstance(f, np.ndarray) and f.ndim >= 2 for f in frame) or (
+                isinstance(frame, np.ndarray) and (frame.ndim == 4 or (
+                    len(self.frame_shape_) and frame.shape[1:] == tuple(
+                        int(v) for v in self.frame_shape_)))):
+            raise ValueError(f"update takes one frame, got {len(frame)} frames: pass them "
+                             "to update_many()")
         frame = self._check_frame(frame)
         return self._add_features(self._features_of([frame])[0])
 
@@ -480,7 +487,10 @@ enhance, n_jobs
 
         Parameters
         ----------
-        frames : list of images, or an (n, H, W[, C]) array
+        frames : list of images, an (n, H, W[, C]) array, or any iterable of images
+            Every frame is checked before any is fed: a frame that is refused raises a
+            ValueError naming it and leaves the stream as it was. An iterator is read to
+            its end first (for an endless camera, call :meth:`update` on each frame).
 
         Returns
         -------
@@ -492,20 +502,24 @@ enhance, n_jobs
                 and frames.shape == tuple(int(v) for v in self.frame_shape_)):
             raise ValueError(f"update_many takes a sequence of frames, got one array of shape "
                              f"{frames.shape}: pass one frame to update()")
+        if isinstance(frames, (str, bytes)) or not (
+                isinstance(frames, np.ndarray) or hasattr(frames, "__iter__")):
+            raise TypeError(f"update_many takes a sequence of frames (a list, a generator, "
+                            f"an (n, H, W[, C]) array), got {type(frames).__name__}")
+        if not isinstance(frames, np.ndarray) and not hasattr(frames, "__getitem__"):
+            frames = list(frames)  # a generator, say: consumed once
+        # every frame checked before any is fed: a bad frame leaves the stream as it was
+        # (no frame half fed, no decided query lost with the exception)
+        checked = [self._check_frame_at(frames[i], i) for i in range(len(frames))]
         parts = []
-        for c in range(0, len(frames), 256):
-            block = [self._check_frame_at(frames[i], i) for i in range(c, min(len(frames),
-                                                                              c + 256))]
-            if not block:
-                break
-            features = self._features_of(block)
-            for q in features:
+        for c in range(0, len(checked), 256):
+            for q in self._features_of(checked[c:c + 256]):
                 parts.append(self._add_features(q))
         return OnlineMatches.concatenate(parts)
 
     def _check_frame_at(self, frame, i):
         try:
-            return self._check_frame(frame)
+            return self._check_frame(frame, ahead=i)
         except ValueError as exc:
             raise ValueError(f"frames[{i}]: {exc}") from None
 
