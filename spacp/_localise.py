@@ -1,6 +1,7 @@
 """``spacp map`` and ``spacp localise``: build a map once, localise a stream against it."""
 
 import json
+import os
 import signal
 import sys
 import time
@@ -16,6 +17,9 @@ def load_map(path):
     from .place_recognition import OnlineSeqSLAM, SeqSLAM
 
     path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"MAP {path} is a folder, not a map file (spacp map DATABASE -o "
+                         "map.spacp writes one)")
     if not path.is_file():
         raise FileNotFoundError(f"MAP {path} not found (build one with: spacp map DATABASE "
                                 f"-o {path.name})")
@@ -95,13 +99,26 @@ def _line(m, names, as_json):
 
 
 def cmd_localise(args):
+    try:
+        return _localise(args)
+    except BrokenPipeError:
+        # the reader went away (`| head -2`, a closed socket): stop quietly as a Unix filter
+        # does, exit 141 (128 + SIGPIPE); stdout goes to /dev/null so that the interpreter's
+        # last flush at exit has nowhere to fail
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        return 141
+
+
+def _localise(args):
     online = load_map(args.map)
     if args.trajectory:
         online.set_params(trajectory=args.trajectory)
     if args.n_jobs is not None:
         online.set_params(n_jobs=args.n_jobs)
     online.reset()
-    _, frames = stream_frames(args.stream)
+    count, frames = stream_frames(args.stream)
     names = {}  # query number -> frame name, until the query is decided
     seen = decided = matched = 0
     times = []
@@ -143,6 +160,9 @@ def cmd_localise(args):
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
     interrupted = bool(stop)
+    if not interrupted and count is not None and seen < count:
+        print(f"spacp localise: warning: STREAM {args.stream} ended after {seen} of the "
+              f"{count} frames it announces (a truncated or damaged video?)", file=sys.stderr)
     summary = {"frames": seen, "decided": decided, "matched": matched,
                "pending": seen - decided, "latency_frames": int(online.latency_),
                "median_ms_per_frame": round(1000 * float(np.median(times)), 3) if times else None,
@@ -160,6 +180,27 @@ def cmd_localise(args):
     return 130 if interrupted else 0
 
 
+#: what load_sequence reads as a frame: a map must never be written under such a name
+_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm", ".webp")
+
+
+def _check_map_output(out):
+    """Refuse an -o that would destroy or pollute something that is not a map: an image
+    name (a database frame, or a file a later folder load would fail to decode), or an
+    existing file that is not a spacp model file (replacing a map or a model is fine: the
+    write is atomic)."""
+    if out.suffix.lower() in _IMAGE_SUFFIXES:
+        raise ValueError(f"-o {out} has an image's name ({out.suffix}): a map is a model "
+                         "file, choose a name such as map.spacp")
+    if out.is_file() and out.stat().st_size > 0:  # an empty file holds nothing to lose
+        with open(out, "rb") as fh:
+            head = fh.read(4)
+        if head != b"PK\x03\x04":
+            raise ValueError(f"-o {out} exists and is not a spacp model file: spacp map "
+                             "replaces only a map or model file; choose another path (or "
+                             "remove that file yourself)")
+
+
 def cmd_map(args):
     from ._io import check_file_path
     from .datasets import load_sequence
@@ -171,6 +212,7 @@ def cmd_map(args):
         check_file_path(out)
     except ValueError as exc:
         raise ValueError(f"-o: {exc}") from None
+    _check_map_output(out)
     try:
         database = load_sequence(args.database)
     except ValueError as exc:

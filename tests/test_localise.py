@@ -194,3 +194,43 @@ def test_ctrl_c_stops_cleanly_with_what_was_decided(tmp_path):
     assert summary["interrupted"] and 0 < summary["decided"] < 3000
     assert [r["query"] for r in rows] == list(range(summary["decided"]))
     assert summary["frames"] - summary["decided"] == 5  # the latency: decided at t + 5
+
+
+def test_map_never_writes_over_a_frame_or_a_file_of_another_kind(place, tmp_path, capsys):
+    """`spacp map DB -o DB/00000.png` used to replace the user's first database frame by
+    the map (and a later load of DB then failed to decode it)."""
+    frame = place["db_dir"] / "00000.png"
+    before = frame.read_bytes()
+    assert main(["map", str(place["db_dir"]), "-o", str(frame), "--quiet"]) == 2
+    assert "-o" in capsys.readouterr().err and frame.read_bytes() == before
+    assert main(["map", str(place["db_dir"]), "-o", str(tmp_path / "m.PNG")]) == 2
+    assert not (tmp_path / "m.PNG").exists()
+    notes = tmp_path / "notes.txt"
+    notes.write_text("the robot's calibration")
+    assert main(["map", str(place["db_dir"]), "-o", str(notes), "--quiet"]) == 2
+    assert "not a spacp model file" in capsys.readouterr().err
+    assert notes.read_text() == "the robot's calibration"
+    again = tmp_path / "again.map"  # a map (or an empty file) is replaced
+    again.touch()
+    for _ in range(2):
+        assert main(["map", str(place["db_dir"]), "-o", str(again), "--ds", "4"]) == 0
+    assert spacp.load(again).ds == 4
+
+
+def test_localise_into_a_closed_pipe_and_odd_streams(place, map_file, tmp_path, capsys):
+    """`spacp localise ... | head -2` printed 'Broken pipe; check the path, its
+    permissions and the free space' and exited 2; a truncated video ended silently."""
+    proc = subprocess.run(f"{sys.executable} -m spacp localise {map_file} "
+                          f"{place['stream_dir']} | head -2", shell=True,
+                          capture_output=True, text=True, timeout=120,
+                          executable="/bin/bash")
+    assert len(proc.stdout.splitlines()) == 2 and proc.stderr == ""
+    video = _write_video(tmp_path / "cut.avi", place["stream"]).read_bytes()
+    (tmp_path / "cut.avi").write_bytes(video[:len(video) // 3])
+    capsys.readouterr()
+    assert main(["localise", str(map_file), str(tmp_path / "cut.avi"), "--json"]) == 0
+    out, err = capsys.readouterr()
+    rows, summary = _json_lines(out)
+    assert f"ended after {summary['frames']} of the 45 frames it announces" in err
+    assert main(["localise", str(place["root"]), str(place["stream_dir"])]) == 2
+    assert "is a folder, not a map file" in capsys.readouterr().err
