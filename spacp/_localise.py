@@ -5,6 +5,7 @@ import os
 import signal
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -242,7 +243,21 @@ def cmd_map(args):
                   f"{file_sha256(args.model)[:12]}; {written} predicted, {kept} kept) in "
                   f"{predicted_dir}")
     online = OnlineSeqSLAM(ds=args.ds, enhance=args.enhance, trajectory=args.trajectory,
-                           n_jobs=args.n_jobs).fit(database)
+                           match_window=args.match_window, n_jobs=args.n_jobs)
+    try:
+        online._validate_params()
+    except ValueError as exc:  # sklearn's words name the parameter, not the option
+        raise ValueError(f"--ds/--match-window/--n-jobs: {exc}") from None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        try:
+            online.fit(database)
+        except UserWarning as exc:  # a map no stream can ever match is not written
+            raise ValueError(f"--ds {args.ds}: {exc}") from None
+        except ValueError as exc:
+            if "match_window" in str(exc):
+                raise ValueError(f"DATABASE {args.database}: {exc} (--match-window)") from None
+            raise
     online.set_params(n_jobs=None)  # the map does not fix the threads of its users
     save(online, out)
     print(f"wrote {out}: a map of {online.n_database_} frames from {args.database}"
@@ -270,6 +285,9 @@ def add_parsers(sub):
                    help="contrast enhancement axis (default: database, no added latency)")
     p.add_argument("--trajectory", choices=["centred", "trailing"], default="centred",
                    help="centred (OpenSeqSLAM, latency ds/2) or trailing (no latency)")
+    p.add_argument("--match-window", type=int, default=10,
+                   help="frames excluded around a match for the second best (default: 10; "
+                   "below the database's frames - 1)")
     p.add_argument("--n-jobs", type=int, default=None)
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_map)

@@ -234,3 +234,20 @@ def test_localise_into_a_closed_pipe_and_odd_streams(place, map_file, tmp_path, 
     assert f"ended after {summary['frames']} of the 45 frames it announces" in err
     assert main(["localise", str(place["root"]), str(place["stream_dir"])]) == 2
     assert "is a folder, not a map file" in capsys.readouterr().err
+
+
+def test_map_of_a_short_route_names_the_option(place, tmp_path, capsys):
+    """A 5-frame route could not be mapped at all (the error said `use match_window`, an
+    option `spacp map` did not have); `--ds 1000` on 60 frames wrote a map against which no
+    query could ever match, silently."""
+    short = _write_folder(tmp_path / "short", place["db"][:5])
+    out = tmp_path / "short.map"
+    assert main(["map", str(short), "-o", str(out), "--ds", "2"]) == 2
+    assert "(--match-window)" in capsys.readouterr().err and not out.exists()
+    assert main(["map", str(short), "-o", str(out), "--ds", "2", "--match-window", "2"]) == 0
+    assert spacp.load(out).match_window == 2
+    assert main(["map", str(place["db_dir"]), "-o", str(tmp_path / "long.map"), "--ds",
+                 "1000"]) == 2
+    err = capsys.readouterr().err
+    assert "--ds 1000" in err and "no query can ever have a match" in err
+    assert not (tmp_path / "long.map").exists()

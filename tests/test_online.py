@@ -325,3 +325,13 @@ def test_update_many_takes_an_iterator_and_update_names_a_batch(route):
     with pytest.raises(ValueError, match="update takes one frame, got 3 frames"):
         online.update(queries[:3])  # an (n, H, W) stack of grey frames
     assert online.n_seen_ == 0
+
+
+def test_fit_warns_when_no_trajectory_fits_the_database(route):
+    db, _ = route
+    with pytest.warns(UserWarning, match="ds=100 needs trajectories over at least 81 "
+                                         "database frames, but the database has 70"):
+        OnlineSeqSLAM(ds=100).fit(list(db))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        OnlineSeqSLAM(ds=10).fit(list(db))

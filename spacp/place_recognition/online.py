@@ -227,8 +227,22 @@ enhance, n_jobs
                                                        or X.ndim == 4 else [X])}
         self.frame_shape_ = np.array(shapes.pop() if len(shapes) == 1 else (), np.int64)
         self._check_map()
+        short = self._too_short_for_ds()
+        if short:
+            warnings.warn(short, UserWarning, stacklevel=2)
         self.reset()
         return self
+
+    def _too_short_for_ds(self):
+        """Why no query can ever have a match against this database (its trajectories are
+        all longer than it), or None."""
+        _, _, offs = velocity_offsets(self.ds, self.vmin, self.vmax)
+        shortest = int(offs[:, -1].min()) + 1
+        n_ref = len(self.database_features_)
+        if n_ref < shortest:
+            return (f"ds={self.ds} needs trajectories over at least {shortest} database "
+                    f"frames, but the database has {n_ref}: no query can ever have a match")
+        return None
 
     @classmethod
     def from_matcher(cls, matcher, **params):
