@@ -230,7 +230,7 @@ def test_localise_into_a_closed_pipe_and_odd_streams(place, map_file, tmp_path, 
     capsys.readouterr()
     assert main(["localise", str(map_file), str(tmp_path / "cut.avi"), "--json"]) == 0
     out, err = capsys.readouterr()
-    rows, summary = _json_lines(out)
+    _, summary = _json_lines(out)
     assert f"ended after {summary['frames']} of the 45 frames it announces" in err
     assert main(["localise", str(place["root"]), str(place["stream_dir"])]) == 2
     assert "is a folder, not a map file" in capsys.readouterr().err

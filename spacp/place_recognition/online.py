@@ -486,8 +486,8 @@ enhance, n_jobs
             ``t - latency_`` once frame t is in; empty before).
         """
         self._check_stream()
-        if isinstance(frame, (list, tuple)) and frame and all(
-                isinstance(f, np.ndarray) and f.ndim >= 2 for f in frame) or (
+        if (isinstance(frame, (list, tuple)) and frame and all(
+                isinstance(f, np.ndarray) and f.ndim >= 2 for f in frame)) or (
                 isinstance(frame, np.ndarray) and (frame.ndim == 4 or (
                     len(self.frame_shape_) and frame.shape[1:] == tuple(
                         int(v) for v in self.frame_shape_)))):
