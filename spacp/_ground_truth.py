@@ -142,7 +142,7 @@ def _unit_xyz(latlon):
 def _pairs_nd(qp, dp, radius, metric):
     """Every pair within ``radius`` (Euclidean, or haversine metres): candidates from a
     KD-tree with a slightly larger radius, then the exact distance."""
-    from scipy.spatial import cKDTree
+    from scipy.spatial import cKDTree  # light: scipy.spatial only for positions
 
     if metric == "haversine":
         a, b = _unit_xyz(qp), _unit_xyz(dp)
@@ -603,7 +603,7 @@ def _positions(values, name, metric):
 def _matrix_keys(matrix, name):
     """(n_query, n_database, keys) of a boolean matrix, dense or SciPy sparse."""
     try:
-        import scipy.sparse as sp
+        import scipy.sparse as sp  # light: only for sparse input
     except ImportError:  # pragma: no cover - scipy is a dependency
         sp = None
     if sp is not None and sp.issparse(matrix):
@@ -721,7 +721,7 @@ def resolve(n_query, n_database, ground_truth=None, ground_truth_soft=None, *, t
 def _is_matrix(value):
     """A NumPy (non-object) 2-D array or a SciPy sparse matrix; lists are positives."""
     try:
-        import scipy.sparse as sp
+        import scipy.sparse as sp  # light: only for sparse input
 
         if sp.issparse(value):
             return True

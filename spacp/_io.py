@@ -252,7 +252,7 @@ def folder_lock(folder, what="folder"):
     folder.mkdir(parents=True, exist_ok=True)
     lock = folder / LOCK_NAME
     try:
-        import fcntl
+        import fcntl  # POSIX only: elsewhere a lock file with O_EXCL
     except ImportError:  # pragma: no cover - not POSIX
         fcntl = None
     if fcntl is None:  # pragma: no cover

@@ -10,6 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
+# as in spacp.cli: each command imports the modules it runs inside its own function, so
+# that the command line starts light (`spacp --help`, `spacp --version`)
+
 
 def load_map(path):
     """The OnlineSeqSLAM of a map file (a saved OnlineSeqSLAM, or a fitted SeqSLAM whose

@@ -325,7 +325,7 @@ class Archive:
     """The members of an opened model file: ``buf`` the whole file (an mmap or bytes)."""
 
     def __init__(self, buf, where):
-        import io
+        import io  # stdlib, only for an in-memory archive
 
         self.buf, self.where = buf, where
         try:

@@ -123,7 +123,7 @@ class _Writer:
                 raise ValueError(f"{where} is a {type(value).__name__}, not an ndarray")
             return self.add_array(value, where, field.dtype, narrow=True)
         if isinstance(field, Sparse):
-            from scipy import sparse
+            from scipy import sparse  # light: only for sparse state
 
             if not sparse.issparse(value) or value.format != "csr":
                 raise ValueError(f"{where} is a {type(value).__name__}, not a CSR matrix")
@@ -228,7 +228,7 @@ def _legacy_error(path):
 
 
 def _load_pickle(path):
-    import joblib
+    import joblib  # only for trusted legacy pickles
 
     try:
         payload = joblib.load(path)
@@ -584,7 +584,7 @@ class _Reader:
         return value
 
     def sparse(self, field, raw, where, symbols, values, params):
-        from scipy import sparse
+        from scipy import sparse  # light: only for sparse state
 
         inner = raw.get("csr") if isinstance(raw, dict) and set(raw) == {"csr"} else None
         if not isinstance(inner, dict) or set(inner) != {"data", "indices", "indptr", "shape"}:

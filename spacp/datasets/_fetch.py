@@ -157,7 +157,7 @@ def _lock(fh):
     """Hold an exclusive lock on the open file ``fh``; False if another process holds it
     (or the platform has no such locks)."""
     try:
-        import fcntl
+        import fcntl  # POSIX only
     except ImportError:  # not POSIX: no stale staging folder is ever removed
         return False
     try:
@@ -340,13 +340,13 @@ def fetch_nordland(name="nordland_64x32", data_home=None, base_url=None, *, fram
         return root
 
     try:
-        import pooch
+        import pooch  # optional: the data extra
     except ImportError:
         raise ImportError(
             f"fetching {name} needs pooch, which is not installed: {_PIP_HINT}; "
             f"{len(missing)} of {len(wanted)} files are still to be downloaded into {root}"
         ) from None
-    import requests
+    import requests  # optional: comes with the data extra (pooch)
 
     keys = {f"{c}/{k:05d}.png": (c, k) for c, k in missing}
     for c in conditions:

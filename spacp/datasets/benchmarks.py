@@ -26,9 +26,9 @@ __all__ = ["load_vpr_bench", "load_vpr_tutorial", "load_with_positions",
 
 def _numpy_reconstructors():
     try:  # NumPy 2
-        from numpy._core.multiarray import _reconstruct, scalar
+        from numpy._core.multiarray import _reconstruct, scalar  # numpy 2's location
     except ImportError:  # pragma: no cover - NumPy 1.x
-        from numpy.core.multiarray import _reconstruct, scalar
+        from numpy.core.multiarray import _reconstruct, scalar  # numpy 1's location
     return _reconstruct, scalar
 
 
@@ -104,7 +104,7 @@ class _ArrayUnpickler(pickle.Unpickler):
 
 def _read_npy(path):
     """The array of a ``.npy`` file; object arrays through the restricted unpickler."""
-    from numpy.lib import format as npy_format
+    from numpy.lib import format as npy_format  # light: only when a .npy is read
 
     path = Path(path)
     if not path.is_file():
@@ -311,9 +311,9 @@ def _check_npz_members(path, shape):
     """Every ``.npy`` member's header against its uncompressed size (and, given ``shape``
     ``(n_query, n_database)``, GThard's and GTsoft's against the folders), before numpy
     allocates or decompresses what a header promises."""
-    import zipfile
+    import zipfile  # stdlib, only for GT.npz
 
-    from numpy.lib import format as npy_format
+    from numpy.lib import format as npy_format  # light: only when a .npy is read
 
     try:
         archive = zipfile.ZipFile(path)

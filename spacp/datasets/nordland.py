@@ -467,7 +467,7 @@ def _extract_locked(reader, out_dir, identity, start_s, end_s, fps, out_size, pa
                     verbose):
     """extract_frames under the folder's lock: the frames, and how many files of another
     extraction (proven spacp's by the manifest) were replaced or removed."""
-    import sys
+    import sys  # stdlib, only for the progress stream
 
     record = OutputRecord(out_dir, FRAMES_MANIFEST, identity, "frame")
     times = []

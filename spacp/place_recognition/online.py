@@ -588,7 +588,7 @@ enhance, n_jobs
         (``spacp.metrics.aligned_evaluation``, the scorer) measure the
         online answer, ``trajectory`` and score included (``decision_function`` stays
         the batch's similarity of centred trajectories)."""
-        import copy
+        import copy  # stdlib, only for predict's copy
 
         query_features = self._check_query_features(query_features)
         if len(query_features) == 0:
