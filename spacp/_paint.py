@@ -59,7 +59,7 @@ def unit_to_integer(image, scale, out, thresholds, dither):
     """``floor(clip(image, 0, 1) * scale + 0.5)`` into ``out`` (uint8 or uint16), in float32
     as numpy computes it, in one pass instead of four (``image`` float32 (H, W, C),
     C-contiguous); with ``dither``, ``+ thresholds[y % 8, x % 8]`` instead of ``+ 0.5``
-    (ordered dithering, capped at ``scale``)."""
+    (ordered dithering, clipped to [0, scale])."""
     h, w, c = image.shape
     s = np.float32(scale)
     half = np.float32(0.5)
@@ -69,4 +69,4 @@ def unit_to_integer(image, scale, out, thresholds, dither):
             for k in range(c):
                 v = image[y, x, k]
                 v = np.float32(0.0) if v < 0 else (np.float32(1.0) if v > 1 else v)
-                out[y, x, k] = min(np.floor(v * s + t), s)
+                out[y, x, k] = min(max(np.floor(v * s + t), np.float32(0.0)), s)

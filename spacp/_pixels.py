@@ -33,11 +33,14 @@ def _bayer(n):
     return b
 
 
-# ordered dithering's thresholds: floor(v + t) with t = (index + 1/2) / 64 of an 8 x 8 Bayer
-# matrix tiled from the top left (pixel (y, x) takes t[y % 8, x % 8]); a region whose value
-# lies between two integer levels keeps its mean to 1/64 of a level instead of rounding to
-# one flat level (docs/experiments.md: flat blocks and SeqSLAM's patch normalisation)
-BAYER_THRESHOLDS = ((_bayer(8) + 0.5) / 64).astype(np.float32)
+# ordered dithering's thresholds: floor(v + t) with t = 2 (index + 1/2) / 64 - 1/2 of an 8 x 8
+# Bayer matrix tiled from the top left (pixel (y, x) takes t[y % 8, x % 8]), so t spans two
+# levels, (-1/2, 3/2), as TPDF dither in audio spans two least significant bits: a block
+# keeps its mean (to 1/32 of a level) and takes at least two levels whatever its values,
+# even where the float prediction is one exact level (a mix of patches that are all one
+# level, the black of a tunnel); one level's span left those flat (docs/experiments.md:
+# flat blocks and SeqSLAM's patch normalisation)
+BAYER_THRESHOLDS = (2 * (_bayer(8) + 0.5) / 64 - 0.5).astype(np.float32)
 
 
 def dither_thresholds(height, width):
@@ -63,9 +66,9 @@ def from_float(image, like, dither=False):
     """A float image in [0, 1] in the dtype (and channel count) of the checked ``like``.
 
     Integer dtypes take ``floor(v * max + 1/2)`` or, with ``dither``, ordered dithering
-    ``floor(v * max + t)`` with the thresholds ``t`` of :data:`BAYER_THRESHOLDS` (the same
-    mean, no flat blocks where the float image varies by less than a level). Float
-    dtypes are never dithered."""
+    ``clip(floor(v * max + t), 0, max)`` with the thresholds ``t`` of
+    :data:`BAYER_THRESHOLDS`, two levels wide (the same mean, and no 8 x 8 block of one
+    level). Float dtypes are never dithered."""
     if (like.dtype in _INTEGER_MAX and image.dtype == np.float32 and image.ndim == 3
             and like.shape == image.shape and image.flags.c_contiguous):
         # light: numba's kernel is loaded for a prediction's usual way out (one pass) only
@@ -85,8 +88,8 @@ def from_float(image, like, dither=False):
             return np.floor(image * scale + 0.5).astype(like.dtype)
         t = dither_thresholds(*image.shape[:2])
         t = t[:, :, None] if image.ndim == 3 else t
-        return np.minimum(np.floor(image.astype(np.float32) * np.float32(scale) + t),
-                          scale).astype(like.dtype)
+        return np.clip(np.floor(image.astype(np.float32) * np.float32(scale) + t),
+                       0, scale).astype(like.dtype)
     return image.astype(like.dtype)
 
 

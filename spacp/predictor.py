@@ -111,15 +111,16 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         Seeds both vocabularies (each its own stream); None leaves the vocabulary's own.
     dither : bool, default=True
         How a prediction (and a word image) becomes the caller's integer dtype: ordered
-        dithering (an 8 x 8 Bayer matrix of thresholds tiled from the top left,
-        deterministic) when True, rounding when False. A prediction is a mix of word
+        dithering (an 8 x 8 Bayer matrix of thresholds two levels wide, tiled from the
+        top left, deterministic) when True, rounding when False. A prediction is a mix of word
         patches, smoother than a real frame: where it varies by less than a grey level,
         rounding makes whole blocks one flat level, which contrast-normalising matchers
         (SeqSLAM's patch normalisation maps a constant 8 x 8 block to 0, every other block
         to about 127) turn into the largest difference a frame can have; which blocks
         come out flat depended on the vocabularies' seed (docs/experiments.md, "The seed
-        lottery"). Dithering keeps the float prediction's mean to 1/64 of a level and
-        makes no such blocks. Float outputs are never dithered.
+        lottery"). Dithering keeps the float prediction's mean to 1/32 of a level and
+        gives every 8 x 8 block at least two levels, even where the prediction is
+        exactly one level. Float outputs are never dithered.
 
     Attributes
     ----------

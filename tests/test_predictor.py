@@ -322,7 +322,7 @@ def test_stages_of_another_kind_are_asked_through_their_own_transform(small_rout
 
     painted = np.clip(paint(seg, mixed, words), 0, 1).astype(np.float32)
     t = dither_thresholds(*painted.shape[:2])[:, :, None]
-    expected = np.minimum(np.floor(painted * np.float32(255) + t), 255).astype(np.uint8)
+    expected = np.clip(np.floor(painted * np.float32(255) + t), 0, 255).astype(np.uint8)
     np.testing.assert_array_equal(pred, expected)
 
     class Broken(_GridSegmenter):

@@ -77,13 +77,15 @@ def _bayer_slow(n):
 
 
 def test_dithered_conversion_equals_a_pixel_by_pixel_reference():
-    """floor(v * max + (B[y % 8, x % 8] + 1/2) / 64) per pixel and channel, B the 8 x 8
-    Bayer matrix (each of 0..63 once), on the one-pass path and numpy's alike."""
+    """clip(floor(v * max + 2 (B[y % 8, x % 8] + 1/2) / 64 - 1/2), 0, max) per pixel and
+    channel, B the 8 x 8 Bayer matrix (each of 0..63 once), on the one-pass path and
+    numpy's alike."""
     from spacp._pixels import BAYER_THRESHOLDS, from_float
 
     B = _bayer_slow(8)
     assert sorted(B.ravel()) == list(range(64))
-    np.testing.assert_array_equal(BAYER_THRESHOLDS, ((B + 0.5) / 64).astype(np.float32))
+    np.testing.assert_array_equal(BAYER_THRESHOLDS,
+                                  (2 * (B + 0.5) / 64 - 0.5).astype(np.float32))
     rng = np.random.default_rng(3)
     image = (rng.random((19, 29, 3), dtype=np.float32) * 1.2 - 0.1).astype(np.float32)
     for dtype, top in ((np.uint8, 255), (np.uint16, 65535)):
@@ -92,9 +94,9 @@ def test_dithered_conversion_equals_a_pixel_by_pixel_reference():
             for x in range(29):
                 for c in range(3):
                     v = min(max(float(image[y, x, c]), 0.0), 1.0)
-                    t = (B[y % 8, x % 8] + 0.5) / 64
-                    expected[y, x, c] = min(int(np.floor(np.float32(v) * np.float32(top)
-                                                         + np.float32(t))), top)
+                    t = 2 * (B[y % 8, x % 8] + 0.5) / 64 - 0.5
+                    expected[y, x, c] = min(max(int(np.floor(np.float32(v) * np.float32(top)
+                                                             + np.float32(t))), 0), top)
         like = np.zeros(image.shape, dtype)
         np.testing.assert_array_equal(from_float(image, like, dither=True), expected)
         # a Fortran-ordered copy takes numpy's path: the same values
@@ -110,20 +112,23 @@ def test_dithered_conversion_equals_a_pixel_by_pixel_reference():
 def test_dithering_keeps_a_blocks_mean_and_leaves_no_flat_block_where_values_vary():
     """A smooth region a fraction of a level above an integer: rounding makes it one flat
     level (which OpenSeqSLAM's patch normalisation maps to 0 while a real frame's block maps
-    to about 127); dithering keeps its mean to 1/64 of a level (1/32 here, the values varying
-    inside a block) and varies."""
+    to about 127); dithering keeps its mean to 1/32 of a level and takes at least two levels
+    in every block, also where the region is exactly one level (black and white included)."""
     from spacp._pixels import from_float
     from spacp.place_recognition._preprocess import patch_normalise
 
     like = np.zeros((32, 64, 3), np.uint8)
-    for level in (8.2, 100.1, 200.05, 31.25, 3.6):
+    for level in (8.2, 100.1, 200.05, 31.25, 3.6, 12.0, 0.0, 255.0):
         image = np.full((32, 64, 3), level / 255, np.float32)
-        image += np.linspace(0, 0.2 / 255, 64, dtype=np.float32)[None, :, None]  # < 1 level
+        if level % 1:  # else exactly one level, as a mix of patches that are all one level
+            image += np.linspace(0, 0.2 / 255, 64, dtype=np.float32)[None, :, None]  # < 1 level
+        image = np.clip(image, 0, 1)
         rounded = from_float(image, like)[..., 0]
         dithered = from_float(image, like, dither=True)[..., 0]
         assert (patch_normalise(rounded) == 0).all()  # every block flat: normalised to 0
         assert 120 < patch_normalise(dithered).mean() < 134
         blocks = dithered.reshape(4, 8, 8, 8).swapaxes(1, 2).reshape(32, 64).astype(float)
         assert (blocks.std(axis=1) > 0).all()
-        want = image[..., 0].reshape(4, 8, 8, 8).swapaxes(1, 2).reshape(32, 64) * 255
-        np.testing.assert_allclose(blocks.mean(axis=1), want.mean(axis=1), atol=1 / 32)
+        if 0 < level < 255:  # (at black and white the clipping moves the mean by 1/4)
+            want = image[..., 0].reshape(4, 8, 8, 8).swapaxes(1, 2).reshape(32, 64) * 255
+            np.testing.assert_allclose(blocks.mean(axis=1), want.mean(axis=1), atol=1 / 32)
