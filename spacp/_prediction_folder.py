@@ -45,6 +45,19 @@ def _targets(images, in_dir, out_dir):
     return [out_dir / (Path(name).stem + ".png") for name in images.names]
 
 
+def check_only_predictions(folder, names, label):
+    """Refuse a ``folder`` holding images (not hidden files) other than ``names``: a
+    predictions folder is read back as a sequence, so any other image would be matched.
+    ``label`` names the folder in the message."""
+    others = sorted(p.name for p in Path(folder).iterdir()
+                    if p.is_file() and not p.name.startswith(".")
+                    and p.suffix.lower() in IMAGE_SUFFIXES and p.name not in names)
+    if others:
+        raise ValueError(f"{label} holds images that are not predictions of the inputs "
+                         f"({others[0]}{', ...' if len(others) > 1 else ''}); the predictions "
+                         "are read back as a folder: give an empty or new folder")
+
+
 def predict_folder(model, model_path, in_dir, out_dir, mass=None, n_jobs=None, quiet=False,
                    batch=16, on_error="raise", overwrite=False, only_outputs=False):
     """Predict every image of ``in_dir`` into ``out_dir`` (same stems, PNG).
@@ -96,15 +109,8 @@ def _predict_locked(model, images, targets, entries, provenance, out_dir, quiet,
                     overwrite, only_outputs):
     record = OutputRecord(out_dir, MANIFEST, provenance, "prediction")
     if only_outputs:
-        names = {t.name for t in targets}
-        others = sorted(p.name for p in out_dir.iterdir()
-                        if p.is_file() and not p.name.startswith(".")
-                        and p.suffix.lower() in IMAGE_SUFFIXES and p.name not in names)
-        if others:
-            raise ValueError(f"the predictions folder {out_dir} holds images that are not "
-                             f"predictions of these inputs ({others[0]}"
-                             f"{', ...' if len(others) > 1 else ''}); the predictions are "
-                             "read back as a folder: give an empty or new folder")
+        check_only_predictions(out_dir, {t.name for t in targets},
+                               f"the predictions folder {out_dir}")
     todo, foreign = [], []
     for i, target in enumerate(targets):
         state = record.status(target, entries[i])

@@ -537,7 +537,8 @@ def _predictions_dir(args):
 def _check_predictions_folder(args, source):
     """Before any work: the predictions folder is not an input, not a file, and holds no
     images but the predictions of ``source`` (it is read back as a sequence)."""
-    from ._io import IMAGE_SUFFIXES, check_folder_path
+    from ._io import check_folder_path
+    from ._prediction_folder import check_only_predictions
 
     predicted_dir = _predictions_dir(args)
     check_folder_path(predicted_dir, "--predictions")
@@ -546,15 +547,8 @@ def _check_predictions_folder(args, source):
             raise ValueError(f"--predictions {predicted_dir} is the {name} folder")
     if not predicted_dir.is_dir():
         return
-    names = {Path(n).stem + ".png" for n in source.names}
-    others = sorted(p.name for p in predicted_dir.iterdir()
-                    if p.is_file() and not p.name.startswith(".")
-                    and p.suffix.lower() in IMAGE_SUFFIXES and p.name not in names)
-    if others:
-        raise ValueError(f"--predictions {predicted_dir} holds images that are not predictions "
-                         f"of the inputs ({others[0]}{', ...' if len(others) > 1 else ''}); "
-                         "the predictions are read back as a folder: give an empty or new "
-                         "folder")
+    check_only_predictions(predicted_dir, {Path(n).stem + ".png" for n in source.names},
+                           f"--predictions {predicted_dir}")
 
 
 def _evaluate_prediction(args, matcher, database, queries, way, direct, keep, gt=None,
