@@ -68,7 +68,8 @@ def from_float(image, like, dither=False):
     Integer dtypes take ``floor(v * max + 1/2)`` or, with ``dither``, ordered dithering
     ``clip(floor(v * max + t), 0, max)`` with the thresholds ``t`` of
     :data:`BAYER_THRESHOLDS`, two levels wide (the same mean, and no 8 x 8 block of one
-    level). Float dtypes are never dithered."""
+    level; within half a level of 0 and max the clipping moves the mean, by 1/4 of a level
+    at exactly 0 or max). Float dtypes are never dithered."""
     if (like.dtype in _INTEGER_MAX and image.dtype == np.float32 and image.ndim == 3
             and like.shape == image.shape and image.flags.c_contiguous):
         # light: numba's kernel is loaded for a prediction's usual way out (one pass) only

@@ -275,6 +275,7 @@ def _cmd_fit(args):
         acp.set_params(vocabulary__n_words=args.n_words)
     if args.mass is not None:
         acp.set_params(dictionary__mass=args.mass)
+    acp.set_params(dither=args.dither)
     acp.fit(X, y)
     acp.set_params(memory=None, verbose=0)  # the model file does not point at the cache
     height, width = X.image_shape[:2]
@@ -353,6 +354,19 @@ def _plain(value):
     return repr(value)
 
 
+def _print_params_before(node, pad):
+    """Parameters added after the file was written, with the value it loads (and so
+    predicts) with: a model file of spacp 0.1 has no ``dither`` and predicts rounded."""
+    from ._model_format import registered_class
+
+    cls = registered_class(node.get("class"))
+    before = {k: v for k, v in getattr(cls, "_spacp_params_before", {}).items()
+              if k not in node.get("params", {})}
+    if before:
+        print(f"{pad}  not in the file (it predates them), loaded as: "
+              + ", ".join(f"{k}={v!r}" for k, v in before.items()))
+
+
 def _print_node(node, arrays, name, depth):
     import numpy as np
 
@@ -363,6 +377,7 @@ def _print_node(node, arrays, name, depth):
               if not (isinstance(v, dict) and "estimator" in v)}
     if simple:
         print(f"{pad}  params: " + ", ".join(f"{k}={_plain(v)}" for k, v in simple.items()))
+    _print_params_before(node, pad)
     for key, value in node.get("params", {}).items():
         if isinstance(value, dict) and "estimator" in value:
             _print_node(value["estimator"], arrays, key, depth + 1)
@@ -802,6 +817,10 @@ def _add_fit(sub):
                    "run's (default: OUTPUT.cache); after success spacp removes what it put "
                    "there, and the folder if it created it")
     p.add_argument("--keep-cache", action="store_true")
+    p.add_argument("--no-dither", dest="dither", action="store_false",
+                   help="the model rounds its predictions to the images' integer dtype "
+                   "(spacp 0.1's predictions) instead of dithering them (the default: "
+                   "AppearanceChangePredictor(dither=True)); recorded in the model file")
     _run_options(p, on_error=True)
     p.set_defaults(func=_cmd_fit)
 

@@ -15,6 +15,7 @@ import mmap
 from pathlib import Path
 
 import numpy as np
+from sklearn.utils._param_validation import InvalidParameterError, validate_parameter_constraints
 
 from . import _model_format as fmt
 from ._io import atomic_path
@@ -67,6 +68,19 @@ def _refuse_class(obj, where):
         "load such files only from sources you trust)")
 
 
+def _check_params(est, params, where, name):
+    """Refuse to write parameters that ``load`` would refuse (its ``_validate_params``):
+    one set after ``fit`` (``set_params(dither="no")``) would otherwise make a file that
+    cannot be read back. Estimator-valued parameters are checked as nodes of their own."""
+    constraints = getattr(est, "_parameter_constraints", None)
+    if not constraints:
+        return
+    try:
+        validate_parameter_constraints(constraints, params, type(est).__name__)
+    except InvalidParameterError as exc:
+        raise ValueError(f"{where} ({name}): {exc} Nothing was written.") from None
+
+
 class _Writer:
     def __init__(self):
         self.arrays = {}  # member name -> array
@@ -94,6 +108,7 @@ class _Writer:
         params = est.get_params(deep=False)
         if "memory" in params:  # a file never names a folder to write a cache into
             params["memory"] = None
+        _check_params(est, params, where, name)
         params = {k: fmt.encode_value(v, f"{where}.{k}", encode_estimator=self.estimator)
                   for k, v in params.items()}
         state = {}

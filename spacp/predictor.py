@@ -6,7 +6,7 @@ import numpy as np
 from joblib import effective_n_jobs
 from sklearn.base import BaseEstimator, TransformerMixin, _fit_context, clone
 from sklearn.utils import check_random_state
-from sklearn.utils._param_validation import HasMethods
+from sklearn.utils._param_validation import HasMethods, validate_parameter_constraints
 from sklearn.utils.validation import check_is_fitted
 
 from ._image_features import _features
@@ -120,7 +120,11 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         come out flat depended on the vocabularies' seed (docs/experiments.md, "The seed
         lottery"). Dithering keeps the float prediction's mean to 1/32 of a level and
         gives every 8 x 8 block at least two levels, even where the prediction is
-        exactly one level. Float outputs are never dithered.
+        exactly one level; black and white too, so within half a level of them the
+        clipping moves the mean (an exact black region becomes 0 and 1, mean 1/4 of a
+        level, an exact white one the top level and the one below). Float outputs are
+        never dithered (a matcher that rounds them to uint8 makes the flat blocks again:
+        pass it integer predictions).
 
     Attributes
     ----------
@@ -315,6 +319,14 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         state.pop("_patch_cache", None)
         return state
 
+    def __setstate__(self, state):
+        # a pickle written before a parameter existed (spacp 0.2.0's pickles predate
+        # ``dither``): the value that gives its behaviour, as the model format does
+        state = dict(state)
+        for key, value in self._spacp_params_before.items():
+            state.setdefault(key, value)
+        super().__setstate__(state)
+
     # ----------------------------------------------------------------------------- fit
     @_fit_context(prefer_skip_nested_validation=False)
     def fit(self, X, y):
@@ -396,6 +408,10 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         """Every image painted from ``table[its words]``, in chunks of images: each chunk
         runs start to end in the workers (superpixels, descriptors, words, painting), so
         that only the predictions come back and are kept."""
+        # read here, not only in fit: set_params(dither=...) after fit is honoured, and
+        # checked ("no" would be truthy, None falsy: silently the other way)
+        validate_parameter_constraints({"dither": self._parameter_constraints["dither"]},
+                                       {"dither": self.dither}, type(self).__name__)
         images, single = check_images(X, "X")
         chunk = self._chunk()
         tree = quantiser(vocabulary)  # what the workers need of the vocabulary
