@@ -596,7 +596,9 @@ def _evaluate_prediction(args, matcher, database, queries, way, direct, keep, gt
                                  ground_truth=None if gt is None else gt.transpose())
     best = max(direct[0].max_f_score(), swapped[0].max_f_score())
     return dict(_metrics(c), translate=way, predictions=str(predicted_dir),
-                model_sha256=file_sha256(args.model), direct=_metrics(direct),
+                model_sha256=file_sha256(args.model),
+                dither=bool(args.loaded_model.dither),  # how the predictions became integers
+                direct=_metrics(direct),
                 direct_swapped=_metrics(swapped),
                 vs_best_direct=float(c[0].max_f_score() - best))
 

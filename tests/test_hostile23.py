@@ -212,3 +212,26 @@ def test_black_and_white_stay_in_range_and_take_the_documented_two_levels(dtype,
             # rounding keeps them exact
             rounded = from_float(image, np.zeros(shape + (3,), dtype))
             assert (rounded == (0 if value <= 0 else top)).all()
+
+
+def test_reports_say_whether_the_predictions_were_dithered(route_dir, tmp_path):
+    # failed before: neither an experiment's info (the demo report's parameters) nor
+    # evaluate's JSON said it, though rounded and dithered predictions score apart
+    import json
+
+    from spacp.datasets import load_aligned
+    from spacp.experiments import ExperimentRun, default_predictor
+
+    data = load_aligned({"spring": route_dir / "spring", "winter": route_dir / "winter"})
+    for value in (True, False):
+        acp = default_predictor(data.image_shape, 5).set_params(dither=value)
+        run = ExperimentRun(data, "spring", "winter", 5, 0, acp)
+        assert run.info()["predictor"]["dither"] is value
+    model = spacp.save(AppearanceChangePredictor(random_state=0, dither=False).set_params(
+        segmenter__n_segments=40, vocabulary__n_words=8).fit(
+        list(data["spring"]), list(data["winter"])), tmp_path / "m.spacp")
+    out = tmp_path / "result.json"
+    assert main(["evaluate", "--database", str(route_dir / "winter"), "--queries",
+                 str(route_dir / "spring"), "--model", str(model), "--matcher", "brief-gist",
+                 "--predictions", str(tmp_path / "pred"), "--out", str(out), "--quiet"]) == 0
+    assert json.loads(out.read_text())["dither"] is False

@@ -160,7 +160,8 @@ def predictor_info(predictor):
     """The predictor's own parameters worth reporting (not the estimators themselves)."""
     keep = ("segmenter__n_segments", "segmenter__compactness", "segmenter__backend",
             "vocabulary__n_words", "vocabulary__depth", "dictionary__mass",
-            "descriptor__include_y", "random_state")
+            "descriptor__include_y", "random_state",
+            "dither")  # rounded or dithered predictions score apart (docs/experiments.md)
     params = predictor.get_params()
     return {k: params[k] for k in keep if k in params}
 
