@@ -124,7 +124,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         clipping moves the mean (an exact black region becomes 0 and 1, mean 1/4 of a
         level, an exact white one the top level and the one below). Float outputs are
         never dithered (a matcher that rounds them to uint8 makes the flat blocks again:
-        pass it integer predictions).
+        pass it integer predictions). Read at prediction time, as ``dictionary.mass``:
+        ``set_params(dither=...)`` after ``fit`` is honoured (and checked there).
 
     Attributes
     ----------
@@ -159,6 +160,14 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     >>> predicted = acp.predict(route["summer"][:2])
     >>> len(predicted), predicted[0].shape, predicted[0].dtype
     (2, (48, 85, 3), dtype('uint8'))
+
+    Rounding instead of dithering (``dither`` is read at prediction time, no refit): the
+    two differ by at most one level a pixel.
+
+    >>> import numpy as np
+    >>> rounded = acp.set_params(dither=False).predict(route["summer"][0])
+    >>> int(np.abs(rounded.astype(int) - predicted[0]).max())
+    1
     """
 
     _parameter_constraints = {
