@@ -830,7 +830,9 @@ def _add_fit(sub):
 def _add_predict(sub):
     p = sub.add_parser("predict", help="predict a folder of images with a model",
                        description="Predict every image of IN_DIR under the model's target "
-                       "condition into OUT_DIR (PNG, same names). OUT_DIR records which "
+                       "condition into OUT_DIR (PNG, same names; dithered to the images' "
+                       "bits unless the model rounds: fitted with --no-dither or written by "
+                       "spacp 0.1, as `spacp info MODEL` shows). OUT_DIR records which "
                        "model made which prediction from which input: predictions of this "
                        "model from the same inputs are kept, so an interrupted run resumes; "
                        "outputs of anything else are refused (or replaced with --overwrite).")
