@@ -123,8 +123,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         exactly one level; black and white too, so within half a level of them the
         clipping moves the mean (an exact black region becomes 0 and 1, mean 1/4 of a
         level, an exact white one the top level and the one below). Float outputs are
-        never dithered (a matcher that rounds them to uint8 makes the flat blocks again:
-        pass it integer predictions). Read at prediction time, as ``dictionary.mass``:
+        never dithered, and uint16 ones are dithered at 16 bits: a matcher that brings
+        either to uint8 (SeqSLAM does) rounds the dither away and makes the flat blocks
+        again, so give it uint8 predictions (predict uint8 frames). Read at prediction time, as ``dictionary.mass``:
         ``set_params(dither=...)`` after ``fit`` is honoured (and checked there).
 
     Attributes
