@@ -235,3 +235,18 @@ def test_reports_say_whether_the_predictions_were_dithered(route_dir, tmp_path):
                  str(route_dir / "spring"), "--model", str(model), "--matcher", "brief-gist",
                  "--predictions", str(tmp_path / "pred"), "--out", str(out), "--quiet"]) == 0
     assert json.loads(out.read_text())["dither"] is False
+
+
+def test_converting_the_format_1_file_records_its_rounding_and_predicts_as_recorded(tmp_path):
+    """The committed spacp 0.1 file, rewritten today: the new file says dither=False
+    (so it keeps predicting what it did, whatever later defaults are), and predicts the
+    recorded outputs; the clone of a loaded old model (inverse, GridSearchCV's) keeps it."""
+    from spacp.persistence import convert, read_manifest
+
+    new = convert(COMMITTED, tmp_path / "new.spacp")
+    assert read_manifest(new)["model"]["params"]["dither"] is False
+    recorded = np.load(COMMITTED.with_name("model-format-1-io.npz"), allow_pickle=False)
+    model = spacp.load(new)
+    np.testing.assert_array_equal(np.stack(model.predict(list(recorded["inputs"]))),
+                                  recorded["predictions"])
+    assert model.inverse().dither is False
