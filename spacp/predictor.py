@@ -125,8 +125,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         level, an exact white one the top level and the one below). Float outputs are
         never dithered, and uint16 ones are dithered at 16 bits: a matcher that brings
         either to uint8 (SeqSLAM does) rounds the dither away and makes the flat blocks
-        again, so give it uint8 predictions (predict uint8 frames). Read at prediction time, as ``dictionary.mass``:
-        ``set_params(dither=...)`` after ``fit`` is honoured (and checked there).
+        again, so give it uint8 predictions (predict uint8 frames). Read at prediction
+        time, as ``dictionary.mass``: ``set_params(dither=...)`` after ``fit`` is
+        honoured (and checked there).
 
     Attributes
     ----------
