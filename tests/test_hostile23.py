@@ -250,3 +250,26 @@ def test_converting_the_format_1_file_records_its_rounding_and_predicts_as_recor
     np.testing.assert_array_equal(np.stack(model.predict(list(recorded["inputs"]))),
                                   recorded["predictions"])
     assert model.inverse().dither is False
+
+
+def test_a_sweep_over_dither_says_which_rows_are_dithered():
+    # failed before: the rows kept n_segments, n_words and mass only, so a grid over
+    # dither gave pairs of rows that differ in their scores and in nothing else
+    from spacp.experiments import default_predictor, parameter_sweep
+    from spacp.place_recognition import SeqSLAM
+
+    route = make_route(n_frames=24, image_size=(48, 85), conditions=("spring", "winter"),
+                       random_state=0)
+    acp = default_predictor(route.image_shape, 12).set_params(vocabulary__n_words=16,
+                                                              segmenter__n_segments=60)
+    table = parameter_sweep(route, train=12, predictor=acp, matcher=SeqSLAM(ds=4),
+                            param_grid={"dither": [True, False],
+                                        "dictionary__mass": ["wta", 1.0]})
+    assert table.columns[:4] == ("n_segments", "n_words", "mass", "dither")
+    settings = [(r["dither"], r["mass"], r["translate"]) for r in table.rows]
+    assert len(set(settings)) == len(settings) == 8
+    assert "| dither |" in table.to_markdown()
+    # no new column where the grid sets nothing else (the default sweep's columns)
+    plain = parameter_sweep(route, train=12, predictor=acp, matcher=SeqSLAM(ds=4),
+                            param_grid={"vocabulary__n_words": [16]})
+    assert plain.columns[:4] == ("n_segments", "n_words", "mass", "translate")

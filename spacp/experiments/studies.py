@@ -228,6 +228,15 @@ def _fit_and_score(predictor, fit_params, masses, X, y, queries, database, match
     return out, directs
 
 
+# the predictor's parameters a sweep's rows always show (and the mass, a column too)
+_SWEEP_COLUMNS = {"segmenter__n_segments", "vocabulary__n_words"}
+
+
+def _cell(value):
+    """A grid value as a table cell: plain values as they are, anything else by repr."""
+    return value if value is None or isinstance(value, (bool, int, float, str)) else repr(value)
+
+
 def parameter_sweep(dataset, *, param_grid=None, matcher=None, source=None, target="winter",
                     train=0.25, gap=0, predictor=None, translate="both", enhance="predicted",
                     tolerance=5, memory=None, n_jobs=None, verbose=0, random_state=0):
@@ -259,9 +268,11 @@ def parameter_sweep(dataset, *, param_grid=None, matcher=None, source=None, targ
     Returns
     -------
     ResultTable
-        Columns ``n_segments, n_words, mass, translate, n_words_ (words the vocabulary
-        made), fit_seconds, max_f, recall_at_100, average_precision, recall_at_1,
-        recall_at_5, vs_best_direct, vs_word_images, vs_blur``,
+        Columns ``n_segments, n_words, mass``, then every other parameter the grid
+        sets under its own name (``dither``, ``segmenter__compactness``, ...), then
+        ``translate, n_words_ (words the vocabulary made), fit_seconds, max_f,
+        recall_at_100, average_precision, recall_at_1, recall_at_5, vs_best_direct,
+        vs_word_images, vs_blur``,
         one row per setting and way (:func:`way_summary`); ``info["direct"]`` holds the
         direct baselines.
 
@@ -307,10 +318,13 @@ def parameter_sweep(dataset, *, param_grid=None, matcher=None, source=None, targ
                                    (run.source, run.target), runtime)
             setting = base.get_params()
             setting.update(fit_params)
+            # the grid's other parameters as columns of their own: rows of a grid over
+            # dither (or compactness, ...) were otherwise indistinguishable
+            others = {k: _cell(setting[k]) for k in sorted(grid_keys - _SWEEP_COLUMNS)}
             for metrics, c, mass in results:
                 rows.append({"n_segments": int(setting["segmenter__n_segments"]),
                              "n_words": int(setting["vocabulary__n_words"]), "mass": mass,
-                             **metrics})
+                             **others, **metrics})
                 curves.append(c)
             bar.update()
     run.seconds["sweep"] = time.perf_counter() - t0
