@@ -78,6 +78,14 @@ def registered_class(name):
     return cls if isinstance(cls, type) and cls.__name__ == name else None
 
 
+def params_before(cls, present):
+    """The parameters of ``cls`` added after a file (or pickle) was written that lacks
+    them, with the values that give its behaviour (``cls._spacp_params_before``): those of
+    them not in ``present``."""
+    return {k: v for k, v in getattr(cls, "_spacp_params_before", {}).items()
+            if k not in present}
+
+
 def registry_name(obj):
     """The registry name of ``obj``'s class if it is exactly a registered class, else None."""
     name = type(obj).__name__

@@ -357,11 +357,9 @@ def _plain(value):
 def _print_params_before(node, pad):
     """Parameters added after the file was written, with the value it loads (and so
     predicts) with: a model file of spacp 0.1 has no ``dither`` and predicts rounded."""
-    from ._model_format import registered_class
+    from ._model_format import params_before, registered_class
 
-    cls = registered_class(node.get("class"))
-    before = {k: v for k, v in getattr(cls, "_spacp_params_before", {}).items()
-              if k not in node.get("params", {})}
+    before = params_before(registered_class(node.get("class")), node.get("params", {}))
     if before:
         print(f"{pad}  not in the file (it predates them), loaded as: "
               + ", ".join(f"{k}={v!r}" for k, v in before.items()))

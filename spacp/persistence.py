@@ -419,8 +419,7 @@ class _Reader:
                   for k, v in node["params"].items()}
         # a parameter added after a file was written: the value that gives that file's
         # behaviour, not today's default (a file predicts as it did when it was written)
-        for key, value in getattr(cls, "_spacp_params_before", {}).items():
-            params.setdefault(key, value)
+        params.update(fmt.params_before(cls, params))
         try:
             est = cls(**params)
         except Exception as exc:  # an __init__ only stores; anything else is the file's

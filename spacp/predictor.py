@@ -10,7 +10,7 @@ from sklearn.utils._param_validation import HasMethods, validate_parameter_const
 from sklearn.utils.validation import check_is_fitted
 
 from ._image_features import _features
-from ._model_format import Nested, Transient
+from ._model_format import Nested, Transient, params_before
 from ._parallel import parallel_map
 from ._pixels import from_float, to_float_rgb
 from ._progress import Progress
@@ -333,10 +333,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     def __setstate__(self, state):
         # a pickle written before a parameter existed (spacp 0.2.0's pickles predate
         # ``dither``): the value that gives its behaviour, as the model format does
-        state = dict(state)
-        for key, value in self._spacp_params_before.items():
-            state.setdefault(key, value)
-        super().__setstate__(state)
+        super().__setstate__({**state, **params_before(type(self), state)})
 
     # ----------------------------------------------------------------------------- fit
     @_fit_context(prefer_skip_nested_validation=False)

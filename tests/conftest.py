@@ -49,3 +49,28 @@ def small_route():
     from spacp.datasets import make_route
 
     return make_route(n_frames=60, image_size=(60, 107), random_state=0)
+
+
+@pytest.fixture(scope="session")
+def cli_route(tmp_path_factory):
+    """A route folder written by ``spacp route`` (24 frames of 85x48, spring and winter),
+    shared by the command-line tests (read-only: write outputs elsewhere)."""
+    from spacp.cli import main
+
+    root = tmp_path_factory.mktemp("cli_route")
+    assert main(["route", "--out", str(root), "--n-frames", "24", "--size", "85x48",
+                 "--conditions", "spring", "winter", "--quiet"]) == 0
+    return root
+
+
+@pytest.fixture(scope="session")
+def cli_model(cli_route, tmp_path_factory):
+    """A model file ``spacp fit`` wrote from :func:`cli_route` (spring -> winter, 60
+    superpixels, 16 words), in a folder of its own (read-only)."""
+    from spacp.cli import main
+
+    path = tmp_path_factory.mktemp("cli_model") / "m.spacp"
+    assert main(["fit", "--source", str(cli_route / "spring"), "--target",
+                 str(cli_route / "winter"), "-o", str(path), "--n-superpixels", "60",
+                 "--n-words", "16", "--quiet"]) == 0
+    return path

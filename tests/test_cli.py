@@ -47,20 +47,13 @@ def test_bad_input_gives_a_clear_message(tmp_path, capsys):
 
 
 @pytest.fixture(scope="module")
-def route_dir(tmp_path_factory):
-    root = tmp_path_factory.mktemp("route")
-    assert main(["route", "--out", str(root), "--n-frames", "24", "--size", "85x48",
-                 "--conditions", "spring", "winter", "--quiet"]) == 0
-    return root
+def route_dir(cli_route):
+    return cli_route
 
 
 @pytest.fixture(scope="module")
-def model(route_dir, tmp_path_factory):
-    path = tmp_path_factory.mktemp("model") / "m.spacp"
-    assert main(["fit", "--source", str(route_dir / "spring"), "--target",
-                 str(route_dir / "winter"), "-o", str(path), "--n-superpixels", "60",
-                 "--n-words", "16", "--quiet"]) == 0
-    return path
+def model(cli_model):
+    return cli_model
 
 
 def test_fit_writes_a_loadable_model_and_removes_its_cache(model):

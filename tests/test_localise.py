@@ -117,22 +117,11 @@ def test_a_saved_seqslam_is_a_map_too(place, tmp_path, capsys):
     assert "45 decided (39 matched" in capsys.readouterr().out
 
 
-@pytest.fixture(scope="module")
-def model(tmp_path_factory):
-    root = tmp_path_factory.mktemp("route")
-    assert main(["route", "--out", str(root), "--n-frames", "24", "--size", "85x48",
-                 "--conditions", "spring", "winter", "--quiet"]) == 0
-    path = root / "m.spacp"
-    assert main(["fit", "--source", str(root / "spring"), "--target", str(root / "winter"),
-                 "-o", str(path), "--n-superpixels", "60", "--n-words", "16", "--quiet"]) == 0
-    return root, path
-
-
-def test_map_translated_once_by_a_model(model, capsys):
+def test_map_translated_once_by_a_model(cli_route, cli_model, tmp_path, capsys):
     from spacp.datasets import load_sequence
 
-    root, path = model
-    out = root / "winter.map"
+    root, path = cli_route, cli_model
+    out = tmp_path / "winter.map"
     capsys.readouterr()
     assert main(["map", str(root / "spring"), "--model", str(path), "-o", str(out),
                  "--ds", "4", "--quiet"]) == 0
@@ -149,8 +138,8 @@ def test_map_translated_once_by_a_model(model, capsys):
     assert "24 frames against 24 map frames" in capsys.readouterr().out
 
 
-def test_bad_input_names_what_is_wrong(place, map_file, model, tmp_path, capsys):
-    _, model_path = model
+def test_bad_input_names_what_is_wrong(place, map_file, cli_model, tmp_path, capsys):
+    model_path = cli_model
     capsys.readouterr()
     assert main(["localise", str(model_path), str(place["stream_dir"])]) == 2
     err = capsys.readouterr().err
