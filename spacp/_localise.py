@@ -206,14 +206,14 @@ def _check_map_output(out):
 
 
 def cmd_map(args):
-    from ._io import check_file_path
+    from ._io import check_writable
     from .datasets import load_sequence
     from .persistence import save
     from .place_recognition import OnlineSeqSLAM
 
     out = Path(args.output)
     try:
-        check_file_path(out)
+        check_writable(out)
     except ValueError as exc:
         raise ValueError(f"-o: {exc}") from None
     _check_map_output(out)
