@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -240,3 +241,14 @@ def test_map_of_a_short_route_names_the_option(place, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--ds 1000" in err and "no query can ever have a match" in err
     assert not (tmp_path / "long.map").exists()
+
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs /proc (Linux)")
+def test_map_checks_its_output_before_translating(cli_route, cli_model, tmp_path, capsys):
+    predictions = tmp_path / "predicted"
+    capsys.readouterr()
+    assert main(["map", str(cli_route / "spring"), "--model", str(cli_model), "-o",
+                 "/proc/winter.map", "--predictions", str(predictions), "--quiet"]) == 2
+    assert "does not take new files" in capsys.readouterr().err  # even for root
+    assert not predictions.exists()  # refused before anything was predicted
