@@ -1,6 +1,7 @@
 """The ``spacp`` command line: a thin layer over the library's functions."""
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -954,6 +955,17 @@ def _add_extract_frames(sub):
     p.set_defaults(func=_cmd_extract)
 
 
+def _silence_stdout():
+    """Point stdout at the null device, so that the interpreter's last flush of what is
+    still buffered for a closed pipe does not print a traceback."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # no real file behind stdout (a test's)
+        pass
+
+
 def main(argv=None):
     """Run the ``spacp`` command line; returns the exit code."""
     parser = build_parser()
@@ -962,7 +974,12 @@ def main(argv=None):
         parser.print_help()
         return 0
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()  # a closed pipe (spacp info model | head) raises here, not at exit
+        return code
+    except BrokenPipeError:  # the reader has gone: stop quietly, as a SIGPIPE'd tool does
+        _silence_stdout()
+        return 141
     except (ValueError, FileNotFoundError, TypeError, KeyError) as exc:
         message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"spacp {args.command}: error: {message}", file=sys.stderr)

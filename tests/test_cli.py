@@ -202,3 +202,18 @@ def test_every_size_is_width_x_height_and_the_other_order_is_refused(command, ca
         parser.parse_args(command + ["--size", "120x214"])
     err = capsys.readouterr().err
     assert "reads as 120 wide and 214 tall" in err and "did you mean 214x120" in err
+
+
+def test_info_into_a_closed_pipe_stops_quietly(tmp_path):
+    """`spacp info model | head -1`: the reader closes the pipe before spacp writes; spacp
+    stops with SIGPIPE's status and no error (it said "Broken pipe; check the path, its
+    permissions and the free space" and exited 2)."""
+    from pathlib import Path
+
+    model = Path(__file__).parent / "data" / "model-format-1.spacp"
+    proc = subprocess.Popen([sys.executable, "-m", "spacp", "info", str(model)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # before the interpreter has even started: every write hits EPIPE
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141
+    assert err == ""
