@@ -15,11 +15,15 @@ the predictions' SeqSLAM thumbnails: blocks that OpenSeqSLAM's patch normalisati
 
     python benchmarks/bench_seed_lottery.py [--data DIR] [--folds 0 1 2 3 4 5]
         [--seeds 0 1 2 3 4] [--out lottery.jsonl] [--n-jobs 2] [--figure FOLD SEED SEED PATH]
+        [--segments N] [--words N] [--mass M] [--vocabularies K]
 
-Every finished (fold, seed) is appended to ``--out`` (JSON lines), so an interrupted run
-resumes; the table printed at the end gives, per fold, every seed's max F and the spread
-over seeds (max - min) with and without dithering. A fit of 1,486 pairs takes about a
-minute on two idle cores.
+``--segments``, ``--words`` and ``--mass`` replace the default predictor's superpixels,
+words and translation mass (a grid setting), ``--vocabularies`` its ``n_vocabularies``
+(members whose predictions are averaged). Every finished (fold, seed, setting) is appended
+to ``--out`` (JSON lines), so an interrupted run resumes; the table printed at the end
+gives, per fold and setting, every seed's max F and the spread over seeds (max - min) with
+and without dithering. A fit of 1,486 pairs takes about a minute on two idle cores (one
+member).
 """
 
 import argparse
@@ -60,7 +64,19 @@ def flat_blocks(images, patch=8):
     return float((b.max(axis=(2, 4)) == b.min(axis=(2, 4))).mean())
 
 
-def run_one(data, fold, seed, n_jobs):
+def _setting(a):
+    """The setting's overrides of the default predictor (None: the default's)."""
+    return {"segments": a.segments, "words": a.words, "mass": a.mass,
+            "vocabularies": a.vocabularies}
+
+
+def _key(r):
+    s = r.get("setting", {})
+    return (r["fold"], r["seed"], s.get("segments"), s.get("words"), s.get("mass"),
+            s.get("vocabularies"))
+
+
+def run_one(data, fold, seed, n_jobs, setting=None, rounded=True):
     from spacp.datasets import AlignedDataset, load_aligned, still_frames
     from spacp.experiments import compare_ways, default_predictor, seqslam_matchers
 
@@ -73,10 +89,19 @@ def run_one(data, fold, seed, n_jobs):
     moving = np.flatnonzero(~still)
     t = time.perf_counter()
     acp = default_predictor(S[0].shape, len(train), random_state=seed, n_jobs=n_jobs)
+    setting = setting or {}
+    for name, param in (("segments", "segmenter__n_segments"), ("words", "vocabulary__n_words"),
+                        ("mass", "dictionary__mass"), ("vocabularies", "n_vocabularies")):
+        if setting.get(name) is not None:
+            acp.set_params(**{param: setting[name]})
     acp.fit([S[i] for i in train], [W[i] for i in train])
+    params = acp.get_params()
     record = {"fold": fold, "seed": seed, "n_train": len(train), "n_test": len(test),
-              "n_moving": len(moving), "fit_seconds": round(time.perf_counter() - t, 1)}
-    for dither in (False, True):
+              "n_moving": len(moving), "fit_seconds": round(time.perf_counter() - t, 1),
+              "setting": setting, "n_segments": params["segmenter__n_segments"],
+              "n_words": params["vocabulary__n_words"], "mass": params["dictionary__mass"],
+              "n_vocabularies": params["n_vocabularies"]}
+    for dither in ((False, True) if rounded else (True,)):
         acp.set_params(dither=dither)
         predicted, words = acp.predict(queries), acp.word_images(queries)
         out = {"flat_blocks": round(flat_blocks(predicted), 5)}
@@ -98,17 +123,23 @@ def run_one(data, fold, seed, n_jobs):
 
 
 def table(records):
-    lines = ["| fold | frames | better direct | way | rounded: per seed | spread | dithered: per seed "
-             "| spread | flat blocks rounded / dithered |", "|---|---|---|---|---|---|---|---|---|"]
-    for fold in sorted({r["fold"] for r in records}):
-        rs = sorted((r for r in records if r["fold"] == fold), key=lambda r: r["seed"])
+    lines = ["| fold | superpixels x words, mass, members | frames | better direct | way "
+             "| rounded: per seed | spread | dithered: per seed | spread "
+             "| flat blocks rounded / dithered |", "|---|---|---|---|---|---|---|---|---|---|"]
+    groups = {}
+    for r in records:
+        what = (f"{r.get('n_segments', '?')} x {r.get('n_words', '?')}, {r.get('mass', '?')}, "
+                f"{r.get('n_vocabularies', 1)}")
+        groups.setdefault((r["fold"], what), []).append(r)
+    for (fold, what), rs in sorted(groups.items()):
+        rs = sorted(rs, key=lambda r: r["seed"])
         for frames in ("all", "moving"):
-            for way in ("database", "queries"):
-                a = [r["rounded"][frames][way] for r in rs]
+            for way in ("database", "queries", "word_images"):
+                a = [r["rounded"][frames][way] for r in rs if "rounded" in r] or [np.nan]
                 b = [r["dither"][frames][way] for r in rs]
-                flat = (f"{np.mean([r['rounded']['flat_blocks'] for r in rs]):.4f} / "
-                        f"{np.mean([r['dither']['flat_blocks'] for r in rs]):.4f}")
-                lines.append(f"| {fold} | {frames} | {rs[0]['rounded'][frames]['direct']:.3f} | {way} "
+                flat = (f"{np.mean([r['rounded']['flat_blocks'] for r in rs if 'rounded' in r]):.4f}"
+                        f" / {np.mean([r['dither']['flat_blocks'] for r in rs]):.4f}")
+                lines.append(f"| {fold} | {what} | {frames} | {rs[0]['dither'][frames]['direct']:.3f} | {way} "
                              f"| {' '.join(f'{v:.3f}' for v in a)} | {max(a) - min(a):.3f} "
                              f"| {' '.join(f'{v:.3f}' for v in b)} | {max(b) - min(b):.3f} | {flat} |")
     return "\n".join(lines)
@@ -160,6 +191,12 @@ def main(argv=None):
     p.add_argument("--out", type=Path, default=Path("lottery.jsonl"))
     p.add_argument("--n-jobs", type=int, default=2)
     p.add_argument("--figure", nargs=4, metavar=("FOLD", "SEED", "SEED", "PATH"))
+    p.add_argument("--segments", type=int, default=None)
+    p.add_argument("--words", type=int, default=None)
+    p.add_argument("--mass", type=float, default=None)
+    p.add_argument("--vocabularies", type=int, default=None)
+    p.add_argument("--no-rounded", dest="rounded", action="store_false",
+                   help="measure the dithered predictions only")
     a = p.parse_args(argv)
     data = a.data or _default_data()
     if not Path(data).is_dir():
@@ -172,19 +209,22 @@ def main(argv=None):
     if a.out.exists():
         for line in a.out.read_text().splitlines():
             r = json.loads(line)
-            done[(r["fold"], r["seed"])] = r
+            done[_key(r)] = r
+    setting = _setting(a)
     for fold in a.folds:
         for seed in a.seeds:
-            if (fold, seed) in done:
+            key = _key({"fold": fold, "seed": seed, "setting": setting})
+            if key in done:
                 continue
-            r = run_one(data, fold, seed, a.n_jobs)
-            done[(fold, seed)] = r
+            r = run_one(data, fold, seed, a.n_jobs, setting, a.rounded)
+            done[key] = r
             with open(a.out, "a") as fh:
                 fh.write(json.dumps(r) + "\n")
                 fh.flush()
                 os.fsync(fh.fileno())
             print(json.dumps(r), flush=True)
-    print(table([r for k, r in done.items() if k[0] in a.folds and k[1] in a.seeds]))
+    print(table([r for k, r in done.items() if k[0] in a.folds and k[1] in a.seeds
+                 and k[2:] == _key({"fold": 0, "seed": 0, "setting": setting})[2:]]))
 
 
 if __name__ == "__main__":

@@ -53,7 +53,9 @@ REGISTRY = {
 DTYPES = {"|b1": np.bool_, "|i1": np.int8, "<i2": np.int16, "<i4": np.int32, "<i8": np.int64,
           "|u1": np.uint8, "<u2": np.uint16, "<u4": np.uint32, "<u8": np.uint64,
           "<f2": np.float16, "<f4": np.float32, "<f8": np.float64}
-_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
+# dotted identifiers, each optionally indexed (a member of a list of estimators: "[1]")
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[[0-9]{1,4}\])?"
+                   r"(\.[A-Za-z_][A-Za-z0-9_]*(\[[0-9]{1,4}\])?)*$")
 
 
 class ModelFileError(ValueError):
@@ -95,7 +97,7 @@ def registry_name(obj):
 # --------------------------------------------------------------------------- schemas
 class Field:
     """One attribute of an estimator's fitted state (see :class:`Scalar`, :class:`Array`,
-    :class:`Sparse`, :class:`Nested`, :class:`Value`)."""
+    :class:`Sparse`, :class:`Nested`, :class:`NestedList`, :class:`Value`)."""
 
     def __init__(self, optional=False):
         self.optional = optional  # None is allowed
@@ -137,6 +139,16 @@ class Nested(Field):
     def __init__(self, classes=None, optional=False):
         super().__init__(optional)
         self.classes = classes
+
+
+class NestedList(Field):
+    """A list of fitted spacp estimators, each of one of ``classes`` (registry names), at
+    most ``max_length`` of them. ``before`` (a factory, e.g. ``list``): the value of files
+    written before the field existed, which the loader fills in when a file lacks it."""
+
+    def __init__(self, classes=None, max_length=None, before=None):
+        super().__init__(False)
+        self.classes, self.max_length, self.before = classes, max_length, before
 
 
 class Value(Field):

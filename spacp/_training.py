@@ -75,26 +75,31 @@ def _describe_frame(segmenter, descriptor, memory, keep, images, index):
     return _describe(segmenter, descriptor, memory, keep, images[index])
 
 
-def _build_vocabulary(acp, vocabulary, images, name, keep, chunk):
-    """Pass 1 for one condition: its images described chunk by chunk into the vocabulary's
-    training sample, then the tree; returns the kept label maps and descriptors (or None)."""
-    kept, sample = [] if keep else None, None
+def _build_vocabulary(acp, vocabularies, images, name, keep, chunk):
+    """Pass 1 for one condition: its images described chunk by chunk into every
+    vocabulary's training sample (``vocabularies``: one a member, each its own seed; the
+    descriptors are computed once and shared), then their trees; returns the kept label
+    maps and descriptors (or None)."""
+    kept, samples = [] if keep else None, None
     with Progress(len(images), f"describe {name}", enabled=acp.verbose > 0) as bar:
         for c in range(0, len(images), chunk):
             part = acp._map_images(images[c:c + chunk], _describe, _describe_frame, (keep,),
                                    None)
             for i, (labels, D) in enumerate(part, start=c):
-                if sample is None:  # the first image's descriptors set the dimensions
-                    sample = vocabulary._start(np.shape(D)[-1] if np.ndim(D) else 0)
-                D = vocabulary._checked_block(D, f"{'X' if name == 'source' else 'y'}[{i}]")
-                sample.add(D)
+                if samples is None:  # the first image's descriptors set the dimensions
+                    n_features = np.shape(D)[-1] if np.ndim(D) else 0
+                    samples = [v._start(n_features) for v in vocabularies]
+                D = vocabularies[0]._checked_block(D, f"{'X' if name == 'source' else 'y'}[{i}]")
+                for sample in samples:
+                    sample.add(D)
                 if keep:
                     kept.append((labels, D))
             bar.update(len(part))
-            part = labels = D = None  # the chunk's arrays are in the sample: let them go
+            part = labels = D = None  # the chunk's arrays are in the samples: let them go
             release_free_memory()
-    vocabulary._build_from(sample)
-    del sample
+    for vocabulary, sample in zip(vocabularies, samples):
+        vocabulary._build_from(sample)
+    del samples, sample
     release_free_memory()
     return kept
 
@@ -109,19 +114,23 @@ def _features(segmenter, descriptor, memory, image, kept):
 
 def _pair_sums(segmenter, descriptor, memory, trees, size, pairs):
     """Pass 2 for a few pairs ``(source image, its kept features or None, target image,
-    ...)``: per image its words and patch sums (``size``: the two vocabularies' patch
-    sides), and the pairs' co-occurrence counts."""
-    sums, maps = [], []
+    ...)``: for every member (``trees``: its source and target quantisers), per image its
+    words and patch sums (``size``: the two vocabularies' patch sides), and the pairs'
+    co-occurrence counts. Every image's features are computed once for all members."""
+    sums = [[] for _ in trees]
+    maps = [[] for _ in trees]
     for image_a, kept_a, image_b, kept_b in pairs:
-        pair = []
-        for tree, p, image, kept in ((trees[0], size[0], image_a, kept_a),
-                                     (trees[1], size[1], image_b, kept_b)):
-            f = _features(segmenter, descriptor, memory, image, kept)
-            words = tree._descend(np.ascontiguousarray(f.descriptors, np.float32))
-            sums.append((words, image_patch_sums(f.segmentation, words, p)))
-            pair.append(WordMap(f.segmentation, words, tree.n_words_))
-        maps.append(pair)
-    return sums, count_pairs(maps, trees[0].n_words_, trees[1].n_words_)
+        fa = _features(segmenter, descriptor, memory, image_a, kept_a)
+        fb = _features(segmenter, descriptor, memory, image_b, kept_b)
+        for m, member in enumerate(trees):
+            pair = []
+            for tree, p, f in ((member[0], size[0], fa), (member[1], size[1], fb)):
+                words = tree._descend(np.ascontiguousarray(f.descriptors, np.float32))
+                sums[m].append((words, image_patch_sums(f.segmentation, words, p)))
+                pair.append(WordMap(f.segmentation, words, tree.n_words_))
+            maps[m].append(pair)
+    return [(sums[m], count_pairs(maps[m], t[0].n_words_, t[1].n_words_))
+            for m, t in enumerate(trees)]
 
 
 def _pair_sums_of_frames(segmenter, descriptor, memory, trees, size, src, dst, indices, kept):
@@ -146,20 +155,23 @@ def _tasks(acp, src, dst, kept, trees, size, start, stop, per_task):
     return (_pair_sums_of_frames if lazy else _pair_sums), tasks
 
 
-def fit_streaming(acp, src, dst, dictionary, chunk):
-    """Fit ``acp``'s cloned vocabularies and ``dictionary`` from the checked, aligned
-    collections ``src`` and ``dst`` in two passes (see the module's docstring)."""
+def fit_streaming(acp, src, dst, members, chunk):
+    """Fit every member's cloned vocabularies and dictionary (``members``: a list of
+    ``(source vocabulary, target vocabulary, dictionary)``) from the checked, aligned
+    collections ``src`` and ``dst`` in two passes (see the module's docstring); returns the
+    fitted dictionaries. The images are described once for all members."""
     shapes = image_shapes(src)
     keep = 2 * 4 * sum(h * w for h, w, *_ in shapes) <= KEEP_BYTES
-    voc_a, voc_b = acp.vocabulary_source_, acp.vocabulary_target_
-    kept_a = _build_vocabulary(acp, voc_a, src, "source", keep, chunk)
-    kept_b = _build_vocabulary(acp, voc_b, dst, "target", keep, chunk)
+    kept_a = _build_vocabulary(acp, [m[0] for m in members], src, "source", keep, chunk)
+    kept_b = _build_vocabulary(acp, [m[1] for m in members], dst, "target", keep, chunk)
     kept = (kept_a, kept_b) if keep else None
-    trees = (quantiser(voc_a), quantiser(voc_b))
-    size = voc_a.patch_size, voc_b.patch_size
-    patches = [_PatchSums(voc_a.n_words_, size[0]), _PatchSums(voc_b.n_words_, size[1])]
-    words = [np.zeros(voc_a.n_words_, np.int64), np.zeros(voc_b.n_words_, np.int64)]
-    counts = []
+    trees = [(quantiser(a), quantiser(b)) for a, b, _ in members]
+    size = members[0][0].patch_size, members[0][1].patch_size
+    patches = [[_PatchSums(a.n_words_, size[0]), _PatchSums(b.n_words_, size[1])]
+               for a, b, _ in members]
+    words = [[np.zeros(a.n_words_, np.int64), np.zeros(b.n_words_, np.int64)]
+             for a, b, _ in members]
+    counts = [[] for _ in members]
     h, w = shapes[0][:2]
     per_task = int(np.clip(_TASK_PIXELS // max(1, h * w), 1, 32))
     n_tasks = 2 * effective_n_jobs(acp.n_jobs)
@@ -167,16 +179,21 @@ def fit_streaming(acp, src, dst, dictionary, chunk):
         for c in range(0, len(src), per_task * n_tasks):
             stop = min(len(src), c + per_task * n_tasks)
             function, tasks = _tasks(acp, src, dst, kept, trees, size, c, stop, per_task)
-            for sums, part in parallel_map(function, tasks, acp.n_jobs):
-                for k, (image_words, image_sums) in enumerate(sums):
-                    patches[k % 2].add(*image_sums)
-                    words[k % 2] += np.bincount(image_words, minlength=len(words[k % 2]))
-                counts.append(part)
-                if len(counts) >= 64:
-                    counts = [sum_counts(counts)]
+            for task in parallel_map(function, tasks, acp.n_jobs):
+                for m, (sums, part) in enumerate(task):
+                    for k, (image_words, image_sums) in enumerate(sums):
+                        patches[m][k % 2].add(*image_sums)
+                        words[m][k % 2] += np.bincount(image_words,
+                                                       minlength=len(words[m][k % 2]))
+                    counts[m].append(part)
+                    if len(counts[m]) >= 64:
+                        counts[m] = [sum_counts(counts[m])]
             bar.update(stop - c)
-    voc_a._finish(words[0], patches[0])
-    voc_b._finish(words[1], patches[1])
-    return dictionary._from_counts(sum_counts(counts),
-                                   source_centers=voc_a.cluster_centers_,
-                                   target_centers=voc_b.cluster_centers_)
+    fitted = []
+    for (voc_a, voc_b, dictionary), p, n, c in zip(members, patches, words, counts):
+        voc_a._finish(n[0], p[0])
+        voc_b._finish(n[1], p[1])
+        fitted.append(dictionary._from_counts(sum_counts(c),
+                                              source_centers=voc_a.cluster_centers_,
+                                              target_centers=voc_b.cluster_centers_))
+    return fitted

@@ -276,6 +276,8 @@ def _cmd_fit(args):
         acp.set_params(vocabulary__n_words=args.n_words)
     if args.mass is not None:
         acp.set_params(dictionary__mass=args.mass)
+    if args.vocabularies is not None:
+        acp.set_params(n_vocabularies=args.vocabularies)
     acp.set_params(dither=args.dither)
     acp.fit(X, y)
     acp.set_params(memory=None, verbose=0)  # the model file does not point at the cache
@@ -383,6 +385,11 @@ def _print_node(node, arrays, name, depth):
     for key, value in state.items():
         if isinstance(value, dict) and "estimator" in value:
             _print_node(value["estimator"], arrays, key, depth + 1)
+        elif isinstance(value, dict) and isinstance(value.get("estimators"), list):
+            if not value["estimators"]:
+                print(f"{pad}  {key}: none")
+            for i, inner in enumerate(value["estimators"]):
+                _print_node(inner, arrays, f"{key}[{i}]", depth + 1)
         elif isinstance(value, dict) and "array" in value:
             e = arrays[value["array"]]
             print(f"{pad}  {key}: {np.dtype(e['dtype']).name} array "
@@ -597,6 +604,7 @@ def _evaluate_prediction(args, matcher, database, queries, way, direct, keep, gt
     return dict(_metrics(c), translate=way, predictions=str(predicted_dir),
                 model_sha256=file_sha256(args.model),
                 dither=bool(args.loaded_model.dither),  # how the predictions became integers
+                n_vocabularies=int(args.loaded_model.n_vocabularies),  # members averaged
                 direct=_metrics(direct),
                 direct_swapped=_metrics(swapped),
                 vs_best_direct=float(c[0].max_f_score() - best))
@@ -814,6 +822,10 @@ def _add_fit(sub):
                    help="words a vocabulary (default: 10000, fewer with few training pairs)")
     p.add_argument("--mass", type=_mass, default=None,
                    help="translation mass: wta or a fraction (default: 1.0)")
+    p.add_argument("--vocabularies", type=_positive, default=None,
+                   help="vocabulary pairs, each its own seed and dictionary, whose "
+                   "predictions are averaged (default: the default predictor's; fit time "
+                   "grows with it, the description of the images does not)")
     p.add_argument("--cache", default=None, help="cache folder: new, empty, or an earlier "
                    "run's (default: OUTPUT.cache); after success spacp removes what it put "
                    "there, and the folder if it created it")

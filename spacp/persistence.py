@@ -19,7 +19,7 @@ from sklearn.utils._param_validation import InvalidParameterError, validate_para
 
 from . import _model_format as fmt
 from ._io import atomic_path
-from ._model_format import REGISTRY, Array, Derived, ModelFileError, Nested, Scalar, Sparse, Transient
+from ._model_format import REGISTRY, Array, Derived, ModelFileError, Nested, NestedList, Scalar, Sparse, Transient
 from ._version import __version__
 
 __all__ = ["save", "load", "read_manifest", "convert", "ModelFileError",
@@ -153,6 +153,11 @@ class _Writer:
                 "shape": [int(s) for s in value.shape]}}
         if isinstance(field, Nested):
             return {"estimator": self.estimator(value, where)}
+        if isinstance(field, NestedList):
+            if not isinstance(value, list):
+                raise ValueError(f"{where} is a {type(value).__name__}, not a list")
+            return {"estimators": [self.estimator(v, f"{where}[{i}]")
+                                   for i, v in enumerate(value)]}
         return fmt.encode_value(value, where)
 
 
@@ -437,7 +442,12 @@ class _Reader:
         if unknown:
             raise self.error(where, f"({name}) has state {unknown} that {name} does not have")
         if state:
-            missing = sorted(set(stored) - set(state))
+            # a field added after the file was written: the value of the files before it
+            for key, field in stored.items():
+                if key not in state and getattr(field, "before", None) is not None:
+                    setattr(est, key, field.before())
+            missing = sorted(k for k in set(stored) - set(state)
+                             if getattr(stored[k], "before", None) is None)
             if missing:
                 raise self.error(where, f"({name}) is fitted but lacks {missing}")
         symbols = {}
@@ -568,6 +578,16 @@ class _Reader:
             return arr
         if isinstance(field, Sparse):
             return self.sparse(field, raw, where, symbols, values, params)
+        if isinstance(field, NestedList):
+            if not isinstance(raw, dict) or set(raw) != {"estimators"} or \
+                    not isinstance(raw["estimators"], list):
+                raise self.error(where, f"is {fmt._short(raw)}; expected a list of estimators")
+            if field.max_length is not None and len(raw["estimators"]) > field.max_length:
+                raise self.error(where, f"holds {len(raw['estimators'])} estimators; at most "
+                                 f"{field.max_length} are allowed")
+            return [self.field(Nested(field.classes), {"estimator": e}, f"{where}[{i}]",
+                               symbols, values, params)
+                    for i, e in enumerate(raw["estimators"])]
         if isinstance(field, Nested):
             if not isinstance(raw, dict) or set(raw) != {"estimator"}:
                 raise self.error(where, f"is {fmt._short(raw)}; expected an estimator")

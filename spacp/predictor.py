@@ -1,16 +1,18 @@
 """SP-ACP: the appearance change predictor, composed of the four stages (no algorithm here)."""
 
+import copy
+import numbers
 import os
 
 import numpy as np
 from joblib import effective_n_jobs
 from sklearn.base import BaseEstimator, TransformerMixin, _fit_context, clone
 from sklearn.utils import check_random_state
-from sklearn.utils._param_validation import HasMethods, validate_parameter_constraints
+from sklearn.utils._param_validation import HasMethods, Interval, validate_parameter_constraints
 from sklearn.utils.validation import check_is_fitted
 
 from ._image_features import _features
-from ._model_format import Nested, Transient, params_before
+from ._model_format import Nested, NestedList, Transient, params_before
 from ._parallel import parallel_map
 from ._pixels import from_float, to_float_rgb
 from ._progress import Progress
@@ -23,6 +25,8 @@ from .synthesis import paint
 from .vocabulary import HierarchicalVocabulary, quantiser
 
 __all__ = ["AppearanceChangePredictor"]
+
+MAX_VOCABULARIES = 64  # members a predictor (and a model file) may hold
 
 # the paper's Table II settings: what None means for every stage
 _DEFAULTS = {
@@ -37,17 +41,22 @@ def _features_of_frame(segmenter, descriptor, memory, images, index):
     return _features(segmenter, descriptor, memory, images[index])
 
 
-def _render_image(segmenter, descriptor, memory, tree, table, dither, image):
+def _render_image(segmenter, descriptor, memory, trees, tables, dither, image):
     """One image, start to end where this runs: superpixels and descriptors (through the
-    cache), their words, and the patches ``table[word]`` painted into the superpixels,
-    returned in the image's dtype (integers by ordered dithering with ``dither``)."""
+    cache), their words, and the patches ``table[word]`` painted into the superpixels (one
+    painting a member, ``trees[k]`` and ``tables[k]``, averaged), returned in the image's
+    dtype (integers by ordered dithering with ``dither``)."""
     f = _features(segmenter, descriptor, memory, image)
-    painted = paint(f.segmentation, table, tree.predict(f))
+    painted = paint(f.segmentation, tables[0], trees[0].predict(f))
+    for tree, table in zip(trees[1:], tables[1:]):
+        painted += paint(f.segmentation, table, tree.predict(f))
+    if len(trees) > 1:
+        painted /= np.float32(len(trees))
     return from_float(painted, like=image, dither=dither)
 
 
-def _render_frame(segmenter, descriptor, memory, tree, table, dither, images, index):
-    return _render_image(segmenter, descriptor, memory, tree, table, dither, images[index])
+def _render_frame(segmenter, descriptor, memory, trees, tables, dither, images, index):
+    return _render_image(segmenter, descriptor, memory, trees, tables, dither, images[index])
 
 
 def _streams(vocabulary, dictionary):
@@ -128,12 +137,30 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         again, so give it uint8 predictions (predict uint8 frames). Read at prediction
         time, as ``dictionary.mass``: ``set_params(dither=...)`` after ``fit`` is
         honoured (and checked there).
+    n_vocabularies : int in [1, 64], default=1
+        Members: pairs of a source and a target vocabulary, each pair seeded apart (from
+        ``random_state``), each with its own dictionary, all fitted from one description
+        of the training pairs. A prediction (and a word image) is the mean of the members'
+        paintings, before dithering. With 1 the model is the paper's. A coarse vocabulary
+        (a few hundred words) is a partition of appearance that depends on its k-means
+        seed, and so does what a prediction from it gives a matcher; averaging members
+        averages the partitions (docs/experiments.md, "The seed lottery": at 256
+        superpixels and 256 words on fold 5, three members spread 0.017 in SeqSLAM max F
+        over seeds where one member spreads 0.060). Each member adds its k-means and its
+        quantising, patch and counting pass to ``fit`` and its quantising and painting to
+        ``predict``; the superpixels and descriptors are computed once. The first member
+        is the model ``n_vocabularies=1`` fits with the same ``random_state``.
 
     Attributes
     ----------
     segmenter_, descriptor_ : the fitted stages
     vocabulary_source_, vocabulary_target_ : HierarchicalVocabulary
+        The first member's.
     dictionary_ : TranslationDictionary
+        The first member's.
+    extra_vocabularies_source_, extra_vocabularies_target_ : list of HierarchicalVocabulary
+        The other members' (``n_vocabularies - 1`` each; empty for one member).
+    extra_dictionaries_ : list of TranslationDictionary
 
     Notes
     -----
@@ -182,12 +209,13 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         "verbose": ["verbose"],
         "random_state": ["random_state"],
         "dither": ["boolean"],
+        "n_vocabularies": [Interval(numbers.Integral, 1, MAX_VOCABULARIES, closed="both")],
     }
 
     # the fitted state in a model file (docs/model-format.md): spacp's own stages only
     # parameters added after model format 1's first files, with the value those files
     # predict with (persistence fills them in when a file does not hold them)
-    _spacp_params_before = {"dither": False}
+    _spacp_params_before = {"dither": False, "n_vocabularies": 1}
 
     _spacp_state = {
         "segmenter_": Nested(("SuperpixelSegmenter",)),
@@ -195,30 +223,48 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         "vocabulary_source_": Nested(("HierarchicalVocabulary",)),
         "vocabulary_target_": Nested(("HierarchicalVocabulary",)),
         "dictionary_": Nested(("TranslationDictionary",)),
+        # members 2..n_vocabularies (spacp 0.2, issue 23); files before them have none
+        "extra_vocabularies_source_": NestedList(("HierarchicalVocabulary",),
+                                                MAX_VOCABULARIES - 1, before=list),
+        "extra_vocabularies_target_": NestedList(("HierarchicalVocabulary",),
+                                                MAX_VOCABULARIES - 1, before=list),
+        "extra_dictionaries_": NestedList(("TranslationDictionary",), MAX_VOCABULARIES - 1,
+                                          before=list),
         "_patch_cache": Transient(),
     }
 
     def _spacp_check_state(self):
-        """For a loaded model file: the stages fit together."""
-        src, dst, d = self.vocabulary_source_, self.vocabulary_target_, self.dictionary_
-        for name, voc in (("source", src), ("target", dst)):
-            if not hasattr(voc, "node_centers_") or getattr(voc, "word_patches_", None) is None:
-                raise ValueError(f"vocabulary_{name}_ is not fitted with word patches")
-        if (d.n_source_words_, d.n_target_words_) != (src.n_words_, dst.n_words_):
-            raise ValueError(f"dictionary_ translates {d.n_source_words_} into "
-                             f"{d.n_target_words_} words; the vocabularies have "
-                             f"{src.n_words_} and {dst.n_words_}")
-        if src.n_features_in_ != dst.n_features_in_:
-            raise ValueError("the two vocabularies have descriptors of different dimensions")
+        """For a loaded model file: the stages fit together, in every member."""
+        extras = {name: getattr(self, name) for name in (
+            "extra_vocabularies_source_", "extra_vocabularies_target_", "extra_dictionaries_")}
+        for name, extra in extras.items():
+            if len(extra) != self.n_vocabularies - 1:
+                raise ValueError(f"{name} holds {len(extra)} members; n_vocabularies="
+                                 f"{self.n_vocabularies} needs {self.n_vocabularies - 1}")
         desc = self.descriptor_  # its columns, counted as get_feature_names_out lists them
         n = 3 * (desc.color_bins or 0) + (128 if desc.texture is not None else 0) + \
             (1 if desc.include_y else 0)
-        if n != src.n_features_in_:
-            raise ValueError(f"descriptor_ describes a superpixel with {n} numbers; the "
-                             f"vocabularies were built from {src.n_features_in_}")
+        for k, (src, dst, d) in enumerate(self._members()):
+            names = (("vocabulary_source_", "vocabulary_target_", "dictionary_") if k == 0 else
+                     tuple(f"{e}[{k - 1}]" for e in extras))
+            for name, voc in zip(names, (src, dst)):
+                if not hasattr(voc, "node_centers_") or getattr(voc, "word_patches_", None) is None:
+                    raise ValueError(f"{name} is not fitted with word patches")
+            if (d.n_source_words_, d.n_target_words_) != (src.n_words_, dst.n_words_):
+                raise ValueError(f"{names[2]} translates {d.n_source_words_} into "
+                                 f"{d.n_target_words_} words; the vocabularies have "
+                                 f"{src.n_words_} and {dst.n_words_}")
+            which = "" if k == 0 else f" ({names[0]} and {names[1]})"
+            if src.n_features_in_ != dst.n_features_in_:
+                raise ValueError(f"the two vocabularies{which} have descriptors of different "
+                                 "dimensions")
+            if n != src.n_features_in_:
+                raise ValueError(f"descriptor_ describes a superpixel with {n} numbers; the "
+                                 f"vocabularies{which} were built from {src.n_features_in_}")
 
     def __init__(self, segmenter=None, descriptor=None, vocabulary=None, dictionary=None,
-                 memory=None, n_jobs=None, verbose=0, random_state=None, dither=True):
+                 memory=None, n_jobs=None, verbose=0, random_state=None, dither=True,
+                 n_vocabularies=1):
         self.segmenter = segmenter
         self.descriptor = descriptor
         self.vocabulary = vocabulary
@@ -228,6 +274,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         self.verbose = verbose
         self.random_state = random_state
         self.dither = dither
+        self.n_vocabularies = n_vocabularies
 
     # ----------------------------------------------------- nested parameters of None stages
     def _stage(self, name):
@@ -312,17 +359,29 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     def _mass(self):
         return self._stage("dictionary").mass
 
+    def _members(self):
+        """``(source vocabulary, target vocabulary, dictionary)`` of every member, the
+        first one's the ``vocabulary_source_``, ``vocabulary_target_`` and ``dictionary_``."""
+        return [(self.vocabulary_source_, self.vocabulary_target_, self.dictionary_)] + list(
+            zip(self.extra_vocabularies_source_, self.extra_vocabularies_target_,
+                self.extra_dictionaries_))
+
     def _mixed_patches(self, mass):
-        """The mixed target patch of every source word under ``mass`` (computed once)."""
+        """Every member's mixed target patch of every source word under ``mass``
+        (computed once)."""
         cache = self.__dict__.setdefault("_patch_cache", {})
-        key = (mass, id(self.dictionary_))
+        members = self._members()
+        key = (mass, tuple(id(d) for _, _, d in members))
         if key not in cache:
-            T = self.dictionary_.translation_matrix(mass)
-            patches = self.vocabulary_target_.word_patches_
-            flat = patches.reshape(len(patches), -1).astype(np.float64)
+            tables = []
+            for _, target, dictionary in members:
+                T = dictionary.translation_matrix(mass)
+                patches = target.word_patches_
+                flat = patches.reshape(len(patches), -1).astype(np.float64)
+                tables.append(np.asarray(T @ flat, dtype=np.float32).reshape(
+                    (T.shape[0],) + patches.shape[1:]))
             cache.clear()
-            cache[key] = np.asarray(T @ flat, dtype=np.float32).reshape(
-                (T.shape[0],) + patches.shape[1:])
+            cache[key] = tables
         return cache[key]
 
     def __getstate__(self):
@@ -333,7 +392,12 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     def __setstate__(self, state):
         # a pickle written before a parameter existed (spacp 0.2.0's pickles predate
         # ``dither``): the value that gives its behaviour, as the model format does
-        super().__setstate__({**state, **params_before(type(self), state)})
+        state = {**state, **params_before(type(self), state)}
+        if "dictionary_" in state:  # fitted before the members existed: it has one
+            for name in ("extra_vocabularies_source_", "extra_vocabularies_target_",
+                         "extra_dictionaries_"):
+                state.setdefault(name, [])
+        super().__setstate__(state)
 
     # ----------------------------------------------------------------------------- fit
     @_fit_context(prefer_skip_nested_validation=False)
@@ -371,63 +435,88 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         self.segmenter_ = clone(self._stage("segmenter"))
         self.descriptor_ = clone(self._stage("descriptor"))
         vocabulary = self._stage("vocabulary")
-        self.vocabulary_source_ = clone(vocabulary)
-        self.vocabulary_target_ = clone(vocabulary)
-        for voc in (self.vocabulary_source_, self.vocabulary_target_):
-            if getattr(voc, "n_jobs", 0) is None:  # build and quantise on our cores
-                voc.set_params(n_jobs=self.n_jobs)
-        if self.verbose > 0:  # progress of the k-means levels and the word patches
-            self.vocabulary_source_.set_params(verbose=self.verbose)
-            self.vocabulary_target_.set_params(verbose=self.verbose)
-        if self.random_state is not None:
-            seeds = check_random_state(self.random_state).randint(0, 2**31 - 1, size=2)
-            self.vocabulary_source_.set_params(random_state=int(seeds[0]))
-            self.vocabulary_target_.set_params(random_state=int(seeds[1]))
-        dictionary = clone(self._stage("dictionary"))
-        if _streams(self.vocabulary_source_, dictionary):
-            self.dictionary_ = fit_streaming(self, src, dst, dictionary, self._chunk())
+        seeds = self._member_seeds(vocabulary)
+        members = []
+        for k in range(self.n_vocabularies):
+            pair = [clone(vocabulary), clone(vocabulary)]
+            for i, voc in enumerate(pair):
+                if getattr(voc, "n_jobs", 0) is None:  # build and quantise on our cores
+                    voc.set_params(n_jobs=self.n_jobs)
+                if self.verbose > 0:  # progress of the k-means levels and the word patches
+                    voc.set_params(verbose=self.verbose)
+                if seeds is not None:
+                    voc.set_params(random_state=int(seeds[2 * k + i]))
+            members.append((pair[0], pair[1], clone(self._stage("dictionary"))))
+        if _streams(members[0][0], members[0][2]):
+            dictionaries = fit_streaming(self, src, dst, members, self._chunk())
         else:
-            self.dictionary_ = self._fit_in_memory(src, dst, dictionary)
+            dictionaries = self._fit_in_memory(src, dst, members)
+        (self.vocabulary_source_, self.vocabulary_target_, _), *extra = members
+        self.dictionary_ = dictionaries[0]
+        self.extra_vocabularies_source_ = [m[0] for m in extra]
+        self.extra_vocabularies_target_ = [m[1] for m in extra]
+        self.extra_dictionaries_ = dictionaries[1:]
         self.__dict__.pop("_patch_cache", None)
         return self
 
-    def _fit_in_memory(self, src, dst, dictionary):
+    def _member_seeds(self, vocabulary):
+        """The seeds of the members' vocabularies, source and target in turn (None: every
+        vocabulary keeps its own ``random_state``). ``random_state`` draws them; without
+        it, several members of a vocabulary with a fixed seed are drawn apart from that
+        seed (clones of one seed would be one model ``n_vocabularies`` times)."""
+        n = 2 * self.n_vocabularies
+        if self.random_state is not None:
+            # the first two are what a single member draws: member 1 is that model
+            return check_random_state(self.random_state).randint(0, 2**31 - 1, size=n)
+        own = getattr(vocabulary, "random_state", None)
+        if self.n_vocabularies == 1 or own is None:
+            return None
+        if isinstance(own, np.random.RandomState):  # drawn from a copy: the caller's stays
+            own = copy.deepcopy(own)
+        return check_random_state(own).randint(0, 2**31 - 1, size=n)
+
+    def _fit_in_memory(self, src, dst, members):
         """The stages' own ``fit`` on every image's features, all held in memory (for a
-        vocabulary or a dictionary of another kind than spacp's)."""
+        vocabulary or a dictionary of another kind than spacp's); returns every member's
+        fitted dictionary."""
         f_src = self._describe(src, "describe source")
         f_dst = self._describe(dst, "describe target")
-        # the words of the training superpixels come back from the vocabularies' fit
-        maps_src = self.vocabulary_source_.fit_transform(f_src)
-        maps_dst = self.vocabulary_target_.fit_transform(f_dst)
-        if getattr(dictionary, "n_jobs", 0) is None:  # count the pairs with our workers
-            dictionary.set_params(n_jobs=self.n_jobs)
-        return dictionary.fit(
-            maps_src, maps_dst,
-            source_centers=self.vocabulary_source_.cluster_centers_,
-            target_centers=self.vocabulary_target_.cluster_centers_,
-        )
+        fitted = []
+        for voc_source, voc_target, dictionary in members:
+            # the words of the training superpixels come back from the vocabularies' fit
+            maps_src = voc_source.fit_transform(f_src)
+            maps_dst = voc_target.fit_transform(f_dst)
+            if getattr(dictionary, "n_jobs", 0) is None:  # count the pairs with our workers
+                dictionary.set_params(n_jobs=self.n_jobs)
+            fitted.append(dictionary.fit(
+                maps_src, maps_dst,
+                source_centers=voc_source.cluster_centers_,
+                target_centers=voc_target.cluster_centers_,
+            ))
+        return fitted
 
     def _chunk(self):
         """Images a chunk of the per-image work holds (fit's passes, predict)."""
         return max(8, 16 * effective_n_jobs(self.n_jobs))
 
     # ------------------------------------------------------------------------- predict
-    def _render(self, X, vocabulary, table):
-        """Every image painted from ``table[its words]``, in chunks of images: each chunk
-        runs start to end in the workers (superpixels, descriptors, words, painting), so
-        that only the predictions come back and are kept."""
+    def _render(self, X, vocabularies, tables):
+        """Every image painted from ``tables[k][its words in vocabularies[k]]``, averaged
+        over the members ``k``, in chunks of images: each chunk runs start to end in the
+        workers (superpixels, descriptors, words, painting), so that only the predictions
+        come back and are kept."""
         # read here, not only in fit: set_params(dither=...) after fit is honoured, and
         # checked ("no" would be truthy, None falsy: silently the other way)
         validate_parameter_constraints({"dither": self._parameter_constraints["dither"]},
                                        {"dither": self.dither}, type(self).__name__)
         images, single = check_images(X, "X")
         chunk = self._chunk()
-        tree = quantiser(vocabulary)  # what the workers need of the vocabulary
+        trees = [quantiser(v) for v in vocabularies]  # what the workers need of them
         out = []
         with Progress(len(images), "predict", enabled=self.verbose > 0) as bar:
             for c in range(0, len(images), chunk):
                 out += self._map_images(images[c:c + chunk], _render_image, _render_frame,
-                                        (tree, table, bool(self.dither)), None)
+                                        (trees, tables, bool(self.dither)), None)
                 bar.update(min(chunk, len(images) - c))
         return out[0] if single else out
 
@@ -457,8 +546,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         """
         check_is_fitted(self, "dictionary_")
         mixed = self._mixed_patches(self.dictionary_.effective_mass(self._mass()))
-        voc = self.vocabulary_source_
-        return self._render(X, voc, mixed)
+        return self._render(X, [m[0] for m in self._members()], mixed)
 
     def transform(self, X):
         """The same as :meth:`predict`, so that the predictor chains in a Pipeline.
@@ -510,8 +598,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         check_is_fitted(self, "dictionary_")
         if condition not in ("source", "target"):
             raise ValueError(f"condition must be 'source' or 'target', got {condition!r}")
-        voc = self.vocabulary_source_ if condition == "source" else self.vocabulary_target_
-        return self._render(X, voc, voc.word_patches_)
+        vocs = [m[0] if condition == "source" else m[1] for m in self._members()]
+        return self._render(X, vocs, [v.word_patches_ for v in vocs])
 
     def inverse(self):
         """A fitted predictor of the other direction, sharing the fitted vocabularies.
@@ -538,6 +626,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         inv.vocabulary_source_ = self.vocabulary_target_
         inv.vocabulary_target_ = self.vocabulary_source_
         inv.dictionary_ = self.dictionary_.inverse()
+        inv.extra_vocabularies_source_ = list(self.extra_vocabularies_target_)
+        inv.extra_vocabularies_target_ = list(self.extra_vocabularies_source_)
+        inv.extra_dictionaries_ = [d.inverse() for d in self.extra_dictionaries_]
         return inv
 
     def score(self, X, y):

@@ -130,7 +130,7 @@ def test_tiny_vocabularies(route, n_words):
     pred = acp.predict(route["summer"][5])
     assert pred.shape == (72, 128, 3)
     if n_words == 1:  # one word: every superpixel gets the same mixed patch
-        assert len(np.unique(acp._mixed_patches(1.0).reshape(1, -1), axis=0)) == 1
+        assert len(np.unique(acp._mixed_patches(1.0)[0].reshape(1, -1), axis=0)) == 1
 
 
 def test_queries_with_words_never_seen_in_training(route, fitted):

@@ -161,7 +161,8 @@ def predictor_info(predictor):
     keep = ("segmenter__n_segments", "segmenter__compactness", "segmenter__backend",
             "vocabulary__n_words", "vocabulary__depth", "dictionary__mass",
             "descriptor__include_y", "random_state",
-            "dither")  # rounded or dithered predictions score apart (docs/experiments.md)
+            "dither",  # rounded or dithered predictions score apart (docs/experiments.md)
+            "n_vocabularies")  # and so do one member and the mean of several
     params = predictor.get_params()
     return {k: params[k] for k in keep if k in params}
 
