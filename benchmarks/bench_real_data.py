@@ -15,7 +15,10 @@ frames. SeqSLAM's contrast enhancement runs along the predicted sequence
     python benchmarks/bench_real_data.py [--data DIR] [--frames 17:1800|all]
         [--out results.jsonl] [--n-jobs 2]
         [--segments 64 128 256 400] [--words 256 1296 4096] [--masses 0.75 1.0]
-        [--seeds 0 1 2] [--halves first second] [--plot sweep.png]
+        [--seeds 0 1 2] [--halves first second] [--plot sweep.png] [--vocabularies K]
+
+``--vocabularies K`` fits every setting with K members (``n_vocabularies``) whose
+predictions are averaged; results of different K are kept apart in --out.
 
 Every finished fit is appended to --out (JSON lines), so an interrupted run resumes; the
 table printed at the end gives, per setting and way, the mean and range over seeds and
@@ -61,7 +64,8 @@ def _halves(n):
             "second": (slice(0, h), slice(h, n))}  # test on the second half
 
 
-def run_one(data, half, n_segments, n_words, masses, seed, frames=range(17, 1800)):
+def run_one(data, half, n_segments, n_words, masses, seed, frames=range(17, 1800),
+            n_vocabularies=1):
     """One fit, every mass: the rows and the summary of compare_ways."""
     from threadpoolctl import threadpool_limits
 
@@ -74,7 +78,8 @@ def run_one(data, half, n_segments, n_words, masses, seed, frames=range(17, 1800
         S, W = ds["summer"], ds["winter"]
         train, test = _halves(len(S))[half]
         t = time.perf_counter()
-        acp = spacp.AppearanceChangePredictor(random_state=seed).set_params(
+        acp = spacp.AppearanceChangePredictor(random_state=seed,
+                                              n_vocabularies=n_vocabularies).set_params(
             segmenter__n_segments=n_segments, vocabulary__n_words=n_words)
         acp.fit(S[train], W[train])
         fit_seconds = time.perf_counter() - t
@@ -94,6 +99,7 @@ def run_one(data, half, n_segments, n_words, masses, seed, frames=range(17, 1800
                 [words[i] for i in moving], names=("summer", "winter"))
             out.append({"half": half, "n_segments": n_segments, "n_words": n_words,
                         "mass": mass, "seed": seed, "n_words_": int(acp.vocabulary_source_.n_words_),
+                        "n_vocabularies": n_vocabularies,
                         "fit_seconds": round(fit_seconds, 1), "summary": way_summary(rows),
                         "rows": rows, "n_still": int(still.sum()),
                         "summary_moving": way_summary(rows_moving), "rows_moving": rows_moving})
@@ -101,7 +107,8 @@ def run_one(data, half, n_segments, n_words, masses, seed, frames=range(17, 1800
 
 
 def _key(r):
-    return (r["half"], r["n_segments"], r["n_words"], r["mass"], r["seed"])
+    return (r["half"], r["n_segments"], r["n_words"], r["mass"], r["seed"],
+            r.get("n_vocabularies", 1))
 
 
 def summarise(records, key="summary"):
@@ -193,6 +200,8 @@ def main(argv=None):
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--halves", nargs="+", default=["first", "second"])
     p.add_argument("--plot", default=None, help="write the sweep as a PNG (needs matplotlib)")
+    p.add_argument("--vocabularies", type=int, default=1,
+                   help="members whose predictions are averaged (n_vocabularies, default 1)")
     a = p.parse_args(argv)
     if not Path(a.data).is_dir():
         raise SystemExit(f"no data at {a.data}: get the frames with `spacp fetch nordland`, "
@@ -212,12 +221,13 @@ def main(argv=None):
                     done[_key(r)] = r
     todo = [(h, s, w, seed) for h in a.halves for s in a.segments for w in a.words
             for seed in a.seeds
-            if any((h, s, w, m, seed) not in done for m in a.masses)]
+            if any((h, s, w, m, seed, a.vocabularies) not in done for m in a.masses)]
     # the largest fits first, so that the two workers finish together
     todo.sort(key=lambda t: -t[1] * np.log(t[2]))
     print(f"{len(todo)} fits to run ({len(done)} results already in {out})", flush=True)
     jobs = Parallel(n_jobs=a.n_jobs, return_as="generator_unordered")(
-        delayed(run_one)(a.data, h, s, w, a.masses, seed, frames) for h, s, w, seed in todo)
+        delayed(run_one)(a.data, h, s, w, a.masses, seed, frames, a.vocabularies)
+        for h, s, w, seed in todo)
     with open(out, "a") as fh:
         for results in jobs:
             for r in results:
@@ -231,7 +241,8 @@ def main(argv=None):
                           f"{way} {s['max_f']:.3f} ({s['vs_best_direct']:+.3f})"
                           for way, s in r["summary_moving"].items()), flush=True)
     wanted = [r for k, r in done.items() if k[0] in a.halves and k[1] in a.segments
-              and k[2] in a.words and k[3] in a.masses and k[4] in a.seeds]
+              and k[2] in a.words and k[3] in a.masses and k[4] in a.seeds
+              and k[5] == a.vocabularies]
     print("every test frame:")
     print(summarise(wanted))
     print("\nthe moving test frames (still ones left out, spacp.datasets.still_frames):")
