@@ -109,6 +109,11 @@ class _Writer:
         if "memory" in params:  # a file never names a folder to write a cache into
             params["memory"] = None
         _check_params(est, params, where, name)
+        if hasattr(est, "_spacp_check_save"):  # fitted state that load would refuse
+            try:
+                est._spacp_check_save()
+            except ValueError as exc:
+                raise ValueError(f"{where} ({name}): {exc} Nothing was written.") from None
         params = {k: fmt.encode_value(v, f"{where}.{k}", encode_estimator=self.estimator)
                   for k, v in params.items()}
         state = {}

@@ -27,6 +27,8 @@ from .vocabulary import HierarchicalVocabulary, quantiser
 __all__ = ["AppearanceChangePredictor"]
 
 MAX_VOCABULARIES = 64  # members a predictor (and a model file) may hold
+# the fitted members after the first, one list each
+_EXTRAS = ("extra_vocabularies_source_", "extra_vocabularies_target_", "extra_dictionaries_")
 
 # the paper's Table II settings: what None means for every stage
 _DEFAULTS = {
@@ -235,21 +237,19 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
 
     def _spacp_check_state(self):
         """For a loaded model file: the stages fit together, in every member."""
-        extras = {name: getattr(self, name) for name in (
-            "extra_vocabularies_source_", "extra_vocabularies_target_", "extra_dictionaries_")}
-        for name, extra in extras.items():
-            if len(extra) != self.n_vocabularies - 1:
-                raise ValueError(f"{name} holds {len(extra)} members; n_vocabularies="
-                                 f"{self.n_vocabularies} needs {self.n_vocabularies - 1}")
+        extras = _EXTRAS
+        members = self._members(hint=False)  # as many as n_vocabularies says
         desc = self.descriptor_  # its columns, counted as get_feature_names_out lists them
         n = 3 * (desc.color_bins or 0) + (128 if desc.texture is not None else 0) + \
             (1 if desc.include_y else 0)
-        for k, (src, dst, d) in enumerate(self._members()):
+        for k, (src, dst, d) in enumerate(members):
             names = (("vocabulary_source_", "vocabulary_target_", "dictionary_") if k == 0 else
                      tuple(f"{e}[{k - 1}]" for e in extras))
             for name, voc in zip(names, (src, dst)):
                 if not hasattr(voc, "node_centers_") or getattr(voc, "word_patches_", None) is None:
                     raise ValueError(f"{name} is not fitted with word patches")
+            if getattr(d, "n_source_words_", None) is None:
+                raise ValueError(f"{names[2]} is not fitted")
             if (d.n_source_words_, d.n_target_words_) != (src.n_words_, dst.n_words_):
                 raise ValueError(f"{names[2]} translates {d.n_source_words_} into "
                                  f"{d.n_target_words_} words; the vocabularies have "
@@ -359,9 +359,22 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     def _mass(self):
         return self._stage("dictionary").mass
 
-    def _members(self):
+    def _members(self, hint=True):
         """``(source vocabulary, target vocabulary, dictionary)`` of every member, the
-        first one's the ``vocabulary_source_``, ``vocabulary_target_`` and ``dictionary_``."""
+        first one's the ``vocabulary_source_``, ``vocabulary_target_`` and ``dictionary_``.
+        Refuses fitted members that are not ``n_vocabularies`` (``set_params`` after
+        ``fit``, lists set by hand: they would be averaged regardless, and saved into a
+        file that cannot be loaded; ``hint``: the message says how to mend it)."""
+        validate_parameter_constraints(
+            {"n_vocabularies": self._parameter_constraints["n_vocabularies"]},
+            {"n_vocabularies": self.n_vocabularies}, type(self).__name__)
+        lengths = [len(getattr(self, name)) for name in _EXTRAS]
+        for name, n in zip(_EXTRAS, lengths):
+            if n != self.n_vocabularies - 1:
+                how = (f" (fitted with {n + 1}: fit again, or set n_vocabularies back to "
+                       f"{n + 1})" if hint and len(set(lengths)) == 1 else "")
+                raise ValueError(f"{name} holds {n} members; n_vocabularies="
+                                 f"{self.n_vocabularies} needs {self.n_vocabularies - 1}{how}")
         return [(self.vocabulary_source_, self.vocabulary_target_, self.dictionary_)] + list(
             zip(self.extra_vocabularies_source_, self.extra_vocabularies_target_,
                 self.extra_dictionaries_))
@@ -383,6 +396,11 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
             cache.clear()
             cache[key] = tables
         return cache[key]
+
+    def _spacp_check_save(self):
+        """Before a model file is written: what loading it would refuse, refused now."""
+        if hasattr(self, "dictionary_"):
+            self._members()
 
     def __getstate__(self):
         state = self.__dict__.copy()
@@ -621,6 +639,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         True
         """
         check_is_fitted(self, "dictionary_")
+        self._members()  # as many as n_vocabularies says
         inv = clone(self)
         inv.segmenter_, inv.descriptor_ = self.segmenter_, self.descriptor_
         inv.vocabulary_source_ = self.vocabulary_target_
