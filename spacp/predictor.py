@@ -462,7 +462,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                     voc.set_params(n_jobs=self.n_jobs)
                 if self.verbose > 0:  # progress of the k-means levels and the word patches
                     voc.set_params(verbose=self.verbose)
-                if seeds is not None:
+                if seeds is not None and seeds[2 * k + i] is not None:
                     voc.set_params(random_state=int(seeds[2 * k + i]))
             members.append((pair[0], pair[1], clone(self._stage("dictionary"))))
         if _streams(members[0][0], members[0][2]):
@@ -478,10 +478,11 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         return self
 
     def _member_seeds(self, vocabulary):
-        """The seeds of the members' vocabularies, source and target in turn (None: every
-        vocabulary keeps its own ``random_state``). ``random_state`` draws them; without
-        it, several members of a vocabulary with a fixed seed are drawn apart from that
-        seed (clones of one seed would be one model ``n_vocabularies`` times)."""
+        """The seeds of the members' vocabularies, source and target in turn (None, or a
+        seed None: the vocabulary keeps its own ``random_state``). ``random_state`` draws
+        them; without it, the first member keeps the vocabulary's seed (it is the model
+        ``n_vocabularies=1`` fits) and the others are drawn apart from that seed (clones
+        of one seed would be one model ``n_vocabularies`` times)."""
         n = 2 * self.n_vocabularies
         if self.random_state is not None:
             # the first two are what a single member draws: member 1 is that model
@@ -491,7 +492,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
             return None
         if isinstance(own, np.random.RandomState):  # drawn from a copy: the caller's stays
             own = copy.deepcopy(own)
-        return check_random_state(own).randint(0, 2**31 - 1, size=n)
+        # the first member keeps the vocabulary's seed (None): it is the single model
+        return [None, None] + list(check_random_state(own).randint(0, 2**31 - 1, size=n)[2:])
 
     def _fit_in_memory(self, src, dst, members):
         """The stages' own ``fit`` on every image's features, all held in memory (for a

@@ -63,6 +63,30 @@ def test_members_lists_of_different_lengths_are_refused(pairs, query):
         acp.predict(query)
 
 
+@pytest.mark.parametrize("own", [5, "RandomState"])
+def test_the_first_member_is_the_single_model_with_a_seeded_vocabulary(pairs, query, own):
+    """Before: with ``random_state=None`` and ``vocabulary__random_state`` set, every
+    member (the first one too) was drawn from the vocabulary's seed, so the first member
+    of ``n_vocabularies=3`` was not the model ``n_vocabularies=1`` fits (as it is with
+    ``random_state`` set), and the vocabulary's own seed was never used."""
+    def model(k):
+        seed = np.random.RandomState(5) if own == "RandomState" else own
+        return AppearanceChangePredictor(n_vocabularies=k).set_params(
+            segmenter__n_segments=N_SEGMENTS, vocabulary__n_words=N_WORDS,
+            vocabulary__depth=DEPTH, vocabulary__random_state=seed).fit(*pairs)
+
+    one, three = model(1), model(3)
+    for a, b in ((one.vocabulary_source_, three.vocabulary_source_),
+                 (one.vocabulary_target_, three.vocabulary_target_)):
+        np.testing.assert_array_equal(a.node_centers_, b.node_centers_)
+    assert (one.dictionary_.counts_ != three.dictionary_.counts_).nnz == 0
+    assert not np.array_equal(three.vocabulary_source_.node_centers_,
+                              three.extra_vocabularies_source_[0].node_centers_)
+    assert not np.array_equal(three.extra_vocabularies_source_[0].node_centers_,
+                              three.extra_vocabularies_source_[1].node_centers_)
+    np.testing.assert_array_equal(one.predict(query), model(1).predict(query))
+
+
 def test_an_unfitted_extra_dictionary_in_a_file_is_named(pairs, tmp_path):
     """Before: a file whose extra_dictionaries_[0] has no fitted state was refused with
     "'TranslationDictionary' object has no attribute 'n_source_words_'", naming neither
