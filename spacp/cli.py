@@ -166,6 +166,20 @@ def _positive(text):
     return value
 
 
+def _vocabularies(text):
+    """--vocabularies: a number of members the predictor takes (1..MAX_VOCABULARIES)."""
+    from .predictor import MAX_VOCABULARIES
+
+    expected = f"expected an integer from 1 to {MAX_VOCABULARIES}"
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{expected}, got {text!r}") from None
+    if not 1 <= value <= MAX_VOCABULARIES:
+        raise argparse.ArgumentTypeError(f"{expected}, got {value}")
+    return value
+
+
 def _frame_range(text):
     """--frames: START:STOP (STOP excluded; START: to the last frame) or one frame number."""
     from .datasets import N_SOURCE_FRAMES
@@ -822,7 +836,7 @@ def _add_fit(sub):
                    help="words a vocabulary (default: 10000, fewer with few training pairs)")
     p.add_argument("--mass", type=_mass, default=None,
                    help="translation mass: wta or a fraction (default: 1.0)")
-    p.add_argument("--vocabularies", type=_positive, default=None,
+    p.add_argument("--vocabularies", type=_vocabularies, default=None,
                    help="vocabulary pairs, each its own seed and dictionary, whose "
                    "predictions are averaged (default: the default predictor's; fit time "
                    "grows with it, the description of the images does not)")

@@ -100,3 +100,26 @@ def test_an_unfitted_extra_dictionary_in_a_file_is_named(pairs, tmp_path):
 
     with pytest.raises(spacp.ModelFileError, match=r"extra_dictionaries_\[0\] is not fitted"):
         spacp.load(tampered(path, tmp_path / "t.spacp", unfit))
+
+
+def test_spacp_fit_refuses_too_many_vocabularies_before_it_starts(tmp_path, small_route,
+                                                                   capsys):
+    """Before: ``spacp fit --vocabularies 65`` passed argparse, read the images, created
+    the cache folder OUT.cache (left behind, empty) and then failed naming the library's
+    ``n_vocabularies`` parameter instead of the option."""
+    import cv2
+
+    from spacp.cli import main
+
+    for c in ("summer", "winter"):
+        (tmp_path / c).mkdir()
+        for i, im in enumerate(small_route[c][:4]):
+            cv2.imwrite(str(tmp_path / c / f"{i:03d}.png"), im[:, :, ::-1])
+    out = tmp_path / "m.spacp"
+    with pytest.raises(SystemExit) as info:
+        main(["fit", "--source", str(tmp_path / "summer"), "--target",
+              str(tmp_path / "winter"), "-o", str(out), "--vocabularies", "65", "--quiet"])
+    assert info.value.code == 2
+    assert "argument --vocabularies: expected an integer from 1 to 64, got 65" in \
+        capsys.readouterr().err
+    assert not out.exists() and not (tmp_path / "m.spacp.cache").exists()
