@@ -147,8 +147,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         (a few hundred words) is a partition of appearance that depends on its k-means
         seed, and so does what a prediction from it gives a matcher; averaging members
         averages the partitions (docs/experiments.md, "The seed lottery": at 256
-        superpixels and 256 words on fold 5, three members spread 0.017 in SeqSLAM max F
-        over seeds where one member spreads 0.060). Each member adds its k-means and its
+        superpixels and 256 words on fold 5, seeds 0-4 of three members spread 0.028 in
+        SeqSLAM max F where one member's spread 0.060). Each member adds its k-means and its
         quantising, patch and counting pass to ``fit`` and its quantising and painting to
         ``predict``; the superpixels and descriptors are computed once. The first member
         is the model ``n_vocabularies=1`` fits with the same ``random_state``.
