@@ -54,6 +54,19 @@ def folds(n):
         yield np.setdiff1d(np.arange(n), test), test
 
 
+def load_fold(data, fold):
+    """The frames and the fold's split: ``(S, W, train, test, moving)``, ``moving`` the
+    indices into ``test`` of the frames where the camera moves."""
+    from spacp.datasets import AlignedDataset, load_aligned, still_frames
+
+    ds = load_aligned(data)
+    S, W = ds["summer"], ds["winter"]
+    train, test = list(folds(len(S)))[fold]
+    still = still_frames(AlignedDataset({"summer": S[test[0]:test[-1] + 1],
+                                         "winter": W[test[0]:test[-1] + 1]}))
+    return S, W, train, test, np.flatnonzero(~still)
+
+
 def flat_blocks(images, patch=8):
     """The share of patch x patch blocks of the images' SeqSLAM thumbnails that are flat."""
     from spacp.place_recognition._preprocess import thumbnail
@@ -77,16 +90,10 @@ def _key(r):
 
 
 def run_one(data, fold, seed, n_jobs, setting=None, rounded=True):
-    from spacp.datasets import AlignedDataset, load_aligned, still_frames
     from spacp.experiments import compare_ways, default_predictor, seqslam_matchers
 
-    ds = load_aligned(data)
-    S, W = ds["summer"], ds["winter"]
-    train, test = list(folds(len(S)))[fold]
+    S, W, train, test, moving = load_fold(data, fold)
     queries, database = [S[i] for i in test], [W[i] for i in test]
-    still = still_frames(AlignedDataset({"summer": S[test[0]:test[-1] + 1],
-                                         "winter": W[test[0]:test[-1] + 1]}))
-    moving = np.flatnonzero(~still)
     t = time.perf_counter()
     acp = default_predictor(S[0].shape, len(train), random_state=seed, n_jobs=n_jobs)
     setting = setting or {}
@@ -151,13 +158,10 @@ def figure(data, fold, seeds, path):
     flat blocks in the first seed's rounded predictions."""
     import cv2
 
-    from spacp.datasets import load_aligned
     from spacp.experiments import default_predictor
     from spacp.place_recognition._preprocess import patch_normalise, thumbnail
 
-    ds = load_aligned(data)
-    S, W = ds["summer"], ds["winter"]
-    train, test = list(folds(len(S)))[fold]
+    S, W, train, test, _ = load_fold(data, fold)
     models = []
     for seed in seeds:
         acp = default_predictor(S[0].shape, len(train), random_state=seed, n_jobs=2)

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_seed_lottery import _default_data, folds
+from bench_seed_lottery import _default_data, load_fold
 
 WAYS = ("mass 0.75", "mass 1.0", "aligned", "word images")
 
@@ -95,17 +95,11 @@ def paint_with(acp, images, table):
 
 
 def run_one(data, fold, n_segments, n_words, seed, n_jobs):
-    from spacp.datasets import AlignedDataset, load_aligned, still_frames
     from spacp.experiments import default_predictor, seqslam_matchers
     from spacp.metrics import aligned_evaluation
 
-    ds = load_aligned(data)
-    S, W = ds["summer"], ds["winter"]
-    train, test = list(folds(len(S)))[fold]
+    S, W, train, test, moving = load_fold(data, fold)
     queries, database = [S[i] for i in test], [W[i] for i in test]
-    still = still_frames(AlignedDataset({"summer": S[test[0]:test[-1] + 1],
-                                         "winter": W[test[0]:test[-1] + 1]}))
-    moving = np.flatnonzero(~still)
     t = time.perf_counter()
     acp = default_predictor(S[0].shape, len(train), random_state=seed, n_jobs=n_jobs)
     acp.set_params(segmenter__n_segments=n_segments, vocabulary__n_words=n_words)

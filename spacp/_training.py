@@ -122,10 +122,12 @@ def _pair_sums(segmenter, descriptor, memory, trees, size, pairs):
     for image_a, kept_a, image_b, kept_b in pairs:
         fa = _features(segmenter, descriptor, memory, image_a, kept_a)
         fb = _features(segmenter, descriptor, memory, image_b, kept_b)
+        Da = np.ascontiguousarray(fa.descriptors, np.float32)
+        Db = np.ascontiguousarray(fb.descriptors, np.float32)
         for m, member in enumerate(trees):
             pair = []
-            for tree, p, f in ((member[0], size[0], fa), (member[1], size[1], fb)):
-                words = tree._descend(np.ascontiguousarray(f.descriptors, np.float32))
+            for tree, p, f, D in ((member[0], size[0], fa, Da), (member[1], size[1], fb, Db)):
+                words = tree._descend(D)
                 sums[m].append((words, image_patch_sums(f.segmentation, words, p)))
                 pair.append(WordMap(f.segmentation, words, tree.n_words_))
             maps[m].append(pair)

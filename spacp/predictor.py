@@ -237,14 +237,13 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
 
     def _spacp_check_state(self):
         """For a loaded model file: the stages fit together, in every member."""
-        extras = _EXTRAS
         members = self._members(hint=False)  # as many as n_vocabularies says
         desc = self.descriptor_  # its columns, counted as get_feature_names_out lists them
         n = 3 * (desc.color_bins or 0) + (128 if desc.texture is not None else 0) + \
             (1 if desc.include_y else 0)
         for k, (src, dst, d) in enumerate(members):
             names = (("vocabulary_source_", "vocabulary_target_", "dictionary_") if k == 0 else
-                     tuple(f"{e}[{k - 1}]" for e in extras))
+                     tuple(f"{e}[{k - 1}]" for e in _EXTRAS))
             for name, voc in zip(names, (src, dst)):
                 if not hasattr(voc, "node_centers_") or getattr(voc, "word_patches_", None) is None:
                     raise ValueError(f"{name} is not fitted with word patches")
@@ -412,8 +411,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         # ``dither``): the value that gives its behaviour, as the model format does
         state = {**state, **params_before(type(self), state)}
         if "dictionary_" in state:  # fitted before the members existed: it has one
-            for name in ("extra_vocabularies_source_", "extra_vocabularies_target_",
-                         "extra_dictionaries_"):
+            for name in _EXTRAS:
                 state.setdefault(name, [])
         super().__setstate__(state)
 
