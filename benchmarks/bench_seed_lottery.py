@@ -15,11 +15,14 @@ the predictions' SeqSLAM thumbnails: blocks that OpenSeqSLAM's patch normalisati
 
     python benchmarks/bench_seed_lottery.py [--data DIR] [--folds 0 1 2 3 4 5]
         [--seeds 0 1 2 3 4] [--out lottery.jsonl] [--n-jobs 2] [--figure FOLD SEED SEED PATH]
-        [--segments N] [--words N] [--mass M] [--vocabularies K]
+        [--segments N] [--words N] [--mass M [M ...]] [--vocabularies K] [--pairs N]
 
 ``--segments``, ``--words`` and ``--mass`` replace the default predictor's superpixels,
-words and translation mass (a grid setting), ``--vocabularies`` its ``n_vocabularies``
-(members whose predictions are averaged). Every finished (fold, seed, setting) is appended
+words and translation mass (a grid setting; several masses are scored from one fit, the
+mass being a prediction-time parameter), ``--vocabularies`` its ``n_vocabularies``
+(members whose predictions are averaged), ``--pairs`` trains on the N pairs just
+before the fold in route order (the pairs after it once those run out) instead of all
+five sixths (a training size). Every finished (fold, seed, setting) is appended
 to ``--out`` (JSON lines), so an interrupted run resumes; the table printed at the end
 gives, per fold and setting, every seed's max F and the spread over seeds (max - min) with
 and without dithering. A fit of 1,486 pairs takes about a minute on two idle cores (one
@@ -67,6 +70,16 @@ def load_fold(data, fold):
     return S, W, train, test, np.flatnonzero(~still)
 
 
+def training_pairs(train, test, n):
+    """The ``n`` training indices just before the fold in route order (then the ones just
+    after it, when fewer than ``n`` come before)."""
+    if not 2 <= n <= len(train):
+        raise ValueError(f"--pairs must be between 2 and {len(train)}, got {n}")
+    before, after = train[train < test[0]], train[train > test[-1]]
+    ordered = np.concatenate([before[::-1], after])[:n]
+    return np.sort(ordered)
+
+
 def flat_blocks(images, patch=8):
     """The share of patch x patch blocks of the images' SeqSLAM thumbnails that are flat."""
     from spacp.place_recognition._preprocess import thumbnail
@@ -80,53 +93,66 @@ def flat_blocks(images, patch=8):
 def _setting(a):
     """The setting's overrides of the default predictor (None: the default's)."""
     return {"segments": a.segments, "words": a.words, "mass": a.mass,
-            "vocabularies": a.vocabularies}
+            "vocabularies": a.vocabularies, "pairs": a.pairs}
 
 
 def _key(r):
     s = r.get("setting", {})
     return (r["fold"], r["seed"], s.get("segments"), s.get("words"), s.get("mass"),
-            s.get("vocabularies"))
+            s.get("vocabularies"), s.get("pairs"))
 
 
-def run_one(data, fold, seed, n_jobs, setting=None, rounded=True):
+def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None):
+    """The records of one fit: one a translation mass (``masses``, default the setting's
+    or the default predictor's); the mass is a prediction-time parameter, so one fit
+    serves them all."""
     from spacp.experiments import compare_ways, default_predictor, seqslam_matchers
 
     S, W, train, test, moving = load_fold(data, fold)
+    setting = setting or {}
+    if setting.get("pairs") is not None:
+        train = training_pairs(train, test, setting["pairs"])
     queries, database = [S[i] for i in test], [W[i] for i in test]
     t = time.perf_counter()
     acp = default_predictor(S[0].shape, len(train), random_state=seed, n_jobs=n_jobs)
-    setting = setting or {}
     for name, param in (("segments", "segmenter__n_segments"), ("words", "vocabulary__n_words"),
                         ("mass", "dictionary__mass"), ("vocabularies", "n_vocabularies")):
         if setting.get(name) is not None:
             acp.set_params(**{param: setting[name]})
     acp.fit([S[i] for i in train], [W[i] for i in train])
-    params = acp.get_params()
-    record = {"fold": fold, "seed": seed, "n_train": len(train), "n_test": len(test),
-              "n_moving": len(moving), "fit_seconds": round(time.perf_counter() - t, 1),
-              "setting": setting, "n_segments": params["segmenter__n_segments"],
-              "n_words": params["vocabulary__n_words"], "mass": params["dictionary__mass"],
-              "n_vocabularies": params["n_vocabularies"]}
-    for dither in ((False, True) if rounded else (True,)):
-        acp.set_params(dither=dither)
-        predicted, words = acp.predict(queries), acp.word_images(queries)
-        out = {"flat_blocks": round(flat_blocks(predicted), 5)}
-        for name, idx in (("all", np.arange(len(test))), ("moving", moving)):
-            pick = lambda seq: [seq[i] for i in idx]
-            rows, _ = compare_ways(seqslam_matchers(10), pick(queries), pick(database),
-                                   pick(predicted), pick(words), names=("summer", "winter"))
+    fit_seconds = round(time.perf_counter() - t, 1)
+    records = []
+    for mass in masses or [setting.get("mass")]:
+        if mass is not None:
+            acp.set_params(dictionary__mass=mass)
+        params = acp.get_params()
+        record = {"fold": fold, "seed": seed, "n_train": len(train), "n_test": len(test),
+                  "n_moving": len(moving), "fit_seconds": fit_seconds,
+                  "setting": {**setting, "mass": mass},
+                  "n_segments": params["segmenter__n_segments"],
+                  "n_words": params["vocabulary__n_words"], "mass": params["dictionary__mass"],
+                  "n_vocabularies": params["n_vocabularies"]}
+        for dither in ((False, True) if rounded else (True,)):
+            acp.set_params(dither=dither)
+            predicted, words = acp.predict(queries), acp.word_images(queries)
+            out = {"flat_blocks": round(flat_blocks(predicted), 5)}
+            for name, idx in (("all", np.arange(len(test))), ("moving", moving)):
+                pick = lambda seq: [seq[i] for i in idx]
+                rows, _ = compare_ways(seqslam_matchers(10), pick(queries), pick(database),
+                                       pick(predicted), pick(words), names=("summer", "winter"))
 
-            def best(inp, way):
-                return round(max(r["max_f"] for r in rows
-                                 if r["input"] == inp and r["translate"] == way), 3)
+                def best(inp, way):
+                    return round(max(r["max_f"] for r in rows
+                                     if r["input"] == inp and r["translate"] == way), 3)
 
-            out[name] = {"direct": round(max(r["max_f"] for r in rows if r["input"] == "real"), 3),
-                         "database": best("predicted", "database"),
-                         "queries": best("predicted", "queries"),
-                         "word_images": best("word images", "database")}
-        record["dither" if dither else "rounded"] = out
-    return record
+                out[name] = {"direct": round(max(r["max_f"] for r in rows
+                                                 if r["input"] == "real"), 3),
+                             "database": best("predicted", "database"),
+                             "queries": best("predicted", "queries"),
+                             "word_images": best("word images", "database")}
+            record["dither" if dither else "rounded"] = out
+        records.append(record)
+    return records
 
 
 def table(records):
@@ -142,12 +168,15 @@ def table(records):
         rs = sorted(rs, key=lambda r: r["seed"])
         for frames in ("all", "moving"):
             for way in ("database", "queries", "word_images"):
-                a = [r["rounded"][frames][way] for r in rs if "rounded" in r] or [np.nan]
+                a = [r["rounded"][frames][way] for r in rs if "rounded" in r]
                 b = [r["dither"][frames][way] for r in rs]
-                flat = (f"{np.mean([r['rounded']['flat_blocks'] for r in rs if 'rounded' in r]):.4f}"
-                        f" / {np.mean([r['dither']['flat_blocks'] for r in rs]):.4f}")
+                rounded = [r["rounded"]["flat_blocks"] for r in rs if "rounded" in r]
+                flat = (f"{np.mean(rounded):.4f}" if rounded else "-") + (
+                    f" / {np.mean([r['dither']['flat_blocks'] for r in rs]):.4f}")
+                per = " ".join(f"{v:.3f}" for v in a) or "-"
+                spread = f"{max(a) - min(a):.3f}" if a else "-"
                 lines.append(f"| {fold} | {what} | {frames} | {rs[0]['dither'][frames]['direct']:.3f} | {way} "
-                             f"| {' '.join(f'{v:.3f}' for v in a)} | {max(a) - min(a):.3f} "
+                             f"| {per} | {spread} "
                              f"| {' '.join(f'{v:.3f}' for v in b)} | {max(b) - min(b):.3f} | {flat} |")
     return "\n".join(lines)
 
@@ -197,8 +226,11 @@ def main(argv=None):
     p.add_argument("--figure", nargs=4, metavar=("FOLD", "SEED", "SEED", "PATH"))
     p.add_argument("--segments", type=int, default=None)
     p.add_argument("--words", type=int, default=None)
-    p.add_argument("--mass", type=float, default=None)
+    p.add_argument("--mass", type=float, nargs="+", default=None,
+                   help="translation masses, each scored from the same fit")
     p.add_argument("--vocabularies", type=int, default=None)
+    p.add_argument("--pairs", type=int, default=None,
+                   help="train on the N pairs just before the fold (a training size)")
     p.add_argument("--no-rounded", dest="rounded", action="store_false",
                    help="measure the dithered predictions only")
     a = p.parse_args(argv)
@@ -214,21 +246,24 @@ def main(argv=None):
         for line in a.out.read_text().splitlines():
             r = json.loads(line)
             done[_key(r)] = r
-    setting = _setting(a)
+    masses = a.mass or [None]
+    settings = [{**_setting(a), "mass": m} for m in masses]
     for fold in a.folds:
         for seed in a.seeds:
-            key = _key({"fold": fold, "seed": seed, "setting": setting})
-            if key in done:
+            keys = [_key({"fold": fold, "seed": seed, "setting": s}) for s in settings]
+            todo = [m for m, key in zip(masses, keys) if key not in done]
+            if not todo:
                 continue
-            r = run_one(data, fold, seed, a.n_jobs, setting, a.rounded)
-            done[key] = r
-            with open(a.out, "a") as fh:
-                fh.write(json.dumps(r) + "\n")
-                fh.flush()
-                os.fsync(fh.fileno())
-            print(json.dumps(r), flush=True)
+            for r in run_one(data, fold, seed, a.n_jobs, settings[0], a.rounded, todo):
+                done[_key(r)] = r
+                with open(a.out, "a") as fh:
+                    fh.write(json.dumps(r) + "\n")
+                    fh.flush()
+                    os.fsync(fh.fileno())
+                print(json.dumps(r), flush=True)
+    wanted = {_key({"fold": 0, "seed": 0, "setting": s})[2:] for s in settings}
     print(table([r for k, r in done.items() if k[0] in a.folds and k[1] in a.seeds
-                 and k[2:] == _key({"fold": 0, "seed": 0, "setting": setting})[2:]]))
+                 and k[2:] in wanted]))
 
 
 if __name__ == "__main__":

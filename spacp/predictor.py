@@ -152,6 +152,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         quantising, patch and counting pass to ``fit`` and its quantising and painting to
         ``predict``; the superpixels and descriptors are computed once. The first member
         is the model ``n_vocabularies=1`` fits with the same ``random_state``.
+        :func:`spacp.experiments.default_predictor` takes 3 below the paper's 854x480
+        frames.
 
     Attributes
     ----------

@@ -62,6 +62,19 @@ def test_default_predictor_is_table_ii_at_full_size_and_the_sweep_at_64x32():
     assert default_predictor((8, 8), 2).get_params()["vocabulary__n_words"] == 81
 
 
+def test_default_predictor_takes_three_members_below_the_papers_frames():
+    # one k-means partition is a seed's draw; below 854x480 the default averages three
+    # vocabulary pairs (docs/experiments.md, "Members"); Table II keeps one model
+    assert default_predictor((480, 854), 900).n_vocabularies == 1
+    assert default_predictor((1080, 1920), 900).n_vocabularies == 1
+    for shape in ((32, 64), (120, 214), (479, 854), (8, 8)):
+        assert default_predictor(shape, 300).n_vocabularies == 3, shape
+    # the caller's choice wins, and reaches the estimator untouched
+    assert default_predictor((32, 64), 891, n_vocabularies=1).n_vocabularies == 1
+    acp = default_predictor((32, 64), 891, n_vocabularies=5, n_jobs=2)
+    assert (acp.n_vocabularies, acp.n_jobs) == (5, 2)
+
+
 def test_split_counts_fractions_and_errors():
     assert split(100, 0.25) == (slice(0, 25), slice(25, 100))
     assert split(100, 30, gap=10) == (slice(0, 30), slice(40, 100))

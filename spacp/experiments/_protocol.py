@@ -25,6 +25,11 @@ _DESCRIPTORS_PER_WORD = 90  # the paper: ~900,000 training descriptors for 10,00
 _SMALL_PIXELS = 64 * 32
 _SMALL_PER_SEGMENT = _SMALL_PIXELS / 400  # 400 superpixels of about 5 pixels
 _SMALL_MASS = 0.75
+# below the paper's frames: three members (vocabulary pairs seeded apart, their paintings
+# averaged), which keep the seed spread of every measured setting within 0.03 where one
+# k-means partition is a seed's draw (docs/experiments.md, "Members"); the paper's frames
+# keep Table II's single model
+_SMALL_MEMBERS = 3
 
 
 def check_dataset(dataset, source, target):
@@ -79,9 +84,12 @@ def default_predictor(image_shape, n_train, random_state=0, **kwargs):
     at 64x32, 400 superpixels (about 5 pixels each), words at the paper's ratio of about 90
     training descriptors a word (the largest ``b ** 4``, depth 4, within it, from
     ``3 ** 4 = 81`` to ``10 ** 4 = 10,000``) and a translation mass of 0.75 (the full
-    distribution gave the occasional weak seed there; 0.75 did not). Between the two
-    sizes the pixels a superpixel covers grow as a power of the frame's pixels, from 5.12
-    at 64x32 to 409.92 at 854x480.
+    distribution gave the occasional weak seed there; 0.75 did not) and three members
+    (``n_vocabularies=3``: three vocabulary pairs seeded apart whose paintings are
+    averaged, so that no model rests on one seed's k-means partition; about 2.6 times
+    one member's fit). Between the two sizes the pixels a superpixel covers grow as a
+    power of the frame's pixels, from 5.12 at 64x32 to 409.92 at 854x480; every size
+    below 854x480 takes three members.
 
     Parameters
     ----------
@@ -92,7 +100,7 @@ def default_predictor(image_shape, n_train, random_state=0, **kwargs):
     random_state : int or None, default=0
     **kwargs
         Further parameters of :class:`~spacp.AppearanceChangePredictor` (``n_jobs``,
-        ``memory``, ``verbose``).
+        ``memory``, ``verbose``, or ``n_vocabularies=1`` for the paper's single model).
 
     Returns
     -------
@@ -104,20 +112,24 @@ def default_predictor(image_shape, n_train, random_state=0, **kwargs):
     >>> p = default_predictor((480, 854), n_train=900).get_params()
     >>> p["segmenter__n_segments"], p["vocabulary__n_words"], p["dictionary__mass"]
     (1000, 10000, 1.0)
+    >>> p["n_vocabularies"]
+    1
     >>> p = default_predictor((32, 64), n_train=891).get_params()
     >>> p["segmenter__n_segments"], p["vocabulary__n_words"], p["dictionary__mass"]
     (400, 2401, 0.75)
+    >>> p["n_vocabularies"], default_predictor((32, 64), 891, n_vocabularies=1).n_vocabularies
+    (3, 1)
     """
     h, w = int(image_shape[0]), int(image_shape[1])
     pixels = h * w
     if pixels >= _PAPER_PIXELS:
-        n_segments, mass = 1000, 1.0
+        n_segments, mass, members = 1000, 1.0, 1
     else:
         ratio = np.log(pixels / _SMALL_PIXELS) / np.log(_PAPER_PIXELS / _SMALL_PIXELS)
         per_segment = _SMALL_PER_SEGMENT * (_PAPER_PIXELS / 1000 / _SMALL_PER_SEGMENT) ** max(
             0.0, ratio)
         n_segments = int(min(1000, max(8, round(pixels / per_segment))))
-        mass = _SMALL_MASS
+        mass, members = _SMALL_MASS, _SMALL_MEMBERS
     budget = n_train * n_segments / _DESCRIPTORS_PER_WORD
     branching = max(3, min(10, int(np.floor(budget ** 0.25 + 1e-9))))
     return AppearanceChangePredictor(
@@ -125,7 +137,7 @@ def default_predictor(image_shape, n_train, random_state=0, **kwargs):
         descriptor=SuperpixelDescriptor(),
         vocabulary=HierarchicalVocabulary(n_words=branching ** 4, depth=4),
         dictionary=TranslationDictionary(mass=mass),
-        random_state=random_state, **kwargs)
+        random_state=random_state, **{"n_vocabularies": members, **kwargs})
 
 
 def prepare_predictor(predictor, dataset, train_slice, random_state, memory, n_jobs, verbose):
