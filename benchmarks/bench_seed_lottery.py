@@ -17,6 +17,11 @@ the predictions' SeqSLAM thumbnails: blocks that OpenSeqSLAM's patch normalisati
         [--seeds 0 1 2 3 4] [--out lottery.jsonl] [--n-jobs 2] [--figure FOLD SEED SEED PATH]
         [--segments N] [--words N] [--mass M [M ...]] [--vocabularies K] [--pairs N]
 
+``default_predictor`` takes three members at these frames (docs/experiments.md's fold
+tables before "Members" are one member's: ``--vocabularies 1``); the records name the
+members they measured, and a record of the one-member default written before the default
+took three is not taken for the default's now.
+
 ``--segments``, ``--words`` and ``--mass`` replace the default predictor's superpixels,
 words and translation mass (a grid setting; several masses are scored from one fit, the
 mass being a prediction-time parameter), ``--vocabularies`` its ``n_vocabularies``
@@ -98,8 +103,48 @@ def _setting(a):
 
 def _key(r):
     s = r.get("setting", {})
+    members = s.get("vocabularies")
+    if members is None:  # the default's then: what the record measured (one member before
+        members = r.get("n_vocabularies", 1)  # default_predictor took three)
     return (r["fold"], r["seed"], s.get("segments"), s.get("words"), s.get("mass"),
-            s.get("vocabularies"), s.get("pairs"))
+            members, s.get("pairs"))
+
+
+def default_members(data):
+    """The members ``default_predictor`` takes for the frames of ``data``."""
+    from spacp.datasets import load_aligned
+    from spacp.experiments import default_predictor
+
+    return default_predictor(load_aligned(data).image_shape, 2).n_vocabularies
+
+
+def read_records(path):
+    """The records of ``path`` (JSON lines). A last line cut short (a run killed while
+    writing it) is dropped and the file rewritten without it (atomically), so that the
+    next record is not appended onto it; a bad line before the last is an error naming it."""
+    text = path.read_text()
+    lines = text.splitlines()
+    records = []
+    for i, line in enumerate(lines):
+        if not line.strip():
+            continue
+        try:
+            records.append(json.loads(line))
+        except json.JSONDecodeError:
+            if i < len(lines) - 1:
+                raise ValueError(f"{path}, line {i + 1}: not a JSON record; mend or remove "
+                                 "it") from None
+            print(f"{path}: its last line is cut short (an interrupted run); measuring it "
+                  "again", flush=True)
+            lines = lines[:i]
+    if text and (len(lines) < len(text.splitlines()) or not text.endswith("\n")):
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "w") as fh:
+            fh.write("".join(line + "\n" for line in lines))
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    return records
 
 
 def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None):
@@ -241,10 +286,26 @@ def main(argv=None):
         fold, s1, s2, path = a.figure
         print("frames", figure(data, int(fold), (int(s1), int(s2)), path))
         return
+    bad = [f for f in a.folds if not 0 <= f < N_FOLDS]
+    if bad:
+        p.error(f"--folds must be between 0 and {N_FOLDS - 1}, got {bad}")
+    if a.mass is not None:
+        if not all(0 < m <= 1 for m in a.mass):
+            p.error(f"--mass takes translation masses in (0, 1], got {a.mass}")
+        a.mass = list(dict.fromkeys(a.mass))  # a mass given twice is scored once
+    if a.pairs is not None:
+        from spacp.datasets import load_aligned
+
+        n = len(load_aligned(data)["summer"])
+        most = min(len(train) for train, _ in folds(n))
+        if not 2 <= a.pairs <= most:
+            p.error(f"--pairs must be between 2 and {most} (a fold's training pairs), "
+                    f"got {a.pairs}")
+    if a.vocabularies is None:  # the default's, named: records of another default differ
+        a.vocabularies = default_members(data)
     done = {}
     if a.out.exists():
-        for line in a.out.read_text().splitlines():
-            r = json.loads(line)
+        for r in read_records(a.out):
             done[_key(r)] = r
     masses = a.mass or [None]
     settings = [{**_setting(a), "mass": m} for m in masses]

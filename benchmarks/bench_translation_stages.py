@@ -2,7 +2,8 @@
 the paper's translation, the same models' predictions with the target vocabulary taken out,
 and their word images, seed by seed, on one fold of the real Nordland 64x32 frames.
 
-For every seed and setting (superpixels x words), ``default_predictor`` is fitted summer ->
+For every seed and setting (superpixels x words), ``default_predictor`` with one member
+(``n_vocabularies=1``, the model the aligned control is made from) is fitted summer ->
 winter on the five sixths of the 1,783 shared pairs outside the fold (route order, as
 ``bench_seed_lottery.py`` cuts them) and its predictions of the fold's summer frames are
 matched by SeqSLAM ds = 10 against the real winter frames (translated database), four ways:
@@ -101,7 +102,10 @@ def run_one(data, fold, n_segments, n_words, seed, n_jobs):
     S, W, train, test, moving = load_fold(data, fold)
     queries, database = [S[i] for i in test], [W[i] for i in test]
     t = time.perf_counter()
-    acp = default_predictor(S[0].shape, len(train), random_state=seed, n_jobs=n_jobs)
+    # one member: the grid's models, and the one vocabulary pair the aligned control paints
+    # from (its table and paint_with use the first member's words only)
+    acp = default_predictor(S[0].shape, len(train), random_state=seed, n_jobs=n_jobs,
+                            n_vocabularies=1)
     acp.set_params(segmenter__n_segments=n_segments, vocabulary__n_words=n_words)
     acp.fit([S[i] for i in train], [W[i] for i in train])
     fit_seconds = time.perf_counter() - t
