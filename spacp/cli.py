@@ -303,7 +303,9 @@ def _cmd_fit(args):
         release_cache_folder(cache)  # only what spacp put there
     print(f"wrote {out}: {len(X)} training pairs, {acp.vocabulary_source_.n_words_} source and "
           f"{acp.vocabulary_target_.n_words_} target words, "
-          f"{acp.get_params()['segmenter__n_segments']} superpixels an image")
+          f"{acp.get_params()['segmenter__n_segments']} superpixels an image, "
+          f"{acp.n_vocabularies} member{'s' if acp.n_vocabularies > 1 else ''} "
+          f"(--vocabularies)")
     return 0
 
 
@@ -835,10 +837,11 @@ def _add_fit(sub):
     p.add_argument("--n-words", type=_positive, default=None,
                    help="words a vocabulary (default: 10000, fewer with few training pairs)")
     p.add_argument("--mass", type=_mass, default=None,
-                   help="translation mass: wta or a fraction (default: 1.0)")
+                   help="translation mass: wta or a fraction (default: 1.0 at 854x480, 0.75 on "
+                   "smaller frames)")
     p.add_argument("--vocabularies", type=_vocabularies, default=None,
                    help="vocabulary pairs, each its own seed and dictionary, whose "
-                   "predictions are averaged (default: the default predictor's; fit time "
+                   "predictions are averaged (default: 3 below 854x480, 1 at 854x480; fit time "
                    "grows with it, the description of the images does not)")
     p.add_argument("--cache", default=None, help="cache folder: new, empty, or an earlier "
                    "run's (default: OUTPUT.cache); after success spacp removes what it put "

@@ -201,3 +201,25 @@ def test_translation_stages_fits_the_one_member_model_it_paints_from(monkeypatch
     with pytest.raises(Stop):
         bench.run_one("unused", 5, 128, 256, 0, 1)
     assert seen == [1]
+
+
+# ---------------------------------------------------------------- spacp fit
+
+def test_spacp_fit_says_how_many_members_it_fitted(frames, tmp_path, capsys):
+    """Before: ``spacp fit`` said "N training pairs, W source and W target words, S
+    superpixels an image" whether it fitted one member or (the default below 854x480 since
+    a4c54e4) three, at 2.6 times the time; and ``--help`` gave the mass's default as 1.0
+    (0.75 below 854x480)."""
+    import spacp
+    from spacp.cli import main
+
+    for extra, members, said in (([], 3, "3 members"), (["--vocabularies", "1"], 1, "1 member ")):
+        out = tmp_path / f"m{members}.spacp"
+        assert main(["fit", "--source", str(frames / "summer"), "--target",
+                     str(frames / "winter"), "-o", str(out), "--quiet", "--n-words", "9",
+                     *extra]) == 0
+        assert said in capsys.readouterr().out
+        assert spacp.load(out).n_vocabularies == members
+    with pytest.raises(SystemExit):
+        main(["fit", "--help"])
+    assert "0.75 on smaller frames" in " ".join(capsys.readouterr().out.split())
