@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_seed_lottery import _default_data, load_fold
+from bench_seed_lottery import _default_data, load_fold, read_records
 
 WAYS = ("mass 0.75", "mass 1.0", "aligned", "word images")
 
@@ -162,8 +162,7 @@ def main(argv=None):
         p.error(f"--settings takes SUPERPIXELSxWORDS, e.g. 256x256, got {a.settings}")
     done = {}
     if a.out.exists():
-        for line in a.out.read_text().splitlines():
-            r = json.loads(line)
+        for r in read_records(a.out):  # a last line cut short is measured again
             done[(r["fold"], r["n_segments"], r["n_words"], r["seed"])] = r
     for n_segments, n_words in settings:
         for seed in a.seeds:

@@ -223,3 +223,24 @@ def test_spacp_fit_says_how_many_members_it_fitted(frames, tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["fit", "--help"])
     assert "0.75 on smaller frames" in " ".join(capsys.readouterr().out.split())
+
+
+def test_translation_stages_resumes_past_a_last_line_cut_short(monkeypatch, frames, tmp_path):
+    """Before: its resume read every line with ``json.loads``, so a run killed while writing
+    a record stopped every later run with a JSONDecodeError."""
+    bench = _bench("bench_translation_stages")
+    calls = []
+
+    def run_one(data, fold, n_segments, n_words, seed, n_jobs):
+        calls.append(seed)
+        return {"fold": fold, "n_segments": n_segments, "n_words": n_words, "seed": seed}
+
+    monkeypatch.setattr(bench, "run_one", run_one)
+    monkeypatch.setattr(bench, "table", lambda records: "")
+    out = tmp_path / "stages.jsonl"
+    whole = json.dumps({"fold": 5, "n_segments": 128, "n_words": 256, "seed": 0})
+    out.write_text(whole + "\n" + whole.replace('"seed": 0', '"seed": 1')[:30])
+    bench.main(["--data", str(frames), "--settings", "128x256", "--seeds", "0", "1",
+                "--out", str(out)])
+    assert calls == [1]
+    assert [json.loads(line)["seed"] for line in out.read_text().splitlines()] == [0, 1]
