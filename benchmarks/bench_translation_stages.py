@@ -2,7 +2,8 @@
 the paper's translation, the same models' predictions with the target vocabulary taken out,
 and their word images, seed by seed, on one fold of the real Nordland 64x32 frames.
 
-For every seed and setting (superpixels x words), ``default_predictor`` is fitted summer ->
+For every seed and setting (superpixels x words), ``default_predictor`` with one member
+(``n_vocabularies=1``, the model the aligned control is made from) is fitted summer ->
 winter on the five sixths of the 1,783 shared pairs outside the fold (route order, as
 ``bench_seed_lottery.py`` cuts them) and its predictions of the fold's summer frames are
 matched by SeqSLAM ds = 10 against the real winter frames (translated database), four ways:
@@ -34,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_seed_lottery import _default_data, load_fold
+from bench_seed_lottery import _default_data, load_fold, read_records
 
 WAYS = ("mass 0.75", "mass 1.0", "aligned", "word images")
 
@@ -101,7 +102,10 @@ def run_one(data, fold, n_segments, n_words, seed, n_jobs):
     S, W, train, test, moving = load_fold(data, fold)
     queries, database = [S[i] for i in test], [W[i] for i in test]
     t = time.perf_counter()
-    acp = default_predictor(S[0].shape, len(train), random_state=seed, n_jobs=n_jobs)
+    # one member: the grid's models, and the one vocabulary pair the aligned control paints
+    # from (its table and paint_with use the first member's words only)
+    acp = default_predictor(S[0].shape, len(train), random_state=seed, n_jobs=n_jobs,
+                            n_vocabularies=1)
     acp.set_params(segmenter__n_segments=n_segments, vocabulary__n_words=n_words)
     acp.fit([S[i] for i in train], [W[i] for i in train])
     fit_seconds = time.perf_counter() - t
@@ -158,8 +162,7 @@ def main(argv=None):
         p.error(f"--settings takes SUPERPIXELSxWORDS, e.g. 256x256, got {a.settings}")
     done = {}
     if a.out.exists():
-        for line in a.out.read_text().splitlines():
-            r = json.loads(line)
+        for r in read_records(a.out):  # a last line cut short is measured again
             done[(r["fold"], r["n_segments"], r["n_words"], r["seed"])] = r
     for n_segments, n_words in settings:
         for seed in a.seeds:
