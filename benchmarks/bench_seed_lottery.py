@@ -18,7 +18,7 @@ the predictions' SeqSLAM thumbnails: blocks that OpenSeqSLAM's patch normalisati
         [--segments N] [--words N] [--mass M [M ...]] [--vocabularies K] [--pairs N]
 
 ``default_predictor`` takes three members at these frames (docs/experiments.md's fold
-tables before "Members" are one member's: ``--vocabularies 1``); the records name the
+tables before "The default takes three members" are one member's: ``--vocabularies 1``); the records name the
 members they measured, and a record of the one-member default written before the default
 took three is not taken for the default's now.
 

@@ -26,9 +26,9 @@ _SMALL_PIXELS = 64 * 32
 _SMALL_PER_SEGMENT = _SMALL_PIXELS / 400  # 400 superpixels of about 5 pixels
 _SMALL_MASS = 0.75
 # below the paper's frames: three members (vocabulary pairs seeded apart, their paintings
-# averaged), which keep the seed spread of every measured setting within 0.03 where one
-# k-means partition is a seed's draw (docs/experiments.md, "Members"); the paper's frames
-# keep Table II's single model
+# averaged): one k-means partition is a seed's draw, and averaging three damps it (the
+# default's spread over seeds 0.034 -> 0.017 on the worst fold; docs/experiments.md, "The
+# default takes three members"); the paper's frames keep Table II's single model
 _SMALL_MEMBERS = 3
 
 
