@@ -238,7 +238,10 @@ def figure(data, fold, seeds, path):
     S, W, train, test, _ = load_fold(data, fold)
     models = []
     for seed in seeds:
-        acp = default_predictor(S[0].shape, len(train), random_state=seed, n_jobs=2)
+        # one member: the models of docs/experiments.md's picture (the default's setting
+        # before it took three)
+        acp = default_predictor(S[0].shape, len(train), random_state=seed, n_jobs=2,
+                                n_vocabularies=1)
         models.append(acp.fit([S[i] for i in train], [W[i] for i in train]))
     models[0].set_params(dither=False)
     rounded = models[0].predict([S[i] for i in test])

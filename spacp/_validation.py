@@ -186,6 +186,21 @@ def check_size(value, name):
     return int(value[0]), int(value[1])
 
 
+def check_image_shape(image_shape):
+    """``(H, W)`` of an ``(H, W)`` or ``(H, W, C)`` frame shape, or a ValueError naming
+    ``image_shape``."""
+    if isinstance(image_shape, np.ndarray) and image_shape.ndim != 1:
+        raise ValueError(f"image_shape must be (H, W) or (H, W, C), got an array of shape "
+                         f"{image_shape.shape}: pass the image's .shape")
+    shape = tuple(image_shape) if isinstance(image_shape, (tuple, list, np.ndarray)) else None
+    if (shape is None or len(shape) not in (2, 3)
+            or not all(isinstance(v, numbers.Integral) and not isinstance(v, bool)
+                       for v in shape) or min(shape) < 1):
+        raise ValueError("image_shape must be (H, W) or (H, W, C), positive integers, got "
+                         f"{image_shape!r}")
+    return int(shape[0]), int(shape[1])
+
+
 def parse_size(value, name="size"):
     """``(height, width)`` of a frame size written ``"WIDTHxHEIGHT"`` (as 854x480, the way
     video tools and the paper write frame sizes): the one order of every size spacp reads

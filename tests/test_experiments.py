@@ -64,7 +64,8 @@ def test_default_predictor_is_table_ii_at_full_size_and_the_sweep_at_64x32():
 
 def test_default_predictor_takes_three_members_below_the_papers_frames():
     # one k-means partition is a seed's draw; below 854x480 the default averages three
-    # vocabulary pairs (docs/experiments.md, "Members"); Table II keeps one model
+    # vocabulary pairs (docs/experiments.md, "The default takes three members");
+    # Table II keeps one model
     assert default_predictor((480, 854), 900).n_vocabularies == 1
     assert default_predictor((1080, 1920), 900).n_vocabularies == 1
     for shape in ((32, 64), (120, 214), (479, 854), (8, 8)):

@@ -9,6 +9,7 @@ import numpy as np
 from sklearn.base import clone
 
 from .._sequence import AlignedDataset
+from .._validation import check_image_shape
 from ..datasets.still import still_frames
 from ..descriptors import SuperpixelDescriptor
 from ..dictionary import TranslationDictionary
@@ -75,21 +76,6 @@ def split(n_frames, train, gap=0):
     return slice(0, n_train), slice(n_train + gap, n_frames)
 
 
-def _check_image_shape(image_shape):
-    """``(H, W)`` of an ``(H, W)`` or ``(H, W, C)`` frame shape, or a ValueError naming
-    ``image_shape``."""
-    if isinstance(image_shape, np.ndarray) and image_shape.ndim != 1:
-        raise ValueError(f"image_shape must be (H, W) or (H, W, C), got an array of shape "
-                         f"{image_shape.shape}: pass the image's .shape")
-    shape = tuple(image_shape) if isinstance(image_shape, (tuple, list, np.ndarray)) else None
-    if (shape is None or len(shape) not in (2, 3)
-            or not all(isinstance(v, numbers.Integral) and not isinstance(v, bool)
-                       for v in shape) or min(shape) < 1):
-        raise ValueError("image_shape must be (H, W) or (H, W, C), positive integers, got "
-                         f"{image_shape!r}")
-    return int(shape[0]), int(shape[1])
-
-
 def default_predictor(image_shape, n_train, random_state=0, **kwargs):
     """The predictor spacp recommends for frames of this size and this many training pairs.
 
@@ -135,7 +121,7 @@ def default_predictor(image_shape, n_train, random_state=0, **kwargs):
     >>> p["n_vocabularies"], default_predictor((32, 64), 891, n_vocabularies=1).n_vocabularies
     (3, 1)
     """
-    h, w = _check_image_shape(image_shape)
+    h, w = check_image_shape(image_shape)
     if (not isinstance(n_train, numbers.Integral) or isinstance(n_train, bool)
             or n_train < 1):
         raise ValueError(f"n_train must be a positive number of training pairs, got {n_train!r}")
