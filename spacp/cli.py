@@ -247,8 +247,8 @@ def _cmd_demo(args):
         return 2
     res = run_demo(data=data, out=args.out, source=args.source, target=args.target,
                    train=args.train, n_frames=args.n_frames, image_size=args.size,
-                   translate=args.translate, n_jobs=args.n_jobs, quiet=args.quiet,
-                   random_state=args.seed)
+                   translate=args.translate, predictor=_predictor_params(args),
+                   n_jobs=args.n_jobs, quiet=args.quiet, random_state=args.seed)
     print(res["summary"])
     print(res["table"])
     print()
@@ -284,15 +284,7 @@ def _cmd_fit(args):
         raise ValueError(f"--cache: {exc}") from None
     acp = default_predictor(X.image_shape, len(X), random_state=args.seed, memory=str(cache),
                             n_jobs=args.n_jobs, verbose=0 if args.quiet else 1)
-    if args.n_superpixels is not None:
-        acp.set_params(segmenter__n_segments=args.n_superpixels)
-    if args.n_words is not None:
-        acp.set_params(vocabulary__n_words=args.n_words)
-    if args.mass is not None:
-        acp.set_params(dictionary__mass=args.mass)
-    if args.vocabularies is not None:
-        acp.set_params(n_vocabularies=args.vocabularies)
-    acp.set_params(dither=args.dither)
+    acp.set_params(**_predictor_params(args), dither=args.dither)
     acp.fit(X, y)
     acp.set_params(memory=None, verbose=0)  # the model file does not point at the cache
     height, width = X.image_shape[:2]
@@ -675,7 +667,7 @@ def _cmd_experiment(args):
     function = getattr(experiments, _EXPERIMENTS[args.name])
     kwargs = dict(train=args.train, gap=args.gap, memory=str(out / "cache"),
                   n_jobs=args.n_jobs, verbose=0 if args.quiet else 1, random_state=args.seed,
-                  translate=args.translate)
+                  translate=args.translate, predictor=_predictor_params(args))
     if args.name != "brief-gist-variants":
         kwargs["enhance"] = args.enhance
     if args.name != "season-pairs":
@@ -704,6 +696,34 @@ def _translate_option(p, what):
                    help=f"which sequence is predicted into the other's condition: the database "
                    f"(default; the way that helps on the real Nordland frames) or the "
                    f"queries; {what}")
+
+
+def _predictor_options(p):
+    """The options that change the default predictor (``spacp fit``, ``demo``,
+    ``experiment``); :func:`_predictor_params` reads them."""
+    g = p.add_argument_group("predictor", "change the default predictor "
+                             "(spacp.experiments.default_predictor for the frames and the "
+                             "training pairs)")
+    g.add_argument("--n-superpixels", type=_positive, default=None,
+                   help="superpixels an image (default: 1000 at 854x480, fewer on small frames)")
+    g.add_argument("--n-words", type=_positive, default=None,
+                   help="words a vocabulary (default: 10000, fewer with few training pairs)")
+    g.add_argument("--mass", type=_mass, default=None,
+                   help="translation mass: wta or a fraction (default: 1.0 at 854x480, 0.75 on "
+                   "smaller frames)")
+    g.add_argument("--vocabularies", type=_vocabularies, default=None,
+                   help="vocabulary pairs, each its own seed and dictionary, whose "
+                   "predictions are averaged (default: 3 below 854x480, 1 at 854x480; 1 is "
+                   "the paper's single model; fit time grows with it, the description of the "
+                   "images does not)")
+
+
+def _predictor_params(args):
+    """The default predictor's parameters the options of :func:`_predictor_options` set."""
+    names = {"n_superpixels": "segmenter__n_segments", "n_words": "vocabulary__n_words",
+             "mass": "dictionary__mass", "vocabularies": "n_vocabularies"}
+    return {param: getattr(args, option) for option, param in names.items()
+            if getattr(args, option) is not None}
 
 
 def _run_options(p, seed=True, on_error=False):
@@ -820,6 +840,7 @@ def _add_demo(sub):
     p.add_argument("--size", type=_size, default=(120, 214),
                    help="built-in route WIDTHxHEIGHT (default: 214x120)")
     _translate_option(p, "the way the report recommends and judges; both are measured")
+    _predictor_options(p)
     _run_options(p)
     p.set_defaults(func=_cmd_demo)
 
@@ -832,17 +853,7 @@ def _add_fit(sub):
     p.add_argument("--source", required=True, help="folder of source-condition images")
     p.add_argument("--target", required=True, help="folder of target-condition images")
     p.add_argument("-o", "--output", required=True, help="model file to write (.spacp)")
-    p.add_argument("--n-superpixels", type=_positive, default=None,
-                   help="superpixels an image (default: 1000 at 854x480, fewer on small frames)")
-    p.add_argument("--n-words", type=_positive, default=None,
-                   help="words a vocabulary (default: 10000, fewer with few training pairs)")
-    p.add_argument("--mass", type=_mass, default=None,
-                   help="translation mass: wta or a fraction (default: 1.0 at 854x480, 0.75 on "
-                   "smaller frames)")
-    p.add_argument("--vocabularies", type=_vocabularies, default=None,
-                   help="vocabulary pairs, each its own seed and dictionary, whose "
-                   "predictions are averaged (default: 3 below 854x480, 1 at 854x480; fit time "
-                   "grows with it, the description of the images does not)")
+    _predictor_options(p)
     p.add_argument("--cache", default=None, help="cache folder: new, empty, or an earlier "
                    "run's (default: OUTPUT.cache); after success spacp removes what it put "
                    "there, and the folder if it created it")
@@ -948,6 +959,7 @@ def _add_experiment(sub):
     p.add_argument("--enhance", choices=["predicted", "database", "queries", "both"],
                    default="predicted", help="SeqSLAM's contrast enhancement axis (default: "
                    "along the predicted sequence)")
+    _predictor_options(p)
     _run_options(p, on_error=True)
     p.set_defaults(func=_cmd_experiment)
 

@@ -221,7 +221,7 @@ img{{max-width:100%;border:1px solid #ddd}}pre{{background:#f6f6f6;padding:1em}}
 
 def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train=0.5, gap=0,
              n_frames=600, image_size=(120, 214), translate="database", tolerance=5,
-             n_jobs=None, quiet=False, random_state=0):
+             predictor=None, n_jobs=None, quiet=False, random_state=0):
     """Train SP-ACP, predict, evaluate BRIEF-Gist and SeqSLAM every way with and without the
     prediction, and write the report folder.
 
@@ -250,6 +250,11 @@ def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train
         real Nordland frames, docs/experiments.md); ``"queries"``: the other way round.
         SeqSLAM enhances contrast along the predicted sequence either way.
     tolerance : int, default=5
+    predictor : AppearanceChangePredictor or dict, optional
+        The predictor to train (cloned). Default:
+        :func:`spacp.experiments.default_predictor` for the frames and the training pairs;
+        a dict sets those parameters on it (``{"n_vocabularies": 1}``: the paper's single
+        model; ``spacp demo --vocabularies 1``).
     n_jobs : int, optional
         Parallel image work (joblib) and SeqSLAM threads.
     quiet : bool, default=False
@@ -287,7 +292,7 @@ def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train
     dataset, data_label, (source, target) = _load(data, n_frames, image_size, source, target,
                                                   random_state, quiet)
     load_seconds = time.perf_counter() - t
-    run = ExperimentRun(dataset, source, target, train, gap, None, n_jobs=n_jobs,
+    run = ExperimentRun(dataset, source, target, train, gap, predictor, n_jobs=n_jobs,
                         verbose=0 if quiet else 1, random_state=random_state)
     acp = run.fit()
     predicted, words = run.predict(), run.word_images()

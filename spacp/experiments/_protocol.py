@@ -145,14 +145,24 @@ def default_predictor(image_shape, n_train, random_state=0, **kwargs):
 
 
 def prepare_predictor(predictor, dataset, train_slice, random_state, memory, n_jobs, verbose):
-    """A clone of ``predictor`` (or the default one) with the run's memory, jobs and
-    verbosity."""
-    if predictor is None:
+    """A clone of ``predictor`` (or the default one, with the parameters of a dict
+    ``predictor`` set on it) with the run's memory, jobs and verbosity."""
+    if predictor is None or isinstance(predictor, dict):
+        params = {} if predictor is None else dict(predictor)
         predictor = default_predictor(dataset.image_shape, train_slice.stop - train_slice.start,
                                       random_state=random_state)
+        valid = predictor.get_params()
+        unknown = sorted(str(k) for k in params if k not in valid)
+        if unknown:
+            raise ValueError(f"predictor: {', '.join(unknown)} "
+                             f"{'is not a parameter' if len(unknown) == 1 else 'are not parameters'}"
+                             " of the default AppearanceChangePredictor (its parameters: "
+                             "AppearanceChangePredictor().get_params(), nested ones such as "
+                             "'segmenter__n_segments' included)")
+        predictor.set_params(**params)
     elif not isinstance(predictor, AppearanceChangePredictor):
-        raise TypeError(f"predictor must be an AppearanceChangePredictor, got "
-                        f"{type(predictor).__name__}")
+        raise TypeError(f"predictor must be an AppearanceChangePredictor or a dict of its "
+                        f"parameters, got {type(predictor).__name__}")
     predictor = clone(predictor)
     params = {"verbose": verbose}
     if memory is not None:
@@ -409,8 +419,10 @@ class ExperimentRun:
         Training pairs: the first frames, a count or a fraction.
     gap : int
         Frames left out between training and test.
-    predictor : AppearanceChangePredictor or None
-        Cloned; None: :func:`default_predictor` for the frames and the training pairs.
+    predictor : AppearanceChangePredictor, dict or None
+        Cloned; None: :func:`default_predictor` for the frames and the training pairs; a
+        dict: that default with these parameters set (``{"n_vocabularies": 1}``,
+        ``{"segmenter__n_segments": 256}``).
     memory, n_jobs, verbose
         Set on the predictor when given (``memory`` and ``n_jobs`` None: the predictor's).
     random_state : int

@@ -51,8 +51,10 @@ def seqslam_sequence_lengths(dataset, *, ds=(2, 4, 6, 10, 20), source=None, targ
         Training pairs: a count, or a fraction of the frames (the paper: 900 of 3,600).
     gap : int, default=0
         Frames left out between training and test (the paper: 200).
-    predictor : AppearanceChangePredictor, optional
-        Default :func:`default_predictor` (scaled to the frame size).
+    predictor : AppearanceChangePredictor or dict, optional
+        Default :func:`default_predictor` (scaled to the frame size and the training pairs);
+        a dict sets those parameters on it (``{"n_vocabularies": 1}``: the paper's single
+        model).
     translate : {"both", "database", "queries"}, default="both"
         Which ways of using the prediction to report (:func:`compare_ways`); both direct
         baselines and the controls are always reported.
