@@ -342,10 +342,26 @@ def _cmd_info(args):
         print("training: " + ", ".join(f"{k}={v!r}" for k, v in m["training"].items()))
     try:
         _print_node(m["model"], arrays, "model", 0)
+        _print_prediction_settings(m["model"])
     except (KeyError, TypeError, AttributeError, IndexError) as exc:
         raise ValueError(f"{args.model}: the manifest's estimator tree is malformed ({exc!r}); "
                          "spacp.load would refuse the file") from None
     return 0
+
+
+def _print_prediction_settings(node):
+    """For a fitted predictor: the settings its predictions use. The translation mass is
+    the ``dictionary`` parameter's, read at prediction time (``set_params(dictionary__mass=)``
+    after fit is honoured), not the one the fitted ``dictionary_`` was made with."""
+    params, state = node.get("params") or {}, node.get("state") or {}
+    if node.get("class") != "AppearanceChangePredictor" or "dictionary_" not in state:
+        return
+    dictionary = params.get("dictionary")
+    mass = (dictionary["estimator"].get("params", {}).get("mass")
+            if isinstance(dictionary, dict) and "estimator" in dictionary else None)
+    members = 1 + len((state.get("extra_dictionaries_") or {}).get("estimators") or [])
+    print(f"predictions: mass={_plain(mass)} (dictionary's), dither={_plain(params.get('dither'))}"
+          f", {f'{members} members averaged' if members > 1 else '1 member'}")
 
 
 def _plain(value):

@@ -84,3 +84,21 @@ def test_experiment_command_passes_the_options_to_the_experiment(monkeypatch, tm
         main(["experiment", "season-pairs", "--data", "nordland", "--out", str(tmp_path / "o"),
               "--vocabularies", "1", "--mass", "0.5", "--quiet"])
     assert seen["predictor"] == {"n_vocabularies": 1, "dictionary__mass": 0.5}
+
+
+def test_info_says_which_mass_the_predictions_use(tmp_path, capsys, route):
+    from spacp import AppearanceChangePredictor
+    from spacp.persistence import save
+
+    S, W = list(route["spring"][:6]), list(route["winter"][:6])
+    acp = AppearanceChangePredictor(random_state=0, n_vocabularies=2).set_params(
+        segmenter__n_segments=20, vocabulary__n_words=4, dictionary__mass=1.0).fit(S, W)
+    acp.set_params(dictionary__mass="wta")  # after fit: what predictions now use
+    save(acp, tmp_path / "m.spacp")
+    assert main(["info", str(tmp_path / "m.spacp")]) == 0
+    out = capsys.readouterr().out
+    assert "predictions: mass='wta' (dictionary's), dither=True, 2 members averaged" in out
+    assert "mass=1.0" in out  # the fitted dictionary_ still shows the mass it was made with
+    save(acp.set_params(n_vocabularies=1, dictionary__mass=0.5).fit(S, W), tmp_path / "one.spacp")
+    main(["info", str(tmp_path / "one.spacp")])
+    assert "predictions: mass=0.5 (dictionary's), dither=True, 1 member\n" in capsys.readouterr().out
