@@ -353,14 +353,21 @@ def _print_prediction_settings(node):
     """For a fitted predictor: the settings its predictions use. The translation mass is
     the ``dictionary`` parameter's, read at prediction time (``set_params(dictionary__mass=)``
     after fit is honoured), not the one the fitted ``dictionary_`` was made with."""
+    from ._model_format import params_before
+    from .predictor import AppearanceChangePredictor
+
     params, state = node.get("params") or {}, node.get("state") or {}
     if node.get("class") != "AppearanceChangePredictor" or "dictionary_" not in state:
         return
     dictionary = params.get("dictionary")
-    mass = (dictionary["estimator"].get("params", {}).get("mass")
-            if isinstance(dictionary, dict) and "estimator" in dictionary else None)
+    if dictionary is None:  # predictions use the default stage's mass, as the model does
+        mass, whose = AppearanceChangePredictor()._stage("dictionary").mass, "the default dictionary's"
+    else:
+        mass, whose = dictionary["estimator"]["params"]["mass"], "dictionary's"
+    # a file written before dither existed predicts rounded: the value it loads with
+    dither = params.get("dither", params_before(AppearanceChangePredictor, params).get("dither"))
     members = 1 + len((state.get("extra_dictionaries_") or {}).get("estimators") or [])
-    print(f"predictions: mass={_plain(mass)} (dictionary's), dither={_plain(params.get('dither'))}"
+    print(f"predictions: mass={_plain(mass)} ({whose}), dither={_plain(dither)}"
           f", {f'{members} members averaged' if members > 1 else '1 member'}")
 
 
@@ -720,14 +727,14 @@ def _predictor_options(p):
     g = p.add_argument_group("predictor", "change the default predictor "
                              "(spacp.experiments.default_predictor for the frames and the "
                              "training pairs)")
-    g.add_argument("--n-superpixels", type=_positive, default=None,
+    g.add_argument("--n-superpixels", type=_positive, default=None, metavar="N",
                    help="superpixels an image (default: 1000 at 854x480, fewer on small frames)")
-    g.add_argument("--n-words", type=_positive, default=None,
+    g.add_argument("--n-words", type=_positive, default=None, metavar="N",
                    help="words a vocabulary (default: 10000, fewer with few training pairs)")
-    g.add_argument("--mass", type=_mass, default=None,
+    g.add_argument("--mass", type=_mass, default=None, metavar="M",
                    help="translation mass: wta or a fraction (default: 1.0 at 854x480, 0.75 on "
                    "smaller frames)")
-    g.add_argument("--vocabularies", type=_vocabularies, default=None,
+    g.add_argument("--vocabularies", type=_vocabularies, default=None, metavar="K",
                    help="vocabulary pairs, each its own seed and dictionary, whose "
                    "predictions are averaged (default: 3 below 854x480, 1 at 854x480; 1 is "
                    "the paper's single model; fit time grows with it, the description of the "

@@ -35,6 +35,7 @@ from ._sequence import AlignedDataset, ImageSequence
 from ._version import __version__
 from .datasets import load_aligned, make_route
 from .experiments import ExperimentRun, seqslam_matchers, way_summary
+from .experiments._protocol import check_predictor
 from .metrics import check_translate
 from .place_recognition import BriefGist, SeqSLAM
 from .plotting import plot_precision_recall, prediction_montage
@@ -254,7 +255,12 @@ def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train
         The predictor to train (cloned). Default:
         :func:`spacp.experiments.default_predictor` for the frames and the training pairs;
         a dict sets those parameters on it (``{"n_vocabularies": 1}``: the paper's single
-        model; ``spacp demo --vocabularies 1``).
+        model; ``spacp demo --vocabularies 1``). Checked, names and values, before the
+        report folder is made or a frame loaded. A dict's ``random_state`` seeds the
+        predictor alone (``random_state`` still seeds the route); ``n_jobs`` and
+        ``verbose`` are the demo's own (``n_jobs``, ``quiet``): a dict's that differ are
+        refused. ``results.json`` records the predictor's parameters, those the dict set
+        included.
     n_jobs : int, optional
         Parallel image work (joblib) and SeqSLAM threads.
     quiet : bool, default=False
@@ -285,6 +291,8 @@ def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train
     ['BRIEF-Gist', 'SeqSLAM', 'SeqSLAM', 'SeqSLAM']
     """
     check_translate(translate)
+    # a bad predictor (a name it lacks, mass=2) is refused before any folder or frame
+    check_predictor(predictor, n_jobs=n_jobs, verbose=0 if quiet else 1)
     t_start = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -360,6 +360,18 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     def _mass(self):
         return self._stage("dictionary").mass
 
+    def _validate_stages(self):
+        """Every stage's parameters checked (each stage's own constraints), before any
+        work: ``fit`` calls the segmenter and the descriptor image by image, past their
+        ``transform``'s checks, and fits the vocabularies and the dictionary only after
+        every training image is described (``segmenter__n_segments=-1`` failed on a NaN,
+        ``dictionary__mass=2`` after the whole description)."""
+        for name in _DEFAULTS:
+            stage = self._stage(name)
+            if (not isinstance(stage, type) and hasattr(stage, "_validate_params")
+                    and hasattr(stage, "_parameter_constraints")):  # a stage of your own
+                stage._validate_params()
+
     def _members(self, hint=True):
         """``(source vocabulary, target vocabulary, dictionary)`` of every member, the
         first one's the ``vocabulary_source_``, ``vocabulary_target_`` and ``dictionary_``.
@@ -445,6 +457,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         >>> acp.fit(X, [1 - x for x in X]).vocabulary_target_.n_words_ <= 4
         True
         """
+        self._validate_stages()
         src, single = check_images(X, "X")
         dst, _ = check_images(y, "y")
         if single:

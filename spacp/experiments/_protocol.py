@@ -144,32 +144,95 @@ def default_predictor(image_shape, n_train, random_state=0, **kwargs):
         random_state=random_state, **{"n_vocabularies": members, **kwargs})
 
 
+#: the run's own settings, which :func:`prepare_predictor` sets on the predictor
+_RUN_PARAMS = ("memory", "n_jobs", "verbose")
+
+
+def _run_settings(memory, n_jobs, verbose):
+    """The run's settings the predictor takes (``memory`` and ``n_jobs`` None: its own)."""
+    run = {"verbose": verbose}
+    if memory is not None:
+        run["memory"] = memory
+    if n_jobs is not None:
+        run["n_jobs"] = n_jobs
+    return run
+
+
+def _dict_params(params, run):
+    """A dict ``predictor``'s parameters, checked by name and by value without any data:
+    names the predictor does not have and run settings the run would replace refused,
+    estimators given as values cloned (the caller's objects are never changed)."""
+    top = AppearanceChangePredictor().get_params(deep=False)
+    stages = {k: clone(v) if hasattr(v, "get_params") and not isinstance(v, type) else v
+              for k, v in params.items() if isinstance(k, str) and "__" not in k}
+    # nested names: those of the stages the dict itself gives (a stage of your own), if any
+    valid = AppearanceChangePredictor().set_params(
+        **{k: v for k, v in stages.items() if k in top}).get_params()
+    unknown = sorted(k if isinstance(k, str) else repr(k) for k in params
+                     if not isinstance(k, str) or k not in valid)
+    if unknown:
+        raise ValueError(f"predictor: {', '.join(unknown)} "
+                         f"{'is not a parameter' if len(unknown) == 1 else 'are not parameters'}"
+                         " of the default AppearanceChangePredictor (its parameters: "
+                         "AppearanceChangePredictor().get_params(), nested ones such as "
+                         "'segmenter__n_segments' included)")
+    for key in _RUN_PARAMS:
+        if key in params and key in run and params[key] != run[key]:
+            raise ValueError(
+                f"predictor: {key}={params[key]!r} in the dict, but the run sets {key}="
+                f"{run[key]!r} on the predictor, which would replace it: give {key} to the "
+                f"run (ExperimentRun, the experiment function, run_demo) instead")
+    params = {**stages, **{k: v for k, v in params.items() if "__" in k}}
+    check_predictor_params(AppearanceChangePredictor().set_params(**params), "predictor")
+    return params
+
+
+def check_predictor_params(predictor, what="predictor"):
+    """Every parameter of ``predictor`` and of its stages checked against their
+    constraints (a ValueError naming ``what``), before any data is loaded or fitted."""
+    from sklearn.utils._param_validation import InvalidParameterError
+
+    try:
+        predictor._validate_params()
+        predictor._validate_stages()
+    except InvalidParameterError as exc:
+        raise ValueError(f"{what}: {exc}") from None
+
+
+def check_predictor(predictor, memory=None, n_jobs=None, verbose=0):
+    """``predictor`` as :func:`prepare_predictor` takes it (None, a dict of parameters or
+    an AppearanceChangePredictor), checked without any data, so that a run refuses a bad
+    one before it loads frames or writes anything (:func:`spacp.demo.run_demo`)."""
+    run = _run_settings(memory, n_jobs, verbose)
+    if predictor is None:
+        return
+    if isinstance(predictor, dict):
+        _dict_params(predictor, run)
+    elif isinstance(predictor, AppearanceChangePredictor):
+        check_predictor_params(clone(predictor).set_params(**run))
+    else:
+        raise TypeError(f"predictor must be an AppearanceChangePredictor or a dict of its "
+                        f"parameters, got {type(predictor).__name__}")
+
+
 def prepare_predictor(predictor, dataset, train_slice, random_state, memory, n_jobs, verbose):
     """A clone of ``predictor`` (or the default one, with the parameters of a dict
-    ``predictor`` set on it) with the run's memory, jobs and verbosity."""
+    ``predictor`` set on it) with the run's memory, jobs and verbosity, its parameters
+    checked (:func:`check_predictor_params`). A dict's ``random_state`` seeds the
+    predictor in place of ``random_state``; its ``memory``, ``n_jobs`` or ``verbose`` are
+    refused where the run's own would replace them."""
+    run = _run_settings(memory, n_jobs, verbose)
     if predictor is None or isinstance(predictor, dict):
-        params = {} if predictor is None else dict(predictor)
+        params = {} if predictor is None else _dict_params(predictor, run)
         predictor = default_predictor(dataset.image_shape, train_slice.stop - train_slice.start,
                                       random_state=random_state)
-        valid = predictor.get_params()
-        unknown = sorted(str(k) for k in params if k not in valid)
-        if unknown:
-            raise ValueError(f"predictor: {', '.join(unknown)} "
-                             f"{'is not a parameter' if len(unknown) == 1 else 'are not parameters'}"
-                             " of the default AppearanceChangePredictor (its parameters: "
-                             "AppearanceChangePredictor().get_params(), nested ones such as "
-                             "'segmenter__n_segments' included)")
         predictor.set_params(**params)
     elif not isinstance(predictor, AppearanceChangePredictor):
         raise TypeError(f"predictor must be an AppearanceChangePredictor or a dict of its "
                         f"parameters, got {type(predictor).__name__}")
-    predictor = clone(predictor)
-    params = {"verbose": verbose}
-    if memory is not None:
-        params["memory"] = memory
-    if n_jobs is not None:
-        params["n_jobs"] = n_jobs
-    return predictor.set_params(**params)
+    predictor = clone(predictor).set_params(**run)
+    check_predictor_params(predictor)
+    return predictor
 
 
 def row_metrics(c, recall=None):
@@ -183,14 +246,29 @@ def row_metrics(c, recall=None):
 
 
 def predictor_info(predictor):
-    """The predictor's own parameters worth reporting (not the estimators themselves)."""
+    """The predictor's own parameters worth reporting (not the estimators themselves):
+    the usual ones, and every other one set away from its default (a dict ``predictor``'s
+    ``{"descriptor__color_bins": 4}``: a report names every parameter it was run with)."""
     keep = ("segmenter__n_segments", "segmenter__compactness", "segmenter__backend",
             "vocabulary__n_words", "vocabulary__depth", "dictionary__mass",
             "descriptor__include_y", "random_state",
             "dither",  # rounded or dithered predictions score apart (docs/experiments.md)
             "n_vocabularies")  # and so do one member and the mean of several
     params = predictor.get_params()
-    return {k: params[k] for k in keep if k in params}
+    defaults = AppearanceChangePredictor().get_params()
+    changed = {k: v for k, v in params.items()
+               if k not in keep and k not in _RUN_PARAMS and "__" in k
+               and not (hasattr(v, "get_params") and not isinstance(v, type))
+               and not k.endswith(tuple(f"__{r}" for r in _RUN_PARAMS))
+               and (k not in defaults or not _same(v, defaults[k]))}
+    return {k: params[k] for k in keep if k in params} | changed
+
+
+def _same(a, b):
+    try:
+        return bool(a == b) and type(a) is type(b)
+    except (TypeError, ValueError):  # arrays and the like: compare as what they print
+        return repr(a) == repr(b)
 
 
 #: blur strengths of the control, in pixels of a 64-pixel-wide frame (scaled to the frames)
@@ -422,11 +500,14 @@ class ExperimentRun:
     predictor : AppearanceChangePredictor, dict or None
         Cloned; None: :func:`default_predictor` for the frames and the training pairs; a
         dict: that default with these parameters set (``{"n_vocabularies": 1}``,
-        ``{"segmenter__n_segments": 256}``).
+        ``{"segmenter__n_segments": 256}``; names and values checked here, before any
+        fit; estimators in it are cloned).
     memory, n_jobs, verbose
-        Set on the predictor when given (``memory`` and ``n_jobs`` None: the predictor's).
+        Set on the predictor when given (``memory`` and ``n_jobs`` None: the predictor's);
+        a dict ``predictor`` holding one of them with another value is refused (the run's
+        would silently replace it).
     random_state : int
-        Seeds the default predictor.
+        Seeds the default predictor; a dict ``predictor``'s ``random_state`` wins.
 
     Attributes
     ----------

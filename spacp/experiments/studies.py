@@ -54,7 +54,9 @@ def seqslam_sequence_lengths(dataset, *, ds=(2, 4, 6, 10, 20), source=None, targ
     predictor : AppearanceChangePredictor or dict, optional
         Default :func:`default_predictor` (scaled to the frame size and the training pairs);
         a dict sets those parameters on it (``{"n_vocabularies": 1}``: the paper's single
-        model).
+        model), as :class:`ExperimentRun` does (its ``random_state`` wins over
+        ``random_state``; its ``memory``, ``n_jobs`` or ``verbose`` must agree with the
+        function's own).
     translate : {"both", "database", "queries"}, default="both"
         Which ways of using the prediction to report (:func:`compare_ways`); both direct
         baselines and the controls are always reported.
