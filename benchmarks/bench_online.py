@@ -232,7 +232,18 @@ def run_deployment(data, model_path):
     t = time.perf_counter()
     if model_path.is_file():
         acp = spacp.load(model_path)
-        print(f"model {model_path} reused")
+        # a file from another default (one member, say) is not this benchmark's model
+        want = default_predictor(S.image_shape, h, random_state=0).get_params()
+        have = acp.get_params()
+        differ = {k: (have.get(k), v) for k, v in want.items()
+                  if not hasattr(v, "get_params") and k not in ("memory", "n_jobs", "verbose")
+                  and have.get(k) != v}
+        print(f"model {model_path} reused ({acp.n_vocabularies} member"
+              f"{'s' if acp.n_vocabularies > 1 else ''})")
+        if differ:
+            print("warning: it is not the model this benchmark fits now (" + ", ".join(
+                f"{k}={a!r}, default {b!r}" for k, (a, b) in sorted(differ.items()))
+                + "); delete it or give another --model to measure the default")
     else:
         acp = default_predictor(S.image_shape, h, random_state=0)
         acp.fit(S[0:h], W[0:h])
