@@ -97,10 +97,14 @@ def registry_name(obj):
 # --------------------------------------------------------------------------- schemas
 class Field:
     """One attribute of an estimator's fitted state (see :class:`Scalar`, :class:`Array`,
-    :class:`Sparse`, :class:`Nested`, :class:`NestedList`, :class:`Value`)."""
+    :class:`ArrayList`, :class:`Sparse`, :class:`Nested`, :class:`NestedList`,
+    :class:`Value`). ``before`` (a factory, or None): the value of files written before the
+    field existed, which the loader fills in when a file lacks it; without one, a fitted
+    estimator's file must hold the field."""
 
-    def __init__(self, optional=False):
+    def __init__(self, optional=False, before=None):
         self.optional = optional  # None is allowed
+        self.before = before
 
 
 class Scalar(Field):
@@ -117,11 +121,23 @@ class Array(Field):
     name bound by its first use), and, for integer arrays used as indices, values within
     [low, high) (``high`` exclusive; ints or symbols)."""
 
-    def __init__(self, dtype, shape, low=None, high=None, optional=False):
-        super().__init__(optional)
+    def __init__(self, dtype, shape, low=None, high=None, optional=False, before=None):
+        super().__init__(optional, before)
         self.dtype = np.dtype(dtype).newbyteorder("<") if np.dtype(dtype).itemsize > 1 \
             else np.dtype(dtype)
         self.shape, self.low, self.high = tuple(shape), low, high
+
+
+class ArrayList(Field):
+    """A list of at most ``max_length`` ndarrays, each an :class:`Array` of ``dtype`` and
+    ``shape`` whose new symbols are bound anew for every element (each may have its own
+    dimensions; symbols naming the state or the parameters are checked for all).
+    ``before``: as :class:`NestedList`'s."""
+
+    def __init__(self, dtype, shape, max_length=None, before=None):
+        super().__init__(False, before)
+        self.element = Array(dtype, shape)
+        self.max_length = max_length
 
 
 class Sparse(Field):
@@ -147,8 +163,8 @@ class NestedList(Field):
     written before the field existed, which the loader fills in when a file lacks it."""
 
     def __init__(self, classes=None, max_length=None, before=None):
-        super().__init__(False)
-        self.classes, self.max_length, self.before = classes, max_length, before
+        super().__init__(False, before)
+        self.classes, self.max_length = classes, max_length
 
 
 class Value(Field):

@@ -2,10 +2,11 @@
 
 The output folder keeps a manifest (``.spacp-predictions.json``, an
 :class:`~spacp._provenance.OutputRecord`): the content hash of the model file, the
-translation mass, and for every prediction the input file it came from (name and content
-hash) and, once the image is written, the SHA-256 of the image itself. A rerun keeps an
-existing prediction only if the manifest proves that this model, at this mass, made it
-from this very input and that the file is still what was written; a file it cannot vouch
+translation mass and the painting, and for every prediction the input file it came from
+(name and content hash) and, once the image is written, the SHA-256 of the image itself. A
+rerun keeps an existing prediction only if the manifest proves that this model, at this
+mass and painting, made it from this very input and that the file is still what was
+written (a manifest from before the painting was recorded: "translation"); a file it cannot vouch
 for (another model's prediction, somebody else's image, one an interrupted
 ``--overwrite`` run had not replaced yet) is refused with an error naming it, or replaced
 when the caller asks to overwrite. The whole run holds the folder's lock, so two runs
@@ -59,8 +60,12 @@ def check_only_predictions(folder, names, label):
 
 
 def predict_folder(model, model_path, in_dir, out_dir, mass=None, n_jobs=None, quiet=False,
-                   batch=16, on_error="raise", overwrite=False, only_outputs=False):
+                   batch=16, on_error="raise", overwrite=False, only_outputs=False,
+                   painting=None):
     """Predict every image of ``in_dir`` into ``out_dir`` (same stems, PNG).
+
+    ``mass`` and ``painting``, when given, override the model's (its
+    ``dictionary__mass`` and ``painting``).
 
     Predictions this model already made from the same inputs are kept (an interrupted run
     resumes); outputs of anything else are refused, or replaced with ``overwrite``.
@@ -82,8 +87,11 @@ def predict_folder(model, model_path, in_dir, out_dir, mass=None, n_jobs=None, q
     model.set_params(n_jobs=n_jobs, verbose=0)
     if mass is not None:
         model.set_params(dictionary__mass=mass)
+    if painting is not None:
+        model.set_params(painting=painting)
     effective_mass = model.get_params()["dictionary__mass"]
-    provenance = {"model": file_sha256(model_path), "mass": effective_mass}
+    provenance = {"model": file_sha256(model_path), "mass": effective_mass,
+                  "painting": model.painting}
     inputs = [Path(in_dir) / name for name in images.names]
     entries = [{"input": p.name, "input_sha256": file_sha256(p)} for p in inputs]
 
@@ -107,7 +115,9 @@ def _remove_if_empty(folder):
 
 def _predict_locked(model, images, targets, entries, provenance, out_dir, quiet, batch,
                     overwrite, only_outputs):
-    record = OutputRecord(out_dir, MANIFEST, provenance, "prediction")
+    # a folder predicted before the painting was recorded was painted the paper's way
+    record = OutputRecord(out_dir, MANIFEST, provenance, "prediction",
+                          before={"painting": "translation"})
     if only_outputs:
         check_only_predictions(out_dir, {t.name for t in targets},
                                f"the predictions folder {out_dir}")

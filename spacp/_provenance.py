@@ -40,16 +40,20 @@ def file_sha256(path, block=1 << 20):
 
 class OutputRecord:
     """The manifest ``folder/name`` of the outputs of runs of one ``identity`` (a dict of
-    JSON values). Use under the folder's lock."""
+    JSON values). ``before``: identity keys added after manifests were written that lack
+    them, with the value those manifests' runs had (a predictions folder written before
+    ``painting`` existed was painted "translation"). Use under the folder's lock."""
 
-    def __init__(self, folder, name, identity, kind):
+    def __init__(self, folder, name, identity, kind, before=None):
         self.folder = Path(folder)
         self.path = self.folder / name
         self.identity = dict(identity)
         self.kind = kind
         old = self._read()
         self.existed = old is not None
-        self.same = old is not None and all(old.get(k) == v for k, v in self.identity.items())
+        before = before or {}
+        self.same = old is not None and all(
+            (old[k] if k in old else before.get(k)) == v for k, v in self.identity.items())
         self.old = old["outputs"] if old is not None else {}
         # this run's entries: those of an earlier run of the same identity are carried over
         self.outputs = dict(self.old) if self.same else {}

@@ -5,9 +5,11 @@ image's descriptors are offered to its vocabulary's training sample (at most
 ``max_samples`` descriptors are held, see ``vocabulary._TrainingSample``); the tree is built
 from the sample. Pass 2 goes over the pairs again, in chunks: every image's features (kept
 from pass 1 when all the label maps fit in ``KEEP_BYTES``, else read back from ``memory=``
-or recomputed), their words, their share of the word patches and the pair's pixel
-co-occurrences. What the fit holds is the two samples, the word-patch sums, the counts and
-one chunk: it does not grow with the number of pairs.
+or recomputed), their words, their share of the word patches, the pair's share of the
+aligned patches (the target image's patches over the source superpixels, summed by source
+word: what ``painting="aligned"`` paints) and the pair's pixel co-occurrences. What the fit
+holds is the two samples, the word-patch and aligned-patch sums, the counts and one chunk:
+it does not grow with the number of pairs.
 
 Below the cap the result is bit for bit the one of fitting the stages on every image held in
 memory (the path a vocabulary or a dictionary of another kind takes): the sample is every
@@ -28,7 +30,7 @@ from ._progress import Progress
 from ._validation import as_memory, image_shapes
 from .dictionary import count_pairs, sum_counts
 from .types import Segmentation, SuperpixelFeatures, WordMap
-from .vocabulary import _PatchSums, image_patch_sums, quantiser
+from .vocabulary import _PatchSums, patch_terms, quantiser, word_sums
 
 __all__ = ["fit_streaming", "KEEP_BYTES"]
 
@@ -115,23 +117,32 @@ def _features(segmenter, descriptor, memory, image, kept):
 def _pair_sums(segmenter, descriptor, memory, trees, size, pairs):
     """Pass 2 for a few pairs ``(source image, its kept features or None, target image,
     ...)``: for every member (``trees``: its source and target quantisers), per image its
-    words and patch sums (``size``: the two vocabularies' patch sides), and the pairs'
-    co-occurrence counts. Every image's features are computed once for all members."""
+    words and patch sums (``size``: the two vocabularies' patch sides), per pair the
+    aligned patch sums (the target image's patches over the source superpixels, by source
+    word) and the pairs' co-occurrence counts. Every image's features and patches, and
+    every pair's aligned patches, are computed once for all members (and summed by each
+    member's words)."""
     sums = [[] for _ in trees]
+    aligned = [[] for _ in trees]
     maps = [[] for _ in trees]
     for image_a, kept_a, image_b, kept_b in pairs:
         fa = _features(segmenter, descriptor, memory, image_a, kept_a)
         fb = _features(segmenter, descriptor, memory, image_b, kept_b)
         Da = np.ascontiguousarray(fa.descriptors, np.float32)
         Db = np.ascontiguousarray(fb.descriptors, np.float32)
+        # every image's patches once, summed by every member's words; and the target
+        # image under the source superpixels, as a source word patch is made
+        terms = (patch_terms(fa.segmentation, size[0]), patch_terms(fb.segmentation, size[1]))
+        terms_aligned = patch_terms(fa.segmentation, size[0], fb.segmentation.image)
         for m, member in enumerate(trees):
             pair = []
-            for tree, p, f, D in ((member[0], size[0], fa, Da), (member[1], size[1], fb, Db)):
+            for tree, t, f, D in ((member[0], terms[0], fa, Da), (member[1], terms[1], fb, Db)):
                 words = tree._descend(D)
-                sums[m].append((words, image_patch_sums(f.segmentation, words, p)))
+                sums[m].append((words, word_sums(t, words)))
                 pair.append(WordMap(f.segmentation, words, tree.n_words_))
+            aligned[m].append(word_sums(terms_aligned, pair[0].words))
             maps[m].append(pair)
-    return [(sums[m], count_pairs(maps[m], t[0].n_words_, t[1].n_words_))
+    return [(sums[m], aligned[m], count_pairs(maps[m], t[0].n_words_, t[1].n_words_))
             for m, t in enumerate(trees)]
 
 
@@ -161,7 +172,8 @@ def fit_streaming(acp, src, dst, members, chunk):
     """Fit every member's cloned vocabularies and dictionary (``members``: a list of
     ``(source vocabulary, target vocabulary, dictionary)``) from the checked, aligned
     collections ``src`` and ``dst`` in two passes (see the module's docstring); returns the
-    fitted dictionaries. The images are described once for all members."""
+    fitted dictionaries and every member's aligned patch sums (a :class:`_PatchSums` of
+    its source words). The images are described once for all members."""
     shapes = image_shapes(src)
     keep = 2 * 4 * sum(h * w for h, w, *_ in shapes) <= KEEP_BYTES
     kept_a = _build_vocabulary(acp, [m[0] for m in members], src, "source", keep, chunk)
@@ -171,6 +183,7 @@ def fit_streaming(acp, src, dst, members, chunk):
     size = members[0][0].patch_size, members[0][1].patch_size
     patches = [[_PatchSums(a.n_words_, size[0]), _PatchSums(b.n_words_, size[1])]
                for a, b, _ in members]
+    aligned = [_PatchSums(a.n_words_, size[0]) for a, _, _ in members]
     words = [[np.zeros(a.n_words_, np.int64), np.zeros(b.n_words_, np.int64)]
              for a, b, _ in members]
     counts = [[] for _ in members]
@@ -182,11 +195,13 @@ def fit_streaming(acp, src, dst, members, chunk):
             stop = min(len(src), c + per_task * n_tasks)
             function, tasks = _tasks(acp, src, dst, kept, trees, size, c, stop, per_task)
             for task in parallel_map(function, tasks, acp.n_jobs):
-                for m, (sums, part) in enumerate(task):
+                for m, (sums, aligned_sums, part) in enumerate(task):
                     for k, (image_words, image_sums) in enumerate(sums):
                         patches[m][k % 2].add(*image_sums)
                         words[m][k % 2] += np.bincount(image_words,
                                                        minlength=len(words[m][k % 2]))
+                    for pair_sums in aligned_sums:
+                        aligned[m].add(*pair_sums)
                     counts[m].append(part)
                     if len(counts[m]) >= 64:
                         counts[m] = [sum_counts(counts[m])]
@@ -198,4 +213,4 @@ def fit_streaming(acp, src, dst, members, chunk):
         fitted.append(dictionary._from_counts(sum_counts(c),
                                               source_centers=voc_a.cluster_centers_,
                                               target_centers=voc_b.cluster_centers_))
-    return fitted
+    return fitted, aligned

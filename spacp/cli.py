@@ -360,8 +360,12 @@ def _print_prediction_settings(node):
     mass = (dictionary["estimator"].get("params", {}).get("mass")
             if isinstance(dictionary, dict) and "estimator" in dictionary else None)
     members = 1 + len((state.get("extra_dictionaries_") or {}).get("estimators") or [])
-    print(f"predictions: mass={_plain(mass)} (dictionary's), dither={_plain(params.get('dither'))}"
-          f", {f'{members} members averaged' if members > 1 else '1 member'}")
+    painting = params.get("painting", "translation")  # a file before it: the paper's
+    # the aligned painting mixes no target words: no mass
+    used = "mass not used" if painting == "aligned" else f"mass={_plain(mass)} (dictionary's)"
+    print(f"predictions: {used}, dither={_plain(params.get('dither'))}"
+          f", {f'{members} members averaged' if members > 1 else '1 member'}"
+          f", painting={_plain(painting)}")
 
 
 def _plain(value):
@@ -414,6 +418,10 @@ def _print_node(node, arrays, name, depth):
                 print(f"{pad}  {key}: none")
             for i, inner in enumerate(value["estimators"]):
                 _print_node(inner, arrays, f"{key}[{i}]", depth + 1)
+        elif isinstance(value, dict) and isinstance(value.get("arrays"), list):
+            shapes = ["x".join(map(str, arrays[a["array"]]["shape"])) for a in value["arrays"]]
+            print(f"{pad}  {key}: " + (f"{len(shapes)} arrays {', '.join(shapes)}" if shapes
+                                       else "none"))
         elif isinstance(value, dict) and "array" in value:
             e = arrays[value["array"]]
             print(f"{pad}  {key}: {np.dtype(e['dtype']).name} array "
@@ -439,7 +447,8 @@ def _cmd_predict(args):
 
     model = _load_predictor(args.model, args.trust_pickle, "spacp predict")
     written, kept, _ = predict_folder(model, args.model, args.in_dir, args.out_dir,
-                                      mass=args.mass, n_jobs=args.n_jobs, quiet=args.quiet,
+                                      mass=args.mass, painting=args.painting,
+                                      n_jobs=args.n_jobs, quiet=args.quiet,
                                       on_error=args.on_error, overwrite=args.overwrite)
     print(f"predicted {written} images into {args.out_dir} ({kept} already there, made by "
           "this model from the same inputs)")
@@ -732,12 +741,18 @@ def _predictor_options(p):
                    "predictions are averaged (default: 3 below 854x480, 1 at 854x480; 1 is "
                    "the paper's single model; fit time grows with it, the description of the "
                    "images does not)")
+    g.add_argument("--painting", choices=["translation", "aligned"], default=None,
+                   help="what a prediction paints into a superpixel: translation (default, the "
+                   "paper's: the target word patches mixed by the dictionary) or aligned (the "
+                   "target frames' mean over the source word's training superpixels; the mass "
+                   "is not used); read at prediction time, `spacp predict --painting` changes it")
 
 
 def _predictor_params(args):
     """The default predictor's parameters the options of :func:`_predictor_options` set."""
     names = {"n_superpixels": "segmenter__n_segments", "n_words": "vocabulary__n_words",
-             "mass": "dictionary__mass", "vocabularies": "n_vocabularies"}
+             "mass": "dictionary__mass", "vocabularies": "n_vocabularies",
+             "painting": "painting"}
     return {param: getattr(args, option) for option, param in names.items()
             if getattr(args, option) is not None}
 
@@ -895,6 +910,9 @@ def _add_predict(sub):
     p.add_argument("in_dir")
     p.add_argument("out_dir")
     p.add_argument("--mass", type=_mass, default=None, help="override the model's mass")
+    p.add_argument("--painting", choices=["translation", "aligned"], default=None,
+                   help="override the model's painting (aligned: the source words' aligned "
+                   "patches, which models fitted before spacp 0.2 do not hold)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace outputs in OUT_DIR that this model did not make from these "
                    "inputs (without it, such outputs are refused)")

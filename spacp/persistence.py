@@ -163,6 +163,11 @@ class _Writer:
                 raise ValueError(f"{where} is a {type(value).__name__}, not a list")
             return {"estimators": [self.estimator(v, f"{where}[{i}]")
                                    for i, v in enumerate(value)]}
+        if isinstance(field, fmt.ArrayList):
+            if not isinstance(value, list):
+                raise ValueError(f"{where} is a {type(value).__name__}, not a list")
+            return {"arrays": [self.field(field.element, v, f"{where}[{i}]")
+                               for i, v in enumerate(value)]}
         return fmt.encode_value(value, where)
 
 
@@ -459,7 +464,7 @@ class _Reader:
         values = {}
         def rank(key):  # scalars first (shapes and bounds refer to them), then arrays
             f = stored[key]
-            if isinstance(f, (Array, Sparse)):
+            if isinstance(f, (Array, fmt.ArrayList, Sparse)):
                 return 2
             return 1 if isinstance(getattr(f, "low", None), str) or \
                 isinstance(getattr(f, "high", None), str) else 0
@@ -583,6 +588,16 @@ class _Reader:
             return arr
         if isinstance(field, Sparse):
             return self.sparse(field, raw, where, symbols, values, params)
+        if isinstance(field, fmt.ArrayList):
+            if not isinstance(raw, dict) or set(raw) != {"arrays"} or \
+                    not isinstance(raw["arrays"], list):
+                raise self.error(where, f"is {fmt._short(raw)}; expected a list of arrays")
+            if field.max_length is not None and len(raw["arrays"]) > field.max_length:
+                raise self.error(where, f"holds {len(raw['arrays'])} arrays; at most "
+                                 f"{field.max_length} are allowed")
+            # every element binds its own dimensions (the symbols start afresh)
+            return [self.field(field.element, r, f"{where}[{i}]", {}, values, params)
+                    for i, r in enumerate(raw["arrays"])]
         if isinstance(field, NestedList):
             if not isinstance(raw, dict) or set(raw) != {"estimators"} or \
                     not isinstance(raw["estimators"], list):

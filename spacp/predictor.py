@@ -8,11 +8,11 @@ import numpy as np
 from joblib import effective_n_jobs
 from sklearn.base import BaseEstimator, TransformerMixin, _fit_context, clone
 from sklearn.utils import check_random_state
-from sklearn.utils._param_validation import HasMethods, Interval, validate_parameter_constraints
+from sklearn.utils._param_validation import HasMethods, Interval, StrOptions, validate_parameter_constraints
 from sklearn.utils.validation import check_is_fitted
 
 from ._image_features import _features
-from ._model_format import Nested, NestedList, Transient, params_before
+from ._model_format import Array, ArrayList, Nested, NestedList, Transient, params_before
 from ._parallel import parallel_map
 from ._pixels import from_float, to_float_rgb
 from ._progress import Progress
@@ -22,13 +22,18 @@ from .descriptors import SuperpixelDescriptor
 from .dictionary import TranslationDictionary
 from .segmentation import SuperpixelSegmenter
 from .synthesis import paint
-from .vocabulary import HierarchicalVocabulary, quantiser
+from .types import WordMap
+from .vocabulary import HierarchicalVocabulary, _PatchSums, patch_terms, quantiser, word_sums
 
 __all__ = ["AppearanceChangePredictor"]
 
 MAX_VOCABULARIES = 64  # members a predictor (and a model file) may hold
 # the fitted members after the first, one list each
 _EXTRAS = ("extra_vocabularies_source_", "extra_vocabularies_target_", "extra_dictionaries_")
+PAINTINGS = ("translation", "aligned")  # the values of the painting parameter
+_NO_ALIGNED = ("painting='aligned' needs the aligned patches of the training pairs, which "
+               "this predictor does not hold ({why}): fit it again to paint aligned "
+               "(painting='translation' predicts as it is)")
 
 # the paper's Table II settings: what None means for every stage
 _DEFAULTS = {
@@ -59,6 +64,34 @@ def _render_image(segmenter, descriptor, memory, trees, tables, dither, image):
 
 def _render_frame(segmenter, descriptor, memory, trees, tables, dither, images, index):
     return _render_image(segmenter, descriptor, memory, trees, tables, dither, images[index])
+
+
+def _aligned_sums(size, n_words, pairs):
+    """The aligned patch sums of a few pairs ``(source segmentation, target image, the
+    source words of every member)``, by member: the target image's patches under the source
+    superpixels, computed once a pair, summed by every member's words (the in-memory fit's
+    counterpart of what pass 2 of the streamed fit sums)."""
+    out = [[] for _ in n_words]
+    for segmentation, target, words in pairs:
+        terms = patch_terms(segmentation, size, target)
+        for m, w in enumerate(words):
+            out[m].append(word_sums(terms, np.asarray(w)))
+    return out
+
+
+def _aligned_patches(sums, fallback=None):
+    """Every source word's aligned patch from its sums (a ``_PatchSums``): its own for a
+    word seen in training, else that of its fallback word (``fallback``: the dictionary's
+    ``source_fallback_``, the rule the translation follows); a fallback of -1, where the
+    translation takes the overall target distribution, takes the mean aligned patch of
+    all the training superpixels (the aligned patches weighted by their mask weights).
+    Without a fallback, a word no superpixel covered takes that mean."""
+    table = sums.patches()
+    if fallback is None:
+        fallback = np.where(sums.weight.sum(axis=1) > 0, np.arange(len(table)), -1)
+    fallback = np.asarray(fallback, np.int64)
+    rows = np.where(fallback >= 0, fallback, len(table))
+    return np.concatenate([table, sums.pooled().patches()])[rows]
 
 
 def _streams(vocabulary, dictionary):
@@ -154,6 +187,23 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         is the model ``n_vocabularies=1`` fits with the same ``random_state``.
         :func:`spacp.experiments.default_predictor` takes 3 below the paper's 854x480
         frames.
+    painting : {"translation", "aligned"}, default="translation"
+        What a prediction paints into a superpixel of source word ``a``. "translation" is
+        the paper's: the mix of the kept target words' patches, weighted by ``P(b | a)``
+        under the dictionary's mass rule. "aligned" is not the paper's: ``a``'s *aligned
+        patch*, the mean appearance of the target training images over ``a``'s own training
+        superpixels (each superpixel's bounding box in the target image resized to P x P
+        and masked, as a word patch is made from the source image); the mass-1.0
+        translation in the limit of one target word a pixel, with no target vocabulary in
+        the painting, so ``dictionary.mass`` is ignored. A source word never seen in
+        training paints its ``dictionary_.source_fallback_`` word's aligned patch (-1: the
+        mean of all the aligned patches, weighted by their mask weights). Every member
+        paints its own aligned patches; the paintings are averaged, then dithered, as
+        under "translation". Read at prediction time, as ``dither``: ``fit`` always
+        computes the aligned patches (in the same pass as the word patches), so
+        ``set_params(painting=...)`` after ``fit`` is honoured. Models fitted before spacp
+        0.2 had it hold none, and refuse "aligned" (fit them again). docs/sp_acp.md,
+        "Aligned painting".
 
     Attributes
     ----------
@@ -165,6 +215,14 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     extra_vocabularies_source_, extra_vocabularies_target_ : list of HierarchicalVocabulary
         The other members' (``n_vocabularies - 1`` each; empty for one member).
     extra_dictionaries_ : list of TranslationDictionary
+    aligned_patches_ : ndarray of float32, shape (n_source_words, P, P, 3) or None
+        The first member's aligned patch of every source word (``painting="aligned"``;
+        unseen words already hold their fallback's), P the source vocabulary's
+        ``patch_size``; None in a model that does not hold them (one fitted before spacp
+        0.2 had them, or made by :meth:`inverse`).
+    extra_aligned_patches_ : list of ndarray of float32
+        The other members' (``n_vocabularies - 1`` tables, each of its own source
+        vocabulary's words; empty when ``aligned_patches_`` is None).
 
     Notes
     -----
@@ -201,6 +259,15 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     >>> rounded = acp.set_params(dither=False).predict(route["summer"][0])
     >>> int(np.abs(rounded.astype(int) - predicted[0]).max())
     1
+
+    The aligned painting (read at prediction time too): every source word painted with the
+    winter frames' mean over its own training superpixels.
+
+    >>> acp.aligned_patches_.shape == acp.vocabulary_source_.word_patches_.shape
+    True
+    >>> aligned = acp.set_params(painting="aligned", dither=True).predict(route["summer"][:2])
+    >>> aligned[0].shape, bool(np.any(aligned[0] != predicted[0]))
+    ((48, 85, 3), True)
     """
 
     _parameter_constraints = {
@@ -214,12 +281,13 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         "random_state": ["random_state"],
         "dither": ["boolean"],
         "n_vocabularies": [Interval(numbers.Integral, 1, MAX_VOCABULARIES, closed="both")],
+        "painting": [StrOptions(set(PAINTINGS))],
     }
 
     # the fitted state in a model file (docs/model-format.md): spacp's own stages only
     # parameters added after model format 1's first files, with the value those files
     # predict with (persistence fills them in when a file does not hold them)
-    _spacp_params_before = {"dither": False, "n_vocabularies": 1}
+    _spacp_params_before = {"dither": False, "n_vocabularies": 1, "painting": "translation"}
 
     _spacp_state = {
         "segmenter_": Nested(("SuperpixelSegmenter",)),
@@ -234,6 +302,13 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                                                 MAX_VOCABULARIES - 1, before=list),
         "extra_dictionaries_": NestedList(("TranslationDictionary",), MAX_VOCABULARIES - 1,
                                           before=list),
+        # every member's aligned patches (spacp 0.2, painting="aligned"); files before them
+        # have none (None and []), and refuse painting="aligned"
+        "aligned_patches_": Array("float32", ("n_aligned_words", "aligned_patch_size",
+                                              "aligned_patch_size", 3), optional=True,
+                                  before=lambda: None),
+        "extra_aligned_patches_": ArrayList("float32", ("n_words", "patch_size", "patch_size", 3),
+                                            MAX_VOCABULARIES - 1, before=list),
         "_patch_cache": Transient(),
     }
 
@@ -262,10 +337,41 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
             if n != src.n_features_in_:
                 raise ValueError(f"descriptor_ describes a superpixel with {n} numbers; the "
                                  f"vocabularies{which} were built from {src.n_features_in_}")
+        self._aligned_tables(members, finite=True)
+
+    def _aligned_tables(self, members, finite=False):
+        """Every member's aligned patches (a list), or None when the predictor holds none;
+        refuses tables that do not fit the members (one a member, a row a source word, of
+        the source vocabulary's patch size; with ``finite``, also NaN and inf)."""
+        first = getattr(self, "aligned_patches_", None)
+        extra = getattr(self, "extra_aligned_patches_", [])
+        if first is None:
+            if len(extra):
+                raise ValueError(f"extra_aligned_patches_ holds {len(extra)} tables but "
+                                 "aligned_patches_ is None")
+            return None
+        if not isinstance(extra, list) or len(extra) != len(members) - 1:
+            n = len(extra) if isinstance(extra, list) else type(extra).__name__
+            raise ValueError(f"extra_aligned_patches_ holds {n} tables; n_vocabularies="
+                             f"{len(members)} needs {len(members) - 1}")
+        tables = [first, *extra]
+        for k, (table, (src, _, _)) in enumerate(zip(tables, members)):
+            name = "aligned_patches_" if k == 0 else f"extra_aligned_patches_[{k - 1}]"
+            voc = "vocabulary_source_" if k == 0 else f"extra_vocabularies_source_[{k - 1}]"
+            shape = np.shape(table)
+            size = getattr(src, "patch_size", shape[1] if len(shape) > 1 else None)
+            want = (getattr(src, "n_words_", shape[0] if shape else None), size, size, 3)
+            if not isinstance(table, np.ndarray) or table.dtype != np.float32 or shape != want:
+                raise ValueError(f"{name} must be a float32 array of shape {want} (an aligned "
+                                 f"patch a word of {voc}), got {getattr(table, 'dtype', '')} "
+                                 f"{type(table).__name__} of shape {shape}")
+            if finite and not np.isfinite(table).all():
+                raise ValueError(f"{name} holds NaN or inf")
+        return tables
 
     def __init__(self, segmenter=None, descriptor=None, vocabulary=None, dictionary=None,
                  memory=None, n_jobs=None, verbose=0, random_state=None, dither=True,
-                 n_vocabularies=1):
+                 n_vocabularies=1, painting="translation"):
         self.segmenter = segmenter
         self.descriptor = descriptor
         self.vocabulary = vocabulary
@@ -276,6 +382,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         self.random_state = random_state
         self.dither = dither
         self.n_vocabularies = n_vocabularies
+        self.painting = painting
 
     # ----------------------------------------------------- nested parameters of None stages
     def _stage(self, name):
@@ -401,7 +508,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     def _spacp_check_save(self):
         """Before a model file is written: what loading it would refuse, refused now."""
         if hasattr(self, "dictionary_"):
-            self._members()
+            self._aligned_tables(self._members(), finite=True)
 
     def __getstate__(self):
         state = self.__dict__.copy()
@@ -415,6 +522,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         if "dictionary_" in state:  # fitted before the members existed: it has one
             for name in _EXTRAS:
                 state.setdefault(name, [])
+            # fitted before the aligned patches existed: it has none
+            state.setdefault("aligned_patches_", None)
+            state.setdefault("extra_aligned_patches_", [])
         super().__setstate__(state)
 
     # ----------------------------------------------------------------------------- fit
@@ -466,14 +576,19 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                     voc.set_params(random_state=int(seeds[2 * k + i]))
             members.append((pair[0], pair[1], clone(self._stage("dictionary"))))
         if _streams(members[0][0], members[0][2]):
-            dictionaries = fit_streaming(self, src, dst, members, self._chunk())
+            dictionaries, aligned = fit_streaming(self, src, dst, members, self._chunk())
         else:
-            dictionaries = self._fit_in_memory(src, dst, members)
+            dictionaries, aligned = self._fit_in_memory(src, dst, members)
         (self.vocabulary_source_, self.vocabulary_target_, _), *extra = members
         self.dictionary_ = dictionaries[0]
         self.extra_vocabularies_source_ = [m[0] for m in extra]
         self.extra_vocabularies_target_ = [m[1] for m in extra]
         self.extra_dictionaries_ = dictionaries[1:]
+        tables = None if aligned is None else [
+            _aligned_patches(sums, getattr(d, "source_fallback_", None))
+            for sums, d in zip(aligned, dictionaries)]
+        self.aligned_patches_ = None if tables is None else tables[0]
+        self.extra_aligned_patches_ = [] if tables is None else tables[1:]
         self.__dict__.pop("_patch_cache", None)
         return self
 
@@ -498,10 +613,11 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     def _fit_in_memory(self, src, dst, members):
         """The stages' own ``fit`` on every image's features, all held in memory (for a
         vocabulary or a dictionary of another kind than spacp's); returns every member's
-        fitted dictionary."""
+        fitted dictionary, and every member's aligned patch sums (None for vocabularies
+        whose words or patch size they cannot be made from)."""
         f_src = self._describe(src, "describe source")
         f_dst = self._describe(dst, "describe target")
-        fitted = []
+        fitted, words = [], []
         for voc_source, voc_target, dictionary in members:
             # the words of the training superpixels come back from the vocabularies' fit
             maps_src = voc_source.fit_transform(f_src)
@@ -513,7 +629,26 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                 source_centers=voc_source.cluster_centers_,
                 target_centers=voc_target.cluster_centers_,
             ))
-        return fitted
+            words.append([np.asarray(m.words) if isinstance(m, WordMap) else None
+                          for m in maps_src])
+        size = getattr(members[0][0], "patch_size", None)
+        n_words = [getattr(m[0], "n_words_", None) for m in members]
+        if not isinstance(size, numbers.Integral) or \
+                not all(isinstance(n, numbers.Integral) for n in n_words) or \
+                any(w is None for per in words for w in per):
+            return fitted, None
+        # the target images under the source superpixels, by every member's source words,
+        # in chunks of pairs through joblib (as the streamed fit's pass 2 sums them)
+        sums = [_PatchSums(n, size) for n in n_words]
+        chunks = [(size, n_words, [(f_src[i].segmentation, f_dst[i].segmentation.image,
+                                    [per[i] for per in words])
+                                   for i in range(c, min(c + 32, len(f_src)))])
+                  for c in range(0, len(f_src), 32)]
+        for part in parallel_map(_aligned_sums, chunks, self.n_jobs):
+            for m, per in enumerate(part):
+                for pair_sums in per:
+                    sums[m].add(*pair_sums)
+        return fitted, sums
 
     def _chunk(self):
         """Images a chunk of the per-image work holds (fit's passes, predict)."""
@@ -543,6 +678,10 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     def predict(self, X):
         """The images predicted under the target condition.
 
+        Every superpixel is painted as ``painting`` says (read now, as ``dither`` and
+        ``dictionary.mass`` are): the mixed target word patches of its source word
+        ("translation", the paper's), or its source word's aligned patch ("aligned").
+
         Parameters
         ----------
         X : image or list of images
@@ -565,8 +704,21 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         dtype('uint8')
         """
         check_is_fitted(self, "dictionary_")
-        mixed = self._mixed_patches(self.dictionary_.effective_mass(self._mass()))
-        return self._render(X, [m[0] for m in self._members()], mixed)
+        # read here, not only in fit: set_params(painting=...) after fit is honoured, and
+        # checked
+        validate_parameter_constraints({"painting": self._parameter_constraints["painting"]},
+                                       {"painting": self.painting}, type(self).__name__)
+        members = self._members()
+        if self.painting == "aligned":  # no target vocabulary, no mass
+            tables = self._aligned_tables(members)
+            if tables is None:
+                raise ValueError(_NO_ALIGNED.format(
+                    why="a model fitted, or a model file written, before spacp computed them, "
+                        "or a predictor made by inverse(), or fitted with a vocabulary that "
+                        "gives no WordMaps or no patch_size"))
+        else:
+            tables = self._mixed_patches(self.dictionary_.effective_mass(self._mass()))
+        return self._render(X, [m[0] for m in members], tables)
 
     def transform(self, X):
         """The same as :meth:`predict`, so that the predictor chains in a Pipeline.
@@ -624,6 +776,10 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     def inverse(self):
         """A fitted predictor of the other direction, sharing the fitted vocabularies.
 
+        It paints ``painting="translation"`` only: the other direction's aligned patches
+        (the source images under the target superpixels) are not summed by ``fit``, so
+        its ``aligned_patches_`` is None (fit the other direction to paint it aligned).
+
         Returns
         -------
         AppearanceChangePredictor
@@ -650,6 +806,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         inv.extra_vocabularies_source_ = list(self.extra_vocabularies_target_)
         inv.extra_vocabularies_target_ = list(self.extra_vocabularies_source_)
         inv.extra_dictionaries_ = [d.inverse() for d in self.extra_dictionaries_]
+        # the other direction's aligned patches (the source images under the target
+        # superpixels) were not summed: the inverse paints "translation" only
+        inv.aligned_patches_, inv.extra_aligned_patches_ = None, []
         return inv
 
     def score(self, X, y):

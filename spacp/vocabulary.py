@@ -640,6 +640,14 @@ class _PatchSums:
         self.total[rows] += total
         self.weight[rows] += weight
 
+    def pooled(self):
+        """The sums of every word added up: a :class:`_PatchSums` of one word, all the
+        superpixels (``patches()`` of it: their mean patch)."""
+        out = _PatchSums(1, self.size)
+        out.total[0] = self.total.sum(axis=0)
+        out.weight[0] = self.weight.sum(axis=0)
+        return out
+
     def patches(self):
         p, total, weight = self.size, self.total, self.weight
         w = np.repeat(weight, 3, axis=1)
@@ -656,13 +664,30 @@ def image_patch_sums(segmentation, words, size):
     """Package-internal: one image's contribution to the word patches, as
     ``(words present, their masked colour sums, their mask weight sums)`` (float64, one row
     a word present), small enough to come back from a worker."""
+    return word_sums(patch_terms(segmentation, size), words)
+
+
+def patch_terms(segmentation, size, image=None):
+    """Package-internal: every superpixel's masked patch colours and mask weights, as
+    ``(weighted (n, P * P * 3), masks (n, P * P))``, of ``image`` (default: the one that
+    was segmented) under ``segmentation``: with the pixel-aligned image of the other
+    condition, what the aligned patches sum."""
     n = segmentation.n_segments
-    patches, masks = extract_patches(to_float_rgb(segmentation.image), segmentation, size)
+    image = segmentation.image if image is None else image
+    patches, masks = extract_patches(to_float_rgb(image), segmentation, size)
+    masks = masks.reshape(n, size * size)
+    weighted = (patches.reshape(n, size * size, 3) * masks[:, :, None]).reshape(n, -1)
+    return weighted, masks
+
+
+def word_sums(terms, words):
+    """Package-internal: the terms of :func:`patch_terms` summed by word, as
+    :func:`image_patch_sums` returns them."""
+    weighted, masks = terms
+    n = len(masks)
     rows, inverse = np.unique(words, return_inverse=True)
     onehot = sparse.csr_matrix((np.ones(n), (inverse.ravel(), np.arange(n))),
                                shape=(len(rows), n))
-    masks = masks.reshape(n, size * size)
-    weighted = (patches.reshape(n, size * size, 3) * masks[:, :, None]).reshape(n, -1)
     return rows, onehot @ weighted, onehot @ masks
 
 

@@ -101,4 +101,5 @@ def test_info_says_which_mass_the_predictions_use(tmp_path, capsys, route):
     assert "mass=1.0" in out  # the fitted dictionary_ still shows the mass it was made with
     save(acp.set_params(n_vocabularies=1, dictionary__mass=0.5).fit(S, W), tmp_path / "one.spacp")
     main(["info", str(tmp_path / "one.spacp")])
-    assert "predictions: mass=0.5 (dictionary's), dither=True, 1 member\n" in capsys.readouterr().out
+    assert ("predictions: mass=0.5 (dictionary's), dither=True, 1 member, "
+            "painting='translation'\n") in capsys.readouterr().out

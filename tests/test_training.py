@@ -32,6 +32,7 @@ def _same(a, b):
     assert a.dictionary_.counts_.shape == b.dictionary_.counts_.shape
     assert (a.dictionary_.counts_ != b.dictionary_.counts_).nnz == 0
     np.testing.assert_array_equal(a.dictionary_.source_fallback_, b.dictionary_.source_fallback_)
+    np.testing.assert_array_equal(a.aligned_patches_, b.aligned_patches_)
 
 
 @pytest.fixture(scope="module")

@@ -188,7 +188,8 @@ def predictor_info(predictor):
             "vocabulary__n_words", "vocabulary__depth", "dictionary__mass",
             "descriptor__include_y", "random_state",
             "dither",  # rounded or dithered predictions score apart (docs/experiments.md)
-            "n_vocabularies")  # and so do one member and the mean of several
+            "n_vocabularies",  # and so do one member and the mean of several
+            "painting")  # and the paper's translation and the aligned painting
     params = predictor.get_params()
     return {k: params[k] for k in keep if k in params}
 
