@@ -201,9 +201,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         paints its own aligned patches; the paintings are averaged, then dithered, as
         under "translation". Read at prediction time, as ``dither``: ``fit`` always
         computes the aligned patches (in the same pass as the word patches), so
-        ``set_params(painting=...)`` after ``fit`` is honoured. Models fitted before spacp
-        0.2 had it hold none, and refuse "aligned" (fit them again). docs/sp_acp.md,
-        "Aligned painting".
+        ``set_params(painting=...)`` after ``fit`` is honoured. Models fitted (and model
+        files written) before the aligned patches existed hold none, and refuse
+        "aligned": fit them again. docs/sp_acp.md, "Aligned painting".
 
     Attributes
     ----------
@@ -218,8 +218,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     aligned_patches_ : ndarray of float32, shape (n_source_words, P, P, 3) or None
         The first member's aligned patch of every source word (``painting="aligned"``;
         unseen words already hold their fallback's), P the source vocabulary's
-        ``patch_size``; None in a model that does not hold them (one fitted before spacp
-        0.2 had them, or made by :meth:`inverse`).
+        ``patch_size``; None in a model that does not hold them (one fitted before they
+        existed, or made by :meth:`inverse`).
     extra_aligned_patches_ : list of ndarray of float32
         The other members' (``n_vocabularies - 1`` tables, each of its own source
         vocabulary's words; empty when ``aligned_patches_`` is None).
