@@ -138,7 +138,8 @@ def test_the_report_names_every_parameter_the_dict_set(route):
     assert set(default) == {"segmenter__n_segments", "segmenter__compactness",
                             "segmenter__backend", "vocabulary__n_words", "vocabulary__depth",
                             "dictionary__mass", "descriptor__include_y", "random_state",
-                            "dither", "n_vocabularies"}  # unchanged for the default
+                            "dither", "n_vocabularies",
+                            "painting"}  # the default's (painting: spacp 0.2's option)
     got = ExperimentRun(route, None, "winter", 15, 0, {"descriptor__color_bins": 4,
                                                        "vocabulary__max_iter": 7}).info()
     assert got["predictor"] == default | {"descriptor__color_bins": 4, "vocabulary__max_iter": 7}
@@ -166,7 +167,7 @@ def test_info_says_the_mass_and_dither_a_file_without_them_predicts_with(capsys)
     model = spacp.load(path)
     assert (model._mass(), model.dither) == (1.0, False)
     assert out.endswith("predictions: mass=1.0 (the default dictionary's), dither=False, "
-                        "1 member\n")
+                        "1 member, painting='translation'\n")
 
 
 def _rewrite(src, dst, edit):
