@@ -16,6 +16,7 @@ the predictions' SeqSLAM thumbnails: blocks that OpenSeqSLAM's patch normalisati
     python benchmarks/bench_seed_lottery.py [--data DIR] [--folds 0 1 2 3 4 5]
         [--seeds 0 1 2 3 4] [--out lottery.jsonl] [--n-jobs 2] [--figure FOLD SEED SEED PATH]
         [--segments N] [--words N] [--mass M [M ...]] [--vocabularies K] [--pairs N]
+        [--painting translation aligned]
 
 ``default_predictor`` takes three members at these frames (docs/experiments.md's fold
 tables before "The default takes three members" are one member's: ``--vocabularies 1``); the records name the
@@ -27,7 +28,9 @@ words and translation mass (a grid setting; several masses are scored from one f
 mass being a prediction-time parameter), ``--vocabularies`` its ``n_vocabularies``
 (members whose predictions are averaged), ``--pairs`` trains on the N pairs just
 before the fold in route order (the pairs after it once those run out) instead of all
-five sixths (a training size). Every finished (fold, seed, setting) is appended
+five sixths (a training size), ``--painting`` the predictor's paintings (``translation``,
+the paper's and the default, and ``aligned``; like the masses, every painting is scored
+from the one fit, as the painting is read at prediction time). Every finished (fold, seed, setting) is appended
 to ``--out`` (JSON lines), so an interrupted run resumes; the table printed at the end
 gives, per fold and setting, every seed's max F and the spread over seeds (max - min) with
 and without dithering. A fit of 1,486 pairs takes about a minute on two idle cores (one
@@ -101,13 +104,19 @@ def _setting(a):
             "vocabularies": a.vocabularies, "pairs": a.pairs}
 
 
+def _painting(name):
+    """A setting's painting: None for the default's translation (so the records written
+    before the option keep their keys), the name otherwise."""
+    return None if name in (None, "translation") else name
+
+
 def _key(r):
     s = r.get("setting", {})
     members = s.get("vocabularies")
     if members is None:  # the default's then: what the record measured (one member before
         members = r.get("n_vocabularies", 1)  # default_predictor took three)
     return (r["fold"], r["seed"], s.get("segments"), s.get("words"), s.get("mass"),
-            members, s.get("pairs"))
+            members, s.get("pairs"), _painting(s.get("painting")))
 
 
 def default_members(data):
@@ -147,10 +156,13 @@ def read_records(path):
     return records
 
 
-def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None):
-    """The records of one fit: one a translation mass (``masses``, default the setting's
-    or the default predictor's); the mass is a prediction-time parameter, so one fit
-    serves them all."""
+def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
+            paintings=None):
+    """The records of one fit: one a translation mass and painting (``masses``, default
+    the setting's or the default predictor's; ``paintings``, default the translation,
+    every mass with every painting); both are prediction-time parameters, so one fit
+    serves them all. ``masses`` may instead hold ``(mass, painting)`` pairs, the
+    combinations to score."""
     from spacp.experiments import compare_ways, default_predictor, seqslam_matchers
 
     S, W, train, test, moving = load_fold(data, fold)
@@ -167,16 +179,26 @@ def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None):
     acp.fit([S[i] for i in train], [W[i] for i in train])
     fit_seconds = round(time.perf_counter() - t, 1)
     records = []
-    for mass in masses or [setting.get("mass")]:
+    combos = [m if isinstance(m, tuple) else (m, p)
+              for m in masses or [setting.get("mass")] for p in paintings or [None]]
+    combos = list(dict.fromkeys((m, p) for m, p in combos))  # a pair given twice scored once
+    scored = {}
+    for mass, painting in combos:
         if mass is not None:
             acp.set_params(dictionary__mass=mass)
+        acp.set_params(painting=painting or "translation")
         params = acp.get_params()
         record = {"fold": fold, "seed": seed, "n_train": len(train), "n_test": len(test),
                   "n_moving": len(moving), "fit_seconds": fit_seconds,
-                  "setting": {**setting, "mass": mass},
+                  "setting": {**setting, "mass": mass, "painting": _painting(painting)},
+                  "painting": params["painting"],
                   "n_segments": params["segmenter__n_segments"],
                   "n_words": params["vocabulary__n_words"], "mass": params["dictionary__mass"],
                   "n_vocabularies": params["n_vocabularies"]}
+        if painting == "aligned" and scored.get("aligned"):  # the aligned painting reads
+            record.update(scored["aligned"])  # no mass: scored once a fit
+            records.append(record)
+            continue
         for dither in ((False, True) if rounded else (True,)):
             acp.set_params(dither=dither)
             predicted, words = acp.predict(queries), acp.word_images(queries)
@@ -196,18 +218,21 @@ def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None):
                              "queries": best("predicted", "queries"),
                              "word_images": best("word images", "database")}
             record["dither" if dither else "rounded"] = out
+        scored[painting] = {k: record[k] for k in ("dither", "rounded") if k in record}
         records.append(record)
     return records
 
 
 def table(records):
-    lines = ["| fold | superpixels x words, mass, members | frames | better direct | way "
+    lines = ["| fold | superpixels x words, mass, members (painting) | frames | better direct | way "
              "| rounded: per seed | spread | dithered: per seed | spread "
              "| flat blocks rounded / dithered |", "|---|---|---|---|---|---|---|---|---|---|"]
     groups = {}
     for r in records:
         what = (f"{r.get('n_segments', '?')} x {r.get('n_words', '?')}, {r.get('mass', '?')}, "
                 f"{r.get('n_vocabularies', 1)}")
+        if r.get("painting", "translation") != "translation":
+            what += f", {r['painting']} painting"
         groups.setdefault((r["fold"], what), []).append(r)
     for (fold, what), rs in sorted(groups.items()):
         rs = sorted(rs, key=lambda r: r["seed"])
@@ -279,6 +304,8 @@ def main(argv=None):
     p.add_argument("--vocabularies", type=int, default=None)
     p.add_argument("--pairs", type=int, default=None,
                    help="train on the N pairs just before the fold (a training size)")
+    p.add_argument("--painting", nargs="+", choices=("translation", "aligned"), default=None,
+                   help="the predictor's paintings, each scored from the same fit")
     p.add_argument("--no-rounded", dest="rounded", action="store_false",
                    help="measure the dithered predictions only")
     a = p.parse_args(argv)
@@ -310,12 +337,13 @@ def main(argv=None):
     if a.out.exists():
         for r in read_records(a.out):
             done[_key(r)] = r
-    masses = a.mass or [None]
-    settings = [{**_setting(a), "mass": m} for m in masses]
+    paintings = list(dict.fromkeys(_painting(x) for x in a.painting or [None]))
+    combos = [(m, x) for m in a.mass or [None] for x in paintings]
+    settings = [{**_setting(a), "mass": m, "painting": x} for m, x in combos]
     for fold in a.folds:
         for seed in a.seeds:
             keys = [_key({"fold": fold, "seed": seed, "setting": s}) for s in settings]
-            todo = [m for m, key in zip(masses, keys) if key not in done]
+            todo = [c for c, key in zip(combos, keys) if key not in done]
             if not todo:
                 continue
             for r in run_one(data, fold, seed, a.n_jobs, settings[0], a.rounded, todo):

@@ -83,14 +83,19 @@ def _record(fold, seed, setting, members):
 
 @pytest.fixture
 def lottery(monkeypatch):
-    """The benchmark with its fit replaced: ``calls`` lists every (fold, seed, masses) fitted."""
+    """The benchmark with its fit replaced: ``calls`` lists every (fold, seed, masses) fitted
+    (the masses of the (mass, painting) pairs it was asked to score, and the pairs
+    themselves where a painting other than the default's is among them)."""
     bench = _bench("bench_seed_lottery")
     calls = []
 
     def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None):
-        calls.append((fold, seed, list(masses)))
+        paintings = {x for _, x in masses}
+        calls.append((fold, seed, [m for m, _ in masses] if paintings == {None}
+                      else list(masses)))
         members = setting.get("vocabularies") or 3
-        return [_record(fold, seed, {**setting, "mass": m}, members) for m in masses]
+        return [_record(fold, seed, {**setting, "mass": m, "painting": x}, members)
+                for m, x in masses]
 
     monkeypatch.setattr(bench, "run_one", run_one)
     return bench, calls
@@ -244,3 +249,25 @@ def test_translation_stages_resumes_past_a_last_line_cut_short(monkeypatch, fram
                 "--out", str(out)])
     assert calls == [1]
     assert [json.loads(line)["seed"] for line in out.read_text().splitlines()] == [0, 1]
+
+
+def test_paintings_are_scored_from_one_fit_and_resume_apart(lottery, frames, tmp_path):
+    """``--painting translation aligned``: one fit scores both (the painting is read at
+    prediction time); a record written before the option (no painting in its setting) is
+    the translation's, so resuming it fits again only for the aligned painting."""
+    bench, calls = lottery
+    out = tmp_path / "lottery.jsonl"
+    old = _record(5, 0, {"segments": None, "words": None, "mass": None, "vocabularies": 3,
+                         "pairs": None}, 3)
+    out.write_text(json.dumps(old) + "\n")
+    bench.main(["--data", str(frames), "--folds", "5", "--seeds", "0", "--out", str(out),
+                "--painting", "translation", "aligned"])
+    assert calls == [(5, 0, [(None, "aligned")])]
+    bench.main(["--data", str(frames), "--folds", "5", "--seeds", "0", "--out", str(out),
+                "--painting", "aligned", "--mass", "0.75", "1.0"])
+    assert calls[1:] == [(5, 0, [(0.75, "aligned"), (1.0, "aligned")])]
+    bench.main(["--data", str(frames), "--folds", "5", "--seeds", "0", "--out", str(out),
+                "--painting", "translation", "aligned"])
+    assert len(calls) == 2  # both resumed
+    with pytest.raises(SystemExit):
+        bench.main(["--data", str(frames), "--out", str(out), "--painting", "mixed"])
