@@ -89,6 +89,9 @@ def predict_folder(model, model_path, in_dir, out_dir, mass=None, n_jobs=None, q
         model.set_params(dictionary__mass=mass)
     if painting is not None:
         model.set_params(painting=painting)
+    # what predicting would refuse (painting="aligned" with no aligned patches), refused
+    # before the folder is made or a manifest written
+    model._painting_tables()
     effective_mass = model.get_params()["dictionary__mass"]
     provenance = {"model": file_sha256(model_path), "mass": effective_mass,
                   "painting": model.painting}
@@ -131,7 +134,7 @@ def _predict_locked(model, images, targets, entries, provenance, out_dir, quiet,
         else:
             foreign.append(target)
     if foreign:
-        why = ("made by another model or mass" if record.existed and not record.same
+        why = ("made by another model, mass or painting" if record.existed and not record.same
                else "not predicted by spacp from these inputs")
         raise ValueError(f"OUT_DIR {out_dir} already holds {len(foreign)} of the outputs "
                          f"({foreign[0].name}{', ...' if len(foreign) > 1 else ''}), {why}; "

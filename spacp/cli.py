@@ -370,9 +370,14 @@ def _print_prediction_settings(node):
     painting = params.get("painting", "translation")  # a file before it: the paper's
     # the aligned painting mixes no target words: no mass
     used = "mass not used" if painting == "aligned" else f"mass={_plain(mass)} ({whose})"
+    # a file holding no aligned patches (written before them, or an inverse()) cannot
+    # paint them: say so, rather than name a painting its predictions refuse
+    refused = (" (but the file holds no aligned patches: predicting refuses it; `spacp "
+               "predict --painting translation` predicts)" if painting == "aligned"
+               and state.get("aligned_patches_") is None else "")
     print(f"predictions: {used}, dither={_plain(dither)}"
           f", {f'{members} members averaged' if members > 1 else '1 member'}"
-          f", painting={_plain(painting)}")
+          f", painting={_plain(painting)}{refused}")
 
 
 def _plain(value):
@@ -645,6 +650,7 @@ def _evaluate_prediction(args, matcher, database, queries, way, direct, keep, gt
                 model_sha256=file_sha256(args.model),
                 dither=bool(args.loaded_model.dither),  # how the predictions became integers
                 n_vocabularies=int(args.loaded_model.n_vocabularies),  # members averaged
+                painting=str(args.loaded_model.painting),  # translation or aligned patches
                 direct=_metrics(direct),
                 direct_swapped=_metrics(swapped),
                 vs_best_direct=float(c[0].max_f_score() - best))

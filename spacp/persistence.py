@@ -512,9 +512,10 @@ class _Reader:
             want = self.symbol(s, symbols, values, params, where)
             if want is None:
                 symbols[s] = n
-            elif want != n:
+            elif want != n:  # a symbol's value named; a literal dimension shows as it is
                 raise self.error(where, f"has shape {tuple(shape)}; expected "
-                                 f"({', '.join(map(str, spec))}) with {s}={want}")
+                                 f"({', '.join(map(str, spec))})"
+                                 + ("" if isinstance(s, int) else f" with {s}={want}"))
 
     def entry(self, ref, where):
         if not isinstance(ref, dict) or set(ref) != {"array"} or ref["array"] not in self.table:

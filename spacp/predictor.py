@@ -345,14 +345,16 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         the source vocabulary's patch size; with ``finite``, also NaN and inf)."""
         first = getattr(self, "aligned_patches_", None)
         extra = getattr(self, "extra_aligned_patches_", [])
+        if not isinstance(extra, list):
+            raise ValueError(f"extra_aligned_patches_ must be a list of arrays, got a "
+                             f"{type(extra).__name__}")
         if first is None:
             if len(extra):
                 raise ValueError(f"extra_aligned_patches_ holds {len(extra)} tables but "
                                  "aligned_patches_ is None")
             return None
-        if not isinstance(extra, list) or len(extra) != len(members) - 1:
-            n = len(extra) if isinstance(extra, list) else type(extra).__name__
-            raise ValueError(f"extra_aligned_patches_ holds {n} tables; n_vocabularies="
+        if len(extra) != len(members) - 1:
+            raise ValueError(f"extra_aligned_patches_ holds {len(extra)} tables; n_vocabularies="
                              f"{len(members)} needs {len(members) - 1}")
         tables = [first, *extra]
         for k, (table, (src, _, _)) in enumerate(zip(tables, members)):
@@ -716,6 +718,13 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         >>> acp.predict(X[0]).dtype
         dtype('uint8')
         """
+        members, tables = self._painting_tables()
+        return self._render(X, [m[0] for m in members], tables)
+
+    def _painting_tables(self):
+        """The members and the patch table every member paints, as ``painting`` says
+        (read now): what :meth:`predict` paints, and what it would refuse, refused before
+        any image is read (``spacp predict`` calls it before it makes its folder)."""
         check_is_fitted(self, "dictionary_")
         # read here, not only in fit: set_params(painting=...) after fit is honoured, and
         # checked
@@ -731,7 +740,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                         "gives no WordMaps or no patch_size"))
         else:
             tables = self._mixed_patches(self.dictionary_.effective_mass(self._mass()))
-        return self._render(X, [m[0] for m in members], tables)
+        return members, tables
 
     def transform(self, X):
         """The same as :meth:`predict`, so that the predictor chains in a Pipeline.

@@ -261,6 +261,8 @@ def parameter_sweep(dataset, *, param_grid=None, matcher=None, source=None, targ
         Default: the three one-parameter sweeps of Fig. 12 around the predictor's setting:
         words 81 to 10,000 (``b ** 4``), the paper's superpixel counts 200 to 2,500 scaled
         to the predictor's count (unchanged at 854x480), masses WTA, 0.25, 0.5, 0.75, 1.
+        A predictor of ``painting="aligned"`` uses no mass: its rows of several masses
+        repeat one prediction.
     matcher : PlaceMatcher, optional
         Default SeqSLAM(ds=10) enhanced as ``enhance`` says (:func:`seqslam_matchers`); a
         matcher given here is used both ways.
