@@ -34,8 +34,7 @@ from ._progress import Progress
 from ._sequence import AlignedDataset, ImageSequence
 from ._version import __version__
 from .datasets import load_aligned, make_route
-from .experiments import ExperimentRun, seqslam_matchers, way_summary
-from .experiments._protocol import check_predictor
+from .experiments import ExperimentRun, check_predictor, seqslam_matchers, way_summary
 from .metrics import check_translate
 from .place_recognition import BriefGist, SeqSLAM
 from .plotting import plot_precision_recall, prediction_montage

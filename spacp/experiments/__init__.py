@@ -18,6 +18,9 @@ or plot (``plot``).
 """
 
 from ._protocol import ExperimentRun, blur_images, compare_ways, default_predictor, seqslam_matchers, way_summary
+
+# not public (not in __all__): spacp.demo checks its predictor= with it before any work
+from ._protocol import check_predictor as check_predictor
 from ._table import ResultTable
 from .studies import brief_gist_variants, parameter_sweep, season_pairs, seqslam_sequence_lengths
 
