@@ -517,6 +517,16 @@ class _Reader:
                                  f"({', '.join(map(str, spec))})"
                                  + ("" if isinstance(s, int) else f" with {s}={want}"))
 
+    def listed(self, raw, key, field, where):
+        """The list a list field's manifest entry ``{key: [...]}`` holds, refused when the
+        entry is of another form or the list longer than ``field.max_length``."""
+        if not isinstance(raw, dict) or set(raw) != {key} or not isinstance(raw[key], list):
+            raise self.error(where, f"is {fmt._short(raw)}; expected a list of {key}")
+        if field.max_length is not None and len(raw[key]) > field.max_length:
+            raise self.error(where, f"holds {len(raw[key])} {key}; at most "
+                             f"{field.max_length} are allowed")
+        return raw[key]
+
     def entry(self, ref, where):
         if not isinstance(ref, dict) or set(ref) != {"array"} or ref["array"] not in self.table:
             raise self.error(where, f"is {fmt._short(ref)}; expected a reference "
@@ -590,25 +600,13 @@ class _Reader:
         if isinstance(field, Sparse):
             return self.sparse(field, raw, where, symbols, values, params)
         if isinstance(field, fmt.ArrayList):
-            if not isinstance(raw, dict) or set(raw) != {"arrays"} or \
-                    not isinstance(raw["arrays"], list):
-                raise self.error(where, f"is {fmt._short(raw)}; expected a list of arrays")
-            if field.max_length is not None and len(raw["arrays"]) > field.max_length:
-                raise self.error(where, f"holds {len(raw['arrays'])} arrays; at most "
-                                 f"{field.max_length} are allowed")
             # every element binds its own dimensions (the symbols start afresh)
             return [self.field(field.element, r, f"{where}[{i}]", {}, values, params)
-                    for i, r in enumerate(raw["arrays"])]
+                    for i, r in enumerate(self.listed(raw, "arrays", field, where))]
         if isinstance(field, NestedList):
-            if not isinstance(raw, dict) or set(raw) != {"estimators"} or \
-                    not isinstance(raw["estimators"], list):
-                raise self.error(where, f"is {fmt._short(raw)}; expected a list of estimators")
-            if field.max_length is not None and len(raw["estimators"]) > field.max_length:
-                raise self.error(where, f"holds {len(raw['estimators'])} estimators; at most "
-                                 f"{field.max_length} are allowed")
             return [self.field(Nested(field.classes), {"estimator": e}, f"{where}[{i}]",
                                symbols, values, params)
-                    for i, e in enumerate(raw["estimators"])]
+                    for i, e in enumerate(self.listed(raw, "estimators", field, where))]
         if isinstance(field, Nested):
             if not isinstance(raw, dict) or set(raw) != {"estimator"}:
                 raise self.error(where, f"is {fmt._short(raw)}; expected an estimator")
