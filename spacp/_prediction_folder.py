@@ -2,15 +2,15 @@
 
 The output folder keeps a manifest (``.spacp-predictions.json``, an
 :class:`~spacp._provenance.OutputRecord`): the content hash of the model file, the
-translation mass and the painting, and for every prediction the input file it came from
-(name and content hash) and, once the image is written, the SHA-256 of the image itself. A
-rerun keeps an existing prediction only if the manifest proves that this model, at this
-mass and painting, made it from this very input and that the file is still what was
-written (a manifest from before the painting was recorded: "translation"); a file it cannot vouch
-for (another model's prediction, somebody else's image, one an interrupted
-``--overwrite`` run had not replaced yet) is refused with an error naming it, or replaced
-when the caller asks to overwrite. The whole run holds the folder's lock, so two runs
-never write into one folder at once.
+painting and, for the translation painting (the one that reads it), the translation mass,
+and for every prediction the input file it came from (name and content hash) and, once the
+image is written, the SHA-256 of the image itself. A rerun keeps an existing prediction
+only if the manifest proves that this model, painting (and mass) made it from this very
+input and that the file is still what was written (a manifest from before the painting was
+recorded: "translation"); a file it cannot vouch for (another model's prediction,
+somebody else's image, one an interrupted ``--overwrite`` run had not replaced yet) is
+refused with an error naming it, or replaced when the caller asks to overwrite. The whole
+run holds the folder's lock, so two runs never write into one folder at once.
 """
 
 import sys
@@ -92,9 +92,10 @@ def predict_folder(model, model_path, in_dir, out_dir, mass=None, n_jobs=None, q
     # what predicting would refuse (painting="aligned" with no aligned patches), refused
     # before the folder is made or a manifest written
     model._painting_tables()
-    effective_mass = model.get_params()["dictionary__mass"]
-    provenance = {"model": file_sha256(model_path), "mass": effective_mass,
-                  "painting": model.painting}
+    provenance = {"model": file_sha256(model_path), "painting": model.painting}
+    if model.painting != "aligned":  # the aligned painting reads no mass: not part of what
+        # made the folder, so resuming it with another --mass keeps its predictions
+        provenance["mass"] = model.get_params()["dictionary__mass"]
     inputs = [Path(in_dir) / name for name in images.names]
     entries = [{"input": p.name, "input_sha256": file_sha256(p)} for p in inputs]
 

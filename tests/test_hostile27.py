@@ -151,3 +151,26 @@ def test_extra_aligned_patches_of_another_kind_are_refused_naming_it(route, alig
             spacp.save(acp, tmp_path / "m.spacp")
     assert not (tmp_path / "m.spacp").exists()
 
+
+
+def test_an_aligned_folder_resumes_under_another_mass(cli_route, cli_model, tmp_path, capsys):
+    """Before: the manifest of a folder painted ``--painting aligned`` recorded the
+    translation mass, which that painting never reads, so resuming it with another
+    ``--mass`` refused every prediction as "made by another model, mass or painting". The
+    translation painting's folder still records (and checks) its mass."""
+    out = tmp_path / "pred"
+    args = ["predict", str(cli_model), str(cli_route / "spring"), str(out), "--quiet"]
+    assert main(args + ["--painting", "aligned", "--mass", "0.5"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.name != MANIFEST}
+    assert "mass" not in json.loads((out / MANIFEST).read_text())
+    capsys.readouterr()
+    assert main(args + ["--painting", "aligned", "--mass", "1.0"]) == 0
+    assert f"({len(before)} already there" in capsys.readouterr().out
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.name != MANIFEST} == before
+    translated = tmp_path / "translated"
+    targs = ["predict", str(cli_model), str(cli_route / "spring"), str(translated), "--quiet"]
+    assert main(targs + ["--mass", "0.5"]) == 0
+    assert json.loads((translated / MANIFEST).read_text())["mass"] == 0.5
+    capsys.readouterr()
+    assert main(targs + ["--mass", "1.0"]) == 2
+    assert "made by another model, mass or painting" in capsys.readouterr().err
