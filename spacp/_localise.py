@@ -238,7 +238,8 @@ def cmd_map(args):
             raise ValueError(f"--predictions {predicted_dir} is the DATABASE folder")
         written, kept, targets = predict_folder(model, args.model, args.database,
                                                 predicted_dir, n_jobs=args.n_jobs,
-                                                quiet=args.quiet)
+                                                quiet=args.quiet, overwrite=args.overwrite,
+                                                label="--predictions")
         predicted = load_sequence(predicted_dir)
         position = {name: i for i, name in enumerate(predicted.names)}
         database = predicted[[position[t.name] for t in targets]]
@@ -282,7 +283,12 @@ def add_parsers(sub):
     p.add_argument("-o", "--output", required=True, metavar="MAP", help="the map file to write")
     p.add_argument("--model", help="an SP-ACP model (spacp fit) to translate the frames once")
     p.add_argument("--predictions", metavar="DIR",
-                   help="folder of the translated frames (default: MAP.predicted)")
+                   help="folder of the translated frames (default: MAP.predicted); "
+                   "predictions of this model from the same frames in it are reused")
+    p.add_argument("--overwrite", action="store_true",
+                   help="with --model: replace predictions in that folder that this model "
+                   "did not make (another model's, another painting's; without it, they are "
+                   "refused)")
     p.add_argument("--ds", type=int, default=10, help="sequence length (default: 10)")
     p.add_argument("--enhance", choices=["database", "queries", "both"], default="database",
                    help="contrast enhancement axis (default: database, no added latency)")

@@ -27,13 +27,13 @@ __all__ = ["predict_folder", "file_sha256"]
 MANIFEST = ".spacp-predictions.json"
 
 
-def _check_out_dir(out_dir, in_dir):
-    check_folder_path(out_dir, "OUT_DIR")
+def _check_out_dir(out_dir, in_dir, label):
+    check_folder_path(out_dir, label)
     if out_dir.resolve() == Path(in_dir).resolve():
-        raise ValueError(f"OUT_DIR {out_dir} is IN_DIR: predictions would replace the inputs")
+        raise ValueError(f"{label} {out_dir} is IN_DIR: predictions would replace the inputs")
 
 
-def _targets(images, in_dir, out_dir):
+def _targets(images, in_dir, out_dir, label):
     """The output path of every input (its stem, as PNG); two inputs of one stem fail."""
     by_stem = defaultdict(list)
     for name in images.names:
@@ -42,7 +42,7 @@ def _targets(images, in_dir, out_dir):
     if clashes:
         pairs = "; ".join(" and ".join(str(Path(in_dir) / n) for n in names) for names in clashes)
         raise ValueError(f"inputs with the same name would overwrite each other's prediction "
-                         f"(OUT_DIR/<name>.png): {pairs}; rename or move one of them")
+                         f"({label}/<name>.png): {pairs}; rename or move one of them")
     return [out_dir / (Path(name).stem + ".png") for name in images.names]
 
 
@@ -61,7 +61,7 @@ def check_only_predictions(folder, names, label):
 
 def predict_folder(model, model_path, in_dir, out_dir, mass=None, n_jobs=None, quiet=False,
                    batch=16, on_error="raise", overwrite=False, only_outputs=False,
-                   painting=None):
+                   painting=None, label="OUT_DIR"):
     """Predict every image of ``in_dir`` into ``out_dir`` (same stems, PNG).
 
     ``mass`` and ``painting``, when given, override the model's (its
@@ -70,7 +70,8 @@ def predict_folder(model, model_path, in_dir, out_dir, mass=None, n_jobs=None, q
     Predictions this model already made from the same inputs are kept (an interrupted run
     resumes); outputs of anything else are refused, or replaced with ``overwrite``.
     ``only_outputs``: refuse an ``out_dir`` holding images other than the outputs (a
-    folder that is read back as a sequence).
+    folder that is read back as a sequence). ``label``: how the messages name ``out_dir``
+    (the option of the command that gave it: ``--predictions`` of evaluate and map).
 
     Returns
     -------
@@ -79,11 +80,11 @@ def predict_folder(model, model_path, in_dir, out_dir, mass=None, n_jobs=None, q
         The prediction of every input, in the inputs' order.
     """
     out_dir = Path(out_dir)
-    _check_out_dir(out_dir, in_dir)
+    _check_out_dir(out_dir, in_dir, label)
     images = load_sequence(in_dir, on_error=on_error)
     for path, reason in images.skipped:
         print(f"skipped {path}: {reason}", file=sys.stderr)
-    targets = _targets(images, in_dir, out_dir)
+    targets = _targets(images, in_dir, out_dir, label)
     model.set_params(n_jobs=n_jobs, verbose=0)
     if mass is not None:
         model.set_params(dictionary__mass=mass)
@@ -101,9 +102,9 @@ def predict_folder(model, model_path, in_dir, out_dir, mass=None, n_jobs=None, q
 
     created = not out_dir.exists()
     try:
-        with folder_lock(out_dir, "OUT_DIR"):
+        with folder_lock(out_dir, label):
             return _predict_locked(model, images, targets, entries, provenance, out_dir,
-                                   quiet, batch, overwrite, only_outputs)
+                                   quiet, batch, overwrite, only_outputs, label)
     except BaseException:
         if created:  # refused or failed before anything was written: leave no folder
             _remove_if_empty(out_dir)
@@ -118,7 +119,7 @@ def _remove_if_empty(folder):
 
 
 def _predict_locked(model, images, targets, entries, provenance, out_dir, quiet, batch,
-                    overwrite, only_outputs):
+                    overwrite, only_outputs, label):
     # a folder predicted before the painting was recorded was painted the paper's way
     record = OutputRecord(out_dir, MANIFEST, provenance, "prediction",
                           before={"painting": "translation"})
@@ -137,7 +138,7 @@ def _predict_locked(model, images, targets, entries, provenance, out_dir, quiet,
     if foreign:
         why = ("made by another model, mass or painting" if record.existed and not record.same
                else "not predicted by spacp from these inputs")
-        raise ValueError(f"OUT_DIR {out_dir} already holds {len(foreign)} of the outputs "
+        raise ValueError(f"{label} {out_dir} already holds {len(foreign)} of the outputs "
                          f"({foreign[0].name}{', ...' if len(foreign) > 1 else ''}), {why}; "
                          "use --overwrite to replace them, or another folder")
     remove_stale_temporaries(out_dir)  # spacp's own, left by a killed run (none is running)

@@ -633,7 +633,8 @@ def _evaluate_prediction(args, matcher, database, queries, way, direct, keep, gt
             raise ValueError(f"--predictions {predicted_dir} is the {name} folder")
     _, _, targets = predict_folder(args.loaded_model, args.model, source, predicted_dir,
                                    n_jobs=args.n_jobs, quiet=args.quiet,
-                                   overwrite=args.overwrite, only_outputs=True)
+                                   overwrite=args.overwrite, only_outputs=True,
+                                   label="--predictions")
     predicted = load_sequence(predicted_dir)
     position = {name: i for i, name in enumerate(predicted.names)}
     predicted = predicted[[position[t.name] for t in targets]]  # this run's outputs only
