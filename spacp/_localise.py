@@ -239,7 +239,7 @@ def cmd_map(args):
         written, kept, targets = predict_folder(model, args.model, args.database,
                                                 predicted_dir, n_jobs=args.n_jobs,
                                                 quiet=args.quiet, overwrite=args.overwrite,
-                                                label="--predictions")
+                                                only_outputs=True, label="--predictions")
         predicted = load_sequence(predicted_dir)
         position = {name: i for i, name in enumerate(predicted.names)}
         database = predicted[[position[t.name] for t in targets]]

@@ -160,3 +160,24 @@ def test_evaluate_and_map_keep_what_predict_made_with_the_same_file(cli_route, c
     assert main(["map", spring, "-o", str(tmp_path / "o.map"), "--model",
                  str(aligned_model), "--predictions", str(other), "--quiet"]) == 2
     assert "made by another model, mass or painting" in capsys.readouterr().err
+
+
+def test_map_refuses_a_predictions_folder_holding_other_images(cli_route, cli_model,
+                                                               tmp_path, capsys):
+    """Before: ``spacp map --model`` read its whole predictions folder back, so an image
+    there that is not a prediction of the database (a corrupt one, say) stopped it with a
+    decode error after every frame had been predicted, where ``spacp evaluate`` refuses such
+    a folder before any work, naming the image. Now map refuses it the same way, with no
+    prediction written and no map."""
+    pred = tmp_path / "pred"
+    pred.mkdir()
+    (pred / "zz-notes.png").write_bytes(b"not a png")
+    spring = str(cli_route / "spring")
+    args = ["map", spring, "-o", str(tmp_path / "winter.map"), "--model", str(cli_model),
+            "--predictions", str(pred), "--quiet"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert f"the predictions folder {pred} holds images that are not predictions" in err
+    assert "zz-notes.png" in err
+    assert not (tmp_path / "winter.map").exists()
+    assert sorted(p.name for p in pred.iterdir()) == ["zz-notes.png"]
