@@ -124,8 +124,7 @@ def _predict_locked(model, images, targets, entries, provenance, out_dir, quiet,
     record = OutputRecord(out_dir, MANIFEST, provenance, "prediction",
                           before={"painting": "translation"})
     if only_outputs:
-        check_only_predictions(out_dir, {t.name for t in targets},
-                               f"the predictions folder {out_dir}")
+        check_only_predictions(out_dir, {t.name for t in targets}, f"{label} {out_dir}")
     todo, foreign = [], []
     for i, target in enumerate(targets):
         state = record.status(target, entries[i])

@@ -177,7 +177,7 @@ def test_map_refuses_a_predictions_folder_holding_other_images(cli_route, cli_mo
             "--predictions", str(pred), "--quiet"]
     assert main(args) == 2
     err = capsys.readouterr().err
-    assert f"the predictions folder {pred} holds images that are not predictions" in err
+    assert f"--predictions {pred} holds images that are not predictions" in err
     assert "zz-notes.png" in err
     assert not (tmp_path / "winter.map").exists()
     assert sorted(p.name for p in pred.iterdir()) == ["zz-notes.png"]
