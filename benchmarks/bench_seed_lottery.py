@@ -16,7 +16,7 @@ the predictions' SeqSLAM thumbnails: blocks that OpenSeqSLAM's patch normalisati
     python benchmarks/bench_seed_lottery.py [--data DIR] [--folds 0 1 2 3 4 5]
         [--seeds 0 1 2 3 4] [--out lottery.jsonl] [--n-jobs 2] [--figure FOLD SEED SEED PATH]
         [--segments N] [--words N] [--mass M [M ...]] [--vocabularies K] [--pairs N]
-        [--painting translation aligned]
+        [--painting translation aligned] [--source-share S [S ...]]
 
 ``default_predictor`` takes three members at these frames (docs/experiments.md's fold
 tables before "The default takes three members" are one member's: ``--vocabularies 1``); the records name the
@@ -30,7 +30,10 @@ mass being a prediction-time parameter), ``--vocabularies`` its ``n_vocabularies
 before the fold in route order (the pairs after it once those run out) instead of all
 five sixths (a training size), ``--painting`` the predictor's paintings (``translation``,
 the paper's and the default, and ``aligned``; like the masses, every painting is scored
-from the one fit, as the painting is read at prediction time). Every finished (fold, seed, setting) is appended
+from the one fit, as the painting is read at prediction time), ``--source-share`` the
+shares of the source word's own patch mixed into the painting (``source_share``, 0 the
+default; read at prediction time too, every share scored with every painting and mass
+from the one fit). Every finished (fold, seed, setting) is appended
 to ``--out`` (JSON lines), so an interrupted run resumes; the table printed at the end
 gives, per fold and setting, every seed's max F and the spread over seeds (max - min) with
 and without dithering. A fit of 1,486 pairs takes about a minute on two idle cores (one
@@ -110,13 +113,19 @@ def _painting(name):
     return None if name in (None, "translation") else name
 
 
+def _share(value):
+    """A setting's source share: None for the default's 0 (so the records written before
+    the option keep their keys), the share otherwise."""
+    return None if value in (None, 0) else float(value)
+
+
 def _key(r):
     s = r.get("setting", {})
     members = s.get("vocabularies")
     if members is None:  # the default's then: what the record measured (one member before
         members = r.get("n_vocabularies", 1)  # default_predictor took three)
     return (r["fold"], r["seed"], s.get("segments"), s.get("words"), s.get("mass"),
-            members, s.get("pairs"), _painting(s.get("painting")))
+            members, s.get("pairs"), _painting(s.get("painting")), _share(s.get("source_share")))
 
 
 def default_members(data):
@@ -157,12 +166,12 @@ def read_records(path):
 
 
 def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
-            paintings=None):
-    """The records of one fit: one a translation mass and painting (``masses``, default
-    the setting's or the default predictor's; ``paintings``, default the translation,
-    every mass with every painting); both are prediction-time parameters, so one fit
-    serves them all. ``masses`` may instead hold ``(mass, painting)`` pairs, the
-    combinations to score."""
+            paintings=None, shares=None):
+    """The records of one fit: one a translation mass, painting and source share
+    (``masses``, default the setting's or the default predictor's; ``paintings``, default
+    the translation; ``shares``, default 0; every combination); all are prediction-time
+    parameters, so one fit serves them all. ``masses`` may instead hold ``(mass,
+    painting)`` pairs or ``(mass, painting, share)`` triples, the combinations to score."""
     from spacp.experiments import compare_ways, default_predictor, seqslam_matchers
 
     S, W, train, test, moving = load_fold(data, fold)
@@ -179,24 +188,26 @@ def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
     acp.fit([S[i] for i in train], [W[i] for i in train])
     fit_seconds = round(time.perf_counter() - t, 1)
     records = []
-    combos = [m if isinstance(m, tuple) else (m, p)
-              for m in masses or [setting.get("mass")] for p in paintings or [None]]
-    combos = list(dict.fromkeys((m, p) for m, p in combos))  # a pair given twice scored once
+    combos = [(m + (None,) if len(m) == 2 else m) if isinstance(m, tuple) else (m, p, x)
+              for m in masses or [setting.get("mass")] for p in paintings or [None]
+              for x in shares or [None]]
+    combos = list(dict.fromkeys((m, _painting(p), _share(x)) for m, p, x in combos))
     scored = {}
-    for mass, painting in combos:
+    for mass, painting, share in combos:  # a combination given twice is scored once
         if mass is not None:
             acp.set_params(dictionary__mass=mass)
-        acp.set_params(painting=painting or "translation")
+        acp.set_params(painting=painting or "translation", source_share=share or 0.0)
         params = acp.get_params()
         record = {"fold": fold, "seed": seed, "n_train": len(train), "n_test": len(test),
                   "n_moving": len(moving), "fit_seconds": fit_seconds,
-                  "setting": {**setting, "mass": mass, "painting": _painting(painting)},
-                  "painting": params["painting"],
+                  "setting": {**setting, "mass": mass, "painting": painting,
+                              "source_share": share},
+                  "painting": params["painting"], "source_share": params["source_share"],
                   "n_segments": params["segmenter__n_segments"],
                   "n_words": params["vocabulary__n_words"], "mass": params["dictionary__mass"],
                   "n_vocabularies": params["n_vocabularies"]}
-        if painting == "aligned" and scored.get("aligned"):  # the aligned painting reads
-            record.update(scored["aligned"])  # no mass: scored once a fit
+        if painting == "aligned" and scored.get(("aligned", share)):  # the aligned painting
+            record.update(scored[("aligned", share)])  # reads no mass: scored once a fit
             records.append(record)
             continue
         for dither in ((False, True) if rounded else (True,)):
@@ -218,7 +229,7 @@ def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
                              "queries": best("predicted", "queries"),
                              "word_images": best("word images", "database")}
             record["dither" if dither else "rounded"] = out
-        scored[painting] = {k: record[k] for k in ("dither", "rounded") if k in record}
+        scored[(painting, share)] = {k: record[k] for k in ("dither", "rounded") if k in record}
         records.append(record)
     return records
 
@@ -233,6 +244,8 @@ def table(records):
                 f"{r.get('n_vocabularies', 1)}")
         if r.get("painting", "translation") != "translation":
             what += f", {r['painting']} painting"
+        if r.get("source_share"):
+            what += f", source share {r['source_share']:g}"
         groups.setdefault((r["fold"], what), []).append(r)
     for (fold, what), rs in sorted(groups.items()):
         rs = sorted(rs, key=lambda r: r["seed"])
@@ -306,6 +319,8 @@ def main(argv=None):
                    help="train on the N pairs just before the fold (a training size)")
     p.add_argument("--painting", nargs="+", choices=("translation", "aligned"), default=None,
                    help="the predictor's paintings, each scored from the same fit")
+    p.add_argument("--source-share", type=float, nargs="+", default=None,
+                   help="shares of the source word's own patch, each scored from the same fit")
     p.add_argument("--no-rounded", dest="rounded", action="store_false",
                    help="measure the dithered predictions only")
     a = p.parse_args(argv)
@@ -323,6 +338,8 @@ def main(argv=None):
         if not all(0 < m <= 1 for m in a.mass):
             p.error(f"--mass takes translation masses in (0, 1], got {a.mass}")
         a.mass = list(dict.fromkeys(a.mass))  # a mass given twice is scored once
+    if a.source_share is not None and not all(0 <= x <= 1 for x in a.source_share):
+        p.error(f"--source-share takes shares in [0, 1], got {a.source_share}")
     if a.pairs is not None:
         from spacp.datasets import load_aligned
 
@@ -338,8 +355,10 @@ def main(argv=None):
         for r in read_records(a.out):
             done[_key(r)] = r
     paintings = list(dict.fromkeys(_painting(x) for x in a.painting or [None]))
-    combos = [(m, x) for m in a.mass or [None] for x in paintings]
-    settings = [{**_setting(a), "mass": m, "painting": x} for m, x in combos]
+    shares = list(dict.fromkeys(_share(x) for x in a.source_share or [None]))
+    combos = [(m, x, y) for m in a.mass or [None] for x in paintings for y in shares]
+    settings = [{**_setting(a), "mass": m, "painting": x, "source_share": y}
+                for m, x, y in combos]
     for fold in a.folds:
         for seed in a.seeds:
             keys = [_key({"fold": fold, "seed": seed, "setting": s}) for s in settings]

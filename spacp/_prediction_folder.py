@@ -2,12 +2,12 @@
 
 The output folder keeps a manifest (``.spacp-predictions.json``, an
 :class:`~spacp._provenance.OutputRecord`): the content hash of the model file, the
-painting and, for the translation painting (the one that reads it), the translation mass,
-and for every prediction the input file it came from (name and content hash) and, once the
+painting, the source share and, for the translation painting (the one that reads it), the
+translation mass, and for every prediction the input file it came from (name and content hash) and, once the
 image is written, the SHA-256 of the image itself. A rerun keeps an existing prediction
-only if the manifest proves that this model, painting (and mass) made it from this very
-input and that the file is still what was written (a manifest from before the painting was
-recorded: "translation"); a file it cannot vouch for (another model's prediction,
+only if the manifest proves that this model, painting, source share (and mass) made it from
+this very input and that the file is still what was written (a manifest from before the
+painting or the source share was recorded: "translation", 0); a file it cannot vouch for (another model's prediction,
 somebody else's image, one an interrupted ``--overwrite`` run had not replaced yet) is
 refused with an error naming it, or replaced when the caller asks to overwrite. The whole
 run holds the folder's lock, so two runs never write into one folder at once.
@@ -61,11 +61,11 @@ def check_only_predictions(folder, names, label):
 
 def predict_folder(model, model_path, in_dir, out_dir, mass=None, n_jobs=None, quiet=False,
                    batch=16, on_error="raise", overwrite=False, only_outputs=False,
-                   painting=None, label="OUT_DIR"):
+                   painting=None, label="OUT_DIR", source_share=None):
     """Predict every image of ``in_dir`` into ``out_dir`` (same stems, PNG).
 
-    ``mass`` and ``painting``, when given, override the model's (its
-    ``dictionary__mass`` and ``painting``).
+    ``mass``, ``painting`` and ``source_share``, when given, override the model's (its
+    ``dictionary__mass``, ``painting`` and ``source_share``).
 
     Predictions this model already made from the same inputs are kept (an interrupted run
     resumes); outputs of anything else are refused, or replaced with ``overwrite``.
@@ -90,10 +90,13 @@ def predict_folder(model, model_path, in_dir, out_dir, mass=None, n_jobs=None, q
         model.set_params(dictionary__mass=mass)
     if painting is not None:
         model.set_params(painting=painting)
+    if source_share is not None:
+        model.set_params(source_share=source_share)
     # what predicting would refuse (painting="aligned" with no aligned patches), refused
     # before the folder is made or a manifest written
     model._painting_tables()
-    provenance = {"model": file_sha256(model_path), "painting": model.painting}
+    provenance = {"model": file_sha256(model_path), "painting": model.painting,
+                  "source_share": float(model.source_share)}
     if model.painting != "aligned":  # the aligned painting reads no mass: not part of what
         # made the folder, so resuming it with another --mass keeps its predictions
         provenance["mass"] = model.get_params()["dictionary__mass"]
@@ -122,7 +125,7 @@ def _predict_locked(model, images, targets, entries, provenance, out_dir, quiet,
                     overwrite, only_outputs, label):
     # a folder predicted before the painting was recorded was painted the paper's way
     record = OutputRecord(out_dir, MANIFEST, provenance, "prediction",
-                          before={"painting": "translation"})
+                          before={"painting": "translation", "source_share": 0.0})
     if only_outputs:
         check_only_predictions(out_dir, {t.name for t in targets}, f"{label} {out_dir}")
     todo, foreign = [], []
@@ -135,7 +138,7 @@ def _predict_locked(model, images, targets, entries, provenance, out_dir, quiet,
         else:
             foreign.append(target)
     if foreign:
-        why = ("made by another model, mass or painting" if record.existed and not record.same
+        why = ("made by another model, mass, painting or source share" if record.existed and not record.same
                else "not predicted by spacp from these inputs")
         raise ValueError(f"{label} {out_dir} already holds {len(foreign)} of the outputs "
                          f"({foreign[0].name}{', ...' if len(foreign) > 1 else ''}), {why}; "

@@ -156,6 +156,16 @@ def _mass(text):
     return value
 
 
+def _share(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
+    if not 0 <= value <= 1:  # nan too
+        raise argparse.ArgumentTypeError(f"the source share must be in [0, 1], got {text!r}")
+    return value
+
+
 def _positive(text):
     try:
         value = int(text)
@@ -375,9 +385,11 @@ def _print_prediction_settings(node):
     refused = (" (but the file holds no aligned patches: predicting refuses it; `spacp "
                "predict --painting translation` predicts)" if painting == "aligned"
                and state.get("aligned_patches_") is None else "")
+    share = params.get("source_share", 0.0)  # a file before it: the painting alone
     print(f"predictions: {used}, dither={_plain(dither)}"
           f", {f'{members} members averaged' if members > 1 else '1 member'}"
-          f", painting={_plain(painting)}{refused}")
+          f", painting={_plain(painting)}{refused}"
+          f"{f', source_share={_plain(share)}' if share else ''}")
 
 
 def _plain(value):
@@ -460,6 +472,7 @@ def _cmd_predict(args):
     model = _load_predictor(args.model, args.trust_pickle, "spacp predict")
     written, kept, _ = predict_folder(model, args.model, args.in_dir, args.out_dir,
                                       mass=args.mass, painting=args.painting,
+                                      source_share=args.source_share,
                                       n_jobs=args.n_jobs, quiet=args.quiet,
                                       on_error=args.on_error, overwrite=args.overwrite)
     print(f"predicted {written} images into {args.out_dir} ({kept} already there, made by "
@@ -652,6 +665,7 @@ def _evaluate_prediction(args, matcher, database, queries, way, direct, keep, gt
                 dither=bool(args.loaded_model.dither),  # how the predictions became integers
                 n_vocabularies=int(args.loaded_model.n_vocabularies),  # members averaged
                 painting=str(args.loaded_model.painting),  # translation or aligned patches
+                source_share=float(args.loaded_model.source_share),
                 direct=_metrics(direct),
                 direct_swapped=_metrics(swapped),
                 vs_best_direct=float(c[0].max_f_score() - best))
@@ -760,13 +774,18 @@ def _predictor_options(p):
                    "paper's: the target word patches mixed by the dictionary) or aligned (the "
                    "target frames' mean over the source word's training superpixels; the mass "
                    "is not used); read at prediction time, `spacp predict --painting` changes it")
+    g.add_argument("--source-share", type=_share, default=None, metavar="S",
+                   help="share of the source word's own patch mixed into what every "
+                   "superpixel is painted with (default 0: the painting alone, the paper's; 1: "
+                   "the word images); read at prediction time, `spacp predict --source-share` "
+                   "changes it")
 
 
 def _predictor_params(args):
     """The default predictor's parameters the options of :func:`_predictor_options` set."""
     names = {"n_superpixels": "segmenter__n_segments", "n_words": "vocabulary__n_words",
              "mass": "dictionary__mass", "vocabularies": "n_vocabularies",
-             "painting": "painting"}
+             "painting": "painting", "source_share": "source_share"}
     return {param: getattr(args, option) for option, param in names.items()
             if getattr(args, option) is not None}
 
@@ -927,6 +946,9 @@ def _add_predict(sub):
     p.add_argument("--painting", choices=["translation", "aligned"], default=None,
                    help="override the model's painting (aligned: the source words' aligned "
                    "patches, which models fitted before spacp 0.2 do not hold)")
+    p.add_argument("--source-share", type=_share, default=None, metavar="S",
+                   help="override the model's share of the source word's own patch (0: the "
+                   "painting alone; 1: the word images)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace outputs in OUT_DIR that this model did not make from these "
                    "inputs (without it, such outputs are refused)")

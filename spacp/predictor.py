@@ -94,6 +94,28 @@ def _aligned_patches(sums, fallback=None):
     return np.concatenate([table, sums.pooled().patches()])[rows]
 
 
+def _with_source_share(tables, members, share):
+    """``tables`` (a patch table a member) with ``share`` of every member's own source word
+    patches mixed in: ``(1 - share) * table + share * source word patches``; the tables
+    themselves when ``share`` is 0."""
+    share = float(share)
+    if share == 0:
+        return tables
+    out = []
+    for k, (table, (source, _, _)) in enumerate(zip(tables, members)):
+        own = getattr(source, "word_patches_", None)
+        if not isinstance(own, np.ndarray) or own.shape != table.shape:
+            which = "vocabulary_source_" if k == 0 else \
+                f"extra_vocabularies_source_[{k - 1}]"
+            held = "no word_patches_" if own is None else \
+                f"word_patches_ of shape {np.shape(own)}"
+            raise ValueError(f"source_share={share:g} mixes in the source words' own patches, "
+                             f"but {which} holds {held} where the painting's table is "
+                             f"{table.shape}; use source_share=0")
+        out.append(((1 - share) * table + share * own).astype(np.float32, copy=False))
+    return out
+
+
 def _streams(vocabulary, dictionary):
     """Whether fit can stream the pairs: spacp's own vocabulary and dictionary (whose
     ``fit`` the two passes reproduce), not a subclass that changes them."""
@@ -204,6 +226,17 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         ``set_params(painting=...)`` after ``fit`` is honoured. Models fitted (and model
         files written) before the aligned patches existed hold none, and refuse
         "aligned": fit them again. docs/sp_acp.md, "Aligned painting".
+    source_share : float in [0, 1], default=0.0
+        Not the paper's: the share of the source word's own patch (its word patch, the
+        source condition's mean appearance, what :meth:`word_images` paints) in what a
+        superpixel is painted with, ``(1 - source_share) * painting + source_share *
+        source word patch``, every member with its own source words, before the members
+        are averaged and dithered. 0 paints ``painting`` alone (the paper's, bit for bit);
+        1 paints the word images. The painting is a conditional mean over the target
+        words (or pixels) a source word covered in training, which depends on the target
+        vocabulary's seed and the dictionary; the source word's own patch depends on the
+        source vocabulary only (docs/experiments.md, "The source word's share"). Read at
+        prediction time, as ``painting``.
 
     Attributes
     ----------
@@ -282,12 +315,14 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         "dither": ["boolean"],
         "n_vocabularies": [Interval(numbers.Integral, 1, MAX_VOCABULARIES, closed="both")],
         "painting": [StrOptions(set(PAINTINGS))],
+        "source_share": [Interval(numbers.Real, 0, 1, closed="both")],
     }
 
     # the fitted state in a model file (docs/model-format.md): spacp's own stages only
     # parameters added after model format 1's first files, with the value those files
     # predict with (persistence fills them in when a file does not hold them)
-    _spacp_params_before = {"dither": False, "n_vocabularies": 1, "painting": "translation"}
+    _spacp_params_before = {"dither": False, "n_vocabularies": 1, "painting": "translation",
+                            "source_share": 0.0}
 
     _spacp_state = {
         "segmenter_": Nested(("SuperpixelSegmenter",)),
@@ -373,7 +408,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
 
     def __init__(self, segmenter=None, descriptor=None, vocabulary=None, dictionary=None,
                  memory=None, n_jobs=None, verbose=0, random_state=None, dither=True,
-                 n_vocabularies=1, painting="translation"):
+                 n_vocabularies=1, painting="translation", source_share=0.0):
         self.segmenter = segmenter
         self.descriptor = descriptor
         self.vocabulary = vocabulary
@@ -385,6 +420,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         self.dither = dither
         self.n_vocabularies = n_vocabularies
         self.painting = painting
+        self.source_share = source_share
 
     # ----------------------------------------------------- nested parameters of None stages
     def _stage(self, name):
@@ -728,8 +764,10 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         check_is_fitted(self, "dictionary_")
         # read here, not only in fit: set_params(painting=...) after fit is honoured, and
         # checked
-        validate_parameter_constraints({"painting": self._parameter_constraints["painting"]},
-                                       {"painting": self.painting}, type(self).__name__)
+        validate_parameter_constraints(
+            {k: self._parameter_constraints[k] for k in ("painting", "source_share")},
+            {"painting": self.painting, "source_share": self.source_share},
+            type(self).__name__)
         members = self._members()
         if self.painting == "aligned":  # no target vocabulary, no mass
             tables = self._aligned_tables(members)
@@ -740,7 +778,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                         "gives no WordMaps or no patch_size"))
         else:
             tables = self._mixed_patches(self.dictionary_.effective_mass(self._mass()))
-        return members, tables
+        return members, _with_source_share(tables, members, self.source_share)
 
     def transform(self, X):
         """The same as :meth:`predict`, so that the predictor chains in a Pipeline.

@@ -90,12 +90,15 @@ def lottery(monkeypatch):
     calls = []
 
     def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None):
-        paintings = {x for _, x in masses}
-        calls.append((fold, seed, [m for m, _ in masses] if paintings == {None}
+        # (mass, painting, source share) triples: listed as masses, or as (mass, painting)
+        # pairs where no share is asked for
+        paintings, shares = {x for _, x, _ in masses}, {y for _, _, y in masses}
+        calls.append((fold, seed, [m for m, _, _ in masses] if paintings | shares == {None}
+                      else [(m, x) for m, x, _ in masses] if shares == {None}
                       else list(masses)))
         members = setting.get("vocabularies") or 3
-        return [_record(fold, seed, {**setting, "mass": m, "painting": x}, members)
-                for m, x in masses]
+        return [_record(fold, seed, {**setting, "mass": m, "painting": x, "source_share": y},
+                        members) for m, x, y in masses]
 
     monkeypatch.setattr(bench, "run_one", run_one)
     return bench, calls
@@ -271,3 +274,29 @@ def test_paintings_are_scored_from_one_fit_and_resume_apart(lottery, frames, tmp
     assert len(calls) == 2  # both resumed
     with pytest.raises(SystemExit):
         bench.main(["--data", str(frames), "--out", str(out), "--painting", "mixed"])
+
+
+def test_source_shares_are_scored_from_one_fit_and_resume_apart(lottery, frames, tmp_path):
+    """``--source-share 0 0.25``: one fit scores both (the share is read at prediction
+    time); a record written before the option (no share in its setting) is share 0's, so
+    resuming it fits again only for 0.25; a share out of [0, 1] is refused before any fit."""
+    bench, calls = lottery
+    out = tmp_path / "lottery.jsonl"
+    old = _record(5, 0, {"segments": None, "words": None, "mass": None, "vocabularies": 3,
+                         "pairs": None, "painting": None}, 3)
+    out.write_text(json.dumps(old) + "\n")
+    bench.main(["--data", str(frames), "--folds", "5", "--seeds", "0", "--out", str(out),
+                "--source-share", "0", "0.25"])
+    assert calls == [(5, 0, [(None, None, 0.25)])]
+    bench.main(["--data", str(frames), "--folds", "5", "--seeds", "0", "--out", str(out),
+                "--source-share", "0.25", "0.5", "0.25", "--painting", "translation",
+                "aligned"])
+    assert calls[1:] == [(5, 0, [(None, None, 0.5), (None, "aligned", 0.25),
+                                 (None, "aligned", 0.5)])]
+    bench.main(["--data", str(frames), "--folds", "5", "--seeds", "0", "--out", str(out),
+                "--source-share", "0.0", "0.25"])
+    assert len(calls) == 2  # both resumed
+    for bad in ("1.5", "-0.1"):
+        with pytest.raises(SystemExit):
+            bench.main(["--data", str(frames), "--out", str(out), "--source-share", bad])
+    assert len(calls) == 2
