@@ -24,6 +24,17 @@ N_JOBS_CONSTRAINT = [Interval(numbers.Integral, None, -1, closed="right"),
 _INTEGERS = (np.dtype(np.uint8), np.dtype(np.uint16))
 
 
+class RealInterval(Interval):
+    """``Interval(numbers.Real, ...)`` that refuses bools: ``True`` is a switch, not the
+    number 1 (a parameter such as ``source_share=True`` would otherwise silently be 1)."""
+
+    def __init__(self, left, right, *, closed):
+        super().__init__(numbers.Real, left, right, closed=closed)
+
+    def is_satisfied_by(self, val):
+        return not isinstance(val, (bool, np.bool_)) and super().is_satisfied_by(val)
+
+
 def _describe(index, name=None):
     where = "the image" if index is None else f"image {index}"
     return where if name is None else f"{where} ({name})"

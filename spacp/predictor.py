@@ -17,7 +17,7 @@ from ._parallel import parallel_map
 from ._pixels import from_float, to_float_rgb
 from ._progress import Progress
 from ._training import fit_streaming
-from ._validation import N_JOBS_CONSTRAINT, as_memory, check_images, image_shapes
+from ._validation import N_JOBS_CONSTRAINT, RealInterval, as_memory, check_images, image_shapes
 from .descriptors import SuperpixelDescriptor
 from .dictionary import TranslationDictionary
 from .segmentation import SuperpixelSegmenter
@@ -315,7 +315,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         "dither": ["boolean"],
         "n_vocabularies": [Interval(numbers.Integral, 1, MAX_VOCABULARIES, closed="both")],
         "painting": [StrOptions(set(PAINTINGS))],
-        "source_share": [Interval(numbers.Real, 0, 1, closed="both")],
+        "source_share": [RealInterval(0, 1, closed="both")],  # True is no share
     }
 
     # the fitted state in a model file (docs/model-format.md): spacp's own stages only

@@ -1,0 +1,67 @@
+"""A hostile user's review of ``AppearanceChangePredictor(source_share=s)`` (commit
+4088325): each test says what went wrong before its fix."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from sklearn.base import clone
+from sklearn.utils._param_validation import InvalidParameterError
+
+import spacp
+from spacp import AppearanceChangePredictor
+from spacp.datasets import make_route
+
+_BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+@pytest.fixture(scope="module")
+def route():
+    return make_route(n_frames=8, image_size=(32, 48), conditions=("summer", "winter"),
+                      random_state=0)
+
+
+def _acp(**params):
+    return AppearanceChangePredictor(random_state=0, n_jobs=1, **params).set_params(
+        segmenter__n_segments=20, vocabulary__n_words=8)
+
+
+@pytest.fixture(scope="module")
+def fitted(route):
+    return _acp().fit(list(route["summer"]), list(route["winter"]))
+
+
+@pytest.mark.parametrize("flag", [True, False])
+def test_a_bool_share_is_refused(route, fitted, flag, tmp_path):
+    """Before: ``source_share=True`` (a switch "mix the source in", as a user may read
+    it) was taken as the number 1 and silently painted the word images (``False`` as 0);
+    ``save`` wrote ``"source_share": true`` into the model file, ``load`` read it back and
+    ``spacp info`` printed ``source_share=True``. A bool is refused now, as nan and "0.5"
+    are, by ``fit``, ``predict``, ``save`` and ``load``; the numbers 0 and 1 still pass."""
+    from test_model_format import tampered
+
+    S, W = list(route["summer"]), list(route["winter"])
+    acp = _with(fitted, source_share=flag)
+    with pytest.raises(InvalidParameterError, match=f"'source_share' parameter.*Got {flag}"):
+        acp.predict(S[0])
+    with pytest.raises(InvalidParameterError, match="'source_share' parameter"):
+        _acp(source_share=flag).fit(S, W)
+    with pytest.raises(ValueError, match="source_share.*Nothing was written"):
+        spacp.save(acp, tmp_path / "flag.spacp")
+    assert not (tmp_path / "flag.spacp").exists()
+    assert acp.source_share is flag  # the user's value, untouched
+    path = spacp.save(_with(fitted, source_share=1.0), tmp_path / "m.spacp")
+
+    def edit(manifest, arrays):
+        manifest["model"]["params"]["source_share"] = flag
+
+    with pytest.raises(spacp.ModelFileError, match="'source_share' parameter"):
+        spacp.load(tampered(path, tmp_path / "edited.spacp", edit))
+    for number in (0, 1, np.int64(1), np.float32(0.5)):
+        _with(fitted, source_share=number).predict(S[0])
+
+
+def _with(acp, **params):
+    other = clone(acp).set_params(**params)
+    other.__dict__.update({k: v for k, v in acp.__dict__.items() if k.endswith("_")})
+    return other
