@@ -65,3 +65,18 @@ def _with(acp, **params):
     other = clone(acp).set_params(**params)
     other.__dict__.update({k: v for k, v in acp.__dict__.items() if k.endswith("_")})
     return other
+
+
+def test_an_experiments_report_names_the_share(route):
+    """Before: ``predictor_info`` (the ``predictor`` of every experiment's ``info`` and of
+    the demo's results.json) kept ``painting``, ``dither`` and ``n_vocabularies`` but left
+    ``source_share`` out (it keeps other parameters only when nested, ``a__b``): ``spacp
+    experiment --source-share 0.5`` and ``spacp demo --source-share 0.5`` wrote reports
+    that could not be told from share 0's."""
+    from spacp.experiments import ExperimentRun
+    from spacp.experiments._protocol import predictor_info
+
+    assert predictor_info(_acp(source_share=0.5))["source_share"] == 0.5
+    assert predictor_info(_acp())["source_share"] == 0.0
+    run = ExperimentRun(route, "summer", "winter", 4, 0, {"source_share": 0.25})
+    assert run.info()["predictor"]["source_share"] == 0.25
