@@ -188,7 +188,7 @@ def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
     acp.fit([S[i] for i in train], [W[i] for i in train])
     fit_seconds = round(time.perf_counter() - t, 1)
     records = []
-    combos = [(m + (None,) if len(m) == 2 else m) if isinstance(m, tuple) else (m, p, x)
+    combos = [(m + (x,) if len(m) == 2 else m) if isinstance(m, tuple) else (m, p, x)
               for m in masses or [setting.get("mass")] for p in paintings or [None]
               for x in shares or [None]]
     combos = list(dict.fromkeys((m, _painting(p), _share(x)) for m, p, x in combos))

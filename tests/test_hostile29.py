@@ -1,6 +1,7 @@
 """A hostile user's review of ``AppearanceChangePredictor(source_share=s)`` (commit
 4088325): each test says what went wrong before its fix."""
 
+import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -80,3 +81,45 @@ def test_an_experiments_report_names_the_share(route):
     assert predictor_info(_acp())["source_share"] == 0.0
     run = ExperimentRun(route, "summer", "winter", 4, 0, {"source_share": 0.25})
     assert run.info()["predictor"]["source_share"] == 0.25
+
+
+def _bench(name):
+    spec = importlib.util.spec_from_file_location(f"_h29_{name}", _BENCH / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_benchmarks_run_one_scores_every_share_of_mass_painting_pairs(route, monkeypatch):
+    """Before: ``run_one(..., masses=[(mass, painting)], shares=[0.25])`` (its docstring:
+    ``masses`` may hold (mass, painting) pairs; ``shares``, every combination) gave every
+    pair the share None, 0, and scored it once: the records it returned said share 0 (their
+    resume key too) for what was asked at 0.25."""
+    import spacp.experiments as experiments
+
+    bench = _bench("bench_seed_lottery")
+    S, W = list(route["summer"]), list(route["winter"])
+    monkeypatch.setattr(bench, "load_fold", lambda data, fold: (
+        S, W, np.arange(6), np.arange(6, 8), np.arange(2)))
+    monkeypatch.setattr(experiments, "default_predictor",
+                        lambda shape, n, random_state=None, n_jobs=None: _acp())
+    seen = []
+
+    def compare_ways(matchers, queries, database, predicted, words, names=None):
+        seen.append(predicted[0].copy())
+        return [{"input": i, "translate": w, "max_f": 0.5} for i in ("real", "predicted",
+                "word images") for w in ("database", "queries")], None
+
+    monkeypatch.setattr(experiments, "compare_ways", compare_ways)
+    monkeypatch.setattr(experiments, "seqslam_matchers", lambda ds: None)
+    records = bench.run_one("unused", 0, 0, 1, {}, rounded=False,
+                            masses=[(None, None), (0.5, None)], shares=[0.25, 0.0])
+    got = [(r["setting"]["mass"], r["setting"]["source_share"], r["source_share"])
+           for r in records]
+    assert got == [(None, 0.25, 0.25), (None, None, 0.0), (0.5, 0.25, 0.25),
+                   (0.5, None, 0.0)]
+    assert {bench._key(r)[-1] for r in records} == {0.25, None}
+    # triples keep their own share
+    records = bench.run_one("unused", 0, 0, 1, {}, rounded=False,
+                            masses=[(None, None, 0.5)], shares=[0.25])
+    assert [r["setting"]["source_share"] for r in records] == [0.5]
