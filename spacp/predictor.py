@@ -235,7 +235,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         1 paints the word images. The painting is a conditional mean over the target
         words (or pixels) a source word covered in training, which depends on the target
         vocabulary's seed and the dictionary; the source word's own patch depends on the
-        source vocabulary only (docs/experiments.md, "The source word's share"). Read at
+        source vocabulary only (docs/sp_acp.md, "The source word's share"). Read at
         prediction time, as ``painting``.
 
     Attributes
