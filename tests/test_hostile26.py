@@ -138,8 +138,8 @@ def test_the_report_names_every_parameter_the_dict_set(route):
     assert set(default) == {"segmenter__n_segments", "segmenter__compactness",
                             "segmenter__backend", "vocabulary__n_words", "vocabulary__depth",
                             "dictionary__mass", "descriptor__include_y", "random_state",
-                            "dither", "n_vocabularies",
-                            "painting"}  # the default's (painting: spacp 0.2's option)
+                            "dither", "n_vocabularies", "painting",
+                            "source_share"}  # the default's (painting, source_share: 0.2's)
     got = ExperimentRun(route, None, "winter", 15, 0, {"descriptor__color_bins": 4,
                                                        "vocabulary__max_iter": 7}).info()
     assert got["predictor"] == default | {"descriptor__color_bins": 4, "vocabulary__max_iter": 7}
