@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+import test_aligned_painting as _aligned
 from joblib import Memory
 from sklearn.base import clone
 from sklearn.model_selection import GridSearchCV
@@ -16,26 +17,12 @@ from spacp import AppearanceChangePredictor
 from spacp._image_features import _features
 from spacp._pixels import from_float
 from spacp.cli import build_parser, main
-from spacp.datasets import load_sequence, make_route
+from spacp.datasets import load_sequence
 from spacp.synthesis import paint
 
-P = 6
-
-
-@pytest.fixture(scope="module")
-def route():
-    return make_route(n_frames=8, image_size=(32, 48), conditions=("summer", "winter"),
-                      random_state=0)
-
-
-def _acp(**params):
-    return AppearanceChangePredictor(random_state=0, **params).set_params(
-        segmenter__n_segments=20, vocabulary__n_words=8, vocabulary__patch_size=P)
-
-
-@pytest.fixture(scope="module")
-def two(route):
-    return _acp(n_vocabularies=2).fit(list(route["summer"]), list(route["winter"]))
+# the aligned painting's tests' route and tiny fitted models (two members, P x P patches)
+P, _acp = _aligned.P, _aligned._acp
+route, two = _aligned.route, _aligned.two  # fixtures
 
 
 def _copy(acp, **params):
