@@ -26,6 +26,10 @@ from spacp.vocabulary import _PatchSums
 
 COMMITTED = Path(__file__).parent / "data" / "model-format-1.spacp"
 P = 6  # patch side of the tiny models
+# the commands that take the default predictor's options
+PREDICTOR_COMMANDS = (["fit", "--source", "a", "--target", "b", "-o", "m"],
+                      ["demo", "--out", "o"],
+                      ["experiment", "season-pairs", "--data", "d", "--out", "o"])
 
 
 @pytest.fixture(scope="module")
@@ -335,9 +339,7 @@ def test_the_command_line_takes_the_painting(cli_route, cli_model, tmp_path, cap
     parser = build_parser()
     from spacp.cli import _predictor_params
 
-    for command in (["fit", "--source", "a", "--target", "b", "-o", "m"],
-                    ["demo", "--out", "o"],
-                    ["experiment", "season-pairs", "--data", "d", "--out", "o"]):
+    for command in PREDICTOR_COMMANDS:
         args = parser.parse_args(command + ["--painting", "aligned"])
         assert _predictor_params(args) == {"painting": "aligned"}, command
         assert "painting" not in _predictor_params(parser.parse_args(command))

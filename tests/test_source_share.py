@@ -156,9 +156,7 @@ def test_the_command_line_takes_the_share(cli_route, cli_model, tmp_path, capsys
     parser = build_parser()
     from spacp.cli import _predictor_params
 
-    for command in (["fit", "--source", "a", "--target", "b", "-o", "m"],
-                    ["demo", "--out", "o"],
-                    ["experiment", "season-pairs", "--data", "d", "--out", "o"]):
+    for command in _aligned.PREDICTOR_COMMANDS:
         args = parser.parse_args(command + ["--source-share", "0.25"])
         assert _predictor_params(args) == {"source_share": 0.25}, command
         assert "source_share" not in _predictor_params(parser.parse_args(command))
