@@ -301,6 +301,14 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     >>> aligned = acp.set_params(painting="aligned", dither=True).predict(route["summer"][:2])
     >>> aligned[0].shape, bool(np.any(aligned[0] != predicted[0]))
     ((48, 85, 3), True)
+
+    A share of the source word's own patch (read at prediction time too): at 1 the
+    prediction is the word images.
+
+    >>> shared = acp.set_params(painting="translation", source_share=1.0)
+    >>> bool(np.array_equal(shared.predict(route["summer"][0]),
+    ...                     shared.word_images(route["summer"][0])))
+    True
     """
 
     _parameter_constraints = {
