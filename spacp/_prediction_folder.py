@@ -3,13 +3,14 @@
 The output folder keeps a manifest (``.spacp-predictions.json``, an
 :class:`~spacp._provenance.OutputRecord`): the content hash of the model file, the
 painting, the source share and, for the translation painting (the one that reads it), the
-translation mass, and for every prediction the input file it came from (name and content hash) and, once the
-image is written, the SHA-256 of the image itself. A rerun keeps an existing prediction
-only if the manifest proves that this model, painting, source share (and mass) made it from
-this very input and that the file is still what was written (a manifest from before the
-painting or the source share was recorded: "translation", 0); a file it cannot vouch for (another model's prediction,
-somebody else's image, one an interrupted ``--overwrite`` run had not replaced yet) is
-refused with an error naming it, or replaced when the caller asks to overwrite. The whole
+translation mass, and for every prediction the input file it came from (name and content
+hash) and, once the image is written, the SHA-256 of the image itself. A rerun keeps an
+existing prediction only if the manifest proves that this model, painting, source share
+(and mass) made it from this very input and that the file is still what was written (a
+manifest from before the painting or the source share was recorded: "translation", 0); a
+file it cannot vouch for (another model's prediction, somebody else's image, one an
+interrupted ``--overwrite`` run had not replaced yet) is refused with an error naming it,
+or replaced when the caller asks to overwrite. The whole
 run holds the folder's lock, so two runs never write into one folder at once.
 """
 
@@ -138,7 +139,8 @@ def _predict_locked(model, images, targets, entries, provenance, out_dir, quiet,
         else:
             foreign.append(target)
     if foreign:
-        why = ("made by another model, mass, painting or source share" if record.existed and not record.same
+        why = ("made by another model, mass, painting or source share"
+               if record.existed and not record.same
                else "not predicted by spacp from these inputs")
         raise ValueError(f"{label} {out_dir} already holds {len(foreign)} of the outputs "
                          f"({foreign[0].name}{', ...' if len(foreign) > 1 else ''}), {why}; "

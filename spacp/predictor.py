@@ -786,7 +786,24 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                         "gives no WordMaps or no patch_size"))
         else:
             tables = self._mixed_patches(self.dictionary_.effective_mass(self._mass()))
-        return members, _with_source_share(tables, members, self.source_share)
+        return members, self._shared_tables(tables, members)
+
+    def _shared_tables(self, tables, members):
+        """``tables`` with ``source_share`` of the members' own source word patches mixed
+        in (computed once for the same share and the same arrays: a robot predicting one
+        frame at a time does not mix every table again for every frame)."""
+        share = float(self.source_share)
+        if share == 0:
+            return tables
+        own = [getattr(m[0], "word_patches_", None) for m in members]
+        cache = self.__dict__.setdefault("_patch_cache", {})
+        hit = cache.get("source_share")
+        # the entry holds its inputs, so that an array replaced since cannot pass for them
+        if hit is None or hit[0] != share or len(hit[1]) != len(tables) or \
+                any(a is not b for a, b in zip(hit[1] + hit[2], list(tables) + own)):
+            hit = (share, list(tables), own, _with_source_share(tables, members, share))
+            cache["source_share"] = hit
+        return hit[3]
 
     def transform(self, X):
         """The same as :meth:`predict`, so that the predictor chains in a Pipeline.

@@ -218,3 +218,35 @@ def test_evaluate_predicts_with_and_records_the_files_share(cli_route, cli_model
     spring = load_sequence(cli_route / "spring")
     written = load_sequence(pred)
     np.testing.assert_array_equal(written[0], model.predict(spring[0]))
+
+
+def test_the_mixed_tables_are_made_once_and_never_stale(route, two, monkeypatch):
+    """A robot predicts one frame at a time: the share's mix of every member's tables is
+    made once for the same share and arrays, and again when any of them changes."""
+    from spacp import predictor as predictor_module
+
+    calls = []
+    real = predictor_module._with_source_share
+    monkeypatch.setattr(predictor_module, "_with_source_share",
+                        lambda *a: calls.append(a[2]) or real(*a))
+    acp = _copy(two, source_share=0.25)
+    frames = list(route["summer"][:3])
+    first = [acp.predict(f) for f in frames]
+    assert calls == [0.25]
+    acp.set_params(source_share=0.5)
+    acp.predict(frames[0])
+    acp.set_params(source_share=0.25)
+    np.testing.assert_array_equal(acp.predict(frames[0]), first[0])
+    assert calls == [0.25, 0.5, 0.25]
+    # aligned tables replaced (not edited in place): mixed again, from the new arrays
+    acp.set_params(painting="aligned")
+    before = acp.predict(frames[0])
+    acp.aligned_patches_ = np.ascontiguousarray(acp.aligned_patches_[:, ::-1])
+    after = acp.predict(frames[0])
+    assert len(calls) == 5 and np.any(after != before)
+    np.testing.assert_array_equal(after, _reference(acp, frames[0], 0.25, "aligned"))
+    # another mass makes other translation tables: mixed again
+    acp.set_params(painting="translation", dictionary__mass=0.5)
+    np.testing.assert_array_equal(acp.predict(frames[0]),
+                                  _reference(acp, frames[0], 0.25, "translation"))
+    assert len(calls) == 6
