@@ -144,26 +144,27 @@ def _fraction_or_count(text):
     return int(value) if value >= 1 and value == int(value) else value
 
 
+def _fraction(text, name, *, above_zero, other=""):
+    """A number in [0, 1] (``above_zero``: in (0, 1]) for ``--name``; -0 is 0. ``other``
+    names what else the option takes, for the message."""
+    expected = f"{other}a number in {'(0, 1]' if above_zero else '[0, 1]'}"
+    try:
+        value = float(text)
+    except ValueError:
+        value = None
+    if value is None or not (0 < value if above_zero else 0 <= value) or not value <= 1:
+        raise argparse.ArgumentTypeError(f"{name} must be {expected}, got {text!r}")  # nan too
+    return value + 0.0  # -0.0 + 0.0 is 0.0: what is recorded reads as the number it is
+
+
 def _mass(text):
     if text.lower() == "wta":
         return "wta"
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected 'wta' or a number in (0, 1], got {text!r}") from None
-    if not 0 < value <= 1:
-        raise argparse.ArgumentTypeError(f"mass must be 'wta' or in (0, 1], got {value}")
-    return value
+    return _fraction(text, "mass", above_zero=True, other="'wta' or ")
 
 
 def _share(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
-    if not 0 <= value <= 1:  # nan too
-        raise argparse.ArgumentTypeError(f"the source share must be in [0, 1], got {text!r}")
-    return value
+    return _fraction(text, "the source share", above_zero=False)
 
 
 def _positive(text):

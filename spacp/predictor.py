@@ -547,21 +547,24 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
 
     def _mixed_patches(self, mass):
         """Every member's mixed target patch of every source word under ``mass``
-        (computed once)."""
+        (computed once for the same mass, translations and target patches)."""
         cache = self.__dict__.setdefault("_patch_cache", {})
-        members = self._members()
-        key = (mass, tuple(id(d) for _, _, d in members))
-        if key not in cache:
+        inputs = [(dictionary.translation_matrix(mass), target.word_patches_)
+                  for _, target, dictionary in self._members()]
+        hit = cache.get("translation")
+        # the entry holds its inputs (a dictionary fitted again makes a new matrix, a
+        # target vocabulary replaced brings other patches), so no object made since can
+        # pass for them, as an ``id`` reused could
+        if hit is None or hit[0] != mass or len(hit[1]) != len(inputs) or any(
+                a is not b for old, now in zip(hit[1], inputs) for a, b in zip(old, now)):
             tables = []
-            for _, target, dictionary in members:
-                T = dictionary.translation_matrix(mass)
-                patches = target.word_patches_
+            for T, patches in inputs:
                 flat = patches.reshape(len(patches), -1).astype(np.float64)
                 tables.append(np.asarray(T @ flat, dtype=np.float32).reshape(
                     (T.shape[0],) + patches.shape[1:]))
-            cache.clear()
-            cache[key] = tables
-        return cache[key]
+            hit = (mass, inputs, tables)
+            cache["translation"] = hit
+        return hit[2]
 
     def _spacp_check_save(self):
         """Before a model file is written: what loading it would refuse, refused now."""

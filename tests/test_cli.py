@@ -192,6 +192,32 @@ def test_fit_rejects_unpaired_folders(route_dir, tmp_path, capsys):
     assert "mass must be" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("text, want", [("-0", "0.0"), ("0", "0.0"), ("0.25", "0.25"),
+                                        ("1", "1.0")])
+def test_fractions_read_as_the_numbers_they_are(text, want):
+    """--mass and --source-share: -0 is 0 (a model file, a manifest and a report record
+    it, and "-0.0" there would read as another share)."""
+    from spacp.cli import _mass, _share
+
+    assert repr(_share(text)) == want
+    if text not in ("-0", "0"):
+        assert repr(_mass(text)) == want
+
+
+@pytest.mark.parametrize("parse, text", [("_mass", "0"), ("_mass", "-0"), ("_mass", "nan"),
+                                         ("_mass", "inf"), ("_mass", "x"), ("_share", "nan"),
+                                         ("_share", "-0.1"), ("_share", "1.5"), ("_share", "x")])
+def test_fractions_out_of_range_are_refused_with_the_range(parse, text):
+    import argparse
+
+    import spacp.cli
+
+    with pytest.raises(argparse.ArgumentTypeError) as err:
+        getattr(spacp.cli, parse)(text)
+    assert ("(0, 1]" if parse == "_mass" else "[0, 1]") in str(err.value)
+    assert repr(text) in str(err.value)
+
+
 @pytest.mark.parametrize("command", [["route"], ["demo"], ["extract-frames", "v.avi", "out"]])
 def test_every_size_is_width_x_height_and_the_other_order_is_refused(command, capsys):
     from spacp.cli import build_parser

@@ -133,6 +133,32 @@ def test_tiny_vocabularies(route, n_words):
         assert len(np.unique(acp._mixed_patches(1.0)[0].reshape(1, -1), axis=0)) == 1
 
 
+def test_mixed_patches_follow_replaced_parts(route, fitted):
+    """The mixed target patches are kept between predictions, but not past a part that
+    changed: a dictionary fitted again in place (the same object) or a target vocabulary
+    whose patches were replaced predicts what a model built with them predicts."""
+    acp = pickle.loads(pickle.dumps(fitted))
+    frame = route["summer"][40]
+    before = acp.predict(frame)
+    np.testing.assert_array_equal(acp.predict(frame), before)  # kept: the same prediction
+    # the target patches replaced (every word the colour of another)
+    patches = acp.vocabulary_target_.word_patches_
+    acp.vocabulary_target_.word_patches_ = np.ascontiguousarray(patches[::-1])
+    fresh = pickle.loads(pickle.dumps(acp))  # no kept tables
+    replaced = acp.predict(frame)
+    np.testing.assert_array_equal(replaced, fresh.predict(frame))
+    assert not np.array_equal(replaced, before)
+    # the dictionary fitted again, in place, on other word maps (the same object)
+    src = acp.vocabulary_source_.transform(acp._describe(list(route["summer"][:6]), "d"))
+    dst = acp.vocabulary_target_.transform(acp._describe(list(route["winter"][6:12]), "d"))
+    dictionary = acp.dictionary_
+    dictionary.fit(src, dst)
+    assert acp.dictionary_ is dictionary
+    refitted = acp.predict(frame)
+    np.testing.assert_array_equal(refitted, pickle.loads(pickle.dumps(acp)).predict(frame))
+    assert not np.array_equal(refitted, replaced)
+
+
 def test_queries_with_words_never_seen_in_training(route, fitted):
     acp = clone(fitted)
     acp.__dict__.update({k: v for k, v in fitted.__dict__.items() if k.endswith("_")})
