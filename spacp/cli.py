@@ -158,7 +158,7 @@ def _fraction(text, name, *, above_zero, other=""):
 
 
 def _mass(text):
-    if text.lower() == "wta":
+    if text.strip().lower() == "wta":  # as float() reads " 0.5 ": spaces around it
         return "wta"
     return _fraction(text, "mass", above_zero=True, other="'wta' or ")
 

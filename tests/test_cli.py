@@ -204,6 +204,15 @@ def test_fractions_read_as_the_numbers_they_are(text, want):
         assert repr(_mass(text)) == want
 
 
+@pytest.mark.parametrize("text", ["wta", "WTA", "wta ", " Wta", "0.5 "])
+def test_mass_reads_wta_as_it_reads_a_number(text):
+    """Spaces around --mass are read past for 'wta' as float() reads past them for a
+    number ("wta " was refused with "mass must be 'wta' or ...")."""
+    from spacp.cli import _mass
+
+    assert _mass(text) == ("wta" if "w" in text.lower() else 0.5)
+
+
 @pytest.mark.parametrize("parse, text", [("_mass", "0"), ("_mass", "-0"), ("_mass", "nan"),
                                          ("_mass", "inf"), ("_mass", "x"), ("_share", "nan"),
                                          ("_share", "-0.1"), ("_share", "1.5"), ("_share", "x")])
