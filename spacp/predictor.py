@@ -743,6 +743,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         Every superpixel is painted as ``painting`` says (read now, as ``dither`` and
         ``dictionary.mass`` are): the mixed target word patches of its source word
         ("translation", the paper's), or its source word's aligned patch ("aligned").
+        The tables painted from are made once and kept until a fitted part is replaced or
+        fitted again: an array written into in place (``word_patches_[w] = ...``) is not
+        seen; assign a new array instead.
 
         Parameters
         ----------
