@@ -763,7 +763,7 @@ def _predictor_options(p):
     g.add_argument("--n-words", type=_positive, default=None, metavar="N",
                    help="words a vocabulary (default: 10000, fewer with few training pairs)")
     g.add_argument("--mass", type=_mass, default=None, metavar="M",
-                   help="translation mass: wta or a fraction (default: 1.0 at 854x480, 0.75 on "
+                   help="translation mass: wta or a number in (0, 1] (default: 1.0 at 854x480, 0.75 on "
                    "smaller frames)")
     g.add_argument("--vocabularies", type=_vocabularies, default=None, metavar="K",
                    help="vocabulary pairs, each its own seed and dictionary, whose "
@@ -943,7 +943,8 @@ def _add_predict(sub):
     p.add_argument("model")
     p.add_argument("in_dir")
     p.add_argument("out_dir")
-    p.add_argument("--mass", type=_mass, default=None, help="override the model's mass")
+    p.add_argument("--mass", type=_mass, default=None, metavar="M",
+                   help="override the model's translation mass: wta or a number in (0, 1]")
     p.add_argument("--painting", choices=["translation", "aligned"], default=None,
                    help="override the model's painting (aligned: the source words' aligned "
                    "patches, which models fitted before spacp 0.2 do not hold)")
