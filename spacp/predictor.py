@@ -96,11 +96,8 @@ def _aligned_patches(sums, fallback=None):
 
 def _with_source_share(tables, members, share):
     """``tables`` (a patch table a member) with ``share`` of every member's own source word
-    patches mixed in: ``(1 - share) * table + share * source word patches``; the tables
-    themselves when ``share`` is 0."""
+    patches mixed in: ``(1 - share) * table + share * source word patches``."""
     share = float(share)
-    if share == 0:
-        return tables
     out = []
     for k, (table, (source, _, _)) in enumerate(zip(tables, members)):
         own = getattr(source, "word_patches_", None)
@@ -545,26 +542,33 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
             zip(self.extra_vocabularies_source_, self.extra_vocabularies_target_,
                 self.extra_dictionaries_))
 
-    def _mixed_patches(self, mass):
-        """Every member's mixed target patch of every source word under ``mass``
-        (computed once for the same mass, translations and target patches)."""
+    def _kept(self, name, key, inputs, make):
+        """``make()``, kept under ``name`` for the same ``key`` and the very same ``inputs``
+        (compared by identity: the entry holds them, so no object made since, a dictionary
+        fitted again or an array replaced, can pass for them, as an ``id`` reused could)."""
         cache = self.__dict__.setdefault("_patch_cache", {})
+        hit = cache.get(name)
+        if hit is None or hit[0] != key or len(hit[1]) != len(inputs) or any(
+                a is not b for a, b in zip(hit[1], inputs)):
+            hit = (key, list(inputs), make())
+            cache[name] = hit
+        return hit[2]
+
+    def _mixed_patches(self, mass):
+        """Every member's mixed target patch of every source word under ``mass`` (made
+        once for the same mass, translation matrices and target patches)."""
         inputs = [(dictionary.translation_matrix(mass), target.word_patches_)
                   for _, target, dictionary in self._members()]
-        hit = cache.get("translation")
-        # the entry holds its inputs (a dictionary fitted again makes a new matrix, a
-        # target vocabulary replaced brings other patches), so no object made since can
-        # pass for them, as an ``id`` reused could
-        if hit is None or hit[0] != mass or len(hit[1]) != len(inputs) or any(
-                a is not b for old, now in zip(hit[1], inputs) for a, b in zip(old, now)):
+
+        def make():
             tables = []
             for T, patches in inputs:
                 flat = patches.reshape(len(patches), -1).astype(np.float64)
                 tables.append(np.asarray(T @ flat, dtype=np.float32).reshape(
                     (T.shape[0],) + patches.shape[1:]))
-            hit = (mass, inputs, tables)
-            cache["translation"] = hit
-        return hit[2]
+            return tables
+
+        return self._kept("translation", mass, [x for pair in inputs for x in pair], make)
 
     def _spacp_check_save(self):
         """Before a model file is written: what loading it would refuse, refused now."""
@@ -796,20 +800,14 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
 
     def _shared_tables(self, tables, members):
         """``tables`` with ``source_share`` of the members' own source word patches mixed
-        in (computed once for the same share and the same arrays: a robot predicting one
-        frame at a time does not mix every table again for every frame)."""
+        in (made once for the same share and the same arrays: a robot predicting one frame
+        at a time does not mix every table again for every frame)."""
         share = float(self.source_share)
         if share == 0:
             return tables
         own = [getattr(m[0], "word_patches_", None) for m in members]
-        cache = self.__dict__.setdefault("_patch_cache", {})
-        hit = cache.get("source_share")
-        # the entry holds its inputs, so that an array replaced since cannot pass for them
-        if hit is None or hit[0] != share or len(hit[1]) != len(tables) or \
-                any(a is not b for a, b in zip(hit[1] + hit[2], list(tables) + own)):
-            hit = (share, list(tables), own, _with_source_share(tables, members, share))
-            cache["source_share"] = hit
-        return hit[3]
+        return self._kept("source_share", share, list(tables) + own,
+                          lambda: _with_source_share(tables, members, share))
 
     def transform(self, X):
         """The same as :meth:`predict`, so that the predictor chains in a Pipeline.
