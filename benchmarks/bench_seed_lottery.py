@@ -16,7 +16,7 @@ the predictions' SeqSLAM thumbnails: blocks that OpenSeqSLAM's patch normalisati
     python benchmarks/bench_seed_lottery.py [--data DIR] [--folds 0 1 2 3 4 5]
         [--seeds 0 1 2 3 4] [--out lottery.jsonl] [--n-jobs 2] [--figure FOLD SEED SEED PATH]
         [--segments N] [--words N] [--mass M [M ...]] [--vocabularies K] [--pairs N]
-        [--painting translation aligned] [--source-share S [S ...]]
+        [--painting translation aligned calibrated] [--source-share S [S ...]]
 
 ``default_predictor`` takes three members at these frames (docs/experiments.md's fold
 tables before "The default takes three members" are one member's: ``--vocabularies 1``); the records name the
@@ -29,7 +29,7 @@ mass being a prediction-time parameter), ``--vocabularies`` its ``n_vocabularies
 (members whose predictions are averaged), ``--pairs`` trains on the N pairs just
 before the fold in route order (the pairs after it once those run out) instead of all
 five sixths (a training size), ``--painting`` the predictor's paintings (``translation``,
-the paper's and the default, and ``aligned``; like the masses, every painting is scored
+the paper's and the default, ``aligned`` and ``calibrated``; like the masses, every painting is scored
 from the one fit, as the painting is read at prediction time), ``--source-share`` the
 shares of the source word's own patch mixed into the painting (``source_share``, 0 the
 default; read at prediction time too, every share scored with every painting and mass
@@ -317,7 +317,8 @@ def main(argv=None):
     p.add_argument("--vocabularies", type=int, default=None)
     p.add_argument("--pairs", type=int, default=None,
                    help="train on the N pairs just before the fold (a training size)")
-    p.add_argument("--painting", nargs="+", choices=("translation", "aligned"), default=None,
+    p.add_argument("--painting", nargs="+", choices=("translation", "aligned", "calibrated"),
+                   default=None,
                    help="the predictor's paintings, each scored from the same fit")
     p.add_argument("--source-share", type=float, nargs="+", default=None,
                    help="shares of the source word's own patch, each scored from the same fit")

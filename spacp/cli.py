@@ -384,7 +384,7 @@ def _print_prediction_settings(node):
     # a file holding no aligned patches (written before them, or an inverse()) cannot
     # paint them: say so, rather than name a painting its predictions refuse
     refused = (" (but the file holds no aligned patches: predicting refuses it; `spacp "
-               "predict --painting translation` predicts)" if painting == "aligned"
+               "predict --painting translation` predicts)" if painting in ("aligned", "calibrated")
                and state.get("aligned_patches_") is None else "")
     share = params.get("source_share", 0.0)  # a file before it: the painting alone
     print(f"predictions: {used}, dither={_plain(dither)}"
@@ -770,11 +770,13 @@ def _predictor_options(p):
                    "predictions are averaged (default: 3 below 854x480, 1 at 854x480; 1 is "
                    "the paper's single model; fit time grows with it, the description of the "
                    "images does not)")
-    g.add_argument("--painting", choices=["translation", "aligned"], default=None,
+    g.add_argument("--painting", choices=["translation", "aligned", "calibrated"], default=None,
                    help="what a prediction paints into a superpixel: translation (default, the "
-                   "paper's: the target word patches mixed by the dictionary) or aligned (the "
+                   "paper's: the target word patches mixed by the dictionary), aligned (the "
                    "target frames' mean over the source word's training superpixels; the mass "
-                   "is not used); read at prediction time, `spacp predict --painting` changes it")
+                   "is not used) or calibrated (the aligned patch times the ratio of the "
+                   "mass's mix to the full mix); read at prediction time, `spacp predict "
+                   "--painting` changes it")
     g.add_argument("--source-share", type=_share, default=None, metavar="S",
                    help="share of the source word's own patch mixed into what every "
                    "superpixel is painted with (default 0: the painting alone, the paper's; 1: "
@@ -945,9 +947,9 @@ def _add_predict(sub):
     p.add_argument("out_dir")
     p.add_argument("--mass", type=_mass, default=None, metavar="M",
                    help="override the model's translation mass: wta or a number in (0, 1]")
-    p.add_argument("--painting", choices=["translation", "aligned"], default=None,
-                   help="override the model's painting (aligned: the source words' aligned "
-                   "patches, which models fitted before spacp 0.2 do not hold)")
+    p.add_argument("--painting", choices=["translation", "aligned", "calibrated"], default=None,
+                   help="override the model's painting (aligned and calibrated read the source "
+                   "words' aligned patches, which models fitted before spacp 0.2 do not hold)")
     p.add_argument("--source-share", type=_share, default=None, metavar="S",
                    help="override the model's share of the source word's own patch (0: the "
                    "painting alone; 1: the word images)")

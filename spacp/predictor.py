@@ -30,10 +30,13 @@ __all__ = ["AppearanceChangePredictor"]
 MAX_VOCABULARIES = 64  # members a predictor (and a model file) may hold
 # the fitted members after the first, one list each
 _EXTRAS = ("extra_vocabularies_source_", "extra_vocabularies_target_", "extra_dictionaries_")
-PAINTINGS = ("translation", "aligned")  # the values of the painting parameter
-_NO_ALIGNED = ("painting='aligned' needs the aligned patches of the training pairs, which "
-               "this predictor does not hold ({why}): fit it again to paint aligned "
+PAINTINGS = ("translation", "aligned", "calibrated")  # the values of the painting parameter
+_NO_ALIGNED = ("painting={painting!r} needs the aligned patches of the training pairs, which "
+               "this predictor does not hold ({why}): fit it again to paint {painting} "
                "(painting='translation' predicts as it is)")
+# the calibrated painting's guard against a division by a black full-mass mix (a level of
+# an 8-bit image, in the patches' [0, 1])
+_CALIBRATION_EPS = np.float32(1 / 255)
 
 # the paper's Table II settings: what None means for every stage
 _DEFAULTS = {
@@ -206,7 +209,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         is the model ``n_vocabularies=1`` fits with the same ``random_state``.
         :func:`spacp.experiments.default_predictor` takes 3 below the paper's 854x480
         frames.
-    painting : {"translation", "aligned"}, default="translation"
+    painting : {"translation", "aligned", "calibrated"}, default="translation"
         What a prediction paints into a superpixel of source word ``a``. "translation" is
         the paper's: the mix of the kept target words' patches, weighted by ``P(b | a)``
         under the dictionary's mass rule. "aligned" is not the paper's: ``a``'s *aligned
@@ -222,7 +225,15 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         computes the aligned patches (in the same pass as the word patches), so
         ``set_params(painting=...)`` after ``fit`` is honoured. Models fitted (and model
         files written) before the aligned patches existed hold none, and refuse
-        "aligned": fit them again. docs/sp_acp.md, "Aligned painting".
+        "aligned": fit them again. docs/sp_acp.md, "Aligned painting". "calibrated" is
+        not the paper's either: the translation calibrated to the aligned patches, ``a``'s
+        aligned patch times the ratio, pixel by pixel, of its mixed target patch under the
+        mass to its mixed target patch under mass 1.0 (each plus 1/255), clipped to
+        [0, 1]. At mass 1.0 it is the aligned painting bit for bit; a lower mass sharpens
+        it as it sharpens the translation. A coarse target word's patch is its mean over
+        every superpixel it covered, most of which ``a`` never met; the ratio keeps what
+        the mass changes and takes the level from ``a``'s own pixels (docs/sp_acp.md,
+        "Calibrated painting"). Needs the aligned patches, as "aligned" does.
     source_share : float in [0, 1], default=0.0
         Not the paper's: the share of the source word's own patch (its word patch, the
         source condition's mean appearance, what :meth:`word_images` paints) in what a
@@ -554,9 +565,10 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
             cache[name] = hit
         return hit[2]
 
-    def _mixed_patches(self, mass):
+    def _mixed_patches(self, mass, name="translation"):
         """Every member's mixed target patch of every source word under ``mass`` (made
-        once for the same mass, translation matrices and target patches)."""
+        once for the same mass, translation matrices and target patches; ``name`` the
+        entry it is kept under, so that two masses in use are kept side by side)."""
         inputs = [(dictionary.translation_matrix(mass), target.word_patches_)
                   for _, target, dictionary in self._members()]
 
@@ -568,7 +580,21 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                     (T.shape[0],) + patches.shape[1:]))
             return tables
 
-        return self._kept("translation", mass, [x for pair in inputs for x in pair], make)
+        return self._kept(name, mass, [x for pair in inputs for x in pair], make)
+
+    def _calibrated_patches(self, mass, mixed, aligned):
+        """``painting="calibrated"``: every member's aligned patches times the ratio of its
+        mixed patches under ``mass`` to its mixed patches under mass 1.0, pixel by pixel
+        and channel by channel (both plus ``_CALIBRATION_EPS``), clipped to [0, 1]; made
+        once for the same inputs."""
+        full = self._mixed_patches(1.0, name="full translation")
+
+        def make():
+            eps = _CALIBRATION_EPS
+            return [np.clip(a * (m + eps) / (f + eps), 0, 1).astype(np.float32, copy=False)
+                    for m, f, a in zip(mixed, full, aligned)]
+
+        return self._kept("calibrated", mass, list(mixed) + list(full) + list(aligned), make)
 
     def _spacp_check_save(self):
         """Before a model file is written: what loading it would refuse, refused now."""
@@ -787,15 +813,22 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
             {"painting": self.painting, "source_share": self.source_share},
             type(self).__name__)
         members = self._members()
-        if self.painting == "aligned":  # no target vocabulary, no mass
-            tables = self._aligned_tables(members)
-            if tables is None:
+        aligned = None
+        if self.painting in ("aligned", "calibrated"):
+            aligned = self._aligned_tables(members)
+            if aligned is None:
                 raise ValueError(_NO_ALIGNED.format(
+                    painting=self.painting,
                     why="a model fitted, or a model file written, before spacp computed them, "
                         "or a predictor made by inverse(), or fitted with a vocabulary that "
                         "gives no WordMaps or no patch_size"))
+        if self.painting == "aligned":  # no target vocabulary, no mass
+            tables = aligned
         else:
-            tables = self._mixed_patches(self.dictionary_.effective_mass(self._mass()))
+            mass = self.dictionary_.effective_mass(self._mass())
+            tables = self._mixed_patches(mass)
+            if self.painting == "calibrated":
+                tables = self._calibrated_patches(mass, tables, aligned)
         return members, self._shared_tables(tables, members)
 
     def _shared_tables(self, tables, members):

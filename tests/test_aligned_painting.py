@@ -202,9 +202,9 @@ def test_painting_is_read_at_prediction_time_and_checked(route, one):
     assert np.any(aligned != translated)
     for bad in ("Aligned", "mixed", None, 1):
         acp.set_params(painting=bad)
-        # scikit-learn prints the options as a set: either order, by the hash seed
+        # scikit-learn prints the options as a set: any order, by the hash seed
         with pytest.raises(InvalidParameterError, match=r"'painting' parameter .* among "
-                           r"\{'(aligned', 'translation|translation', 'aligned)'\}"):
+                           r"\{('(aligned|translation|calibrated)'(, )?){3}\}"):
             acp.predict(S[0])
         with pytest.raises(InvalidParameterError, match="'painting' parameter"):
             clone(acp).fit(S, W)
