@@ -257,9 +257,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         The other members' (``n_vocabularies - 1`` each; empty for one member).
     extra_dictionaries_ : list of TranslationDictionary
     aligned_patches_ : ndarray of float32, shape (n_source_words, P, P, 3) or None
-        The first member's aligned patch of every source word (``painting="aligned"``;
-        unseen words already hold their fallback's), P the source vocabulary's
-        ``patch_size``; None in a model that does not hold them (one fitted before they
+        The first member's aligned patch of every source word (``painting="aligned"``
+        and ``"calibrated"``; unseen words already hold their fallback's), P the source
+        vocabulary's ``patch_size``; None in a model that does not hold them (one fitted before they
         existed, or made by :meth:`inverse`).
     extra_aligned_patches_ : list of ndarray of float32
         The other members' (``n_vocabularies - 1`` tables, each of its own source
@@ -591,7 +591,10 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
 
         def make():
             eps = _CALIBRATION_EPS
-            return [np.clip(a * (m + eps) / (f + eps), 0, 1).astype(np.float32, copy=False)
+            # the ratio first: at mass 1.0 it is exactly 1 and the aligned patches pass
+            # bit for bit (a * (m + eps) / (f + eps), left to right, rounds a * (m + eps)
+            # and is an ulp off a, which a float or uint16 prediction shows)
+            return [np.clip(a * ((m + eps) / (f + eps)), 0, 1).astype(np.float32, copy=False)
                     for m, f, a in zip(mixed, full, aligned)]
 
         return self._kept("calibrated", mass, list(mixed) + list(full) + list(aligned), make)
@@ -772,7 +775,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
 
         Every superpixel is painted as ``painting`` says (read now, as ``dither`` and
         ``dictionary.mass`` are): the mixed target word patches of its source word
-        ("translation", the paper's), or its source word's aligned patch ("aligned").
+        ("translation", the paper's), its source word's aligned patch ("aligned"), or
+        that patch times the ratio of the mix under the mass to the mix under mass 1.0
+        ("calibrated").
         The tables painted from are made once and kept until a fitted part is replaced or
         fitted again: an array written into in place (``word_patches_[w] = ...``) is not
         seen; assign a new array instead.

@@ -1,0 +1,55 @@
+"""A hostile user's review of ``AppearanceChangePredictor(painting="calibrated")`` (commit
+c584137): each test says what went wrong before its fix."""
+
+import numpy as np
+import pytest
+from sklearn.base import clone
+
+from spacp import AppearanceChangePredictor
+from spacp.datasets import make_route
+
+
+@pytest.fixture(scope="module")
+def route():
+    return make_route(n_frames=8, image_size=(32, 48), conditions=("summer", "winter"),
+                      random_state=0)
+
+
+@pytest.fixture(scope="module", params=[1, 2])
+def fitted(route, request):
+    return AppearanceChangePredictor(random_state=0, n_jobs=1,
+                                     n_vocabularies=request.param).set_params(
+        segmenter__n_segments=20, vocabulary__n_words=8).fit(
+        list(route["summer"]), list(route["winter"]))
+
+
+def _with(acp, **params):
+    other = clone(acp).set_params(**params)
+    other.__dict__.update({k: v for k, v in acp.__dict__.items() if k.endswith("_")})
+    return other
+
+
+@pytest.mark.parametrize("kind", ["float32", "uint16"])
+@pytest.mark.parametrize("share", [0.0, 0.3])
+def test_at_mass_one_float_and_uint16_predictions_are_the_aligned_ones_bit_for_bit(
+        route, fitted, kind, share):
+    """Before: the docs' and the docstring's "at mass 1.0 the aligned painting bit for
+    bit" held for uint8 predictions only. The table was ``a * (m + e) / (f + e)``, which
+    rounds ``a * (m + e)`` before dividing by the same ``f + e`` and lands an ulp off
+    ``a`` in about one value in thirteen: float predictions differed from the aligned
+    painting's by up to 1.2e-7 in hundreds of pixels an image, and uint16 ones by a
+    level. The ratio is taken first now: exactly 1 at mass 1.0."""
+    images = [np.asarray(x, np.float32) / 255 for x in route["summer"][:3]]
+    if kind == "uint16":
+        images = [np.round(x * 65535).astype(np.uint16) for x in images]
+    aligned = _with(fitted, painting="aligned", source_share=share).predict(images)
+    for mass in (1.0, 1):
+        calibrated = _with(fitted, painting="calibrated", dictionary__mass=mass,
+                           source_share=share).predict(images)
+        for a, c in zip(aligned, calibrated):
+            assert c.dtype == a.dtype == images[0].dtype
+            np.testing.assert_array_equal(c, a)
+    # the tables themselves: the aligned patches, exactly
+    _, tables = _with(fitted, painting="calibrated", dictionary__mass=1.0)._painting_tables()
+    for table, want in zip(tables, [fitted.aligned_patches_, *fitted.extra_aligned_patches_]):
+        np.testing.assert_array_equal(table, want)
