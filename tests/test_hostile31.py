@@ -1,6 +1,9 @@
 """A hostile user's review of ``AppearanceChangePredictor(painting="calibrated")`` (commit
 c584137): each test says what went wrong before its fix."""
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 from sklearn.base import clone
@@ -53,3 +56,34 @@ def test_at_mass_one_float_and_uint16_predictions_are_the_aligned_ones_bit_for_b
     _, tables = _with(fitted, painting="calibrated", dictionary__mass=1.0)._painting_tables()
     for table, want in zip(tables, [fitted.aligned_patches_, *fitted.extra_aligned_patches_]):
         np.testing.assert_array_equal(table, want)
+
+
+_ROOT = Path(__file__).resolve().parents[1]
+
+
+def _sections(page):
+    """What a reference may name on ``page``: its headings and the openings of its bold
+    paragraph titles (``**The default takes three members.**``), whitespace folded."""
+    text = page.read_text()
+    found = [m.group(1) for m in re.finditer(r"^#+\s*(.+)$", text, re.M)]
+    found += [m.group(1) for m in re.finditer(r"\*\*([^*]+)\*\*", text)]
+    return [" ".join(s.split()).strip("`").lower() for s in found]
+
+
+def test_every_docs_section_a_page_cites_exists():
+    """Before: docs/sp_acp.md's "Calibrated painting" sent the reader twice to
+    docs/experiments.md ("The calibrated painting") for its measurements (the additive
+    form's tunnel frames, how the painting compares with the others), a section that page
+    does not have. Every ``docs/PAGE.md, "Title"`` and ``docs/PAGE.md ("Title")`` of the
+    docs, the README and the changelog names a heading or a bold title of that page."""
+    pages = sorted((_ROOT / "docs").glob("*.md")) + [_ROOT / "README.md",
+                                                     _ROOT / "CHANGELOG.md"]
+    missing = []
+    for page in pages:
+        text = page.read_text()
+        for m in re.finditer(r"docs/([\w-]+\.md)(?:,\s*|\s*\()\"([^\"]+)\"", text):
+            target = _ROOT / "docs" / m.group(1)
+            title = " ".join(m.group(2).split()).lower()
+            if target.exists() and not any(s.startswith(title) for s in _sections(target)):
+                missing.append(f"{page.name} cites {m.group(1)} {m.group(2)!r}")
+    assert not missing, missing
