@@ -1,17 +1,16 @@
 """The translation dictionary: which word of one condition covers the same pixels as which
 word of the other (reference section 7.2 and decision 7)."""
 
-import numbers
 
 import numpy as np
 from scipy import sparse
 from sklearn.base import BaseEstimator, _fit_context
-from sklearn.utils._param_validation import Interval, StrOptions
+from sklearn.utils._param_validation import StrOptions
 from sklearn.utils.validation import check_is_fitted
 
 from ._model_format import Array, Scalar, Sparse, Transient
 from ._parallel import parallel_map
-from ._validation import N_JOBS_CONSTRAINT
+from ._validation import N_JOBS_CONSTRAINT, RealInterval
 from .types import WordMap
 
 __all__ = ["TranslationDictionary", "apply_mass"]
@@ -145,7 +144,7 @@ class TranslationDictionary(BaseEstimator):
     """
 
     _parameter_constraints = {
-        "mass": [Interval(numbers.Real, 0, 1, closed="right"), StrOptions({"wta"})],
+        "mass": [RealInterval(0, 1, closed="right"), StrOptions({"wta"})],  # True is no mass
         "n_jobs": N_JOBS_CONSTRAINT,
     }
 
@@ -259,7 +258,7 @@ class TranslationDictionary(BaseEstimator):
         """
         mass = self.mass if mass is None else mass
         if mass != "wta":
-            if isinstance(mass, str) or not (0 < float(mass) <= 1):
+            if isinstance(mass, (str, bool, np.bool_)) or not (0 < float(mass) <= 1):
                 raise ValueError(f"mass must be a float in (0, 1] or 'wta', got {mass!r}")
             mass = float(mass)
         return mass

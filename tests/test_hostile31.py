@@ -87,3 +87,38 @@ def test_every_docs_section_a_page_cites_exists():
             if target.exists() and not any(s.startswith(title) for s in _sections(target)):
                 missing.append(f"{page.name} cites {m.group(1)} {m.group(2)!r}")
     assert not missing, missing
+
+
+@pytest.mark.parametrize("flag", [True, np.True_])
+def test_a_bool_mass_is_refused(route, fitted, flag, tmp_path):
+    """Before: ``dictionary__mass=True`` (as a switch, "use the mass") was the number 1:
+    the calibrated painting silently painted the aligned patches (the translation the
+    full mix), ``fit`` and ``save`` took it and wrote ``"mass": true`` into the model file,
+    ``load`` read it back. A bool is refused now, as ``source_share=True`` is, by
+    ``predict``, ``fit``, ``save`` and ``load``; the numbers 1 and 1.0 still pass."""
+    from sklearn.utils._param_validation import InvalidParameterError
+    from test_model_format import tampered
+
+    import spacp
+
+    S, W = list(route["summer"]), list(route["winter"])
+    for painting in ("calibrated", "translation"):
+        acp = _with(fitted, painting=painting, dictionary__mass=flag)
+        with pytest.raises(ValueError, match="mass must be a float in \\(0, 1\\] or 'wta', "
+                                             "got (np.)?True"):
+            acp.predict(S[0])
+        assert acp.get_params()["dictionary__mass"] is flag  # the user's value, untouched
+    with pytest.raises(InvalidParameterError, match="'mass' parameter.*Got (np.)?True"):
+        clone(acp).fit(S, W)
+    with pytest.raises(ValueError, match="'mass' parameter.*Nothing was written"):
+        spacp.save(acp, tmp_path / "flag.spacp")
+    assert not (tmp_path / "flag.spacp").exists()
+    path = spacp.save(_with(fitted, dictionary__mass=1.0), tmp_path / "m.spacp")
+
+    def edit(manifest, arrays):
+        manifest["model"]["params"]["dictionary"]["estimator"]["params"]["mass"] = True
+
+    with pytest.raises(spacp.ModelFileError, match="'mass' parameter"):
+        spacp.load(tampered(path, tmp_path / "edited.spacp", edit))
+    for number in (1, 1.0, np.int64(1), np.float32(0.5), "wta"):
+        _with(fitted, painting="calibrated", dictionary__mass=number).predict(S[0])
