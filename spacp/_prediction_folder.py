@@ -2,8 +2,8 @@
 
 The output folder keeps a manifest (``.spacp-predictions.json``, an
 :class:`~spacp._provenance.OutputRecord`): the content hash of the model file, the
-painting, the source share and, for the translation painting (the one that reads it), the
-translation mass, and for every prediction the input file it came from (name and content
+painting, the source share and, for the translation and calibrated paintings (the ones that
+read it), the translation mass, and for every prediction the input file it came from (name and content
 hash) and, once the image is written, the SHA-256 of the image itself. A rerun keeps an
 existing prediction only if the manifest proves that this model, painting, source share
 (and mass) made it from this very input and that the file is still what was written (a

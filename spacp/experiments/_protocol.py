@@ -254,7 +254,7 @@ def predictor_info(predictor):
             "descriptor__include_y", "random_state",
             "dither",  # rounded or dithered predictions score apart (docs/experiments.md)
             "n_vocabularies",  # and so do one member and the mean of several
-            "painting",  # and the paper's translation and the aligned painting
+            "painting",  # the paper's translation, the aligned or the calibrated painting
             "source_share")  # and the source word's share of every painting
     params = predictor.get_params()
     defaults = AppearanceChangePredictor().get_params()
