@@ -7,7 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from sklearn.base import clone
+from sklearn.utils._param_validation import InvalidParameterError
 
+import spacp
 from spacp import AppearanceChangePredictor
 from spacp.datasets import make_route
 
@@ -96,10 +98,7 @@ def test_a_bool_mass_is_refused(route, fitted, flag, tmp_path):
     full mix), ``fit`` and ``save`` took it and wrote ``"mass": true`` into the model file,
     ``load`` read it back. A bool is refused now, as ``source_share=True`` is, by
     ``predict``, ``fit``, ``save`` and ``load``; the numbers 1 and 1.0 still pass."""
-    from sklearn.utils._param_validation import InvalidParameterError
     from test_model_format import tampered
-
-    import spacp
 
     S, W = list(route["summer"]), list(route["winter"])
     for painting in ("calibrated", "translation"):
