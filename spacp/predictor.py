@@ -310,6 +310,15 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     >>> aligned[0].shape, bool(np.any(aligned[0] != predicted[0]))
     ((48, 85, 3), True)
 
+    The calibrated painting: the aligned patches times the ratio of the mass's mix to the
+    full mix, so at mass 1.0 the aligned painting itself.
+
+    >>> mass = acp.get_params()["dictionary__mass"]
+    >>> calibrated = acp.set_params(painting="calibrated", dictionary__mass=1.0)
+    >>> bool(np.array_equal(calibrated.predict(route["summer"][0]), aligned[0]))
+    True
+    >>> _ = acp.set_params(dictionary__mass=mass)
+
     A share of the source word's own patch (read at prediction time too): at 1 the
     prediction is the word images.
 
