@@ -1,7 +1,6 @@
 """The translation dictionary: which word of one condition covers the same pixels as which
 word of the other (reference section 7.2 and decision 7)."""
 
-
 import numpy as np
 from scipy import sparse
 from sklearn.base import BaseEstimator, _fit_context

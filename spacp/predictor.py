@@ -596,7 +596,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         mixed patches under ``mass`` to its mixed patches under mass 1.0, pixel by pixel
         and channel by channel (both plus ``_CALIBRATION_EPS``), clipped to [0, 1]; made
         once for the same inputs."""
-        full = self._mixed_patches(1.0, name="full translation")
+        # at mass 1.0 the mix is the full mix: not made twice
+        full = mixed if mass == 1.0 else self._mixed_patches(1.0, name="full translation")
 
         def make():
             eps = _CALIBRATION_EPS

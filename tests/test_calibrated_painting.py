@@ -8,7 +8,6 @@ import json
 import numpy as np
 import pytest
 from joblib import Memory
-from sklearn.base import clone
 
 import spacp
 from spacp import AppearanceChangePredictor
@@ -18,6 +17,8 @@ from spacp._pixels import from_float
 from spacp.cli import build_parser, main
 from spacp.datasets import load_sequence, make_route
 from spacp.synthesis import paint
+
+from helpers import with_params
 
 P = 6
 
@@ -33,13 +34,6 @@ def two(route):
     return AppearanceChangePredictor(random_state=0, n_vocabularies=2).set_params(
         segmenter__n_segments=20, vocabulary__n_words=8, vocabulary__patch_size=P).fit(
         list(route["summer"]), list(route["winter"]))
-
-
-def _fitted(model, **params):
-    """A clone of ``model`` holding its fitted state, with ``params`` set."""
-    acp = clone(model).set_params(**params)
-    acp.__dict__.update({k: v for k, v in model.__dict__.items() if k.endswith("_")})
-    return acp
 
 
 def _mixed(dictionary, target, mass):
@@ -66,7 +60,7 @@ def _reference(model, image, mass):
 
 @pytest.mark.parametrize("mass", [0.5, "wta"])
 def test_calibrated_predictions_are_the_aligned_patches_times_the_masss_ratio(route, two, mass):
-    acp = _fitted(two, painting="calibrated", dictionary__mass=mass)
+    acp = with_params(two, painting="calibrated", dictionary__mass=mass)
     floats = [np.asarray(x, np.float32) / 255 for x in route["summer"][:3]]
     for image, got in zip(floats, acp.predict(floats)):
         # float32 against the float64 reference: a few ulps
@@ -80,25 +74,25 @@ def test_calibrated_predictions_are_the_aligned_patches_times_the_masss_ratio(ro
 
 def test_at_mass_one_it_is_the_aligned_painting_bit_for_bit(route, two):
     queries = list(route["summer"][:3])
-    aligned = _fitted(two, painting="aligned").predict(queries)
-    calibrated = _fitted(two, painting="calibrated", dictionary__mass=1.0).predict(queries)
+    aligned = with_params(two, painting="aligned").predict(queries)
+    calibrated = with_params(two, painting="calibrated", dictionary__mass=1.0).predict(queries)
     for a, c in zip(aligned, calibrated):
         np.testing.assert_array_equal(a, c)
 
 
 def test_below_mass_one_it_is_neither_the_translation_nor_the_aligned_painting(route, two):
     queries = list(route["summer"][:3])
-    calibrated = _fitted(two, painting="calibrated", dictionary__mass=0.5).predict(queries)
-    for other in (_fitted(two, painting="aligned"),
-                  _fitted(two, painting="translation", dictionary__mass=0.5)):
+    calibrated = with_params(two, painting="calibrated", dictionary__mass=0.5).predict(queries)
+    for other in (with_params(two, painting="aligned"),
+                  with_params(two, painting="translation", dictionary__mass=0.5)):
         assert any(np.any(a != b) for a, b in zip(calibrated, other.predict(queries)))
     # the mass is read at prediction time: another mass, another prediction
-    wta = _fitted(two, painting="calibrated", dictionary__mass="wta").predict(queries)
+    wta = with_params(two, painting="calibrated", dictionary__mass="wta").predict(queries)
     assert any(np.any(a != b) for a, b in zip(calibrated, wta))
 
 
 def test_the_tables_follow_replaced_aligned_patches(route, two):
-    acp = _fitted(two, painting="calibrated", dictionary__mass=0.5)
+    acp = with_params(two, painting="calibrated", dictionary__mass=0.5)
     image = route["summer"][0]
     before = acp.predict(image)
     acp.aligned_patches_ = np.clip(two.aligned_patches_ * np.float32(0.5), 0, 1)
@@ -116,7 +110,7 @@ def test_the_inverse_refuses_the_calibrated_painting(route, two):
 
 
 def test_a_model_file_keeps_the_calibrated_painting(route, two, tmp_path, capsys):
-    acp = _fitted(two, painting="calibrated", dictionary__mass=0.5)
+    acp = with_params(two, painting="calibrated", dictionary__mass=0.5)
     path = spacp.save(acp, tmp_path / "m.spacp")
     loaded = spacp.load(path)
     assert loaded.painting == "calibrated"
@@ -136,7 +130,7 @@ def test_the_command_line_takes_the_calibrated_painting(route, two, tmp_path, ca
     for command in (["fit", "--source", "a", "--target", "b", "-o", "m"], ["demo", "--out", "o"]):
         args = parser.parse_args(command + ["--painting", "calibrated"])
         assert _predictor_params(args) == {"painting": "calibrated"}
-    model = spacp.save(_fitted(two, dictionary__mass=0.5), tmp_path / "m.spacp")
+    model = spacp.save(with_params(two, dictionary__mass=0.5), tmp_path / "m.spacp")
     src = tmp_path / "summer"
     src.mkdir()
     for i, image in enumerate(route["summer"][:2]):
@@ -144,7 +138,7 @@ def test_the_command_line_takes_the_calibrated_painting(route, two, tmp_path, ca
     folder = tmp_path / "pred"
     assert main(["predict", str(model), str(src), str(folder), "--painting", "calibrated",
                  "--quiet"]) == 0
-    expected = _fitted(two, painting="calibrated", dictionary__mass=0.5).predict(
+    expected = with_params(two, painting="calibrated", dictionary__mass=0.5).predict(
         load_sequence(src))
     for a, b in zip(load_sequence(folder), expected):
         np.testing.assert_array_equal(a, b)

@@ -13,6 +13,8 @@ import spacp
 from spacp import AppearanceChangePredictor
 from spacp.datasets import make_route
 
+from helpers import with_params
+
 
 @pytest.fixture(scope="module")
 def route():
@@ -28,12 +30,6 @@ def fitted(route, request):
         list(route["summer"]), list(route["winter"]))
 
 
-def _with(acp, **params):
-    other = clone(acp).set_params(**params)
-    other.__dict__.update({k: v for k, v in acp.__dict__.items() if k.endswith("_")})
-    return other
-
-
 @pytest.mark.parametrize("kind", ["float32", "uint16"])
 @pytest.mark.parametrize("share", [0.0, 0.3])
 def test_at_mass_one_float_and_uint16_predictions_are_the_aligned_ones_bit_for_bit(
@@ -47,15 +43,15 @@ def test_at_mass_one_float_and_uint16_predictions_are_the_aligned_ones_bit_for_b
     images = [np.asarray(x, np.float32) / 255 for x in route["summer"][:3]]
     if kind == "uint16":
         images = [np.round(x * 65535).astype(np.uint16) for x in images]
-    aligned = _with(fitted, painting="aligned", source_share=share).predict(images)
+    aligned = with_params(fitted, painting="aligned", source_share=share).predict(images)
     for mass in (1.0, 1):
-        calibrated = _with(fitted, painting="calibrated", dictionary__mass=mass,
+        calibrated = with_params(fitted, painting="calibrated", dictionary__mass=mass,
                            source_share=share).predict(images)
         for a, c in zip(aligned, calibrated):
             assert c.dtype == a.dtype == images[0].dtype
             np.testing.assert_array_equal(c, a)
     # the tables themselves: the aligned patches, exactly
-    _, tables = _with(fitted, painting="calibrated", dictionary__mass=1.0)._painting_tables()
+    _, tables = with_params(fitted, painting="calibrated", dictionary__mass=1.0)._painting_tables()
     for table, want in zip(tables, [fitted.aligned_patches_, *fitted.extra_aligned_patches_]):
         np.testing.assert_array_equal(table, want)
 
@@ -102,7 +98,7 @@ def test_a_bool_mass_is_refused(route, fitted, flag, tmp_path):
 
     S, W = list(route["summer"]), list(route["winter"])
     for painting in ("calibrated", "translation"):
-        acp = _with(fitted, painting=painting, dictionary__mass=flag)
+        acp = with_params(fitted, painting=painting, dictionary__mass=flag)
         with pytest.raises(ValueError, match="mass must be a float in \\(0, 1\\] or 'wta', "
                                              "got (np.)?True"):
             acp.predict(S[0])
@@ -112,7 +108,7 @@ def test_a_bool_mass_is_refused(route, fitted, flag, tmp_path):
     with pytest.raises(ValueError, match="'mass' parameter.*Nothing was written"):
         spacp.save(acp, tmp_path / "flag.spacp")
     assert not (tmp_path / "flag.spacp").exists()
-    path = spacp.save(_with(fitted, dictionary__mass=1.0), tmp_path / "m.spacp")
+    path = spacp.save(with_params(fitted, dictionary__mass=1.0), tmp_path / "m.spacp")
 
     def edit(manifest, arrays):
         manifest["model"]["params"]["dictionary"]["estimator"]["params"]["mass"] = True
@@ -120,4 +116,4 @@ def test_a_bool_mass_is_refused(route, fitted, flag, tmp_path):
     with pytest.raises(spacp.ModelFileError, match="'mass' parameter"):
         spacp.load(tampered(path, tmp_path / "edited.spacp", edit))
     for number in (1, 1.0, np.int64(1), np.float32(0.5), "wta"):
-        _with(fitted, painting="calibrated", dictionary__mass=number).predict(S[0])
+        with_params(fitted, painting="calibrated", dictionary__mass=number).predict(S[0])
