@@ -666,7 +666,8 @@ def _evaluate_prediction(args, matcher, database, queries, way, direct, keep, gt
                 dither=bool(args.loaded_model.dither),  # how the predictions became integers
                 n_vocabularies=int(args.loaded_model.n_vocabularies),  # members averaged
                 painting=str(args.loaded_model.painting),  # translation or aligned patches
-                source_share=float(args.loaded_model.source_share),
+                mass=args.loaded_model._painted_mass(),  # None: the aligned painting reads none
+                source_share=float(args.loaded_model.source_share) + 0.0,
                 direct=_metrics(direct),
                 direct_swapped=_metrics(swapped),
                 vs_best_direct=float(c[0].max_f_score() - best))

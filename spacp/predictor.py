@@ -530,6 +530,14 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     def _mass(self):
         return self._stage("dictionary").mass
 
+    def _painted_mass(self):
+        """The translation mass the painting reads, as a record keeps it (a float, or
+        "wta"; a numpy scalar or an int read as the float it means): None for the
+        aligned painting, which reads none."""
+        if self.painting == "aligned":
+            return None
+        return self.dictionary_.effective_mass(self._mass())
+
     def _validate_stages(self):
         """Every stage's parameters checked (each stage's own constraints), before any
         work: ``fit`` calls the segmenter and the descriptor image by image, past their
