@@ -839,6 +839,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         aligned = None
         if self.painting in ("aligned", "calibrated"):
             aligned = self._aligned_tables(members)
+            if aligned is not None:  # NaN or inf set by hand: refused, checked once a table
+                self._kept("finite aligned", None, aligned,
+                           lambda: self._aligned_tables(members, finite=True))
             if aligned is None:
                 raise ValueError(_NO_ALIGNED.format(
                     painting=self.painting,

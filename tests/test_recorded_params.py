@@ -76,3 +76,21 @@ def test_evaluate_records_the_mass(model, cli_route, tmp_path, painting, mass, r
     result = json.loads(out.read_text())
     assert result["mass"] == recorded and type(result["mass"]) is type(recorded)
     assert result["painting"] == painting
+
+
+@pytest.mark.parametrize("painting", ["aligned", "calibrated"])
+def test_aligned_patches_set_to_nan_are_refused_at_predict(model, cli_route, painting):
+    """Before: aligned patches holding NaN (set by hand in memory) were refused by
+    ``save`` and ``load`` but painted by ``predict``: NaN became whatever the cast to uint8
+    made of it, a silent wrong prediction. ``predict`` refuses them now, naming them."""
+    from spacp.datasets import load_sequence
+
+    frame = load_sequence(cli_route / "spring")[0]
+    acp = with_params(model, painting=painting)
+    acp.predict(frame)  # finite: painted
+    bad = acp.extra_aligned_patches_[0].copy()
+    bad[3, 0, 0, 1] = np.nan
+    acp.extra_aligned_patches_ = [bad] + list(acp.extra_aligned_patches_[1:])
+    with pytest.raises(ValueError, match=r"extra_aligned_patches_\[0\] holds NaN or inf"):
+        acp.predict(frame)
+    assert np.isnan(acp.extra_aligned_patches_[0][3, 0, 0, 1])  # untouched
