@@ -798,7 +798,10 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         ("calibrated").
         The tables painted from are made once and kept until a fitted part is replaced or
         fitted again: an array written into in place (``word_patches_[w] = ...``) is not
-        seen; assign a new array instead.
+        seen; assign a new array instead. Aligned patches holding NaN or inf are refused,
+        checked once an array: written into in place after a prediction they are not
+        checked again (the aligned painting at ``source_share=0``, which paints the
+        aligned patches themselves, paints them).
 
         Parameters
         ----------
