@@ -45,3 +45,28 @@ def test_nan_written_in_place_after_a_prediction_is_documented(model, cli_route)
     assert "written into in place after a prediction they are not checked again" in doc
     changelog = " ".join((ROOT / "CHANGELOG.md").read_text().split())
     assert "NaN written into the array in place after a prediction is not seen" in changelog
+
+
+def test_the_demo_reports_a_numpy_mass_as_the_number_it_is(tmp_path):
+    """Before: ``run_demo(predictor={"dictionary__mass": np.float32(0.5)})`` trained,
+    predicted and matched every way, wrote ``results.json`` with the mass as the string
+    ``"0.5"`` (``default=str``), then failed writing ``report.html``: "Object of type
+    float32 is not JSON serializable", the class of failure 1b56dc4 fixed in the
+    predictions folder's manifest. The predictor's parameters are reported as Python
+    numbers now."""
+    import json
+
+    from spacp.demo import run_demo
+
+    out = tmp_path / "demo"
+    results = run_demo(out=out, n_frames=40, image_size=(48, 85), quiet=True, n_jobs=1,
+                       predictor={"dictionary__mass": np.float32(0.5),
+                                  "source_share": np.float64(0.25),
+                                  "vocabulary__n_words": np.int64(16),
+                                  "segmenter__n_segments": 60})
+    assert (out / "report.html").is_file()
+    recorded = json.loads((out / "results.json").read_text())["parameters"]["predictor"]
+    for name, want in (("dictionary__mass", 0.5), ("source_share", 0.25),
+                       ("vocabulary__n_words", 16)):
+        assert recorded[name] == want and type(recorded[name]) is type(want)
+        assert type(results["parameters"]["predictor"][name]) is type(want)

@@ -263,7 +263,14 @@ def predictor_info(predictor):
                and not (hasattr(v, "get_params") and not isinstance(v, type))
                and not k.endswith(tuple(f"__{r}" for r in _RUN_PARAMS))
                and (k not in defaults or not _same(v, defaults[k]))}
-    return {k: params[k] for k in keep if k in params} | changed
+    # numpy scalars (dictionary__mass=np.float32(0.5)) as the Python numbers they are: the
+    # demo's report writes these as JSON
+    return {k: _python_scalar(v) for k, v in
+            ({k: params[k] for k in keep if k in params} | changed).items()}
+
+
+def _python_scalar(value):
+    return value.item() if isinstance(value, np.generic) else value
 
 
 def _same(a, b):
