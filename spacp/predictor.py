@@ -851,10 +851,12 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                     why="a model fitted, or a model file written, before spacp computed them, "
                         "or a predictor made by inverse(), or fitted with a vocabulary that "
                         "gives no WordMaps or no patch_size"))
+        # checked under every painting (the aligned one reads none), as save checks it: a
+        # mass that no model file would hold is not painted with
+        mass = self.dictionary_.effective_mass(self._mass())
         if self.painting == "aligned":  # no target vocabulary, no mass
             tables = aligned
         else:
-            mass = self.dictionary_.effective_mass(self._mass())
             tables = self._mixed_patches(mass)
             if self.painting == "calibrated":
                 tables = self._calibrated_patches(mass, tables, aligned)

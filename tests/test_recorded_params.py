@@ -94,3 +94,18 @@ def test_aligned_patches_set_to_nan_are_refused_at_predict(model, cli_route, pai
     with pytest.raises(ValueError, match=r"extra_aligned_patches_\[0\] holds NaN or inf"):
         acp.predict(frame)
     assert np.isnan(acp.extra_aligned_patches_[0][3, 0, 0, 1])  # untouched
+
+
+@pytest.mark.parametrize("mass", [True, 2.0, "soft"])
+def test_a_mass_no_model_file_holds_is_refused_under_the_aligned_painting(model, cli_route,
+                                                                          mass):
+    """Before: under ``painting="aligned"`` (which reads no mass) ``predict`` painted with
+    ``dictionary__mass=True``, 2.0 or "soft" where ``save`` refused them and the other
+    paintings refused them at ``predict``; the CHANGELOG said a bool mass is refused by
+    ``predict``. It is refused under every painting now."""
+    from spacp.datasets import load_sequence
+
+    frame = load_sequence(cli_route / "spring")[0]
+    with pytest.raises(ValueError, match="mass must be a float in"):
+        with_params(model, painting="aligned", dictionary__mass=mass).predict(frame)
+    with_params(model, painting="aligned", dictionary__mass="wta").predict(frame)
