@@ -7,13 +7,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sklearn.base import clone
 from test_model_format import tampered
 
 import spacp
 from spacp import AppearanceChangePredictor
 from spacp.cli import main
 from spacp.datasets import make_route
+
+from helpers import with_params
 
 COMMITTED = Path(__file__).resolve().parent / "data" / "model-format-1.spacp"
 MANIFEST = ".spacp-predictions.json"
@@ -33,9 +34,7 @@ def aligned(route):
 
 
 def _copy(acp):
-    out = clone(acp)
-    out.__dict__.update({k: v for k, v in acp.__dict__.items() if k.endswith("_")})
-    return out
+    return with_params(acp)
 
 
 def test_predict_aligned_with_a_model_without_aligned_patches_leaves_no_folder(cli_route,

@@ -6,12 +6,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sklearn.base import clone
 from sklearn.utils._param_validation import InvalidParameterError
 
 import spacp
 from spacp import AppearanceChangePredictor
 from spacp.datasets import make_route
+
+from helpers import with_params
 
 _BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 
@@ -62,10 +63,7 @@ def test_a_bool_share_is_refused(route, fitted, flag, tmp_path):
         _with(fitted, source_share=number).predict(S[0])
 
 
-def _with(acp, **params):
-    other = clone(acp).set_params(**params)
-    other.__dict__.update({k: v for k, v in acp.__dict__.items() if k.endswith("_")})
-    return other
+_with = with_params
 
 
 def test_an_experiments_report_names_the_share(route):

@@ -19,7 +19,7 @@ from spacp import AppearanceChangePredictor, TranslationDictionary
 from spacp.datasets import make_route
 from spacp.place_recognition._preprocess import patch_normalise, thumbnail
 
-from helpers import frozen
+from helpers import frozen, with_params
 
 
 def _small(**kw):
@@ -76,8 +76,7 @@ def test_prediction_is_closer_to_the_target(route, fitted):
 def test_wta_and_full_both_work_and_more_mass_is_smoother(route, fitted):
     queries = list(route["summer"][36:42])
     truth = route["winter"][36:42]
-    acp = clone(fitted)
-    acp.__dict__.update({k: v for k, v in fitted.__dict__.items() if k.endswith("_")})
+    acp = with_params(fitted)
     seams = {}
     for mass in ("wta", 0.5, 1.0):
         acp.set_params(dictionary__mass=mass)  # honoured after fit
@@ -160,8 +159,7 @@ def test_mixed_patches_follow_replaced_parts(route, fitted):
 
 
 def test_queries_with_words_never_seen_in_training(route, fitted):
-    acp = clone(fitted)
-    acp.__dict__.update({k: v for k, v in fitted.__dict__.items() if k.endswith("_")})
+    acp = with_params(fitted)
     # a dictionary that saw only two training pairs: most source words are unseen
     src = acp.vocabulary_source_.transform(acp._describe(list(route["summer"][:2]), "d"))
     dst = acp.vocabulary_target_.transform(acp._describe(list(route["winter"][:2]), "d"))

@@ -20,16 +20,14 @@ from spacp.cli import build_parser, main
 from spacp.datasets import load_sequence
 from spacp.synthesis import paint
 
+from helpers import with_params
+
 # the aligned painting's tests' route and tiny fitted models (two members, P x P patches)
 P, _acp = _aligned.P, _aligned._acp
 route, two = _aligned.route, _aligned.two  # fixtures
 
 
-def _copy(acp, **params):
-    """A clone of the fitted ``acp`` with ``params`` set, sharing its fitted state."""
-    other = clone(acp).set_params(**params)
-    other.__dict__.update({k: v for k, v in acp.__dict__.items() if k.endswith("_")})
-    return other
+_copy = with_params
 
 
 def _reference(acp, image, share, painting):
