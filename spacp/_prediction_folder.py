@@ -96,12 +96,12 @@ def predict_folder(model, model_path, in_dir, out_dir, mass=None, n_jobs=None, q
     # what predicting would refuse (painting="aligned" with no aligned patches), refused
     # before the folder is made or a manifest written
     model._painting_tables()
-    # float(...) + 0.0: a numpy share recorded as the float it is, -0.0 as 0.0
-    provenance = {"model": file_sha256(model_path), "painting": model.painting,
-                  "source_share": float(model.source_share) + 0.0}
-    if model.painting != "aligned":  # the aligned painting reads no mass: not part of what
+    record = model._painting_record()
+    provenance = {"model": file_sha256(model_path), "painting": record["painting"],
+                  "source_share": record["source_share"]}
+    if record["mass"] is not None:  # the aligned painting reads no mass: not part of what
         # made the folder, so resuming it with another --mass keeps its predictions
-        provenance["mass"] = model._painted_mass()
+        provenance["mass"] = record["mass"]
     inputs = [Path(in_dir) / name for name in images.names]
     entries = [{"input": p.name, "input_sha256": file_sha256(p)} for p in inputs]
 

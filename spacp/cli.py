@@ -665,9 +665,8 @@ def _evaluate_prediction(args, matcher, database, queries, way, direct, keep, gt
                 model_sha256=file_sha256(args.model),
                 dither=bool(args.loaded_model.dither),  # how the predictions became integers
                 n_vocabularies=int(args.loaded_model.n_vocabularies),  # members averaged
-                painting=str(args.loaded_model.painting),  # translation or aligned patches
-                mass=args.loaded_model._painted_mass(),  # None: the aligned painting reads none
-                source_share=float(args.loaded_model.source_share) + 0.0,
+                # the painting, the mass it reads (None under "aligned"), the source share
+                **args.loaded_model._painting_record(),
                 direct=_metrics(direct),
                 direct_swapped=_metrics(swapped),
                 vs_best_direct=float(c[0].max_f_score() - best))

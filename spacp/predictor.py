@@ -531,12 +531,18 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         return self._stage("dictionary").mass
 
     def _painted_mass(self):
-        """The translation mass the painting reads, as a record keeps it (a float, or
-        "wta"; a numpy scalar or an int read as the float it means): None for the
+        """The translation mass the painting reads (a float, or "wta"; a numpy scalar or
+        an int read as the float it means), checked under every painting: None for the
         aligned painting, which reads none."""
-        if self.painting == "aligned":
-            return None
-        return self.dictionary_.effective_mass(self._mass())
+        mass = self.dictionary_.effective_mass(self._mass())
+        return None if self.painting == "aligned" else mass
+
+    def _painting_record(self):
+        """What a record keeps of the prediction-time parameters (the predictions folder's
+        manifest, ``spacp evaluate``'s JSON): the painting, the mass it reads and the
+        source share, as the Python numbers they mean (-0.0 as 0.0)."""
+        return {"painting": str(self.painting), "mass": self._painted_mass(),
+                "source_share": float(self.source_share) + 0.0}
 
     def _validate_stages(self):
         """Every stage's parameters checked (each stage's own constraints), before any
@@ -842,18 +848,18 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         aligned = None
         if self.painting in ("aligned", "calibrated"):
             aligned = self._aligned_tables(members)
-            if aligned is not None:  # NaN or inf set by hand: refused, checked once a table
-                self._kept("finite aligned", None, aligned,
-                           lambda: self._aligned_tables(members, finite=True))
             if aligned is None:
                 raise ValueError(_NO_ALIGNED.format(
                     painting=self.painting,
                     why="a model fitted, or a model file written, before spacp computed them, "
                         "or a predictor made by inverse(), or fitted with a vocabulary that "
                         "gives no WordMaps or no patch_size"))
+            # NaN or inf set by hand: refused, checked once a table
+            self._kept("finite aligned", None, aligned,
+                       lambda: self._aligned_tables(members, finite=True))
         # checked under every painting (the aligned one reads none), as save checks it: a
         # mass that no model file would hold is not painted with
-        mass = self.dictionary_.effective_mass(self._mass())
+        mass = self._painted_mass()
         if self.painting == "aligned":  # no target vocabulary, no mass
             tables = aligned
         else:

@@ -33,10 +33,6 @@ def aligned(route):
         list(route["summer"]), list(route["winter"]))
 
 
-def _copy(acp):
-    return with_params(acp)
-
-
 def test_predict_aligned_with_a_model_without_aligned_patches_leaves_no_folder(cli_route,
                                                                              tmp_path, capsys):
     """Before: ``spacp predict OLD.spacp IN OUT --painting aligned`` refused only inside the
@@ -138,7 +134,7 @@ def test_extra_aligned_patches_of_another_kind_are_refused_naming_it(route, alig
     ``aligned_patches_`` failed in ``len()`` with a bare TypeError, in ``predict`` and in
     ``spacp.save`` (which turns only ValueErrors into its "Nothing was written" message);
     a tuple was "holds tuple tables"."""
-    acp = _copy(aligned)
+    acp = with_params(aligned)
     acp.extra_aligned_patches_ = extra
     for first in (None, aligned.aligned_patches_):
         acp.aligned_patches_ = first

@@ -43,7 +43,7 @@ def test_a_bool_share_is_refused(route, fitted, flag, tmp_path):
     from test_model_format import tampered
 
     S, W = list(route["summer"]), list(route["winter"])
-    acp = _with(fitted, source_share=flag)
+    acp = with_params(fitted, source_share=flag)
     with pytest.raises(InvalidParameterError, match=f"'source_share' parameter.*Got {flag}"):
         acp.predict(S[0])
     with pytest.raises(InvalidParameterError, match="'source_share' parameter"):
@@ -52,7 +52,7 @@ def test_a_bool_share_is_refused(route, fitted, flag, tmp_path):
         spacp.save(acp, tmp_path / "flag.spacp")
     assert not (tmp_path / "flag.spacp").exists()
     assert acp.source_share is flag  # the user's value, untouched
-    path = spacp.save(_with(fitted, source_share=1.0), tmp_path / "m.spacp")
+    path = spacp.save(with_params(fitted, source_share=1.0), tmp_path / "m.spacp")
 
     def edit(manifest, arrays):
         manifest["model"]["params"]["source_share"] = flag
@@ -60,10 +60,7 @@ def test_a_bool_share_is_refused(route, fitted, flag, tmp_path):
     with pytest.raises(spacp.ModelFileError, match="'source_share' parameter"):
         spacp.load(tampered(path, tmp_path / "edited.spacp", edit))
     for number in (0, 1, np.int64(1), np.float32(0.5)):
-        _with(fitted, source_share=number).predict(S[0])
-
-
-_with = with_params
+        with_params(fitted, source_share=number).predict(S[0])
 
 
 def test_an_experiments_report_names_the_share(route):

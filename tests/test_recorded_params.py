@@ -10,6 +10,7 @@ import pytest
 import spacp
 from spacp._prediction_folder import predict_folder
 from spacp.cli import main
+from spacp.datasets import load_sequence
 
 from helpers import with_params
 
@@ -83,8 +84,6 @@ def test_aligned_patches_set_to_nan_are_refused_at_predict(model, cli_route, pai
     """Before: aligned patches holding NaN (set by hand in memory) were refused by
     ``save`` and ``load`` but painted by ``predict``: NaN became whatever the cast to uint8
     made of it, a silent wrong prediction. ``predict`` refuses them now, naming them."""
-    from spacp.datasets import load_sequence
-
     frame = load_sequence(cli_route / "spring")[0]
     acp = with_params(model, painting=painting)
     acp.predict(frame)  # finite: painted
@@ -103,8 +102,6 @@ def test_a_mass_no_model_file_holds_is_refused_under_the_aligned_painting(model,
     ``dictionary__mass=True``, 2.0 or "soft" where ``save`` refused them and the other
     paintings refused them at ``predict``; the CHANGELOG said a bool mass is refused by
     ``predict``. It is refused under every painting now."""
-    from spacp.datasets import load_sequence
-
     frame = load_sequence(cli_route / "spring")[0]
     with pytest.raises(ValueError, match="mass must be a float in"):
         with_params(model, painting="aligned", dictionary__mass=mass).predict(frame)

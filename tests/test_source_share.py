@@ -27,9 +27,6 @@ P, _acp = _aligned.P, _aligned._acp
 route, two = _aligned.route, _aligned.two  # fixtures
 
 
-_copy = with_params
-
-
 def _reference(acp, image, share, painting):
     """The prediction in plain steps: each member's painting table and its source words'
     patches mixed with numpy, painted, averaged over the members, dithered."""
@@ -53,7 +50,7 @@ def _reference(acp, image, share, painting):
 @pytest.mark.parametrize("painting", ["translation", "aligned"])
 @pytest.mark.parametrize("share", [0.0, 0.25, 0.6, 1.0])
 def test_the_share_mixes_each_members_source_word_patches_in(route, two, painting, share):
-    acp = _copy(two, painting=painting, source_share=share)
+    acp = with_params(two, painting=painting, source_share=share)
     queries = list(route["summer"][:3])
     for image, got in zip(queries, acp.predict(queries)):
         np.testing.assert_array_equal(got, _reference(acp, image, share, painting))
@@ -63,9 +60,9 @@ def test_share_0_is_the_painting_and_share_1_the_word_images_bit_for_bit(route, 
     queries = list(route["summer"][:3])
     assert AppearanceChangePredictor().source_share == 0.0
     for painting in ("translation", "aligned"):
-        base = _copy(two, painting=painting)
-        zero = _copy(two, painting=painting, source_share=0.0)
-        one = _copy(two, painting=painting, source_share=1.0)
+        base = with_params(two, painting=painting)
+        zero = with_params(two, painting=painting, source_share=0.0)
+        one = with_params(two, painting=painting, source_share=1.0)
         words = two.word_images(queries)
         for a, b, c, w in zip(base.predict(queries), zero.predict(queries),
                               one.predict(queries), words):
@@ -80,8 +77,8 @@ def test_the_share_is_linear_in_float_predictions(route, two):
     queries = [np.asarray(x, np.float32) / 255 for x in route["summer"][:2]]
     words = two.word_images(queries)
     for painting in ("translation", "aligned"):
-        base = _copy(two, painting=painting).predict(queries)
-        mixed = _copy(two, painting=painting, source_share=0.3).predict(queries)
+        base = with_params(two, painting=painting).predict(queries)
+        mixed = with_params(two, painting=painting, source_share=0.3).predict(queries)
         for b, m, w in zip(base, mixed, words):
             assert m.dtype == np.float32
             np.testing.assert_allclose(m, 0.7 * b + 0.3 * w, atol=1e-6)
@@ -90,7 +87,7 @@ def test_the_share_is_linear_in_float_predictions(route, two):
 
 def test_the_share_is_read_at_prediction_time_and_checked(route, two):
     S, W = list(route["summer"]), list(route["winter"])
-    acp = _copy(two)
+    acp = with_params(two)
     before = acp.predict(S[0])
     acp.set_params(source_share=0.5)
     assert np.any(acp.predict(S[0]) != before)  # no refit needed
@@ -108,7 +105,7 @@ def test_the_share_is_read_at_prediction_time_and_checked(route, two):
 
 
 def test_a_source_vocabulary_without_matching_patches_is_refused(route, two):
-    acp = _copy(two, source_share=0.5)
+    acp = with_params(two, source_share=0.5)
     broken = clone(two.extra_vocabularies_source_[0])
     broken.__dict__.update(two.extra_vocabularies_source_[0].__dict__)
     broken.word_patches_ = broken.word_patches_[:, :3]
@@ -127,20 +124,20 @@ def test_the_share_is_a_parameter_clone_grid_search_and_model_files_see(route, t
     S, W = list(route["summer"]), list(route["winter"])
     search = GridSearchCV(_acp(), {"source_share": [0.0, 0.5]}, cv=2).fit(S, W)
     assert [p["source_share"] for p in search.cv_results_["params"]] == [0.0, 0.5]
-    model = _copy(two, source_share=0.25)
+    model = with_params(two, source_share=0.25)
     path = spacp.save(model, tmp_path / "m.spacp")
     loaded = spacp.load(path)
     assert loaded.source_share == 0.25
     np.testing.assert_array_equal(loaded.predict(S[0]), model.predict(S[0]))
     assert main(["info", str(path)]) == 0
     assert "painting='translation', source_share=0.25" in capsys.readouterr().out
-    assert spacp.load(spacp.save(_copy(two), tmp_path / "z.spacp")).source_share == 0.0
+    assert spacp.load(spacp.save(with_params(two), tmp_path / "z.spacp")).source_share == 0.0
 
 
 def test_a_model_file_from_before_the_share_predicts_the_painting_alone(two, tmp_path):
     from test_model_format import tampered
 
-    path = spacp.save(_copy(two), tmp_path / "m.spacp")
+    path = spacp.save(with_params(two), tmp_path / "m.spacp")
 
     def drop(manifest, arrays):
         manifest["model"]["params"].pop("source_share")
@@ -227,7 +224,7 @@ def test_the_mixed_tables_are_made_once_and_never_stale(route, two, monkeypatch)
     real = predictor_module._with_source_share
     monkeypatch.setattr(predictor_module, "_with_source_share",
                         lambda *a: calls.append(a[2]) or real(*a))
-    acp = _copy(two, source_share=0.25)
+    acp = with_params(two, source_share=0.25)
     frames = list(route["summer"][:3])
     first = [acp.predict(f) for f in frames]
     assert calls == [0.25]
