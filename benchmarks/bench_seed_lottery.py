@@ -103,8 +103,11 @@ def flat_blocks(images, patch=8):
 
 def _setting(a):
     """The setting's overrides of the default predictor (None: the default's)."""
-    return {"segments": a.segments, "words": a.words, "mass": a.mass,
-            "vocabularies": a.vocabularies, "pairs": a.pairs}
+    setting = {"segments": a.segments, "words": a.words, "mass": a.mass,
+               "vocabularies": a.vocabularies, "pairs": a.pairs}
+    if a.still_threshold is not None:  # records written before the option keep their keys
+        setting["still_threshold"] = a.still_threshold
+    return setting
 
 
 def _painting(name):
@@ -125,7 +128,8 @@ def _key(r):
     if members is None:  # the default's then: what the record measured (one member before
         members = r.get("n_vocabularies", 1)  # default_predictor took three)
     return (r["fold"], r["seed"], s.get("segments"), s.get("words"), s.get("mass"),
-            members, s.get("pairs"), _painting(s.get("painting")), _share(s.get("source_share")))
+            members, s.get("pairs"), _painting(s.get("painting")), _share(s.get("source_share")),
+            s.get("still_threshold", "default"))
 
 
 def default_members(data):
@@ -182,7 +186,8 @@ def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
     t = time.perf_counter()
     acp = default_predictor(S[0].shape, len(train), random_state=seed, n_jobs=n_jobs)
     for name, param in (("segments", "segmenter__n_segments"), ("words", "vocabulary__n_words"),
-                        ("mass", "dictionary__mass"), ("vocabularies", "n_vocabularies")):
+                        ("mass", "dictionary__mass"), ("vocabularies", "n_vocabularies"),
+                        ("still_threshold", "still_threshold")):
         if setting.get(name) is not None:
             acp.set_params(**{param: setting[name]})
     acp.fit([S[i] for i in train], [W[i] for i in train])
@@ -205,7 +210,9 @@ def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
                   "painting": params["painting"], "source_share": params["source_share"],
                   "n_segments": params["segmenter__n_segments"],
                   "n_words": params["vocabulary__n_words"], "mass": params["dictionary__mass"],
-                  "n_vocabularies": params["n_vocabularies"]}
+                  "n_vocabularies": params["n_vocabularies"],
+                  "still_threshold": params["still_threshold"],
+                  "n_still_pairs": len(acp.still_pairs_)}
         if painting == "aligned" and scored.get(("aligned", share)):  # the aligned painting
             record.update(scored[("aligned", share)])  # reads no mass: scored once a fit
             records.append(record)
@@ -246,6 +253,8 @@ def table(records):
             what += f", {r['painting']} painting"
         if r.get("source_share"):
             what += f", source share {r['source_share']:g}"
+        if r.get("setting", {}).get("still_threshold") is not None:
+            what += f", still pairs left out ({r['setting']['still_threshold']:g})"
         groups.setdefault((r["fold"], what), []).append(r)
     for (fold, what), rs in sorted(groups.items()):
         rs = sorted(rs, key=lambda r: r["seed"])
@@ -322,6 +331,8 @@ def main(argv=None):
                    help="the predictor's paintings, each scored from the same fit")
     p.add_argument("--source-share", type=float, nargs="+", default=None,
                    help="shares of the source word's own patch, each scored from the same fit")
+    p.add_argument("--still-threshold", type=float, default=None,
+                   help="leave the still training pairs out (still_threshold, grey levels)")
     p.add_argument("--no-rounded", dest="rounded", action="store_false",
                    help="measure the dithered predictions only")
     a = p.parse_args(argv)

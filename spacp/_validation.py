@@ -104,12 +104,13 @@ def is_single_image(images):
 class _CheckedSequence(Sequence):
     """An ImageSequence whose frames are checked when loaded, so that a long sequence is
     never in memory at once (every frame has the sequence's size, so only values are
-    checked). Slices stay lazy; ``offset`` keeps the frame numbers of error messages those
-    of the caller's sequence."""
+    checked). Slices and selections stay lazy; ``frames`` (the caller's frame number of
+    every frame, None: 0, 1, ...) keeps the frame numbers of error messages those of the
+    caller's sequence."""
 
-    def __init__(self, sequence, offset=0):
+    def __init__(self, sequence, frames=None):
         self.sequence = sequence
-        self.offset = offset
+        self.frames = np.arange(len(sequence)) if frames is None else np.asarray(frames)
         self.image_shape = sequence.image_shape
         self._names = None  # the frames' names, read once (for error messages)
 
@@ -124,16 +125,27 @@ class _CheckedSequence(Sequence):
 
     def __getitem__(self, index):
         if isinstance(index, slice):
-            start, _, step = index.indices(len(self))
-            if step != 1:
+            if index.step not in (None, 1):
                 return [self[i] for i in range(*index.indices(len(self)))]
-            return _CheckedSequence(self.sequence[index], self.offset + start)
+            return _CheckedSequence(self.sequence[index], self.frames[index])
         if index < 0:
             index += len(self)
         if self._names is None:
             self._names = tuple(getattr(self.sequence, "names", ()))
-        return check_image(self.sequence[index], self.offset + index,
+        return check_image(self.sequence[index], int(self.frames[index]),
                            self._names[index] if self._names else None)
+
+    def select(self, indices):
+        """The frames at ``indices`` (an int array), lazy, their frame numbers kept."""
+        return _CheckedSequence(self.sequence[indices], self.frames[indices])
+
+
+def select_images(images, indices):
+    """The images at ``indices`` of a checked collection (a list, or a lazy sequence that
+    stays lazy and keeps its frame numbers for error messages)."""
+    if isinstance(images, _CheckedSequence):
+        return images.select(np.asarray(indices, np.int64))
+    return [images[i] for i in indices]
 
 
 def check_images(images, name="images"):

@@ -167,6 +167,18 @@ def _share(text):
     return _fraction(text, "the source share", above_zero=False)
 
 
+def _still_threshold(text):
+    """--still-threshold: grey levels (of 255) in [0, 255]."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = None
+    if value is None or not 0 <= value <= 255:  # nan fails both
+        raise argparse.ArgumentTypeError(f"expected grey levels in [0, 255] (e.g. 2), got "
+                                         f"{text!r}")
+    return value
+
+
 def _positive(text):
     try:
         value = int(text)
@@ -304,7 +316,10 @@ def _cmd_fit(args):
                              "seed": args.seed})
     if not args.keep_cache:
         release_cache_folder(cache)  # only what spacp put there
-    print(f"wrote {out}: {len(X)} training pairs, {acp.vocabulary_source_.n_words_} source and "
+    still = len(acp.still_pairs_)
+    left_out = f" ({still} still ones left out)" if still else ""
+    print(f"wrote {out}: {len(X)} training pairs{left_out}, "
+          f"{acp.vocabulary_source_.n_words_} source and "
           f"{acp.vocabulary_target_.n_words_} target words, "
           f"{acp.get_params()['segmenter__n_segments']} superpixels an image, "
           f"{acp.n_vocabularies} member{'s' if acp.n_vocabularies > 1 else ''} "
@@ -782,13 +797,20 @@ def _predictor_options(p):
                    "superpixel is painted with (default 0: the painting alone, the paper's; 1: "
                    "the word images); read at prediction time, `spacp predict --source-share` "
                    "changes it")
+    g.add_argument("--still-threshold", type=_still_threshold, default=None, metavar="T",
+                   help="leave out the training pairs where the camera stood (a station "
+                   "stop): a pair whose thumbnail differs from the previous pair's by less "
+                   "than T grey levels at the mean, in either condition (2 is "
+                   "spacp.datasets.still_frames's threshold); the first pair of a stop is kept "
+                   "(default: every pair, the paper's)")
 
 
 def _predictor_params(args):
     """The default predictor's parameters the options of :func:`_predictor_options` set."""
     names = {"n_superpixels": "segmenter__n_segments", "n_words": "vocabulary__n_words",
              "mass": "dictionary__mass", "vocabularies": "n_vocabularies",
-             "painting": "painting", "source_share": "source_share"}
+             "painting": "painting", "source_share": "source_share",
+             "still_threshold": "still_threshold"}
     return {param: getattr(args, option) for option, param in names.items()
             if getattr(args, option) is not None}
 

@@ -3,6 +3,7 @@
 import copy
 import numbers
 import os
+import sys
 
 import numpy as np
 from joblib import effective_n_jobs
@@ -17,7 +18,7 @@ from ._parallel import parallel_map
 from ._pixels import from_float, to_float_rgb
 from ._progress import Progress
 from ._training import fit_streaming
-from ._validation import N_JOBS_CONSTRAINT, RealInterval, as_memory, check_images, image_shapes
+from ._validation import N_JOBS_CONSTRAINT, RealInterval, as_memory, check_images, image_shapes, select_images
 from .descriptors import SuperpixelDescriptor
 from .dictionary import TranslationDictionary
 from .segmentation import SuperpixelSegmenter
@@ -245,6 +246,19 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         vocabulary's seed and the dictionary; the source word's own patch depends on the
         source vocabulary only (docs/sp_acp.md, "The source word's share"). Read at
         prediction time, as ``painting``.
+    still_threshold : float in [0, 255] or None, default=None
+        Not the paper's: leave the *still* training pairs out of ``fit``, the pairs where
+        the camera stood (a train at a station films one scene for minutes). A pair is
+        still when, in either condition, its image differs from the previous pair's by
+        less than ``still_threshold`` grey levels (of 255) at the mean, on 32 x 64 grey
+        thumbnails (:func:`spacp.datasets.still_frames`, whose default threshold is 2.0),
+        so ``X`` and ``y`` must be in route order for it to find any; the first pair of a
+        stop is kept, so that a stop trains as one pair. Every copy of a scene otherwise
+        adds its superpixels to both vocabularies' k-means and its pixels to the
+        dictionary and the patches, so a stop of 40 frames weighs one scene 40 times
+        (docs/experiments.md, "Station stops among the training pairs"). None keeps every
+        pair (the paper's). Finding them reads every pair once more (SeqSLAM-sized
+        thumbnails, cheap beside describing them); ``still_pairs_`` lists them.
 
     Attributes
     ----------
@@ -264,6 +278,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     extra_aligned_patches_ : list of ndarray of float32
         The other members' (``n_vocabularies - 1`` tables, each of its own source
         vocabulary's words; empty when ``aligned_patches_`` is None).
+    still_pairs_ : ndarray of int64, shape (n_still_pairs,)
+        The indices into ``X`` and ``y`` of the training pairs ``fit`` left out as still
+        (``still_threshold``); empty when it is None or no pair was still.
 
     Notes
     -----
@@ -326,6 +343,15 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     >>> bool(np.array_equal(shared.predict(route["summer"][0]),
     ...                     shared.word_images(route["summer"][0])))
     True
+
+    Leaving the still training pairs out (here a stop filmed as two more copies of the
+    third pair): the model is the one of the moving pairs alone.
+
+    >>> S, W = list(route["summer"]), list(route["winter"])
+    >>> still = AppearanceChangePredictor(random_state=0, still_threshold=2.0).set_params(
+    ...     segmenter__n_segments=60, vocabulary__n_words=16)
+    >>> still.fit(S[:3] + [S[2]] * 2, W[:3] + [W[2]] * 2).still_pairs_.tolist()
+    [3, 4]
     """
 
     _parameter_constraints = {
@@ -341,13 +367,14 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         "n_vocabularies": [Interval(numbers.Integral, 1, MAX_VOCABULARIES, closed="both")],
         "painting": [StrOptions(set(PAINTINGS))],
         "source_share": [RealInterval(0, 1, closed="both")],  # True is no share
+        "still_threshold": [RealInterval(0, 255, closed="both"), None],
     }
 
     # the fitted state in a model file (docs/model-format.md): spacp's own stages only
     # parameters added after model format 1's first files, with the value those files
     # predict with (persistence fills them in when a file does not hold them)
     _spacp_params_before = {"dither": False, "n_vocabularies": 1, "painting": "translation",
-                            "source_share": 0.0}
+                            "source_share": 0.0, "still_threshold": None}
 
     _spacp_state = {
         "segmenter_": Nested(("SuperpixelSegmenter",)),
@@ -369,6 +396,10 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                                   before=lambda: None),
         "extra_aligned_patches_": ArrayList("float32", ("n_words", "patch_size", "patch_size", 3),
                                             MAX_VOCABULARIES - 1, before=list),
+        # the training pairs left out as still (spacp 0.2, still_threshold); files before
+        # it left none out
+        "still_pairs_": Array("int64", ("n_still_pairs",), 0,
+                              before=lambda: np.zeros(0, np.int64)),
         "_patch_cache": Transient(),
     }
 
@@ -433,7 +464,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
 
     def __init__(self, segmenter=None, descriptor=None, vocabulary=None, dictionary=None,
                  memory=None, n_jobs=None, verbose=0, random_state=None, dither=True,
-                 n_vocabularies=1, painting="translation", source_share=0.0):
+                 n_vocabularies=1, painting="translation", source_share=0.0,
+                 still_threshold=None):
         self.segmenter = segmenter
         self.descriptor = descriptor
         self.vocabulary = vocabulary
@@ -446,6 +478,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         self.n_vocabularies = n_vocabularies
         self.painting = painting
         self.source_share = source_share
+        self.still_threshold = still_threshold
 
     # ----------------------------------------------------- nested parameters of None stages
     def _stage(self, name):
@@ -643,6 +676,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
             # fitted before the aligned patches existed: it has none
             state.setdefault("aligned_patches_", None)
             state.setdefault("extra_aligned_patches_", [])
+            # fitted before still_threshold existed: no pair was left out
+            state.setdefault("still_pairs_", np.zeros(0, np.int64))
         super().__setstate__(state)
 
     # ----------------------------------------------------------------------------- fit
@@ -679,6 +714,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         if single:
             raise ValueError("X is a single image; fit needs a list of images")
         _check_aligned(src, dst, "pairs must match")
+        src, dst, still = self._moving_pairs(src, dst)
         self.segmenter_ = clone(self._stage("segmenter"))
         self.descriptor_ = clone(self._stage("descriptor"))
         vocabulary = self._stage("vocabulary")
@@ -708,8 +744,28 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
             for sums, d in zip(aligned, dictionaries)]
         self.aligned_patches_ = None if tables is None else tables[0]
         self.extra_aligned_patches_ = [] if tables is None else tables[1:]
+        self.still_pairs_ = still
         self.__dict__.pop("_patch_cache", None)
         return self
+
+    def _moving_pairs(self, src, dst):
+        """The training pairs ``fit`` learns from (``still_threshold``: the still ones left
+        out) and the indices of those left out."""
+        none = np.zeros(0, np.int64)
+        if self.still_threshold is None:
+            return src, dst, none
+        from .datasets.still import still_frames
+
+        still = still_frames({"X": src, "y": dst}, threshold=float(self.still_threshold))
+        if not still.any():
+            return src, dst, none
+        keep = np.flatnonzero(~still)
+        if self.verbose > 0:
+            print(f"{type(self).__name__}: {int(still.sum())} of {len(still)} training pairs "
+                  f"are still (still_threshold={self.still_threshold:g}); fitting on "
+                  f"{len(keep)}", file=sys.stderr, flush=True)
+        return (select_images(src, keep), select_images(dst, keep),
+                np.flatnonzero(still).astype(np.int64))
 
     def _member_seeds(self, vocabulary):
         """The seeds of the members' vocabularies, source and target in turn (None, or a
@@ -968,6 +1024,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         # the other direction's aligned patches (the source images under the target
         # superpixels) were not summed: the inverse paints "translation" only
         inv.aligned_patches_, inv.extra_aligned_patches_ = None, []
+        inv.still_pairs_ = self.still_pairs_.copy()  # a pair is still in either condition
         return inv
 
     def score(self, X, y):

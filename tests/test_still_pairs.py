@@ -1,0 +1,200 @@
+"""``AppearanceChangePredictor(still_threshold=t)``: the training pairs where the camera
+stood (``spacp.datasets.still_frames``, either condition) are left out of ``fit``, the
+first pair of a stop kept (docs/experiments.md, "Station stops among the training pairs")."""
+
+import pickle
+
+import numpy as np
+import pytest
+from sklearn.base import clone
+from sklearn.utils._param_validation import InvalidParameterError
+
+import spacp
+from spacp import AppearanceChangePredictor
+from spacp.cli import _predictor_params, build_parser, main
+from spacp.datasets import ImageSequence, make_route, still_frames
+
+from helpers import with_params
+
+PREDICTOR_COMMANDS = (["fit", "--source", "a", "--target", "b", "-o", "m"],
+                      ["demo", "--out", "o"],
+                      ["experiment", "season-pairs", "--data", "d", "--out", "o"])
+
+
+def _small(**params):
+    return AppearanceChangePredictor(random_state=0, n_vocabularies=2, **params).set_params(
+        segmenter__n_segments=40, vocabulary__n_words=16)
+
+
+@pytest.fixture(scope="module")
+def stops():
+    """Eight moving pairs with a stop of three frames after pair 2 (pairs 3-5 copies of
+    pair 2 in both conditions) and pair 8 still in winter only (summer moved on)."""
+    route = make_route(n_frames=8, image_size=(40, 72), conditions=("summer", "winter"),
+                       random_state=3)
+    S, W = list(route["summer"]), list(route["winter"])
+    S = S[:3] + [S[2].copy() for _ in range(3)] + S[3:6] + S[6:]
+    W = W[:3] + [W[2].copy() for _ in range(3)] + W[3:6] + W[6:]
+    # pair 9 keeps winter frame 8's image: still in winter; its summer is another frame
+    W.insert(9, W[8].copy())
+    S.insert(9, np.ascontiguousarray(S[8][:, ::-1]))
+    return S, W
+
+
+@pytest.fixture(scope="module")
+def fitted(stops):
+    S, W = stops
+    return _small(still_threshold=2.0).fit(S, W)
+
+
+def _same_model(a, b, images):
+    for x, y in zip(a.predict(images), b.predict(images)):
+        np.testing.assert_array_equal(x, y)
+    for (va, ta, da), (vb, tb, db) in zip(a._members(), b._members()):
+        np.testing.assert_array_equal(va.word_counts_, vb.word_counts_)
+        np.testing.assert_array_equal(ta.word_patches_, tb.word_patches_)
+        assert (da.counts_ != db.counts_).nnz == 0
+    for x, y in zip([a.aligned_patches_, *a.extra_aligned_patches_],
+                    [b.aligned_patches_, *b.extra_aligned_patches_]):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_the_still_pairs_are_the_still_frames_of_either_condition(stops, fitted):
+    S, W = stops
+    # the mask computed independently, each condition on its own, then either
+    expected = np.flatnonzero(still_frames(S) | still_frames(W))
+    assert fitted.still_pairs_.tolist() == expected.tolist() == [3, 4, 5, 9]
+    assert fitted.still_pairs_.dtype == np.int64
+
+
+def test_fit_is_a_fit_on_the_moving_pairs_bit_for_bit(stops, fitted):
+    S, W = stops
+    keep = [i for i in range(len(S)) if i not in (3, 4, 5, 9)]
+    plain = _small().fit([S[i] for i in keep], [W[i] for i in keep])
+    assert plain.still_pairs_.tolist() == []
+    _same_model(fitted, plain, S[:4])
+    # and not the model of every pair: the repeats did count before
+    every = _small().fit(S, W)
+    assert not np.array_equal(every.vocabulary_source_.word_counts_,
+                              fitted.vocabulary_source_.word_counts_)
+
+
+def test_a_lazy_sequence_is_left_out_of_as_a_list(stops, fitted):
+    S, W = stops
+    lazy = _small(still_threshold=2.0).fit(ImageSequence.from_array(np.stack(S)),
+                                           ImageSequence.from_array(np.stack(W)))
+    assert lazy.still_pairs_.tolist() == fitted.still_pairs_.tolist()
+    _same_model(lazy, fitted, S[:3])
+
+
+def test_none_or_no_still_pair_leaves_the_model_as_it_was(stops):
+    S, W = stops
+    keep = [0, 1, 2, 6, 7, 8]  # moving pairs only
+    X, y = [S[i] for i in keep], [W[i] for i in keep]
+    plain = _small().fit(X, y)
+    for threshold in (2.0, 0.0):  # 0: nothing is below it
+        model = _small(still_threshold=threshold).fit(X, y)
+        assert model.still_pairs_.tolist() == []
+        _same_model(model, plain, X[:2])
+    # a stop of identical frames is still at any threshold above 0
+    assert _small(still_threshold=1e-9).fit(S, W).still_pairs_.tolist()[:3] == [3, 4, 5]
+
+
+def test_a_whole_stop_trains_as_its_first_pair(stops):
+    S, W = stops
+    same = [S[0]] * 4, [W[0]] * 4
+    model = _small(still_threshold=2.0).fit(*same)
+    assert model.still_pairs_.tolist() == [1, 2, 3]
+    _same_model(model, _small().fit(same[0][:1], same[1][:1]), same[0][:1])
+
+
+def test_the_caller_s_images_are_not_modified(stops):
+    S, W = stops
+    before = [x.copy() for x in S]
+    _small(still_threshold=2.0).fit(S, W)
+    assert len(S) == len(before) and all(np.array_equal(a, b) for a, b in zip(S, before))
+
+
+@pytest.mark.parametrize("bad", [True, -1, -0.5, 255.5, np.inf, np.nan, "2"])
+def test_a_bad_threshold_is_refused_naming_it(stops, bad):
+    S, W = stops
+    with pytest.raises(InvalidParameterError, match="still_threshold"):
+        _small(still_threshold=bad).fit(S[:3], W[:3])
+
+
+def test_the_parameter_is_an_estimator_parameter(fitted):
+    assert fitted.get_params()["still_threshold"] == 2.0
+    assert clone(fitted).still_threshold == 2.0
+    assert not hasattr(clone(fitted), "still_pairs_")
+    assert AppearanceChangePredictor().still_threshold is None
+    assert fitted.inverse().still_pairs_.tolist() == fitted.still_pairs_.tolist()
+
+
+def test_model_files_and_pickles_keep_the_pairs_left_out(fitted, stops, tmp_path, capsys):
+    from test_model_format import tampered
+
+    S, _ = stops
+    path = spacp.save(fitted, tmp_path / "m.spacp")
+    loaded = spacp.load(path)
+    assert loaded.still_threshold == 2.0 and loaded.still_pairs_.tolist() == [3, 4, 5, 9]
+    np.testing.assert_array_equal(loaded.predict(S[0]), fitted.predict(S[0]))
+    revived = pickle.loads(pickle.dumps(fitted))
+    assert revived.still_pairs_.tolist() == [3, 4, 5, 9]
+
+    def drop(manifest, arrays):  # what spacp wrote before the option
+        manifest["model"]["params"].pop("still_threshold")
+        manifest["model"]["state"].pop("still_pairs_")
+        for name in [n for n in manifest["arrays"] if n.endswith("still_pairs_")]:
+            arrays.pop(manifest["arrays"].pop(name)["member"])
+
+    old = spacp.load(tampered(path, tmp_path / "old.spacp", drop))
+    assert old.still_threshold is None and old.still_pairs_.tolist() == []
+    np.testing.assert_array_equal(old.predict(S[0]), fitted.predict(S[0]))
+    state = {k: v for k, v in fitted.__dict__.items()
+             if k not in ("still_threshold", "still_pairs_")}
+    unpickled = AppearanceChangePredictor.__new__(AppearanceChangePredictor)
+    unpickled.__setstate__(state)
+    assert unpickled.still_pairs_.tolist() == []
+
+    def bad(manifest, arrays):  # a negative pair index
+        name = [n for n in manifest["arrays"] if n.endswith("still_pairs_")][0]
+        member = manifest["arrays"][name]["member"]
+        arrays[member] = -np.ones(len(arrays[member]), np.int8)
+
+    with pytest.raises(ValueError, match="still_pairs_"):
+        spacp.load(tampered(path, tmp_path / "bad.spacp", bad))
+
+
+def test_the_command_line_takes_the_threshold(tmp_path, capsys):
+    parser = build_parser()
+    for command in PREDICTOR_COMMANDS:
+        args = parser.parse_args(command + ["--still-threshold", "2"])
+        assert _predictor_params(args) == {"still_threshold": 2.0}, command
+        assert "still_threshold" not in _predictor_params(parser.parse_args(command))
+        for bad in ("-1", "256", "nan", "inf", "two"):
+            with pytest.raises(SystemExit):
+                parser.parse_args(command + ["--still-threshold", bad])
+    assert "grey levels in [0, 255]" in capsys.readouterr().err
+
+
+def test_spacp_fit_reports_and_saves_the_pairs_left_out(stops, tmp_path, capsys):
+    import cv2
+
+    S, W = stops
+    for name, frames in (("a", S), ("b", W)):
+        (tmp_path / name).mkdir()
+        for i, frame in enumerate(frames):
+            cv2.imwrite(str(tmp_path / name / f"{i:03d}.png"), frame[:, :, ::-1])
+    out = tmp_path / "m.spacp"
+    assert main(["fit", "--source", str(tmp_path / "a"), "--target", str(tmp_path / "b"),
+                 "-o", str(out), "--still-threshold", "2", "--n-superpixels", "40",
+                 "--n-words", "16", "--vocabularies", "1", "--quiet"]) == 0
+    assert "12 training pairs (4 still ones left out)" in capsys.readouterr().out
+    assert spacp.load(out).still_pairs_.tolist() == [3, 4, 5, 9]
+
+
+def test_a_predictor_with_the_threshold_set_after_fit_keeps_its_model(fitted, stops):
+    S, _ = stops
+    # still_threshold is read by fit alone: changing it after fit changes no prediction
+    np.testing.assert_array_equal(with_params(fitted, still_threshold=None).predict(S[0]),
+                                  fitted.predict(S[0]))
