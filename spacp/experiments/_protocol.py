@@ -255,7 +255,8 @@ def predictor_info(predictor):
             "dither",  # rounded or dithered predictions score apart (docs/experiments.md)
             "n_vocabularies",  # and so do one member and the mean of several
             "painting",  # the paper's translation, the aligned or the calibrated painting
-            "source_share")  # and the source word's share of every painting
+            "source_share",  # and the source word's share of every painting
+            "still_threshold")  # and a fit on every pair from one without the still ones
     params = predictor.get_params()
     defaults = AppearanceChangePredictor().get_params()
     changed = {k: v for k, v in params.items()
