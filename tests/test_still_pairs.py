@@ -156,12 +156,15 @@ def test_model_files_and_pickles_keep_the_pairs_left_out(fitted, stops, tmp_path
     unpickled.__setstate__(state)
     assert unpickled.still_pairs_.tolist() == []
 
-    def bad(manifest, arrays):  # a negative pair index
-        name = [n for n in manifest["arrays"] if n.endswith("still_pairs_")][0]
+    def bad(manifest, arrays):  # a negative pair index, the manifest told of its dtype
+        name = next(n for n in manifest["arrays"] if n.endswith("still_pairs_"))
         member = manifest["arrays"][name]["member"]
         arrays[member] = -np.ones(len(arrays[member]), np.int8)
+        manifest["arrays"][name]["dtype"] = arrays[member].dtype.str
 
-    with pytest.raises(ValueError, match="still_pairs_"):
+    # the bounds check, not the member's header disagreeing with the manifest
+    with pytest.raises(ValueError, match=r"still_pairs_ holds values in \[-1, -1\]; they "
+                                         r"must lie in \[0, inf\)"):
         spacp.load(tampered(path, tmp_path / "bad.spacp", bad))
 
 
