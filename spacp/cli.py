@@ -168,7 +168,7 @@ def _share(text):
 
 
 def _still_threshold(text):
-    """--still-threshold: grey levels (of 255) in [0, 255]."""
+    """--still-threshold: grey levels (of 255) in [0, 255]; -0 is 0."""
     try:
         value = float(text)
     except ValueError:
@@ -176,7 +176,7 @@ def _still_threshold(text):
     if value is None or not 0 <= value <= 255:  # nan fails both
         raise argparse.ArgumentTypeError(f"expected grey levels in [0, 255] (e.g. 2), got "
                                          f"{text!r}")
-    return value
+    return value + 0.0  # -0.0 + 0.0 is 0.0, as _fraction's
 
 
 def _positive(text):

@@ -43,3 +43,19 @@ def test_an_experiments_report_names_the_still_threshold(route):
     assert got == 2.0 and type(got) is float
     run = ExperimentRun(route, "summer", "winter", 4, 0, {"still_threshold": 3.0})
     assert run.info()["predictor"]["still_threshold"] == 3.0
+
+
+@pytest.mark.parametrize("command", [["fit", "--source", "a", "--target", "b", "-o", "m"],
+                                     ["demo"]])
+def test_a_negative_zero_threshold_reads_as_zero(command):
+    """Before: ``--still-threshold -0`` was taken as ``-0.0`` (``float("-0")``), which the
+    model file's manifest, ``spacp info`` and the demo's results.json then recorded as
+    ``-0.0``; ``--mass`` and ``--source-share`` read ``-0`` as 0 ("what is recorded reads
+    as the number it is")."""
+    import math
+
+    from spacp.cli import _predictor_params, build_parser
+
+    value = _predictor_params(build_parser().parse_args(
+        command + ["--still-threshold", "-0"]))["still_threshold"]
+    assert value == 0.0 and math.copysign(1.0, value) == 1.0
