@@ -113,7 +113,9 @@ def test_the_benchmarks_run_one_scores_every_share_of_mass_painting_pairs(route,
            for r in records]
     assert got == [(None, 0.25, 0.25), (None, None, 0.0), (0.5, 0.25, 0.25),
                    (0.5, None, 0.0)]
-    assert {bench._key(r)[-1] for r in records} == {0.25, None}
+    # the share is the key's last but one: the still threshold (830db6e) came after it
+    assert {bench._key(r)[-2] for r in records} == {0.25, None}
+    assert {bench._key(r)[-1] for r in records} == {"default"}
     # triples keep their own share
     records = bench.run_one("unused", 0, 0, 1, {}, rounded=False,
                             masses=[(None, None, 0.5)], shares=[0.25])
