@@ -26,13 +26,17 @@ _INTEGERS = (np.dtype(np.uint8), np.dtype(np.uint16))
 
 class RealInterval(Interval):
     """``Interval(numbers.Real, ...)`` that refuses bools: ``True`` is a switch, not the
-    number 1 (a parameter such as ``source_share=True`` would otherwise silently be 1)."""
+    number 1 (a parameter such as ``source_share=True`` would otherwise silently be 1).
+    Only ints and floats, Python's or numpy's, are numbers here: another ``numbers.Real``
+    (``fractions.Fraction``) is refused as a value of a wrong type is, where scikit-learn's
+    interval check would fail on it with a TypeError from ``np.isnan``."""
 
     def __init__(self, left, right, *, closed):
         super().__init__(numbers.Real, left, right, closed=closed)
 
     def is_satisfied_by(self, val):
-        return not isinstance(val, (bool, np.bool_)) and super().is_satisfied_by(val)
+        return (isinstance(val, (numbers.Integral, float, np.floating))
+                and not isinstance(val, (bool, np.bool_)) and super().is_satisfied_by(val))
 
 
 def _describe(index, name=None):

@@ -80,3 +80,18 @@ def test_every_section_the_docs_point_to_is_there():
             if m.group(2).lower() not in body:
                 missing.append(f"{page.name}: {m.group(0)}")
     assert not missing
+
+
+@pytest.mark.parametrize("param", ["still_threshold", "source_share"])
+def test_a_fraction_is_refused_naming_the_parameter(route, param):
+    """Before: ``still_threshold=fractions.Fraction(2)`` (a ``numbers.Real``) failed
+    ``fit`` with scikit-learn's ``TypeError: ufunc 'isnan' not supported for the input
+    types, ...`` from inside the interval check, naming no parameter (``source_share``, of
+    the same constraint, too). It is refused as every other value of a wrong type is."""
+    from fractions import Fraction
+
+    from sklearn.utils._param_validation import InvalidParameterError
+
+    S, W = list(route["summer"])[:2], list(route["winter"])[:2]
+    with pytest.raises(InvalidParameterError, match=param):
+        _acp(**{param: Fraction(1, 2)}).fit(S, W)
