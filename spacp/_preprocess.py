@@ -1,7 +1,8 @@
 """OpenSeqSLAM's image preprocessing: grey conversion, thumbnails, patch normalisation.
 
-In the bottom layer (docs/architecture.md): SeqSLAM and :func:`spacp.datasets.still_frames`
-both use the thumbnails.
+In the bottom layer (docs/architecture.md): SeqSLAM, :func:`spacp.datasets.still_frames`
+and the predictor's ``still_threshold`` (both through :func:`still_flags`) use the
+thumbnails.
 """
 
 import cv2
@@ -33,6 +34,21 @@ def thumbnail(image, size):
     if grey.shape != (h, w):
         grey = cv2.resize(grey, (w, h), interpolation=cv2.INTER_AREA)
     return grey
+
+
+def still_flags(images, threshold, size=(32, 64)):
+    """Which of ``images`` (uint8, grey or RGB, in order) are still: their grey
+    ``size`` thumbnail differs from the previous image's by less than ``threshold`` grey
+    levels at the mean (the first image never is). :func:`spacp.datasets.still_frames`
+    checks its arguments and the frames, then calls this for every condition."""
+    previous, still = None, []
+    for image in images:
+        if image.ndim == 3 and image.shape[2] == 1:
+            image = image[:, :, 0]
+        current = thumbnail(image, tuple(size)).astype(np.int16)
+        still.append(previous is not None and np.abs(current - previous).mean() < threshold)
+        previous = current
+    return np.array(still, bool)
 
 
 def patch_normalise(images, patch_size=8):

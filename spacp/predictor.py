@@ -15,7 +15,8 @@ from sklearn.utils.validation import check_is_fitted
 from ._image_features import _features
 from ._model_format import Array, ArrayList, Nested, NestedList, Transient, params_before
 from ._parallel import parallel_map
-from ._pixels import from_float, to_float_rgb
+from ._pixels import from_float, to_float_rgb, to_uint8
+from ._preprocess import still_flags
 from ._progress import Progress
 from ._training import fit_streaming
 from ._validation import N_JOBS_CONSTRAINT, RealInterval, as_memory, check_images, image_shapes, select_images
@@ -754,9 +755,10 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         none = np.zeros(0, np.int64)
         if self.still_threshold is None:
             return src, dst, none
-        from .datasets.still import still_frames
-
-        still = still_frames({"X": src, "y": dst}, threshold=float(self.still_threshold))
+        # spacp.datasets.still_frames of both conditions (the images are checked already)
+        threshold = float(self.still_threshold)
+        still = (still_flags((to_uint8(im) for im in src), threshold)
+                 | still_flags((to_uint8(im) for im in dst), threshold))
         if not still.any():
             return src, dst, none
         keep = np.flatnonzero(~still)

@@ -20,7 +20,7 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 
 from .._pixels import to_uint8
-from .._preprocess import thumbnail
+from .._preprocess import still_flags
 from .._sequence import AlignedDataset
 from .._validation import check_image
 
@@ -90,16 +90,8 @@ def still_frames(data, threshold=2.0, size=(32, 64)):
         if isinstance(frames, np.ndarray) and frames.ndim < 3:
             raise ValueError(f"{label or 'data'} must be a sequence of images, got an "
                              f"array of shape {frames.shape}")
-        previous, still = None, []
-        for i, frame in enumerate(frames):
-            image = to_uint8(check_image(frame, i, label))
-            if image.ndim == 3 and image.shape[2] == 1:
-                image = image[:, :, 0]
-            current = thumbnail(image, tuple(size)).astype(np.int16)
-            still.append(previous is not None
-                         and np.abs(current - previous).mean() < threshold)
-            previous = current
-        flags[label] = np.array(still, bool)
+        flags[label] = still_flags((to_uint8(check_image(frame, i, label))
+                                    for i, frame in enumerate(frames)), threshold, size)
     lengths = {label: len(f) for label, f in flags.items()}
     if len(set(lengths.values())) != 1:
         raise ValueError("aligned conditions must hold the same number of frames, got "
