@@ -257,7 +257,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         stop is kept, so that a stop trains as one pair. Every copy of a scene otherwise
         adds its superpixels to both vocabularies' k-means and its pixels to the
         dictionary and the patches, so a stop of 40 frames weighs one scene 40 times
-        (docs/experiments.md, "Station stops among the training pairs"). None keeps every
+        (docs/sp_acp.md, "Still training pairs"). None keeps every
         pair (the paper's). Finding them reads every pair once more (SeqSLAM-sized
         thumbnails, cheap beside describing them); ``still_pairs_`` lists them.
 
