@@ -74,3 +74,11 @@ def cli_model(cli_route, tmp_path_factory):
                  str(cli_route / "winter"), "-o", str(path), "--n-superpixels", "60",
                  "--n-words", "16", "--quiet"]) == 0
     return path
+
+
+@pytest.fixture(scope="module")
+def model(cli_model):
+    """:func:`cli_model` loaded, once a test module (a module may write into its arrays)."""
+    import spacp
+
+    return spacp.load(cli_model)

@@ -16,11 +16,6 @@ from helpers import with_params
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(scope="module")
-def model(cli_model):
-    return spacp.load(cli_model)
-
-
 def test_nan_written_in_place_after_a_prediction_is_documented(model, cli_route):
     """Before: the CHANGELOG said aligned patches holding NaN or inf "set by hand in
     memory" are refused by ``predict``, and ``predict``'s docstring that an array written

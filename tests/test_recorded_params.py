@@ -22,11 +22,6 @@ def _identity(folder):
             if k != "outputs"}
 
 
-@pytest.fixture(scope="module")
-def model(cli_model):
-    return spacp.load(cli_model)
-
-
 def test_numpy_scalars_are_recorded_as_floats(model, cli_model, cli_route, tmp_path):
     """Before: ``dictionary__mass=np.float32(0.75)`` (a value read from a numpy array, as a
     grid search's may be) passed every check, then ``predict_folder`` failed writing its
