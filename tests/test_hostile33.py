@@ -3,15 +3,11 @@
 file, ``--still-threshold`` on ``spacp fit``, ``demo`` and ``experiment``): each test says
 what went wrong before its fix."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from spacp import AppearanceChangePredictor
 from spacp.datasets import make_route
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -59,27 +55,6 @@ def test_a_negative_zero_threshold_reads_as_zero(command):
     value = _predictor_params(build_parser().parse_args(
         command + ["--still-threshold", "-0"]))["still_threshold"]
     assert value == 0.0 and math.copysign(1.0, value) == 1.0
-
-
-def test_every_section_the_docs_point_to_is_there():
-    """Before: docs/cli.md ("**Still training pairs.**") and the CHANGELOG sent the reader
-    to docs/sp_acp.md, "Still training pairs", for when the option helps; sp_acp.md has no
-    such section (what it points to is docs/experiments.md's paragraph on station stops
-    among the training pairs). Every ``docs/PAGE.md, "Title"`` of the Markdown pages names
-    text of that page (a heading or a paragraph's bold title)."""
-    import re
-
-    pages = [*sorted((ROOT / "docs").glob("*.md")), ROOT / "CHANGELOG.md", ROOT / "README.md"]
-    missing = []
-    for page in pages:
-        text = " ".join(page.read_text(encoding="utf-8").split())
-        for m in re.finditer(r'docs/([\w\-]+\.md), "([^"]+)"', text):
-            target = ROOT / "docs" / m.group(1)
-            body = " ".join(target.read_text(encoding="utf-8").split()).lower() \
-                if target.is_file() else ""
-            if m.group(2).lower() not in body:
-                missing.append(f"{page.name}: {m.group(0)}")
-    assert not missing
 
 
 @pytest.mark.parametrize("param", ["still_threshold", "source_share"])

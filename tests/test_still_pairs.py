@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from sklearn.base import clone
 from sklearn.utils._param_validation import InvalidParameterError
+from test_aligned_painting import PREDICTOR_COMMANDS
 
 import spacp
 from spacp import AppearanceChangePredictor
@@ -15,10 +16,6 @@ from spacp.cli import _predictor_params, build_parser, main
 from spacp.datasets import ImageSequence, make_route, still_frames
 
 from helpers import with_params
-
-PREDICTOR_COMMANDS = (["fit", "--source", "a", "--target", "b", "-o", "m"],
-                      ["demo", "--out", "o"],
-                      ["experiment", "season-pairs", "--data", "d", "--out", "o"])
 
 
 def _small(**params):
