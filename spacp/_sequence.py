@@ -175,6 +175,39 @@ class ImageSequence(Sequence):
         return encode_png(image_grid([cells], col_labels=[self.names[int(i)] for i in picks]))
 
 
+def _as_sequence(condition, frames):
+    """A condition's frames as an :class:`ImageSequence`: one as it is, or an
+    ``(n, H, W, 3)`` uint8 array or a list of ``(H, W, 3)`` uint8 arrays wrapped (a list is
+    stacked, an array is not copied); anything else is refused naming the condition."""
+    if not isinstance(condition, str):
+        raise TypeError(f"condition names must be strings, got {condition!r}")
+    if isinstance(frames, ImageSequence):
+        return frames
+    expected = (f"condition {condition!r}: expected an ImageSequence, an (n, H, W, 3) uint8 "
+                "array or a list of (H, W, 3) uint8 arrays")
+    if isinstance(frames, np.ndarray):
+        array = frames
+    elif isinstance(frames, (list, tuple)):
+        if not frames:
+            raise ValueError(f"condition {condition!r} has no frames")
+        for i, f in enumerate(frames):
+            if not isinstance(f, np.ndarray) or f.dtype != np.uint8 or f.ndim != 3 \
+                    or f.shape[-1] != 3:
+                got = (f"{f.dtype} array of shape {f.shape}" if isinstance(f, np.ndarray)
+                       else type(f).__name__)
+                raise ValueError(f"{expected}; frame {i} is a {got}")
+            if f.shape != frames[0].shape:
+                raise ValueError(f"condition {condition!r}: frame {i} is {f.shape[0]}x"
+                                 f"{f.shape[1]}, frame 0 {frames[0].shape[0]}x"
+                                 f"{frames[0].shape[1]}")
+        array = np.stack(frames)
+    else:
+        raise TypeError(f"{expected}; got {type(frames).__name__}")
+    if array.dtype != np.uint8 or array.ndim != 4 or array.shape[-1] != 3:
+        raise ValueError(f"{expected}; got a {array.dtype} array of shape {array.shape}")
+    return ImageSequence.from_array(array)
+
+
 @dataclass(frozen=True, eq=False)
 class AlignedDataset(Mapping):
     """Pixel-aligned frame sequences of one route under several conditions.
@@ -185,7 +218,10 @@ class AlignedDataset(Mapping):
     Attributes
     ----------
     sequences : dict of str to ImageSequence
-        The frames of every condition, all of the same length and image size.
+        The frames of every condition, all of the same length and image size. An
+        ``(n, H, W, 3)`` uint8 array (not copied: the frames are read-only views) or a list
+        of ``(H, W, 3)`` uint8 arrays (stacked) given for a condition is wrapped by
+        :meth:`ImageSequence.from_array`.
     places : ndarray of int, shape (n_frames,)
         The place index that frame ``i`` shows (in every condition).
     name : str
@@ -209,8 +245,11 @@ class AlignedDataset(Mapping):
     name: str = ""
 
     def __post_init__(self):
-        if not self.sequences:
-            raise ValueError("an AlignedDataset needs at least one condition")
+        if not isinstance(self.sequences, Mapping) or not self.sequences:
+            raise ValueError("an AlignedDataset needs a dict of at least one condition, got "
+                             f"{type(self.sequences).__name__}")
+        object.__setattr__(self, "sequences", {c: _as_sequence(c, s)
+                                               for c, s in self.sequences.items()})
         lengths = {c: len(s) for c, s in self.sequences.items()}
         shapes = {c: s.image_shape for c, s in self.sequences.items()}
         if len(set(lengths.values())) != 1:
@@ -222,7 +261,6 @@ class AlignedDataset(Mapping):
         if places.shape != (n,):
             raise ValueError(f"places must have shape ({n},), got {places.shape}")
         object.__setattr__(self, "places", places)
-        object.__setattr__(self, "sequences", dict(self.sequences))
 
     def __getitem__(self, condition):
         try:

@@ -311,9 +311,11 @@ def _cmd_fit(args):
     acp.fit(X, y)
     acp.set_params(memory=None, verbose=0)  # the model file does not point at the cache
     height, width = X.image_shape[:2]
-    save(acp, out, training={"source": str(args.source), "target": str(args.target),
-                             "pairs": len(X), "image_size": f"{width}x{height}",
-                             "seed": args.seed})
+    training = {"source": str(args.source), "target": str(args.target), "pairs": len(X),
+                "image_size": f"{width}x{height}", "seed": args.seed}
+    if acp.still_threshold is not None:  # still_pairs_ index the pairs read: name them
+        training["still_pairs"] = [X.names[int(i)] for i in acp.still_pairs_]
+    save(acp, out, training=training)
     if not args.keep_cache:
         release_cache_folder(cache)  # only what spacp put there
     still = len(acp.still_pairs_)
@@ -325,6 +327,15 @@ def _cmd_fit(args):
           f"{acp.n_vocabularies} member{'s' if acp.n_vocabularies > 1 else ''} "
           f"(--vocabularies)")
     return 0
+
+
+def _short(value, most=6):
+    """A training summary's value as ``spacp info`` prints it: a long list by its length,
+    first and last items."""
+    if isinstance(value, list) and len(value) > most:
+        head = ", ".join(map(repr, value[:most // 2]))
+        return f"[{len(value)} items: {head}, ..., {value[-1]!r}]"
+    return repr(value)
 
 
 def _report_skipped(*sequences):
@@ -365,7 +376,7 @@ def _cmd_info(args):
           f"spacp {m['spacp_version']}, {m['file_bytes']:,} bytes ({len(arrays)} arrays, "
           f"{total:,} bytes of array data)")
     if m.get("training"):
-        print("training: " + ", ".join(f"{k}={v!r}" for k, v in m["training"].items()))
+        print("training: " + ", ".join(f"{k}={_short(v)}" for k, v in m["training"].items()))
     try:
         _print_node(m["model"], arrays, "model", 0)
         _print_prediction_settings(m["model"])

@@ -430,6 +430,12 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                 raise ValueError(f"descriptor_ describes a superpixel with {n} numbers; the "
                                  f"vocabularies{which} were built from {src.n_features_in_}")
         self._aligned_tables(members, finite=True)
+        still = np.asarray(self.still_pairs_)
+        if len(still) and (still[0] < 1 or np.any(np.diff(still) <= 0)):
+            # fit lists them in increasing order, and the first pair is never still
+            raise ValueError("still_pairs_ must be increasing training-pair indices from 1 "
+                             f"on, each once; got {still[:8].tolist()}"
+                             f"{' ...' if len(still) > 8 else ''}")
 
     def _aligned_tables(self, members, finite=False):
         """Every member's aligned patches (a list), or None when the predictor holds none;
@@ -993,9 +999,11 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     def inverse(self):
         """A fitted predictor of the other direction, sharing the fitted vocabularies.
 
-        It paints ``painting="translation"`` only: the other direction's aligned patches
-        (the source images under the target superpixels) are not summed by ``fit``, so
-        its ``aligned_patches_`` is None (fit the other direction to paint it aligned).
+        It paints ``painting="translation"`` only, whatever this predictor's painting: the
+        other direction's aligned patches (the source images under the target
+        superpixels), which ``"aligned"`` and ``"calibrated"`` paint from, are not summed by
+        ``fit``, so its ``aligned_patches_`` is None and its ``painting`` is
+        ``"translation"`` (fit the other direction to paint it aligned).
 
         Returns
         -------
@@ -1015,7 +1023,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         """
         check_is_fitted(self, "dictionary_")
         self._members()  # as many as n_vocabularies says
-        inv = clone(self)
+        inv = clone(self).set_params(painting="translation")
         inv.segmenter_, inv.descriptor_ = self.segmenter_, self.descriptor_
         inv.vocabulary_source_ = self.vocabulary_target_
         inv.vocabulary_target_ = self.vocabulary_source_

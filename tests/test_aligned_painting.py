@@ -24,6 +24,8 @@ from spacp.datasets import make_route
 from spacp.synthesis import paint
 from spacp.vocabulary import _PatchSums
 
+from helpers import with_params
+
 COMMITTED = Path(__file__).parent / "data" / "model-format-1.spacp"
 P = 6  # patch side of the tiny models
 # the commands that take the default predictor's options
@@ -226,6 +228,16 @@ def test_the_inverse_refuses_the_aligned_painting(route, one):
     with pytest.raises(ValueError, match=r"painting='aligned' needs the aligned patches.*"
                        r"inverse\(\).*fit it again"):
         inv.set_params(painting="aligned").predict(route["winter"][0])
+
+
+@pytest.mark.parametrize("painting", ["aligned", "calibrated"])
+def test_the_inverse_of_a_predictor_painting_aligned_paints_the_translation(route, two,
+                                                                            painting):
+    acp = with_params(two, painting=painting)
+    inv = acp.inverse()
+    assert inv.painting == "translation" and acp.painting == painting  # the original kept
+    frame = route["winter"][0]
+    np.testing.assert_array_equal(inv.predict(frame), with_params(two).inverse().predict(frame))
 
 
 # ----------------------------------------------------------------------- model files

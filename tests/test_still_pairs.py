@@ -12,8 +12,9 @@ from test_aligned_painting import PREDICTOR_COMMANDS
 
 import spacp
 from spacp import AppearanceChangePredictor
-from spacp.cli import _predictor_params, build_parser, main
+from spacp.cli import _predictor_params, _short, build_parser, main
 from spacp.datasets import ImageSequence, make_route, still_frames
+from spacp.persistence import read_manifest
 
 from helpers import with_params
 
@@ -165,6 +166,24 @@ def test_model_files_and_pickles_keep_the_pairs_left_out(fitted, stops, tmp_path
         spacp.load(tampered(path, tmp_path / "bad.spacp", bad))
 
 
+@pytest.mark.parametrize("values", [[5, 3, 4, 9], [3, 3, 5, 9], [0, 3, 4, 5]],
+                         ids=["unsorted", "repeated", "the first pair"])
+def test_a_file_whose_still_pairs_fit_cannot_have_written_is_refused(fitted, tmp_path, values):
+    from test_model_format import tampered
+
+    path = spacp.save(fitted, tmp_path / "m.spacp")
+
+    def swap(manifest, arrays):  # the same count, in an order fit never writes
+        name = next(n for n in manifest["arrays"] if n.endswith("still_pairs_"))
+        arrays[manifest["arrays"][name]["member"]] = np.array(values, np.int64)
+        manifest["arrays"][name]["dtype"] = np.dtype(np.int64).str
+
+    with pytest.raises(ValueError, match=r"still_pairs_ must be increasing training-pair "
+                                         r"indices from 1 on, each once; got \["
+                                         + ", ".join(map(str, values))):
+        spacp.load(tampered(path, tmp_path / "swapped.spacp", swap))
+
+
 def test_the_command_line_takes_the_threshold(tmp_path, capsys):
     parser = build_parser()
     for command in PREDICTOR_COMMANDS:
@@ -191,6 +210,24 @@ def test_spacp_fit_reports_and_saves_the_pairs_left_out(stops, tmp_path, capsys)
                  "--n-words", "16", "--vocabularies", "1", "--quiet"]) == 0
     assert "12 training pairs (4 still ones left out)" in capsys.readouterr().out
     assert spacp.load(out).still_pairs_.tolist() == [3, 4, 5, 9]
+    named = ["003.png", "004.png", "005.png", "009.png"]
+    assert read_manifest(out)["training"]["still_pairs"] == named
+    # an unreadable pair skipped: the indices are of the pairs read, the names the files'
+    (tmp_path / "a" / "001.png").write_bytes(b"not a png")
+    with pytest.warns(UserWarning, match=r"skipped .*001\.png"):
+        assert main(["fit", "--source", str(tmp_path / "a"), "--target", str(tmp_path / "b"),
+                     "-o", str(out), "--still-threshold", "2", "--n-superpixels", "40",
+                     "--n-words", "16", "--vocabularies", "1", "--quiet", "--on-error",
+                     "skip"]) == 0
+    assert "11 training pairs (4 still ones left out)" in capsys.readouterr().out
+    assert spacp.load(out).still_pairs_.tolist() == [2, 3, 4, 8]
+    assert read_manifest(out)["training"]["still_pairs"] == named
+    assert main(["info", str(out)]) == 0
+    assert ("still_pairs=['003.png', '004.png', '005.png', '009.png']"
+            in capsys.readouterr().out)
+    # a stop of hundreds of pairs: info prints the count and the ends
+    assert _short([f"{i:03d}.png" for i in range(200)]) == (
+        "[200 items: '000.png', '001.png', '002.png', ..., '199.png']")
 
 
 def test_a_predictor_with_the_threshold_set_after_fit_keeps_its_model(fitted, stops):

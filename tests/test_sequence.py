@@ -1,0 +1,63 @@
+"""``AlignedDataset`` built from what a user holds: ImageSequences, arrays or lists of
+arrays; anything else refused naming the condition."""
+
+import numpy as np
+import pytest
+
+from spacp.datasets import AlignedDataset, ImageSequence, still_frames
+
+
+def _frames(n, seed, shape=(8, 12, 3)):
+    return [np.random.default_rng([seed, i]).integers(0, 256, shape, dtype=np.uint8)
+            for i in range(n)]
+
+
+def test_lists_and_arrays_of_frames_make_the_same_dataset_as_sequences():
+    summer, winter = _frames(4, 0), _frames(4, 1)
+    copies = [f.copy() for f in summer]
+    built = AlignedDataset({"summer": summer, "winter": np.stack(winter)})
+    wrapped = AlignedDataset({"summer": ImageSequence.from_array(np.stack(summer)),
+                              "winter": ImageSequence.from_array(np.stack(winter))})
+    assert built.conditions == ("summer", "winter") and built.n_frames == 4
+    assert built.image_shape == (8, 12, 3)
+    for c in built:
+        assert isinstance(built[c], ImageSequence)
+        for a, b in zip(built[c], wrapped[c]):
+            np.testing.assert_array_equal(a, b)
+    for a, b in zip(summer, copies):  # the caller's frames untouched, their list too
+        np.testing.assert_array_equal(a, b)
+    assert len(summer) == 4 and all(f.flags.writeable for f in summer)
+    assert not built["summer"][0].flags.writeable  # the dataset's frames are read-only
+    # what the user came for: the functions that take a dataset take it
+    np.testing.assert_array_equal(still_frames(built), still_frames(wrapped))
+
+
+@pytest.mark.parametrize("sequences, error, match", [
+    ({"summer": [np.zeros((8, 12), np.uint8)]}, ValueError,
+     r"condition 'summer': expected an ImageSequence, an \(n, H, W, 3\) uint8 array or a "
+     r"list of \(H, W, 3\) uint8 arrays; frame 0 is a uint8 array of shape \(8, 12\)"),
+    ({"summer": [np.zeros((8, 12, 3), np.uint8), np.zeros((9, 12, 3), np.uint8)]},
+     ValueError, r"condition 'summer': frame 1 is 9x12, frame 0 8x12"),
+    ({"summer": [np.zeros((8, 12, 3), np.uint8), "frame.png"]}, ValueError,
+     r"condition 'summer': .*; frame 1 is a str"),
+    ({"summer": np.zeros((2, 8, 12, 3))}, ValueError,
+     r"condition 'summer': .*; got a float64 array of shape \(2, 8, 12, 3\)"),
+    ({"summer": "frames/"}, TypeError, r"condition 'summer': .*; got str"),
+    ({"summer": []}, ValueError, r"condition 'summer' has no frames"),
+    ({1: [np.zeros((8, 12, 3), np.uint8)]}, TypeError, r"condition names must be strings, "
+                                                       r"got 1"),
+    ([np.zeros((8, 12, 3), np.uint8)], ValueError, r"needs a dict of at least one "
+                                                   r"condition, got list"),
+    ({}, ValueError, r"needs a dict of at least one condition, got dict"),
+])
+def test_what_is_not_frames_is_refused_naming_the_condition(sequences, error, match):
+    with pytest.raises(error, match=match):
+        AlignedDataset(sequences)
+
+
+def test_conditions_of_different_lengths_or_sizes_are_still_refused():
+    with pytest.raises(ValueError, match=r"differ in their number of frames: "
+                                         r"\{'a': 3, 'b': 2\}"):
+        AlignedDataset({"a": _frames(3, 0), "b": _frames(2, 1)})
+    with pytest.raises(ValueError, match="differ in their image size"):
+        AlignedDataset({"a": _frames(2, 0), "b": _frames(2, 1, (8, 10, 3))})
