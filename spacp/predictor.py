@@ -430,9 +430,15 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                 raise ValueError(f"descriptor_ describes a superpixel with {n} numbers; the "
                                  f"vocabularies{which} were built from {src.n_features_in_}")
         self._aligned_tables(members, finite=True)
-        still = np.asarray(self.still_pairs_)
-        if len(still) and (still[0] < 1 or np.any(np.diff(still) <= 0)):
-            # fit lists them in increasing order, and the first pair is never still
+        self._check_still_pairs()
+
+    def _check_still_pairs(self):
+        """``still_pairs_`` as ``fit`` writes it (load refuses, and save, anything else):
+        increasing indices, each once, from 1 on (the first pair is never still)."""
+        still = np.asarray(getattr(self, "still_pairs_", ()))
+        if still.ndim != 1 or still.dtype.kind not in "iu":
+            return  # not an index array: the schema refuses it by its dtype or shape
+        if len(still) and (still[0] < 1 or np.any(still[1:] <= still[:-1])):
             raise ValueError("still_pairs_ must be increasing training-pair indices from 1 "
                              f"on, each once; got {still[:8].tolist()}"
                              f"{' ...' if len(still) > 8 else ''}")
@@ -667,6 +673,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         """Before a model file is written: what loading it would refuse, refused now."""
         if hasattr(self, "dictionary_"):
             self._aligned_tables(self._members(), finite=True)
+            self._check_still_pairs()
 
     def __getstate__(self):
         state = self.__dict__.copy()

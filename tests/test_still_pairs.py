@@ -184,6 +184,23 @@ def test_a_file_whose_still_pairs_fit_cannot_have_written_is_refused(fitted, tmp
         spacp.load(tampered(path, tmp_path / "swapped.spacp", swap))
 
 
+@pytest.mark.parametrize("values", [[5, 3, 4, 9], [3, 3], [0, 3], [-1]],
+                         ids=["unsorted", "repeated", "the first pair", "negative"])
+def test_save_refuses_the_still_pairs_load_would_refuse(fitted, tmp_path, values):
+    # set by hand: save writes nothing rather than a file load refuses
+    acp = with_params(fitted)
+    acp.still_pairs_ = np.array(values, np.int64)
+    path = tmp_path / "m.spacp"
+    with pytest.raises(ValueError, match=r"still_pairs_ must be increasing training-pair "
+                                         r"indices from 1 on, each once; got \["
+                                         + ", ".join(map(str, values))
+                                         + r"\] Nothing was written\."):
+        spacp.save(acp, path)
+    assert not path.exists()
+    acp.still_pairs_ = np.array([1, 4], np.int64)  # what fit can write is written
+    assert spacp.load(spacp.save(acp, path)).still_pairs_.tolist() == [1, 4]
+
+
 def test_the_command_line_takes_the_threshold(tmp_path, capsys):
     parser = build_parser()
     for command in PREDICTOR_COMMANDS:
