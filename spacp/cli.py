@@ -407,8 +407,9 @@ def _print_prediction_settings(node):
     painting = params.get("painting", "translation")  # a file before it: the paper's
     # the aligned painting mixes no target words: no mass
     used = "mass not used" if painting == "aligned" else f"mass={_plain(mass)} ({whose})"
-    # a file holding no aligned patches (written before them, or an inverse()) cannot
-    # paint them: say so, rather than name a painting its predictions refuse
+    # a file holding no aligned patches (written before them, or an inverse() set to
+    # paint them) cannot paint them: say so, rather than name a painting its predictions
+    # refuse
     refused = (" (but the file holds no aligned patches: predicting refuses it; `spacp "
                "predict --painting translation` predicts)" if painting in ("aligned", "calibrated")
                and state.get("aligned_patches_") is None else "")

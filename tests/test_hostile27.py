@@ -92,11 +92,14 @@ def test_evaluate_records_the_painting(cli_route, cli_model, tmp_path):
 
 
 def test_info_says_when_the_aligned_painting_has_no_patches(route, aligned, tmp_path, capsys):
-    """Before: ``spacp info`` of a saved ``inverse()`` of an aligned model (painting
-    "aligned", no aligned patches) printed ``painting='aligned'`` like any aligned model,
-    while every prediction from the file was refused."""
-    inv = aligned.inverse()
-    assert inv.painting == "aligned" and inv.aligned_patches_ is None
+    """Before: ``spacp info`` of a saved model painting "aligned" without aligned patches
+    (an ``inverse()`` set to paint aligned) printed ``painting='aligned'`` like any aligned
+    model, while every prediction from the file was refused."""
+    plain = aligned.inverse()  # it paints the translation: info says so, with no note
+    assert plain.painting == "translation" and plain.aligned_patches_ is None
+    assert main(["info", str(spacp.save(plain, tmp_path / "plain.spacp"))]) == 0
+    assert capsys.readouterr().out.rstrip().endswith("painting='translation'")
+    inv = aligned.inverse().set_params(painting="aligned")
     with pytest.raises(ValueError, match=r"needs the aligned patches.*inverse\(\)"):
         inv.predict(route["winter"][0])
     path = spacp.save(inv, tmp_path / "inverse.spacp")
