@@ -292,7 +292,8 @@ class AlignedDataset(Mapping):
         return next(iter(self.sequences.values())).image_shape
 
     def subset(self, index):
-        """The same dataset restricted to some frames (a slice, indices or a mask).
+        """The same dataset restricted to some frames (a slice, indices, a mask, or one
+        index: a dataset of that frame).
 
         Examples
         --------
@@ -300,7 +301,11 @@ class AlignedDataset(Mapping):
         >>> route = make_route(n_frames=10, image_size=(32, 56), random_state=0)
         >>> route.subset(slice(0, 4)).n_frames
         4
+        >>> route.subset(3).places.tolist()
+        [3]
         """
+        if isinstance(index, (int, np.integer)) and not isinstance(index, (bool, np.bool_)):
+            index = [index]  # a sequence's integer index gives a frame, not a sequence
         return AlignedDataset(
             {c: s[index] for c, s in self.sequences.items()},
             np.atleast_1d(self.places[index]),

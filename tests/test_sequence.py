@@ -61,3 +61,15 @@ def test_conditions_of_different_lengths_or_sizes_are_still_refused():
         AlignedDataset({"a": _frames(3, 0), "b": _frames(2, 1)})
     with pytest.raises(ValueError, match="differ in their image size"):
         AlignedDataset({"a": _frames(2, 0), "b": _frames(2, 1, (8, 10, 3))})
+
+
+def test_a_subset_of_one_index_is_a_dataset_of_that_frame():
+    # before: the sequences' integer index gave frames, refused as "condition 'a': expected
+    # an ImageSequence, ..." (an AttributeError before that), naming what the user never gave
+    data = AlignedDataset({"a": _frames(4, 0), "b": np.stack(_frames(4, 1))}, places=[7, 8, 9, 10])
+    for index in (2, np.int64(2), -2):
+        one = data.subset(index)
+        assert one.n_frames == 1 and one.places.tolist() == [9]
+        np.testing.assert_array_equal(one["b"][0], data["b"][2])
+    with pytest.raises(IndexError):
+        data.subset(4)
