@@ -245,8 +245,11 @@ class AlignedDataset(Mapping):
     name: str = ""
 
     def __post_init__(self):
-        if not isinstance(self.sequences, Mapping) or not self.sequences:
-            raise ValueError("an AlignedDataset needs a dict of at least one condition, got "
+        if not isinstance(self.sequences, Mapping):
+            raise TypeError("an AlignedDataset needs a dict of condition names to frames, got "
+                            f"{type(self.sequences).__name__}")
+        if not self.sequences:
+            raise ValueError("an AlignedDataset needs at least one condition, got an empty "
                              f"{type(self.sequences).__name__}")
         object.__setattr__(self, "sequences", {c: _as_sequence(c, s)
                                                for c, s in self.sequences.items()})

@@ -46,9 +46,12 @@ def test_lists_and_arrays_of_frames_make_the_same_dataset_as_sequences():
     ({"summer": []}, ValueError, r"condition 'summer' has no frames"),
     ({1: [np.zeros((8, 12, 3), np.uint8)]}, TypeError, r"condition names must be strings, "
                                                        r"got 1"),
-    ([np.zeros((8, 12, 3), np.uint8)], ValueError, r"needs a dict of at least one "
-                                                   r"condition, got list"),
-    ({}, ValueError, r"needs a dict of at least one condition, got dict"),
+    # a list is not a dict (a TypeError, as a condition's frames of another type are); an
+    # empty dict is: the message does not say "got dict" of a dict
+    ([np.zeros((8, 12, 3), np.uint8)], TypeError, r"needs a dict of condition names to "
+                                                  r"frames, got list"),
+    (None, TypeError, r"needs a dict of condition names to frames, got NoneType"),
+    ({}, ValueError, r"needs at least one condition, got an empty dict$"),
 ])
 def test_what_is_not_frames_is_refused_naming_the_condition(sequences, error, match):
     with pytest.raises(error, match=match):
