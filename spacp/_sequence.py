@@ -195,7 +195,7 @@ def _as_sequence(condition, frames):
                     or f.shape[-1] != 3:
                 got = (f"{f.dtype} array of shape {f.shape}" if isinstance(f, np.ndarray)
                        else type(f).__name__)
-                raise ValueError(f"{expected}; frame {i} is a {got}")
+                raise ValueError(f"{expected}; frame {i}: {got}")
             if f.shape != frames[0].shape:
                 raise ValueError(f"condition {condition!r}: frame {i} is {f.shape[0]}x"
                                  f"{f.shape[1]}, frame 0 {frames[0].shape[0]}x"
@@ -204,7 +204,7 @@ def _as_sequence(condition, frames):
     else:
         raise TypeError(f"{expected}; got {type(frames).__name__}")
     if array.dtype != np.uint8 or array.ndim != 4 or array.shape[-1] != 3:
-        raise ValueError(f"{expected}; got a {array.dtype} array of shape {array.shape}")
+        raise ValueError(f"{expected}; got {array.dtype} array of shape {array.shape}")
     return ImageSequence.from_array(array)
 
 

@@ -35,13 +35,13 @@ def test_lists_and_arrays_of_frames_make_the_same_dataset_as_sequences():
 @pytest.mark.parametrize("sequences, error, match", [
     ({"summer": [np.zeros((8, 12), np.uint8)]}, ValueError,
      r"condition 'summer': expected an ImageSequence, an \(n, H, W, 3\) uint8 array or a "
-     r"list of \(H, W, 3\) uint8 arrays; frame 0 is a uint8 array of shape \(8, 12\)"),
+     r"list of \(H, W, 3\) uint8 arrays; frame 0: uint8 array of shape \(8, 12\)"),
     ({"summer": [np.zeros((8, 12, 3), np.uint8), np.zeros((9, 12, 3), np.uint8)]},
      ValueError, r"condition 'summer': frame 1 is 9x12, frame 0 8x12"),
     ({"summer": [np.zeros((8, 12, 3), np.uint8), "frame.png"]}, ValueError,
-     r"condition 'summer': .*; frame 1 is a str"),
+     r"condition 'summer': .*; frame 1: str"),
     ({"summer": np.zeros((2, 8, 12, 3))}, ValueError,
-     r"condition 'summer': .*; got a float64 array of shape \(2, 8, 12, 3\)"),
+     r"condition 'summer': .*; got float64 array of shape \(2, 8, 12, 3\)"),
     ({"summer": "frames/"}, TypeError, r"condition 'summer': .*; got str"),
     ({"summer": []}, ValueError, r"condition 'summer' has no frames"),
     ({1: [np.zeros((8, 12, 3), np.uint8)]}, TypeError, r"condition names must be strings, "
