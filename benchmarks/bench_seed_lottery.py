@@ -210,6 +210,7 @@ def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
                   "painting": params["painting"], "source_share": params["source_share"],
                   "n_segments": params["segmenter__n_segments"],
                   "n_words": params["vocabulary__n_words"], "mass": params["dictionary__mass"],
+                  "n_words_made": [int(v.n_words_) for m in acp._members() for v in m[:2]],
                   "n_vocabularies": params["n_vocabularies"],
                   "still_threshold": params["still_threshold"],
                   "n_still_pairs": len(acp.still_pairs_)}
@@ -320,7 +321,9 @@ def main(argv=None):
     p.add_argument("--n-jobs", type=int, default=2)
     p.add_argument("--figure", nargs=4, metavar=("FOLD", "SEED", "SEED", "PATH"))
     p.add_argument("--segments", type=int, default=None)
-    p.add_argument("--words", type=int, default=None)
+    p.add_argument("--words", type=lambda t: t if t == "auto" else int(t), default=None,
+                   help="words a vocabulary, or auto (as many as the descriptors hold, 90 "
+                   "a word)")
     p.add_argument("--mass", type=float, nargs="+", default=None,
                    help="translation masses, each scored from the same fit")
     p.add_argument("--vocabularies", type=int, default=None)

@@ -179,6 +179,17 @@ def _still_threshold(text):
     return value + 0.0  # -0.0 + 0.0 is 0.0, as _fraction's
 
 
+def _n_words(text):
+    """--n-words: a positive number of words, or auto (HierarchicalVocabulary's)."""
+    if text == "auto":
+        return text
+    try:
+        return _positive(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"expected a positive number of words or auto, got "
+                                         f"{text!r}") from None
+
+
 def _positive(text):
     try:
         value = int(text)
@@ -787,8 +798,9 @@ def _predictor_options(p):
                              "training pairs)")
     g.add_argument("--n-superpixels", type=_positive, default=None, metavar="N",
                    help="superpixels an image (default: 1000 at 854x480, fewer on small frames)")
-    g.add_argument("--n-words", type=_positive, default=None, metavar="N",
-                   help="words a vocabulary (default: 10000, fewer with few training pairs)")
+    g.add_argument("--n-words", type=_n_words, default=None, metavar="N",
+                   help="words a vocabulary, or auto: as many as the training descriptors "
+                   "hold, 90 a word (default: 10000, fewer with few training pairs)")
     g.add_argument("--mass", type=_mass, default=None, metavar="M",
                    help="translation mass: wta or a number in (0, 1] (default: 1.0 at 854x480, 0.75 on "
                    "smaller frames)")

@@ -17,7 +17,7 @@ import numpy as np
 from scipy import sparse
 from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
 from sklearn.utils import check_random_state
-from sklearn.utils._param_validation import Interval
+from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted
 
 from ._kmeans import descend, kmeans, permute_rows
@@ -25,11 +25,13 @@ from ._model_format import Array, Derived, Scalar
 from ._parallel import n_threads
 from ._pixels import to_float_rgb
 from ._progress import Progress
-from ._validation import N_JOBS_CONSTRAINT, validate_descriptor_array
+from ._validation import N_JOBS_CONSTRAINT, RealInterval, validate_descriptor_array
 from .synthesis import extract_patches
 from .types import SuperpixelFeatures, WordMap
 
 __all__ = ["HierarchicalVocabulary", "SuperpixelFeatures", "WordMap"]
+
+AUTO_MAX_WORDS = 10000  # n_words="auto" makes at most the paper's 10,000 words
 
 
 class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
@@ -37,13 +39,22 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
 
     Parameters
     ----------
-    n_words : int, default=10000
+    n_words : int or "auto", default=10000
         Words wanted; the tree has branching ``round(n_words ** (1 / depth))`` (at least 2
         when ``n_words > 1``, so that few words at a large depth use fewer levels) and is built
         breadth-first, a node staying a leaf when splitting it would exceed ``n_words``
         leaves, so ``n_words_ <= n_words`` (equal for perfect powers such as 81, 256, 625,
-        4096, 10000 with enough data).
+        4096, 10000 with enough data). ``"auto"``: as many as the training descriptors
+        hold, ``descriptors_per_word`` a word: ``min(b ** depth, 10000)`` words for the
+        largest ``b`` (at least 2) with ``b ** depth * descriptors_per_word <= n``, ``n``
+        counting every descriptor ``fit`` is offered (those ``max_samples`` leaves out of
+        the tree included). It is the paper's ratio (about 900,000 descriptors for 10,000
+        words) applied to the descriptors the tree is given, so that training pairs left
+        out (``AppearanceChangePredictor(still_threshold=...)``) take their words with
+        them; ``n_words_`` is the count it chose.
     depth : int, default=4
+    descriptors_per_word : float, default=90
+        Training descriptors a word for ``n_words="auto"`` (unused otherwise).
     patch_size : int, default=16
         Side P of the word patches, from 1 to 128 (the patches take
         ``n_words * P * P * 12`` bytes: 10,000 words of 128 x 128 are 2 GB).
@@ -96,8 +107,9 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
     """
 
     _parameter_constraints = {
-        "n_words": [Interval(numbers.Integral, 1, None, closed="left")],
+        "n_words": [Interval(numbers.Integral, 1, None, closed="left"), StrOptions({"auto"})],
         "depth": [Interval(numbers.Integral, 1, None, closed="left")],
+        "descriptors_per_word": [RealInterval(0, None, closed="neither")],
         # 128: 10,000 words of 128 x 128 RGB float32 patches are already 2 GB
         "patch_size": [Interval(numbers.Integral, 1, 128, closed="both")],
         "max_iter": [Interval(numbers.Integral, 1, None, closed="left")],
@@ -106,6 +118,10 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         "n_jobs": N_JOBS_CONSTRAINT,
         "verbose": ["verbose"],
     }
+
+    # parameters added after model format 1's first files, with the value those files
+    # were fitted with (persistence fills them in when a file does not hold them)
+    _spacp_params_before = {"descriptors_per_word": 90.0}  # unused by their int n_words
 
     # the fitted state in a model file (docs/model-format.md): the tree breadth-first,
     # children contiguous, words the leaves numbered depth-first
@@ -162,9 +178,10 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         return self.node_centers_[leaves[np.argsort(word[leaves])]]
 
     def __init__(self, n_words=10000, depth=4, patch_size=16, max_iter=20, random_state=None,
-                 n_jobs=None, verbose=0, max_samples=1_000_000):
+                 n_jobs=None, verbose=0, max_samples=1_000_000, descriptors_per_word=90.0):
         self.n_words = n_words
         self.depth = depth
+        self.descriptors_per_word = descriptors_per_word
         self.patch_size = patch_size
         self.max_iter = max_iter
         self.random_state = random_state
@@ -331,10 +348,21 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         self.word_counts_ = np.asarray(word_counts, np.int64)
         self.word_patches_ = None if patch_sums is None else patch_sums.patches()
 
+    def _words_for(self, n_total):
+        """The words the tree is built for: ``n_words``, or for ``"auto"`` the largest
+        ``b ** depth`` (``b`` at least 2, at most 10,000 words) holding
+        ``descriptors_per_word`` of the ``n_total`` descriptors a word."""
+        if self.n_words != "auto":
+            return self.n_words
+        b = max(2, int(np.floor((n_total / self.descriptors_per_word) ** (1.0 / self.depth)
+                                + 1e-9)))
+        return min(b ** self.depth, AUTO_MAX_WORDS)
+
     def _build_tree(self, D, base, n_total):
+        n_words = self._words_for(n_total)
         # at least 2 while more than one word is asked (n_words 2..5 at depth 4 round to
         # 1): the n_words limit below then stops the splits, so fewer levels are used
-        b = max(2 if self.n_words > 1 else 1, int(round(self.n_words ** (1.0 / self.depth))))
+        b = max(2 if n_words > 1 else 1, int(round(n_words ** (1.0 / self.depth))))
         self.branching_ = b
         # breadth-first: nodes of one level are built together, children stored contiguously
         centres = [D.mean(axis=0).astype(np.float32)]
@@ -353,7 +381,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
                         continue  # a leaf
                     c, labels, iterations = split
                     n_iter = max(n_iter, iterations)
-                    if len(c) < 2 or n_leaves + len(c) - 1 > self.n_words:
+                    if len(c) < 2 or n_leaves + len(c) - 1 > n_words:
                         continue  # all points alike, or more words than asked: a leaf
                     n_leaves += len(c) - 1
                     first_child[node] = len(centres)

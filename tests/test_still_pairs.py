@@ -210,7 +210,14 @@ def test_the_command_line_takes_the_threshold(tmp_path, capsys):
         for bad in ("-1", "256", "nan", "inf", "two"):
             with pytest.raises(SystemExit):
                 parser.parse_args(command + ["--still-threshold", bad])
-    assert "grey levels in [0, 255]" in capsys.readouterr().err
+        args = parser.parse_args(command + ["--n-words", "auto"])
+        assert _predictor_params(args) == {"vocabulary__n_words": "auto"}, command
+        for bad in ("Auto", "0", "many"):
+            with pytest.raises(SystemExit):
+                parser.parse_args(command + ["--n-words", bad])
+    err = capsys.readouterr().err
+    assert "grey levels in [0, 255]" in err
+    assert "expected a positive number of words or auto, got 'many'" in err
 
 
 def test_spacp_fit_reports_and_saves_the_pairs_left_out(stops, tmp_path, capsys):
@@ -252,3 +259,27 @@ def test_a_predictor_with_the_threshold_set_after_fit_keeps_its_model(fitted, st
     # still_threshold is read by fit alone: changing it after fit changes no prediction
     np.testing.assert_array_equal(with_params(fitted, still_threshold=None).predict(S[0]),
                                   fitted.predict(S[0]))
+
+
+def test_auto_words_follow_the_pairs_kept(stops):
+    from test_vocabulary import _words_by_counting
+
+    S, W = stops
+    auto = dict(vocabulary__n_words="auto", vocabulary__depth=2,
+                vocabulary__descriptors_per_word=12)
+    every = _small().set_params(**auto).fit(S, W)
+    moving = _small(still_threshold=2.0).set_params(**auto).fit(S, W)
+    for model in (every, moving):
+        for k, (src, dst, _) in enumerate(model._members()):
+            for voc in (src, dst):  # each from the descriptors it was given
+                n = int(voc.word_counts_.sum())
+                assert voc.n_words_ == _words_by_counting(n, 12, 2), (k, n)
+    # 12 pairs of ~40 superpixels: 6 ** 2 words; the 8 kept: 5 ** 2
+    assert every.vocabulary_source_.n_words_ == 36
+    assert moving.vocabulary_source_.n_words_ == 25
+    # the model of fitting the kept pairs with their word count told
+    kept = [i for i in range(len(S)) if i not in moving.still_pairs_]
+    told = _small().set_params(vocabulary__n_words=25, vocabulary__depth=2).fit(
+        [S[i] for i in kept], [W[i] for i in kept])
+    assert [v.n_words_ for m in moving._members() for v in m[:2]] == [25] * 4
+    _same_model(moving, told, S[:2])

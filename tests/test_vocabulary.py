@@ -277,3 +277,61 @@ def test_rows_are_permuted_in_place_as_fancy_indexing_would():
             out = D.copy()
             permute_rows(out, order)
             np.testing.assert_array_equal(out, D[order])
+
+
+
+def _words_by_counting(n, ratio, depth):
+    """The words ``n_words="auto"`` makes of n descriptors: the largest b ** depth (b at
+    least 2) with b ** depth * ratio descriptors within n, at most 10,000, by trying
+    every b."""
+    b = 2
+    while (b + 1) ** depth * ratio <= n:
+        b += 1
+    return min(10000, b ** depth)
+
+
+@pytest.mark.parametrize("n, ratio, depth", [
+    (3000, 90, 2),    # 33 descriptors a word: 5 ** 2 = 25 words
+    (3000, 30, 2),    # 10 ** 2 = 100
+    (3000, 1000, 2),  # fewer than 2 ** depth * ratio descriptors: 2 ** 2 = 4
+    (3000, 11.5, 3),  # 6 ** 3 = 216 (7 ** 3 * 11.5 = 3944 > 3000)
+    (3000, 0.25, 2),  # 109 ** 2 = 11881 would be more than 10,000: 10,000
+])
+def test_auto_words_build_the_tree_of_the_words_the_descriptors_hold(n, ratio, depth):
+    X = _blobs(n=n, k=60)
+    words = _words_by_counting(n, ratio, depth)
+    voc = HierarchicalVocabulary(n_words="auto", depth=depth, descriptors_per_word=ratio,
+                                 random_state=0).fit(X)
+    fixed = HierarchicalVocabulary(n_words=words, depth=depth, random_state=0).fit(X)
+    assert voc.n_words_ == fixed.n_words_ <= words
+    np.testing.assert_array_equal(voc.node_centers_, fixed.node_centers_)
+    np.testing.assert_array_equal(voc.predict(X), fixed.predict(X))
+    assert voc.n_words == "auto" and voc.descriptors_per_word == ratio  # parameters kept
+
+
+def test_auto_words_count_every_descriptor_offered_not_the_sample():
+    X = _blobs(n=3000, k=60)
+    # 3000 descriptors at 30 a word: 100 words, though the tree is built from 500
+    voc = HierarchicalVocabulary(n_words="auto", depth=2, descriptors_per_word=30,
+                                 max_samples=500, random_state=0).fit(X)
+    assert voc.n_samples_fit_ == 500 and voc.branching_ == 10
+
+
+def test_descriptors_per_word_is_unused_by_a_number_of_words():
+    X = _blobs(n=3000, k=60)
+    a = HierarchicalVocabulary(n_words=16, depth=2, random_state=0).fit(X)
+    b = HierarchicalVocabulary(n_words=16, depth=2, descriptors_per_word=1e6,
+                               random_state=0).fit(X)
+    np.testing.assert_array_equal(a.node_centers_, b.node_centers_)
+
+
+@pytest.mark.parametrize("param, bad", [
+    ("descriptors_per_word", 0), ("descriptors_per_word", -1.0),
+    ("descriptors_per_word", float("nan")), ("descriptors_per_word", float("inf")),
+    ("descriptors_per_word", True), ("descriptors_per_word", "90"),
+    ("descriptors_per_word", None), ("n_words", "Auto"), ("n_words", 0)])
+def test_auto_words_parameters_are_checked(param, bad):
+    from sklearn.utils._param_validation import InvalidParameterError
+
+    with pytest.raises(InvalidParameterError, match=f"'{param}' parameter"):
+        HierarchicalVocabulary(**{"n_words": "auto", param: bad}).fit(_blobs(n=200))
