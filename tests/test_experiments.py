@@ -211,3 +211,15 @@ def test_sweep_runs_a_setting_shared_by_sub_grids_once(route):
                         param_grid=grid)
     assert [(r["n_words"], r["mass"]) for r in t][::2] == [(16, 0.75), (16, "wta"), (16, 1.0),
                                                           (81, 0.75)]
+
+
+def test_a_sweep_over_auto_words_shows_the_setting_and_the_words_made(route, tmp_path):
+    grid = {"vocabulary__n_words": ["auto", 16],
+            "vocabulary__descriptors_per_word": [60.0]}
+    t = parameter_sweep(route, train=20, predictor=_small(route), matcher=SeqSLAM(ds=4),
+                        param_grid=grid, translate="database")
+    rows = {r["n_words"]: r for r in t}
+    assert set(rows) == {"auto", 16} and rows[16]["n_words_"] == 16
+    # 20 training frames of about 245 superpixels at 60 a word: 3 ** 4 words
+    assert rows["auto"]["n_words_"] == 81
+    assert "auto" in t.to_markdown() and '"n_words": "auto"' in t.to_json()

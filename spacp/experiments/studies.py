@@ -236,6 +236,12 @@ def _fit_and_score(predictor, fit_params, masses, X, y, queries, database, match
 _SWEEP_COLUMNS = {"segmenter__n_segments", "vocabulary__n_words"}
 
 
+def _words(value):
+    """A setting's words as a row shows them: the number, or ``"auto"`` (the words made are
+    the row's ``n_words_``)."""
+    return value if isinstance(value, str) else int(value)
+
+
 def _cell(value):
     """A grid value as a table cell: plain values as they are, anything else by repr."""
     return value if value is None or isinstance(value, (bool, int, float, str)) else repr(value)
@@ -329,7 +335,7 @@ def parameter_sweep(dataset, *, param_grid=None, matcher=None, source=None, targ
             others = {k: _cell(setting[k]) for k in sorted(grid_keys - _SWEEP_COLUMNS)}
             for metrics, c, mass in results:
                 rows.append({"n_segments": int(setting["segmenter__n_segments"]),
-                             "n_words": int(setting["vocabulary__n_words"]), "mass": mass,
+                             "n_words": _words(setting["vocabulary__n_words"]), "mass": mass,
                              **others, **metrics})
                 curves.append(c)
             bar.update()
