@@ -354,9 +354,15 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         ``descriptors_per_word`` of the ``n_total`` descriptors a word."""
         if self.n_words != "auto":
             return self.n_words
-        b = max(2, int(np.floor((n_total / self.descriptors_per_word) ** (1.0 / self.depth)
-                                + 1e-9)))
-        return min(b ** self.depth, AUTO_MAX_WORDS)
+        # in Python ints: a numpy depth's b ** depth wrapped (2 ** np.int64(64) is 0)
+        depth = int(self.depth)
+        if 2 ** min(depth, 64) >= AUTO_MAX_WORDS:  # depth 14 on: b = 2 is already more
+            return AUTO_MAX_WORDS
+        # at most 1e15 descriptors a word's worth: beyond it (an inf quotient of a ratio
+        # as small as 5e-324 included) every depth up to 13 holds the 10,000 words
+        held = min(n_total / float(self.descriptors_per_word), 1e15)
+        b = max(2, int(np.floor(held ** (1.0 / depth) + 1e-9)))
+        return min(b ** depth, AUTO_MAX_WORDS)
 
     def _build_tree(self, D, base, n_total):
         n_words = self._words_for(n_total)

@@ -335,3 +335,27 @@ def test_auto_words_parameters_are_checked(param, bad):
 
     with pytest.raises(InvalidParameterError, match=f"'{param}' parameter"):
         HierarchicalVocabulary(**{"n_words": "auto", param: bad}).fit(_blobs(n=200))
+
+
+@pytest.mark.parametrize("depth", [np.int64(64), np.int64(63), np.int32(32), np.int32(31),
+                                   np.int64(40)])
+def test_auto_words_of_a_numpy_depth_do_not_overflow(depth):
+    # b ** depth in numpy integers wrapped: 2 ** 64 as int64 is 0 (one word made), and
+    # 2 ** 63 a negative count; the words are those of the same depth as a Python int
+    X = _blobs(n=300)
+    voc = HierarchicalVocabulary(n_words="auto", depth=depth, random_state=0)
+    assert voc._words_for(300) == 10000 == _words_by_counting(300, 90, int(depth))
+    assert voc.fit(X).n_words_ == HierarchicalVocabulary(
+        n_words="auto", depth=int(depth), random_state=0).fit(X).n_words_ > 1
+
+
+@pytest.mark.parametrize("ratio", [5e-324, 1e-310])
+def test_auto_words_of_a_ratio_too_small_for_a_float_quotient(ratio):
+    # 3000 / 5e-324 is inf: the floor of its root failed (OverflowError: cannot convert
+    # float infinity to integer); any ratio that small asks the most words
+    X = _blobs(n=3000)
+    for depth in (1, 2, 4, 13):
+        voc = HierarchicalVocabulary(n_words="auto", depth=depth, descriptors_per_word=ratio,
+                                     random_state=0)
+        assert voc._words_for(3000) == 10000, depth
+    assert voc.fit(X).n_words_ > 1
