@@ -21,7 +21,7 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted
 
 from ._kmeans import descend, kmeans, permute_rows
-from ._model_format import Array, Derived, Scalar
+from ._model_format import Array, Derived, Scalar, params_before
 from ._parallel import n_threads
 from ._pixels import to_float_rgb
 from ._progress import Progress
@@ -188,6 +188,12 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         self.n_jobs = n_jobs
         self.verbose = verbose
         self.max_samples = max_samples
+
+    def __setstate__(self, state):
+        # a pickle written before a parameter existed (spacp 0.1's, which load(...,
+        # trust_pickle=True) and spacp convert read): the value that gives its behaviour,
+        # as the model format fills it in
+        super().__setstate__({**state, **params_before(type(self), state)})
 
     # ------------------------------------------------------------------ input handling
     @staticmethod

@@ -359,3 +359,31 @@ def test_auto_words_of_a_ratio_too_small_for_a_float_quotient(ratio):
                                      random_state=0)
         assert voc._words_for(3000) == 10000, depth
     assert voc.fit(X).n_words_ > 1
+
+
+def test_a_pickle_from_before_descriptors_per_word_loads_with_it(tmp_path):
+    # failed before: a vocabulary pickled before the parameter (spacp 0.1's pickles, read
+    # with trust_pickle=True and by spacp convert) unpickled without it, and get_params,
+    # repr, clone and spacp.convert raised AttributeError: 'HierarchicalVocabulary' object
+    # has no attribute 'descriptors_per_word'
+    import pickle
+
+    import joblib
+    from sklearn.base import clone
+
+    import spacp
+    from spacp.persistence import _FORMAT, convert
+
+    X = _blobs(n=500)
+    voc = HierarchicalVocabulary(n_words=16, depth=2, random_state=0).fit(X)
+    del voc.descriptors_per_word  # the state of a vocabulary pickled before it existed
+    old = pickle.loads(pickle.dumps(voc))
+    assert old.descriptors_per_word == 90.0
+    assert "descriptors_per_word" not in repr(old)  # the default: repr leaves it out
+    assert clone(old).get_params() == HierarchicalVocabulary(n_words=16, depth=2,
+                                                             random_state=0).get_params()
+    np.testing.assert_array_equal(old.predict(X), voc.predict(X))
+    path = tmp_path / "old.pkl"
+    joblib.dump({"format": _FORMAT, "spacp_version": spacp.__version__, "model": voc}, path)
+    new = convert(path, tmp_path / "new.spacp", trust_pickle=True)
+    assert spacp.load(new).descriptors_per_word == 90.0
