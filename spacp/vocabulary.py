@@ -51,7 +51,10 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         the tree included). It is the paper's ratio (about 900,000 descriptors for 10,000
         words) applied to the descriptors the tree is given, so that training pairs left
         out (``AppearanceChangePredictor(still_threshold=...)``) take their words with
-        them; ``n_words_`` is the count it chose.
+        them. The tree is built for that many as for an int (``n_words_``, the words made,
+        can be fewer). ``b`` is at least 2, so fewer than ``2 ** depth *
+        descriptors_per_word`` descriptors still ask ``2 ** depth`` words, and from depth
+        14 on (``2 ** 14 > 10000``) ``"auto"`` asks 10,000 whatever the descriptors.
     depth : int, default=4
     descriptors_per_word : float, default=90
         Training descriptors a word for ``n_words="auto"`` (unused otherwise).
