@@ -282,7 +282,8 @@ def parameter_sweep(dataset, *, param_grid=None, matcher=None, source=None, targ
     ResultTable
         Columns ``n_segments, n_words, mass``, then every other parameter the grid
         sets under its own name (``dither``, ``segmenter__compactness``, ...), then
-        ``translate, n_words_ (words the vocabulary made), fit_seconds, max_f,
+        ``translate, n_words_ (words the source vocabulary made; under
+        n_words="auto" the target's may differ), fit_seconds, max_f,
         recall_at_100, average_precision, recall_at_1, recall_at_5, vs_best_direct,
         vs_word_images, vs_blur``,
         one row per setting and way (:func:`way_summary`); ``info["direct"]`` holds the
