@@ -38,6 +38,18 @@ def _nearest(X, i, C, first, count):
 
 
 @njit(cache=True, nogil=True)
+def _pick(d2, target):
+    """The first point whose running sum of ``d2`` exceeds ``target`` (the last if none):
+    k-means++'s draw of a point with probability proportional to ``d2``."""
+    acc = 0.0
+    for i in range(d2.shape[0]):
+        acc += d2[i]
+        if acc > target:
+            return i
+    return d2.shape[0] - 1
+
+
+@njit(cache=True, nogil=True)
 def _kmeanspp(X, k, uniforms, C):
     """k-means++ seeding of C (k, d) from X; uniforms: k random numbers in [0, 1)."""
     n = X.shape[0]
@@ -50,14 +62,7 @@ def _kmeanspp(X, k, uniforms, C):
         if total <= 0.0:
             pick = min(int(uniforms[c] * n), n - 1)
         else:
-            target = uniforms[c] * total
-            acc = 0.0
-            pick = n - 1
-            for i in range(n):
-                acc += d2[i]
-                if acc > target:
-                    pick = i
-                    break
+            pick = _pick(d2, uniforms[c] * total)
         C[c] = X[pick]
         for i in range(n):
             d = _sqdist(X, i, C, c)
