@@ -48,6 +48,8 @@ from pathlib import Path
 
 import numpy as np
 
+from spacp.cli import _n_words  # --words: spacp's own --n-words
+
 N_FOLDS = 6
 
 
@@ -312,16 +314,6 @@ def figure(data, fold, seeds, path):
     return [int(test[i]) for i in pick]
 
 
-def _words(text):
-    """--words: a positive number of words, or auto."""
-    if text == "auto":
-        return text
-    if not text.isdigit() or int(text) < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive number of words or auto, got "
-                                         f"{text!r}")
-    return int(text)
-
-
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--data", type=Path, default=None)
@@ -331,7 +323,7 @@ def main(argv=None):
     p.add_argument("--n-jobs", type=int, default=2)
     p.add_argument("--figure", nargs=4, metavar=("FOLD", "SEED", "SEED", "PATH"))
     p.add_argument("--segments", type=int, default=None)
-    p.add_argument("--words", type=_words, default=None,
+    p.add_argument("--words", type=_n_words, default=None,
                    help="words a vocabulary, or auto (as many as the descriptors hold, 90 "
                    "a word)")
     p.add_argument("--mass", type=float, nargs="+", default=None,

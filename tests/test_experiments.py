@@ -213,7 +213,7 @@ def test_sweep_runs_a_setting_shared_by_sub_grids_once(route):
                                                           (81, 0.75)]
 
 
-def test_a_sweep_over_auto_words_shows_the_setting_and_the_words_made(route, tmp_path):
+def test_a_sweep_over_auto_words_shows_the_setting_and_the_words_made(route):
     grid = {"vocabulary__n_words": ["auto", 16],
             "vocabulary__descriptors_per_word": [60.0]}
     t = parameter_sweep(route, train=20, predictor=_small(route), matcher=SeqSLAM(ds=4),

@@ -279,7 +279,6 @@ def test_rows_are_permuted_in_place_as_fancy_indexing_would():
             np.testing.assert_array_equal(out, D[order])
 
 
-
 def _words_by_counting(n, ratio, depth):
     """The words ``n_words="auto"`` makes of n descriptors: the largest b ** depth (b at
     least 2) with b ** depth * ratio descriptors within n, at most 10,000, by trying
