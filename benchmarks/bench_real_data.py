@@ -16,9 +16,13 @@ frames. SeqSLAM's contrast enhancement runs along the predicted sequence
         [--out results.jsonl] [--n-jobs 2]
         [--segments 64 128 256 400] [--words 256 1296 4096] [--masses 0.75 1.0]
         [--seeds 0 1 2] [--halves first second] [--plot sweep.png] [--vocabularies K]
+        [--still-threshold T]
 
 ``--vocabularies K`` fits every setting with K members (``n_vocabularies``) whose
-predictions are averaged; results of different K are kept apart in --out.
+predictions are averaged; ``--still-threshold T`` leaves the still training pairs out
+(``still_threshold``); ``--words auto`` lets every vocabulary count its words from the
+descriptors it is given (``HierarchicalVocabulary(n_words="auto")``). Results of different
+K or T are kept apart in --out.
 
 Every finished fit is appended to --out (JSON lines), so an interrupted run resumes; the
 table printed at the end gives, per setting and way, the mean and range over seeds and
@@ -33,6 +37,9 @@ from pathlib import Path
 
 import numpy as np
 from joblib import Parallel, delayed
+
+from spacp.cli import _n_words  # --words: spacp's own --n-words
+from spacp.vocabulary import AUTO_MAX_WORDS
 
 _HERE = Path(__file__).resolve().parent
 
@@ -65,7 +72,7 @@ def _halves(n):
 
 
 def run_one(data, half, n_segments, n_words, masses, seed, frames=range(17, 1800),
-            n_vocabularies=1):
+            n_vocabularies=1, still_threshold=None):
     """One fit, every mass: the rows and the summary of compare_ways."""
     from threadpoolctl import threadpool_limits
 
@@ -79,7 +86,8 @@ def run_one(data, half, n_segments, n_words, masses, seed, frames=range(17, 1800
         train, test = _halves(len(S))[half]
         t = time.perf_counter()
         acp = spacp.AppearanceChangePredictor(random_state=seed,
-                                              n_vocabularies=n_vocabularies).set_params(
+                                              n_vocabularies=n_vocabularies,
+                                              still_threshold=still_threshold).set_params(
             segmenter__n_segments=n_segments, vocabulary__n_words=n_words)
         acp.fit(S[train], W[train])
         fit_seconds = time.perf_counter() - t
@@ -99,7 +107,9 @@ def run_one(data, half, n_segments, n_words, masses, seed, frames=range(17, 1800
                 [words[i] for i in moving], names=("summer", "winter"))
             out.append({"half": half, "n_segments": n_segments, "n_words": n_words,
                         "mass": mass, "seed": seed, "n_words_": int(acp.vocabulary_source_.n_words_),
-                        "n_vocabularies": n_vocabularies,
+                        "n_words_made": [int(v.n_words_) for m in acp._members() for v in m[:2]],
+                        "n_vocabularies": n_vocabularies, "still_threshold": still_threshold,
+                        "n_still_pairs": len(acp.still_pairs_),
                         "fit_seconds": round(fit_seconds, 1), "summary": way_summary(rows),
                         "rows": rows, "n_still": int(still.sum()),
                         "summary_moving": way_summary(rows_moving), "rows_moving": rows_moving})
@@ -108,7 +118,7 @@ def run_one(data, half, n_segments, n_words, masses, seed, frames=range(17, 1800
 
 def _key(r):
     return (r["half"], r["n_segments"], r["n_words"], r["mass"], r["seed"],
-            r.get("n_vocabularies", 1))
+            r.get("n_vocabularies", 1), r.get("still_threshold"))
 
 
 def summarise(records, key="summary"):
@@ -124,7 +134,8 @@ def summarise(records, key="summary"):
              "(min-max) | " + " | ".join(f"vs best direct, {h} half" for h in halves) +
              " | vs word images | vs blur | seed spread (max over halves) | runs |",
              "|---|---|---|---|---|---|" + "---|" * len(halves) + "---|---|---|---|"]
-    for (seg, words, mass, way), runs in sorted(groups.items()):
+    for (seg, words, mass, way), runs in sorted(groups.items(), key=lambda kv: (
+            kv[0][0], str(kv[0][1]), kv[0][2], kv[0][3])):
         f = np.array([s["max_f"] for _, _, s in runs])
         g = np.array([s["vs_best_direct"] for _, _, s in runs])
         w = np.array([s["vs_word_images"] for _, _, s in runs])
@@ -154,7 +165,7 @@ def plot(records, path, key="summary"):
     ways = ("database", "queries")
     fig, axes = plt.subplots(len(halves), 2, figsize=(11, 3.6 * len(halves)), squeeze=False,
                              sharey=True)
-    settings = sorted({(r["n_words"], r["mass"]) for r in records})
+    settings = sorted({(r["n_words"], r["mass"]) for r in records}, key=str)
     for i, half in enumerate(halves):
         for j, way in enumerate(ways):
             ax = axes[i, j]
@@ -195,13 +206,16 @@ def main(argv=None):
     p.add_argument("--out", default="bench_real_data.jsonl")
     p.add_argument("--n-jobs", type=int, default=2)
     p.add_argument("--segments", type=int, nargs="+", default=[64, 128, 256, 400])
-    p.add_argument("--words", type=int, nargs="+", default=[256, 1296, 4096])
+    p.add_argument("--words", type=_n_words, nargs="+", default=[256, 1296, 4096],
+                   help="words a vocabulary, or auto (as many as its descriptors hold)")
     p.add_argument("--masses", type=float, nargs="+", default=[0.75, 1.0])
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--halves", nargs="+", default=["first", "second"])
     p.add_argument("--plot", default=None, help="write the sweep as a PNG (needs matplotlib)")
     p.add_argument("--vocabularies", type=int, default=1,
                    help="members whose predictions are averaged (n_vocabularies, default 1)")
+    p.add_argument("--still-threshold", type=float, default=None,
+                   help="leave the still training pairs out (still_threshold, grey levels)")
     a = p.parse_args(argv)
     if not Path(a.data).is_dir():
         raise SystemExit(f"no data at {a.data}: get the frames with `spacp fetch nordland`, "
@@ -221,12 +235,14 @@ def main(argv=None):
                     done[_key(r)] = r
     todo = [(h, s, w, seed) for h in a.halves for s in a.segments for w in a.words
             for seed in a.seeds
-            if any((h, s, w, m, seed, a.vocabularies) not in done for m in a.masses)]
+            if any((h, s, w, m, seed, a.vocabularies, a.still_threshold) not in done
+                   for m in a.masses)]
     # the largest fits first, so that the two workers finish together
-    todo.sort(key=lambda t: -t[1] * np.log(t[2]))
+    todo.sort(key=lambda t: -t[1] * np.log(t[2] if t[2] != "auto" else AUTO_MAX_WORDS))
     print(f"{len(todo)} fits to run ({len(done)} results already in {out})", flush=True)
     jobs = Parallel(n_jobs=a.n_jobs, return_as="generator_unordered")(
-        delayed(run_one)(a.data, h, s, w, a.masses, seed, frames, a.vocabularies)
+        delayed(run_one)(a.data, h, s, w, a.masses, seed, frames, a.vocabularies,
+                         a.still_threshold)
         for h, s, w, seed in todo)
     with open(out, "a") as fh:
         for results in jobs:
@@ -234,7 +250,7 @@ def main(argv=None):
                 fh.write(json.dumps(r) + "\n")
                 fh.flush()
                 done[_key(r)] = r
-                print(f"{r['half']:6s} {r['n_segments']:4d} {r['n_words']:5d} {r['mass']:.2f} "
+                print(f"{r['half']:6s} {r['n_segments']:4d} {r['n_words']!s:>5} {r['mass']:.2f} "
                       f"seed {r['seed']}: " + ", ".join(
                           f"{way} {s['max_f']:.3f} ({s['vs_best_direct']:+.3f})"
                           for way, s in r["summary"].items()) + "; moving frames: " + ", ".join(
@@ -242,7 +258,7 @@ def main(argv=None):
                           for way, s in r["summary_moving"].items()), flush=True)
     wanted = [r for k, r in done.items() if k[0] in a.halves and k[1] in a.segments
               and k[2] in a.words and k[3] in a.masses and k[4] in a.seeds
-              and k[5] == a.vocabularies]
+              and k[5] == a.vocabularies and k[6] == a.still_threshold]
     print("every test frame:")
     print(summarise(wanted))
     print("\nthe moving test frames (still ones left out, spacp.datasets.still_frames):")
