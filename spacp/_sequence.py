@@ -95,6 +95,9 @@ class ImageSequence(Sequence):
         >>> ImageSequence.from_array(np.zeros((2, 4, 4, 3), np.uint8)).names
         ('00000', '00001')
         """
+        if isinstance(frames, np.ma.MaskedArray):  # np.asarray would drop the mask
+            raise ValueError("frames is a masked array; pass frames.filled(value), or "
+                             "frames.data for the values under the mask")
         frames = np.asarray(frames)
         if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
             raise ValueError(
@@ -177,20 +180,27 @@ class ImageSequence(Sequence):
 
 def _as_sequence(condition, frames):
     """A condition's frames as an :class:`ImageSequence`: one as it is, or an
-    ``(n, H, W, 3)`` uint8 array or a list of ``(H, W, 3)`` uint8 arrays wrapped (a list is
-    stacked, an array is not copied); anything else is refused naming the condition."""
+    ``(n, H, W, 3)`` uint8 array or a list (or tuple) of ``(H, W, 3)`` uint8 arrays wrapped
+    (a list is stacked, an array is not copied); anything else, a masked array included, is
+    refused naming the condition."""
     if not isinstance(condition, str):
         raise TypeError(f"condition names must be strings, got {condition!r}")
     if isinstance(frames, ImageSequence):
         return frames
     expected = (f"condition {condition!r}: expected an ImageSequence, an (n, H, W, 3) uint8 "
                 "array or a list of (H, W, 3) uint8 arrays")
+    if isinstance(frames, np.ma.MaskedArray):
+        raise ValueError(f"condition {condition!r} is a masked array; pass frames.filled(value), "
+                         "or frames.data")
     if isinstance(frames, np.ndarray):
         array = frames
     elif isinstance(frames, (list, tuple)):
         if not frames:
             raise ValueError(f"condition {condition!r} has no frames")
         for i, f in enumerate(frames):
+            if isinstance(f, np.ma.MaskedArray):  # np.stack would drop the mask
+                raise ValueError(f"condition {condition!r}: frame {i} is a masked array; "
+                                 "pass frame.filled(value), or frame.data")
             if not isinstance(f, np.ndarray) or f.dtype != np.uint8 or f.ndim != 3 \
                     or f.shape[-1] != 3:
                 got = (f"{f.dtype} array of shape {f.shape}" if isinstance(f, np.ndarray)
@@ -220,7 +230,7 @@ class AlignedDataset(Mapping):
     sequences : dict of str to ImageSequence
         The frames of every condition, all of the same length and image size. An
         ``(n, H, W, 3)`` uint8 array (not copied: the frames are read-only views) or a list
-        of ``(H, W, 3)`` uint8 arrays (stacked) given for a condition is wrapped by
+        or tuple of ``(H, W, 3)`` uint8 arrays (stacked) given for a condition is wrapped by
         :meth:`ImageSequence.from_array`.
     places : ndarray of int, shape (n_frames,)
         The place index that frame ``i`` shows (in every condition).

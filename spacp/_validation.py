@@ -51,6 +51,14 @@ def _exact(value):
     return short if float(short) == value else repr(value)
 
 
+def refuse_masked(array, where):
+    """Refuse a masked array (``numpy.ma``): spacp uses every pixel, and numpy's conversions
+    drop the mask silently, so the caller chooses what stands under it."""
+    if isinstance(array, np.ma.MaskedArray):
+        raise ValueError(f"{where} is a masked array; spacp uses every pixel: pass it "
+                         "filled (.filled(value)), or its .data for the values under the mask")
+
+
 def check_image(image, index=None, name=None):
     """Check one image; return it as an ndarray (not copied, unless its byte order is not
     the machine's: then a native copy).
@@ -60,6 +68,7 @@ def check_image(image, index=None, name=None):
     image index (and its file, when ``name`` gives it) and the problem.
     """
     where = _describe(index, name)
+    refuse_masked(image, where)
     if not isinstance(image, np.ndarray):
         try:
             image = np.asarray(image)
@@ -166,6 +175,7 @@ def check_images(images, name="images"):
     if is_single_image(images):
         return [check_image(images)], True
     if isinstance(images, np.ndarray):
+        refuse_masked(images, name)
         if images.ndim != 4:
             raise ValueError(
                 f"{name} has shape {images.shape}: pass one image (H, W) or (H, W, 3), or a "

@@ -4,6 +4,7 @@ arrays; anything else refused naming the condition."""
 import numpy as np
 import pytest
 
+import spacp
 from spacp.datasets import AlignedDataset, ImageSequence, still_frames
 
 
@@ -76,3 +77,26 @@ def test_a_subset_of_one_index_is_a_dataset_of_that_frame():
         np.testing.assert_array_equal(one["b"][0], data["b"][2])
     with pytest.raises(IndexError):
         data.subset(4)
+
+
+def test_masked_arrays_are_refused_everywhere_they_enter():
+    # numpy's conversions drop a mask silently (and the finiteness check then failed on a
+    # float masked image with an IndexError from numpy): refused, naming what was masked
+    rng = np.random.default_rng(0)
+    frame = np.ma.masked_array(rng.integers(0, 256, (16, 24, 3), dtype=np.uint8), mask=False)
+    frame.mask[0, 0, 0] = True
+    stack = np.ma.stack([frame, frame])
+    with pytest.raises(ValueError, match="condition 's': frame 1 is a masked array"):
+        AlignedDataset({"s": [frame.data, frame], "w": [frame.data] * 2})
+    with pytest.raises(ValueError, match="condition 's' is a masked array"):
+        AlignedDataset({"s": stack, "w": stack.data})
+    with pytest.raises(ValueError, match="frames is a masked array"):
+        ImageSequence.from_array(stack)
+    seg = spacp.SuperpixelSegmenter(n_segments=8)
+    with pytest.raises(ValueError, match="image 0 is a masked array"):
+        seg.fit_transform([frame])
+    with pytest.raises(ValueError, match="X is a masked array"):
+        seg.fit_transform(stack)
+    with pytest.raises(ValueError, match="the image is a masked array"):
+        seg.fit_transform(np.ma.masked_array(np.zeros((8, 8, 3)), mask=True))
+    assert np.ma.is_masked(frame) and frame.mask[0, 0, 0]  # the caller's mask untouched
