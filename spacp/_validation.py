@@ -61,7 +61,8 @@ def refuse_masked(array, where):
 
 def check_image(image, index=None, name=None):
     """Check one image; return it as an ndarray (not copied, unless its byte order is not
-    the machine's: then a native copy).
+    the machine's: then a native copy; a subclass other than a memmap, np.matrix say, as a
+    plain ndarray view of it).
 
     Accepts uint8, uint16 and float images (float values must lie in [0, 1]), grey
     ``(H, W)``, ``(H, W, 1)`` or RGB ``(H, W, 3)``. Raises a ValueError that names the
@@ -69,6 +70,11 @@ def check_image(image, index=None, name=None):
     """
     where = _describe(index, name)
     refuse_masked(image, where)
+    if isinstance(image, np.ndarray) and type(image) is not np.ndarray \
+            and not isinstance(image, np.memmap):
+        # np.matrix (which stays 2-D whatever is indexed) and other subclasses: the plain
+        # array they hold (a view, not a copy)
+        image = image.view(np.ndarray)
     if not isinstance(image, np.ndarray):
         try:
             image = np.asarray(image)

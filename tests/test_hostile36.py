@@ -1,0 +1,55 @@
+"""A hostile user's review of the refusal of masked arrays (commit 22bcb93: numpy.ma
+refused in check_image, check_images, ImageSequence.from_array and AlignedDataset) and of
+bench_real_data's --still-threshold and --words auto (commit 9f0daf5): each test says what
+went wrong before its fix."""
+
+import numpy as np
+import pytest
+
+from spacp import SuperpixelSegmenter
+from spacp.datasets import ImageSequence
+from spacp.types import Segmentation
+
+
+def _masked(image):
+    out = np.ma.masked_array(image, mask=np.zeros(image.shape, bool))
+    out.mask.flat[0] = True
+    return out
+
+
+@pytest.fixture(scope="module")
+def frames():
+    rng = np.random.default_rng(0)
+    return [rng.integers(0, 256, (24, 40, 3), dtype=np.uint8) for _ in range(3)]
+
+
+def test_a_matrix_image_is_read_as_the_array_it_holds(frames):
+    """Before: an ``np.matrix`` grey image passed every check (it is an ndarray) and failed
+    deep inside numpy, ``ValueError: shape too large to be a matrix.`` (np.matrix stays 2-D
+    whatever is indexed: the segmenter's ``image[:, :, None]``), from the segmenter, the
+    predictor and plotting; the values it holds are an image like any other."""
+    grey = frames[0][:, :, 0]
+    seg = SuperpixelSegmenter(n_segments=8)
+    want = seg.transform(grey)
+    for X in (np.matrix(grey), [np.matrix(grey)]):
+        got = seg.transform(X)
+        got = got if isinstance(got, Segmentation) else got[0]
+        np.testing.assert_array_equal(got.labels, want.labels)
+        assert type(got.image) is np.ndarray
+    # a memmap and a read-only array are read as they are (not copied)
+    ro = grey.copy()
+    ro.flags.writeable = False
+    np.testing.assert_array_equal(seg.transform(ro).labels, want.labels)
+
+
+def test_memmap_frames_still_work(frames, tmp_path):
+    stack = np.lib.format.open_memmap(tmp_path / "f.npy", "w+", np.uint8, (3, 24, 40, 3))
+    stack[:] = np.stack(frames)
+    stack.flush()
+    mm = np.load(tmp_path / "f.npy", mmap_mode="r")
+    seg = SuperpixelSegmenter(n_segments=8)
+    want = seg.transform(frames)
+    for got, w in zip(seg.transform(mm), want):
+        np.testing.assert_array_equal(got.labels, w.labels)
+    assert len(ImageSequence.from_array(mm)) == 3
+
