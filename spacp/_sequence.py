@@ -98,6 +98,11 @@ class ImageSequence(Sequence):
         if isinstance(frames, np.ma.MaskedArray):  # np.asarray would drop the mask
             raise ValueError("frames is a masked array; pass frames.filled(value), or "
                              "frames.data for the values under the mask")
+        if isinstance(frames, (list, tuple)):  # np.asarray would drop a frame's mask too
+            for i, f in enumerate(frames):
+                if isinstance(f, np.ma.MaskedArray):
+                    raise ValueError(f"frames[{i}] is a masked array; pass frames[{i}]."
+                                     "filled(value), or its .data for the values under the mask")
         frames = np.asarray(frames)
         if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
             raise ValueError(

@@ -53,3 +53,14 @@ def test_memmap_frames_still_work(frames, tmp_path):
         np.testing.assert_array_equal(got.labels, w.labels)
     assert len(ImageSequence.from_array(mm)) == 3
 
+
+def test_from_array_refuses_a_list_holding_a_masked_frame(frames):
+    """Before: ``ImageSequence.from_array([frame, masked])`` stacked the list with
+    ``np.asarray``, which drops the mask silently (the array and AlignedDataset's list were
+    refused)."""
+    with pytest.raises(ValueError, match=r"frames\[1\] is a masked array"):
+        ImageSequence.from_array([frames[0], _masked(frames[1])])
+    with pytest.raises(ValueError, match=r"frames\[0\] is a masked array"):
+        ImageSequence.from_array((_masked(frames[0]),))
+    assert len(ImageSequence.from_array(list(frames))) == 3
+
