@@ -64,3 +64,24 @@ def test_from_array_refuses_a_list_holding_a_masked_frame(frames):
         ImageSequence.from_array((_masked(frames[0]),))
     assert len(ImageSequence.from_array(list(frames))) == 3
 
+
+def test_blur_images_checks_its_images(frames):
+    """Before: ``spacp.experiments.blur_images`` (the blur control, public) read its images
+    with ``np.asarray``: a masked image was blurred with its mask dropped, silently, and a
+    single image was iterated row by row (``IndexError: tuple index out of range``)."""
+    from spacp.experiments import blur_images
+
+    with pytest.raises(ValueError, match="image 1 is a masked array"):
+        blur_images([frames[0], _masked(frames[1])], 1.0)
+    with pytest.raises(ValueError, match="images is a masked array"):
+        blur_images(np.ma.stack([_masked(f) for f in frames]), 1.0)
+    with pytest.raises(ValueError, match="image 0 has NaN"):
+        blur_images([np.full((8, 8), np.nan)], 1.0)
+    one = blur_images(frames[0], 1.0)
+    assert one.shape == frames[0].shape and one.dtype == np.uint8
+    np.testing.assert_array_equal(one, blur_images([frames[0]], 1.0)[0])
+    before = [f.copy() for f in frames]
+    blur_images(frames, 1.0)
+    for f, b in zip(frames, before):
+        np.testing.assert_array_equal(f, b)
+

@@ -9,7 +9,7 @@ import numpy as np
 from sklearn.base import clone
 
 from .._sequence import AlignedDataset
-from .._validation import check_image_shape
+from .._validation import check_image_shape, check_images
 from ..datasets.still import still_frames
 from ..descriptors import SuperpixelDescriptor
 from ..dictionary import TranslationDictionary
@@ -293,12 +293,13 @@ def blur_images(images, sigma):
 
     Parameters
     ----------
-    images : sequence of images
+    images : sequence of images, or one image
+        Checked as every image spacp reads is (a masked array is refused).
     sigma : float
 
     Returns
     -------
-    list of ndarray
+    list of ndarray, or one ndarray for one image
 
     Examples
     --------
@@ -309,12 +310,12 @@ def blur_images(images, sigma):
     >>> out.dtype, int(out[16, 32]) < 255, int(out[16, 33]) > 0
     (dtype('uint8'), True, True)
     """
+    images, single = check_images(images)
     out = []
     for image in images:
-        image = np.asarray(image)
         s = sigma * image.shape[1] / 64.0
         out.append(cv2.GaussianBlur(image, (0, 0), s, borderType=cv2.BORDER_REFLECT))
-    return out
+    return out[0] if single else out
 
 
 def seqslam_matchers(ds=10, enhance="predicted", n_jobs=None, **params):
