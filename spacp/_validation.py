@@ -109,6 +109,18 @@ def check_image(image, index=None, name=None):
     raise ValueError(f"{where} has dtype {image.dtype}; expected uint8, uint16 or float in [0, 1]")
 
 
+def check_segmentation(segmentation, index=None):
+    """The image of a segmentation checked as :func:`check_image` checks one (a
+    segmentation made by hand, ``Segmentation.from_labels``, keeps its image as given), and
+    of the size of its labels; returns the checked image."""
+    image = check_image(segmentation.image, index)
+    if image.shape[:2] != segmentation.labels.shape:
+        (h, w), (lh, lw) = image.shape[:2], segmentation.labels.shape
+        raise ValueError(f"{_describe(index)} is {w}x{h} pixels but its labels {lw}x{lh}: a "
+                         "segmentation labels every pixel of its image")
+    return image
+
+
 def is_single_image(images):
     """True if ``images`` is one image rather than a collection of images.
 

@@ -29,7 +29,7 @@ from ._histogram import histogram_counts
 from ._parallel import parallel_map
 from ._pixels import grey255, prepare
 from ._usurf import usurf
-from ._validation import N_JOBS_CONSTRAINT
+from ._validation import N_JOBS_CONSTRAINT, check_segmentation
 from .types import Segmentation
 
 __all__ = ["SuperpixelDescriptor", "describe"]
@@ -111,8 +111,13 @@ def describe(segmentation, color_bins=10, texture="usurf", include_y=True, weigh
     >>> describe(seg).shape == (seg.n_segments, 159)
     True
     """
-    return _describe_pixels(segmentation, prepare(segmentation.image), color_bins, texture,
-                            include_y, weights)
+    return _describe_checked(segmentation, check_segmentation(segmentation), color_bins,
+                             texture, include_y, weights)
+
+
+def _describe_checked(segmentation, image, color_bins, texture, include_y, weights):
+    return _describe_pixels(segmentation, prepare(image), color_bins, texture, include_y,
+                            weights)
 
 
 def describe_prepared(descriptor, segmentation, pixels):
@@ -272,8 +277,10 @@ class SuperpixelDescriptor(TransformerMixin, BaseEstimator):
                     f"X[{i}] is a {type(s).__name__}, not a Segmentation: pass the output of "
                     "SuperpixelSegmenter.transform"
                 )
+        images = [check_segmentation(s, None if single else i) for i, s in enumerate(segs)]
         args = (self.color_bins, self.texture, self.include_y, weights)
-        out = parallel_map(describe, ((s,) + args for s in segs), self.n_jobs)
+        out = parallel_map(_describe_checked, ((s, im) + args for s, im in zip(segs, images)),
+                           self.n_jobs)
         return out[0] if single else out
 
     def get_feature_names_out(self, input_features=None):

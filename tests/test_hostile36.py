@@ -6,7 +6,7 @@ went wrong before its fix."""
 import numpy as np
 import pytest
 
-from spacp import SuperpixelSegmenter
+from spacp import SuperpixelDescriptor, SuperpixelSegmenter
 from spacp.datasets import ImageSequence
 from spacp.types import Segmentation
 
@@ -85,3 +85,23 @@ def test_blur_images_checks_its_images(frames):
     for f, b in zip(frames, before):
         np.testing.assert_array_equal(f, b)
 
+
+def test_the_descriptor_checks_the_image_of_a_hand_made_segmentation(frames):
+    """Before: ``Segmentation.from_labels(image, labels)`` keeps its image unchecked, and
+    ``SuperpixelDescriptor.transform`` described it as it was: a masked image with its mask
+    dropped, NaN pixels into NaN-free looking descriptors, and an image of another size than
+    the labels silently (descriptors of pixels the labels do not cover)."""
+    labels = np.repeat(np.arange(4), 10)[None].repeat(24, 0)
+    desc = SuperpixelDescriptor()
+    ok = desc.transform(Segmentation.from_labels(frames[0], labels))
+    assert ok.shape[0] == 4
+    with pytest.raises(ValueError, match="image 1 is a masked array"):
+        desc.transform([Segmentation.from_labels(frames[0], labels),
+                        Segmentation.from_labels(_masked(frames[1]), labels)])
+    with pytest.raises(ValueError, match="the image has NaN"):
+        desc.transform(Segmentation.from_labels(np.full((24, 40), np.nan), labels))
+    with pytest.raises(ValueError, match=r"image 0 is 12x10 pixels but its labels 40x24"):
+        desc.transform([Segmentation.from_labels(np.zeros((10, 12, 3)), labels)])
+    from spacp.descriptors import describe
+    with pytest.raises(ValueError, match="the image is a masked array"):
+        describe(Segmentation.from_labels(_masked(frames[1]), labels))
