@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 from joblib import Parallel, delayed
 
-from spacp.cli import _n_words  # --words: spacp's own --n-words
+from spacp.cli import _n_words, _still_threshold  # spacp's own --n-words, --still-threshold
 from spacp.vocabulary import AUTO_MAX_WORDS
 
 _HERE = Path(__file__).resolve().parent
@@ -214,7 +214,7 @@ def main(argv=None):
     p.add_argument("--plot", default=None, help="write the sweep as a PNG (needs matplotlib)")
     p.add_argument("--vocabularies", type=int, default=1,
                    help="members whose predictions are averaged (n_vocabularies, default 1)")
-    p.add_argument("--still-threshold", type=float, default=None,
+    p.add_argument("--still-threshold", type=_still_threshold, default=None, metavar="T",
                    help="leave the still training pairs out (still_threshold, grey levels)")
     a = p.parse_args(argv)
     if not Path(a.data).is_dir():

@@ -105,3 +105,31 @@ def test_the_descriptor_checks_the_image_of_a_hand_made_segmentation(frames):
     from spacp.descriptors import describe
     with pytest.raises(ValueError, match="the image is a masked array"):
         describe(Segmentation.from_labels(_masked(frames[1]), labels))
+
+
+# ---------------------------------------------------------------- bench_real_data.py
+
+def _bench(name):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"_h36_{name}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("value", ["-1", "nan", "inf", "256", "x"])
+def test_bench_real_data_refuses_a_still_threshold_out_of_range_when_parsing(value, capsys,
+                                                                             tmp_path):
+    """Before: ``--still-threshold`` was any float: -1, nan, inf and 256 were taken, the
+    frames loaded, and the run failed in its first fit with scikit-learn's
+    InvalidParameterError traceback (nan would also have been written to --out as NaN, a
+    key no later run matches); now argparse refuses it as ``spacp fit`` does."""
+    bench = _bench("bench_real_data")
+    with pytest.raises(SystemExit) as exc:
+        bench.main(["--data", str(tmp_path), "--out", str(tmp_path / "o.jsonl"),
+                    "--still-threshold", value])
+    assert exc.value.code == 2
+    assert "argument --still-threshold: expected grey levels in [0, 255]" in capsys.readouterr().err
