@@ -121,6 +121,11 @@ def _key(r):
             r.get("n_vocabularies", 1), r.get("still_threshold"))
 
 
+def _words_order(words):
+    """A sort key of a word count: numbers in order, then ``auto``."""
+    return (1, 0) if words == "auto" else (0, words)
+
+
 def summarise(records, key="summary"):
     """Mean and range over seeds and halves, per setting and way (``key``: "summary" for
     every test frame, "summary_moving" for the moving ones)."""
@@ -135,7 +140,7 @@ def summarise(records, key="summary"):
              " | vs word images | vs blur | seed spread (max over halves) | runs |",
              "|---|---|---|---|---|---|" + "---|" * len(halves) + "---|---|---|---|"]
     for (seg, words, mass, way), runs in sorted(groups.items(), key=lambda kv: (
-            kv[0][0], str(kv[0][1]), kv[0][2], kv[0][3])):
+            kv[0][0], _words_order(kv[0][1]), kv[0][2], kv[0][3])):
         f = np.array([s["max_f"] for _, _, s in runs])
         g = np.array([s["vs_best_direct"] for _, _, s in runs])
         w = np.array([s["vs_word_images"] for _, _, s in runs])
@@ -165,7 +170,8 @@ def plot(records, path, key="summary"):
     ways = ("database", "queries")
     fig, axes = plt.subplots(len(halves), 2, figsize=(11, 3.6 * len(halves)), squeeze=False,
                              sharey=True)
-    settings = sorted({(r["n_words"], r["mass"]) for r in records}, key=str)
+    settings = sorted({(r["n_words"], r["mass"]) for r in records},
+                      key=lambda wm: (_words_order(wm[0]), wm[1]))
     for i, half in enumerate(halves):
         for j, way in enumerate(ways):
             ax = axes[i, j]

@@ -133,3 +133,23 @@ def test_bench_real_data_refuses_a_still_threshold_out_of_range_when_parsing(val
                     "--still-threshold", value])
     assert exc.value.code == 2
     assert "argument --still-threshold: expected grey levels in [0, 255]" in capsys.readouterr().err
+
+
+def test_bench_real_data_orders_word_counts_as_numbers(monkeypatch):
+    """Before: the table and the plot sorted the word counts as text (so that ``auto`` could
+    sit among them), 1296 before 256; now numbers in order, ``auto`` last."""
+    bench = _bench("bench_real_data")
+    s = {"max_f": 0.5, "vs_best_direct": 0.0, "vs_word_images": 0.0, "vs_blur": 0.0}
+    records = [{"half": "first", "n_segments": 64, "n_words": w, "mass": 0.75, "seed": 0,
+                "summary": {"database": s}} for w in ("auto", 1296, 256, 4096)]
+    rows = bench.summarise(records).splitlines()[2:]
+    assert [r.split(" | ")[1] for r in rows] == ["256", "1296", "4096", "auto"]
+    pytest.importorskip("matplotlib")
+    import matplotlib.axes
+
+    labels = []
+    monkeypatch.setattr(matplotlib.axes.Axes, "errorbar",
+                        lambda self, *a, label=None, **k: labels.append(label))
+    monkeypatch.setattr(matplotlib.axes.Axes, "legend", lambda self, *a, **k: None)
+    bench.plot(records, "/dev/null")
+    assert labels[:4] == [f"{w} words, mass 0.75" for w in ("256", "1296", "4096", "auto")]
