@@ -25,7 +25,7 @@ from ._model_format import Array, Derived, Scalar, params_before
 from ._parallel import n_threads
 from ._pixels import to_float_rgb
 from ._progress import Progress
-from ._validation import N_JOBS_CONSTRAINT, RealInterval, validate_descriptor_array
+from ._validation import N_JOBS_CONSTRAINT, RealInterval, check_segmentation, validate_descriptor_array
 from .synthesis import extract_patches
 from .types import SuperpixelFeatures, WordMap
 
@@ -226,6 +226,8 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
                 if not isinstance(f, SuperpixelFeatures):
                     raise ValueError(f"{name}[{i}] is a {type(f).__name__}, not "
                                      "SuperpixelFeatures")
+                if reset:  # fit cuts the word patches from the images: a hand-made
+                    check_segmentation(f.segmentation, i)  # segmentation's is unchecked
             D = np.concatenate([np.asarray(f.descriptors, np.float32) for f in features])
             if reset:
                 self.n_features_in_ = D.shape[1]

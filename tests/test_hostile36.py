@@ -107,6 +107,23 @@ def test_the_descriptor_checks_the_image_of_a_hand_made_segmentation(frames):
         describe(Segmentation.from_labels(_masked(frames[1]), labels))
 
 
+def test_the_vocabulary_checks_the_image_it_cuts_word_patches_from(frames):
+    """Before: HierarchicalVocabulary.fit on hand-made SuperpixelFeatures cut the word
+    patches from a masked segmentation image with its mask dropped, silently."""
+    from spacp import HierarchicalVocabulary
+    from spacp.types import SuperpixelFeatures
+
+    labels = np.repeat(np.arange(4), 10)[None].repeat(24, 0)
+    good = Segmentation.from_labels(frames[0], labels)
+    d = SuperpixelDescriptor().transform(good)
+    voc = HierarchicalVocabulary(n_words=4, depth=1, random_state=0)
+    assert voc.fit([SuperpixelFeatures(good, d)] * 2).n_words_ == 4
+    bad = SuperpixelFeatures(Segmentation.from_labels(_masked(frames[1]), labels), d)
+    with pytest.raises(ValueError, match="image 1 is a masked array"):
+        voc.fit([SuperpixelFeatures(good, d), bad])
+    voc.transform(bad)  # words need no pixels: a masked image's words are its descriptors'
+
+
 # ---------------------------------------------------------------- bench_real_data.py
 
 def _bench(name):
