@@ -121,6 +121,23 @@ def check_segmentation(segmentation, index=None):
     return image
 
 
+def check_float_rgb(image, labels_shape, name="image"):
+    """A float RGB image in [0, 1] of the size of a segmentation's labels (what the
+    low-level patch functions take), as contiguous float32; anything else refused naming
+    ``name``."""
+    refuse_masked(image, f"the {name}")
+    image = np.asarray(image)
+    if image.ndim != 3 or image.shape[2] != 3 or image.dtype.kind != "f":
+        raise ValueError(f"the {name} must be a float RGB array of shape (H, W, 3) in [0, 1], "
+                         f"got {image.dtype} of shape {image.shape}")
+    if image.shape[:2] != tuple(labels_shape):
+        raise ValueError(f"the {name} is {image.shape[1]}x{image.shape[0]} pixels but the "
+                         f"segmentation's labels {labels_shape[1]}x{labels_shape[0]}")
+    if not np.isfinite(image).all() or image.min() < 0 or image.max() > 1:
+        raise ValueError(f"the {name} must lie in [0, 1] (no NaN or inf)")
+    return np.ascontiguousarray(image, np.float32)
+
+
 def is_single_image(images):
     """True if ``images`` is one image rather than a collection of images.
 

@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from ._paint import fill_atlas, paint_maps
+from ._validation import check_float_rgb
 
 _MAX_COLS = 4096  # columns of the remap maps and the atlas (cache-friendly rows)
 _SHRT_MAX = 32767  # cv2.remap maps and sources must stay below this in each dimension
@@ -87,9 +88,16 @@ def extract_patches(image, segmentation, size=16):
     >>> patches[:, :, :, 0].tolist(), weights.sum(axis=(1, 2)).tolist()
     ([[[0.0, 0.0], [0.0, 0.0]], [[1.0, 1.0], [1.0, 1.0]]], [4.0, 4.0])
     """
+    return _extract_patches(check_float_rgb(image, segmentation.labels.shape), segmentation,
+                            size)
+
+
+def _extract_patches(image, segmentation, size):
+    """:func:`extract_patches` of an image already checked (contiguous float32 RGB of the
+    labels' size): the vocabulary's and the aligned patches' hot path."""
     n = segmentation.n_segments
     gx, gy = _grid(segmentation, size)
-    patches = _remap_points(np.ascontiguousarray(image, np.float32), gx, gy, cv2.INTER_LINEAR)
+    patches = _remap_points(image, gx, gy, cv2.INTER_LINEAR)
     return patches.reshape(n, size, size, 3), _mask_weights(segmentation, size)
 
 

@@ -26,7 +26,7 @@ from ._parallel import n_threads
 from ._pixels import to_float_rgb
 from ._progress import Progress
 from ._validation import N_JOBS_CONSTRAINT, RealInterval, check_segmentation, validate_descriptor_array
-from .synthesis import extract_patches
+from .synthesis import _extract_patches
 from .types import SuperpixelFeatures, WordMap
 
 __all__ = ["HierarchicalVocabulary", "SuperpixelFeatures", "WordMap"]
@@ -719,7 +719,8 @@ def patch_terms(segmentation, size, image=None):
     condition, what the aligned patches sum."""
     n = segmentation.n_segments
     image = segmentation.image if image is None else image
-    patches, masks = extract_patches(to_float_rgb(image), segmentation, size)
+    patches, masks = _extract_patches(np.ascontiguousarray(to_float_rgb(image), np.float32),
+                                      segmentation, size)
     masks = masks.reshape(n, size * size)
     weighted = (patches.reshape(n, size * size, 3) * masks[:, :, None]).reshape(n, -1)
     return weighted, masks

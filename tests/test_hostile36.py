@@ -170,3 +170,26 @@ def test_bench_real_data_orders_word_counts_as_numbers(monkeypatch):
     monkeypatch.setattr(matplotlib.axes.Axes, "legend", lambda self, *a, **k: None)
     bench.plot(records, "/dev/null")
     assert labels[:4] == [f"{w} words, mass 0.75" for w in ("256", "1296", "4096", "auto")]
+
+
+def test_extract_patches_checks_its_image():
+    """Before: ``synthesis.extract_patches`` read any array with np.ascontiguousarray: a
+    masked image lost its mask silently, an image of another size than the labels was cut
+    where the labels said, uint8 pixels were taken as values up to 255."""
+    from spacp.synthesis import extract_patches
+
+    labels = np.repeat(np.arange(2), 2)[None].repeat(4, 0)
+    image = np.zeros((4, 4, 3), np.float32)
+    image[:, 2:] = 1.0
+    seg = Segmentation.from_labels(image, labels)
+    patches, weights = extract_patches(image.astype(np.float64), seg, size=2)
+    assert weights.shape == (2, 2, 2)
+    assert patches.dtype == np.float32 and patches[1].min() == 1.0 and patches[0].max() == 0.0
+    with pytest.raises(ValueError, match="the image is a masked array"):
+        extract_patches(_masked(image), seg, size=2)
+    with pytest.raises(ValueError, match="the image is 5x4 pixels but the segmentation's labels 4x4"):
+        extract_patches(np.zeros((4, 5, 3), np.float32), seg, size=2)
+    with pytest.raises(ValueError, match=r"float RGB array of shape \(H, W, 3\) in \[0, 1\], got uint8"):
+        extract_patches(np.zeros((4, 4, 3), np.uint8), seg, size=2)
+    with pytest.raises(ValueError, match=r"must lie in \[0, 1\]"):
+        extract_patches(np.full((4, 4, 3), 2.0), seg, size=2)
