@@ -475,6 +475,22 @@ def recall_at_k(similarity, k=(1, 5, 10), *, tolerance=5, query_places=None,
     return out[int(ks[0])] if single else out
 
 
+def _check_aligned(database, queries, ground_truth):
+    """Aligned sequences (no ``ground_truth``) are as long as each other, and sequences:
+    query ``i`` shows database frame ``i``'s place, so one frame more or less on either
+    side is a mistake, not a sequence to score."""
+    from ._validation import is_single_image  # light: scikit-learn's checks load here
+
+    for name, images in (("database", database), ("queries", queries)):
+        if is_single_image(images):
+            raise ValueError(f"{name} is one image; pass a sequence of frames (a list, an "
+                             "(n, H, W, 3) array or an ImageSequence)")
+    if ground_truth is None and len(database) != len(queries):
+        raise ValueError(f"the database has {len(database)} frames but the queries "
+                         f"{len(queries)}: aligned sequences show frame i's place in both "
+                         "(pass ground_truth for sequences that are not aligned)")
+
+
 def aligned_curve(matcher, database, queries, tolerance=5, *, ground_truth=None,
                   ground_truth_soft=None):
     """The precision-recall curve of ``matcher`` (cloned) matching aligned sequences:
@@ -505,6 +521,7 @@ def aligned_curve(matcher, database, queries, tolerance=5, *, ground_truth=None,
     """
     from sklearn.base import clone  # light: spacp.metrics loads scikit-learn only here
 
+    _check_aligned(database, queries, ground_truth)
     matches = clone(matcher).fit(database).predict(queries)
     return precision_recall(matches.score, matches.index, tolerance=tolerance,
                             n_database=len(database), ground_truth=ground_truth,
@@ -576,6 +593,7 @@ def aligned_evaluation(matcher, database, queries, tolerance=5, k=(1, 5), *,
     """
     from sklearn.base import clone  # light: spacp.metrics loads scikit-learn only here
 
+    _check_aligned(database, queries, ground_truth)
     m = clone(matcher).fit(database)
     features = m.transform(queries)
     gt = _gt.resolve(len(queries), len(database), ground_truth, ground_truth_soft,

@@ -263,6 +263,8 @@ def test_the_checks_catch_what_they_are_for():
 # and `spacp --version` load nothing else) and is left out of the count.
 FUNCTION_LEVEL = {
     ("spacp._pixels", "spacp._paint"): "light: numba's kernel only for a prediction's way out",
+    ("spacp.metrics", "spacp._validation"): "light: the metrics load scikit-learn only in "
+                                            "the functions that fit a matcher",
 }
 
 

@@ -193,3 +193,28 @@ def test_extract_patches_checks_its_image():
         extract_patches(np.zeros((4, 4, 3), np.uint8), seg, size=2)
     with pytest.raises(ValueError, match=r"must lie in \[0, 1\]"):
         extract_patches(np.full((4, 4, 3), 2.0), seg, size=2)
+
+
+def test_aligned_scoring_refuses_sequences_of_different_lengths(frames):
+    """Before: ``compare_ways`` and ``metrics.aligned_curve`` / ``aligned_evaluation`` scored
+    aligned sequences of different lengths silently (a prediction one frame short shifted
+    nothing and was scored against the diagonal), and one image given for a sequence was
+    split into its rows ("image 0 is 40x1 pixels; too small")."""
+    from spacp.experiments import compare_ways, seqslam_matchers
+    from spacp.metrics import aligned_curve, aligned_evaluation
+    from spacp.place_recognition import BriefGist
+
+    f = frames * 4  # 12 frames
+    with pytest.raises(ValueError, match="got source 12, target 12, predicted 11, word_images 12"):
+        compare_ways(seqslam_matchers(2), f, f, f[:11], f)
+    with pytest.raises(ValueError, match="source is one image"):
+        compare_ways(seqslam_matchers(2), f[0], f, f, f)
+    for function in (aligned_curve, aligned_evaluation):
+        with pytest.raises(ValueError, match="the database has 12 frames but the queries 3"):
+            function(BriefGist(), f, f[:3])
+        with pytest.raises(ValueError, match="queries is one image"):
+            function(BriefGist(), f, f[0])
+    # with a ground truth the sequences need not be aligned
+    gt = np.zeros((3, 12), bool)
+    gt[np.arange(3), np.arange(3)] = True
+    assert aligned_curve(BriefGist(), f, f[:3], ground_truth=gt).max_f_score() > 0

@@ -9,7 +9,7 @@ import numpy as np
 from sklearn.base import clone
 
 from .._sequence import AlignedDataset
-from .._validation import check_image_shape, check_images
+from .._validation import check_image_shape, check_images, is_single_image
 from ..datasets.still import still_frames
 from ..descriptors import SuperpixelDescriptor
 from ..dictionary import TranslationDictionary
@@ -355,6 +355,19 @@ def seqslam_matchers(ds=10, enhance="predicted", n_jobs=None, **params):
             for way, axis in axes.items()}
 
 
+def _check_frames(**sequences):
+    """compare_ways' four sequences: sequences (not one image), all of one length (they
+    are aligned: frame i of each shows place i)."""
+    for name, images in sequences.items():
+        if is_single_image(images):
+            raise ValueError(f"{name} is one image; compare_ways takes aligned sequences of "
+                             "frames (lists, (n, H, W, 3) arrays or ImageSequences)")
+    lengths = {name: len(images) for name, images in sequences.items()}
+    if len(set(lengths.values())) > 1:
+        raise ValueError("compare_ways takes aligned sequences of one length, got " + ", ".join(
+            f"{name} {n}" for name, n in lengths.items()))
+
+
 def compare_ways(matchers, source, target, predicted, word_images, *, translate="both",
                  blur_sigmas=BLUR_SIGMAS, tolerance=5, names=("source", "target")):
     """Place recognition of aligned test sequences, every way a prediction can be used,
@@ -413,6 +426,7 @@ def compare_ways(matchers, source, target, predicted, word_images, *, translate=
     ['best_direct', 'max_f', 'vs_best_direct', 'vs_blur', 'vs_word_images']
     """
     ways = TRANSLATE_WAYS if check_translate(translate, True) == "both" else (translate,)
+    _check_frames(source=source, target=target, predicted=predicted, word_images=word_images)
     if not isinstance(matchers, dict):
         matchers = {way: matchers for way in TRANSLATE_WAYS}
     source, target = list(source), list(target)
