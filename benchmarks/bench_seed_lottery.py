@@ -109,6 +109,8 @@ def _setting(a):
                "vocabularies": a.vocabularies, "pairs": a.pairs}
     if a.still_threshold is not None:  # records written before the option keep their keys
         setting["still_threshold"] = a.still_threshold
+    if a.still_out_of != "fit":  # and so do those of the still pairs out of the whole fit
+        setting["still_out_of"] = a.still_out_of
     return setting
 
 
@@ -131,7 +133,15 @@ def _key(r):
         members = r.get("n_vocabularies", 1)  # default_predictor took three)
     return (r["fold"], r["seed"], s.get("segments"), s.get("words"), s.get("mass"),
             members, s.get("pairs"), _painting(s.get("painting")), _share(s.get("source_share")),
-            s.get("still_threshold", "default"))
+            _still(s))
+
+
+def _still(setting):
+    """A setting's still pairs: the threshold ("default": the default's), with what they
+    are left out of where it is not the whole fit."""
+    threshold = setting.get("still_threshold", "default")
+    out_of = setting.get("still_out_of")
+    return threshold if out_of is None else (threshold, out_of)
 
 
 def default_members(data):
@@ -189,7 +199,7 @@ def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
     acp = default_predictor(S[0].shape, len(train), random_state=seed, n_jobs=n_jobs)
     for name, param in (("segments", "segmenter__n_segments"), ("words", "vocabulary__n_words"),
                         ("mass", "dictionary__mass"), ("vocabularies", "n_vocabularies"),
-                        ("still_threshold", "still_threshold")):
+                        ("still_threshold", "still_threshold"), ("still_out_of", "still_out_of")):
         if setting.get(name) is not None:
             acp.set_params(**{param: setting[name]})
     acp.fit([S[i] for i in train], [W[i] for i in train])
@@ -215,6 +225,7 @@ def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
                   "n_words_made": [int(v.n_words_) for m in acp._members() for v in m[:2]],
                   "n_vocabularies": params["n_vocabularies"],
                   "still_threshold": params["still_threshold"],
+                  "still_out_of": params["still_out_of"],
                   "n_still_pairs": len(acp.still_pairs_)}
         if painting == "aligned" and scored.get(("aligned", share)):  # the aligned painting
             record.update(scored[("aligned", share)])  # reads no mass: scored once a fit
@@ -258,6 +269,8 @@ def table(records):
             what += f", source share {r['source_share']:g}"
         if r.get("setting", {}).get("still_threshold") is not None:
             what += f", still pairs left out ({r['setting']['still_threshold']:g})"
+            if r["setting"].get("still_out_of") is not None:
+                what += f" of the {r['setting']['still_out_of']}"
         groups.setdefault((r["fold"], what), []).append(r)
     for (fold, what), rs in sorted(groups.items()):
         rs = sorted(rs, key=lambda r: r["seed"])
@@ -336,6 +349,9 @@ def main(argv=None):
                    help="the predictor's paintings, each scored from the same fit")
     p.add_argument("--source-share", type=float, nargs="+", default=None,
                    help="shares of the source word's own patch, each scored from the same fit")
+    p.add_argument("--still-out-of", choices=("fit", "vocabularies"), default="fit",
+                   help="what --still-threshold leaves the still pairs out of: the whole fit, "
+                   "or the vocabularies' k-means only")
     p.add_argument("--still-threshold", type=float, default=None,
                    help="leave the still training pairs out (still_threshold, grey levels)")
     p.add_argument("--no-rounded", dest="rounded", action="store_false",
@@ -348,6 +364,8 @@ def main(argv=None):
         fold, s1, s2, path = a.figure
         print("frames", figure(data, int(fold), (int(s1), int(s2)), path))
         return
+    if a.still_out_of != "fit" and a.still_threshold is None:
+        p.error("--still-out-of needs --still-threshold (which pairs are still)")
     bad = [f for f in a.folds if not 0 <= f < N_FOLDS]
     if bad:
         p.error(f"--folds must be between 0 and {N_FOLDS - 1}, got {bad}")

@@ -77,11 +77,12 @@ def _describe_frame(segmenter, descriptor, memory, keep, images, index):
     return _describe(segmenter, descriptor, memory, keep, images[index])
 
 
-def _build_vocabulary(acp, vocabularies, images, name, keep, chunk):
+def _build_vocabulary(acp, vocabularies, images, name, keep, chunk, skip=frozenset()):
     """Pass 1 for one condition: its images described chunk by chunk into every
     vocabulary's training sample (``vocabularies``: one a member, each its own seed; the
-    descriptors are computed once and shared), then their trees; returns the kept label
-    maps and descriptors (or None)."""
+    descriptors are computed once and shared; the images whose index is in ``skip`` are
+    described, and kept, but left out of the samples), then their trees; returns the kept
+    label maps and descriptors (or None)."""
     kept, samples = [] if keep else None, None
     with Progress(len(images), f"describe {name}", enabled=acp.verbose > 0) as bar:
         for c in range(0, len(images), chunk):
@@ -92,8 +93,9 @@ def _build_vocabulary(acp, vocabularies, images, name, keep, chunk):
                     n_features = np.shape(D)[-1] if np.ndim(D) else 0
                     samples = [v._start(n_features) for v in vocabularies]
                 D = vocabularies[0]._checked_block(D, f"{'X' if name == 'source' else 'y'}[{i}]")
-                for sample in samples:
-                    sample.add(D)
+                if i not in skip:
+                    for sample in samples:
+                        sample.add(D)
                 if keep:
                     kept.append((labels, D))
             bar.update(len(part))
@@ -168,16 +170,18 @@ def _tasks(acp, src, dst, kept, trees, size, start, stop, per_task):
     return (_pair_sums_of_frames if lazy else _pair_sums), tasks
 
 
-def fit_streaming(acp, src, dst, members, chunk):
+def fit_streaming(acp, src, dst, members, chunk, skip=frozenset()):
     """Fit every member's cloned vocabularies and dictionary (``members``: a list of
     ``(source vocabulary, target vocabulary, dictionary)``) from the checked, aligned
     collections ``src`` and ``dst`` in two passes (see the module's docstring); returns the
     fitted dictionaries and every member's aligned patch sums (a :class:`_PatchSums` of
-    its source words). The images are described once for all members."""
+    its source words). The images are described once for all members; the pairs whose
+    index is in ``skip`` train no tree (``still_out_of="vocabularies"``) but are given
+    words and counted as every pair is."""
     shapes = image_shapes(src)
     keep = 2 * 4 * sum(h * w for h, w, *_ in shapes) <= KEEP_BYTES
-    kept_a = _build_vocabulary(acp, [m[0] for m in members], src, "source", keep, chunk)
-    kept_b = _build_vocabulary(acp, [m[1] for m in members], dst, "target", keep, chunk)
+    kept_a = _build_vocabulary(acp, [m[0] for m in members], src, "source", keep, chunk, skip)
+    kept_b = _build_vocabulary(acp, [m[1] for m in members], dst, "target", keep, chunk, skip)
     kept = (kept_a, kept_b) if keep else None
     trees = [(quantiser(a), quantiser(b)) for a, b, _ in members]
     size = members[0][0].patch_size, members[0][1].patch_size

@@ -827,6 +827,10 @@ def _predictor_options(p):
                    "than T grey levels at the mean, in either condition (2 is "
                    "spacp.datasets.still_frames's threshold); the first pair of a stop is kept "
                    "(default: every pair, the paper's)")
+    g.add_argument("--still-out-of", choices=("fit", "vocabularies"), default=None,
+                   help="what --still-threshold leaves the still pairs out of: the whole fit "
+                   "(default), or the vocabularies' k-means only (every pair still counted "
+                   "into the word patches and the dictionary)")
 
 
 def _predictor_params(args):
@@ -834,7 +838,7 @@ def _predictor_params(args):
     names = {"n_superpixels": "segmenter__n_segments", "n_words": "vocabulary__n_words",
              "mass": "dictionary__mass", "vocabularies": "n_vocabularies",
              "painting": "painting", "source_share": "source_share",
-             "still_threshold": "still_threshold"}
+             "still_threshold": "still_threshold", "still_out_of": "still_out_of"}
     return {param: getattr(args, option) for option, param in names.items()
             if getattr(args, option) is not None}
 

@@ -260,6 +260,14 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         (docs/sp_acp.md, "Still training pairs"). None keeps every
         pair (the paper's). Finding them reads every pair once more (SeqSLAM-sized
         thumbnails, cheap beside describing them); ``still_pairs_`` lists them.
+    still_out_of : {"fit", "vocabularies"}, default="fit"
+        What the still pairs (``still_threshold``) are left out of: ``"fit"``, all of it
+        (the model of the moving pairs alone); ``"vocabularies"``, the vocabularies'
+        k-means only: their descriptors do not train the trees (nor count towards
+        ``n_words="auto"``), but every pair is still described, given its words and
+        counted into the word patches, the aligned patches and the dictionary, so a stop
+        weighs one scene once in the partition and as long as it lasted in what is
+        painted (docs/sp_acp.md, "Still training pairs"). Unused without a threshold.
 
     Attributes
     ----------
@@ -353,6 +361,14 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     ...     segmenter__n_segments=60, vocabulary__n_words=16)
     >>> still.fit(S[:3] + [S[2]] * 2, W[:3] + [W[2]] * 2).still_pairs_.tolist()
     [3, 4]
+
+    Or out of the vocabularies' k-means only: the trees are those of the moving pairs,
+    and every pair is counted into the patches and the dictionary.
+
+    >>> counted = still.set_params(still_out_of="vocabularies").fit(
+    ...     S[:3] + [S[2]] * 2, W[:3] + [W[2]] * 2)
+    >>> counted.still_pairs_.tolist(), int(counted.dictionary_.counts_.sum()) > 0
+    ([3, 4], True)
     """
 
     _parameter_constraints = {
@@ -369,13 +385,15 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         "painting": [StrOptions(set(PAINTINGS))],
         "source_share": [RealInterval(0, 1, closed="both")],  # True is no share
         "still_threshold": [RealInterval(0, 255, closed="both"), None],
+        "still_out_of": [StrOptions({"fit", "vocabularies"})],
     }
 
     # the fitted state in a model file (docs/model-format.md): spacp's own stages only
     # parameters added after model format 1's first files, with the value those files
     # predict with (persistence fills them in when a file does not hold them)
     _spacp_params_before = {"dither": False, "n_vocabularies": 1, "painting": "translation",
-                            "source_share": 0.0, "still_threshold": None}
+                            "source_share": 0.0, "still_threshold": None,
+                            "still_out_of": "fit"}
 
     _spacp_state = {
         "segmenter_": Nested(("SuperpixelSegmenter",)),
@@ -478,7 +496,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     def __init__(self, segmenter=None, descriptor=None, vocabulary=None, dictionary=None,
                  memory=None, n_jobs=None, verbose=0, random_state=None, dither=True,
                  n_vocabularies=1, painting="translation", source_share=0.0,
-                 still_threshold=None):
+                 still_threshold=None, still_out_of="fit"):
         self.segmenter = segmenter
         self.descriptor = descriptor
         self.vocabulary = vocabulary
@@ -492,6 +510,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         self.painting = painting
         self.source_share = source_share
         self.still_threshold = still_threshold
+        self.still_out_of = still_out_of
 
     # ----------------------------------------------------- nested parameters of None stages
     def _stage(self, name):
@@ -728,7 +747,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         if single:
             raise ValueError("X is a single image; fit needs a list of images")
         _check_aligned(src, dst, "pairs must match")
-        src, dst, still = self._moving_pairs(src, dst)
+        src, dst, still, skip = self._moving_pairs(src, dst)
         self.segmenter_ = clone(self._stage("segmenter"))
         self.descriptor_ = clone(self._stage("descriptor"))
         vocabulary = self._stage("vocabulary")
@@ -745,9 +764,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                     voc.set_params(random_state=int(seeds[2 * k + i]))
             members.append((pair[0], pair[1], clone(self._stage("dictionary"))))
         if _streams(members[0][0], members[0][2]):
-            dictionaries, aligned = fit_streaming(self, src, dst, members, self._chunk())
+            dictionaries, aligned = fit_streaming(self, src, dst, members, self._chunk(), skip)
         else:
-            dictionaries, aligned = self._fit_in_memory(src, dst, members)
+            dictionaries, aligned = self._fit_in_memory(src, dst, members, skip)
         (self.vocabulary_source_, self.vocabulary_target_, _), *extra = members
         self.dictionary_ = dictionaries[0]
         self.extra_vocabularies_source_ = [m[0] for m in extra]
@@ -764,23 +783,29 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
 
     def _moving_pairs(self, src, dst):
         """The training pairs ``fit`` learns from (``still_threshold``: the still ones left
-        out) and the indices of those left out."""
+        out), the indices of the still ones, and the set of those the vocabularies' k-means
+        leaves out of the pairs it learns from (``still_out_of="vocabularies"``; else
+        empty)."""
         none = np.zeros(0, np.int64)
         if self.still_threshold is None:
-            return src, dst, none
+            return src, dst, none, frozenset()
         # spacp.datasets.still_frames of both conditions (the images are checked already)
         threshold = float(self.still_threshold)
         still = (still_flags((to_uint8(im) for im in src), threshold)
                  | still_flags((to_uint8(im) for im in dst), threshold))
         if not still.any():
-            return src, dst, none
+            return src, dst, none, frozenset()
         keep = np.flatnonzero(~still)
+        indices = np.flatnonzero(still).astype(np.int64)
+        counted = self.still_out_of == "vocabularies"
         if self.verbose > 0:
+            what = ("the vocabularies learn from" if counted else "fitting on")
             print(f"{type(self).__name__}: {int(still.sum())} of {len(still)} training pairs "
-                  f"are still (still_threshold={self.still_threshold:g}); fitting on "
+                  f"are still (still_threshold={self.still_threshold:g}); {what} "
                   f"{len(keep)}", file=sys.stderr, flush=True)
-        return (select_images(src, keep), select_images(dst, keep),
-                np.flatnonzero(still).astype(np.int64))
+        if counted:
+            return src, dst, indices, frozenset(indices.tolist())
+        return select_images(src, keep), select_images(dst, keep), indices, frozenset()
 
     def _member_seeds(self, vocabulary):
         """The seeds of the members' vocabularies, source and target in turn (None, or a
@@ -800,18 +825,25 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         # the first member keeps the vocabulary's seed (None): it is the single model
         return [None, None] + list(check_random_state(own).randint(0, 2**31 - 1, size=n)[2:])
 
-    def _fit_in_memory(self, src, dst, members):
+    def _fit_in_memory(self, src, dst, members, skip=frozenset()):
         """The stages' own ``fit`` on every image's features, all held in memory (for a
         vocabulary or a dictionary of another kind than spacp's); returns every member's
         fitted dictionary, and every member's aligned patch sums (None for vocabularies
-        whose words or patch size they cannot be made from)."""
+        whose words or patch size they cannot be made from). ``skip``: the pairs the
+        vocabularies are not fitted on (they are given words and counted all the same; a
+        vocabulary of another kind makes its own patches, of the pairs it is fitted on)."""
         f_src = self._describe(src, "describe source")
         f_dst = self._describe(dst, "describe target")
         fitted, words = [], []
         for voc_source, voc_target, dictionary in members:
-            # the words of the training superpixels come back from the vocabularies' fit
-            maps_src = voc_source.fit_transform(f_src)
-            maps_dst = voc_target.fit_transform(f_dst)
+            if skip:  # fitted on the other pairs, then every pair's words
+                maps_src = voc_source.fit([f for i, f in enumerate(f_src) if i not in skip]
+                                          ).transform(f_src)
+                maps_dst = voc_target.fit([f for i, f in enumerate(f_dst) if i not in skip]
+                                          ).transform(f_dst)
+            else:  # the words of the training superpixels come back from the fit
+                maps_src = voc_source.fit_transform(f_src)
+                maps_dst = voc_target.fit_transform(f_dst)
             if getattr(dictionary, "n_jobs", 0) is None:  # count the pairs with our workers
                 dictionary.set_params(n_jobs=self.n_jobs)
             fitted.append(dictionary.fit(
