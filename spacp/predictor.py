@@ -25,7 +25,7 @@ from .dictionary import TranslationDictionary
 from .segmentation import SuperpixelSegmenter
 from .synthesis import paint
 from .types import WordMap
-from .vocabulary import HierarchicalVocabulary, _PatchSums, patch_terms, quantiser, word_sums
+from .vocabulary import HierarchicalVocabulary, _PatchSums, image_patch_sums, patch_terms, quantiser, word_sums
 
 __all__ = ["AppearanceChangePredictor"]
 
@@ -124,6 +124,23 @@ def _streams(vocabulary, dictionary):
     return (type(vocabulary)._fit is HierarchicalVocabulary._fit
             and type(vocabulary).fit_transform is HierarchicalVocabulary.fit_transform
             and type(dictionary).fit is TranslationDictionary.fit)
+
+
+def _count_every_pair(vocabulary, maps):
+    """A spacp vocabulary fitted on some of the pairs (``still_out_of="vocabularies"``, in
+    memory): its word counts and word patches made again from ``maps``, every pair's words,
+    image by image in order as the streamed fit adds them (a vocabulary of another kind,
+    or words that are not WordMaps, keep what its own fit made)."""
+    if not isinstance(vocabulary, HierarchicalVocabulary) or \
+            not all(isinstance(m, WordMap) for m in maps):
+        return
+    counts = np.zeros(vocabulary.n_words_, np.int64)
+    patches = _PatchSums(vocabulary.n_words_, vocabulary.patch_size)
+    for m in maps:
+        words = np.asarray(m.words)
+        counts += np.bincount(words, minlength=len(counts))
+        patches.add(*image_patch_sums(m.segmentation, words, vocabulary.patch_size))
+    vocabulary._finish(counts, patches)
 
 
 def _check_aligned(src, dst, why):
@@ -830,8 +847,10 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         vocabulary or a dictionary of another kind than spacp's); returns every member's
         fitted dictionary, and every member's aligned patch sums (None for vocabularies
         whose words or patch size they cannot be made from). ``skip``: the pairs the
-        vocabularies are not fitted on (they are given words and counted all the same; a
-        vocabulary of another kind makes its own patches, of the pairs it is fitted on)."""
+        vocabularies are not fitted on (they are given words and counted all the same: a
+        spacp vocabulary's word counts and word patches are made again from every pair's
+        words, as the streamed fit makes them; a vocabulary of another kind keeps its own,
+        of the pairs it is fitted on)."""
         f_src = self._describe(src, "describe source")
         f_dst = self._describe(dst, "describe target")
         fitted, words = [], []
@@ -841,6 +860,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                                           ).transform(f_src)
                 maps_dst = voc_target.fit([f for i, f in enumerate(f_dst) if i not in skip]
                                           ).transform(f_dst)
+                _count_every_pair(voc_source, maps_src)
+                _count_every_pair(voc_target, maps_dst)
             else:  # the words of the training superpixels come back from the fit
                 maps_src = voc_source.fit_transform(f_src)
                 maps_dst = voc_target.fit_transform(f_dst)

@@ -11,7 +11,7 @@ from sklearn.utils._param_validation import InvalidParameterError
 from test_still_pairs import _small, stops  # noqa: F401  (stops: the fixture)
 
 import spacp
-from spacp import AppearanceChangePredictor, HierarchicalVocabulary
+from spacp import AppearanceChangePredictor, HierarchicalVocabulary, TranslationDictionary
 
 
 def _counted(**params):
@@ -126,6 +126,34 @@ def test_a_vocabulary_of_another_kind_is_fitted_on_the_moving_pairs(stops):  # n
                                   ours.vocabulary_source_.cluster_centers_)
     # counted over every pair, as the streamed fit counts them
     assert (own.dictionary_.counts_ != ours.dictionary_.counts_).nnz == 0
+
+
+class _OwnDictionary(TranslationDictionary):
+    """A dictionary of another kind (its own fit): the predictor fits in memory."""
+
+    def fit(self, *args, **kwargs):
+        return super().fit(*args, **kwargs)
+
+
+@pytest.mark.parametrize("stage", ["vocabulary", "dictionary"])
+def test_fitted_in_memory_the_words_and_patches_are_every_pair_s(stops, counted, stage):  # noqa: F811
+    # a spacp vocabulary fitted in memory (a subclass of its own, or beside a dictionary
+    # of another kind) is fitted on the moving pairs, then its word counts and word
+    # patches are those of every pair, as the streamed fit makes them: the same model
+    S, W = stops
+    own = {"vocabulary": _OwnVocabulary(n_words=16), "dictionary": _OwnDictionary()}[stage]
+    memory = _counted().set_params(**{stage: own}).set_params(vocabulary__n_words=16).fit(S, W)
+    for (va, ta, da), (vb, tb, db) in zip(memory._members(), counted._members()):
+        np.testing.assert_array_equal(va.cluster_centers_, vb.cluster_centers_)
+        for a, b in ((va, vb), (ta, tb)):
+            np.testing.assert_array_equal(a.word_counts_, b.word_counts_)
+            np.testing.assert_array_equal(a.word_patches_, b.word_patches_)
+        assert (da.counts_ != db.counts_).nnz == 0
+    for x, y in zip([memory.aligned_patches_, *memory.extra_aligned_patches_],
+                    [counted.aligned_patches_, *counted.extra_aligned_patches_]):
+        np.testing.assert_array_equal(x, y)
+    for x, y in zip(memory.predict(S[:3]), counted.predict(S[:3])):
+        np.testing.assert_array_equal(x, y)
 
 
 def test_a_file_written_before_the_option_loads_out_of_the_fit(counted, tmp_path):
