@@ -276,12 +276,13 @@ def _demo_data(args):
 def _cmd_demo(args):
     from .demo import run_demo
 
+    params = _predictor_params(args)
     data = _demo_data(args)
     if data is None and args.data == "nordland":  # the fetch failed (and said why)
         return 2
     res = run_demo(data=data, out=args.out, source=args.source, target=args.target,
                    train=args.train, n_frames=args.n_frames, image_size=args.size,
-                   translate=args.translate, predictor=_predictor_params(args),
+                   translate=args.translate, predictor=params,
                    n_jobs=args.n_jobs, quiet=args.quiet, random_state=args.seed)
     print(res["summary"])
     print(res["table"])
@@ -299,6 +300,7 @@ def _cmd_fit(args):
     from .experiments import default_predictor
     from .persistence import save
 
+    params = _predictor_params(args)
     out = Path(args.output)
     try:
         check_writable(out)
@@ -318,7 +320,7 @@ def _cmd_fit(args):
         raise ValueError(f"--cache: {exc}") from None
     acp = default_predictor(X.image_shape, len(X), random_state=args.seed, memory=str(cache),
                             n_jobs=args.n_jobs, verbose=0 if args.quiet else 1)
-    acp.set_params(**_predictor_params(args), dither=args.dither)
+    acp.set_params(**params, dither=args.dither)
     acp.fit(X, y)
     acp.set_params(memory=None, verbose=0)  # the model file does not point at the cache
     height, width = X.image_shape[:2]
@@ -330,7 +332,8 @@ def _cmd_fit(args):
     if not args.keep_cache:
         release_cache_folder(cache)  # only what spacp put there
     still = len(acp.still_pairs_)
-    left_out = f" ({still} still ones left out)" if still else ""
+    out_of = " of the vocabularies' k-means" if acp.still_out_of == "vocabularies" else ""
+    left_out = f" ({still} still ones left out{out_of})" if still else ""
     print(f"wrote {out}: {len(X)} training pairs{left_out}, "
           f"{acp.vocabulary_source_.n_words_} source and "
           f"{acp.vocabulary_target_.n_words_} target words, "
@@ -744,6 +747,7 @@ def _cmd_experiment(args):
     from ._io import atomic_path, check_folder_path, check_writable, write_bytes_atomic
     from .datasets import load_aligned
 
+    params = _predictor_params(args)
     check_folder_path(args.out, "--out")
     for suffix in (".json", ".md", ".png"):
         check_writable(Path(args.out) / f"{args.name}{suffix}")
@@ -759,7 +763,7 @@ def _cmd_experiment(args):
     function = getattr(experiments, _EXPERIMENTS[args.name])
     kwargs = dict(train=args.train, gap=args.gap, memory=str(out / "cache"),
                   n_jobs=args.n_jobs, verbose=0 if args.quiet else 1, random_state=args.seed,
-                  translate=args.translate, predictor=_predictor_params(args))
+                  translate=args.translate, predictor=params)
     if args.name != "brief-gist-variants":
         kwargs["enhance"] = args.enhance
     if args.name != "season-pairs":
@@ -834,7 +838,12 @@ def _predictor_options(p):
 
 
 def _predictor_params(args):
-    """The default predictor's parameters the options of :func:`_predictor_options` set."""
+    """The default predictor's parameters the options of :func:`_predictor_options` set;
+    refuses ``--still-out-of`` without ``--still-threshold`` (no pair would be still: the
+    option would change nothing). The commands read them before anything else."""
+    if args.still_out_of is not None and args.still_threshold is None:
+        raise ValueError("--still-out-of needs --still-threshold (which pairs are still); "
+                         "without it every pair is fitted on")
     names = {"n_superpixels": "segmenter__n_segments", "n_words": "vocabulary__n_words",
              "mass": "dictionary__mass", "vocabularies": "n_vocabularies",
              "painting": "painting", "source_share": "source_share",

@@ -186,3 +186,45 @@ def test_the_command_line_takes_it():
         assert "still_out_of" not in _predictor_params(parser.parse_args(command))
         with pytest.raises(SystemExit):
             parser.parse_args(command + ["--still-out-of", "counts"])
+
+
+def test_the_command_line_refuses_it_without_a_threshold(tmp_path, capsys):
+    # without --still-threshold no pair is still: the option would change nothing, so it
+    # is refused (as benchmarks/bench_seed_lottery.py refuses it) before anything is read
+    from spacp.cli import main
+
+    missing = tmp_path / "missing"
+    for command in (["fit", "--source", str(missing), "--target", str(missing), "-o",
+                     str(tmp_path / "m.spacp")],
+                    ["demo", "--data", str(missing), "--out", str(tmp_path / "demo")],
+                    ["experiment", "season-pairs", "--data", str(missing), "--out",
+                     str(tmp_path / "exp")]):
+        for value in ("vocabularies", "fit"):
+            assert main(command + ["--still-out-of", value]) == 2, command
+            err = capsys.readouterr().err
+            assert "--still-out-of needs --still-threshold" in err, (command, err)
+    assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def test_spacp_fit_says_what_the_still_pairs_are_left_out_of(stops, tmp_path, capsys):  # noqa: F811
+    import cv2
+
+    from spacp.cli import main
+    from spacp.persistence import read_manifest
+
+    S, W = stops
+    for name, frames in (("a", S), ("b", W)):
+        (tmp_path / name).mkdir()
+        for i, frame in enumerate(frames):
+            cv2.imwrite(str(tmp_path / name / f"{i:03d}.png"), frame[:, :, ::-1])
+    out = tmp_path / "m.spacp"
+    assert main(["fit", "--source", str(tmp_path / "a"), "--target", str(tmp_path / "b"),
+                 "-o", str(out), "--still-threshold", "2", "--still-out-of", "vocabularies",
+                 "--n-superpixels", "40", "--n-words", "16", "--vocabularies", "1",
+                 "--quiet"]) == 0
+    said = capsys.readouterr().out
+    assert "12 training pairs (4 still ones left out of the vocabularies' k-means)" in said
+    model = spacp.load(out)
+    assert model.still_out_of == "vocabularies" and model.still_pairs_.tolist() == [3, 4, 5, 9]
+    assert read_manifest(out)["training"]["still_pairs"] == ["003.png", "004.png", "005.png",
+                                                             "009.png"]
