@@ -138,10 +138,11 @@ def _key(r):
 
 def _still(setting):
     """A setting's still pairs: the threshold ("default": the default's), with what they
-    are left out of where it is not the whole fit."""
+    are left out of where it is not the whole fit (a setting naming "fit", the default, is
+    the setting without it)."""
     threshold = setting.get("still_threshold", "default")
     out_of = setting.get("still_out_of")
-    return threshold if out_of is None else (threshold, out_of)
+    return threshold if out_of in (None, "fit") else (threshold, out_of)
 
 
 def default_members(data):

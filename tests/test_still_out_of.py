@@ -228,3 +228,40 @@ def test_spacp_fit_says_what_the_still_pairs_are_left_out_of(stops, tmp_path, ca
     assert model.still_out_of == "vocabularies" and model.still_pairs_.tolist() == [3, 4, 5, 9]
     assert read_manifest(out)["training"]["still_pairs"] == ["003.png", "004.png", "005.png",
                                                              "009.png"]
+
+
+def _bench():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_seed_lottery.py"
+    spec = importlib.util.spec_from_file_location("bench_seed_lottery", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_benchmark_keeps_the_records_of_either_apart():
+    import argparse
+    import json
+
+    bench = _bench()
+
+    def key(**options):
+        a = argparse.Namespace(segments=None, words=None, mass=None, vocabularies=1,
+                               pairs=None, still_threshold=None, still_out_of="fit")
+        a.__dict__.update(options)
+        record = {"fold": 0, "seed": 0, "setting": bench._setting(a)}
+        return bench._key(json.loads(json.dumps(record)))  # as read back on resume
+
+    every, out_of_fit = key(), key(still_threshold=2.0)
+    counted = key(still_threshold=2.0, still_out_of="vocabularies")
+    assert len({every, out_of_fit, counted}) == 3
+    assert out_of_fit[-1] == 2.0  # the records written before the option keep their keys
+    # a setting naming the default ("fit") is the setting without it, as a painting of
+    # "translation" or a share of 0 is
+    named = {"fold": 0, "seed": 0, "setting": {"vocabularies": 1, "still_threshold": 2.0,
+                                               "still_out_of": "fit"}}
+    assert bench._key(named) == out_of_fit
+    with pytest.raises(SystemExit):
+        bench.main(["--data", ".", "--still-out-of", "vocabularies"])
