@@ -29,7 +29,7 @@ import scipy
 import sklearn
 
 from ._imaging import image_grid
-from ._io import atomic_path, write_bytes_atomic, write_image
+from ._io import atomic_path, check_folder_path, write_bytes_atomic, write_image
 from ._progress import Progress
 from ._sequence import AlignedDataset, ImageSequence
 from ._version import __version__
@@ -294,11 +294,12 @@ def run_demo(data=None, out="spacp-demo", *, source=None, target="winter", train
     check_predictor(predictor, n_jobs=n_jobs, verbose=0 if quiet else 1)
     t_start = time.perf_counter()
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    check_folder_path(out, "out")  # a file in the way is named before the frames load
     t = time.perf_counter()
     dataset, data_label, (source, target) = _load(data, n_frames, image_size, source, target,
                                                   random_state, quiet)
     load_seconds = time.perf_counter() - t
+    out.mkdir(parents=True, exist_ok=True)  # only once there is something to write there
     run = ExperimentRun(dataset, source, target, train, gap, predictor, n_jobs=n_jobs,
                         verbose=0 if quiet else 1, random_state=random_state)
     acp = run.fit()

@@ -218,3 +218,17 @@ def test_aligned_scoring_refuses_sequences_of_different_lengths(frames):
     gt = np.zeros((3, 12), bool)
     gt[np.arange(3), np.arange(3)] = True
     assert aligned_curve(BriefGist(), f, f[:3], ground_truth=gt).max_f_score() > 0
+
+
+def test_the_demo_makes_no_report_folder_for_data_it_cannot_read(tmp_path):
+    """Before: ``run_demo(data=missing, out=DIR)`` made DIR (empty) and then failed on the
+    data; spacp leaves behind only what it wrote."""
+    from spacp.demo import run_demo
+
+    out = tmp_path / "report"
+    with pytest.raises(FileNotFoundError):
+        run_demo(data=tmp_path / "missing", out=out, quiet=True)
+    assert not out.exists()
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(ValueError, match="out .*file is a file, not a folder"):
+        run_demo(data=tmp_path / "missing", out=tmp_path / "file" / "report", quiet=True)
