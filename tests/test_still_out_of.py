@@ -207,16 +207,12 @@ def test_the_command_line_refuses_it_without_a_threshold(tmp_path, capsys):
 
 
 def test_spacp_fit_says_what_the_still_pairs_are_left_out_of(stops, tmp_path, capsys):  # noqa: F811
-    import cv2
+    from test_still_pairs import write_pairs
 
     from spacp.cli import main
     from spacp.persistence import read_manifest
 
-    S, W = stops
-    for name, frames in (("a", S), ("b", W)):
-        (tmp_path / name).mkdir()
-        for i, frame in enumerate(frames):
-            cv2.imwrite(str(tmp_path / name / f"{i:03d}.png"), frame[:, :, ::-1])
+    write_pairs(stops, tmp_path)
     out = tmp_path / "m.spacp"
     assert main(["fit", "--source", str(tmp_path / "a"), "--target", str(tmp_path / "b"),
                  "-o", str(out), "--still-threshold", "2", "--still-out-of", "vocabularies",

@@ -220,14 +220,18 @@ def test_the_command_line_takes_the_threshold(tmp_path, capsys):
     assert "expected a positive number of words or auto, got 'many'" in err
 
 
-def test_spacp_fit_reports_and_saves_the_pairs_left_out(stops, tmp_path, capsys):
+def write_pairs(stops, root):
+    """The stops' pairs as two folders of PNGs, ``root/a`` and ``root/b`` (000.png, ...)."""
     import cv2
 
-    S, W = stops
-    for name, frames in (("a", S), ("b", W)):
-        (tmp_path / name).mkdir()
+    for name, frames in zip(("a", "b"), stops):
+        (root / name).mkdir()
         for i, frame in enumerate(frames):
-            cv2.imwrite(str(tmp_path / name / f"{i:03d}.png"), frame[:, :, ::-1])
+            cv2.imwrite(str(root / name / f"{i:03d}.png"), frame[:, :, ::-1])
+
+
+def test_spacp_fit_reports_and_saves_the_pairs_left_out(stops, tmp_path, capsys):
+    write_pairs(stops, tmp_path)
     out = tmp_path / "m.spacp"
     assert main(["fit", "--source", str(tmp_path / "a"), "--target", str(tmp_path / "b"),
                  "-o", str(out), "--still-threshold", "2", "--n-superpixels", "40",
