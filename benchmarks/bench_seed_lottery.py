@@ -111,6 +111,8 @@ def _setting(a):
         setting["still_threshold"] = a.still_threshold
     if a.still_out_of != "fit":  # and so do those of the still pairs out of the whole fit
         setting["still_out_of"] = a.still_out_of
+    if getattr(a, "phases", None):  # and those measured at spacp's phase only
+        setting["phases"] = [list(x) for x in dict.fromkeys(a.phases)]
     return setting
 
 
@@ -133,7 +135,7 @@ def _key(r):
         members = r.get("n_vocabularies", 1)  # default_predictor took three)
     return (r["fold"], r["seed"], s.get("segments"), s.get("words"), s.get("mass"),
             members, s.get("pairs"), _painting(s.get("painting")), _share(s.get("source_share")),
-            _still(s))
+            _still(s), tuple(tuple(x) for x in s.get("phases") or ()))
 
 
 def _still(setting):
@@ -182,13 +184,60 @@ def read_records(path):
     return records
 
 
+def _phase(text):
+    """``--phases``: one shift ``DY,DX`` of the dither's Bayer matrix (each in 0..7)."""
+    try:
+        dy, dx = (int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"a phase is DY,DX (two integers), got {text!r}") from None
+    if not (0 <= dy < 8 and 0 <= dx < 8):
+        raise argparse.ArgumentTypeError(f"a phase's DY and DX are in 0..7, got {text!r}")
+    return dy, dx
+
+
+def score_phases(acp, queries, database, moving, phases):
+    """The translated database and queries' max F (every frame, moving ones) with the
+    dither's 8 x 8 Bayer matrix shifted by each ``(dy, dx)`` of ``phases``: a change of
+    every pixel by less than two levels that keeps every block's mean, so the spread over
+    the phases is what max F moves without the model changing (the measurement's
+    resolution). Predicted in this process (``n_jobs=1``), the thresholds patched for the
+    call and restored."""
+    import spacp._pixels as pixels
+    from spacp.experiments import seqslam_matchers
+    from spacp.metrics import aligned_evaluation
+
+    m = seqslam_matchers(10)
+    own, n_jobs = pixels.BAYER_THRESHOLDS, acp.n_jobs
+    out = {}
+    try:
+        acp.set_params(dither=True, n_jobs=1)
+        for dy, dx in phases:
+            pixels.BAYER_THRESHOLDS = np.ascontiguousarray(np.roll(own, (dy, dx), axis=(0, 1)))
+            predicted = acp.predict(queries)
+            scores = {}
+            for name, idx in (("all", np.arange(len(queries))), ("moving", moving)):
+                pick = lambda seq: [seq[i] for i in idx]
+                p, w = pick(predicted), pick(database)  # as compare_ways arranges them
+                scores[name] = {
+                    "database": round(aligned_evaluation(m["database"], p, w)[0].max_f_score(), 3),
+                    "queries": round(aligned_evaluation(m["queries"], w, p)[0].max_f_score(), 3)}
+            out[f"{dy},{dx}"] = scores
+    finally:
+        pixels.BAYER_THRESHOLDS = own
+        acp.set_params(n_jobs=n_jobs)
+    return out
+
+
 def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
-            paintings=None, shares=None):
+            paintings=None, shares=None, phases=None):
     """The records of one fit: one a translation mass, painting and source share
     (``masses``, default the setting's or the default predictor's; ``paintings``, default
     the translation; ``shares``, default 0; every combination); all are prediction-time
     parameters, so one fit serves them all. ``masses`` may instead hold ``(mass,
-    painting)`` pairs or ``(mass, painting, share)`` triples, the combinations to score."""
+    painting)`` pairs or ``(mass, painting, share)`` triples, the combinations to score.
+    ``phases`` (``(dy, dx)`` shifts of the dither) adds each combination's scores at those
+    phases (:func:`score_phases`) under ``"phases"``."""
     from spacp.experiments import compare_ways, default_predictor, seqslam_matchers
 
     S, W, train, test, moving = load_fold(data, fold)
@@ -251,7 +300,10 @@ def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
                              "queries": best("predicted", "queries"),
                              "word_images": best("word images", "database")}
             record["dither" if dither else "rounded"] = out
-        scored[(painting, share)] = {k: record[k] for k in ("dither", "rounded") if k in record}
+        if phases:
+            record["phases"] = score_phases(acp, queries, database, moving, phases)
+        scored[(painting, share)] = {k: record[k] for k in ("dither", "rounded", "phases")
+                                     if k in record}
         records.append(record)
     return records
 
@@ -287,6 +339,33 @@ def table(records):
                 lines.append(f"| {fold} | {what} | {frames} | {rs[0]['dither'][frames]['direct']:.3f} | {way} "
                              f"| {per} | {spread} "
                              f"| {' '.join(f'{v:.3f}' for v in b)} | {max(b) - min(b):.3f} | {flat} |")
+    return "\n".join(lines)
+
+
+def phase_table(records):
+    """Per fold and setting: every seed's spread over the dither's phases (one model's
+    max F moving with an imperceptible change), and the spread over seeds of the seeds'
+    means over the phases (what is left of the lottery once the phase is averaged)."""
+    lines = ["| fold | setting | frames | way | seeds' spread at spacp's phase "
+             "| spread over the phases, seed by seed | the seeds' means over the phases: spread |",
+             "|---|---|---|---|---|---|---|"]
+    groups = {}
+    for r in records:
+        if "phases" in r:
+            groups.setdefault((r["fold"], json.dumps(
+                {k: v for k, v in r["setting"].items() if v is not None and k != "phases"},
+                sort_keys=True)), []).append(r)
+    for (fold, what), rs in sorted(groups.items()):
+        rs = sorted(rs, key=lambda r: r["seed"])
+        for frames in ("all", "moving"):
+            for way in ("database", "queries"):
+                own = [r["dither"][frames][way] for r in rs]
+                per = [[r["dither"][frames][way]] + [v[frames][way] for k, v in
+                       r["phases"].items() if k != "0,0"] for r in rs]
+                spreads = " ".join(f"{max(v) - min(v):.3f}" for v in per)
+                means = [float(np.mean(v)) for v in per]
+                lines.append(f"| {fold} | {what} | {frames} | {way} | {max(own) - min(own):.3f} "
+                             f"| {spreads} | {max(means) - min(means):.3f} |")
     return "\n".join(lines)
 
 
@@ -357,6 +436,10 @@ def main(argv=None):
                    help="leave the still training pairs out (still_threshold, grey levels)")
     p.add_argument("--no-rounded", dest="rounded", action="store_false",
                    help="measure the dithered predictions only")
+    p.add_argument("--phases", type=_phase, nargs="+", default=None, metavar="DY,DX",
+                   help="also score the dithered predictions with the dither's Bayer matrix "
+                   "shifted by each DY,DX (the measurement's resolution: the spread over "
+                   "phases of one model); 0,0 is spacp's own")
     a = p.parse_args(argv)
     data = a.data or _default_data()
     if not Path(data).is_dir():
@@ -401,7 +484,8 @@ def main(argv=None):
             todo = [c for c, key in zip(combos, keys) if key not in done]
             if not todo:
                 continue
-            for r in run_one(data, fold, seed, a.n_jobs, settings[0], a.rounded, todo):
+            for r in run_one(data, fold, seed, a.n_jobs, settings[0], a.rounded, todo,
+                             phases=settings[0].get("phases")):
                 done[_key(r)] = r
                 with open(a.out, "a") as fh:
                     fh.write(json.dumps(r) + "\n")
@@ -409,8 +493,11 @@ def main(argv=None):
                     os.fsync(fh.fileno())
                 print(json.dumps(r), flush=True)
     wanted = {_key({"fold": 0, "seed": 0, "setting": s})[2:] for s in settings}
-    print(table([r for k, r in done.items() if k[0] in a.folds and k[1] in a.seeds
-                 and k[2:] in wanted]))
+    chosen = [r for k, r in done.items() if k[0] in a.folds and k[1] in a.seeds
+              and k[2:] in wanted]
+    print(table(chosen))
+    if a.phases:
+        print(phase_table(chosen))
 
 
 if __name__ == "__main__":
