@@ -153,6 +153,21 @@ def _check_aligned(src, dst, why):
                              f"{b[1]}x{b[0]}; pairs must be pixel-aligned")
 
 
+def _restore_run_params(members, dictionaries, vocabulary, dictionary):
+    """Give the fitted members' vocabularies and dictionaries back the ``n_jobs`` and
+    ``verbose`` of the stages they were cloned from: ``fit`` lends them its own for the
+    fit, but a fitted part keeps no machine's cores or progress bars (a model fitted with
+    ``n_jobs=-1`` would otherwise quantise on every core in each of a robot's prediction
+    workers: the predictor's ``n_jobs`` is what bounds its cores)."""
+    for stage, parts in ((vocabulary, [v for m in members for v in m[:2]]),
+                         (dictionary, dictionaries)):
+        own = {k: v for k, v in stage.get_params(deep=False).items()
+               if k in ("n_jobs", "verbose")}
+        for part in parts:
+            params = part.get_params(deep=False)
+            part.set_params(**{k: v for k, v in own.items() if k in params})
+
+
 class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     """Predict how images would look under another condition (SP-ACP).
 
@@ -784,6 +799,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
             dictionaries, aligned = fit_streaming(self, src, dst, members, self._chunk(), skip)
         else:
             dictionaries, aligned = self._fit_in_memory(src, dst, members, skip)
+        _restore_run_params(members, dictionaries, vocabulary, self._stage("dictionary"))
         (self.vocabulary_source_, self.vocabulary_target_, _), *extra = members
         self.dictionary_ = dictionaries[0]
         self.extra_vocabularies_source_ = [m[0] for m in extra]

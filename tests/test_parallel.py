@@ -176,3 +176,28 @@ def test_real_dask_deployment_gives_results_identical_to_one_job(data, serial,
         np.testing.assert_array_equal(m.score, expected[name].score, err_msg=name)
     np.testing.assert_array_equal(lazy.index, expected["seqslam"].index)
     np.testing.assert_array_equal(lazy.score, expected["seqslam"].score)
+
+
+def test_fitted_parts_keep_their_stages_n_jobs_and_verbose(data, tmp_path, capsys):
+    """fit lends the vocabularies and dictionaries the predictor's n_jobs and verbose for
+    the fit only: the fitted parts (and a model file) carry their stages' own, so that a
+    model fitted with n_jobs=-1 does not quantise on every core in each prediction worker."""
+    from spacp import load, save
+
+    X, y = data
+    for stage_jobs in (None, 1):
+        acp = AppearanceChangePredictor(random_state=0, n_jobs=-1, verbose=1,
+                                        n_vocabularies=2).set_params(
+            segmenter__n_segments=60, vocabulary__n_words=16,
+            vocabulary__n_jobs=stage_jobs).fit(X[:6], y[:6])
+        parts = [acp.vocabulary_source_, acp.vocabulary_target_,
+                 *acp.extra_vocabularies_source_, *acp.extra_vocabularies_target_]
+        assert [(v.n_jobs, v.verbose) for v in parts] == [(stage_jobs, 0)] * 4
+        assert [d.n_jobs for d in (acp.dictionary_, *acp.extra_dictionaries_)] == [None] * 2
+        assert acp.vocabulary.n_jobs == stage_jobs  # the stage itself untouched
+        save(acp, tmp_path / "m.spacp")
+        back = load(tmp_path / "m.spacp")
+        assert back.vocabulary_source_.n_jobs == stage_jobs
+        assert back.vocabulary_source_.verbose == 0
+        np.testing.assert_array_equal(back.predict(X[8]), acp.predict(X[8]))
+    capsys.readouterr()
