@@ -202,9 +202,10 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         segment an image twice; ``fit``'s second pass reads them back instead of computing
         them again, and a fit that was killed resumes from the images it had described.
     n_jobs : int or None
-        Images processed in parallel through joblib; also the threads of the vocabularies
-        (tree building, quantisation) whose own ``n_jobs`` is None. Results do not depend
-        on it.
+        Images processed in parallel through joblib; also, while ``fit`` builds and
+        quantises, the threads of the vocabularies whose own ``n_jobs`` is None (the fitted
+        ones keep their own, so that a prediction's workers quantise on one thread each).
+        Results do not depend on it.
     verbose : int, default=0
         Progress bars on stderr when > 0.
     random_state : int, RandomState or None
