@@ -153,19 +153,30 @@ def _check_aligned(src, dst, why):
                              f"{b[1]}x{b[0]}; pairs must be pixel-aligned")
 
 
+def _run_params(estimator):
+    """The ``n_jobs`` and ``verbose`` an estimator takes as parameters (a stage of your own
+    may take neither: the attributes a parent's ``__init__`` sets are not parameters)."""
+    get = getattr(estimator, "get_params", None)
+    return {} if get is None else {k: v for k, v in get(deep=False).items()
+                                   if k in ("n_jobs", "verbose")}
+
+
 def _restore_run_params(members, dictionaries, vocabulary, dictionary):
     """Give the fitted members' vocabularies and dictionaries back the ``n_jobs`` and
     ``verbose`` of the stages they were cloned from: ``fit`` lends them its own for the
     fit, but a fitted part keeps no machine's cores or progress bars (a model fitted with
     ``n_jobs=-1`` would otherwise quantise on every core in each of a robot's prediction
-    workers: the predictor's ``n_jobs`` is what bounds its cores)."""
+    workers: the predictor's ``n_jobs`` is what bounds its cores). Only what was lent is
+    set back (a part with nothing to give back, which may have no ``set_params``, is left
+    alone)."""
     for stage, parts in ((vocabulary, [v for m in members for v in m[:2]]),
                          (dictionary, dictionaries)):
-        own = {k: v for k, v in stage.get_params(deep=False).items()
-               if k in ("n_jobs", "verbose")}
+        own = _run_params(stage)
         for part in parts:
-            params = part.get_params(deep=False)
-            part.set_params(**{k: v for k, v in own.items() if k in params})
+            mine = _run_params(part)
+            back = {k: v for k, v in own.items() if k in mine and mine[k] != v}
+            if back:
+                part.set_params(**back)
 
 
 class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
