@@ -800,10 +800,13 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         for k in range(self.n_vocabularies):
             pair = [clone(vocabulary), clone(vocabulary)]
             for i, voc in enumerate(pair):
-                if getattr(voc, "n_jobs", 0) is None:  # build and quantise on our cores
+                # lent only where they are parameters of the stage (one of your own may
+                # take neither)
+                lent = _run_params(voc)
+                if "n_jobs" in lent and lent["n_jobs"] is None:  # build and quantise on our cores
                     voc.set_params(n_jobs=self.n_jobs)
-                if self.verbose > 0:  # progress of the k-means levels and the word patches
-                    voc.set_params(verbose=self.verbose)
+                if self.verbose > 0 and "verbose" in lent:  # progress of the k-means levels and
+                    voc.set_params(verbose=self.verbose)  # the word patches
                 if seeds is not None and seeds[2 * k + i] is not None:
                     voc.set_params(random_state=int(seeds[2 * k + i]))
             members.append((pair[0], pair[1], clone(self._stage("dictionary"))))
@@ -893,7 +896,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
             else:  # the words of the training superpixels come back from the fit
                 maps_src = voc_source.fit_transform(f_src)
                 maps_dst = voc_target.fit_transform(f_dst)
-            if getattr(dictionary, "n_jobs", 0) is None:  # count the pairs with our workers
+            # count the pairs with our workers
+            if _run_params(dictionary).get("n_jobs", 0) is None:
                 dictionary.set_params(n_jobs=self.n_jobs)
             fitted.append(dictionary.fit(
                 maps_src, maps_dst,

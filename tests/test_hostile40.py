@@ -3,9 +3,10 @@ vocabularies and dictionaries back their stages' ``n_jobs`` and ``verbose`` (com
 6f070bb, fda1a8c) and of ``bench_seed_lottery.py --phases`` (commit b6872d4): each test says
 what went wrong before its fix."""
 
+import numpy as np
 import pytest
 
-from spacp import AppearanceChangePredictor, TranslationDictionary
+from spacp import AppearanceChangePredictor, HierarchicalVocabulary, TranslationDictionary
 
 
 @pytest.fixture(scope="module")
@@ -51,3 +52,53 @@ def test_a_dictionary_without_set_params_is_fitted_as_before(pairs):
         acp = _acp(**kw).set_params(dictionary=_NoSetParams()).fit(X, y)
         assert isinstance(acp.dictionary_, _NoSetParams)
         assert acp.predict(X[0]).shape == X[0].shape
+
+
+class _NoJobs(HierarchicalVocabulary):
+    """spacp's vocabulary with parameters of its own: neither n_jobs nor verbose (the
+    attributes its parent's __init__ sets are no parameters of it)."""
+
+    def __init__(self, n_words=16, depth=2, random_state=None):
+        super().__init__(n_words=n_words, depth=depth, random_state=random_state)
+
+
+class _NoVerbose(HierarchicalVocabulary):
+    def __init__(self, n_words=16, depth=2, n_jobs=None, random_state=None):
+        super().__init__(n_words=n_words, depth=depth, n_jobs=n_jobs, random_state=random_state)
+
+
+class _OwnFit(HierarchicalVocabulary):
+    """A vocabulary of another kind (its own fit): the predictor fits it in memory."""
+
+    def _fit(self, X):
+        return super()._fit(X)
+
+
+class _NoJobsDictionary(TranslationDictionary):
+    def __init__(self, mass=1.0):
+        super().__init__(mass=mass)
+
+
+@pytest.mark.parametrize("stages, kw", [
+    ({"vocabulary": _NoJobs()}, {"n_jobs": 2}),
+    ({"vocabulary": _NoJobs()}, {"verbose": 1}),
+    ({"vocabulary": _NoVerbose()}, {"verbose": 1}),
+    ({"vocabulary": _OwnFit(n_words=16), "dictionary": _NoJobsDictionary()}, {"n_jobs": 2}),
+])
+def test_stages_without_n_jobs_or_verbose_parameters_are_fitted(pairs, stages, kw, capsys):
+    """Before: ``ValueError: Invalid parameter 'n_jobs' for estimator _NoJobs()`` (and
+    'verbose' for _NoVerbose): ``fit`` lent the predictor's n_jobs to every stage whose
+    ``n_jobs`` attribute was None and its verbose to every vocabulary, through
+    ``set_params``, whether they were parameters of the stage or not."""
+    X, y = pairs
+    acp = _acp(**kw).set_params(**stages).fit(X, y)
+    # the model of spacp's own stages with the same settings
+    want = _acp(**kw).set_params(
+        vocabulary=HierarchicalVocabulary(n_words=16, depth=acp.vocabulary.depth)).fit(X, y)
+    for a, b in zip(acp.predict(X[:2]), want.predict(X[:2])):
+        np.testing.assert_array_equal(a, b)
+    # and the stages' own are kept
+    parts = [v for m in acp._members() for v in m]
+    assert all(type(p) is type(stages.get("vocabulary", p)) for p in parts[:2])
+    capsys.readouterr()
+
