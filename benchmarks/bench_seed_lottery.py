@@ -112,7 +112,9 @@ def _setting(a):
     if a.still_out_of != "fit":  # and so do those of the still pairs out of the whole fit
         setting["still_out_of"] = a.still_out_of
     if getattr(a, "phases", None):  # and those measured at spacp's phase only
-        setting["phases"] = [list(x) for x in dict.fromkeys(a.phases)]
+        # every phase is scored from the one model: in order, each once (one measurement
+        # whatever order --phases gives them in, one resume key)
+        setting["phases"] = [list(x) for x in sorted(set(a.phases))]
     return setting
 
 
@@ -133,9 +135,12 @@ def _key(r):
     members = s.get("vocabularies")
     if members is None:  # the default's then: what the record measured (one member before
         members = r.get("n_vocabularies", 1)  # default_predictor took three)
-    return (r["fold"], r["seed"], s.get("segments"), s.get("words"), s.get("mass"),
-            members, s.get("pairs"), _painting(s.get("painting")), _share(s.get("source_share")),
-            _still(s), tuple(tuple(x) for x in s.get("phases") or ()))
+    key = (r["fold"], r["seed"], s.get("segments"), s.get("words"), s.get("mass"),
+           members, s.get("pairs"), _painting(s.get("painting")), _share(s.get("source_share")),
+           _still(s))
+    # the phases last, where a setting has them: the records without keep their keys
+    phases = s.get("phases")
+    return key + (tuple(tuple(x) for x in phases),) if phases else key
 
 
 def _still(setting):

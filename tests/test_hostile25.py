@@ -89,7 +89,7 @@ def lottery(monkeypatch):
     bench = _bench("bench_seed_lottery")
     calls = []
 
-    def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None):
+    def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None, phases=None):
         # (mass, painting, source share) triples: listed as masses, or as (mass, painting)
         # pairs where no share is asked for
         paintings, shares = {x for _, x, _ in masses}, {y for _, _, y in masses}

@@ -102,3 +102,76 @@ def test_stages_without_n_jobs_or_verbose_parameters_are_fitted(pairs, stages, k
     assert all(type(p) is type(stages.get("vocabulary", p)) for p in parts[:2])
     capsys.readouterr()
 
+
+# ---------------------------------------------------------------- bench_seed_lottery.py
+
+def _bench():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_seed_lottery.py"
+    spec = importlib.util.spec_from_file_location("_h40_bench_seed_lottery", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _phase_key(bench, *phases):
+    import argparse
+    import json
+
+    a = argparse.Namespace(segments=None, words=None, mass=None, vocabularies=3, pairs=None,
+                           still_threshold=None, still_out_of="fit",
+                           phases=[bench._phase(p) for p in phases] or None)
+    record = {"fold": 0, "seed": 0, "setting": bench._setting(a)}
+    return bench._key(json.loads(json.dumps(record)))  # as read back on resume
+
+
+def test_the_phases_key_does_not_depend_on_their_order():
+    """Before: ``--phases 1,0 0,1`` and ``--phases 0,1 1,0`` (the same measurement: every
+    phase is scored from the one model) had two resume keys, so a run resumed with the
+    phases in another order fitted every (fold, seed) again and left the first run's
+    records out of its tables."""
+    bench = _bench()
+    assert _phase_key(bench, "1,0", "0,1") == _phase_key(bench, "0,1", "1,0") == \
+        _phase_key(bench, "0,1", "1,0", "0,1")
+    # a record without phases keeps the key it had before the option existed
+    assert _phase_key(bench) != _phase_key(bench, "0,1")
+    assert _phase_key(bench)[-1] == "default"
+
+
+def test_a_run_with_phases_resumes_whatever_their_order(tmp_path, monkeypatch, capsys):
+    import json
+
+    from spacp._io import write_image
+    from spacp.datasets import make_route
+
+    route = make_route(n_frames=12, image_size=(32, 64), conditions=("summer", "winter"),
+                       random_state=0)
+    for condition in ("summer", "winter"):
+        (tmp_path / condition).mkdir()
+        for i, image in enumerate(route[condition]):
+            write_image(tmp_path / condition / f"{i:05d}.png", image)
+    bench = _bench()
+    calls = []
+
+    def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None, phases=None):
+        calls.append(phases)
+        scores = {"direct": 0.5, "database": 0.6, "queries": 0.6, "word_images": 0.6}
+        at = {"all": {"database": 0.6, "queries": 0.6}, "moving": {"database": 0.6, "queries": 0.6}}
+        return [{"fold": fold, "seed": seed, "setting": {**setting, "mass": m, "painting": x,
+                                                         "source_share": y},
+                 "n_vocabularies": 3, "dither": {"flat_blocks": 0.0, "all": scores,
+                                                 "moving": scores},
+                 "phases": {f"{dy},{dx}": at for dy, dx in phases}} for m, x, y in masses]
+
+    monkeypatch.setattr(bench, "run_one", run_one)
+    out = tmp_path / "lottery.jsonl"
+    argv = ["--data", str(tmp_path), "--folds", "5", "--seeds", "0", "--out", str(out)]
+    bench.main(argv + ["--phases", "2,1", "0,3"])
+    assert calls == [[[0, 3], [2, 1]]]
+    bench.main(argv + ["--phases", "0,3", "2,1", "0,3"])
+    assert len(calls) == 1  # resumed
+    assert "spread over the phases" in capsys.readouterr().out
+    assert len(out.read_text().splitlines()) == 1
+    assert json.loads(out.read_text())["setting"]["phases"] == [[0, 3], [2, 1]]
