@@ -942,6 +942,14 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         images, single = check_images(X, "X")
         chunk = self._chunk()
         trees = [quantiser(v) for v in vocabularies]  # what the workers need of them
+        # each worker quantises with the vocabulary stage's own n_jobs (None: one thread),
+        # whatever a fitted vocabulary carries (a model file written before fit gave them
+        # back their stages' carries the fit's, n_jobs=-1: every core in every worker)
+        jobs = _run_params(self._stage("vocabulary"))
+        for tree in trees:
+            if "n_jobs" in jobs and _run_params(tree).get("n_jobs", jobs["n_jobs"]) != \
+                    jobs["n_jobs"]:
+                tree.set_params(n_jobs=jobs["n_jobs"])
         out = []
         with Progress(len(images), "predict", enabled=self.verbose > 0) as bar:
             for c in range(0, len(images), chunk):

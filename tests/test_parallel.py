@@ -201,3 +201,26 @@ def test_fitted_parts_keep_their_stages_n_jobs_and_verbose(data, tmp_path, capsy
         assert back.vocabulary_source_.verbose == 0
         np.testing.assert_array_equal(back.predict(X[8]), acp.predict(X[8]))
     capsys.readouterr()
+
+
+def test_prediction_quantises_with_the_vocabulary_stages_n_jobs(data, monkeypatch):
+    """A fitted vocabulary that carries another n_jobs (a model file written before fit
+    gave the fitted parts back their stages' n_jobs carries the fit's) quantises a
+    prediction with the stage's own: one thread in each worker, not every core."""
+    import spacp.vocabulary as vocabulary
+
+    X, y = data
+    acp = AppearanceChangePredictor(random_state=0).set_params(
+        segmenter__n_segments=60, vocabulary__n_words=16).fit(X[:6], y[:6])
+    expected = acp.predict(X[8:10])
+    acp.vocabulary_source_.set_params(n_jobs=-1)  # as such a file loads
+    seen = []
+    real = vocabulary.n_threads
+    monkeypatch.setattr(vocabulary, "n_threads", lambda n: seen.append(n) or real(n))
+    for got, want in zip(acp.predict(X[8:10]), expected):
+        np.testing.assert_array_equal(got, want)
+    assert seen and set(seen) == {None}
+    assert acp.vocabulary_source_.n_jobs == -1  # the fitted part itself untouched
+    seen.clear()
+    acp.set_params(vocabulary__n_jobs=2).predict(X[8])
+    assert set(seen) == {2}
