@@ -17,6 +17,7 @@ the predictions' SeqSLAM thumbnails: blocks that OpenSeqSLAM's patch normalisati
         [--seeds 0 1 2 3 4] [--out lottery.jsonl] [--n-jobs 2] [--figure FOLD SEED SEED PATH]
         [--segments N] [--words N] [--mass M [M ...]] [--vocabularies K] [--pairs N]
         [--painting translation aligned calibrated] [--source-share S [S ...]]
+        [--still-threshold T [--still-out-of vocabularies]] [--phases DY,DX [DY,DX ...]]
 
 ``default_predictor`` takes three members at these frames (docs/experiments.md's fold
 tables before "The default takes three members" are one member's: ``--vocabularies 1``); the records name the
@@ -33,7 +34,11 @@ the paper's and the default, ``aligned`` and ``calibrated``; like the masses, ev
 from the one fit, as the painting is read at prediction time), ``--source-share`` the
 shares of the source word's own patch mixed into the painting (``source_share``, 0 the
 default; read at prediction time too, every share scored with every painting and mass
-from the one fit). Every finished (fold, seed, setting) is appended
+from the one fit), ``--phases`` also scores every model's dithered predictions with the
+dither's 8 x 8 Bayer matrix shifted by each ``DY,DX`` (every pixel moves by less than two
+levels, every block keeps its mean: the spread over the phases is what max F moves without
+the model changing, and a second table gives it seed by seed, beside the spread of the
+seeds' means over the phases). Every finished (fold, seed, setting) is appended
 to ``--out`` (JSON lines), so an interrupted run resumes; the table printed at the end
 gives, per fold and setting, every seed's max F and the spread over seeds (max - min) with
 and without dithering. A fit of 1,486 pairs takes about a minute on two idle cores (one
