@@ -155,10 +155,11 @@ def _check_aligned(src, dst, why):
 
 def _run_params(estimator):
     """The ``n_jobs`` and ``verbose`` an estimator takes as parameters (a stage of your own
-    may take neither: the attributes a parent's ``__init__`` sets are not parameters)."""
+    may take neither: the attributes a parent's ``__init__`` sets are not parameters; a
+    class set as a stage is no estimator and has none)."""
     get = getattr(estimator, "get_params", None)
-    return {} if get is None else {k: v for k, v in get(deep=False).items()
-                                   if k in ("n_jobs", "verbose")}
+    return {} if get is None or isinstance(estimator, type) else {
+        k: v for k, v in get(deep=False).items() if k in ("n_jobs", "verbose")}
 
 
 def _restore_run_params(members, dictionaries, vocabulary, dictionary):
