@@ -183,7 +183,11 @@ def fit_streaming(acp, src, dst, members, chunk, skip=frozenset()):
     kept_a = _build_vocabulary(acp, [m[0] for m in members], src, "source", keep, chunk, skip)
     kept_b = _build_vocabulary(acp, [m[1] for m in members], dst, "target", keep, chunk, skip)
     kept = (kept_a, kept_b) if keep else None
-    trees = [(quantiser(a), quantiser(b)) for a, b, _ in members]
+    # the workers quantise with the vocabulary stage's own n_jobs (None: one thread each),
+    # not the one fit lent the vocabularies for building them (the predictor's: with
+    # n_jobs=-1, every core in every threading or Dask worker), as a prediction's do
+    stage = acp._stage("vocabulary")
+    trees = [(quantiser(a, stage), quantiser(b, stage)) for a, b, _ in members]
     size = members[0][0].patch_size, members[0][1].patch_size
     patches = [[_PatchSums(a.n_words_, size[0]), _PatchSums(b.n_words_, size[1])]
                for a, b, _ in members]

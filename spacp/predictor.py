@@ -25,7 +25,15 @@ from .dictionary import TranslationDictionary
 from .segmentation import SuperpixelSegmenter
 from .synthesis import paint
 from .types import WordMap
-from .vocabulary import HierarchicalVocabulary, _PatchSums, image_patch_sums, patch_terms, quantiser, word_sums
+from .vocabulary import (
+    HierarchicalVocabulary,
+    _PatchSums,
+    _run_params,
+    image_patch_sums,
+    patch_terms,
+    quantiser,
+    word_sums,
+)
 
 __all__ = ["AppearanceChangePredictor"]
 
@@ -153,15 +161,6 @@ def _check_aligned(src, dst, why):
                              f"{b[1]}x{b[0]}; pairs must be pixel-aligned")
 
 
-def _run_params(estimator):
-    """The ``n_jobs`` and ``verbose`` an estimator takes as parameters (a stage of your own
-    may take neither: the attributes a parent's ``__init__`` sets are not parameters; a
-    class set as a stage is no estimator and has none)."""
-    get = getattr(estimator, "get_params", None)
-    return {} if get is None or isinstance(estimator, type) else {
-        k: v for k, v in get(deep=False).items() if k in ("n_jobs", "verbose")}
-
-
 def _restore_run_params(members, dictionaries, vocabulary, dictionary):
     """Give the fitted members' vocabularies and dictionaries back the ``n_jobs`` and
     ``verbose`` of the stages they were cloned from: ``fit`` lends them its own for the
@@ -214,10 +213,11 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         segment an image twice; ``fit``'s second pass reads them back instead of computing
         them again, and a fit that was killed resumes from the images it had described.
     n_jobs : int or None
-        Images processed in parallel through joblib; also, while ``fit`` builds and
-        quantises, the threads of the vocabularies whose own ``n_jobs`` is None (the fitted
-        ones keep their own, so that a prediction's workers quantise on one thread each).
-        Results do not depend on it.
+        Images processed in parallel through joblib; also, while ``fit`` builds the
+        vocabularies (and quantises in this process), the threads of the vocabularies whose
+        own ``n_jobs`` is None (the fitted ones keep their own; the images' workers, a
+        prediction's and ``fit``'s, quantise with the vocabulary stage's own, one thread
+        each for None). Results do not depend on it.
     verbose : int, default=0
         Progress bars on stderr when > 0.
     random_state : int, RandomState or None
@@ -942,15 +942,11 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                                        {"dither": self.dither}, type(self).__name__)
         images, single = check_images(X, "X")
         chunk = self._chunk()
-        trees = [quantiser(v) for v in vocabularies]  # what the workers need of them
-        # each worker quantises with the vocabulary stage's own n_jobs (None: one thread),
-        # whatever a fitted vocabulary carries (a model file written before fit gave them
-        # back their stages' carries the fit's, n_jobs=-1: every core in every worker)
-        jobs = _run_params(self._stage("vocabulary"))
-        for tree in trees:
-            if "n_jobs" in jobs and _run_params(tree).get("n_jobs", jobs["n_jobs"]) != \
-                    jobs["n_jobs"]:
-                tree.set_params(n_jobs=jobs["n_jobs"])
+        # what the workers need of them; each worker quantises with the vocabulary stage's
+        # own n_jobs (None: one thread), whatever a fitted vocabulary carries (a model file
+        # written before fit gave them back their stages' carries the fit's)
+        stage = self._stage("vocabulary")
+        trees = [quantiser(v, stage) for v in vocabularies]
         out = []
         with Progress(len(images), "predict", enabled=self.verbose > 0) as bar:
             for c in range(0, len(images), chunk):

@@ -737,12 +737,29 @@ def word_sums(terms, words):
     return rows, onehot @ weighted, onehot @ masks
 
 
-def quantiser(vocabulary):
+def _run_params(estimator):
+    """Package-internal: the ``n_jobs`` and ``verbose`` an estimator takes as parameters
+    (a stage of your own may take neither: the attributes a parent's ``__init__`` sets are
+    not parameters; a class set as a stage is no estimator and has none)."""
+    get = getattr(estimator, "get_params", None)
+    return {} if get is None or isinstance(estimator, type) else {
+        k: v for k, v in get(deep=False).items() if k in ("n_jobs", "verbose")}
+
+
+def quantiser(vocabulary, stage=None):
     """Package-internal: a copy of a fitted vocabulary that quantises (``predict``,
     ``transform``) but holds neither the word patches nor the word counts, so that
-    sending it to every joblib worker of a prediction costs the tree alone."""
+    sending it to every joblib worker of a prediction costs the tree alone. With
+    ``stage`` (the vocabulary stage it was cloned from), the copy quantises with the
+    stage's own ``n_jobs`` where both take it as a parameter (None: one thread in each
+    worker), whatever the fitted vocabulary carries (``fit`` lends its own while it builds;
+    a model file written before the fitted parts got their stages' back carries the
+    fit's)."""
     check_is_fitted(vocabulary, "node_centers_")
     tree = copy.copy(vocabulary)
     for name in ("word_patches_", "word_counts_"):
         tree.__dict__.pop(name, None)
+    jobs = _run_params(stage)
+    if "n_jobs" in jobs and _run_params(tree).get("n_jobs", jobs["n_jobs"]) != jobs["n_jobs"]:
+        tree.set_params(n_jobs=jobs["n_jobs"])
     return tree
