@@ -52,6 +52,15 @@ def small_route():
 
 
 @pytest.fixture(scope="session")
+def tiny_pairs():
+    """Ten aligned pairs of a 40x71 built-in route, for fits of a few seconds (read-only)."""
+    from spacp.datasets import make_route
+
+    route = make_route(n_frames=12, image_size=(40, 71), random_state=0)
+    return list(route["summer"][:10]), list(route["winter"][:10])
+
+
+@pytest.fixture(scope="session")
 def cli_route(tmp_path_factory):
     """A route folder written by ``spacp route`` (24 frames of 85x48, spring and winter),
     shared by the command-line tests (read-only: write outputs elsewhere)."""

@@ -18,3 +18,28 @@ def with_params(model, **params):
     other = clone(model).set_params(**params)
     other.__dict__.update({k: v for k, v in model.__dict__.items() if k.endswith("_")})
     return other
+
+
+def load_benchmark(name):
+    """The script ``benchmarks/<name>.py`` as a fresh module (the benchmarks are scripts,
+    not a package), so that a test can call its functions."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"_test_{name}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def write_frames(root, route, conditions=("summer", "winter")):
+    """The route's frames as the shared data holds them: ``root/<condition>/00000.png``,
+    ... (what a benchmark's ``--data`` names); returns ``root``."""
+    from spacp._io import write_image
+
+    for condition in conditions:
+        (root / condition).mkdir()
+        for i, image in enumerate(route[condition]):
+            write_image(root / condition / f"{i:05d}.png", image)
+    return root

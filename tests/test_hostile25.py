@@ -2,23 +2,14 @@
 of ``bench_seed_lottery.py``'s ``--pairs`` and several ``--mass`` values (commit a4c54e4):
 each test says what went wrong before its fix."""
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from spacp.experiments import default_predictor
 
-_BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
-
-
-def _bench(name):
-    spec = importlib.util.spec_from_file_location(f"_h25_{name}", _BENCH / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from helpers import load_benchmark, write_frames
 
 
 @pytest.mark.parametrize("shape", [(32,), 32, (0, 64), (-32, 64), (32.5, 64), ("32", "64"),
@@ -60,17 +51,11 @@ def test_default_predictor_still_takes_shapes_as_the_library_gives_them():
 @pytest.fixture(scope="module")
 def frames(tmp_path_factory):
     """A folder of 12 aligned 64x32 summer/winter frames (what --data names)."""
-    from spacp._io import write_image
     from spacp.datasets import make_route
 
-    root = tmp_path_factory.mktemp("h25_frames")
     route = make_route(n_frames=12, image_size=(32, 64), conditions=("summer", "winter"),
                        random_state=0)
-    for condition in ("summer", "winter"):
-        (root / condition).mkdir()
-        for i, image in enumerate(route[condition]):
-            write_image(root / condition / f"{i:05d}.png", image)
-    return root
+    return write_frames(tmp_path_factory.mktemp("h25_frames"), route)
 
 
 def _record(fold, seed, setting, members):
@@ -86,7 +71,7 @@ def lottery(monkeypatch):
     """The benchmark with its fit replaced: ``calls`` lists every (fold, seed, masses) fitted
     (the masses of the (mass, painting) pairs it was asked to score, and the pairs
     themselves where a painting other than the default's is among them)."""
-    bench = _bench("bench_seed_lottery")
+    bench = load_benchmark("bench_seed_lottery")
     calls = []
 
     def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None, phases=None):
@@ -191,7 +176,7 @@ def test_translation_stages_fits_the_one_member_model_it_paints_from(monkeypatch
     grid's one-member models the docs compare it with)."""
     import spacp.experiments
 
-    bench = _bench("bench_translation_stages")
+    bench = load_benchmark("bench_translation_stages")
     seen = []
 
     class Stop(Exception):
@@ -236,7 +221,7 @@ def test_spacp_fit_says_how_many_members_it_fitted(frames, tmp_path, capsys):
 def test_translation_stages_resumes_past_a_last_line_cut_short(monkeypatch, frames, tmp_path):
     """Before: its resume read every line with ``json.loads``, so a run killed while writing
     a record stopped every later run with a JSONDecodeError."""
-    bench = _bench("bench_translation_stages")
+    bench = load_benchmark("bench_translation_stages")
     calls = []
 
     def run_one(data, fold, n_segments, n_words, seed, n_jobs):

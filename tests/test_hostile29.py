@@ -1,9 +1,6 @@
 """A hostile user's review of ``AppearanceChangePredictor(source_share=s)`` (commit
 4088325): each test says what went wrong before its fix."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 from sklearn.utils._param_validation import InvalidParameterError
@@ -12,9 +9,7 @@ import spacp
 from spacp import AppearanceChangePredictor
 from spacp.datasets import make_route
 
-from helpers import with_params
-
-_BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+from helpers import load_benchmark, with_params
 
 
 @pytest.fixture(scope="module")
@@ -78,13 +73,6 @@ def test_an_experiments_report_names_the_share(route):
     assert run.info()["predictor"]["source_share"] == 0.25
 
 
-def _bench(name):
-    spec = importlib.util.spec_from_file_location(f"_h29_{name}", _BENCH / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_the_benchmarks_run_one_scores_every_share_of_mass_painting_pairs(route, monkeypatch):
     """Before: ``run_one(..., masses=[(mass, painting)], shares=[0.25])`` (its docstring:
     ``masses`` may hold (mass, painting) pairs; ``shares``, every combination) gave every
@@ -92,7 +80,7 @@ def test_the_benchmarks_run_one_scores_every_share_of_mass_painting_pairs(route,
     resume key too) for what was asked at 0.25."""
     import spacp.experiments as experiments
 
-    bench = _bench("bench_seed_lottery")
+    bench = load_benchmark("bench_seed_lottery")
     S, W = list(route["summer"]), list(route["winter"])
     monkeypatch.setattr(bench, "load_fold", lambda data, fold: (
         S, W, np.arange(6), np.arange(6, 8), np.arange(2)))

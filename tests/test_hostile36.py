@@ -10,6 +10,8 @@ from spacp import SuperpixelDescriptor, SuperpixelSegmenter
 from spacp.datasets import ImageSequence
 from spacp.types import Segmentation
 
+from helpers import load_benchmark
+
 
 def _masked(image):
     out = np.ma.masked_array(image, mask=np.zeros(image.shape, bool))
@@ -126,17 +128,6 @@ def test_the_vocabulary_checks_the_image_it_cuts_word_patches_from(frames):
 
 # ---------------------------------------------------------------- bench_real_data.py
 
-def _bench(name):
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parent.parent / "benchmarks" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"_h36_{name}", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.mark.parametrize("value", ["-1", "nan", "inf", "256", "x"])
 def test_bench_real_data_refuses_a_still_threshold_out_of_range_when_parsing(value, capsys,
                                                                              tmp_path):
@@ -144,7 +135,7 @@ def test_bench_real_data_refuses_a_still_threshold_out_of_range_when_parsing(val
     frames loaded, and the run failed in its first fit with scikit-learn's
     InvalidParameterError traceback (nan would also have been written to --out as NaN, a
     key no later run matches); now argparse refuses it as ``spacp fit`` does."""
-    bench = _bench("bench_real_data")
+    bench = load_benchmark("bench_real_data")
     with pytest.raises(SystemExit) as exc:
         bench.main(["--data", str(tmp_path), "--out", str(tmp_path / "o.jsonl"),
                     "--still-threshold", value])
@@ -155,7 +146,7 @@ def test_bench_real_data_refuses_a_still_threshold_out_of_range_when_parsing(val
 def test_bench_real_data_orders_word_counts_as_numbers(monkeypatch):
     """Before: the table and the plot sorted the word counts as text (so that ``auto`` could
     sit among them), 1296 before 256; now numbers in order, ``auto`` last."""
-    bench = _bench("bench_real_data")
+    bench = load_benchmark("bench_real_data")
     s = {"max_f": 0.5, "vs_best_direct": 0.0, "vs_word_images": 0.0, "vs_blur": 0.0}
     records = [{"half": "first", "n_segments": 64, "n_words": w, "mass": 0.75, "seed": 0,
                 "summary": {"database": s}} for w in ("auto", 1296, 256, 4096)]

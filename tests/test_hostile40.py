@@ -8,13 +8,7 @@ import pytest
 
 from spacp import AppearanceChangePredictor, HierarchicalVocabulary, TranslationDictionary
 
-
-@pytest.fixture(scope="module")
-def pairs():
-    from spacp.datasets import make_route
-
-    route = make_route(n_frames=12, image_size=(40, 71), random_state=0)
-    return list(route["summer"][:10]), list(route["winter"][:10])
+from helpers import load_benchmark, write_frames
 
 
 def _acp(**kw):
@@ -43,11 +37,11 @@ class _NoSetParams:
         return self.fitted_.effective_mass(mass)
 
 
-def test_a_dictionary_without_set_params_is_fitted_as_before(pairs):
+def test_a_dictionary_without_set_params_is_fitted_as_before(tiny_pairs):
     """Before: ``fit`` ended in ``AttributeError: '_NoSetParams' object has no attribute
     'set_params'`` (giving back n_jobs and verbose called ``set_params()`` on every fitted
     part, with nothing to set); spacp 0.2 fitted it and predicted with it."""
-    X, y = pairs
+    X, y = tiny_pairs
     for kw in ({}, {"n_jobs": 2, "verbose": 1}):
         acp = _acp(**kw).set_params(dictionary=_NoSetParams()).fit(X, y)
         assert isinstance(acp.dictionary_, _NoSetParams)
@@ -85,12 +79,13 @@ class _NoJobsDictionary(TranslationDictionary):
     ({"vocabulary": _NoVerbose()}, {"verbose": 1}),
     ({"vocabulary": _OwnFit(n_words=16), "dictionary": _NoJobsDictionary()}, {"n_jobs": 2}),
 ])
-def test_stages_without_n_jobs_or_verbose_parameters_are_fitted(pairs, stages, kw, capsys):
+def test_stages_without_n_jobs_or_verbose_parameters_are_fitted(tiny_pairs, stages, kw,
+                                                                capsys):
     """Before: ``ValueError: Invalid parameter 'n_jobs' for estimator _NoJobs()`` (and
     'verbose' for _NoVerbose): ``fit`` lent the predictor's n_jobs to every stage whose
     ``n_jobs`` attribute was None and its verbose to every vocabulary, through
     ``set_params``, whether they were parameters of the stage or not."""
-    X, y = pairs
+    X, y = tiny_pairs
     acp = _acp(**kw).set_params(**stages).fit(X, y)
     # the model of spacp's own stages with the same settings
     want = _acp(**kw).set_params(
@@ -104,17 +99,6 @@ def test_stages_without_n_jobs_or_verbose_parameters_are_fitted(pairs, stages, k
 
 
 # ---------------------------------------------------------------- bench_seed_lottery.py
-
-def _bench():
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_seed_lottery.py"
-    spec = importlib.util.spec_from_file_location("_h40_bench_seed_lottery", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
 
 def _phase_key(bench, *phases):
     import argparse
@@ -132,7 +116,7 @@ def test_the_phases_key_does_not_depend_on_their_order():
     phase is scored from the one model) had two resume keys, so a run resumed with the
     phases in another order fitted every (fold, seed) again and left the first run's
     records out of its tables."""
-    bench = _bench()
+    bench = load_benchmark("bench_seed_lottery")
     assert _phase_key(bench, "1,0", "0,1") == _phase_key(bench, "0,1", "1,0") == \
         _phase_key(bench, "0,1", "1,0", "0,1")
     # a record without phases keeps the key it had before the option existed
@@ -143,16 +127,11 @@ def test_the_phases_key_does_not_depend_on_their_order():
 def test_a_run_with_phases_resumes_whatever_their_order(tmp_path, monkeypatch, capsys):
     import json
 
-    from spacp._io import write_image
     from spacp.datasets import make_route
 
-    route = make_route(n_frames=12, image_size=(32, 64), conditions=("summer", "winter"),
-                       random_state=0)
-    for condition in ("summer", "winter"):
-        (tmp_path / condition).mkdir()
-        for i, image in enumerate(route[condition]):
-            write_image(tmp_path / condition / f"{i:05d}.png", image)
-    bench = _bench()
+    write_frames(tmp_path, make_route(n_frames=12, image_size=(32, 64),
+                                      conditions=("summer", "winter"), random_state=0))
+    bench = load_benchmark("bench_seed_lottery")
     calls = []
 
     def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None, phases=None):

@@ -13,6 +13,8 @@ from test_still_pairs import _small, stops  # noqa: F401  (stops: the fixture)
 import spacp
 from spacp import AppearanceChangePredictor, HierarchicalVocabulary, TranslationDictionary
 
+from helpers import load_benchmark
+
 
 def _counted(**params):
     return _small(still_threshold=2.0, still_out_of="vocabularies", **params)
@@ -226,22 +228,11 @@ def test_spacp_fit_says_what_the_still_pairs_are_left_out_of(stops, tmp_path, ca
                                                              "009.png"]
 
 
-def _bench():
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_seed_lottery.py"
-    spec = importlib.util.spec_from_file_location("bench_seed_lottery", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_the_benchmark_keeps_the_records_of_either_apart():
     import argparse
     import json
 
-    bench = _bench()
+    bench = load_benchmark("bench_seed_lottery")
 
     def key(**options):
         a = argparse.Namespace(segments=None, words=None, mass=None, vocabularies=1,
