@@ -18,6 +18,7 @@ the predictions' SeqSLAM thumbnails: blocks that OpenSeqSLAM's patch normalisati
         [--segments N] [--words N] [--mass M [M ...]] [--vocabularies K] [--pairs N]
         [--painting translation aligned calibrated] [--source-share S [S ...]]
         [--still-threshold T [--still-out-of vocabularies]] [--phases DY,DX [DY,DX ...]]
+        [--neighbors K [K ...]]
 
 ``default_predictor`` takes three members at these frames (docs/experiments.md's fold
 tables before "The default takes three members" are one member's: ``--vocabularies 1``); the records name the
@@ -38,7 +39,9 @@ from the one fit), ``--phases`` also scores every model's dithered predictions w
 dither's 8 x 8 Bayer matrix shifted by each ``DY,DX`` (every pixel moves by less than two
 levels, every block keeps its mean: the spread over the phases is what max F moves without
 the model changing, and a second table gives it seed by seed, beside the spread of the
-seeds' means over the phases). Every finished (fold, seed, setting) is appended
+seeds' means over the phases), ``--neighbors`` the soft assignments' word counts
+(``n_neighbors``, 1 the default's hard words; read at prediction time too, every count
+scored with every painting, share and mass from the one fit). Every finished (fold, seed, setting) is appended
 to ``--out`` (JSON lines), so an interrupted run resumes; the table printed at the end
 gives, per fold and setting, every seed's max F and the spread over seeds (max - min) with
 and without dithering. A fit of 1,486 pairs takes about a minute on two idle cores (one
@@ -135,6 +138,12 @@ def _share(value):
     return None if value in (None, 0) else float(value)
 
 
+def _neighbors(value):
+    """A setting's soft assignment: None for the default's one word (so the records written
+    before the option keep their keys), the count otherwise."""
+    return None if value in (None, 1) else int(value)
+
+
 def _key(r):
     s = r.get("setting", {})
     members = s.get("vocabularies")
@@ -143,6 +152,8 @@ def _key(r):
     key = (r["fold"], r["seed"], s.get("segments"), s.get("words"), s.get("mass"),
            members, s.get("pairs"), _painting(s.get("painting")), _share(s.get("source_share")),
            _still(s))
+    if _neighbors(s.get("n_neighbors")) is not None:  # the hard words' records keep theirs
+        key += (("n_neighbors", _neighbors(s["n_neighbors"])),)
     # the phases last, where a setting has them: the records without keep their keys
     phases = s.get("phases")
     return key + (tuple(tuple(x) for x in phases),) if phases else key
@@ -240,12 +251,14 @@ def score_phases(acp, queries, database, moving, phases):
 
 
 def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
-            paintings=None, shares=None, phases=None):
+            paintings=None, shares=None, phases=None, neighbors=None):
     """The records of one fit: one a translation mass, painting and source share
     (``masses``, default the setting's or the default predictor's; ``paintings``, default
     the translation; ``shares``, default 0; every combination); all are prediction-time
-    parameters, so one fit serves them all. ``masses`` may instead hold ``(mass,
-    painting)`` pairs or ``(mass, painting, share)`` triples, the combinations to score.
+    parameters, so one fit serves them all (and ``neighbors``, soft assignments'
+    ``n_neighbors``, default 1). ``masses`` may instead hold ``(mass, painting)`` pairs,
+    ``(mass, painting, share)`` triples or ``(mass, painting, share, neighbors)``
+    quadruples, the combinations to score.
     ``phases`` (``(dy, dx)`` shifts of the dither) adds each combination's scores at those
     phases (:func:`score_phases`) under ``"phases"``."""
     from spacp.experiments import compare_ways, default_predictor, seqslam_matchers
@@ -265,30 +278,35 @@ def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
     acp.fit([S[i] for i in train], [W[i] for i in train])
     fit_seconds = round(time.perf_counter() - t, 1)
     records = []
-    combos = [(m + (x,) if len(m) == 2 else m) if isinstance(m, tuple) else (m, p, x)
+    combos = [(m + (x, k)[len(m) - 2:] if len(m) < 4 else m) if isinstance(m, tuple)
+              else (m, p, x, k)
               for m in masses or [setting.get("mass")] for p in paintings or [None]
-              for x in shares or [None]]
-    combos = list(dict.fromkeys((m, _painting(p), _share(x)) for m, p, x in combos))
+              for x in shares or [None] for k in neighbors or [None]]
+    combos = list(dict.fromkeys((m, _painting(p), _share(x), _neighbors(k))
+                                for m, p, x, k in combos))
     scored = {}
-    for mass, painting, share in combos:  # a combination given twice is scored once
+    for mass, painting, share, k in combos:  # a combination given twice is scored once
         if mass is not None:
             acp.set_params(dictionary__mass=mass)
-        acp.set_params(painting=painting or "translation", source_share=share or 0.0)
+        acp.set_params(painting=painting or "translation", source_share=share or 0.0,
+                       n_neighbors=k or 1)
         params = acp.get_params()
         record = {"fold": fold, "seed": seed, "n_train": len(train), "n_test": len(test),
                   "n_moving": len(moving), "fit_seconds": fit_seconds,
                   "setting": {**setting, "mass": mass, "painting": painting,
-                              "source_share": share},
+                              "source_share": share,
+                              **({"n_neighbors": k} if k is not None else {})},
                   "painting": params["painting"], "source_share": params["source_share"],
                   "n_segments": params["segmenter__n_segments"],
                   "n_words": params["vocabulary__n_words"], "mass": params["dictionary__mass"],
                   "n_words_made": [int(v.n_words_) for m in acp._members() for v in m[:2]],
                   "n_vocabularies": params["n_vocabularies"],
+                  "n_neighbors": params["n_neighbors"],
                   "still_threshold": params["still_threshold"],
                   "still_out_of": params["still_out_of"],
                   "n_still_pairs": len(acp.still_pairs_)}
-        if painting == "aligned" and scored.get(("aligned", share)):  # the aligned painting
-            record.update(scored[("aligned", share)])  # reads no mass: scored once a fit
+        if painting == "aligned" and scored.get(("aligned", share, k)):  # the aligned
+            record.update(scored[("aligned", share, k)])  # painting reads no mass: scored once
             records.append(record)
             continue
         for dither in ((False, True) if rounded else (True,)):
@@ -312,8 +330,8 @@ def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
             record["dither" if dither else "rounded"] = out
         if phases:
             record["phases"] = score_phases(acp, queries, database, moving, phases)
-        scored[(painting, share)] = {k: record[k] for k in ("dither", "rounded", "phases")
-                                     if k in record}
+        scored[(painting, share, k)] = {x: record[x] for x in ("dither", "rounded", "phases")
+                                        if x in record}
         records.append(record)
     return records
 
@@ -330,6 +348,8 @@ def table(records):
             what += f", {r['painting']} painting"
         if r.get("source_share"):
             what += f", source share {r['source_share']:g}"
+        if r.get("n_neighbors", 1) != 1:
+            what += f", {r['n_neighbors']} neighbours"
         if r.get("setting", {}).get("still_threshold") is not None:
             what += f", still pairs left out ({r['setting']['still_threshold']:g})"
             if r["setting"].get("still_out_of") is not None:
@@ -444,6 +464,9 @@ def main(argv=None):
                    "or the vocabularies' k-means only")
     p.add_argument("--still-threshold", type=float, default=None,
                    help="leave the still training pairs out (still_threshold, grey levels)")
+    p.add_argument("--neighbors", type=int, nargs="+", default=None, metavar="K",
+                   help="soft assignments' n_neighbors (1: the hard words), each scored from "
+                   "the same fit")
     p.add_argument("--no-rounded", dest="rounded", action="store_false",
                    help="measure the dithered predictions only")
     p.add_argument("--phases", type=_phase, nargs="+", default=None, metavar="DY,DX",
@@ -469,6 +492,8 @@ def main(argv=None):
         a.mass = list(dict.fromkeys(a.mass))  # a mass given twice is scored once
     if a.source_share is not None and not all(0 <= x <= 1 for x in a.source_share):
         p.error(f"--source-share takes shares in [0, 1], got {a.source_share}")
+    if a.neighbors is not None and not all(1 <= k <= 64 for k in a.neighbors):
+        p.error(f"--neighbors takes word counts in 1..64, got {a.neighbors}")
     if a.pairs is not None:
         from spacp.datasets import load_aligned
 
@@ -485,9 +510,13 @@ def main(argv=None):
             done[_key(r)] = r
     paintings = list(dict.fromkeys(_painting(x) for x in a.painting or [None]))
     shares = list(dict.fromkeys(_share(x) for x in a.source_share or [None]))
-    combos = [(m, x, y) for m in a.mass or [None] for x in paintings for y in shares]
-    settings = [{**_setting(a), "mass": m, "painting": x, "source_share": y}
-                for m, x, y in combos]
+    neighbors = list(dict.fromkeys(_neighbors(k) for k in a.neighbors or [None]))
+    # (mass, painting, share) triples, with the soft assignment's count fourth only where
+    # one is asked for
+    combos = [(m, x, y) + ((k,) if k is not None else ()) for m in a.mass or [None]
+              for x in paintings for y in shares for k in neighbors]
+    settings = [{**_setting(a), "mass": c[0], "painting": c[1], "source_share": c[2],
+                 **({"n_neighbors": c[3]} if len(c) > 3 else {})} for c in combos]
     for fold in a.folds:
         for seed in a.seeds:
             keys = [_key({"fold": fold, "seed": seed, "setting": s}) for s in settings]

@@ -98,7 +98,7 @@ def predict_folder(model, model_path, in_dir, out_dir, mass=None, n_jobs=None, q
     model._painting_tables()
     record = model._painting_record()
     provenance = {"model": file_sha256(model_path), "painting": record["painting"],
-                  "source_share": record["source_share"]}
+                  "source_share": record["source_share"], "n_neighbors": record["n_neighbors"]}
     if record["mass"] is not None:  # the aligned painting reads no mass: not part of what
         # made the folder, so resuming it with another --mass keeps its predictions
         provenance["mass"] = record["mass"]
@@ -127,7 +127,8 @@ def _predict_locked(model, images, targets, entries, provenance, out_dir, quiet,
                     overwrite, only_outputs, label):
     # a folder predicted before the painting was recorded was painted the paper's way
     record = OutputRecord(out_dir, MANIFEST, provenance, "prediction",
-                          before={"painting": "translation", "source_share": 0.0})
+                          before={"painting": "translation", "source_share": 0.0,
+                                  "n_neighbors": 1})
     if only_outputs:
         check_only_predictions(out_dir, {t.name for t in targets}, f"{label} {out_dir}")
     todo, foreign = [], []
@@ -140,7 +141,7 @@ def _predict_locked(model, images, targets, entries, provenance, out_dir, quiet,
         else:
             foreign.append(target)
     if foreign:
-        why = ("made by another model, mass, painting or source share"
+        why = ("made by another model, mass, painting, source share or n_neighbors"
                if record.existed and not record.same
                else "not predicted by spacp from these inputs")
         raise ValueError(f"{label} {out_dir} already holds {len(foreign)} of the outputs "

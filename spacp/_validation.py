@@ -39,6 +39,17 @@ class RealInterval(Interval):
                 and not isinstance(val, (bool, np.bool_)) and super().is_satisfied_by(val))
 
 
+class IntInterval(Interval):
+    """``Interval(numbers.Integral, ...)`` that refuses bools, as :class:`RealInterval`
+    does (``n_neighbors=True`` is not one neighbour)."""
+
+    def __init__(self, left, right, *, closed):
+        super().__init__(numbers.Integral, left, right, closed=closed)
+
+    def is_satisfied_by(self, val):
+        return not isinstance(val, (bool, np.bool_)) and super().is_satisfied_by(val)
+
+
 def _describe(index, name=None):
     where = "the image" if index is None else f"image {index}"
     return where if name is None else f"{where} ({name})"

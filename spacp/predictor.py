@@ -19,7 +19,7 @@ from ._pixels import from_float, to_float_rgb, to_uint8
 from ._preprocess import still_flags
 from ._progress import Progress
 from ._training import fit_streaming
-from ._validation import N_JOBS_CONSTRAINT, RealInterval, as_memory, check_images, image_shapes, select_images
+from ._validation import N_JOBS_CONSTRAINT, IntInterval, RealInterval, as_memory, check_images, image_shapes, select_images
 from .descriptors import SuperpixelDescriptor
 from .dictionary import TranslationDictionary
 from .segmentation import SuperpixelSegmenter
@@ -38,6 +38,7 @@ from .vocabulary import (
 __all__ = ["AppearanceChangePredictor"]
 
 MAX_VOCABULARIES = 64  # members a predictor (and a model file) may hold
+MAX_NEIGHBORS = 64  # the most words a soft assignment mixes (n_neighbors)
 # the fitted members after the first, one list each
 _EXTRAS = ("extra_vocabularies_source_", "extra_vocabularies_target_", "extra_dictionaries_")
 PAINTINGS = ("translation", "aligned", "calibrated")  # the values of the painting parameter
@@ -61,22 +62,54 @@ def _features_of_frame(segmenter, descriptor, memory, images, index):
     return _features(segmenter, descriptor, memory, images[index])
 
 
-def _render_image(segmenter, descriptor, memory, trees, tables, dither, image):
+def _render_image(segmenter, descriptor, memory, trees, tables, dither, n_neighbors, image):
     """One image, start to end where this runs: superpixels and descriptors (through the
     cache), their words, and the patches ``table[word]`` painted into the superpixels (one
     painting a member, ``trees[k]`` and ``tables[k]``, averaged), returned in the image's
-    dtype (integers by ordered dithering with ``dither``)."""
+    dtype (integers by ordered dithering with ``dither``). With ``n_neighbors`` above 1, a
+    superpixel's patch is the kernel-weighted mix of its nearest words' (:func:`_soft_mix`)."""
     f = _features(segmenter, descriptor, memory, image)
-    painted = paint(f.segmentation, tables[0], trees[0].predict(f))
-    for tree, table in zip(trees[1:], tables[1:]):
-        painted += paint(f.segmentation, table, tree.predict(f))
+    painted = None
+    for tree, table in zip(trees, tables):
+        if n_neighbors == 1:
+            layer = paint(f.segmentation, table, tree.predict(f))
+        else:
+            layer = paint(f.segmentation, _soft_mix(table, *tree.kneighbors(f, n_neighbors)))
+        if painted is None:
+            painted = layer
+        else:
+            painted += layer
     if len(trees) > 1:
         painted /= np.float32(len(trees))
     return from_float(painted, like=image, dither=dither)
 
 
-def _render_frame(segmenter, descriptor, memory, trees, tables, dither, images, index):
-    return _render_image(segmenter, descriptor, memory, trees, tables, dither, images[index])
+def soft_weights(distances):
+    """Package-internal: the weight of every superpixel's nearest words in a soft
+    assignment, from their distances (one row a superpixel of one image, nearest first):
+    ``exp(-(d_j^2 - d_1^2) / h^2)``, normalised to sum to 1 over the row, with ``h^2``
+    half the median over the image's superpixels of ``d_1^2``, the image's typical
+    squared distance to its nearest word (where that is 0, the words at the nearest
+    distance share the weight)."""
+    d2 = np.square(np.asarray(distances, np.float64))
+    lift = d2 - d2[:, :1]
+    h2 = 0.5 * float(np.median(d2[:, 0])) if len(d2) else 0.0
+    w = np.exp(-lift / h2) if h2 > 0 else (lift == 0).astype(np.float64)
+    return w / w.sum(axis=1, keepdims=True)
+
+
+def _soft_mix(table, distances, words):
+    """Every superpixel's patch: its nearest words' rows of ``table`` mixed with
+    :func:`soft_weights`."""
+    w = soft_weights(distances).astype(np.float32)
+    out = np.einsum("nk,nk...->n...", w, table[words], optimize=True)
+    return np.ascontiguousarray(out, dtype=np.float32)
+
+
+def _render_frame(segmenter, descriptor, memory, trees, tables, dither, n_neighbors, images,
+                  index):
+    return _render_image(segmenter, descriptor, memory, trees, tables, dither, n_neighbors,
+                         images[index])
 
 
 def _aligned_sums(size, n_words, pairs):
@@ -313,6 +346,27 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         counted into the word patches, the aligned patches and the dictionary, so a stop
         weighs one scene once in the partition and as long as it lasted in what is
         painted (docs/sp_acp.md, "Still training pairs"). Unused without a threshold.
+    n_neighbors : int in [1, 64], default=1
+        How a superpixel finds what it is painted with. 1: its word by the vocabulary
+        tree's greedy descent, the paper's (bit for bit). Above 1, not the paper's, a soft
+        assignment: the ``n_neighbors`` nearest words of its descriptor among every
+        member's words (an exact search, :meth:`HierarchicalVocabulary.kneighbors`) and
+        the mix of what ``painting`` paints for each (with ``source_share``), weighted by
+        ``exp(-(d_j^2 - d_1^2) / h^2)`` from its distances ``d_j`` to them (nearest
+        first), ``h^2`` half the median of ``d_1^2`` over the image's superpixels: the
+        image's typical distance to its nearest word sets the kernel's width, so the
+        weights do not depend on the descriptors' scale, and a superpixel's mix depends
+        on the image's other superpixels through that one number only. A hard word is one
+        cell of one k-means partition, and a vocabulary's seed draws which of many
+        partitions of one quality it is (docs/experiments.md, "The partition is the
+        seed's however well k-means converges"); a superpixel near a boundary between
+        words is painted from both sides of it, so what a prediction gives a matcher
+        depends less on where the boundaries fell (docs/sp_acp.md, "Soft assignment").
+        Word images (:meth:`word_images`) are drawn the same way. Read at prediction
+        time, as ``painting``: ``set_params`` after ``fit`` is honoured; every vocabulary
+        needs a ``kneighbors`` method and at least ``n_neighbors`` words. The search
+        compares a descriptor with every word (one matrix product a member and image)
+        where the descent compares ``depth x b`` centres.
 
     Attributes
     ----------
@@ -431,6 +485,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         "source_share": [RealInterval(0, 1, closed="both")],  # True is no share
         "still_threshold": [RealInterval(0, 255, closed="both"), None],
         "still_out_of": [StrOptions({"fit", "vocabularies"})],
+        "n_neighbors": [IntInterval(1, MAX_NEIGHBORS, closed="both")],
     }
 
     # the fitted state in a model file (docs/model-format.md): spacp's own stages only
@@ -438,7 +493,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     # predict with (persistence fills them in when a file does not hold them)
     _spacp_params_before = {"dither": False, "n_vocabularies": 1, "painting": "translation",
                             "source_share": 0.0, "still_threshold": None,
-                            "still_out_of": "fit"}
+                            "still_out_of": "fit", "n_neighbors": 1}
 
     _spacp_state = {
         "segmenter_": Nested(("SuperpixelSegmenter",)),
@@ -541,7 +596,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     def __init__(self, segmenter=None, descriptor=None, vocabulary=None, dictionary=None,
                  memory=None, n_jobs=None, verbose=0, random_state=None, dither=True,
                  n_vocabularies=1, painting="translation", source_share=0.0,
-                 still_threshold=None, still_out_of="fit"):
+                 still_threshold=None, still_out_of="fit", n_neighbors=1):
         self.segmenter = segmenter
         self.descriptor = descriptor
         self.vocabulary = vocabulary
@@ -556,6 +611,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         self.source_share = source_share
         self.still_threshold = still_threshold
         self.still_out_of = still_out_of
+        self.n_neighbors = n_neighbors
 
     # ----------------------------------------------------- nested parameters of None stages
     def _stage(self, name):
@@ -652,7 +708,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         manifest, ``spacp evaluate``'s JSON): the painting, the mass it reads and the
         source share, as the Python numbers they mean (-0.0 as 0.0)."""
         return {"painting": str(self.painting), "mass": self._painted_mass(),
-                "source_share": float(self.source_share) + 0.0}
+                "source_share": float(self.source_share) + 0.0,
+                "n_neighbors": int(self.n_neighbors)}
 
     def _validate_stages(self):
         """Every stage's parameters checked (each stage's own constraints), before any
@@ -947,13 +1004,36 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         # written before fit gave them back their stages' carries the fit's)
         stage = self._stage("vocabulary")
         trees = [quantiser(v, stage) for v in vocabularies]
+        n_neighbors = self._checked_neighbors(trees)
         out = []
         with Progress(len(images), "predict", enabled=self.verbose > 0) as bar:
             for c in range(0, len(images), chunk):
                 out += self._map_images(images[c:c + chunk], _render_image, _render_frame,
-                                        (trees, tables, bool(self.dither)), None)
+                                        (trees, tables, bool(self.dither), n_neighbors),
+                                        None)
                 bar.update(min(chunk, len(images) - c))
         return out[0] if single else out
+
+    def _checked_neighbors(self, vocabularies):
+        """``n_neighbors`` (read at prediction time, as ``dither``), checked against the
+        vocabularies it searches: each needs ``kneighbors`` and that many words."""
+        validate_parameter_constraints(
+            {"n_neighbors": self._parameter_constraints["n_neighbors"]},
+            {"n_neighbors": self.n_neighbors}, type(self).__name__)
+        k = int(self.n_neighbors)
+        if k == 1:
+            return k
+        for i, v in enumerate(vocabularies):
+            which = "the first member's vocabulary" if i == 0 else f"member {i + 1}'s vocabulary"
+            if not callable(getattr(v, "kneighbors", None)):
+                raise ValueError(f"n_neighbors={k} searches every superpixel's nearest words, "
+                                 f"but {which} ({type(v).__name__}) has no kneighbors method; "
+                                 "use n_neighbors=1")
+            n = getattr(v, "n_words_", None)
+            if isinstance(n, numbers.Integral) and k > n:
+                raise ValueError(f"n_neighbors={k} is more than the {n} words of {which}; "
+                                 f"use at most {n}")
+        return k
 
     def predict(self, X):
         """The images predicted under the target condition.

@@ -477,6 +477,51 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         out = [words[a:b] for a, b in itertools.pairwise(bounds)]
         return out[0] if single else out
 
+    def kneighbors(self, X, n_neighbors=5):
+        """The ``n_neighbors`` nearest words of every descriptor, by exact search.
+
+        Every leaf centre (``cluster_centers_``) is compared with every descriptor, as
+        scikit-learn's ``NearestNeighbors(algorithm="brute").kneighbors`` does, not by the
+        tree's greedy descent that :meth:`predict` follows: the nearest word here can
+        differ from the word ``predict`` gives (the descent's first level may turn away
+        from it). Equal distances: the lower word first.
+
+        Parameters
+        ----------
+        X : ndarray of shape (n, d), SuperpixelFeatures or list of SuperpixelFeatures
+        n_neighbors : int, default=5
+            At most ``n_words_``.
+
+        Returns
+        -------
+        distances : ndarray of float64, shape (n, n_neighbors)
+            Euclidean, nearest first.
+        words : ndarray of int32, shape (n, n_neighbors)
+            For a list of SuperpixelFeatures, a list of ``(distances, words)``, one per image.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from spacp import HierarchicalVocabulary
+        >>> X = np.random.default_rng(2).random((300, 3)).astype(np.float32)
+        >>> voc = HierarchicalVocabulary(n_words=9, depth=2, random_state=0).fit(X)
+        >>> dist, words = voc.kneighbors(voc.cluster_centers_[:2], n_neighbors=3)
+        >>> words[:, 0].tolist(), dist[:, 0].tolist()
+        ([0, 1], [0.0, 0.0])
+        """
+        check_is_fitted(self, "node_centers_")
+        if isinstance(n_neighbors, bool) or not isinstance(n_neighbors, numbers.Integral) \
+                or not 1 <= n_neighbors <= self.n_words_:
+            raise ValueError(f"n_neighbors must be an integer in [1, n_words_={self.n_words_}]"
+                             f", got {n_neighbors!r}")
+        single = isinstance(X, SuperpixelFeatures)
+        D, features = self._split(X, reset=False)
+        dist, words = _nearest_words(D, self._leaf_centers(), int(n_neighbors))
+        if features is None or single:
+            return dist, words
+        bounds = np.cumsum([0] + [f.segmentation.n_segments for f in features])
+        return [(dist[a:b], words[a:b]) for a, b in itertools.pairwise(bounds)]
+
     def word_maps(self, features, words):
         """The :class:`WordMap` of every image from its features and the concatenated words.
 
@@ -546,6 +591,32 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         # transform gives word indices (int32), not features in the input's float dtype
         tags.transformer_tags.preserves_dtype = []
         return tags
+
+
+_NEAREST_BLOCK = 256  # descriptors a block: a block's distances to 10,000 words, 20 MB
+
+
+def _nearest_words(D, centres, k):
+    """(distances, words) of the ``k`` nearest ``centres`` of every row of ``D``, nearest
+    first: squared distances ``|c|^2 - 2 x.c`` (``|x|^2`` is the same along a row) in
+    float64, one matrix product a block of rows; the ``k`` smallest taken and their
+    distances computed again from the differences, so that they are exact, and sorted
+    (equal distances: the lower word first)."""
+    D = np.asarray(D, np.float64)
+    C = np.asarray(centres, np.float64)
+    cc = np.einsum("ij,ij->i", C, C)
+    dist = np.empty((len(D), k))
+    words = np.empty((len(D), k), np.int32)
+    for a in range(0, len(D), _NEAREST_BLOCK):
+        x = D[a:a + _NEAREST_BLOCK]
+        d2 = cc[None, :] - 2.0 * (x @ C.T)
+        idx = np.argpartition(d2, k - 1, axis=1)[:, :k] if k < len(C) else \
+            np.broadcast_to(np.arange(len(C)), d2.shape)
+        exact = np.sqrt(((C[idx] - x[:, None, :]) ** 2).sum(axis=2))
+        order = np.lexsort((idx, exact), axis=1)
+        dist[a:a + len(x)] = np.take_along_axis(exact, order, axis=1)
+        words[a:a + len(x)] = np.take_along_axis(idx, order, axis=1)
+    return dist, words
 
 
 def _finite(a):

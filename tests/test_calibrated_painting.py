@@ -146,4 +146,4 @@ def test_the_command_line_takes_the_calibrated_painting(route, two, tmp_path, ca
     assert record["painting"] == "calibrated" and record["mass"] == 0.5
     # the translation did not make them: refused, not kept
     assert main(["predict", str(model), str(src), str(folder), "--quiet"]) == 2
-    assert "made by another model, mass, painting or source share" in capsys.readouterr().err
+    assert "made by another model, mass, painting, source share or n_neighbors" in capsys.readouterr().err

@@ -72,7 +72,7 @@ def test_a_folder_of_the_other_painting_is_refused_naming_the_painting(cli_route
     assert main(args + ["--painting", "aligned"]) == 0
     capsys.readouterr()
     assert main(args) == 2
-    assert "made by another model, mass, painting or source share" in capsys.readouterr().err
+    assert "made by another model, mass, painting, source share or n_neighbors" in capsys.readouterr().err
 
 
 def test_evaluate_records_the_painting(cli_route, cli_model, tmp_path):
@@ -171,4 +171,4 @@ def test_an_aligned_folder_resumes_under_another_mass(cli_route, cli_model, tmp_
     assert json.loads((translated / MANIFEST).read_text())["mass"] == 0.5
     capsys.readouterr()
     assert main(targs + ["--mass", "1.0"]) == 2
-    assert "made by another model, mass, painting or source share" in capsys.readouterr().err
+    assert "made by another model, mass, painting, source share or n_neighbors" in capsys.readouterr().err

@@ -49,7 +49,7 @@ def test_map_replaces_a_stale_predictions_folder_with_overwrite(cli_route, cli_m
     assert main(args) == 2
     err = capsys.readouterr().err
     assert f"--predictions {pred} already holds 24 of the outputs" in err
-    assert "made by another model, mass, painting or source share" in err and "OUT_DIR" not in err
+    assert "made by another model, mass, painting, source share or n_neighbors" in err and "OUT_DIR" not in err
     assert not (tmp_path / "winter.map").exists()
     assert _outputs(pred) == aligned  # refused: nothing replaced
     assert main(args + ["--overwrite"]) == 0
@@ -90,7 +90,7 @@ def test_an_aligned_folder_repainted_with_translation_records_the_mass(cli_route
     assert "mass" not in _identity(out)
     for mass in ([], ["--mass", "0.5"], ["--mass", "1.0"], ["--mass", "wta"]):
         assert main(args + mass) == 2
-        assert "made by another model, mass, painting or source share" in capsys.readouterr().err
+        assert "made by another model, mass, painting, source share or n_neighbors" in capsys.readouterr().err
     assert _outputs(out) == aligned
     assert main(args + ["--mass", "0.5", "--overwrite"]) == 0
     assert _identity(out)["mass"] == 0.5 and _identity(out)["painting"] == "translation"
@@ -123,12 +123,12 @@ def test_manifests_written_before_the_change(cli_route, cli_model, tmp_path, cap
     assert main(args + ["--painting", "aligned", "--mass", "0.25"]) == 0
     assert "(24 already there" in capsys.readouterr().out
     assert main(args + ["--mass", "0.5"]) == 2
-    assert "made by another model, mass, painting or source share" in capsys.readouterr().err
+    assert "made by another model, mass, painting, source share or n_neighbors" in capsys.readouterr().err
     record.pop("painting")
     manifest.write_text(json.dumps(record))
     for mass in ([], ["--mass", "1.0"], ["--mass", "0.5"], ["--mass", "wta"]):
         assert main(args + mass) == 2
-        assert "made by another model, mass, painting or source share" in capsys.readouterr().err
+        assert "made by another model, mass, painting, source share or n_neighbors" in capsys.readouterr().err
 
 
 def test_evaluate_and_map_keep_what_predict_made_with_the_same_file(cli_route, cli_model,
@@ -159,7 +159,7 @@ def test_evaluate_and_map_keep_what_predict_made_with_the_same_file(cli_route, c
     capsys.readouterr()
     assert main(["map", spring, "-o", str(tmp_path / "o.map"), "--model",
                  str(aligned_model), "--predictions", str(other), "--quiet"]) == 2
-    assert "made by another model, mass, painting or source share" in capsys.readouterr().err
+    assert "made by another model, mass, painting, source share or n_neighbors" in capsys.readouterr().err
 
 
 def test_map_refuses_a_predictions_folder_holding_other_images(cli_route, cli_model,

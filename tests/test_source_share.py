@@ -177,7 +177,7 @@ def test_the_command_line_takes_the_share(cli_route, cli_model, tmp_path, capsys
     assert "(24 already there" in capsys.readouterr().out
     # the model's own share (0) did not make them: refused, not kept
     assert main(args) == 2
-    assert "made by another model, mass, painting or source share" in capsys.readouterr().err
+    assert "made by another model, mass, painting, source share or n_neighbors" in capsys.readouterr().err
     assert main(args + ["--overwrite"]) == 0
     assert json.loads((folder / ".spacp-predictions.json").read_text())["source_share"] == 0.0
 
