@@ -19,7 +19,15 @@ from ._pixels import from_float, to_float_rgb, to_uint8
 from ._preprocess import still_flags
 from ._progress import Progress
 from ._training import fit_streaming
-from ._validation import N_JOBS_CONSTRAINT, IntInterval, RealInterval, as_memory, check_images, image_shapes, select_images
+from ._validation import (
+    N_JOBS_CONSTRAINT,
+    IntInterval,
+    RealInterval,
+    as_memory,
+    check_images,
+    image_shapes,
+    select_images,
+)
 from .descriptors import SuperpixelDescriptor
 from .dictionary import TranslationDictionary
 from .segmentation import SuperpixelSegmenter

@@ -201,8 +201,8 @@ def test_a_vocabulary_without_kneighbors_is_refused_by_a_soft_prediction(route):
 
 
 def test_a_predictions_folder_of_another_n_neighbors_is_refused(route, two, tmp_path):
-    from spacp._prediction_folder import predict_folder
     from spacp._io import write_image
+    from spacp._prediction_folder import predict_folder
 
     src = tmp_path / "in"
     src.mkdir()
