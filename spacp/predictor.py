@@ -1094,6 +1094,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
             {"painting": self.painting, "source_share": self.source_share},
             type(self).__name__)
         members = self._members()
+        # n_neighbors too (a bad count, more than a member's words, a vocabulary without
+        # kneighbors): refused before a predictions folder is made or its manifest written
+        self._checked_neighbors([m[0] for m in members])
         aligned = None
         if self.painting in ("aligned", "calibrated"):
             aligned = self._aligned_tables(members)

@@ -246,3 +246,32 @@ def test_a_model_file_with_a_bad_count_is_refused_naming_it(two, tmp_path, bad):
         spacp.save(with_params(two, n_neighbors=1).set_params(n_neighbors=bad),
                    tmp_path / "never.spacp")
     assert not (tmp_path / "never.spacp").exists()
+
+
+@pytest.mark.parametrize("bad", [9, "3", 2.5])
+def test_a_refused_n_neighbors_leaves_no_predictions_folder_and_keeps_a_folders_manifest(
+        route, two, tmp_path, bad):
+    """Before: ``predict_folder`` (``spacp predict``, ``evaluate``, ``map``) checked
+    ``n_neighbors`` only inside the first batch, after it had made the folder and written a
+    manifest of pending entries under its own identity (``int("3")``, ``int(2.5)``): the
+    refused run left a folder behind, or rewrote a folder's manifest."""
+    from spacp._io import write_image
+    from spacp._prediction_folder import predict_folder
+
+    src = tmp_path / "in"
+    src.mkdir()
+    for i, im in enumerate(route["summer"][:2]):
+        write_image(src / f"{i}.png", im)
+    model = tmp_path / "m.spacp"
+    spacp.save(with_params(two, n_neighbors=1), model)  # 8 words a member: 9 is too many
+    refused = spacp.load(model)
+    refused.n_neighbors = bad
+    with pytest.raises(ValueError, match="n_neighbors"):
+        predict_folder(refused, model, src, tmp_path / "new", quiet=True)
+    assert not (tmp_path / "new").exists()
+    out = tmp_path / "out"
+    predict_folder(spacp.load(model), model, src, out, quiet=True)
+    manifest = (out / ".spacp-predictions.json").read_text()
+    with pytest.raises(ValueError, match="n_neighbors"):
+        predict_folder(refused, model, src, out, quiet=True, overwrite=True)
+    assert (out / ".spacp-predictions.json").read_text() == manifest
