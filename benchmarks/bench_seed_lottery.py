@@ -265,6 +265,9 @@ def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
 
     S, W, train, test, moving = load_fold(data, fold)
     setting = setting or {}
+    # every record's soft assignment is its combination's own, not the setting's (main
+    # passes the first setting, which holds the first combination's count)
+    base = {name: v for name, v in setting.items() if name != "n_neighbors"}
     if setting.get("pairs") is not None:
         train = training_pairs(train, test, setting["pairs"])
     queries, database = [S[i] for i in test], [W[i] for i in test]
@@ -293,7 +296,7 @@ def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
         params = acp.get_params()
         record = {"fold": fold, "seed": seed, "n_train": len(train), "n_test": len(test),
                   "n_moving": len(moving), "fit_seconds": fit_seconds,
-                  "setting": {**setting, "mass": mass, "painting": painting,
+                  "setting": {**base, "mass": mass, "painting": painting,
                               "source_share": share,
                               **({"n_neighbors": k} if k is not None else {})},
                   "painting": params["painting"], "source_share": params["source_share"],
