@@ -484,7 +484,9 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         scikit-learn's ``NearestNeighbors(algorithm="brute").kneighbors`` does, not by the
         tree's greedy descent that :meth:`predict` follows: the nearest word here can
         differ from the word ``predict`` gives (the descent's first level may turn away
-        from it). Equal distances: the lower word first.
+        from it). Equal distances: the lower word first. The descriptors are searched in
+        blocks of about 16 MB of work arrays (fewer descriptors a block the more words and
+        neighbours), so that memory beyond the result stays bounded.
 
         Parameters
         ----------
@@ -593,29 +595,49 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         return tags
 
 
-_NEAREST_BLOCK = 256  # descriptors a block: a block's distances to 10,000 words, 20 MB
+_NEAREST_BYTES = 16 * 2 ** 20  # what a block of the search holds at once, about
 
 
 def _nearest_words(D, centres, k):
     """(distances, words) of the ``k`` nearest ``centres`` of every row of ``D``, nearest
     first: squared distances ``|c|^2 - 2 x.c`` (``|x|^2`` is the same along a row) in
-    float64, one matrix product a block of rows; the ``k`` smallest taken and their
-    distances computed again from the differences, so that they are exact, and sorted
-    (equal distances: the lower word first)."""
-    D = np.asarray(D, np.float64)
+    float64, one matrix product a block of rows; the ``k`` smallest taken (with every word
+    within rounding of the ``k``-th, where there are such) and their distances computed
+    again from the differences, so that they are exact, and sorted (equal distances: the
+    lower word first). A block holds as many rows as keep its arrays (the squared
+    distances to every centre, the differences to the ``k`` taken) near
+    ``_NEAREST_BYTES``, one row at the least."""
     C = np.asarray(centres, np.float64)
+    m, d = C.shape
     cc = np.einsum("ij,ij->i", C, C)
+    # the rounding of |c|^2 - 2 x.c against the exact |x - c|^2 - |x|^2 is below
+    # d eps (|c|^2 + 2 |x| |c|) <= d eps (2 |c|^2 + |x|^2): twice that apart, two words
+    # may be as near
+    slack = 4.0 * (d + 2) * np.finfo(np.float64).eps
     dist = np.empty((len(D), k))
     words = np.empty((len(D), k), np.int32)
-    for a in range(0, len(D), _NEAREST_BLOCK):
-        x = D[a:a + _NEAREST_BLOCK]
+    rows = max(1, _NEAREST_BYTES // (8 * (3 * m + 3 * k * d + 2 * d)))
+    for a in range(0, len(D), rows):
+        x = np.asarray(D[a:a + rows], np.float64)
         d2 = cc[None, :] - 2.0 * (x @ C.T)
-        idx = np.argpartition(d2, k - 1, axis=1)[:, :k] if k < len(C) else \
-            np.broadcast_to(np.arange(len(C)), d2.shape)
+        if k < m:
+            idx = np.argpartition(d2, k - 1, axis=1)[:, :k]
+            kth = np.take_along_axis(d2, idx, axis=1).max(axis=1)
+            tol = slack * (np.einsum("ij,ij->i", x, x) + 2.0 * cc.max())
+            near = d2 <= (kth + tol)[:, None]
+            del d2
+            crowded = np.flatnonzero(near.sum(axis=1) > k)
+        else:
+            idx, crowded = np.broadcast_to(np.arange(m), (len(x), m)), ()
         exact = np.sqrt(((C[idx] - x[:, None, :]) ** 2).sum(axis=2))
         order = np.lexsort((idx, exact), axis=1)
         dist[a:a + len(x)] = np.take_along_axis(exact, order, axis=1)
         words[a:a + len(x)] = np.take_along_axis(idx, order, axis=1)
+        for i in crowded:  # words tied (within rounding) at the k-th: the exact lowest
+            cand = np.flatnonzero(near[i])
+            e = np.sqrt(((C[cand] - x[i]) ** 2).sum(axis=1))
+            pick = np.lexsort((cand, e))[:k]
+            dist[a + i], words[a + i] = e[pick], cand[pick]
     return dist, words
 
 

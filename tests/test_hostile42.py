@@ -61,3 +61,51 @@ def test_the_lottery_keys_a_hard_record_of_a_soft_first_setting_as_hard(route, t
     assert len(fits) == 1  # resumed: both records found
     assert len(out.read_text().splitlines()) == 2
     capsys.readouterr()
+
+
+def _brute(X, C, k):
+    d = np.sqrt(((np.asarray(X, np.float64)[:, None, :] - np.asarray(C, np.float64)[None]) ** 2)
+                .sum(axis=2))
+    order = np.argsort(d, axis=1, kind="stable")[:, :k]
+    return np.take_along_axis(d, order, axis=1), order
+
+
+@pytest.mark.parametrize("k", [1, 4, 5, 29, 30, 31])
+def test_kneighbors_breaks_ties_at_the_kth_word_towards_the_lower_words(k):
+    """Before: the ``k`` nearest were picked by ``argpartition``, which keeps any of the
+    words tied at the ``k``-th distance, and only then sorted: words equally near as the
+    ``k``-th were not the lower ones the docstring promises ("Equal distances: the lower
+    word first"), e.g. words 27 and 29 for 20 and 22 among thirty copies of a centre."""
+    from spacp.vocabulary import _nearest_words
+
+    rng = np.random.default_rng(0)
+    C = np.repeat(rng.random((3, 5)).astype(np.float32), 30, axis=0)[rng.permutation(90)]
+    X = np.concatenate([rng.random((40, 5)), C[:5]]).astype(np.float32)
+    dist, words = _nearest_words(X, C, k)
+    ref_d, ref_w = _brute(X, C, k)
+    np.testing.assert_array_equal(words, ref_w)
+    np.testing.assert_allclose(dist, ref_d, rtol=0, atol=1e-12)
+
+
+def test_kneighbors_holds_a_bounded_block_whatever_the_count_asked_for():
+    """Before: a block was 256 descriptors whatever ``n_neighbors``: its exact distances
+    were computed from a (256, n_neighbors, d) float64 array of differences (and its
+    square), 256 x 10,000 x 159 x 8 bytes = 3.3 GB for every word of a default 10,000-word
+    vocabulary, whatever the handful of descriptors asked about; and every descriptor was
+    copied to float64 at once (254 MB for 200,000 of them)."""
+    import tracemalloc
+
+    from spacp.vocabulary import _nearest_words
+
+    rng = np.random.default_rng(0)
+    C = rng.random((1000, 32)).astype(np.float32)
+    X = rng.random((300, 32)).astype(np.float32)
+    tracemalloc.start()
+    try:
+        dist, words = _nearest_words(X, C, 1000)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    out = dist.nbytes + words.nbytes  # 3.6 MB
+    assert peak < out + 48 * 2 ** 20, peak  # before: 200 MB
+    np.testing.assert_array_equal(words[:20], _brute(X[:20], C, 1000)[1])
