@@ -428,10 +428,12 @@ def _print_prediction_settings(node):
                "predict --painting translation` predicts)" if painting in ("aligned", "calibrated")
                and state.get("aligned_patches_") is None else "")
     share = params.get("source_share", 0.0)  # a file before it: the painting alone
+    neighbors = params.get("n_neighbors", 1)  # a file before it: the descent's one word
     print(f"predictions: {used}, dither={_plain(dither)}"
           f", {f'{members} members averaged' if members > 1 else '1 member'}"
           f", painting={_plain(painting)}{refused}"
-          f"{f', source_share={_plain(share)}' if share else ''}")
+          f"{f', source_share={_plain(share)}' if share else ''}"
+          f"{f', n_neighbors={_plain(neighbors)}' if neighbors != 1 else ''}")
 
 
 def _plain(value):

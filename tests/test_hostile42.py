@@ -109,3 +109,20 @@ def test_kneighbors_holds_a_bounded_block_whatever_the_count_asked_for():
     out = dist.nbytes + words.nbytes  # 3.6 MB
     assert peak < out + 48 * 2 ** 20, peak  # before: 200 MB
     np.testing.assert_array_equal(words[:20], _brute(X[:20], C, 1000)[1])
+
+
+def test_spacp_info_says_a_model_paints_a_soft_assignment(route, tmp_path, capsys):
+    """Before: ``spacp info``'s line of the settings a model's predictions use named the
+    mass, dither, members, painting and source share, not ``n_neighbors``: a file that
+    paints every superpixel from its 3 nearest words read as the paper's hard words."""
+    import spacp
+    from spacp.cli import main
+
+    fitted = _acp().fit(list(route["summer"]), list(route["winter"]))
+    hard = spacp.save(fitted, tmp_path / "hard.spacp")
+    soft = spacp.save(fitted.set_params(n_neighbors=3), tmp_path / "soft.spacp")
+    assert main(["info", str(soft)]) == 0
+    assert capsys.readouterr().out.endswith(
+        "1 member, painting='translation', n_neighbors=3\n")
+    assert main(["info", str(hard)]) == 0
+    assert capsys.readouterr().out.endswith("1 member, painting='translation'\n")
