@@ -383,7 +383,7 @@ def test_the_command_line_takes_the_painting(cli_route, cli_model, tmp_path, cap
     # the model's own painting (translation) did not make them: refused, not kept
     assert main(["predict", str(cli_model), str(cli_route / "spring"), str(folder),
                  "--quiet"]) == 2
-    assert "made by another model, mass, painting or source share" in capsys.readouterr().err
+    assert "made by another model, mass, painting, source share or n_neighbors" in capsys.readouterr().err
 
 
 def test_a_predictions_folder_from_before_the_painting_is_the_translations(cli_route, cli_model,
