@@ -373,7 +373,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         Word images (:meth:`word_images`) are drawn the same way. Read at prediction
         time, as ``painting``: ``set_params`` after ``fit`` is honoured; every vocabulary
         needs a ``kneighbors`` method and at least ``n_neighbors`` words. The search
-        compares a descriptor with every word (one matrix product a member and image)
+        compares a descriptor with every word (matrix products of blocks of descriptors)
         where the descent compares ``depth x b`` centres.
 
     Attributes
