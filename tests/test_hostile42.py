@@ -60,7 +60,7 @@ def test_the_lottery_keys_a_hard_record_of_a_soft_first_setting_as_hard(route, t
     bench.main(argv)
     assert len(fits) == 1  # resumed: both records found
     assert len(out.read_text().splitlines()) == 2
-    capsys.readouterr()
+    assert "3 neighbours" in capsys.readouterr().out
 
 
 def _brute(X, C, k):
