@@ -62,11 +62,11 @@ def check_only_predictions(folder, names, label):
 
 def predict_folder(model, model_path, in_dir, out_dir, mass=None, n_jobs=None, quiet=False,
                    batch=16, on_error="raise", overwrite=False, only_outputs=False,
-                   painting=None, label="OUT_DIR", source_share=None):
+                   painting=None, label="OUT_DIR", source_share=None, n_neighbors=None):
     """Predict every image of ``in_dir`` into ``out_dir`` (same stems, PNG).
 
-    ``mass``, ``painting`` and ``source_share``, when given, override the model's (its
-    ``dictionary__mass``, ``painting`` and ``source_share``).
+    ``mass``, ``painting``, ``source_share`` and ``n_neighbors``, when given, override the
+    model's (its ``dictionary__mass``, ``painting``, ``source_share`` and ``n_neighbors``).
 
     Predictions this model already made from the same inputs are kept (an interrupted run
     resumes); outputs of anything else are refused, or replaced with ``overwrite``.
@@ -93,6 +93,8 @@ def predict_folder(model, model_path, in_dir, out_dir, mass=None, n_jobs=None, q
         model.set_params(painting=painting)
     if source_share is not None:
         model.set_params(source_share=source_share)
+    if n_neighbors is not None:
+        model.set_params(n_neighbors=n_neighbors)
     # what predicting would refuse (painting="aligned" with no aligned patches), refused
     # before the folder is made or a manifest written
     model._painting_tables()

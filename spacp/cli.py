@@ -167,6 +167,18 @@ def _share(text):
     return _fraction(text, "the source share", above_zero=False)
 
 
+def _neighbors(text):
+    """--neighbors: a soft assignment's word count, an integer in [1, 64]."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = None
+    if value is None or not 1 <= value <= 64:
+        raise argparse.ArgumentTypeError(f"expected an integer in [1, 64] (1: the paper's "
+                                         f"one word a superpixel), got {text!r}")
+    return value
+
+
 def _still_threshold(text):
     """--still-threshold: grey levels (of 255) in [0, 255]; -0 is 0."""
     try:
@@ -517,7 +529,7 @@ def _cmd_predict(args):
     written, kept, _ = predict_folder(model, args.model, args.in_dir, args.out_dir,
                                       mass=args.mass, painting=args.painting,
                                       source_share=args.source_share,
-                                      n_jobs=args.n_jobs, quiet=args.quiet,
+                                      n_neighbors=args.neighbors, n_jobs=args.n_jobs, quiet=args.quiet,
                                       on_error=args.on_error, overwrite=args.overwrite)
     print(f"predicted {written} images into {args.out_dir} ({kept} already there, made by "
           "this model from the same inputs)")
@@ -827,6 +839,11 @@ def _predictor_options(p):
                    "superpixel is painted with (default 0: the painting alone, the paper's; 1: "
                    "the word images); read at prediction time, `spacp predict --source-share` "
                    "changes it")
+    g.add_argument("--neighbors", type=_neighbors, default=None, metavar="K",
+                   help="soft assignment: paint every superpixel with the kernel-weighted mix "
+                   "of what its K nearest source words paint (default 1: its word by the "
+                   "tree's descent, the paper's); read at prediction time, `spacp predict "
+                   "--neighbors` changes it")
     g.add_argument("--still-threshold", type=_still_threshold, default=None, metavar="T",
                    help="leave out the training pairs where the camera stood (a station "
                    "stop): a pair whose thumbnail differs from the previous pair's by less "
@@ -849,6 +866,7 @@ def _predictor_params(args):
     names = {"n_superpixels": "segmenter__n_segments", "n_words": "vocabulary__n_words",
              "mass": "dictionary__mass", "vocabularies": "n_vocabularies",
              "painting": "painting", "source_share": "source_share",
+             "neighbors": "n_neighbors",
              "still_threshold": "still_threshold", "still_out_of": "still_out_of"}
     return {param: getattr(args, option) for option, param in names.items()
             if getattr(args, option) is not None}
@@ -1014,6 +1032,9 @@ def _add_predict(sub):
     p.add_argument("--source-share", type=_share, default=None, metavar="S",
                    help="override the model's share of the source word's own patch (0: the "
                    "painting alone; 1: the word images)")
+    p.add_argument("--neighbors", type=_neighbors, default=None, metavar="K",
+                   help="override the model's soft assignment: the K nearest source words a "
+                   "superpixel's painting mixes (1: the tree's descent, the paper's)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace outputs in OUT_DIR that this model did not make from these "
                    "inputs (without it, such outputs are refused)")

@@ -481,12 +481,14 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         """The ``n_neighbors`` nearest words of every descriptor, by exact search.
 
         Every leaf centre (``cluster_centers_``) is compared with every descriptor, as
-        scikit-learn's ``NearestNeighbors(algorithm="brute").kneighbors`` does, not by the
+        scikit-learn's ``NearestNeighbors(algorithm="brute").kneighbors`` does (screened
+        in float32, the nearest few measured again in float64, so that the distances are
+        exact and equal ones are ordered by word), not by the
         tree's greedy descent that :meth:`predict` follows: the nearest word here can
         differ from the word ``predict`` gives (the descent's first level may turn away
         from it). Equal distances: the lower word first. The descriptors are searched in
-        blocks of about 16 MB of work arrays (fewer descriptors a block the more words and
-        neighbours), so that memory beyond the result stays bounded.
+        blocks of at most about 64 MB of work arrays (fewer descriptors a block the more
+        words and neighbours), so that memory beyond the result stays bounded.
 
         Parameters
         ----------
@@ -595,10 +597,61 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         return tags
 
 
-_NEAREST_BYTES = 16 * 2 ** 20  # what a block of the search holds at once, about
+# what a block of the search holds at once, about: the float32 screen's, and the exact
+# search's (whose differences to every candidate word are float64)
+_SCREEN_BYTES = 64 * 2 ** 20
+_NEAREST_BYTES = 16 * 2 ** 20
+
+
+_SCREEN_EXTRA = 8  # candidates beyond k that the float32 screen keeps for the exact step
 
 
 def _nearest_words(D, centres, k):
+    """:func:`_nearest_words_exact`'s answer, bit for bit, screened in float32 first:
+    squared distances ``|c|^2 - 2 x.c`` in float32 (one matrix product a block of rows,
+    as scikit-learn's brute-force search computes them), the ``k + 8`` smallest kept, and
+    their distances computed exactly in float64 from the differences. A word left out
+    has a screened distance at least the largest kept one, so it cannot be among the
+    ``k`` nearest unless that screen is within its rounding bound of the exact ``k``-th
+    distance; the rows where it is (near-ties, rare) are searched again by
+    :func:`_nearest_words_exact`."""
+    C = np.asarray(centres, np.float64)
+    m, d = C.shape
+    c = min(m, k + _SCREEN_EXTRA)
+    if c == m:  # every word a candidate: nothing to screen
+        return _nearest_words_exact(D, C, k)
+    C32 = C.astype(np.float32)
+    cc = np.einsum("ij,ij->i", C, C)
+    cc32 = cc.astype(np.float32)
+    # float32 rounding of |c|^2 - 2 x.c: below (d + 2) eps32 (|c|^2 + 2 |x| |c|), at most
+    # (d + 2) eps32 (2 |c|^2 + |x|^2); four times that as the margin
+    slack = 4.0 * (d + 2) * float(np.finfo(np.float32).eps)
+    top = 2.0 * float(cc.max())
+    dist = np.empty((len(D), k))
+    words = np.empty((len(D), k), np.int32)
+    rows = max(1, _SCREEN_BYTES // (4 * 2 * m + 8 * 3 * c * d + 8 * 2 * d))
+    for a in range(0, len(D), rows):
+        x32 = np.asarray(D[a:a + rows], np.float32)
+        x = x32.astype(np.float64)
+        screen = cc32[None, :] - 2.0 * (x32 @ C32.T)
+        idx = np.argpartition(screen, c - 1, axis=1)[:, :c]
+        edge = np.take_along_axis(screen, idx, axis=1).max(axis=1).astype(np.float64)
+        del screen
+        exact2 = ((C[idx] - x[:, None, :]) ** 2).sum(axis=2)  # (rows, c), float64
+        order = np.lexsort((idx, exact2), axis=1)[:, :k]
+        kth2 = np.take_along_axis(exact2, order[:, -1:], axis=1)[:, 0]
+        xx = np.einsum("ij,ij->i", x, x)
+        dist[a:a + len(x)] = np.sqrt(np.take_along_axis(exact2, order, axis=1))
+        words[a:a + len(x)] = np.take_along_axis(idx, order, axis=1)
+        # a word outside the candidates is at |x|^2 + its screen >= |x|^2 + edge, less the
+        # two roundings: not nearer than the k-th where that stays above it
+        unsure = np.flatnonzero(edge + xx - 2.0 * slack * (xx + top) <= kth2)
+        if len(unsure):
+            dist[a + unsure], words[a + unsure] = _nearest_words_exact(x[unsure], C, k)
+    return dist, words
+
+
+def _nearest_words_exact(D, centres, k):
     """(distances, words) of the ``k`` nearest ``centres`` of every row of ``D``, nearest
     first: squared distances ``|c|^2 - 2 x.c`` (``|x|^2`` is the same along a row) in
     float64, one matrix product a block of rows; the ``k`` smallest taken (with every word

@@ -275,3 +275,66 @@ def test_a_refused_n_neighbors_leaves_no_predictions_folder_and_keeps_a_folders_
     with pytest.raises(ValueError, match="n_neighbors"):
         predict_folder(refused, model, src, out, quiet=True, overwrite=True)
     assert (out / ".spacp-predictions.json").read_text() == manifest
+
+
+@pytest.mark.parametrize("k", [1, 9, 40])
+def test_the_float32_screen_gives_the_exact_searchs_answer_bit_for_bit(k):
+    """The screened search against the float64 one it falls back on, on descriptors far
+    from every word, next to one (within float32 rounding of it: near-ties the screen
+    cannot order) and on copies of words (exact ties)."""
+    from spacp.vocabulary import _nearest_words, _nearest_words_exact
+
+    rng = np.random.default_rng(3)
+    C = rng.random((600, 40)).astype(np.float32)
+    X = np.concatenate([
+        rng.random((300, 40)),
+        C[rng.integers(0, 600, 300)] + 1e-6 * rng.standard_normal((300, 40)),
+        np.repeat(C[:4], 5, axis=0),
+        (C[:50] + C[50:100]) / 2,  # halfway between two words: a tie in exact arithmetic
+    ]).astype(np.float32)
+    C[100:110] = C[110:120]  # words that are copies of others
+    got, want = _nearest_words(X, C, k), _nearest_words_exact(X, C, k)
+    np.testing.assert_array_equal(got[1], want[1])
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_array_equal(got[1], _brute(X, C, k)[1])
+
+
+# ----------------------------------------------------------------------- command line
+def test_the_command_line_takes_the_count_and_predict_overrides_it(cli_route, cli_model,
+                                                                  tmp_path, capsys):
+    import json
+
+    from spacp.cli import _predictor_params, build_parser, main
+    from spacp.datasets import load_sequence
+
+    parser = build_parser()
+    for command in _aligned.PREDICTOR_COMMANDS:
+        args = parser.parse_args(command + ["--neighbors", "9"])
+        assert _predictor_params(args) == {"n_neighbors": 9}, command
+        assert "n_neighbors" not in _predictor_params(parser.parse_args(command))
+        for bad in ("0", "65", "2.5", "nine"):
+            with pytest.raises(SystemExit):
+                parser.parse_args(command + ["--neighbors", bad])
+    capsys.readouterr()
+    out = tmp_path / "soft.spacp"
+    assert main(["fit", "--source", str(cli_route / "spring"), "--target",
+                 str(cli_route / "winter"), "-o", str(out), "--n-superpixels", "60",
+                 "--n-words", "16", "--neighbors", "3", "--quiet"]) == 0
+    assert spacp.load(out).n_neighbors == 3
+    # spacp predict --neighbors overrides the model's; the folder records the count
+    spring = load_sequence(cli_route / "spring")
+    expected = spacp.load(cli_model).set_params(n_neighbors=4).predict(spring[:2])
+    folder = tmp_path / "pred"
+    args = ["predict", str(cli_model), str(cli_route / "spring"), str(folder), "--quiet"]
+    assert main(args + ["--neighbors", "4"]) == 0
+    for a, b in zip(load_sequence(folder)[:2], expected):
+        np.testing.assert_array_equal(a, b)
+    manifest = folder / ".spacp-predictions.json"
+    assert json.loads(manifest.read_text())["n_neighbors"] == 4
+    assert main(args + ["--neighbors", "4"]) == 0
+    assert "(24 already there" in capsys.readouterr().out
+    assert main(args) == 2  # the model's own descent did not make them: refused
+    assert "source share or n_neighbors" in capsys.readouterr().err
+    assert main(args + ["--neighbors", "17"]) == 2  # more than the model's 16 words
+    assert "n_neighbors=17 is more than the 16 words" in capsys.readouterr().err
+    assert json.loads(manifest.read_text())["n_neighbors"] == 4  # left as it was
