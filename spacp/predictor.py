@@ -713,8 +713,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
 
     def _painting_record(self):
         """What a record keeps of the prediction-time parameters (the predictions folder's
-        manifest, ``spacp evaluate``'s JSON): the painting, the mass it reads and the
-        source share, as the Python numbers they mean (-0.0 as 0.0)."""
+        manifest, ``spacp evaluate``'s JSON): the painting, the mass it reads, the source
+        share and the soft assignment's count, as the Python numbers they mean (-0.0 as
+        0.0)."""
         return {"painting": str(self.painting), "mass": self._painted_mass(),
                 "source_share": float(self.source_share) + 0.0,
                 "n_neighbors": int(self.n_neighbors)}
