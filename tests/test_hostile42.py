@@ -6,22 +6,14 @@ import json
 
 import numpy as np
 import pytest
-
-from spacp import AppearanceChangePredictor
-from spacp.datasets import make_route
+import test_aligned_painting as _aligned
+from test_soft_assignment import _brute
 
 from helpers import load_benchmark, write_frames
 
-
-@pytest.fixture(scope="module")
-def route():
-    return make_route(n_frames=8, image_size=(32, 48), conditions=("summer", "winter"),
-                      random_state=0)
-
-
-def _acp(**params):
-    return AppearanceChangePredictor(random_state=0, n_jobs=1, **params).set_params(
-        segmenter__n_segments=20, vocabulary__n_words=8, vocabulary__patch_size=6)
+# the aligned painting's tests' route and tiny predictor (20 superpixels, 8 words, 6 x 6
+# patches)
+route, _acp = _aligned.route, _aligned._acp  # route: a fixture
 
 
 def test_the_lottery_keys_a_hard_record_of_a_soft_first_setting_as_hard(route, tmp_path,
@@ -61,13 +53,6 @@ def test_the_lottery_keys_a_hard_record_of_a_soft_first_setting_as_hard(route, t
     assert len(fits) == 1  # resumed: both records found
     assert len(out.read_text().splitlines()) == 2
     assert "3 neighbours" in capsys.readouterr().out
-
-
-def _brute(X, C, k):
-    d = np.sqrt(((np.asarray(X, np.float64)[:, None, :] - np.asarray(C, np.float64)[None]) ** 2)
-                .sum(axis=2))
-    order = np.argsort(d, axis=1, kind="stable")[:, :k]
-    return np.take_along_axis(d, order, axis=1), order
 
 
 @pytest.mark.parametrize("k", [1, 4, 5, 29, 30, 31])
