@@ -9,7 +9,7 @@ import numpy as np
 from joblib import effective_n_jobs
 from sklearn.base import BaseEstimator, TransformerMixin, _fit_context, clone
 from sklearn.utils import check_random_state
-from sklearn.utils._param_validation import HasMethods, Interval, StrOptions, validate_parameter_constraints
+from sklearn.utils._param_validation import HasMethods, StrOptions, validate_parameter_constraints
 from sklearn.utils.validation import check_is_fitted
 
 from ._image_features import _features
@@ -47,6 +47,7 @@ __all__ = ["AppearanceChangePredictor"]
 
 MAX_VOCABULARIES = 64  # members a predictor (and a model file) may hold
 MAX_NEIGHBORS = 64  # the most words a soft assignment mixes (n_neighbors)
+_MIX_BYTES = 16 << 20  # the most a soft assignment's gathered patches hold at once
 # the fitted members after the first, one list each
 _EXTRAS = ("extra_vocabularies_source_", "extra_vocabularies_target_", "extra_dictionaries_")
 PAINTINGS = ("translation", "aligned", "calibrated")  # the values of the painting parameter
@@ -82,7 +83,8 @@ def _render_image(segmenter, descriptor, memory, trees, tables, dither, n_neighb
         if n_neighbors == 1:
             layer = paint(f.segmentation, table, tree.predict(f))
         else:
-            layer = paint(f.segmentation, _soft_mix(table, *tree.kneighbors(f, n_neighbors)))
+            k = _member_neighbors(tree, n_neighbors)
+            layer = paint(f.segmentation, _soft_mix(table, *tree.kneighbors(f, k)))
         if painted is None:
             painted = layer
         else:
@@ -90,6 +92,16 @@ def _render_image(segmenter, descriptor, memory, trees, tables, dither, n_neighb
     if len(trees) > 1:
         painted /= np.float32(len(trees))
     return from_float(painted, like=image, dither=dither)
+
+
+def _member_neighbors(vocabulary, n_neighbors):
+    """How many words a soft assignment mixes in one member: ``n_neighbors``, or all of
+    the vocabulary's words where it has fewer (a small fit's tree can hold fewer words
+    than asked for)."""
+    n = getattr(vocabulary, "n_words_", None)
+    if isinstance(n, numbers.Integral) and not isinstance(n, bool) and 1 <= n < n_neighbors:
+        return int(n)
+    return n_neighbors
 
 
 def soft_weights(distances):
@@ -108,10 +120,17 @@ def soft_weights(distances):
 
 def _soft_mix(table, distances, words):
     """Every superpixel's patch: its nearest words' rows of ``table`` mixed with
-    :func:`soft_weights`."""
+    :func:`soft_weights` (gathered for a block of superpixels at a time, at most
+    ``_MIX_BYTES``)."""
     w = soft_weights(distances).astype(np.float32)
-    out = np.einsum("nk,nk...->n...", w, table[words], optimize=True)
-    return np.ascontiguousarray(out, dtype=np.float32)
+    words = np.asarray(words)
+    out = np.empty((len(words),) + table.shape[1:], np.float32)
+    # the gathered rows, (superpixels, k, patch), a block of superpixels at a time
+    step = max(1, _MIX_BYTES // max(1, words.shape[1] * table[:1].nbytes))
+    for s in range(0, len(words), step):
+        out[s:s + step] = np.einsum("nk,nk...->n...", w[s:s + step], table[words[s:s + step]],
+                                    optimize=True)
+    return out
 
 
 def _render_frame(segmenter, descriptor, memory, trees, tables, dither, n_neighbors, images,
@@ -372,7 +391,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         depends less on where the boundaries fell (docs/sp_acp.md, "Soft assignment").
         Word images (:meth:`word_images`) are drawn the same way. Read at prediction
         time, as ``painting``: ``set_params`` after ``fit`` is honoured; every vocabulary
-        needs a ``kneighbors`` method and at least ``n_neighbors`` words. The search
+        needs a ``kneighbors`` method, and one with fewer than ``n_neighbors`` words (a
+        small fit's tree can hold fewer than ``n_words``) mixes all of them. The search
         compares a descriptor with every word (matrix products of blocks of descriptors)
         where the descent compares ``depth x b`` centres.
 
@@ -488,7 +508,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         "verbose": ["verbose"],
         "random_state": ["random_state"],
         "dither": ["boolean"],
-        "n_vocabularies": [Interval(numbers.Integral, 1, MAX_VOCABULARIES, closed="both")],
+        "n_vocabularies": [IntInterval(1, MAX_VOCABULARIES, closed="both")],
         "painting": [StrOptions(set(PAINTINGS))],
         "source_share": [RealInterval(0, 1, closed="both")],  # True is no share
         "still_threshold": [RealInterval(0, 255, closed="both"), None],
@@ -1025,7 +1045,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
 
     def _checked_neighbors(self, vocabularies):
         """``n_neighbors`` (read at prediction time, as ``dither``), checked against the
-        vocabularies it searches: each needs ``kneighbors`` and that many words."""
+        vocabularies it searches: each needs ``kneighbors`` (one with fewer words mixes
+        them all, :func:`_member_neighbors`)."""
         validate_parameter_constraints(
             {"n_neighbors": self._parameter_constraints["n_neighbors"]},
             {"n_neighbors": self.n_neighbors}, type(self).__name__)
@@ -1038,10 +1059,6 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                 raise ValueError(f"n_neighbors={k} searches every superpixel's nearest words, "
                                  f"but {which} ({type(v).__name__}) has no kneighbors method; "
                                  "use n_neighbors=1")
-            n = getattr(v, "n_words_", None)
-            if isinstance(n, numbers.Integral) and k > n:
-                raise ValueError(f"n_neighbors={k} is more than the {n} words of {which}; "
-                                 f"use at most {n}")
         return k
 
     def predict(self, X):
@@ -1095,8 +1112,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
             {"painting": self.painting, "source_share": self.source_share},
             type(self).__name__)
         members = self._members()
-        # n_neighbors too (a bad count, more than a member's words, a vocabulary without
-        # kneighbors): refused before a predictions folder is made or its manifest written
+        # n_neighbors too (a bad count, a vocabulary without kneighbors): refused before a
+        # predictions folder is made or its manifest written
         self._checked_neighbors([m[0] for m in members])
         aligned = None
         if self.painting in ("aligned", "calibrated"):

@@ -149,7 +149,7 @@ def test_without_random_state_members_of_a_seeded_vocabulary_are_drawn_apart(pai
         np.testing.assert_array_equal(ma[0].node_centers_, mb[0].node_centers_)
 
 
-@pytest.mark.parametrize("bad", [0, 2.5, "3", None, 65])
+@pytest.mark.parametrize("bad", [0, 2.5, "3", None, 65, True, np.True_])
 def test_a_bad_n_vocabularies_is_named(pairs, bad):
     with pytest.raises(ValueError, match="n_vocabularies"):
         _acp(n_vocabularies=bad).fit(*pairs)

@@ -150,6 +150,29 @@ def test_one_neighbour_is_the_papers_prediction_and_more_change_it(route, two):
     assert any(np.any(a != b) for a, b in zip(soft, hard))
 
 
+def test_the_mix_gathers_a_block_of_superpixels_at_a_time_with_the_same_patches(
+        route, two, monkeypatch):
+    import spacp.predictor as predictor
+
+    rng = np.random.default_rng(3)
+    table = rng.random((50, 4, 4, 3), dtype=np.float32)
+    words = rng.integers(0, 50, (70, 5))
+    distances = np.sort(rng.random((70, 5)), axis=1)
+    w = soft_weights(distances)
+    ref = np.array([sum(w[i, j] * table[words[i, j]].astype(np.float64) for j in range(5))
+                    for i in range(70)])
+    whole = predictor._soft_mix(table, distances, words)
+    np.testing.assert_allclose(whole, ref, rtol=1e-6, atol=1e-6)
+    acp = with_params(two, n_neighbors=5)
+    queries = list(route["summer"][:2])
+    expected = acp.predict(queries)
+    for budget in (1, 3 * 5 * table[:1].nbytes):  # one superpixel a block, three
+        monkeypatch.setattr(predictor, "_MIX_BYTES", budget)
+        np.testing.assert_array_equal(predictor._soft_mix(table, distances, words), whole)
+        for a, b in zip(acp.predict(queries), expected):
+            np.testing.assert_array_equal(a, b)
+
+
 def test_soft_word_images_are_the_soft_prediction_at_source_share_1(route, two):
     acp = with_params(two, n_neighbors=3, source_share=1.0)
     queries = list(route["summer"][:2])
@@ -182,11 +205,18 @@ def test_a_bad_n_neighbors_is_refused_by_fit_and_by_predict(route, two, bad):
         with_params(two, n_neighbors=1).set_params(n_neighbors=bad).predict(route["summer"][0])
 
 
-def test_more_neighbours_than_words_is_refused_naming_the_member(route, two):
+def test_more_neighbours_than_a_members_words_mixes_all_of_them(route, two):
     n = two.vocabulary_source_.n_words_
-    with pytest.raises(ValueError, match=f"n_neighbors={n + 1} is more than the {n} words of "
-                                         "the first member's vocabulary"):
-        with_params(two, n_neighbors=n + 1).predict(route["summer"][0])
+    assert all(m[0].n_words_ == n for m in two._members())
+    queries = list(route["summer"][:2])
+    every = with_params(two, n_neighbors=n).predict(queries)
+    for got in (with_params(two, n_neighbors=n + 1).predict(queries),
+                with_params(two, n_neighbors=64).predict(queries)):
+        for a, b in zip(got, every):
+            np.testing.assert_array_equal(a, b)
+    # and that is the kernel mix of every word, written out
+    for image, got in zip(queries, every):
+        assert np.abs(got.astype(int) - _reference(with_params(two, n_neighbors=n), image, n)).max() <= 1
 
 
 def test_a_vocabulary_without_kneighbors_is_refused_by_a_soft_prediction(route):
@@ -248,7 +278,7 @@ def test_a_model_file_with_a_bad_count_is_refused_naming_it(two, tmp_path, bad):
     assert not (tmp_path / "never.spacp").exists()
 
 
-@pytest.mark.parametrize("bad", [9, "3", 2.5])
+@pytest.mark.parametrize("bad", [65, "3", 2.5])
 def test_a_refused_n_neighbors_leaves_no_predictions_folder_and_keeps_a_folders_manifest(
         route, two, tmp_path, bad):
     """Before: ``predict_folder`` (``spacp predict``, ``evaluate``, ``map``) checked
@@ -263,7 +293,7 @@ def test_a_refused_n_neighbors_leaves_no_predictions_folder_and_keeps_a_folders_
     for i, im in enumerate(route["summer"][:2]):
         write_image(src / f"{i}.png", im)
     model = tmp_path / "m.spacp"
-    spacp.save(with_params(two, n_neighbors=1), model)  # 8 words a member: 9 is too many
+    spacp.save(with_params(two, n_neighbors=1), model)
     refused = spacp.load(model)
     refused.n_neighbors = bad
     with pytest.raises(ValueError, match="n_neighbors"):
@@ -335,6 +365,6 @@ def test_the_command_line_takes_the_count_and_predict_overrides_it(cli_route, cl
     assert "(24 already there" in capsys.readouterr().out
     assert main(args) == 2  # the model's own descent did not make them: refused
     assert "source share or n_neighbors" in capsys.readouterr().err
-    assert main(args + ["--neighbors", "17"]) == 2  # more than the model's 16 words
-    assert "n_neighbors=17 is more than the 16 words" in capsys.readouterr().err
+    assert main(args + ["--neighbors", "17"]) == 2  # another count, though the model's 16
+    assert "source share or n_neighbors" in capsys.readouterr().err  # words are all it mixes
     assert json.loads(manifest.read_text())["n_neighbors"] == 4  # left as it was
