@@ -637,7 +637,7 @@ def _nearest_words(D, centres, k):
         idx = np.argpartition(screen, c - 1, axis=1)[:, :c]
         edge = np.take_along_axis(screen, idx, axis=1).max(axis=1).astype(np.float64)
         del screen
-        exact2 = ((C[idx] - x[:, None, :]) ** 2).sum(axis=2)  # (rows, c), float64
+        exact2 = _squared_distances(x, C, idx)  # (rows, c), float64
         order = np.lexsort((idx, exact2), axis=1)[:, :k]
         kth2 = np.take_along_axis(exact2, order[:, -1:], axis=1)[:, 0]
         xx = np.einsum("ij,ij->i", x, x)
@@ -649,6 +649,19 @@ def _nearest_words(D, centres, k):
         if len(unsure):
             dist[a + unsure], words[a + unsure] = _nearest_words_exact(x[unsure], C, k)
     return dist, words
+
+
+def _squared_distances(x, C, idx):
+    """``|x_i - C[idx[i, j]]|^2`` from the differences, in float64: one column of ``idx``
+    at a time (a (rows, d) difference, where the whole (rows, columns, d) block is many
+    times the cache), each row summed as ``((C[idx] - x[:, None]) ** 2).sum(axis=2)``
+    sums it, so the same bits."""
+    out = np.empty(idx.shape)
+    for j in range(idx.shape[1]):
+        diff = C[idx[:, j]] - x
+        np.multiply(diff, diff, out=diff)
+        out[:, j] = diff.sum(axis=1)
+    return out
 
 
 def _nearest_words_exact(D, centres, k):
@@ -682,7 +695,7 @@ def _nearest_words_exact(D, centres, k):
             crowded = np.flatnonzero(near.sum(axis=1) > k)
         else:
             idx, crowded = np.broadcast_to(np.arange(m), (len(x), m)), ()
-        exact = np.sqrt(((C[idx] - x[:, None, :]) ** 2).sum(axis=2))
+        exact = np.sqrt(_squared_distances(x, C, idx))
         order = np.lexsort((idx, exact), axis=1)
         dist[a:a + len(x)] = np.take_along_axis(exact, order, axis=1)
         words[a:a + len(x)] = np.take_along_axis(idx, order, axis=1)
