@@ -83,7 +83,7 @@ def _render_image(segmenter, descriptor, memory, trees, tables, dither, n_neighb
         if n_neighbors == 1:
             layer = paint(f.segmentation, table, tree.predict(f))
         else:
-            k = _member_neighbors(tree, n_neighbors)
+            k = _member_neighbors(tree, n_neighbors, len(table))
             layer = paint(f.segmentation, _soft_mix(table, *tree.kneighbors(f, k)))
         if painted is None:
             painted = layer
@@ -94,14 +94,16 @@ def _render_image(segmenter, descriptor, memory, trees, tables, dither, n_neighb
     return from_float(painted, like=image, dither=dither)
 
 
-def _member_neighbors(vocabulary, n_neighbors):
+def _member_neighbors(vocabulary, n_neighbors, n_rows):
     """How many words a soft assignment mixes in one member: ``n_neighbors``, or all of
     the vocabulary's words where it has fewer (a small fit's tree can hold fewer words
-    than asked for)."""
+    than asked for): its ``n_words_``, or, for a vocabulary of another kind without one
+    (or with one that is no count), the ``n_rows`` of the table it paints from, one a
+    word."""
     n = getattr(vocabulary, "n_words_", None)
-    if isinstance(n, numbers.Integral) and not isinstance(n, bool) and 1 <= n < n_neighbors:
-        return int(n)
-    return n_neighbors
+    if not isinstance(n, numbers.Integral) or isinstance(n, (bool, np.bool_)) or n < 1:
+        n = n_rows
+    return int(n) if 1 <= n < n_neighbors else n_neighbors
 
 
 def soft_weights(distances):

@@ -1,0 +1,52 @@
+"""A hostile user's review of commit c9e1ba5: ``AppearanceChangePredictor(n_neighbors=k)``
+with members of fewer than ``k`` words, the soft mix gathered a block of superpixels at a
+time, and ``n_vocabularies`` refusing bools: each test says what went wrong before its
+fix."""
+
+import numpy as np
+import test_aligned_painting as _aligned
+from sklearn.neighbors import NearestNeighbors
+
+from spacp import HierarchicalVocabulary
+
+from helpers import with_params
+
+# the aligned painting's tests' route (8 frames of 32 x 48) and tiny predictor
+route, _acp = _aligned.route, _aligned._acp  # route: a fixture
+
+
+class _OwnCount(HierarchicalVocabulary):
+    """A vocabulary of one's own: it keeps its count of words under a name of its own (no
+    ``n_words_`` once fitted) and searches with scikit-learn's ``NearestNeighbors``, which
+    refuses more neighbours than it holds words."""
+
+    def fit_transform(self, X, y=None):
+        maps = super().fit_transform(X, y)
+        self.n_clusters_ = self.__dict__.pop("n_words_")
+        return maps
+
+    def kneighbors(self, X, n_neighbors=5):
+        D, _ = self._split(X, reset=False)
+        return NearestNeighbors(n_neighbors=n_neighbors).fit(self.cluster_centers_).kneighbors(D)
+
+
+def test_a_vocabulary_without_n_words_and_fewer_words_than_k_mixes_all_of_them(route):
+    """Before: ``ValueError: Expected n_neighbors <= n_samples_fit, but n_neighbors = 9,
+    n_samples_fit = 4``: the count a member mixes was cut to its words only where the
+    vocabulary had an integer ``n_words_``; any other vocabulary was asked for all
+    ``n_neighbors`` words, though the docstring and docs/sp_acp.md say a member of fewer
+    words mixes all of them. The rows of the table a member paints from (one a word)
+    count them now."""
+    acp = _acp(n_vocabularies=2).set_params(
+        vocabulary=_OwnCount(n_words=4, depth=1, patch_size=_aligned.P)).fit(
+        list(route["summer"]), list(route["winter"]))
+    members = acp._members()
+    assert not any(hasattr(v, "n_words_") for m in members for v in m[:2])
+    n = {v.n_clusters_ for m in members for v in m[:2]}
+    assert n == {4}
+    queries = list(route["summer"][:2])
+    for draw in ("predict", "word_images"):
+        every = getattr(with_params(acp, n_neighbors=4), draw)(queries)
+        for k in (5, 9, 64):
+            for a, b in zip(getattr(with_params(acp, n_neighbors=k), draw)(queries), every):
+                np.testing.assert_array_equal(a, b)
