@@ -7,6 +7,7 @@ import numpy as np
 import test_aligned_painting as _aligned
 from sklearn.neighbors import NearestNeighbors
 
+import spacp
 from spacp import HierarchicalVocabulary
 
 from helpers import with_params
@@ -50,3 +51,32 @@ def test_a_vocabulary_without_n_words_and_fewer_words_than_k_mixes_all_of_them(r
         for k in (5, 9, 64):
             for a, b in zip(getattr(with_params(acp, n_neighbors=k), draw)(queries), every):
                 np.testing.assert_array_equal(a, b)
+
+
+def test_the_command_line_predicts_a_model_of_fewer_words_than_neighbors_with_all(
+        cli_route, tmp_path):
+    """Before: docs/cli.md said ``spacp predict --neighbors K`` refused a count above a
+    model's words (before ``OUT_DIR`` was made), which c9e1ba5 stopped doing: a member of
+    fewer words than ``K`` mixes all of them. What the page says now, through the
+    command line: a two-word fit (``--n-words 2``) predicted with ``--neighbors 9`` is
+    its prediction with ``--neighbors 2``."""
+    from pathlib import Path
+
+    from spacp.cli import main
+    from spacp.datasets import load_sequence
+
+    model = tmp_path / "tiny.spacp"
+    assert main(["fit", "--source", str(cli_route / "spring"), "--target",
+                 str(cli_route / "winter"), "-o", str(model), "--n-superpixels", "20",
+                 "--n-words", "2", "--vocabularies", "2", "--quiet"]) == 0
+    assert {m[0].n_words_ for m in spacp.load(model)._members()} == {2}
+    out = {}
+    for k in ("2", "9", "64"):
+        out[k] = tmp_path / f"k{k}"
+        assert main(["predict", str(model), str(cli_route / "spring"), str(out[k]),
+                     "--neighbors", k, "--quiet"]) == 0
+    for k in ("9", "64"):
+        for a, b in zip(load_sequence(out[k]), load_sequence(out["2"]), strict=True):
+            np.testing.assert_array_equal(a, b)
+    page = (Path(__file__).resolve().parents[1] / "docs" / "cli.md").read_text()
+    assert "a count above a model's words is refused" not in page
