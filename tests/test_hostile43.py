@@ -4,6 +4,7 @@ time, and ``n_vocabularies`` refusing bools: each test says what went wrong befo
 fix."""
 
 import numpy as np
+import pytest
 import test_aligned_painting as _aligned
 from sklearn.neighbors import NearestNeighbors
 
@@ -80,3 +81,27 @@ def test_the_command_line_predicts_a_model_of_fewer_words_than_neighbors_with_al
             np.testing.assert_array_equal(a, b)
     page = (Path(__file__).resolve().parents[1] / "docs" / "cli.md").read_text()
     assert "a count above a model's words is refused" not in page
+
+
+@pytest.mark.parametrize("bad", [True, False, 2.0, 0, 65])
+def test_a_model_file_whose_n_vocabularies_is_a_bool_is_refused_naming_it(route, tmp_path,
+                                                                         bad):
+    """Before: docs/model-format.md did not say what ``load`` does with an
+    ``n_vocabularies`` that is no count, and c9e1ba5 tested the bool only at ``fit``:
+    a file holding ``true`` (the predictor before c9e1ba5 took ``True`` as one member,
+    fitted it and saved it) is refused by ``load`` naming the parameter, as the page now
+    says, and ``save`` writes no such file."""
+    from test_model_format import tampered
+
+    acp = _acp().fit(list(route["summer"][:3]), list(route["winter"][:3]))
+    path = spacp.save(acp, tmp_path / "m.spacp")
+
+    def edit(manifest, arrays):
+        manifest["model"]["params"]["n_vocabularies"] = bad
+
+    with pytest.raises(spacp.ModelFileError, match="n_vocabularies"):
+        spacp.load(tampered(path, tmp_path / "bad.spacp", edit))
+    with pytest.raises(ValueError, match="n_vocabularies"):
+        spacp.save(with_params(acp, n_vocabularies=bad), tmp_path / "never.spacp")
+    assert not (tmp_path / "never.spacp").exists()
+    assert spacp.load(path).n_vocabularies == 1
