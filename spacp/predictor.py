@@ -122,8 +122,8 @@ def soft_weights(distances):
 
 def _soft_mix(table, distances, words):
     """Every superpixel's patch: its nearest words' rows of ``table`` mixed with
-    :func:`soft_weights` (gathered for a block of superpixels at a time, at most
-    ``_MIX_BYTES``)."""
+    :func:`soft_weights` (gathered for a block of superpixels at a time, about
+    ``_MIX_BYTES``, one superpixel at the least)."""
     w = soft_weights(distances).astype(np.float32)
     words = np.asarray(words)
     out = np.empty((len(words),) + table.shape[1:], np.float32)

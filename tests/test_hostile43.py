@@ -9,7 +9,7 @@ import test_aligned_painting as _aligned
 from sklearn.neighbors import NearestNeighbors
 
 import spacp
-from spacp import HierarchicalVocabulary
+from spacp import AppearanceChangePredictor, HierarchicalVocabulary
 
 from helpers import with_params
 
@@ -105,3 +105,15 @@ def test_a_model_file_whose_n_vocabularies_is_a_bool_is_refused_naming_it(route,
         spacp.save(with_params(acp, n_vocabularies=bad), tmp_path / "never.spacp")
     assert not (tmp_path / "never.spacp").exists()
     assert spacp.load(path).n_vocabularies == 1
+
+
+def test_reports_name_the_soft_assignments_count():
+    """Before: ``predictor_info`` (the ``predictor`` of every experiment's ``info`` and of
+    the demo's ``results.json``) left ``n_neighbors`` out, so a report of a soft assignment
+    read as one of the descent."""
+    from spacp.experiments._protocol import predictor_info
+
+    assert predictor_info(AppearanceChangePredictor(n_neighbors=9))["n_neighbors"] == 9
+    assert predictor_info(AppearanceChangePredictor())["n_neighbors"] == 1
+    assert type(predictor_info(AppearanceChangePredictor(n_neighbors=np.int64(3)))
+                ["n_neighbors"]) is int

@@ -257,7 +257,8 @@ def predictor_info(predictor):
             "painting",  # the paper's translation, the aligned or the calibrated painting
             "source_share",  # and the source word's share of every painting
             "still_threshold",  # and a fit on every pair from one without the still ones
-            "still_out_of")  # and still pairs out of the fit from out of its k-means
+            "still_out_of",  # and still pairs out of the fit from out of its k-means
+            "n_neighbors")  # and the descent's one word from a soft assignment
     params = predictor.get_params()
     defaults = AppearanceChangePredictor().get_params()
     changed = {k: v for k, v in params.items()
