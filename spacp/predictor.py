@@ -6,6 +6,7 @@ import os
 import sys
 
 import numpy as np
+import scipy.sparse
 from joblib import effective_n_jobs
 from sklearn.base import BaseEstimator, TransformerMixin, _fit_context, clone
 from sklearn.utils import check_random_state
@@ -47,7 +48,6 @@ __all__ = ["AppearanceChangePredictor"]
 
 MAX_VOCABULARIES = 64  # members a predictor (and a model file) may hold
 MAX_NEIGHBORS = 64  # the most words a soft assignment mixes (n_neighbors)
-_MIX_BYTES = 16 << 20  # the most a soft assignment's gathered patches hold at once
 # the fitted members after the first, one list each
 _EXTRAS = ("extra_vocabularies_source_", "extra_vocabularies_target_", "extra_dictionaries_")
 PAINTINGS = ("translation", "aligned", "calibrated")  # the values of the painting parameter
@@ -122,17 +122,16 @@ def soft_weights(distances):
 
 def _soft_mix(table, distances, words):
     """Every superpixel's patch: its nearest words' rows of ``table`` mixed with
-    :func:`soft_weights` (gathered for a block of superpixels at a time, about
-    ``_MIX_BYTES``, one superpixel at the least)."""
+    :func:`soft_weights`, as one sparse product (a row of weights a superpixel, nonzero at
+    its words: the table's rows are read where they are, never gathered into a
+    (superpixels, k, patch) block)."""
+    words = np.asarray(words, np.intp)
+    n, k = words.shape
     w = soft_weights(distances).astype(np.float32)
-    words = np.asarray(words)
-    out = np.empty((len(words),) + table.shape[1:], np.float32)
-    # the gathered rows, (superpixels, k, patch), a block of superpixels at a time
-    step = max(1, _MIX_BYTES // max(1, words.shape[1] * table[:1].nbytes))
-    for s in range(0, len(words), step):
-        out[s:s + step] = np.einsum("nk,nk...->n...", w[s:s + step], table[words[s:s + step]],
-                                    optimize=True)
-    return out
+    weights = scipy.sparse.csr_matrix((w.ravel(), words.ravel(), np.arange(0, n * k + 1, k)),
+                                      shape=(n, len(table)))
+    out = weights @ table.reshape(len(table), -1)
+    return np.ascontiguousarray(out, dtype=np.float32).reshape((n,) + table.shape[1:])
 
 
 def _render_frame(segmenter, descriptor, memory, trees, tables, dither, n_neighbors, images,

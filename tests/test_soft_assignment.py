@@ -150,27 +150,21 @@ def test_one_neighbour_is_the_papers_prediction_and_more_change_it(route, two):
     assert any(np.any(a != b) for a, b in zip(soft, hard))
 
 
-def test_the_mix_gathers_a_block_of_superpixels_at_a_time_with_the_same_patches(
-        route, two, monkeypatch):
+def test_the_mix_is_every_superpixels_weighted_sum_of_its_words_rows():
     import spacp.predictor as predictor
 
     rng = np.random.default_rng(3)
-    table = rng.random((50, 4, 4, 3), dtype=np.float32)
-    words = rng.integers(0, 50, (70, 5))
-    distances = np.sort(rng.random((70, 5)), axis=1)
-    w = soft_weights(distances)
-    ref = np.array([sum(w[i, j] * table[words[i, j]].astype(np.float64) for j in range(5))
-                    for i in range(70)])
-    whole = predictor._soft_mix(table, distances, words)
-    np.testing.assert_allclose(whole, ref, rtol=1e-6, atol=1e-6)
-    acp = with_params(two, n_neighbors=5)
-    queries = list(route["summer"][:2])
-    expected = acp.predict(queries)
-    for budget in (1, 3 * 5 * table[:1].nbytes):  # one superpixel a block, three
-        monkeypatch.setattr(predictor, "_MIX_BYTES", budget)
-        np.testing.assert_array_equal(predictor._soft_mix(table, distances, words), whole)
-        for a, b in zip(acp.predict(queries), expected):
-            np.testing.assert_array_equal(a, b)
+    for shape in [(50, 4, 4, 3), (50, 4, 4), (50,)]:
+        table = rng.random(shape, dtype=np.float32)
+        words = np.array([rng.permutation(50)[:5] for _ in range(70)])
+        distances = np.sort(rng.random((70, 5)), axis=1)
+        w = soft_weights(distances)
+        ref = np.array([sum(w[i, j] * table[words[i, j]].astype(np.float64) for j in range(5))
+                        for i in range(70)])
+        got = predictor._soft_mix(table, distances, words)
+        assert got.dtype == np.float32 and got.shape == (70,) + shape[1:]
+        np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-6)
+    assert predictor._soft_mix(table, np.empty((0, 5)), np.empty((0, 5), int)).shape == (0,)
 
 
 def test_soft_word_images_are_the_soft_prediction_at_source_share_1(route, two):
