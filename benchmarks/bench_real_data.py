@@ -16,13 +16,15 @@ frames. SeqSLAM's contrast enhancement runs along the predicted sequence
         [--out results.jsonl] [--n-jobs 2]
         [--segments 64 128 256 400] [--words 256 1296 4096] [--masses 0.75 1.0]
         [--seeds 0 1 2] [--halves first second] [--plot sweep.png] [--vocabularies K]
-        [--still-threshold T]
+        [--still-threshold T] [--neighbors 1 9]
 
 ``--vocabularies K`` fits every setting with K members (``n_vocabularies``) whose
-predictions are averaged; ``--still-threshold T`` leaves the still training pairs out
-(``still_threshold``); ``--words auto`` lets every vocabulary count its words from the
-descriptors it is given (``HierarchicalVocabulary(n_words="auto")``). Results of different
-K or T are kept apart in --out.
+predictions are averaged; ``--neighbors K...`` scores every fit with each soft assignment
+(``n_neighbors``; 1, the default, the tree's descent), predictions and word images;
+``--still-threshold T`` leaves the still training pairs out (``still_threshold``);
+``--words auto`` lets every vocabulary count its words from the descriptors it is given
+(``HierarchicalVocabulary(n_words="auto")``). Results of different K, counts or T are kept
+apart in --out.
 
 Every finished fit is appended to --out (JSON lines), so an interrupted run resumes; the
 table printed at the end gives, per setting and way, the mean and range over seeds and
@@ -38,7 +40,7 @@ from pathlib import Path
 import numpy as np
 from joblib import Parallel, delayed
 
-from spacp.cli import _n_words, _still_threshold  # spacp's own --n-words, --still-threshold
+from spacp.cli import _n_words, _neighbors, _still_threshold  # spacp's own parsers
 from spacp.vocabulary import AUTO_MAX_WORDS
 
 _HERE = Path(__file__).resolve().parent
@@ -72,8 +74,9 @@ def _halves(n):
 
 
 def run_one(data, half, n_segments, n_words, masses, seed, frames=range(17, 1800),
-            n_vocabularies=1, still_threshold=None):
-    """One fit, every mass: the rows and the summary of compare_ways."""
+            n_vocabularies=1, still_threshold=None, neighbors=(1,)):
+    """One fit, every soft assignment's count and mass: the rows and the summary of
+    compare_ways."""
     from threadpoolctl import threadpool_limits
 
     import spacp
@@ -94,10 +97,11 @@ def run_one(data, half, n_segments, n_words, masses, seed, frames=range(17, 1800
         queries, database = list(S[test]), list(W[test])
         still = still_frames(AlignedDataset({"summer": S[test], "winter": W[test]}))
         moving = np.flatnonzero(~still)
-        words = acp.word_images(queries)
         out = []
-        for mass in masses:
-            acp.set_params(dictionary__mass=mass)
+        for k, mass in [(k, mass) for k in neighbors for mass in masses]:
+            acp.set_params(dictionary__mass=mass, n_neighbors=k)
+            if mass == masses[0]:  # the word images are drawn with the count too
+                words = acp.word_images(queries)
             predicted = acp.predict(queries)
             rows, _ = compare_ways(seqslam_matchers(10), queries, database, predicted,
                                    words, names=("summer", "winter"))
@@ -109,6 +113,7 @@ def run_one(data, half, n_segments, n_words, masses, seed, frames=range(17, 1800
                         "mass": mass, "seed": seed, "n_words_": int(acp.vocabulary_source_.n_words_),
                         "n_words_made": [int(v.n_words_) for m in acp._members() for v in m[:2]],
                         "n_vocabularies": n_vocabularies, "still_threshold": still_threshold,
+                        "n_neighbors": k,
                         "n_still_pairs": len(acp.still_pairs_),
                         "fit_seconds": round(fit_seconds, 1), "summary": way_summary(rows),
                         "rows": rows, "n_still": int(still.sum()),
@@ -118,7 +123,7 @@ def run_one(data, half, n_segments, n_words, masses, seed, frames=range(17, 1800
 
 def _key(r):
     return (r["half"], r["n_segments"], r["n_words"], r["mass"], r["seed"],
-            r.get("n_vocabularies", 1), r.get("still_threshold"))
+            r.get("n_vocabularies", 1), r.get("still_threshold"), r.get("n_neighbors", 1))
 
 
 def _words_order(words):
@@ -132,15 +137,16 @@ def summarise(records, key="summary"):
     groups = {}
     for r in records:
         for way, s in r[key].items():
-            groups.setdefault((r["n_segments"], r["n_words"], r["mass"], way), []).append(
+            groups.setdefault((r["n_segments"], r["n_words"], r["mass"],
+                               r.get("n_neighbors", 1), way), []).append(
                 (r["half"], r["seed"], s))
     halves = sorted({h for runs in groups.values() for h, _, _ in runs})
-    lines = ["| superpixels | words | mass | way | max F mean (min-max) | vs best direct mean "
-             "(min-max) | " + " | ".join(f"vs best direct, {h} half" for h in halves) +
-             " | vs word images | vs blur | seed spread (max over halves) | runs |",
-             "|---|---|---|---|---|---|" + "---|" * len(halves) + "---|---|---|---|"]
-    for (seg, words, mass, way), runs in sorted(groups.items(), key=lambda kv: (
-            kv[0][0], _words_order(kv[0][1]), kv[0][2], kv[0][3])):
+    lines = ["| superpixels | words | mass | neighbours | way | max F mean (min-max) | vs best "
+             "direct mean (min-max) | " + " | ".join(f"vs best direct, {h} half" for h in halves)
+             + " | vs word images | vs blur | seed spread (max over halves) | runs |",
+             "|---|---|---|---|---|---|---|" + "---|" * len(halves) + "---|---|---|---|"]
+    for (seg, words, mass, k, way), runs in sorted(groups.items(), key=lambda kv: (
+            kv[0][0], _words_order(kv[0][1]), kv[0][2], kv[0][3], kv[0][4])):
         f = np.array([s["max_f"] for _, _, s in runs])
         g = np.array([s["vs_best_direct"] for _, _, s in runs])
         w = np.array([s["vs_word_images"] for _, _, s in runs])
@@ -150,7 +156,7 @@ def summarise(records, key="summary"):
         per_half = " | ".join(
             f"{np.mean([s['vs_best_direct'] for h2, _, s in runs if h2 == h]):+.3f}"
             if any(h2 == h for h2, _, _ in runs) else "-" for h in halves)
-        lines.append(f"| {seg} | {words} | {mass} | {way} | {f.mean():.3f} ({f.min():.3f}-"
+        lines.append(f"| {seg} | {words} | {mass} | {k} | {way} | {f.mean():.3f} ({f.min():.3f}-"
                      f"{f.max():.3f}) | {g.mean():+.3f} ({g.min():+.3f} to {g.max():+.3f}) | "
                      f"{per_half} | {w.mean():+.3f} | {b.mean():+.3f} | {spread:.3f} | "
                      f"{len(runs)} |")
@@ -159,7 +165,7 @@ def summarise(records, key="summary"):
 
 def plot(records, path, key="summary"):
     """The sweep as a picture: the gain over the better direct baseline against the
-    superpixel count, one line per word count and mass, both halves apart (mean over seeds,
+    superpixel count, one line per word count, mass and soft assignment, both halves apart (mean over seeds,
     bars from the worst to the best seed)."""
     import matplotlib
 
@@ -170,15 +176,16 @@ def plot(records, path, key="summary"):
     ways = ("database", "queries")
     fig, axes = plt.subplots(len(halves), 2, figsize=(11, 3.6 * len(halves)), squeeze=False,
                              sharey=True)
-    settings = sorted({(r["n_words"], r["mass"]) for r in records},
-                      key=lambda wm: (_words_order(wm[0]), wm[1]))
+    settings = sorted({(r["n_words"], r["mass"], r.get("n_neighbors", 1)) for r in records},
+                      key=lambda wmk: (_words_order(wmk[0]), wmk[1], wmk[2]))
     for i, half in enumerate(halves):
         for j, way in enumerate(ways):
             ax = axes[i, j]
-            for words, mass in settings:
+            for words, mass, k in settings:
                 by_seg = {}
                 for r in records:
-                    if (r["half"], r["n_words"], r["mass"]) == (half, words, mass) and way in r[key]:
+                    if (r["half"], r["n_words"], r["mass"], r.get("n_neighbors", 1)) == (
+                            half, words, mass, k) and way in r[key]:
                         by_seg.setdefault(r["n_segments"], []).append(
                             r[key][way]["vs_best_direct"])
                 segs = sorted(by_seg)
@@ -188,7 +195,8 @@ def plot(records, path, key="summary"):
                 hi = [v.max() - v.mean() for v in g]
                 ax.errorbar(segs, mean, yerr=[lo, hi], marker="o", capsize=3,
                             linestyle="-" if mass == 1.0 else "--",
-                            label=f"{words} words, mass {mass:g}")
+                            label=f"{words} words, mass {mass:g}"
+                            + (f", {k} neighbours" if k != 1 else ""))
             ax.axhline(0, color="k", linewidth=0.8)
             ax.axhline(0.1, color="grey", linewidth=0.8, linestyle=":")
             ax.set_xscale("log", base=2)
@@ -222,7 +230,11 @@ def main(argv=None):
                    help="members whose predictions are averaged (n_vocabularies, default 1)")
     p.add_argument("--still-threshold", type=_still_threshold, default=None, metavar="T",
                    help="leave the still training pairs out (still_threshold, grey levels)")
+    p.add_argument("--neighbors", type=_neighbors, nargs="+", default=[1], metavar="K",
+                   help="soft assignments' n_neighbors (1: the descent's word), each scored "
+                   "from the same fit")
     a = p.parse_args(argv)
+    a.neighbors = list(dict.fromkeys(a.neighbors))
     if not Path(a.data).is_dir():
         raise SystemExit(f"no data at {a.data}: get the frames with `spacp fetch nordland`, "
                          "or pass --data, or set SPACP_DATA")
@@ -241,14 +253,14 @@ def main(argv=None):
                     done[_key(r)] = r
     todo = [(h, s, w, seed) for h in a.halves for s in a.segments for w in a.words
             for seed in a.seeds
-            if any((h, s, w, m, seed, a.vocabularies, a.still_threshold) not in done
-                   for m in a.masses)]
+            if any((h, s, w, m, seed, a.vocabularies, a.still_threshold, k) not in done
+                   for m in a.masses for k in a.neighbors)]
     # the largest fits first, so that the two workers finish together
     todo.sort(key=lambda t: -t[1] * np.log(t[2] if t[2] != "auto" else AUTO_MAX_WORDS))
     print(f"{len(todo)} fits to run ({len(done)} results already in {out})", flush=True)
     jobs = Parallel(n_jobs=a.n_jobs, return_as="generator_unordered")(
         delayed(run_one)(a.data, h, s, w, a.masses, seed, frames, a.vocabularies,
-                         a.still_threshold)
+                         a.still_threshold, a.neighbors)
         for h, s, w, seed in todo)
     with open(out, "a") as fh:
         for results in jobs:
@@ -257,14 +269,15 @@ def main(argv=None):
                 fh.flush()
                 done[_key(r)] = r
                 print(f"{r['half']:6s} {r['n_segments']:4d} {r['n_words']!s:>5} {r['mass']:.2f} "
-                      f"seed {r['seed']}: " + ", ".join(
+                      f"k {r['n_neighbors']} seed {r['seed']}: " + ", ".join(
                           f"{way} {s['max_f']:.3f} ({s['vs_best_direct']:+.3f})"
                           for way, s in r["summary"].items()) + "; moving frames: " + ", ".join(
                           f"{way} {s['max_f']:.3f} ({s['vs_best_direct']:+.3f})"
                           for way, s in r["summary_moving"].items()), flush=True)
     wanted = [r for k, r in done.items() if k[0] in a.halves and k[1] in a.segments
               and k[2] in a.words and k[3] in a.masses and k[4] in a.seeds
-              and k[5] == a.vocabularies and k[6] == a.still_threshold]
+              and k[5] == a.vocabularies and k[6] == a.still_threshold
+              and k[7] in a.neighbors]
     print("every test frame:")
     print(summarise(wanted))
     print("\nthe moving test frames (still ones left out, spacp.datasets.still_frames):")

@@ -3,6 +3,8 @@ with members of fewer than ``k`` words, the soft mix gathered a block of superpi
 time, and ``n_vocabularies`` refusing bools: each test says what went wrong before its
 fix."""
 
+import json
+
 import numpy as np
 import pytest
 import test_aligned_painting as _aligned
@@ -117,3 +119,48 @@ def test_reports_name_the_soft_assignments_count():
     assert predictor_info(AppearanceChangePredictor())["n_neighbors"] == 1
     assert type(predictor_info(AppearanceChangePredictor(n_neighbors=np.int64(3)))
                 ["n_neighbors"]) is int
+
+
+def test_bench_real_data_scores_every_count_from_one_fit_and_keeps_them_apart(
+        monkeypatch, tmp_path):
+    """``bench_real_data.py --neighbors 1 9``: one fit scored with each count, the records
+    keyed (and resumed) apart, the table and the plot a row and a line a count, and the
+    records written before the option read as the descent's."""
+    from helpers import load_benchmark
+
+    bench = load_benchmark("bench_real_data")
+    fits = []
+
+    def fake_run_one(data, half, n_segments, n_words, masses, seed, frames, members,
+                     threshold, neighbors):
+        fits.append((half, seed, tuple(neighbors)))
+        s = {"max_f": 0.5, "vs_best_direct": 0.0, "vs_word_images": 0.0, "vs_blur": 0.0}
+        return [{"half": half, "n_segments": n_segments, "n_words": n_words, "mass": m,
+                 "seed": seed, "n_vocabularies": members, "still_threshold": threshold,
+                 "n_neighbors": k, "summary": {"database": {**s, "max_f": 0.5 + k / 100}},
+                 "summary_moving": {"database": s}} for k in neighbors for m in masses]
+
+    monkeypatch.setattr(bench, "run_one", fake_run_one)
+    out = tmp_path / "o.jsonl"
+    old = {"half": "first", "n_segments": 64, "n_words": 81, "mass": 0.75, "seed": 0,
+           "summary": {"database": {"max_f": 0.4, "vs_best_direct": 0.0,
+                                    "vs_word_images": 0.0, "vs_blur": 0.0}},
+           "summary_moving": {"database": {"max_f": 0.4, "vs_best_direct": 0.0,
+                                           "vs_word_images": 0.0, "vs_blur": 0.0}}}
+    out.write_text(json.dumps(old) + "\n")  # a record from before: n_neighbors 1
+    args = ["--data", str(tmp_path), "--out", str(out), "--segments", "64", "--words", "81",
+            "--masses", "0.75", "--seeds", "0", "1", "--halves", "first", "--n-jobs", "1"]
+    bench.main(args + ["--neighbors", "1"])
+    assert fits == [("first", 1, (1,))]  # seed 0's descent was already there
+    fits.clear()
+    bench.main(args + ["--neighbors", "9", "1", "9"])
+    assert sorted(fits) == [("first", 0, (9, 1)), ("first", 1, (9, 1))]
+    keys = [bench._key(json.loads(line)) for line in out.read_text().splitlines()]
+    # the old record, seed 1's descent, then both seeds' both counts (one fit each scores
+    # the descent again): four settings
+    assert len(keys) == 6 and len(set(keys)) == 4
+    records = {bench._key(r): r for r in map(json.loads, out.read_text().splitlines())}
+    rows = bench.summarise(list(records.values())).splitlines()[2:]
+    assert [r.split(" | ")[3] for r in rows] == ["1", "9"]
+    with pytest.raises(SystemExit):
+        bench.main(args + ["--neighbors", "0"])
