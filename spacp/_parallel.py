@@ -4,9 +4,10 @@ import multiprocessing
 
 import cv2
 from joblib import Parallel, delayed, effective_n_jobs
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController, threadpool_limits
 
 _worker_limited = False
+_controller = None
 
 
 def _limit_worker_threads():
@@ -19,6 +20,18 @@ def _limit_worker_threads():
     cv2.setNumThreads(1)
     threadpool_limits(1)
     _worker_limited = True
+
+
+def blas_threads(n):
+    """A context in which BLAS runs on at most ``n`` threads (restored after): a kernel
+    that calls BLAS on one image's worth of numbers keeps to its estimator's ``n_jobs``
+    (:func:`n_threads`), as the compiled kernels do, instead of BLAS's every core (which,
+    beside joblib's workers or other work, oversubscribes them: a 0.2 ms product measured
+    at 12 ms on the 2-core machine with a benchmark beside it)."""
+    global _controller
+    if _controller is None:  # inspecting the loaded libraries costs about 2 ms: once
+        _controller = ThreadpoolController()
+    return _controller.limit(limits=max(1, int(n)), user_api="blas")
 
 
 def _call(function, *args):

@@ -22,7 +22,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from ._kmeans import descend, kmeans, permute_rows
 from ._model_format import Array, Derived, Scalar, params_before
-from ._parallel import n_threads
+from ._parallel import blas_threads, n_threads
 from ._pixels import to_float_rgb
 from ._progress import Progress
 from ._validation import N_JOBS_CONSTRAINT, RealInterval, check_segmentation, validate_descriptor_array
@@ -73,8 +73,9 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         Seeds every node's k-means (each node gets its own stream, so the tree does not
         depend on the order or parallelism of the work).
     n_jobs : int or None
-        Threads for building the tree (the nodes of a level in parallel) and for
-        quantisation (numba's); -1 for all cores. The result does not depend on it.
+        Threads for building the tree (the nodes of a level in parallel), for
+        quantisation (numba's) and for :meth:`kneighbors`' matrix products (BLAS's);
+        -1 for all cores. The result does not depend on it.
     verbose : int, default=0
         Progress on stderr when > 0.
 
@@ -488,7 +489,9 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         differ from the word ``predict`` gives (the descent's first level may turn away
         from it). Equal distances: the lower word first. The descriptors are searched in
         blocks of at most about 64 MB of work arrays (fewer descriptors a block the more
-        words and neighbours), so that memory beyond the result stays bounded.
+        words and neighbours), so that memory beyond the result stays bounded. The matrix
+        products run on as many BLAS threads as ``n_jobs`` gives cores (None: one), as the
+        descent does.
 
         Parameters
         ----------
@@ -520,7 +523,8 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
                              f", got {n_neighbors!r}")
         single = isinstance(X, SuperpixelFeatures)
         D, features = self._split(X, reset=False)
-        dist, words = _nearest_words(D, self._leaf_centers(), int(n_neighbors))
+        with blas_threads(n_threads(self.n_jobs)):
+            dist, words = _nearest_words(D, self._leaf_centers(), int(n_neighbors))
         if features is None or single:
             return dist, words
         bounds = np.cumsum([0] + [f.segmentation.n_segments for f in features])
@@ -615,13 +619,15 @@ def _nearest_words(D, centres, k):
     ``k`` nearest unless that screen is within its rounding bound of the exact ``k``-th
     distance; the rows where it is (near-ties, rare) are searched again by
     :func:`_nearest_words_exact`."""
-    C = np.asarray(centres, np.float64)
+    C = np.asarray(centres)
+    if C.dtype != np.float32:  # float32 centres (a vocabulary's) are used as they are: their
+        C = C.astype(np.float64)  # differences to float64 rows are float64, the same bits
     m, d = C.shape
     c = min(m, k + _SCREEN_EXTRA)
     if c == m:  # every word a candidate: nothing to screen
         return _nearest_words_exact(D, C, k)
-    C32 = C.astype(np.float32)
-    cc = np.einsum("ij,ij->i", C, C)
+    C32 = C.astype(np.float32, copy=False)
+    cc = np.einsum("ij,ij->i", C, C, dtype=np.float64)
     cc32 = cc.astype(np.float32)
     # float32 rounding of |c|^2 - 2 x.c: below (d + 2) eps32 (|c|^2 + 2 |x| |c|), at most
     # (d + 2) eps32 (2 |c|^2 + |x|^2); four times that as the margin

@@ -83,6 +83,29 @@ def test_kneighbors_checks_its_descriptors():
         HierarchicalVocabulary().kneighbors(X)
 
 
+def test_kneighbors_runs_blas_on_the_threads_n_jobs_gives_and_restores_them(monkeypatch):
+    from threadpoolctl import threadpool_info
+
+    import spacp.vocabulary as vocabulary
+
+    def blas():
+        return {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+
+    seen = []
+    search = vocabulary._nearest_words
+    monkeypatch.setattr(vocabulary, "_nearest_words",
+                        lambda *a: (seen.append(blas()), search(*a))[1])
+    X = np.random.default_rng(4).random((400, 6)).astype(np.float32)
+    voc = HierarchicalVocabulary(n_words=81, depth=2, random_state=0).fit(X)
+    before = blas()
+    want = voc.kneighbors(X, 4)
+    for jobs, threads in [(None, 1), (1, 1), (2, 2)]:
+        got = voc.set_params(n_jobs=jobs).kneighbors(X, 4)
+        assert seen[-1] == {threads} and blas() == before
+        np.testing.assert_array_equal(got[1], want[1])
+        np.testing.assert_array_equal(got[0], want[0])
+
+
 # ---------------------------------------------------------------------------- weights
 def test_the_weights_take_their_width_from_the_images_median_nearest_distance():
     d = np.array([[1.0, 2.0, 3.0], [2.0, 2.0, 2.0], [0.0, 0.0, 5.0], [1.0, 1.5, 4.0]])
