@@ -841,9 +841,9 @@ def _predictor_options(p):
                    "changes it")
     g.add_argument("--neighbors", type=_neighbors, default=None, metavar="K",
                    help="soft assignment: paint every superpixel with the kernel-weighted mix "
-                   "of what its K nearest source words paint (default 1: its word by the "
-                   "tree's descent, the paper's); read at prediction time, `spacp predict "
-                   "--neighbors` changes it")
+                   "of what its K nearest source words paint (default: 9 below 854x480; 1 "
+                   "at 854x480, its word by the tree's descent, the paper's); read at "
+                   "prediction time, `spacp predict --neighbors` changes it")
     g.add_argument("--still-threshold", type=_still_threshold, default=None, metavar="T",
                    help="leave out the training pairs where the camera stood (a station "
                    "stop): a pair whose thumbnail differs from the previous pair's by less "

@@ -395,7 +395,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         needs a ``kneighbors`` method, and one with fewer than ``n_neighbors`` words (a
         small fit's tree can hold fewer than ``n_words``) mixes all of them. The search
         compares a descriptor with every word (matrix products of blocks of descriptors)
-        where the descent compares ``depth x b`` centres.
+        where the descent compares ``depth x b`` centres. ``default_predictor`` takes 9
+        below 854x480.
 
     Attributes
     ----------

@@ -76,6 +76,17 @@ def test_default_predictor_takes_three_members_below_the_papers_frames():
     assert (acp.n_vocabularies, acp.n_jobs) == (5, 2)
 
 
+def test_default_predictor_takes_the_soft_assignment_below_the_papers_frames():
+    # every superpixel painted from its 9 nearest words below 854x480 (docs/experiments.md,
+    # "The soft assignment becomes the small frames' default"); Table II keeps the descent
+    assert default_predictor((480, 854), 900).n_neighbors == 1
+    assert default_predictor((1080, 1920), 900).n_neighbors == 1
+    for shape in ((32, 64), (120, 214), (479, 854), (8, 8)):
+        assert default_predictor(shape, 300).n_neighbors == 9, shape
+    assert default_predictor((32, 64), 891, n_neighbors=1).n_neighbors == 1
+    assert default_predictor((480, 854), 900, n_neighbors=4).n_neighbors == 4
+
+
 def test_split_counts_fractions_and_errors():
     assert split(100, 0.25) == (slice(0, 25), slice(25, 100))
     assert split(100, 30, gap=10) == (slice(0, 30), slice(40, 100))

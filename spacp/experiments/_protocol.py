@@ -31,6 +31,11 @@ _SMALL_MASS = 0.75
 # default's spread over seeds 0.034 -> 0.017 on the worst fold; docs/experiments.md, "The
 # default takes three members"); the paper's frames keep Table II's single model
 _SMALL_MEMBERS = 3
+# below the paper's frames: a soft assignment, every superpixel painted from its 9 nearest
+# words (the spread over seeds at 300 and 600 pairs 0.048 and 0.037 -> within 0.018;
+# docs/experiments.md, "The soft assignment becomes the small frames' default"); the
+# paper's frames keep Table II's one word a superpixel
+_SMALL_NEIGHBORS = 9
 
 
 def check_dataset(dataset, source, target):
@@ -88,9 +93,13 @@ def default_predictor(image_shape, n_train, random_state=0, **kwargs):
     distribution gave the occasional weak seed there; 0.75 did not) and three members
     (``n_vocabularies=3``: three vocabulary pairs seeded apart whose paintings are
     averaged, so that no model rests on one seed's k-means partition; about 2.6 times
-    one member's fit). Between the two sizes the pixels a superpixel covers grow as a
-    power of the frame's pixels, from 5.12 at 64x32 to 409.92 at 854x480; every size
-    below 854x480 takes three members.
+    one member's fit), each superpixel painted from its 9 nearest words
+    (``n_neighbors=9``, the soft assignment: a superpixel near a boundary between words
+    is painted from both sides of it, so that where a seed's partition put the
+    boundaries matters less; no fit cost, a prediction 5-10 times the descent's).
+    Between the two sizes the pixels a superpixel covers grow as a power of the frame's
+    pixels, from 5.12 at 64x32 to 409.92 at 854x480; every size below 854x480 takes
+    three members and the soft assignment.
 
     Parameters
     ----------
@@ -101,7 +110,8 @@ def default_predictor(image_shape, n_train, random_state=0, **kwargs):
     random_state : int or None, default=0
     **kwargs
         Further parameters of :class:`~spacp.AppearanceChangePredictor` (``n_jobs``,
-        ``memory``, ``verbose``, or ``n_vocabularies=1`` for the paper's single model).
+        ``memory``, ``verbose``, or ``n_vocabularies=1, n_neighbors=1`` for the paper's
+        single model and its descent).
 
     Returns
     -------
@@ -113,13 +123,16 @@ def default_predictor(image_shape, n_train, random_state=0, **kwargs):
     >>> p = default_predictor((480, 854), n_train=900).get_params()
     >>> p["segmenter__n_segments"], p["vocabulary__n_words"], p["dictionary__mass"]
     (1000, 10000, 1.0)
-    >>> p["n_vocabularies"]
-    1
+    >>> p["n_vocabularies"], p["n_neighbors"]
+    (1, 1)
     >>> p = default_predictor((32, 64), n_train=891).get_params()
     >>> p["segmenter__n_segments"], p["vocabulary__n_words"], p["dictionary__mass"]
     (400, 2401, 0.75)
-    >>> p["n_vocabularies"], default_predictor((32, 64), 891, n_vocabularies=1).n_vocabularies
-    (3, 1)
+    >>> p["n_vocabularies"], p["n_neighbors"]
+    (3, 9)
+    >>> default_predictor((32, 64), 891, n_vocabularies=1, n_neighbors=1).get_params()[
+    ...     "n_neighbors"]
+    1
     """
     h, w = check_image_shape(image_shape)
     if (not isinstance(n_train, numbers.Integral) or isinstance(n_train, bool)
@@ -127,13 +140,13 @@ def default_predictor(image_shape, n_train, random_state=0, **kwargs):
         raise ValueError(f"n_train must be a positive number of training pairs, got {n_train!r}")
     pixels = h * w
     if pixels >= _PAPER_PIXELS:
-        n_segments, mass, members = 1000, 1.0, 1
+        n_segments, mass, members, neighbors = 1000, 1.0, 1, 1
     else:
         ratio = np.log(pixels / _SMALL_PIXELS) / np.log(_PAPER_PIXELS / _SMALL_PIXELS)
         per_segment = _SMALL_PER_SEGMENT * (_PAPER_PIXELS / 1000 / _SMALL_PER_SEGMENT) ** max(
             0.0, ratio)
         n_segments = int(min(1000, max(8, round(pixels / per_segment))))
-        mass, members = _SMALL_MASS, _SMALL_MEMBERS
+        mass, members, neighbors = _SMALL_MASS, _SMALL_MEMBERS, _SMALL_NEIGHBORS
     budget = n_train * n_segments / _DESCRIPTORS_PER_WORD
     branching = max(3, min(10, int(np.floor(budget ** 0.25 + 1e-9))))
     return AppearanceChangePredictor(
@@ -141,7 +154,8 @@ def default_predictor(image_shape, n_train, random_state=0, **kwargs):
         descriptor=SuperpixelDescriptor(),
         vocabulary=HierarchicalVocabulary(n_words=branching ** 4, depth=4),
         dictionary=TranslationDictionary(mass=mass),
-        random_state=random_state, **{"n_vocabularies": members, **kwargs})
+        random_state=random_state,
+        **{"n_vocabularies": members, "n_neighbors": neighbors, **kwargs})
 
 
 #: the run's own settings, which :func:`prepare_predictor` sets on the predictor
