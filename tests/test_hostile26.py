@@ -139,7 +139,8 @@ def test_the_report_names_every_parameter_the_dict_set(route):
                             "segmenter__backend", "vocabulary__n_words", "vocabulary__depth",
                             "dictionary__mass", "descriptor__include_y", "random_state",
                             "dither", "n_vocabularies", "painting",
-                            "source_share", "still_threshold", "still_out_of"}
+                            "source_share", "still_threshold", "still_out_of",
+                            "n_neighbors"}
     # the default's (painting, source_share, still_threshold, still_out_of: 0.2's)
     got = ExperimentRun(route, None, "winter", 15, 0, {"descriptor__color_bins": 4,
                                                        "vocabulary__max_iter": 7}).info()
