@@ -96,7 +96,7 @@ def default_predictor(image_shape, n_train, random_state=0, **kwargs):
     one member's fit), each superpixel painted from its 9 nearest words
     (``n_neighbors=9``, the soft assignment: a superpixel near a boundary between words
     is painted from both sides of it, so that where a seed's partition put the
-    boundaries matters less; no fit cost, a prediction 5-10 times the descent's).
+    boundaries matters less; no fit cost, a prediction about 9 times the descent's).
     Between the two sizes the pixels a superpixel covers grow as a power of the frame's
     pixels, from 5.12 at 64x32 to 409.92 at 854x480; every size below 854x480 takes
     three members and the soft assignment.
