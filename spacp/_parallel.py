@@ -1,6 +1,8 @@
 """Per-image work through joblib, so that it runs on any joblib backend (Dask included)."""
 
+import contextlib
 import multiprocessing
+import threading
 
 import cv2
 from joblib import Parallel, delayed, effective_n_jobs
@@ -8,6 +10,8 @@ from threadpoolctl import ThreadpoolController, threadpool_limits
 
 _worker_limited = False
 _controller = None
+_blas_lock = threading.Lock()
+_blas_owner = None  # the thread whose blas_threads context set the limit
 
 
 def _limit_worker_threads():
@@ -22,16 +26,34 @@ def _limit_worker_threads():
     _worker_limited = True
 
 
+@contextlib.contextmanager
 def blas_threads(n):
     """A context in which BLAS runs on at most ``n`` threads (restored after): a kernel
     that calls BLAS on one image's worth of numbers keeps to its estimator's ``n_jobs``
     (:func:`n_threads`), as the compiled kernels do, instead of BLAS's every core (which,
     beside joblib's workers or other work, oversubscribes them: a 0.2 ms product measured
-    at 12 ms on the 2-core machine with a benchmark beside it)."""
-    global _controller
-    if _controller is None:  # inspecting the loaded libraries costs about 2 ms: once
-        _controller = ThreadpoolController()
-    return _controller.limit(limits=max(1, int(n)), user_api="blas")
+    at 12 ms on the 2-core machine with a benchmark beside it).
+
+    BLAS's thread count is the process's: of contexts open at once in several threads (a
+    thread pool's kneighbors) the first sets the limit and restores it, from its own
+    thread; the others change nothing (each saving what it found and restoring it left
+    the process on the limit for good when they overlapped)."""
+    global _controller, _blas_owner
+    with _blas_lock:
+        if _controller is None:  # inspecting the loaded libraries costs about 2 ms: once
+            _controller = ThreadpoolController()
+        owner = _blas_owner is None
+        if owner:
+            _blas_owner = threading.get_ident()
+    if not owner:
+        yield
+        return
+    try:
+        with _controller.limit(limits=max(1, int(n)), user_api="blas"):
+            yield
+    finally:
+        with _blas_lock:
+            _blas_owner = None
 
 
 def _call(function, *args):
