@@ -40,8 +40,10 @@ dither's 8 x 8 Bayer matrix shifted by each ``DY,DX`` (every pixel moves by less
 levels, every block keeps its mean: the spread over the phases is what max F moves without
 the model changing, and a second table gives it seed by seed, beside the spread of the
 seeds' means over the phases), ``--neighbors`` the soft assignments' word counts
-(``n_neighbors``, 1 the default's hard words; read at prediction time too, every count
-scored with every painting, share and mass from the one fit). Every finished (fold, seed, setting) is appended
+(``n_neighbors``, 1 the tree's descent, its one word; default the default predictor's, 9
+below 854x480, whose records are keyed by the count, apart from those the descent made
+when it was the default; read at prediction time too, every count scored with every
+painting, share and mass from the one fit). Every finished (fold, seed, setting) is appended
 to ``--out`` (JSON lines), so an interrupted run resumes; the table printed at the end
 gives, per fold and setting, every seed's max F and the spread over seeds (max - min) with
 and without dithering. A fit of 1,486 pairs takes about a minute on two idle cores (one
@@ -174,6 +176,15 @@ def default_members(data):
     from spacp.experiments import default_predictor
 
     return default_predictor(load_aligned(data).image_shape, 2).n_vocabularies
+
+
+def default_neighbors(data):
+    """The soft assignment's count ``default_predictor`` takes for the frames of ``data``
+    (1: the descent)."""
+    from spacp.datasets import load_aligned
+    from spacp.experiments import default_predictor
+
+    return default_predictor(load_aligned(data).image_shape, 2).n_neighbors
 
 
 def read_records(path):
@@ -507,6 +518,8 @@ def main(argv=None):
                     f"got {a.pairs}")
     if a.vocabularies is None:  # the default's, named: records of another default differ
         a.vocabularies = default_members(data)
+    if a.neighbors is None:  # and its soft assignment's count, named the same way
+        a.neighbors = [default_neighbors(data)]
     done = {}
     if a.out.exists():
         for r in read_records(a.out):

@@ -86,6 +86,9 @@ def lottery(monkeypatch):
                         members) for m, x, y in masses]
 
     monkeypatch.setattr(bench, "run_one", run_one)
+    # these runs are about masses, paintings, shares and resuming: the default's count
+    # taken as the descent's, whose records carry no count (test_hostile44 has the soft one)
+    monkeypatch.setattr(bench, "default_neighbors", lambda data: 1)
     return bench, calls
 
 

@@ -145,6 +145,7 @@ def test_a_run_with_phases_resumes_whatever_their_order(tmp_path, monkeypatch, c
                  "phases": {f"{dy},{dx}": at for dy, dx in phases}} for m, x, y in masses]
 
     monkeypatch.setattr(bench, "run_one", run_one)
+    monkeypatch.setattr(bench, "default_neighbors", lambda data: 1)  # the descent's records
     out = tmp_path / "lottery.jsonl"
     argv = ["--data", str(tmp_path), "--folds", "5", "--seeds", "0", "--out", str(out)]
     bench.main(argv + ["--phases", "2,1", "0,3"])

@@ -69,3 +69,51 @@ def test_overlapping_kneighbors_in_threads_restore_the_processs_blas_threads(mon
     for dist, words in got.values():
         np.testing.assert_array_equal(dist, want[0])
         np.testing.assert_array_equal(words, want[1])
+
+
+def test_bench_seed_lottery_without_neighbors_measures_the_defaults_count(tmp_path,
+                                                                        monkeypatch):
+    """Before: with no ``--neighbors`` the benchmark set ``n_neighbors=1`` on
+    ``default_predictor`` and filed the records as the default's: at 64x32 it measured the
+    descent, not the default's nine words. Now it scores the default's count and keys it
+    by that count, apart from the records the descent made when it was the default."""
+    import json
+
+    from helpers import load_benchmark, write_frames
+
+    from spacp.datasets import make_route
+
+    write_frames(tmp_path, make_route(n_frames=12, image_size=(32, 64),
+                                      conditions=("summer", "winter"), random_state=0))
+    bench = load_benchmark("bench_seed_lottery")
+    assert bench.default_neighbors(tmp_path) == 9
+    asked = []
+
+    def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
+                phases=None):
+        asked.append(list(masses))
+        scores = {"direct": 0.5, "database": 0.6, "queries": 0.6, "word_images": 0.6}
+        return [{"fold": fold, "seed": seed, "n_vocabularies": 3, "n_neighbors": k,
+                 "setting": {**setting, "mass": m, "painting": x, "source_share": y,
+                             "n_neighbors": k},
+                 "dither": {"flat_blocks": 0.0, "all": scores, "moving": scores}}
+                for m, x, y, k in masses]
+
+    monkeypatch.setattr(bench, "run_one", run_one)
+    out = tmp_path / "lottery.jsonl"
+    old = {"fold": 5, "seed": 0, "n_vocabularies": 3, "n_neighbors": 1,
+           "setting": {"segments": None, "words": None, "mass": None, "vocabularies": 3,
+                       "pairs": None, "painting": None, "source_share": None},
+           "dither": {"flat_blocks": 0.0, "all": {"direct": 0.5, "database": 0.6,
+                                                  "queries": 0.6, "word_images": 0.6},
+                      "moving": {"direct": 0.5, "database": 0.6, "queries": 0.6,
+                                 "word_images": 0.6}}}
+    out.write_text(json.dumps(old) + "\n")  # the descent's record, from before
+    argv = ["--data", str(tmp_path), "--folds", "5", "--seeds", "0", "--out", str(out),
+            "--no-rounded"]
+    bench.main(argv)
+    assert asked == [[(None, None, None, 9)]]  # not taken for the old record
+    bench.main(argv)
+    assert len(asked) == 1  # and resumed under its own key
+    bench.main(argv + ["--neighbors", "1"])
+    assert len(asked) == 1  # the descent's record is there
