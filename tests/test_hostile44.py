@@ -79,9 +79,9 @@ def test_bench_seed_lottery_without_neighbors_measures_the_defaults_count(tmp_pa
     by that count, apart from the records the descent made when it was the default."""
     import json
 
-    from helpers import load_benchmark, write_frames
-
     from spacp.datasets import make_route
+
+    from helpers import load_benchmark, write_frames
 
     write_frames(tmp_path, make_route(n_frames=12, image_size=(32, 64),
                                       conditions=("summer", "winter"), random_state=0))
