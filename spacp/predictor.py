@@ -83,7 +83,9 @@ def _render_image(segmenter, descriptor, memory, trees, tables, dither, n_neighb
         if n_neighbors == 1:
             layer = paint(f.segmentation, table, tree.predict(f))
         else:
-            k = _member_neighbors(tree, n_neighbors, len(table))
+            # a member of fewer words than n_neighbors (a small fit's tree) mixes them
+            # all: the table holds a row a source word
+            k = min(n_neighbors, len(table))
             layer = paint(f.segmentation, _soft_mix(table, *tree.kneighbors(f, k)))
         if painted is None:
             painted = layer
@@ -92,18 +94,6 @@ def _render_image(segmenter, descriptor, memory, trees, tables, dither, n_neighb
     if len(trees) > 1:
         painted /= np.float32(len(trees))
     return from_float(painted, like=image, dither=dither)
-
-
-def _member_neighbors(vocabulary, n_neighbors, n_rows):
-    """How many words a soft assignment mixes in one member: ``n_neighbors``, or all of
-    the vocabulary's words where it has fewer (a small fit's tree can hold fewer words
-    than asked for): its ``n_words_``, or, for a vocabulary of another kind without one
-    (or with one that is no count), the ``n_rows`` of the table it paints from, one a
-    word."""
-    n = getattr(vocabulary, "n_words_", None)
-    if not isinstance(n, numbers.Integral) or isinstance(n, (bool, np.bool_)) or n < 1:
-        n = n_rows
-    return int(n) if 1 <= n < n_neighbors else n_neighbors
 
 
 def soft_weights(distances):
@@ -1048,7 +1038,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
     def _checked_neighbors(self, vocabularies):
         """``n_neighbors`` (read at prediction time, as ``dither``), checked against the
         vocabularies it searches: each needs ``kneighbors`` (one with fewer words mixes
-        them all, :func:`_member_neighbors`)."""
+        them all, :func:`_render_image`)."""
         validate_parameter_constraints(
             {"n_neighbors": self._parameter_constraints["n_neighbors"]},
             {"n_neighbors": self.n_neighbors}, type(self).__name__)
