@@ -62,29 +62,21 @@ def test_default_predictor_is_table_ii_at_full_size_and_the_sweep_at_64x32():
     assert default_predictor((8, 8), 2).get_params()["vocabulary__n_words"] == 81
 
 
-def test_default_predictor_takes_three_members_below_the_papers_frames():
-    # one k-means partition is a seed's draw; below 854x480 the default averages three
-    # vocabulary pairs (docs/experiments.md, "The default takes three members");
-    # Table II keeps one model
-    assert default_predictor((480, 854), 900).n_vocabularies == 1
-    assert default_predictor((1080, 1920), 900).n_vocabularies == 1
+@pytest.mark.parametrize("param, small", [("n_vocabularies", 3), ("n_neighbors", 9)])
+def test_default_predictor_below_the_papers_frames(param, small):
+    # below 854x480 the default averages three vocabulary pairs (one k-means partition is
+    # a seed's draw; docs/experiments.md, "The default takes three members") and paints
+    # every superpixel from its 9 nearest words ("The soft assignment becomes the small
+    # frames' default"); Table II keeps one model and the descent
+    assert getattr(default_predictor((480, 854), 900), param) == 1
+    assert getattr(default_predictor((1080, 1920), 900), param) == 1
     for shape in ((32, 64), (120, 214), (479, 854), (8, 8)):
-        assert default_predictor(shape, 300).n_vocabularies == 3, shape
-    # the caller's choice wins, and reaches the estimator untouched
-    assert default_predictor((32, 64), 891, n_vocabularies=1).n_vocabularies == 1
-    acp = default_predictor((32, 64), 891, n_vocabularies=5, n_jobs=2)
-    assert (acp.n_vocabularies, acp.n_jobs) == (5, 2)
-
-
-def test_default_predictor_takes_the_soft_assignment_below_the_papers_frames():
-    # every superpixel painted from its 9 nearest words below 854x480 (docs/experiments.md,
-    # "The soft assignment becomes the small frames' default"); Table II keeps the descent
-    assert default_predictor((480, 854), 900).n_neighbors == 1
-    assert default_predictor((1080, 1920), 900).n_neighbors == 1
-    for shape in ((32, 64), (120, 214), (479, 854), (8, 8)):
-        assert default_predictor(shape, 300).n_neighbors == 9, shape
-    assert default_predictor((32, 64), 891, n_neighbors=1).n_neighbors == 1
-    assert default_predictor((480, 854), 900, n_neighbors=4).n_neighbors == 4
+        assert getattr(default_predictor(shape, 300), param) == small, shape
+    # the caller's choice wins, at either size, and reaches the estimator untouched
+    assert getattr(default_predictor((32, 64), 891, **{param: 1}), param) == 1
+    assert getattr(default_predictor((480, 854), 900, **{param: 4}), param) == 4
+    acp = default_predictor((32, 64), 891, n_jobs=2, **{param: 5})
+    assert (getattr(acp, param), acp.n_jobs) == (5, 2)
 
 
 def test_split_counts_fractions_and_errors():

@@ -32,8 +32,9 @@ _SMALL_MASS = 0.75
 # default takes three members"); the paper's frames keep Table II's single model
 _SMALL_MEMBERS = 3
 # below the paper's frames: a soft assignment, every superpixel painted from its 9 nearest
-# words (the spread over seeds at 300 and 600 pairs 0.048 and 0.037 -> within 0.018;
-# docs/experiments.md, "The soft assignment becomes the small frames' default"); the
+# words (the spread over seeds at 300 and 600 pairs 0.048 and 0.037 -> 0.009 and 0.009;
+# at every size on two folds within 0.020 but fold 2 x 600's 0.032, its still frames;
+# docs/experiments.md, "The soft default at every training size, on folds 2 and 3"); the
 # paper's frames keep Table II's one word a superpixel
 _SMALL_NEIGHBORS = 9
 
