@@ -12,7 +12,7 @@ CASES = {
     "nordland_fig9.py": ["--train", "3", "--rows", "1", "--n-superpixels", "150",
                          "--n-words", "81", "--data", None],
     "grid_search.py": ["--frames", "40", "--size", "48", "85", "--cache", "cache"],
-    "nordland_experiments.py": ["--frames", "80", "--train", "40", "--only", "seqslam",
+    "nordland_experiments.py": ["--frames", "60", "--train", "30", "--only", "seqslam",
                                 "brief", "pairs", "--data", None],
 }
 

@@ -199,7 +199,10 @@ def test_bad_conditions_are_named(route):
 def test_experiments_on_shared_nordland(nordland_small):
     """Every experiment runs on the real 64x32 frames (a short stretch here)."""
     d = nordland_small.subset(slice(0, 120))
-    acp = default_predictor(d.image_shape, 60).set_params(vocabulary__n_words=16)
+    # one member of 150 superpixels: what is tested is that each study runs on real frames,
+    # not the default's numbers (three members of 400 took three times as long)
+    acp = default_predictor(d.image_shape, 60).set_params(
+        vocabulary__n_words=16, n_vocabularies=1, segmenter__n_segments=150)
     kw = dict(train=60, predictor=acp)
     assert seqslam_sequence_lengths(d, ds=(4,), **kw).info["source"] == "summer"
     assert len(brief_gist_variants(d, **kw)) == 16
