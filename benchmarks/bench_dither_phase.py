@@ -5,7 +5,7 @@ ds = 10 on the real Nordland 64x32 frames.
 spacp dithers every prediction with one 8 x 8 Bayer matrix tiled from the top left, so
 that a prediction of an image does not depend on the sequence the image is in; every
 predicted frame of a sequence then carries the same pattern where it is flat. If that
-correlation across frames (which SeqSLAM's ds = 10 trajectory sums cannot average out)
+correlation across frames (which SeqSLAM's ds = 10 trajectory sums would not average out)
 were what makes a model's score its seed's, a pattern that changes from frame to frame
 would narrow the seeds. For every fold and seed, ``default_predictor`` is fitted as
 ``bench_seed_lottery.py`` fits it (``--pairs N``: the N training pairs just before the
@@ -27,7 +27,8 @@ Every finished (fold, pairs, seed) is appended to ``--out`` (JSON lines), so an
 interrupted run resumes; the table at the end gives, per fold, training size and
 quantisation, every seed's translated database (every frame), the spread over the seeds,
 the mean, the largest gap to the translated queries and the moving frames' spread. One
-fit of 600 pairs takes about 80 s on two cores with other work beside it.
+fit of 600 pairs takes about 80 s on two cores with other work beside it. What it found:
+docs/experiments.md, "The dither's phase frame by frame, and dither noise".
 """
 
 import argparse
