@@ -38,7 +38,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from bench_seed_lottery import _default_data, load_fold, training_pairs
+from bench_seed_lottery import _default_data, load_fold, score_ways, training_pairs
 
 WAYS = ("fixed", "frame", "tpdf")
 
@@ -55,10 +55,10 @@ def quantise(image, thresholds):
 
 def thresholds(way, i, shape):
     """The thresholds of the ``i``-th frame of ``shape`` for one way of quantising."""
-    from spacp._pixels import BAYER_THRESHOLDS
+    from spacp._pixels import BAYER_THRESHOLDS, dither_thresholds
 
     if way == "fixed":
-        return _tile(BAYER_THRESHOLDS, shape)
+        return dither_thresholds(*shape[:2])
     if way == "frame":
         return _tile(np.roll(BAYER_THRESHOLDS, (i % 8, (3 * i) % 8), axis=(0, 1)), shape)
     u = [np.random.default_rng(i + k * 10**6).random(shape[:2], dtype=np.float32) for k in (0, 1)]
@@ -67,7 +67,6 @@ def thresholds(way, i, shape):
 
 def run_one(data, fold, pairs, seed):
     from spacp.experiments import default_predictor, seqslam_matchers
-    from spacp.metrics import aligned_evaluation
 
     S, W, train, test, moving = load_fold(data, fold)
     train = training_pairs(train, test, pairs)
@@ -85,13 +84,7 @@ def run_one(data, fold, pairs, seed):
         predicted = [quantise(f, thresholds(way, i, f.shape)) for i, f in enumerate(floats)]
         if way == "fixed" and not all((a == b).all() for a, b in zip(predicted, own)):
             raise AssertionError("the fixed phase does not reproduce predict's uint8 output")
-        scores = {}
-        for name, idx in (("all", np.arange(len(test))), ("moving", moving)):
-            p, w = [predicted[i] for i in idx], [database[i] for i in idx]
-            scores[name] = {
-                "database": round(aligned_evaluation(m["database"], p, w)[0].max_f_score(), 3),
-                "queries": round(aligned_evaluation(m["queries"], w, p)[0].max_f_score(), 3)}
-        record[way] = scores
+        record[way] = score_ways(m, predicted, database, moving)
     return record
 
 

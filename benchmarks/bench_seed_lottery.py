@@ -228,6 +228,21 @@ def _phase(text):
     return dy, dx
 
 
+def score_ways(matchers, predicted, database, moving):
+    """The translated database and queries' max F of ``predicted`` against ``database``
+    (``matchers``: :func:`spacp.experiments.seqslam_matchers`), on every frame and on the
+    ``moving`` ones, arranged as ``compare_ways`` arranges them."""
+    from spacp.metrics import aligned_evaluation
+
+    scores = {}
+    for name, idx in (("all", np.arange(len(predicted))), ("moving", moving)):
+        p, w = [predicted[i] for i in idx], [database[i] for i in idx]
+        scores[name] = {
+            "database": round(aligned_evaluation(matchers["database"], p, w)[0].max_f_score(), 3),
+            "queries": round(aligned_evaluation(matchers["queries"], w, p)[0].max_f_score(), 3)}
+    return scores
+
+
 def score_phases(acp, queries, database, moving, phases):
     """The translated database and queries' max F (every frame, moving ones) with the
     dither's 8 x 8 Bayer matrix shifted by each ``(dy, dx)`` of ``phases``: a change of
@@ -237,7 +252,6 @@ def score_phases(acp, queries, database, moving, phases):
     call and restored."""
     import spacp._pixels as pixels
     from spacp.experiments import seqslam_matchers
-    from spacp.metrics import aligned_evaluation
 
     m = seqslam_matchers(10)
     own, n_jobs = pixels.BAYER_THRESHOLDS, acp.n_jobs
@@ -246,15 +260,7 @@ def score_phases(acp, queries, database, moving, phases):
         acp.set_params(dither=True, n_jobs=1)
         for dy, dx in phases:
             pixels.BAYER_THRESHOLDS = np.ascontiguousarray(np.roll(own, (dy, dx), axis=(0, 1)))
-            predicted = acp.predict(queries)
-            scores = {}
-            for name, idx in (("all", np.arange(len(queries))), ("moving", moving)):
-                pick = lambda seq: [seq[i] for i in idx]
-                p, w = pick(predicted), pick(database)  # as compare_ways arranges them
-                scores[name] = {
-                    "database": round(aligned_evaluation(m["database"], p, w)[0].max_f_score(), 3),
-                    "queries": round(aligned_evaluation(m["queries"], w, p)[0].max_f_score(), 3)}
-            out[f"{dy},{dx}"] = scores
+            out[f"{dy},{dx}"] = score_ways(m, acp.predict(queries), database, moving)
     finally:
         pixels.BAYER_THRESHOLDS = own
         acp.set_params(n_jobs=n_jobs)
