@@ -59,7 +59,10 @@ def _exact(value):
     """A short form of a float that still shows its every digit that matters (so that
     1.0000001 is not printed as 1)."""
     short = f"{value:g}"
-    return short if float(short) == value else repr(value)
+    if float(short) == value:
+        return short
+    # all its digits: a Python float's, or a long double's that no Python float holds
+    return repr(float(value)) if float(value) == value else str(value)
 
 
 def refuse_masked(array, where):
@@ -104,16 +107,7 @@ def check_image(image, index=None, name=None):
     if image.dtype in _INTEGERS:
         return image
     if image.dtype.kind == "f":
-        finite = np.isfinite(image)
-        if not finite.all():
-            bad = np.argwhere(~finite)[0]
-            raise ValueError(f"{where} has NaN or inf pixels (first at row {bad[0]}, column {bad[1]})")
-        lo, hi = float(image.min()), float(image.max())
-        if lo < 0.0 or hi > 1.0:
-            raise ValueError(
-                f"{where} is float with values in [{_exact(lo)}, {_exact(hi)}]; float "
-                "images must lie in [0, 1] (or pass uint8 / uint16)"
-            )
+        _check_float_values(image, where, " (or pass uint8 / uint16)")
         return image
     if image.dtype == bool:
         raise ValueError(f"{where} is boolean; pass uint8, uint16 or float in [0, 1]")
@@ -137,16 +131,32 @@ def check_float_rgb(image, labels_shape, name="image"):
     low-level patch functions take), as contiguous float32; anything else refused naming
     ``name``."""
     refuse_masked(image, f"the {name}")
-    image = np.asarray(image)
+    try:
+        image = np.asarray(image)
+    except Exception as exc:  # ragged lists and other non-arrays, as check_image says
+        raise ValueError(f"the {name} is not an array: {exc}") from None
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype.kind != "f":
         raise ValueError(f"the {name} must be a float RGB array of shape (H, W, 3) in [0, 1], "
                          f"got {image.dtype} of shape {image.shape}")
     if image.shape[:2] != tuple(labels_shape):
         raise ValueError(f"the {name} is {image.shape[1]}x{image.shape[0]} pixels but the "
                          f"segmentation's labels {labels_shape[1]}x{labels_shape[0]}")
-    if not np.isfinite(image).all() or image.min() < 0 or image.max() > 1:
-        raise ValueError(f"the {name} must lie in [0, 1] (no NaN or inf)")
+    _check_float_values(image, f"the {name}")
     return np.ascontiguousarray(image, np.float32)
+
+
+def _check_float_values(image, where, other=""):
+    """A float image's pixels finite and in [0, 1]; else a ValueError naming ``where`` and
+    the first NaN or inf pixel, or the range found (``other``: what else the caller
+    takes, appended to the message)."""
+    finite = np.isfinite(image)
+    if not finite.all():
+        bad = np.argwhere(~finite)[0]
+        raise ValueError(f"{where} has NaN or inf pixels (first at row {bad[0]}, column {bad[1]})")
+    lo, hi = image.min(), image.max()  # compared in the image's dtype (a long double's
+    if lo < 0.0 or hi > 1.0:           # 1 + eps is no Python float above 1)
+        raise ValueError(f"{where} is float with values in [{_exact(lo)}, {_exact(hi)}]; float "
+                         f"images must lie in [0, 1]{other}")
 
 
 def is_single_image(images):

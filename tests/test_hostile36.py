@@ -182,8 +182,36 @@ def test_extract_patches_checks_its_image():
         extract_patches(np.zeros((4, 5, 3), np.float32), seg, size=2)
     with pytest.raises(ValueError, match=r"float RGB array of shape \(H, W, 3\) in \[0, 1\], got uint8"):
         extract_patches(np.zeros((4, 4, 3), np.uint8), seg, size=2)
-    with pytest.raises(ValueError, match=r"must lie in \[0, 1\]"):
+    with pytest.raises(ValueError, match=r"the image is float with values in \[2, 2\]; float "
+                       r"images must lie in \[0, 1\]$"):
         extract_patches(np.full((4, 4, 3), 2.0), seg, size=2)
+    bad = image.copy()
+    bad[3, 1, 2] = np.nan  # the first bad pixel named, as check_image names it
+    with pytest.raises(ValueError, match=r"the image has NaN or inf pixels \(first at row 3, "
+                       r"column 1\)"):
+        extract_patches(bad, seg, size=2)
+    assert np.isnan(bad[3, 1, 2])  # the caller's array untouched
+
+
+def test_float_checks_compare_long_doubles_in_their_own_precision():
+    """Before (the shared float check): the range was taken as Python floats, so a long
+    double 1 + eps rounded to 1.0 and passed; ``extract_patches`` had refused it, and
+    ``check_image`` let it through. A ragged list given to ``extract_patches`` failed with
+    numpy's bare "setting an array element with a sequence" that named no image."""
+    from spacp.synthesis import extract_patches
+
+    if np.finfo(np.longdouble).eps >= np.finfo(np.float64).eps:
+        pytest.skip("long double is float64 here")
+    image = np.zeros((4, 4, 3), np.longdouble)
+    image[2, 3, 1] = np.longdouble(1) + np.finfo(np.longdouble).eps
+    seg = Segmentation.from_labels(image, np.repeat(np.arange(2), 2)[None].repeat(4, 0))
+    msg = r"is float with values in \[0, 1\.0000000000000000001\]; float images must lie in \[0, 1\]"
+    with pytest.raises(ValueError, match="the image " + msg + "$"):
+        extract_patches(image, seg, size=2)
+    with pytest.raises(ValueError, match="the image " + msg + r" \(or pass uint8"):
+        SuperpixelSegmenter(n_segments=2).transform(image)
+    with pytest.raises(ValueError, match="the image is not an array: setting an array element"):
+        extract_patches([[[0.1, 0.2, 0.3]], [[0.1, 0.2]]], seg, size=2)
 
 
 def test_aligned_scoring_refuses_sequences_of_different_lengths(frames):
