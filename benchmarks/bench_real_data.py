@@ -16,15 +16,17 @@ frames. SeqSLAM's contrast enhancement runs along the predicted sequence
         [--out results.jsonl] [--n-jobs 2]
         [--segments 64 128 256 400] [--words 256 1296 4096] [--masses 0.75 1.0]
         [--seeds 0 1 2] [--halves first second] [--plot sweep.png] [--vocabularies K]
-        [--still-threshold T] [--neighbors 1 9]
+        [--still-threshold T] [--neighbors 1 9] [--paintings translation aligned]
 
 ``--vocabularies K`` fits every setting with K members (``n_vocabularies``) whose
 predictions are averaged; ``--neighbors K...`` scores every fit with each soft assignment
 (``n_neighbors``; 1, the default, the tree's descent), predictions and word images;
+``--paintings`` scores every fit with each painting (``painting``; the translation, the
+default, or ``aligned``, which reads no mass: scored once, recorded under every mass);
 ``--still-threshold T`` leaves the still training pairs out (``still_threshold``);
 ``--words auto`` lets every vocabulary count its words from the descriptors it is given
-(``HierarchicalVocabulary(n_words="auto")``). Results of different K, counts or T are kept
-apart in --out.
+(``HierarchicalVocabulary(n_words="auto")``). Results of different K, counts, paintings or
+T are kept apart in --out.
 
 Every finished fit is appended to --out (JSON lines), so an interrupted run resumes; the
 table printed at the end gives, per setting and way, the mean and range over seeds and
@@ -38,9 +40,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+from bench_seed_lottery import read_records
 from joblib import Parallel, delayed
 
 from spacp.cli import _n_words, _neighbors, _still_threshold  # spacp's own parsers
+from spacp.predictor import PAINTINGS
 from spacp.vocabulary import AUTO_MAX_WORDS
 
 _HERE = Path(__file__).resolve().parent
@@ -74,9 +78,10 @@ def _halves(n):
 
 
 def run_one(data, half, n_segments, n_words, masses, seed, frames=range(17, 1800),
-            n_vocabularies=1, still_threshold=None, neighbors=(1,)):
-    """One fit, every soft assignment's count and mass: the rows and the summary of
-    compare_ways."""
+            n_vocabularies=1, still_threshold=None, neighbors=(1,), paintings=("translation",)):
+    """One fit, every soft assignment's count, painting and mass: the rows and the summary
+    of compare_ways (the aligned painting reads no mass: scored once, its record repeated
+    under every mass)."""
     from threadpoolctl import threadpool_limits
 
     import spacp
@@ -97,33 +102,39 @@ def run_one(data, half, n_segments, n_words, masses, seed, frames=range(17, 1800
         queries, database = list(S[test]), list(W[test])
         still = still_frames(AlignedDataset({"summer": S[test], "winter": W[test]}))
         moving = np.flatnonzero(~still)
-        out = []
-        for k, mass in [(k, mass) for k in neighbors for mass in masses]:
-            acp.set_params(dictionary__mass=mass, n_neighbors=k)
-            if mass == masses[0]:  # the word images are drawn with the count too
-                words = acp.word_images(queries)
+        out, scored, words = [], {}, {}
+        for k, painting, mass in [(k, p, m) for k in neighbors for p in paintings
+                                  for m in masses]:
+            acp.set_params(dictionary__mass=mass, n_neighbors=k, painting=painting)
+            if k not in words:  # the word images are drawn with the count too
+                words[k] = acp.word_images(queries)
+            if painting == "aligned" and (k, painting) in scored:
+                out.append({**scored[(k, painting)], "mass": mass})
+                continue
             predicted = acp.predict(queries)
             rows, _ = compare_ways(seqslam_matchers(10), queries, database, predicted,
-                                   words, names=("summer", "winter"))
+                                   words[k], names=("summer", "winter"))
             rows_moving, _ = compare_ways(  # the still test frames left out
                 seqslam_matchers(10), [queries[i] for i in moving],
                 [database[i] for i in moving], [predicted[i] for i in moving],
-                [words[i] for i in moving], names=("summer", "winter"))
+                [words[k][i] for i in moving], names=("summer", "winter"))
             out.append({"half": half, "n_segments": n_segments, "n_words": n_words,
                         "mass": mass, "seed": seed, "n_words_": int(acp.vocabulary_source_.n_words_),
                         "n_words_made": [int(v.n_words_) for m in acp._members() for v in m[:2]],
                         "n_vocabularies": n_vocabularies, "still_threshold": still_threshold,
-                        "n_neighbors": k,
+                        "n_neighbors": k, "painting": painting,
                         "n_still_pairs": len(acp.still_pairs_),
                         "fit_seconds": round(fit_seconds, 1), "summary": way_summary(rows),
                         "rows": rows, "n_still": int(still.sum()),
                         "summary_moving": way_summary(rows_moving), "rows_moving": rows_moving})
+            scored[(k, painting)] = out[-1]
         return out
 
 
 def _key(r):
     return (r["half"], r["n_segments"], r["n_words"], r["mass"], r["seed"],
-            r.get("n_vocabularies", 1), r.get("still_threshold"), r.get("n_neighbors", 1))
+            r.get("n_vocabularies", 1), r.get("still_threshold"), r.get("n_neighbors", 1),
+            r.get("painting", "translation"))  # records before --paintings: the translation
 
 
 def _words_order(words):
@@ -138,15 +149,17 @@ def summarise(records, key="summary"):
     for r in records:
         for way, s in r[key].items():
             groups.setdefault((r["n_segments"], r["n_words"], r["mass"],
-                               r.get("n_neighbors", 1), way), []).append(
+                               r.get("n_neighbors", 1), r.get("painting", "translation"), way),
+                              []).append(
                 (r["half"], r["seed"], s))
     halves = sorted({h for runs in groups.values() for h, _, _ in runs})
-    lines = ["| superpixels | words | mass | neighbours | way | max F mean (min-max) | vs best "
-             "direct mean (min-max) | " + " | ".join(f"vs best direct, {h} half" for h in halves)
+    lines = ["| superpixels | words | mass | neighbours | painting | way | max F mean (min-max) "
+             "| vs best direct mean (min-max) | "
+             + " | ".join(f"vs best direct, {h} half" for h in halves)
              + " | vs word images | vs blur | seed spread (max over halves) | runs |",
-             "|---|---|---|---|---|---|---|" + "---|" * len(halves) + "---|---|---|---|"]
-    for (seg, words, mass, k, way), runs in sorted(groups.items(), key=lambda kv: (
-            kv[0][0], _words_order(kv[0][1]), kv[0][2], kv[0][3], kv[0][4])):
+             "|---|---|---|---|---|---|---|---|" + "---|" * len(halves) + "---|---|---|---|"]
+    for (seg, words, mass, k, painting, way), runs in sorted(groups.items(), key=lambda kv: (
+            kv[0][0], _words_order(kv[0][1]), kv[0][2], kv[0][3], kv[0][4], kv[0][5])):
         f = np.array([s["max_f"] for _, _, s in runs])
         g = np.array([s["vs_best_direct"] for _, _, s in runs])
         w = np.array([s["vs_word_images"] for _, _, s in runs])
@@ -156,7 +169,7 @@ def summarise(records, key="summary"):
         per_half = " | ".join(
             f"{np.mean([s['vs_best_direct'] for h2, _, s in runs if h2 == h]):+.3f}"
             if any(h2 == h for h2, _, _ in runs) else "-" for h in halves)
-        lines.append(f"| {seg} | {words} | {mass} | {k} | {way} | {f.mean():.3f} ({f.min():.3f}-"
+        lines.append(f"| {seg} | {words} | {mass} | {k} | {painting} | {way} | {f.mean():.3f} ({f.min():.3f}-"
                      f"{f.max():.3f}) | {g.mean():+.3f} ({g.min():+.3f} to {g.max():+.3f}) | "
                      f"{per_half} | {w.mean():+.3f} | {b.mean():+.3f} | {spread:.3f} | "
                      f"{len(runs)} |")
@@ -165,8 +178,9 @@ def summarise(records, key="summary"):
 
 def plot(records, path, key="summary"):
     """The sweep as a picture: the gain over the better direct baseline against the
-    superpixel count, one line per word count, mass and soft assignment, both halves apart (mean over seeds,
-    bars from the worst to the best seed)."""
+    superpixel count, one line per word count, mass, soft assignment and painting (the
+    aligned painting, which reads no mass, one line whatever the masses), both halves apart
+    (mean over seeds, bars from the worst to the best seed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -176,16 +190,30 @@ def plot(records, path, key="summary"):
     ways = ("database", "queries")
     fig, axes = plt.subplots(len(halves), 2, figsize=(11, 3.6 * len(halves)), squeeze=False,
                              sharey=True)
-    settings = sorted({(r["n_words"], r["mass"], r.get("n_neighbors", 1)) for r in records},
-                      key=lambda wmk: (_words_order(wmk[0]), wmk[1], wmk[2]))
+    # the aligned records repeat one scoring under every mass: drawn once, massless
+    seen, kept = set(), []
+    for r in records:
+        if r.get("painting") == "aligned":
+            fit = (r["half"], r["n_segments"], r["n_words"], r["seed"], r.get("n_neighbors", 1))
+            if fit in seen:
+                continue
+            seen.add(fit)
+            r = {**r, "mass": None}
+        kept.append(r)
+    records = kept
+    settings = sorted({(r["n_words"], r["mass"], r.get("n_neighbors", 1),
+                        r.get("painting", "translation")) for r in records},
+                      key=lambda wmkp: (_words_order(wmkp[0]),
+                                        -1 if wmkp[1] is None else wmkp[1]) + wmkp[2:])
     for i, half in enumerate(halves):
         for j, way in enumerate(ways):
             ax = axes[i, j]
-            for words, mass, k in settings:
+            for words, mass, k, painting in settings:
                 by_seg = {}
                 for r in records:
-                    if (r["half"], r["n_words"], r["mass"], r.get("n_neighbors", 1)) == (
-                            half, words, mass, k) and way in r[key]:
+                    if (r["half"], r["n_words"], r["mass"], r.get("n_neighbors", 1),
+                            r.get("painting", "translation")) == (
+                            half, words, mass, k, painting) and way in r[key]:
                         by_seg.setdefault(r["n_segments"], []).append(
                             r[key][way]["vs_best_direct"])
                 segs = sorted(by_seg)
@@ -194,9 +222,12 @@ def plot(records, path, key="summary"):
                 lo = [v.mean() - v.min() for v in g]
                 hi = [v.max() - v.mean() for v in g]
                 ax.errorbar(segs, mean, yerr=[lo, hi], marker="o", capsize=3,
-                            linestyle="-" if mass == 1.0 else "--",
-                            label=f"{words} words, mass {mass:g}"
-                            + (f", {k} neighbours" if k != 1 else ""))
+                            linestyle="-." if painting == "aligned" else "-" if mass == 1.0
+                            else "--",
+                            label=f"{words} words"
+                            + (f", mass {mass:g}" if painting != "aligned" else "")
+                            + (f", {k} neighbours" if k != 1 else "")
+                            + (f", {painting}" if painting != "translation" else ""))
             ax.axhline(0, color="k", linewidth=0.8)
             ax.axhline(0.1, color="grey", linewidth=0.8, linestyle=":")
             ax.set_xscale("log", base=2)
@@ -233,8 +264,11 @@ def main(argv=None):
     p.add_argument("--neighbors", type=_neighbors, nargs="+", default=[1], metavar="K",
                    help="soft assignments' n_neighbors (1: the descent's word), each scored "
                    "from the same fit")
+    p.add_argument("--paintings", choices=PAINTINGS, nargs="+", default=["translation"],
+                   help="paintings (painting), each scored from the same fit")
     a = p.parse_args(argv)
     a.neighbors = list(dict.fromkeys(a.neighbors))
+    a.paintings = list(dict.fromkeys(a.paintings))
     if not Path(a.data).is_dir():
         raise SystemExit(f"no data at {a.data}: get the frames with `spacp fetch nordland`, "
                          "or pass --data, or set SPACP_DATA")
@@ -245,22 +279,20 @@ def main(argv=None):
         frames = range(int(start), int(stop))
     out = Path(a.out)
     done = {}
-    if out.is_file():
-        for line in out.read_text().splitlines():
-            if line.strip():
-                r = json.loads(line)
-                if "summary_moving" in r:  # records of older runs are measured again
-                    done[_key(r)] = r
+    if out.is_file():  # a last line cut short by a killed run is dropped and measured again
+        for r in read_records(out):
+            if "summary_moving" in r:  # records of older runs are measured again
+                done[_key(r)] = r
     todo = [(h, s, w, seed) for h in a.halves for s in a.segments for w in a.words
             for seed in a.seeds
-            if any((h, s, w, m, seed, a.vocabularies, a.still_threshold, k) not in done
-                   for m in a.masses for k in a.neighbors)]
+            if any((h, s, w, m, seed, a.vocabularies, a.still_threshold, k, pt) not in done
+                   for m in a.masses for k in a.neighbors for pt in a.paintings)]
     # the largest fits first, so that the two workers finish together
     todo.sort(key=lambda t: -t[1] * np.log(t[2] if t[2] != "auto" else AUTO_MAX_WORDS))
     print(f"{len(todo)} fits to run ({len(done)} results already in {out})", flush=True)
     jobs = Parallel(n_jobs=a.n_jobs, return_as="generator_unordered")(
         delayed(run_one)(a.data, h, s, w, a.masses, seed, frames, a.vocabularies,
-                         a.still_threshold, a.neighbors)
+                         a.still_threshold, a.neighbors, a.paintings)
         for h, s, w, seed in todo)
     with open(out, "a") as fh:
         for results in jobs:
@@ -269,7 +301,8 @@ def main(argv=None):
                 fh.flush()
                 done[_key(r)] = r
                 print(f"{r['half']:6s} {r['n_segments']:4d} {r['n_words']!s:>5} {r['mass']:.2f} "
-                      f"k {r['n_neighbors']} seed {r['seed']}: " + ", ".join(
+                      f"k {r['n_neighbors']} {r.get('painting', 'translation')} seed {r['seed']}: "
+                      + ", ".join(
                           f"{way} {s['max_f']:.3f} ({s['vs_best_direct']:+.3f})"
                           for way, s in r["summary"].items()) + "; moving frames: " + ", ".join(
                           f"{way} {s['max_f']:.3f} ({s['vs_best_direct']:+.3f})"
@@ -277,7 +310,7 @@ def main(argv=None):
     wanted = [r for k, r in done.items() if k[0] in a.halves and k[1] in a.segments
               and k[2] in a.words and k[3] in a.masses and k[4] in a.seeds
               and k[5] == a.vocabularies and k[6] == a.still_threshold
-              and k[7] in a.neighbors]
+              and k[7] in a.neighbors and k[8] in a.paintings]
     print("every test frame:")
     print(summarise(wanted))
     print("\nthe moving test frames (still ones left out, spacp.datasets.still_frames):")

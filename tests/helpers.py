@@ -22,14 +22,20 @@ def with_params(model, **params):
 
 def load_benchmark(name):
     """The script ``benchmarks/<name>.py`` as a fresh module (the benchmarks are scripts,
-    not a package), so that a test can call its functions."""
+    not a package), so that a test can call its functions; loaded with its folder first on
+    ``sys.path``, as a script is run, so that it imports its siblings."""
     import importlib.util
+    import sys
     from pathlib import Path
 
     path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
     spec = importlib.util.spec_from_file_location(f"_test_{name}", path)
     module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    sys.path.insert(0, str(path.parent))
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(path.parent))
     return module
 
 

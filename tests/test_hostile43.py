@@ -132,7 +132,7 @@ def test_bench_real_data_scores_every_count_from_one_fit_and_keeps_them_apart(
     fits = []
 
     def fake_run_one(data, half, n_segments, n_words, masses, seed, frames, members,
-                     threshold, neighbors):
+                     threshold, neighbors, paintings=("translation",)):
         fits.append((half, seed, tuple(neighbors)))
         s = {"max_f": 0.5, "vs_best_direct": 0.0, "vs_word_images": 0.0, "vs_blur": 0.0}
         return [{"half": half, "n_segments": n_segments, "n_words": n_words, "mass": m,
