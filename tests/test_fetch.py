@@ -497,7 +497,10 @@ def test_a_killed_fetch_resumes_and_its_staging_folder_is_removed_user_files_kep
     proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and len(list(home.rglob("0*.png"))) < 4:
+        # four frames in place (not counting the staging folder's, which may not have been
+        # moved yet when the kill comes)
+        while time.monotonic() < deadline and len(
+                list((home / "nordland_64x32").rglob("0*.png"))) < 4:
             time.sleep(0.05)
         proc.send_signal(signal.SIGKILL)
     finally:
