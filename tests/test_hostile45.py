@@ -3,20 +3,16 @@ what it compares must be spacp's own dither, and its command line must refuse wh
 cannot run before it fits anything; each test says what went wrong before its fix."""
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from helpers import load_benchmark, write_frames
 
-BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
-
 
 @pytest.fixture
-def bench(monkeypatch):
-    monkeypatch.syspath_prepend(str(BENCHMARKS))  # it reads bench_seed_lottery's folds
-    return load_benchmark("bench_dither_phase")
+def bench():
+    return load_benchmark("bench_dither_phase")  # which imports bench_seed_lottery
 
 
 @pytest.mark.parametrize("shape", [(21, 37), (21, 37, 3)])
