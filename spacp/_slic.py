@@ -36,7 +36,13 @@ def _perturb_seeds(lab, cy, cx):
         cy[k], cx[k] = by, bx
 
 
-@njit(cache=True, fastmath=True)
+# No fastmath in the two kernels below: with it, the labels of a frame depended on how the
+# kernel was built, not only on the frame (on one machine, a kernel compiled in the process
+# and the same kernel loaded from numba's cache labelled 6 of 129,141 superpixels of 300
+# Nordland frames differently), and so did every result downstream of them under one
+# random_state. Their arithmetic is element-wise, so IEEE order costs them no speed
+# (benchmarks/bench_superpixels.py); tests/test_compiled_kernels.py compares the two builds.
+@njit(cache=True)
 def _assign(L, A, B, cy, cx, cl, ratio, radius, labels, dist):
     """Every centre claims the pixels of its window that it is closer to than any centre
     before it. Row slices of the planes, so that the loop over a window row vectorises
@@ -64,7 +70,7 @@ def _assign(L, A, B, cy, cx, cl, ratio, radius, labels, dist):
                     lr[t] = k
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True)
 def _iterate(lab, cy, cx, step, compactness, n_iter):
     h, w = lab.shape[0], lab.shape[1]
     k_n = cy.shape[0]

@@ -1,17 +1,6 @@
-import os
-from pathlib import Path
-
 import pytest
 
-_REPO = Path(__file__).resolve().parents[1]
-
-
-def _shared_data():
-    env = os.environ.get("SPACP_DATA")
-    for candidate in (env, _REPO.parent / "shared" / "data"):
-        if candidate and Path(candidate).is_dir():
-            return Path(candidate)
-    return None
+from helpers import shared_data_dir as _shared_data
 
 
 @pytest.fixture(scope="session")

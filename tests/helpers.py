@@ -4,6 +4,19 @@ import numpy as np
 from sklearn.base import clone
 
 
+def shared_data_dir():
+    """The folder of real data sets (``$SPACP_DATA``, else ``shared/data`` beside the
+    repository), or None: what the ``shared_data`` fixture skips without."""
+    import os
+    from pathlib import Path
+
+    env = os.environ.get("SPACP_DATA")
+    for candidate in (env, Path(__file__).resolve().parents[2] / "shared" / "data"):
+        if candidate and Path(candidate).is_dir():
+            return Path(candidate)
+    return None
+
+
 def frozen(array):
     """A read-only copy, so that a test fails if the code writes into its input."""
     array = np.array(array)
