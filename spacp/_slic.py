@@ -36,12 +36,13 @@ def _perturb_seeds(lab, cy, cx):
         cy[k], cx[k] = by, bx
 
 
-# No fastmath in the two kernels below: with it, the labels of a frame depended on how the
-# kernel was built, not only on the frame (on one machine, a kernel compiled in the process
-# and the same kernel loaded from numba's cache labelled 6 of 129,141 superpixels of 300
-# Nordland frames differently), and so did every result downstream of them under one
-# random_state. Their arithmetic is element-wise, so IEEE order costs them no speed
-# (benchmarks/bench_superpixels.py); tests/test_compiled_kernels.py compares the two builds.
+# No fastmath in the two kernels below: with it, the labels of a frame depended on how numba
+# built the kernel, not only on the frame (a kernel compiled in the process and the same
+# kernel loaded from numba's cache labelled 733 of the 3,566 shared Nordland 64x32 frames
+# differently), and so did every result downstream of them under one random_state. Their
+# arithmetic is element-wise, so IEEE order costs them nothing measurable
+# (docs/superpixels.md, "One build, one result"); tests/test_compiled_kernels.py compares
+# the two builds.
 @njit(cache=True)
 def _assign(L, A, B, cy, cx, cl, ratio, radius, labels, dist):
     """Every centre claims the pixels of its window that it is closer to than any centre
