@@ -46,7 +46,7 @@ def _stream(online, frames, sizes=None):
 def _batch_lo(batch, queries):
     """The batch's global minimum of the raw enhanced matrix (what it subtracts)."""
     q = batch.transform(list(queries))
-    sad = batch._difference(q, scale=1.0, dtype=np.float32)
+    sad = batch._difference(q, scale=1.0, dtype=batch._sad_dtype())
     n_ref, n_q = sad.shape
     half = batch.contrast_window // 2
     raw = np.zeros((n_ref, n_q))
@@ -81,6 +81,23 @@ def test_equals_batch(route, enhance, ds):
             online = OnlineSeqSLAM(ds=ds, enhance=enhance).fit(list(db))
             online._offset = _batch_lo(batch, qs)
             np.testing.assert_array_equal(_stream(online, qs).score, expected.score)
+
+
+def test_large_thumbnails_equal_batch():
+    """Thumbnails of 80,000 pixels, whose sums of absolute differences float32 cannot hold:
+    the stream keeps them in float64 as the batch does, and its scores are the batch's bit
+    for bit."""
+    db = _frames(24, shape=(200, 400), seed=5)
+    qs = _noisy(db[2:22], amount=60)
+    batch = SeqSLAM(image_size=(200, 400), ds=4, enhance="both").fit(list(db))
+    expected = batch.predict(list(qs))
+    online = OnlineSeqSLAM(image_size=(200, 400), ds=4, enhance="both").fit(list(db))
+    online._offset = _batch_lo(batch, qs)
+    got = _stream(online, qs)
+    assert online._sad.dtype == np.float64
+    np.testing.assert_array_equal(got.index, expected.index)
+    np.testing.assert_array_equal(got.score, expected.score)
+    assert (expected.index == np.arange(2, 22))[2:-2].all()
 
 
 def test_batches_of_any_size_give_the_same_answers(route):

@@ -162,6 +162,37 @@ def test_difference_matrix_is_sad_for_any_block_shape(n_jobs):
     np.testing.assert_array_equal(a.score, b.score)
 
 
+@pytest.mark.parametrize("shape", [(180, 200), (200, 400)])
+def test_large_thumbnails_keep_the_sums_exact(shape):
+    """Thumbnails past float32's exact integers: 36,000 pixels (a database row's sum plus
+    a query's can pass 2**24, so the kernel sums runs of pixels) and 80,000 (a sum of
+    absolute differences itself can pass it, so the matrices are float64; the row sums
+    here do pass it, and one float32 sum of every pixel was off by up to 1). The
+    differences equal a float64 reference's exactly, the streamed search the whole one's
+    bit for bit, and the matches an independent slow reference's."""
+    from sklearn import config_context
+
+    rng = np.random.default_rng(shape[1])
+    base = rng.integers(0, 256, (24, *shape)).astype(np.uint8)
+    qry = np.clip(base + rng.normal(0, 60, base.shape), 0, 255).astype(np.uint8)
+    m = SeqSLAM(image_size=shape, ds=4, chunk_size=5, n_jobs=2).fit(list(base))
+    R, Q = m.database_features_.astype(float), m.transform(list(qry)).astype(float)
+    sad = np.stack([np.abs(r - Q).sum(axis=1) for r in R])  # row by row: small memory
+    if shape == (200, 400):  # the sums the kernel adds pass float32's exact integers
+        assert (R.sum(axis=1)[:, None] + Q.sum(axis=1)[None]).min() > 2**24
+    np.testing.assert_array_equal(m.difference_matrix(list(qry)), sad * (1.0 / len(R)))
+    np.testing.assert_array_equal(m._difference(m.transform(list(qry)), scale=1.0), sad)
+    assert len(m._database32()) == -(-R.shape[1] // 32896)  # runs of 32,896 pixels
+    assert m._sad_dtype() == (np.float32 if shape == (180, 200) else np.float64)
+    whole = m.predict(list(qry))
+    with config_context(working_memory=1e-6):
+        streamed = m.predict(list(qry))
+        _compare(list(base), list(qry), image_size=shape, ds=4, chunk_size=5)
+    np.testing.assert_array_equal(streamed.index, whole.index)
+    np.testing.assert_array_equal(streamed.score, whole.score)
+    assert (whole.index == np.arange(len(qry)))[2:-2].all()
+
+
 def test_lazy_database_features_in_workers_equal_serial():
     from spacp.datasets import make_route
 

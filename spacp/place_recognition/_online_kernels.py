@@ -11,14 +11,15 @@ from numba import njit
 def sad_column(R, q, out, r0, r1):
     """out[i] = sum_k |R[i, k] - q[k]| for the database rows r0 <= i < r1, from the uint8
     features themselves (1 byte an entry read, not the batch's 4): integers, equal to the
-    batch's exact float32 sums of absolute differences."""
+    batch's exact sums of absolute differences (``out`` float32, or float64 for the
+    thumbnails whose sums float32 cannot hold: the batch's dtype)."""
     p = R.shape[1]
     for i in range(r0, r1):
         row = R[i]
         acc = 0
         for k in range(p):  # vectorised: reading the row is the cost (memory bound)
             acc += abs(np.int16(row[k]) - np.int16(q[k]))
-        out[i] = np.float32(acc)
+        out[i] = acc
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

@@ -156,8 +156,9 @@ enhance, n_jobs
 
     **Bounded memory.** The matcher holds the database's features, a ring of the last
     ``ds + 1`` enhanced columns (float64, ``n_database + pad`` rows) and, along the
-    queries, of the last ``contrast_window + 1`` columns of differences (float32): memory
-    O(n_database x ds), whatever the length of the stream (:meth:`stream_nbytes`).
+    queries, of the last ``contrast_window + 1`` columns of differences (float32, float64
+    past 65,793 pixels a thumbnail): memory O(n_database x ds), whatever the length of
+    the stream (:meth:`stream_nbytes`).
 
     Examples
     --------
@@ -336,7 +337,7 @@ enhance, n_jobs
         # the rings: enhanced columns (slot j % (ds + 1)), differences (slot j % window)
         self._dd = np.empty((ds + 1, n_ref + self._pad))
         self._win = 2 * self._half + 1
-        self._sad = np.empty((self._win if self._across else 1, n_ref), np.float32)
+        self._sad = np.empty((self._win if self._across else 1, n_ref), self._sad_dtype())
         self._work = np.empty(n_ref)  # the enhancement's output, the trajectory scores
 
         def bound(w):  # the lowest z-score (ddof=1) of one of w samples (Samuelson)

@@ -47,6 +47,22 @@ def _working_memory():
     return get_config()["working_memory"] * 2**20
 
 
+# SeqSLAM's sums of absolute differences are integers, and exact: the kernel sums uint8
+# features in float32, whose integers are exact below 2**24. One call's sums stay there for
+# thumbnails of up to _EXACT_PIXELS pixels (a database row's sum plus a query's, 510 a
+# pixel); larger ones are summed in runs of that many pixels, added in float64. A sum of
+# absolute differences itself (255 a pixel) fits float32 up to _FLOAT32_PIXELS pixels: the
+# matrices of larger thumbnails are kept in float64 (_sad_dtype).
+_EXACT_PIXELS = 2**24 // 510
+_FLOAT32_PIXELS = 2**24 // 255
+
+
+def _sad_dtype(n_pixels):
+    """The dtype that holds every sum of absolute differences of ``n_pixels`` uint8
+    features exactly: float32 (half the memory) up to ``_FLOAT32_PIXELS``, else float64."""
+    return np.float32 if n_pixels <= _FLOAT32_PIXELS else np.float64
+
+
 def _ready(DDp, n_ref, lo):
     """An enhanced block ready for the trajectory sums, in place: ``lo`` subtracted (0: it
     already was), NaN as +inf (decision 9), and the rows past the database +inf."""
@@ -55,6 +71,13 @@ def _ready(DDp, n_ref, lo):
         DD -= lo
     np.copyto(DD, np.inf, where=np.isnan(DD))
     DDp[n_ref:] = np.inf
+
+
+def _run32(features):
+    """uint8 features (a run of at most ``_EXACT_PIXELS`` pixels) as a C-contiguous
+    float32 array, and their row sums (exact integers)."""
+    X = np.ascontiguousarray(features, dtype=np.float32)
+    return X, X.sum(axis=1, dtype=np.float64).astype(np.float32)
 
 
 def velocity_offsets(ds, vmin=0.8, vmax=1.2):
@@ -121,8 +144,9 @@ class SeqSLAM(PlaceMatcher):
         (12 bytes an entry) exceed scikit-learn's ``working_memory`` (1 GiB by default,
         ``sklearn.config_context(working_memory=MiB)``) and ``enhance="database"``, the
         queries are streamed in chunks of this size: memory O(database x chunk_size), the
-        differences kept in an anonymous temporary file of 4 bytes an entry (``TMPDIR``
-        chooses where; computed twice without room for it), matches and scores identical.
+        differences kept in an anonymous temporary file of 4 bytes an entry (8 for
+        thumbnails of over 65,793 pixels; ``TMPDIR`` chooses where; computed twice without
+        room for it), matches and scores identical.
     n_jobs : int or None
         Threads for the difference matrix, the enhancement and the trajectory search (the
         compiled kernels release the GIL and write into shared arrays, so they always run
@@ -260,17 +284,38 @@ class SeqSLAM(PlaceMatcher):
                 delayed(kernel)(*args, j0, j1) for j0, j1 in blocks)
 
     def _database32(self):
-        """The database as float32 and its row sums (exact integers), for the SAD kernel."""
-        R = self.database_features_.astype(np.float32)
-        return R, R.sum(axis=1, dtype=np.float64).astype(np.float32)
+        """The database as float32 and its row sums (exact integers), for the SAD kernel:
+        one ``(R, row sums)`` a run of at most ``_EXACT_PIXELS`` pixels."""
+        R = self.database_features_
+        return [_run32(R[:, k:k + _EXACT_PIXELS])
+                for k in range(0, max(R.shape[1], 1), _EXACT_PIXELS)]
+
+    def _sad_dtype(self):
+        """The dtype of the database's sums of absolute differences (:func:`_sad_dtype`)."""
+        return _sad_dtype(self.database_features_.shape[1])
 
     def _difference(self, queries, scale=None, dtype=np.float64, database=None):
-        R, sr = self._database32() if database is None else database
-        Q = np.asarray(queries).astype(np.float32)
-        scale = 1.0 / len(R) if scale is None else scale
-        D = np.empty((len(R), len(Q)), dtype)
-        sq = Q.sum(axis=1, dtype=np.float64).astype(np.float32)
-        self._by_columns(_kernels.sad, len(Q), R, Q, sr, sq, D, scale)
+        """The sums of absolute differences of the database and ``queries`` times
+        ``scale`` (default 1 / the database's length: OpenSeqSLAM's D), in ``dtype``
+        (float32 only where every sum fits it, :func:`_sad_dtype`)."""
+        runs = self._database32() if database is None else database
+        queries = np.asarray(queries)
+        n_ref, n_q = len(runs[0][0]), len(queries)
+        scale = 1.0 / n_ref if scale is None else scale
+        D = np.empty((n_ref, n_q), dtype)
+        if len(runs) == 1:
+            R, sr = runs[0]
+            Q, sq = _run32(queries)
+            self._by_columns(_kernels.sad, n_q, R, Q, sr, sq, D, scale)
+            return D
+        total, part = np.zeros((n_ref, n_q)), np.empty((n_ref, n_q), np.float32)
+        k = 0
+        for R, sr in runs:  # every run's sums exact in float32, their total in float64
+            Q, sq = _run32(queries[:, k:k + R.shape[1]])
+            k += R.shape[1]
+            self._by_columns(_kernels.sad, n_q, R, Q, sr, sq, part, 1.0)
+            total += part
+        np.multiply(total, scale, out=D, casting="unsafe")
         return D
 
     def difference_matrix(self, X):
@@ -303,9 +348,10 @@ class SeqSLAM(PlaceMatcher):
 
     def _enhanced(self, query_features, pad=0):
         """The enhanced matrix, global minimum subtracted (NaN kept), with ``pad`` rows left
-        empty below it. Memory: the SAD matrix as float32 (exact integers) until the
-        float64 enhanced matrix replaces it."""
-        sad = self._difference(query_features, scale=1.0, dtype=np.float32)
+        empty below it. Memory: the SAD matrix as float32 (exact integers; float64 for
+        thumbnails too large for that, :func:`_sad_dtype`) until the float64 enhanced
+        matrix replaces it."""
+        sad = self._difference(query_features, scale=1.0, dtype=self._sad_dtype())
         n_ref, n_q = sad.shape
         DDp = np.empty((n_ref + pad, n_q))
         half = self.contrast_window // 2
@@ -363,17 +409,20 @@ class SeqSLAM(PlaceMatcher):
         """The same scores, bit for bit, in memory O(database x chunk_size): the enhancement
         along the database needs only a query's own column, a trajectory ``ds + 1`` columns.
         Two passes over the queries: the first computes the differences chunk by chunk,
-        keeps them in an anonymous temporary file (4 bytes an entry, exact integers; the
-        file has no name and is gone when the search ends, even if the process is killed)
+        keeps them in an anonymous temporary file (exact integers, 4 bytes an entry, 8
+        past ``_FLOAT32_PIXELS`` pixels a thumbnail; the file has no name and is gone
+        when the search ends, even if the process is killed)
         and finds the global minimum of the enhanced matrix, which is subtracted before the
         trajectory sums (not shift-invariant in floating point); the second reads every
         chunk back with ``ds`` columns of margin, enhances it again and searches its
         trajectories. Without room for the file the differences are computed twice."""
         n_ref, n_q, step = len(self.database_features_), len(query_features), self.chunk_size
         database = self._database32()  # once, for every chunk
+        dtype = self._sad_dtype()
+        size = np.dtype(dtype).itemsize
 
         def difference(a, b):  # the sums of absolute differences of queries a..b-1
-            return self._difference(query_features[a:b], 1.0, np.float32, database)
+            return self._difference(query_features[a:b], 1.0, dtype, database)
 
         def enhanced(blocks, width):  # columns side by side, pad rows left empty below
             out = np.empty((n_ref + pad, width))
@@ -387,11 +436,11 @@ class SeqSLAM(PlaceMatcher):
         starts = list(range(0, n_q, step))
         with tempfile.TemporaryFile(prefix=".spacp-tmp-", suffix="-seqslam.tmp") as store:
             lo, stored = np.nan, True
-            for a in starts:  # chunk k of the differences at byte k * step * n_ref * 4
+            for a in starts:  # chunk k of the differences at byte k * step * n_ref * size
                 sad = difference(a, min(n_q, a + step))
                 if stored:
                     try:
-                        store.seek(a * n_ref * 4)
+                        store.seek(a * n_ref * size)
                         store.write(sad.data)
                     except OSError:  # no room: compute them again in the second pass
                         stored = False
@@ -403,8 +452,8 @@ class SeqSLAM(PlaceMatcher):
                 a, b = starts[k], min(n_q, starts[k] + step)
                 if not stored:
                     return difference(a, b)
-                store.seek(a * n_ref * 4)
-                return np.fromfile(store, np.float32, (b - a) * n_ref).reshape(n_ref, b - a)
+                store.seek(a * n_ref * size)
+                return np.fromfile(store, dtype, (b - a) * n_ref).reshape(n_ref, b - a)
 
             held = {}  # the chunks read and still needed
 
