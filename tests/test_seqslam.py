@@ -193,6 +193,25 @@ def test_large_thumbnails_keep_the_sums_exact(shape):
     assert (whole.index == np.arange(len(qry)))[2:-2].all()
 
 
+def test_sums_past_float32s_integers_are_exact():
+    """Full-range features (0 and 255, as no patch normalisation gives) at 65,794 pixels,
+    one past where a sum of absolute differences fits float32: a sum of 255 * 65,794 and an
+    odd sum above 2**24 come out exact, in float64, even when float32 is asked for."""
+    h, w = 134, 491
+    m = SeqSLAM(image_size=(h, w)).fit(list(np.zeros((2, h, w), np.uint8)))
+    R = np.zeros((2, h * w), np.uint8)
+    R[1] = 255
+    m.database_features_ = R
+    Q = np.full((2, h * w), 255, np.uint8)
+    Q[0, 0] = 254
+    expected = np.array([[255 * h * w - 1, 255 * h * w], [1, 0]], np.float64)
+    for dtype in (np.float32, np.float64):
+        got = m._difference(Q, scale=1.0, dtype=dtype)
+        assert got.dtype == np.float64
+        np.testing.assert_array_equal(got, expected)
+    np.testing.assert_array_equal(m._difference(Q), expected * 0.5)
+
+
 def test_lazy_database_features_in_workers_equal_serial():
     from spacp.datasets import make_route
 

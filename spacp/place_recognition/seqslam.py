@@ -141,7 +141,8 @@ class SeqSLAM(PlaceMatcher):
         query has a second best and every ratio would be 0, the most confident score.
     chunk_size : int, default=512
         Queries processed at once. When the whole difference and enhanced matrices
-        (12 bytes an entry) exceed scikit-learn's ``working_memory`` (1 GiB by default,
+        (12 bytes an entry, 16 for thumbnails of over 65,793 pixels) exceed
+        scikit-learn's ``working_memory`` (1 GiB by default,
         ``sklearn.config_context(working_memory=MiB)``) and ``enhance="database"``, the
         queries are streamed in chunks of this size: memory O(database x chunk_size), the
         differences kept in an anonymous temporary file of 4 bytes an entry (8 for
@@ -302,20 +303,29 @@ class SeqSLAM(PlaceMatcher):
         queries = np.asarray(queries)
         n_ref, n_q = len(runs[0][0]), len(queries)
         scale = 1.0 / n_ref if scale is None else scale
+        if scale == 1.0:  # the sums themselves: never in a dtype that would round them
+            dtype = np.promote_types(dtype, self._sad_dtype())
         D = np.empty((n_ref, n_q), dtype)
         if len(runs) == 1:
             R, sr = runs[0]
             Q, sq = _run32(queries)
             self._by_columns(_kernels.sad, n_q, R, Q, sr, sq, D, scale)
             return D
-        total, part = np.zeros((n_ref, n_q)), np.empty((n_ref, n_q), np.float32)
+        # every run's sums exact in float32, their total in float64 (D itself if float64)
+        total = D if D.dtype == np.float64 else np.empty((n_ref, n_q))
+        total[:] = 0.0
+        part = np.empty((n_ref, n_q), np.float32)
         k = 0
-        for R, sr in runs:  # every run's sums exact in float32, their total in float64
+        for R, sr in runs:
             Q, sq = _run32(queries[:, k:k + R.shape[1]])
             k += R.shape[1]
             self._by_columns(_kernels.sad, n_q, R, Q, sr, sq, part, 1.0)
             total += part
-        np.multiply(total, scale, out=D, casting="unsafe")
+        del part
+        if scale != 1.0:
+            total *= scale
+        if total is not D:  # float32: exact (the sums fit it, or scale rounds them anyway)
+            D[:] = total
         return D
 
     def difference_matrix(self, X):
@@ -388,7 +398,8 @@ class SeqSLAM(PlaceMatcher):
         if not feasible:
             return iter(()), ds, n_ref, n_q
         pad = int(offs.max()) + 1
-        if self.enhance != "database" or (n_ref + pad) * n_q * 12 <= _working_memory():
+        entry = 8 + np.dtype(self._sad_dtype()).itemsize  # the enhanced matrix, the SAD's
+        if self.enhance != "database" or (n_ref + pad) * n_q * entry <= _working_memory():
             chunks = self._chunks_in_memory(query_features, offs, h, pad)
         else:
             chunks = self._chunks_streamed(query_features, offs, h, pad)
