@@ -14,9 +14,10 @@ def sad(R, Q, sr, sq, out, scale, q0, q1):
     |a - b| = a + b - 2 min(a, b): one min and one add per element instead of a
     subtraction, an absolute value and an add. Every partial sum is an integer below 2**24,
     exact in float32 in any order, for images of at most 32,896 pixels (510 a pixel: the
-    callers pass longer ones in runs of that many, ``seqslam._EXACT_PIXELS``). Blocks of 4 database rows x 4 queries keep 16 sums in
-    registers, so that each value loaded is used four times; queries in runs of 128 (1 MB)
-    stay in cache while the database streams past (runs of 32: 15% slower at 35,768 rows).
+    callers pass longer ones in runs of that many, ``seqslam._EXACT_PIXELS``). Blocks of 4
+    database rows x 4 queries keep 16 sums in registers, so that each value loaded is used
+    four times; queries in runs of 128 (1 MB) stay in cache while the database streams past
+    (runs of 32: 15% slower at 35,768 rows).
     """
     n_r, p = R.shape[0], R.shape[1]
     top = n_r - n_r % 4
