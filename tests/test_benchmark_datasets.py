@@ -372,6 +372,39 @@ def test_a_forged_array_state_is_refused_before_numpy_allocates_it(tmp_path):
     assert all(type(p) is np.ndarray for p in read)
 
 
+class _NdarrayCall:
+    """Pickles as a direct call of ``numpy.ndarray`` (not numpy's ``_reconstruct``), with a
+    state: plain ``ndarray.__setstate__``, past every check of the reconstructed array."""
+
+    def __init__(self, args, state=None):
+        self.args, self.state = args, state
+
+    def __reduce__(self):
+        return (np.ndarray, self.args) + ((self.state,) if self.state is not None else ())
+
+
+def test_a_direct_call_of_ndarray_is_refused(tmp_path):
+    """``numpy.ndarray`` called by the pickle itself: an object array given no items
+    segfaulted the interpreter (241 bytes), an int64 one came back as uninitialised
+    memory. Both refused, in a child process so that the old crash fails the test."""
+    paths = []
+    for i, obj in enumerate([_NdarrayCall(((0,), np.dtype("O")),
+                                          (1, (2, 2), np.dtype("O"), False, [])),
+                             _NdarrayCall(((2, 2), np.dtype("i8")))]):
+        paths.append(str(tmp_path / f"gt{i}.npy"))
+        _write_object_npy(paths[-1], obj, (2, 2))
+    code = ("import sys; from spacp.datasets import read_vpr_bench_ground_truth as r\n"
+            "for p in sys.argv[1:]:\n    try:\n        r(p)\n        print('read:', p)\n"
+            "    except ValueError as e:\n        print('refused:', e)\n")
+    out = subprocess.run([sys.executable, "-c", code, *paths], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-500:]
+    lines = out.stdout.splitlines()
+    assert len(lines) == len(paths), out.stdout
+    for line, path in zip(lines, paths):
+        assert line.startswith(f"refused: {path} holds a call of numpy.ndarray"), line
+
+
 def test_a_numeric_npy_whose_header_promises_more_than_the_file_holds(tmp_path):
     """A 200-byte file whose header says 16 GB of int64: refused from its size, without
     numpy allocating (a MemoryError traceback before)."""

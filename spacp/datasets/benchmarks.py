@@ -64,6 +64,24 @@ class _CheckedArray(np.ndarray):
         super().__setstate__(state)
 
 
+class _NdarrayName:
+    """What the global ``numpy.ndarray`` stands for in a ground-truth file: the type
+    argument of numpy's ``_reconstruct``, and nothing else. Calling it (to build an array
+    past the checks of :class:`_CheckedArray`, as a pickle can: an object array of no items,
+    or of uninitialised memory) is refused, and it holds no state a pickle could set."""
+
+    __slots__ = ()
+
+    def __call__(self, *args, **kwargs):
+        raise _Refused("a call of numpy.ndarray outside numpy's _reconstruct")
+
+    def __reduce__(self):  # never pickled: a stand-in while one file is read
+        raise TypeError("_NdarrayName is not picklable")
+
+
+_NDARRAY = _NdarrayName()
+
+
 class _ArrayUnpickler(pickle.Unpickler):
     """Admits only the globals a pickled object array of integers and lists needs."""
 
@@ -73,7 +91,7 @@ class _ArrayUnpickler(pickle.Unpickler):
         self._path = path
 
         def checked_reconstruct(subtype, shape, dtype_code):
-            if subtype is not np.ndarray:
+            if subtype is not _NDARRAY:
                 raise _Refused(f"an array of type {subtype!r}")
             return reconstruct(_CheckedArray, shape, dtype_code)
 
@@ -83,7 +101,7 @@ class _ArrayUnpickler(pickle.Unpickler):
             return scalar(dtype, *args)
 
         self._allowed = {
-            ("numpy", "ndarray"): np.ndarray,
+            ("numpy", "ndarray"): _NDARRAY,
             ("numpy", "dtype"): np.dtype,
         }
         for module in ("numpy.core.multiarray", "numpy._core.multiarray"):
