@@ -6,6 +6,7 @@ import json
 import os
 import re
 import shutil
+import stat
 import tempfile
 from pathlib import Path
 
@@ -553,6 +554,9 @@ def decode_image(path):
     """
     path = Path(path)
     try:
+        if not stat.S_ISREG(os.stat(path).st_mode):  # a pipe or a device: reading it
+            # would block or never end
+            raise ImageReadError(f"cannot read image file {path}: not a regular file")
         data = np.fromfile(path, dtype=np.uint8)
     except OSError as exc:
         raise ImageReadError(f"cannot read image file {path}: {exc.strerror or exc}") from None

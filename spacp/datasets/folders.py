@@ -15,7 +15,11 @@ _CHECKS = ("all", "first")
 
 
 def _natural_key(name):
-    return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", name)]
+    """Numbers (runs of ASCII digits) compared as numbers, the rest case-folded, and the
+    name itself last, so that names the first two tie (``img9``, ``img09``) keep one order
+    on every machine."""
+    parts = re.split(r"([0-9]+)", name)
+    return [int(part) if i % 2 else part.lower() for i, part in enumerate(parts)], name
 
 
 class _FileLoader:
@@ -40,9 +44,11 @@ def _list_images(folder):
     folder = Path(folder)
     if not folder.is_dir():
         raise FileNotFoundError(f"image folder {folder} does not exist or is not a folder")
+    # every entry named as an image but a folder: a broken link or a special file is read
+    # (and named as unreadable), not left out, which would shift every frame after it
     files = [
         p for p in folder.iterdir()
-        if p.is_file() and not p.name.startswith(".") and p.suffix.lower() in IMAGE_SUFFIXES
+        if not p.name.startswith(".") and p.suffix.lower() in IMAGE_SUFFIXES and not p.is_dir()
     ]
     if not files:
         raise ValueError(

@@ -142,6 +142,29 @@ def load_nordland(name="nordland_64x32", data_home=None, conditions=("summer", "
     return _select_frames(sequences, frames, root, name)
 
 
+def _frame_number(stem):
+    """The frame number of a file stem of ASCII digits (``00017``), else None (``²`` and
+    other characters ``str.isdigit`` takes are not numbers ``int`` reads)."""
+    return int(stem) if stem.isascii() and stem.isdigit() else None
+
+
+def _duplicate_frames(folder, names):
+    """An error naming the files of ``folder`` that hold the same frame number (``0001.png``
+    and ``00001.png``): either could be paired with the other condition's frame."""
+    by_number = {}
+    for file_name in names:
+        k = _frame_number(Path(file_name).stem)
+        if k is not None:
+            by_number.setdefault(k, []).append(Path(file_name).name)
+    twice = {k: sorted(v) for k, v in sorted(by_number.items()) if len(v) > 1}
+    if twice:
+        k, files = next(iter(twice.items()))
+        raise ValueError(
+            f"{folder} holds frame {k:05d} in {len(files)} files ({', '.join(files)})"
+            f"{f' and {len(twice) - 1} more frames twice' if len(twice) > 1 else ''}: "
+            "keep one file a frame")
+
+
 def _same_frames(root, conditions):
     """Every condition holds the same frame numbers, when all its images are numbered
     (``NNNNN.png``): a partial fetch (one season further than the other) would otherwise be
@@ -153,16 +176,17 @@ def _same_frames(root, conditions):
             return  # load_aligned names it
         images = [p for p in folder.iterdir()
                   if p.suffix.lower() in IMAGE_SUFFIXES and not p.name.startswith(".")]
-        numbered = {int(p.stem) for p in images if p.stem.isdigit()}
+        numbered = {_frame_number(p.stem) for p in images} - {None}
         if not numbered:
             return  # not frames numbered by place: aligned by position, as load_aligned does
-        strays = sorted(p.name for p in images if not p.stem.isdigit())
+        strays = sorted(p.name for p in images if _frame_number(p.stem) is None)
         if strays:
             raise ValueError(
                 f"{folder} holds numbered frames (NNNNN.png) and other images "
                 f"({', '.join(strays[:3])}{' ...' if len(strays) > 3 else ''}), which would "
                 "shift the pairing of every frame after them: move those away, or pass "
                 "frames= to load frames by number")
+        _duplicate_frames(folder, [p.name for p in images])
         numbers[c] = numbered
     union = set().union(*numbers.values())
     lacking = {c: sorted(union - got) for c, got in numbers.items() if union - got}
@@ -195,9 +219,14 @@ def _select_frames(sequences, frames, root, name):
     for c, seq in sequences.items():
         position = {}
         for i, file_name in enumerate(seq.names):
-            stem = Path(file_name).stem
-            if stem.isdigit():
-                position.setdefault(int(stem), i)
+            k = _frame_number(Path(file_name).stem)
+            if k is not None:
+                position.setdefault(k, []).append(i)
+        twice = [seq.names[i] for k in dict.fromkeys(wanted) for i in position.get(k, ())
+                 if len(position[k]) > 1]
+        if twice:
+            _duplicate_frames(root / c, twice)
+        position = {k: v[0] for k, v in position.items()}
         absent = [k for k in wanted if k not in position]
         if absent:
             shown = ", ".join(f"{k:05d}" for k in absent[:5]) + (" ..." if len(absent) > 5 else "")
@@ -291,7 +320,11 @@ def _seconds(value, label):
         seconds = 0.0
         for p in parts:
             seconds = seconds * 60 + float(p)
+        if not np.isfinite(seconds):  # "1000...0" digits past a float's range
+            raise ValueError(f"{label} must be a finite number of seconds, got {value!r}")
         return seconds
+    if isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{label} must be seconds or 'HH:MM:SS', got {value!r}")
     try:
         seconds = float(value)
     except (TypeError, ValueError):
@@ -299,6 +332,30 @@ def _seconds(value, label):
     if not np.isfinite(seconds) or seconds < 0:
         raise ValueError(f"{label} must be a non-negative number of seconds, got {value!r}")
     return seconds
+
+
+def _check_pattern(pattern):
+    """``pattern`` formats every frame number into its own image file name in ``out_dir``
+    (one positional field, ``{:05d}``), or a ValueError says what it does instead."""
+    if not isinstance(pattern, str):
+        raise ValueError(f"pattern must be a file name with one field for the frame number "
+                         f"(such as 'image-{{:05d}}.png'), got {pattern!r}")
+    try:
+        names = [pattern.format(k) for k in (1, 2, 99999, 100000)]
+    except (IndexError, KeyError, ValueError, AttributeError, TypeError) as exc:
+        raise ValueError(f"pattern {pattern!r} must hold one field for the frame number, "
+                         f"as 'image-{{:05d}}.png' does ({type(exc).__name__}: {exc})") from None
+    if len(set(names)) < len(names):
+        raise ValueError(f"pattern {pattern!r} gives frames 1 and 2 the same file name "
+                         f"({names[0]!r}): it needs a field for the frame number, as "
+                         "'image-{:05d}.png' has")
+    for name in names:
+        if name in (".", "..") or Path(name).name != name or "/" in name or os.sep in name:
+            raise ValueError(f"pattern {pattern!r} gives the file name {name!r}, which is not "
+                             "a name inside out_dir")
+        if Path(name).suffix.lower() not in IMAGE_SUFFIXES or not cv2.haveImageWriter(name):
+            raise ValueError(f"pattern {pattern!r} gives {name!r}, not an image file OpenCV "
+                             f"writes (one of {', '.join(IMAGE_SUFFIXES)})")
 
 
 def _frame_size(size):
@@ -422,9 +479,15 @@ def extract_frames(video, out_dir, fps=2.0, start=0.0, duration=None, size=(854,
     >>> [f.name for f in files]
     ['image-00001.png', 'image-00002.png', 'image-00003.png', 'image-00004.png', 'image-00005.png', 'image-00006.png']
     """
-    fps = float(fps)
+    if isinstance(fps, (bool, np.bool_, str, bytes)):
+        raise ValueError(f"fps must be a positive number, got {fps!r}")
+    try:
+        fps = float(fps)
+    except (TypeError, ValueError):
+        raise ValueError(f"fps must be a positive number, got {fps!r}") from None
     if not np.isfinite(fps) or fps <= 0:
         raise ValueError(f"fps must be a positive number, got {fps!r}")
+    _check_pattern(pattern)
     start_s = _seconds(start, "start")
     end_s = None if duration is None else start_s + _seconds(duration, "duration")
     out_size = None if size is None else _frame_size(size)

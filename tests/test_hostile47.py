@@ -1,0 +1,117 @@
+"""Hostile round on the data loaders (stop 47): folders whose entries are not what their
+names say, frame numbers written twice, and extract_frames' pattern."""
+
+import os
+import warnings
+
+import numpy as np
+import pytest
+
+from spacp._io import ImageReadError, write_image
+from spacp.datasets import extract_frames, load_nordland, load_sequence
+
+
+def _frames(folder, names, value=0):
+    for i, name in enumerate(names):
+        write_image(folder / name, np.full((8, 8, 3), value + i, np.uint8))
+
+
+def test_a_broken_link_named_as_an_image_is_named_not_left_out(tmp_path):
+    """A dangling link (or a link loop) was left out of the listing, which moved every frame
+    after it by one place: frame 1 of the folder became the file after the link."""
+    _frames(tmp_path, ["0.png", "2.png"])
+    os.symlink(tmp_path / "gone.png", tmp_path / "1.png")
+    with pytest.raises(ImageReadError, match=r"1\.png: No such file"):
+        load_sequence(tmp_path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        seq = load_sequence(tmp_path, on_error="skip")
+    assert seq.names == ("0.png", "2.png")
+    assert [os.path.basename(p) for p, _ in seq.skipped] == ["1.png"]
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no named pipes here")
+def test_a_pipe_named_as_an_image_is_refused_without_reading_it(tmp_path):
+    _frames(tmp_path, ["0.png"])
+    os.mkfifo(tmp_path / "1.png")  # opening it to read would block until a writer came
+    with pytest.raises(ImageReadError, match=r"1\.png: not a regular file"):
+        load_sequence(tmp_path)
+
+
+def test_names_that_tie_keep_one_order_whatever_the_listing(tmp_path):
+    """``img9`` and ``img09`` (and ``A``/``a``) compare equal as natural keys: the order was
+    the directory listing's, which differs between machines."""
+    orders = []
+    for k, names in enumerate((["img9.png", "img09.png", "A.png", "a.png"],
+                               ["a.png", "A.png", "img09.png", "img9.png"])):
+        folder = tmp_path / str(k)
+        _frames(folder, names)
+        orders.append(load_sequence(folder).names)
+    assert orders[0] == orders[1] == ("A.png", "a.png", "img09.png", "img9.png")
+
+
+def test_digits_that_int_does_not_read_are_text(tmp_path):
+    """``str.isdigit`` takes ``²``, ``int`` does not: a traceback naming no file."""
+    _frames(tmp_path, ["1²2.png", "10.png", "2.png"])
+    assert load_sequence(tmp_path).names == ("1²2.png", "2.png", "10.png")
+
+
+def _nordland(root, summer, winter):
+    for season, names in (("summer", summer), ("winter", winter)):
+        _frames(root / "nordland_64x32" / season, names)
+
+
+def test_a_frame_number_in_two_files_is_refused_naming_them(tmp_path):
+    """``0001.png`` and ``00001.png`` are both frame 1: the sets of numbers matched, and
+    summer's frame 1 was paired with winter's frame 0."""
+    _nordland(tmp_path, ["00000.png", "00001.png", "0001.png"],
+              ["00000.png", "000.png", "00001.png"])
+    with pytest.raises(ValueError, match=r"summer holds frame 00001 in 2 files "
+                                         r"\(00001\.png, 0001\.png\)"):
+        load_nordland(data_home=tmp_path)
+    with pytest.raises(ValueError, match=r"frame 00001 in 2 files"):
+        load_nordland(data_home=tmp_path, frames=[1])
+    with pytest.raises(ValueError, match=r"winter holds frame 00000 in 2 files"):
+        load_nordland(data_home=tmp_path, frames=[0])
+
+
+def test_frames_by_number_ignore_duplicates_they_do_not_ask_for(tmp_path):
+    _nordland(tmp_path, ["00000.png", "00001.png", "0001.png", "00002.png"],
+              ["00000.png", "00001.png", "00002.png"])
+    data = load_nordland(data_home=tmp_path, frames=[0, 2])
+    assert data["summer"].names == ("00000.png", "00002.png")
+
+
+def test_a_unicode_digit_stem_is_a_stray_not_a_traceback(tmp_path):
+    _nordland(tmp_path, ["00000.png", "².png"], ["00000.png"])
+    with pytest.raises(ValueError, match=r"numbered frames \(NNNNN\.png\) and other images "
+                                         r"\(²\.png\)"):
+        load_nordland(data_home=tmp_path)
+
+
+@pytest.mark.parametrize("pattern, match", [
+    ("frame.png", "the same file name"),                      # every frame into one file
+    ("../escaped-{:05d}.png", "not a name inside out_dir"),   # out of out_dir and its lock
+    ("sub/{:05d}.png", "not a name inside out_dir"),
+    ("{:05d}.txt", "not an image file OpenCV writes"),        # cv2.error from its encoder
+    ("{k}.png", "one field for the frame number"),            # KeyError
+    ("{}{}.png", "one field for the frame number"),           # IndexError
+    (5, "pattern must be a file name"),                       # AttributeError
+])
+def test_extract_frames_refuses_a_pattern_that_does_not_name_every_frame(tmp_path, pattern,
+                                                                         match):
+    with pytest.raises(ValueError, match=match):
+        extract_frames(tmp_path / "none.avi", tmp_path / "out", pattern=pattern)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(fps=None), "fps must be a positive number, got None"),
+    (dict(fps="abc"), "fps must be a positive number, got 'abc'"),
+    (dict(fps=True), "fps must be a positive number, got True"),
+    (dict(start="1" + "0" * 400), "start must be a finite number of seconds"),
+    (dict(start=True), "start must be seconds"),
+])
+def test_extract_frames_names_a_bad_rate_or_start(tmp_path, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        extract_frames(tmp_path / "none.avi", tmp_path / "out", **kwargs)
