@@ -115,3 +115,57 @@ def test_extract_frames_refuses_a_pattern_that_does_not_name_every_frame(tmp_pat
 def test_extract_frames_names_a_bad_rate_or_start(tmp_path, kwargs, match):
     with pytest.raises(ValueError, match=match):
         extract_frames(tmp_path / "none.avi", tmp_path / "out", **kwargs)
+
+
+@pytest.mark.parametrize("header, match", [
+    ("image,x,y,x", "names x twice"),                              # the first x was used
+    ("image,x,y,latitude,longitude", "2 sets of coordinates"),     # degrees were used
+    ("image,easting,northing,x,y", "2 sets of coordinates"),
+    ("image,lat,lon,lng", "2 sets of coordinates"),
+])
+def test_a_positions_header_naming_two_positions_is_refused(tmp_path, header, match):
+    from spacp.datasets.benchmarks import read_positions_csv
+
+    path = tmp_path / "positions.csv"
+    path.write_text(header + "\na.png," + ",".join(["1"] * (header.count(",") - 1)) + "\n")
+    with pytest.raises(ValueError, match=match):
+        read_positions_csv(path)
+
+
+def test_a_positions_header_of_x_y_z_is_one_position(tmp_path):
+    from spacp.datasets.benchmarks import read_positions_csv
+
+    path = tmp_path / "positions.csv"
+    path.write_text("image,x,y,z\na.png,1,2,3\n")
+    positions, metric = read_positions_csv(path)
+    assert list(positions.values()) == [[1.0, 2.0, 3.0]] and metric == "euclidean"
+
+
+@pytest.mark.parametrize("content", [b"garbage bytes, not a zip", b"PK\x03\x04truncated"])
+def test_a_gt_npz_that_is_not_a_zip_is_named(tmp_path, content):
+    """A truncated or corrupt GT.npz gave zipfile's BadZipFile (no path), and garbage bytes
+    numpy's advice to load it with allow_pickle=True."""
+    from spacp.datasets.benchmarks import read_vpr_tutorial_ground_truth
+
+    path = tmp_path / "GT.npz"
+    path.write_bytes(content)
+    with pytest.raises(ValueError, match=r"GT\.npz is not a readable \.npz file \(not a zip"):
+        read_vpr_tutorial_ground_truth(path)
+    np.save(tmp_path / "plain.npy", np.eye(3, dtype=bool))  # a .npy given the .npz's name
+    os.replace(tmp_path / "plain.npy", path)
+    with pytest.raises(ValueError, match=r"GT\.npz is not a readable \.npz file \(not a zip"):
+        read_vpr_tutorial_ground_truth(path)
+
+
+def test_nordland_splits_take_numpy_counts_as_integers_and_refuse_the_rest():
+    from spacp.datasets import nordland_splits
+
+    # uint8 arithmetic wrapped around: gap=range(200, 44), validation overlapping training
+    s = nordland_splits(np.uint16(300), train=np.uint8(200), gap=np.uint8(100), validation=None)
+    assert s.gap == range(200, 300) and s.validation == range(300, 300)
+    for n_frames in (float("nan"), "3600", 3600.0, -5, True):
+        with pytest.raises(ValueError, match=r"n_frames must be a non-negative integer"):
+            nordland_splits(n_frames)
+    with pytest.raises(ValueError, match=r"train \+ gap = 900 \+ 200 = 1100 frames, but only "
+                                         r"1000"):
+        nordland_splits(1000, validation=None)

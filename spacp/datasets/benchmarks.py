@@ -13,6 +13,7 @@ import csv
 import io
 import os
 import pickle
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -329,14 +330,13 @@ def _check_npz_members(path, shape):
     """Every ``.npy`` member's header against its uncompressed size (and, given ``shape``
     ``(n_query, n_database)``, GThard's and GTsoft's against the folders), before numpy
     allocates or decompresses what a header promises."""
-    import zipfile  # stdlib, only for GT.npz
-
     from numpy.lib import format as npy_format  # light: only when a .npy is read
 
     try:
         archive = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError):
-        return  # not a zip: np.load's own error, named below
+    except (zipfile.BadZipFile, OSError) as exc:  # a .npz is a zip archive of .npy files
+        raise ValueError(f"{path} is not a readable .npz file (not a zip archive of .npy "
+                         f"files: {exc})") from None
     with archive:
         for info in archive.infolist():
             if not info.filename.endswith(".npy"):
@@ -380,7 +380,7 @@ def read_vpr_tutorial_ground_truth(path, shape=None):
                                  "a VPR_Tutorial GT.npz holds GThard and GTsoft")
             hard = np.asarray(data["GThard"])
             soft = np.asarray(data["GTsoft"]) if "GTsoft" in data.files else None
-    except (OSError, EOFError) as exc:
+    except (OSError, EOFError, zipfile.BadZipFile) as exc:
         raise ValueError(f"{path} is not a readable .npz file ({exc})") from None
     except ValueError as exc:
         if str(path) in str(exc):
@@ -467,13 +467,25 @@ def read_positions_csv(path):
     header = [h.strip().lower() for h in rows[0]]
     if "image" not in header:
         raise ValueError(f"{path}: the header {rows[0]} has no 'image' column")
-    for names, metric in [(n, "haversine") for n in _LATLON] + [(n, "euclidean") for n in _XYZ]:  # noqa: B007 - metric is returned after the break
-        if all(n in header for n in names):
-            columns = [header.index(n) for n in names]
-            break
-    else:
+    known = {"image"}.union(*_LATLON, *_XYZ)
+    twice = sorted({h for h in header if h in known and header.count(h) > 1})
+    if twice:  # which of the two is the position? not a guess
+        raise ValueError(f"{path}: the header {rows[0]} names {', '.join(twice)} twice")
+    found = [(names, metric) for names, metric in
+             [(n, "haversine") for n in _LATLON] + [(n, "euclidean") for n in _XYZ]
+             if all(n in header for n in names)]
+    if not found:
         raise ValueError(f"{path}: the header {rows[0]} names no coordinates; expected x,y "
                          "(or x,y,z) in metres, or latitude,longitude in degrees")
+    # x,y within x,y,z is one position; two others (metres and degrees, x,y and easting,
+    # northing) are two, and which one is meant is not a guess
+    found = [(n, m) for n, m in found if not any(set(n) < set(o) for o, _ in found)]
+    if len(found) > 1:
+        raise ValueError(f"{path}: the header {rows[0]} names {len(found)} sets of "
+                         f"coordinates ({' and '.join(','.join(n) for n, _ in found)}); "
+                         "keep the columns of one")
+    names, metric = found[0]
+    columns = [header.index(n) for n in names]
     image_col = header.index("image")
     positions = {}
     for line, row in enumerate(rows[1:], start=2):

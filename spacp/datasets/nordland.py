@@ -291,15 +291,22 @@ def nordland_splits(n_frames=None, train=900, gap=200, validation=2700):
     >>> nordland_splits(3600, validation=None).validation
     range(1100, 3600)
     """
-    for label, value in (("train", train), ("gap", gap)):
-        if not isinstance(value, (int, np.integer)) or value < 0:
+    def count(label, value):  # a Python int: numpy's uint8 wrapped around (gap=range(200, 44))
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) \
+                or value < 0:
             raise ValueError(f"{label} must be a non-negative integer, got {value!r}")
+        return int(value)
+
+    train, gap = count("train", train), count("gap", gap)
+    n_frames = None if n_frames is None else count("n_frames", n_frames)
     if validation is None:
         if n_frames is None:
             raise ValueError("validation=None (the rest) needs n_frames")
+        if train + gap > n_frames:
+            raise ValueError(f"train + gap = {train} + {gap} = {train + gap} frames, but only "
+                             f"{n_frames} are available: no frame is left to validate on")
         validation = n_frames - train - gap
-    if not isinstance(validation, (int, np.integer)) or validation < 0:
-        raise ValueError(f"validation must be a non-negative integer, got {validation!r}")
+    validation = count("validation", validation)
     if n_frames is not None and train + gap + validation > n_frames:
         raise ValueError(
             f"train + gap + validation = {train} + {gap} + {validation} = "
