@@ -169,3 +169,74 @@ def test_nordland_splits_take_numpy_counts_as_integers_and_refuse_the_rest():
     with pytest.raises(ValueError, match=r"train \+ gap = 900 \+ 200 = 1100 frames, but only "
                                          r"1000"):
         nordland_splits(1000, validation=None)
+
+
+def test_an_empty_float_row_of_positives_reads_as_no_positive(tmp_path):
+    """``np.array([])`` is float64: a VPR-Bench file whose query has no positive written that
+    way was refused; a non-empty float row still is."""
+    from spacp.datasets import read_vpr_bench_ground_truth
+
+    rows = np.empty((3, 2), dtype=object)
+    for i, positives in enumerate([[0, 1], np.array([]), np.array([2])]):
+        rows[i, 0], rows[i, 1] = i, positives
+    np.save(tmp_path / "gt.npy", rows, allow_pickle=True)
+    assert [p.tolist() for p in read_vpr_bench_ground_truth(tmp_path / "gt.npy")] == \
+        [[0, 1], [], [2]]
+    rows[1, 1] = np.array([1.5])
+    np.save(tmp_path / "gt.npy", rows, allow_pickle=True)
+    with pytest.raises(ValueError, match="dtype float64"):
+        read_vpr_bench_ground_truth(tmp_path / "gt.npy")
+
+
+def test_load_nordland_takes_one_condition_as_a_name_not_its_letters(tmp_path):
+    _nordland(tmp_path, ["00000.png", "00001.png"], ["00000.png", "00001.png"])
+    assert load_nordland(data_home=tmp_path, conditions="summer").conditions == ("summer",)
+    for bad, match in [((), "one or more condition names"), (("summer", "summer"), "twice"),
+                       (("summer", 3), "one or more condition names")]:
+        with pytest.raises(ValueError, match=match):
+            load_nordland(data_home=tmp_path, conditions=bad)
+
+
+def test_one_folder_as_database_and_queries_reads_its_positions_once_for_each(tmp_path):
+    """A self-match evaluation: the rows were taken by the database and the queries then had
+    none ("has no position for 3 query image(s)")."""
+    from spacp.datasets import load_with_positions
+
+    _frames(tmp_path / "db", ["0.png", "1.png", "2.png"])
+    (tmp_path / "positions.csv").write_text("image,x,y\ndb/0.png,0,0\ndb/1.png,10,0\n"
+                                            "db/2.png,20,0\n")
+    *_, gt = load_with_positions(tmp_path / "db", tmp_path / "db",
+                                 tmp_path / "positions.csv", 5)
+    assert [gt.positives(q).tolist() for q in range(3)] == [[0], [1], [2]]
+
+
+def test_positions_ground_truth_names_what_it_takes(tmp_path):
+    from spacp.datasets.benchmarks import positions_ground_truth
+
+    with pytest.raises(TypeError, match="database must be a folder loaded with"):
+        positions_ground_truth(str(tmp_path), str(tmp_path), tmp_path / "p.csv", 5)
+
+
+def test_extract_frames_past_the_end_of_the_video_says_so_and_writes_nothing(tmp_path):
+    import cv2
+
+    writer = cv2.VideoWriter(str(tmp_path / "v.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 10,
+                             (32, 24))
+    for i in range(30):
+        writer.write(np.full((24, 32, 3), 8 * i, np.uint8))
+    writer.release()
+    with pytest.raises(ValueError, match=r"start=100 s is past the end of .*v\.avi \(30 "
+                                         r"frames at 10 fps, 3 s\)"):
+        extract_frames(tmp_path / "v.avi", tmp_path / "out", start=100, size=None)
+    assert not (tmp_path / "out").exists()
+    assert extract_frames(tmp_path / "v.avi", tmp_path / "none", duration=0, size=None) == []
+
+
+def test_a_data_home_of_an_unknown_users_home_is_named(monkeypatch):
+    from spacp.datasets import data_home
+
+    with pytest.raises(FileNotFoundError, match=r"~nosuchuser-spacp/x: its ~ names no user"):
+        data_home("~nosuchuser-spacp/x")
+    monkeypatch.setenv("SPACP_DATA", "~nosuchuser-spacp/y")
+    with pytest.raises(FileNotFoundError, match=r"\(\$SPACP_DATA\): its ~ names no user"):
+        data_home()

@@ -50,10 +50,12 @@ class _CheckedArray(np.ndarray):
         if (not isinstance(shape, tuple) or len(shape) > 32
                 or not all(type(n) is int and 0 <= n for n in shape)):
             raise _Refused(f"an array of shape {shape!r}")
-        if (not isinstance(dtype, np.dtype) or dtype.kind not in "biuO"
+        size = int(np.prod(shape, dtype=object))
+        # integers, booleans and objects; an empty row of positives may be float64 too
+        # (np.array([]) is)
+        if (not isinstance(dtype, np.dtype) or dtype.kind not in ("biuOf" if size == 0 else "biuO")
                 or dtype.subdtype is not None or dtype.names is not None):
             raise _Refused(f"an array of dtype {dtype}")
-        size = int(np.prod(shape, dtype=object))
         if dtype.hasobject:
             if not isinstance(data, list) or len(data) != size:
                 raise _Refused(f"an object array of shape {shape} whose state holds "
@@ -565,14 +567,21 @@ def positions_ground_truth(database, queries, positions, radius, *, soft_radius=
     as :func:`load_with_positions`."""
     radius = check_radius(radius, "radius")
     soft_radius = check_radius(soft_radius, "soft_radius", allow_none=True)
+    for seq, what in ((database, "database"), (queries, "queries")):
+        if not isinstance(getattr(getattr(seq, "_loader", None), "paths", None), (list, tuple)):
+            raise TypeError(f"{what} must be a folder loaded with spacp.datasets.load_sequence "
+                            f"(its images' paths are what the CSV names), got "
+                            f"{type(seq).__name__}; load_with_positions takes folders")
     table, metric = read_positions_csv(positions)
+    used = set()
 
     def coordinates(seq, what):
         out, missing = [], []
         for p in seq._loader.paths:
             key = os.path.normcase(str(Path(p).resolve()))
-            if key in table:
-                out.append(table.pop(key))
+            if key in table:  # read, not taken: one folder may be database and queries
+                out.append(table[key])
+                used.add(key)
             else:
                 missing.append(p)
         if missing:
@@ -581,9 +590,10 @@ def positions_ground_truth(database, queries, positions, radius, *, soft_radius=
         return np.array(out)
 
     dp, qp = coordinates(database, "database"), coordinates(queries, "query")
-    if table:
-        raise ValueError(f"{positions} has {len(table)} row(s) of images in neither "
-                         f"folder, the first {next(iter(table))}")
+    unused = [key for key in table if key not in used]
+    if unused:
+        raise ValueError(f"{positions} has {len(unused)} row(s) of images in neither "
+                         f"folder, the first {unused[0]}")
     try:
         gt = GroundTruth.from_positions(qp, dp, radius, soft_radius=soft_radius,
                                         metric=metric)

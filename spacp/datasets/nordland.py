@@ -70,7 +70,12 @@ def data_home(path=None):
     if not str(path).strip():
         raise FileNotFoundError(f"the data folder is empty ({str(path)!r}): pass a folder, or "
                                 f"None for ${DATA_ENV}")
-    path = Path(path).expanduser()
+    try:
+        path = Path(path).expanduser()
+    except RuntimeError:  # "~nosuchuser/...": no home to expand it to
+        where = f" (${DATA_ENV})" if str(path) == os.environ.get(DATA_ENV) else ""
+        raise FileNotFoundError(f"data folder {path}{where}: its ~ names no user's home "
+                                "folder here") from None
     if not path.is_dir():
         state = "is a file, not a folder" if path.exists() else "does not exist"
         raise FileNotFoundError(f"data folder {path} {state}")
@@ -126,6 +131,18 @@ def load_nordland(name="nordland_64x32", data_home=None, conditions=("summer", "
     >>> load_nordland("mini", data_home=root, frames=range(1, 3))["winter"].names
     ('00001.png', '00002.png')
     """
+    if isinstance(conditions, str):  # one condition, not its letters
+        conditions = (conditions,)
+    try:
+        conditions = tuple(conditions)
+    except TypeError:
+        raise TypeError(f"conditions must be condition names (such as ('summer', "
+                        f"'winter')), got {conditions!r}") from None
+    if not conditions or not all(isinstance(c, str) and c for c in conditions):
+        raise ValueError(f"conditions must be one or more condition names (folder names "
+                         f"such as 'summer'), got {conditions!r}")
+    if len(set(conditions)) < len(conditions):
+        raise ValueError(f"conditions names a condition twice: {conditions!r}")
     root = globals()["data_home"](data_home) / name
     if not root.is_dir():
         hint = (" (get it with one command: `spacp fetch nordland`, or "
@@ -514,6 +531,12 @@ def extract_frames(video, out_dir, fps=2.0, start=0.0, duration=None, size=(854,
             raise ValueError(f"fps={fps:g} is more than {_MAX_OVERSAMPLING} times the video's "
                              f"{reader.fps:g} frames a second: every source frame would be written "
                              f"{fps / reader.fps:.0f} times")
+        if (reader.n_frames and (end_s is None or end_s > start_s)
+                and np.floor(start_s * reader.fps + 0.5) >= reader.n_frames):
+            raise ValueError(  # not an empty extraction that looks like a finished one
+                f"start={start_s:g} s is past the end of {video} ({reader.n_frames} frames "
+                f"at {reader.fps:g} fps, {reader.n_frames / reader.fps:g} s): no frame to "
+                "extract")
         with folder_lock(out_dir, "out_dir"):
             files, replaced = _extract_locked(reader, out_dir, identity, start_s, end_s, fps,
                                               out_size, pattern, verbose)

@@ -69,7 +69,8 @@ def still_frames(data, threshold=2.0, size=(32, 64)):
         raise ValueError(f"threshold must be a number >= 0 (grey levels of 255), got "
                          f"{threshold!r}")
     if (not isinstance(size, (tuple, list)) or len(size) != 2
-            or not all(isinstance(v, numbers.Integral) and v > 0 for v in size)):
+            or not all(isinstance(v, numbers.Integral) and not isinstance(v, (bool, np.bool_))
+                       and v > 0 for v in size)):
         raise ValueError(f"size must be (height, width), two positive integers, got {size!r}")
     if isinstance(data, AlignedDataset):
         sequences = [(f"condition {c!r}", data[c]) for c in data.conditions]
