@@ -554,9 +554,10 @@ def decode_image(path):
     """
     path = Path(path)
     try:
-        if not stat.S_ISREG(os.stat(path).st_mode):  # a pipe or a device: reading it
-            # would block or never end
-            raise ImageReadError(f"cannot read image file {path}: not a regular file")
+        mode = os.stat(path).st_mode
+        if not stat.S_ISREG(mode):  # a folder; a pipe or a device would block or never end
+            what = "a folder" if stat.S_ISDIR(mode) else "not a regular file"
+            raise ImageReadError(f"cannot read image file {path}: {what}")
         data = np.fromfile(path, dtype=np.uint8)
     except OSError as exc:
         raise ImageReadError(f"cannot read image file {path}: {exc.strerror or exc}") from None

@@ -405,6 +405,100 @@ def test_a_direct_call_of_ndarray_is_refused(tmp_path):
         assert line.startswith(f"refused: {path} holds a call of numpy.ndarray"), line
 
 
+def _reconstruct_global():
+    try:
+        from numpy._core.multiarray import _reconstruct
+    except ImportError:  # pragma: no cover - NumPy 1.x
+        from numpy.core.multiarray import _reconstruct
+    return _reconstruct
+
+
+class _ForgedDtype:
+    """Pickles as ``numpy.dtype("O8")`` whose state clears its flags: a dtype of kind "O"
+    that says it holds no objects."""
+
+    def __reduce__(self):
+        return (np.dtype, ("O8", False, True), (3, "|", None, None, None, -1, -1, 0))
+
+
+class _Reconstructed:
+    """Pickles as numpy's ``_reconstruct(ndarray, shape, dtype)``, with ``state`` or none."""
+
+    def __init__(self, shape, dtype, state=None):
+        self.shape, self.dtype, self.state = shape, dtype, state
+
+    def __reduce__(self):
+        out = (_reconstruct_global(), (np.ndarray, self.shape, self.dtype))
+        return out + ((self.state,) if self.state is not None else ())
+
+
+def test_what_numpy_would_build_from_a_file_is_built_by_spacp_from_checked_parts(tmp_path):
+    """Three routes past checks of the array state alone: a dtype whose state says "objects"
+    without objects (numpy read the file's bytes as pointers: a segfault from 288 bytes),
+    ``_reconstruct`` of a shape and no state (uninitialised memory as the positives), and
+    of a huge shape (numpy allocated 200 million pointers before the state was read).
+    Every one refused, in a child process so that the old crash fails the test."""
+    forged = np.empty((2, 2), dtype=object)
+    forged[:] = 0
+    cases = [
+        _Reconstructed((0,), b"b", (1, (2, 2), _ForgedDtype(), False, b"A" * 32)),
+        [0, _Reconstructed((64,), np.dtype("i8"))],
+        _Reconstructed((200_000_000,), np.dtype("O")),
+    ]
+    paths = []
+    for i, obj in enumerate(cases):
+        paths.append(str(tmp_path / f"gt{i}.npy"))
+        if isinstance(obj, list):  # a row of an object array: query 0, its positives
+            row = np.empty((1, 2), dtype=object)
+            row[0, 0], row[0, 1] = obj
+            obj = row
+        _write_object_npy(paths[-1], obj, (2, 2) if i != 1 else (1, 2))
+    code = ("import sys, resource\n"
+            "resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))\n"
+            "from spacp.datasets import read_vpr_bench_ground_truth as r\n"
+            "for p in sys.argv[1:]:\n    try:\n        print('read:', [x.tolist() for x in r(p)])\n"
+            "    except ValueError as e:\n        print('refused:', e)\n"
+            "    except MemoryError:\n        print('memory')\n")
+    out = subprocess.run([sys.executable, "-c", code, *paths], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-500:]
+    lines = out.stdout.splitlines()
+    assert len(lines) == len(paths), out.stdout
+    for line, path in zip(lines, paths):
+        assert line.startswith(f"refused: {path} holds "), line
+    assert "whose state holds bytes items" in lines[0]
+    assert "_reconstruct with numpy.ndarray, (64,)" in lines[1]
+    assert "_reconstruct with numpy.ndarray, (200000000,)" in lines[2]
+
+
+@pytest.mark.parametrize("protocol", [2, 3, 4, 5])
+@pytest.mark.parametrize("order", ["C", "F"])
+def test_ground_truths_of_every_pickle_protocol_and_order_read_as_numpy_reads_them(
+        tmp_path, protocol, order):
+    """Protocol 2 writes bytes through ``_codecs.encode`` (and empty ones as ``bytes()``),
+    5 numeric arrays through ``_frombuffer``; numpy lists an object array's items in C
+    order whatever the array's, and a numeric array's bytes in its memory order."""
+    import pickle
+
+    from numpy.lib import format as npy_format
+
+    rows = np.empty((4, 2), dtype=object)
+    positives = [[0, 1], np.array([], np.int64), np.asfortranarray([[2], [3]]),
+                 np.array([2, 0], ">i8")]
+    for i, p in enumerate(positives):
+        rows[i, 0], rows[i, 1] = (np.int64(i) if i % 2 else i), p
+    rows = np.asfortranarray(rows) if order == "F" else rows
+    path = tmp_path / "gt.npy"
+    with open(path, "wb") as fp:
+        npy_format.write_array_header_1_0(fp, {"descr": "|O", "fortran_order": order == "F",
+                                               "shape": rows.shape})
+        fp.write(pickle.dumps(rows, protocol=protocol))
+    expected = [np.ravel(p).tolist() for p in np.load(path, allow_pickle=True)[:, 1]]
+    assert expected == [[0, 1], [], [2, 3], [2, 0]]
+    assert [sorted(p.tolist()) for p in read_vpr_bench_ground_truth(path)] == \
+        [sorted(p) for p in expected]
+
+
 def test_a_numeric_npy_whose_header_promises_more_than_the_file_holds(tmp_path):
     """A 200-byte file whose header says 16 GB of int64: refused from its size, without
     numpy allocating (a MemoryError traceback before)."""

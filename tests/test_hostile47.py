@@ -97,6 +97,13 @@ def test_a_unicode_digit_stem_is_a_stray_not_a_traceback(tmp_path):
     ("{k}.png", "one field for the frame number"),            # KeyError
     ("{}{}.png", "one field for the frame number"),           # IndexError
     (5, "pattern must be a file name"),                       # AttributeError
+    (".{:05d}.png", "hidden file name"),                      # load_sequence ignores them
+    ("{:x}.png", "another order than their numbers"),         # 1a.png before 2.png
+    ("{:>5}.png", "another order than their numbers"),
+    ("{:c}.png", "hidden file name|not a name inside"),       # frame 47 is "/"
+    ("{:.4e}.png", "frames 100000 and 100001 the same"),
+    ("{:05d}.png\0.jpg", "not a name inside out_dir"),
+    ("x" * 300 + "{:05d}.png", "not a name inside out_dir"),  # past 255 bytes
 ])
 def test_extract_frames_refuses_a_pattern_that_does_not_name_every_frame(tmp_path, pattern,
                                                                          match):
@@ -117,11 +124,43 @@ def test_extract_frames_names_a_bad_rate_or_start(tmp_path, kwargs, match):
         extract_frames(tmp_path / "none.avi", tmp_path / "out", **kwargs)
 
 
+def test_extract_frames_takes_a_rate_written_as_text(tmp_path):
+    with pytest.raises(FileNotFoundError, match="none.avi does not exist"):  # fps was read
+        extract_frames(tmp_path / "none.avi", tmp_path / "out", fps="2")
+
+
+def test_a_folder_named_as_an_image_is_named_not_left_out(tmp_path):
+    _frames(tmp_path, ["0.png", "2.png"])
+    (tmp_path / "1.png").mkdir()
+    with pytest.raises(ImageReadError, match=r"1\.png: a folder"):
+        load_sequence(tmp_path)
+    os.rmdir(tmp_path / "1.png")
+    os.symlink(tmp_path, tmp_path / "1.png")  # a link to a folder, as well
+    with pytest.raises(ImageReadError, match=r"1\.png: a folder"):
+        load_sequence(tmp_path)
+
+
+def test_a_folder_named_as_a_nordland_frame_does_not_shift_the_pairs(tmp_path):
+    """summer/00002.png and winter/00003.png folders: both seasons seemed to hold frames
+    0-3, and summer's frame 3 was paired with winter's frame 2."""
+    _nordland(tmp_path, ["00000.png", "00001.png", "00003.png"],
+              ["00000.png", "00001.png", "00002.png"])
+    (tmp_path / "nordland_64x32" / "summer" / "00002.png").mkdir()
+    (tmp_path / "nordland_64x32" / "winter" / "00003.png").mkdir()
+    with pytest.raises(ImageReadError, match=r"00002\.png: a folder"):
+        load_nordland(data_home=tmp_path, check="all")
+    data = load_nordland(data_home=tmp_path)  # checked when read
+    assert data["summer"].names[2] == data["winter"].names[2] == "00002.png"
+    with pytest.raises(ImageReadError, match=r"00002\.png: a folder"):
+        data["summer"][2]
+
+
 @pytest.mark.parametrize("header, match", [
     ("image,x,y,x", "names x twice"),                              # the first x was used
     ("image,x,y,latitude,longitude", "2 sets of coordinates"),     # degrees were used
     ("image,easting,northing,x,y", "2 sets of coordinates"),
     ("image,lat,lon,lng", "2 sets of coordinates"),
+    ("image,image,x,y", "names image twice"),
 ])
 def test_a_positions_header_naming_two_positions_is_refused(tmp_path, header, match):
     from spacp.datasets.benchmarks import read_positions_csv
@@ -139,6 +178,9 @@ def test_a_positions_header_of_x_y_z_is_one_position(tmp_path):
     path.write_text("image,x,y,z\na.png,1,2,3\n")
     positions, metric = read_positions_csv(path)
     assert list(positions.values()) == [[1.0, 2.0, 3.0]] and metric == "euclidean"
+    path.write_text("image,x,y,lon,lon,note,note\na.png,1,2,3,4,a,b\n")  # unused twice: kept
+    positions, metric = read_positions_csv(path)
+    assert list(positions.values()) == [[1.0, 2.0]] and metric == "euclidean"
 
 
 @pytest.mark.parametrize("content", [b"garbage bytes, not a zip", b"PK\x03\x04truncated"])
@@ -161,14 +203,15 @@ def test_nordland_splits_take_numpy_counts_as_integers_and_refuse_the_rest():
     from spacp.datasets import nordland_splits
 
     # uint8 arithmetic wrapped around: gap=range(200, 44), validation overlapping training
-    s = nordland_splits(np.uint16(300), train=np.uint8(200), gap=np.uint8(100), validation=None)
-    assert s.gap == range(200, 300) and s.validation == range(300, 300)
+    s = nordland_splits(np.uint16(310), train=np.uint8(200), gap=np.uint8(100), validation=None)
+    assert s.gap == range(200, 300) and s.validation == range(300, 310)
     for n_frames in (float("nan"), "3600", 3600.0, -5, True):
         with pytest.raises(ValueError, match=r"n_frames must be a non-negative integer"):
             nordland_splits(n_frames)
-    with pytest.raises(ValueError, match=r"train \+ gap = 900 \+ 200 = 1100 frames, but only "
-                                         r"1000"):
-        nordland_splits(1000, validation=None)
+    for n_frames in (1000, 1100):  # 1,100: an empty validation range
+        with pytest.raises(ValueError, match=r"train \+ gap = 900 \+ 200 = 1100 frames, but "
+                                             rf"only {n_frames}"):
+            nordland_splits(n_frames, validation=None)
 
 
 def test_an_empty_float_row_of_positives_reads_as_no_positive(tmp_path):

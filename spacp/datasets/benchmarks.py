@@ -5,8 +5,10 @@ as :func:`load_aligned`) and a :class:`~spacp.metrics.GroundTruth`.
 VPR-Bench's ``ground_truth_new.npy`` is an object array, that is a pickle inside ``.npy``;
 :func:`read_vpr_bench_ground_truth` reads it without running code from it: its unpickler
 admits only what such a file holds (NumPy arrays, their dtypes and scalars; lists and
-integers are pickle's own), and anything else (a function to call, a class to build) is an
-error naming the file.
+integers are pickle's own), each through spacp's own stand-in (no NumPy constructor is
+called with what the file says: the arrays are built from their items or bytes once
+those are checked against the shape and dtype), and anything else (a function to call, a
+class to build) is an error naming the file.
 """
 
 import csv
@@ -25,58 +27,135 @@ __all__ = ["load_vpr_bench", "load_vpr_tutorial", "load_with_positions",
            "read_vpr_bench_ground_truth"]
 
 
-def _numpy_reconstructors():
-    try:  # NumPy 2
-        from numpy._core.multiarray import _reconstruct, scalar  # numpy 2's location
-    except ImportError:  # pragma: no cover - NumPy 1.x
-        from numpy.core.multiarray import _reconstruct, scalar  # numpy 1's location
-    return _reconstruct, scalar
-
-
 class _Refused(pickle.UnpicklingError):
     """A global or a reference a ground-truth file never holds."""
 
 
-class _CheckedArray(np.ndarray):
-    """What the unpickler builds for numpy's ``_reconstruct``: its ``__setstate__`` checks
-    the state against the data the file really holds before numpy allocates the array
-    (numpy allocates the declared shape first: a few hundred bytes declaring 2e8 objects
-    with an empty list crashed the interpreter)."""
+# The dtypes a ground-truth file's arrays may have, by numpy's name: objects (the rows),
+# integers and booleans (the positives; float64 only for an empty row, as np.array([]) is).
+_DTYPES = {name: np.dtype(name) for name in
+           ("O", "bool", "int8", "int16", "int32", "int64", "uint8", "uint16", "uint32",
+            "uint64", "float64")}
+_DTYPE_CODES = {"O": "O", "O8": "O", "O4": "O", "b1": "bool", "i1": "int8", "i2": "int16",
+                "i4": "int32", "i8": "int64", "u1": "uint8", "u2": "uint16", "u4": "uint32",
+                "u8": "uint64", "f8": "float64"}
+_MAX_DEPTH = 8  # lists within lists within a row: VPR-Bench's hold two levels
 
-    def __setstate__(self, state):
-        if not isinstance(state, tuple) or len(state) not in (4, 5):
+
+class _DtypeName:
+    """What ``numpy.dtype(code, align, copy)`` builds in a ground-truth file: the name of
+    one of ``_DTYPES`` and the byte order the pickle's state gives it, nothing numpy made
+    (a dtype whose state a pickle set can say it holds objects and not hold them: numpy
+    then reads the file's bytes as pointers). :meth:`dtype` gives numpy's own dtype."""
+
+    __slots__ = ("_set", "name", "order")
+
+    def __init__(self, code, align=False, copy=False):
+        if not isinstance(code, str) or code not in _DTYPE_CODES:
+            raise _Refused(f"an array of dtype {code!r}")
+        self.name, self.order, self._set = _DTYPE_CODES[code], "=", False
+
+    def __setstate__(self, state):  # (version, byte order, subarray, names, fields, ...)
+        if (self._set or not isinstance(state, tuple) or len(state) not in (8, 9)
+                or state[1] not in ("<", ">", "|", "=") or any(x is not None
+                                                              for x in state[2:5])):
+            raise _Refused(f"a dtype state that numpy never writes for {self.name}")
+        self.order, self._set = state[1], True
+
+    def __repr__(self):
+        return f"numpy.dtype({self.name!r})"
+
+    def dtype(self):
+        base = _DTYPES[self.name]
+        return base if self.order in ("|", "=") or base.itemsize == 1 \
+            else base.newbyteorder(self.order)
+
+
+def _dtype_of(value, what):
+    if not isinstance(value, _DtypeName):
+        raise _Refused(f"{what} of dtype {value!r}")
+    return value.dtype()
+
+
+def _shape_of(shape):
+    if (not isinstance(shape, tuple) or len(shape) > 32
+            or not all(type(n) is int and 0 <= n for n in shape)):
+        raise _Refused(f"an array of shape {shape!r}")
+    size = 1
+    for n in shape:
+        size *= n
+    return size
+
+
+def _resolved(value, depth=0):
+    """A row's value with every array the pickle built in place of its stand-in; refuses a
+    stand-in not yet built (a reference to an array from inside itself) and a dtype."""
+    if isinstance(value, _PendingArray):
+        if value.array is None:
+            raise _Refused("an array that refers to itself, or one without its data")
+        return value.array
+    if isinstance(value, _DtypeName):
+        raise _Refused("a dtype where a row holds indices")
+    if isinstance(value, list):
+        if depth >= _MAX_DEPTH:
+            raise _Refused(f"lists nested more than {_MAX_DEPTH} deep")
+        return [_resolved(v, depth + 1) for v in value]
+    if isinstance(value, tuple):
+        raise _Refused("a tuple where a row holds indices")
+    return value
+
+
+class _PendingArray:
+    """What numpy's ``_reconstruct`` builds in a ground-truth file: a stand-in that the
+    pickle's state turns into an array spacp makes itself, from the items or the bytes
+    the file holds (checked against the shape and the dtype first: nothing is allocated
+    that the file does not hold, no memory is left uninitialised)."""
+
+    __slots__ = ("array",)
+
+    def __init__(self):
+        self.array = None
+
+    def __setstate__(self, state):  # (version, shape, dtype, Fortran order, data)
+        if self.array is not None or not isinstance(state, tuple) or len(state) not in (4, 5):
             raise _Refused("an array state that numpy never writes")
-        shape, dtype, data = state[-4], state[-3], state[-1]
-        if (not isinstance(shape, tuple) or len(shape) > 32
-                or not all(type(n) is int and 0 <= n for n in shape)):
-            raise _Refused(f"an array of shape {shape!r}")
-        size = int(np.prod(shape, dtype=object))
-        # integers, booleans and objects; an empty row of positives may be float64 too
-        # (np.array([]) is)
-        if (not isinstance(dtype, np.dtype) or dtype.kind not in ("biuOf" if size == 0 else "biuO")
-                or dtype.subdtype is not None or dtype.names is not None):
-            raise _Refused(f"an array of dtype {dtype}")
+        shape, dtype, fortran, data = state[-4:]
+        size = _shape_of(shape)
+        dtype = _dtype_of(dtype, "an array")
+        if not isinstance(fortran, bool):
+            raise _Refused("an array state that numpy never writes")
+        order = "F" if fortran else "C"
         if dtype.hasobject:
             if not isinstance(data, list) or len(data) != size:
                 raise _Refused(f"an object array of shape {shape} whose state holds "
                                f"{len(data) if isinstance(data, list) else type(data).__name__}"
                                " items")
-        elif not isinstance(data, bytes) or len(data) != size * dtype.itemsize:
+            flat = np.empty(size, dtype=object)
+            for i, item in enumerate(data):  # one by one: a list item stays one item
+                flat[i] = _resolved(item)
+            # numpy lists an object array's items in C order, whatever its memory order
+            self.array = flat.reshape(shape)
+            return
+        if dtype.kind == "f" and size:
+            raise _Refused(f"an array of dtype {dtype}")
+        if not isinstance(data, (bytes, bytearray)) or len(data) != size * dtype.itemsize:
             raise _Refused(f"an array of shape {shape} and dtype {dtype} whose data is not "
                            f"its {size * dtype.itemsize} bytes")
-        super().__setstate__(state)
+        self.array = np.frombuffer(bytes(data), dtype=dtype).reshape(shape, order=order).copy()
 
 
 class _NdarrayName:
     """What the global ``numpy.ndarray`` stands for in a ground-truth file: the type
-    argument of numpy's ``_reconstruct``, and nothing else. Calling it (to build an array
-    past the checks of :class:`_CheckedArray`, as a pickle can: an object array of no items,
-    or of uninitialised memory) is refused, and it holds no state a pickle could set."""
+    argument of numpy's ``_reconstruct``, and nothing else (calling it is refused, and it
+    holds no state a pickle could set)."""
 
     __slots__ = ()
 
     def __call__(self, *args, **kwargs):
         raise _Refused("a call of numpy.ndarray outside numpy's _reconstruct")
+
+    def __repr__(self):
+        return "numpy.ndarray"
 
     def __reduce__(self):  # never pickled: a stand-in while one file is read
         raise TypeError("_NdarrayName is not picklable")
@@ -85,31 +164,64 @@ class _NdarrayName:
 _NDARRAY = _NdarrayName()
 
 
+def _reconstruct(subtype, shape, dtype_code):
+    """numpy's ``_reconstruct(ndarray, (0,), b"b")``, as numpy writes it: a stand-in whose
+    state (the next step of the pickle) gives the array."""
+    if subtype is not _NDARRAY or shape != (0,) or dtype_code not in (b"b", "b"):
+        raise _Refused(f"numpy's _reconstruct with {subtype!r}, {shape!r}, {dtype_code!r}")
+    return _PendingArray()
+
+
+def _scalar(dtype, data=None):
+    """numpy's ``scalar(dtype, bytes)`` for an integer: a Python int."""
+    dtype = _dtype_of(dtype, "a scalar")
+    if dtype.kind not in "biu" or not isinstance(data, bytes) or len(data) != dtype.itemsize:
+        raise _Refused(f"a scalar of dtype {dtype}")
+    return np.frombuffer(data, dtype=dtype)[0].item()
+
+
+def _frombuffer(buffer, dtype, shape, order):
+    """numpy's ``_frombuffer`` (pickle protocol 5's arrays): the buffer's bytes, checked."""
+    dtype = _dtype_of(dtype, "an array")
+    size = _shape_of(shape)
+    if isinstance(buffer, pickle.PickleBuffer):
+        buffer = buffer.raw().tobytes()
+    if (dtype.hasobject or (dtype.kind == "f" and size) or order not in ("C", "F")
+            or not isinstance(buffer, (bytes, bytearray))
+            or len(buffer) != size * dtype.itemsize):
+        raise _Refused(f"an array of shape {shape!r} and dtype {dtype} that numpy never writes")
+    return np.frombuffer(bytes(buffer), dtype=dtype).reshape(shape, order=order).copy()
+
+
+def _bytes(*args):
+    """``bytes()``: how pickle protocol 2 writes empty bytes."""
+    if args:
+        raise _Refused("a call of bytes with arguments")
+    return b""
+
+
+def _latin1(text, encoding):
+    """``_codecs.encode(text, "latin1")``: how pickle protocol 2 writes bytes."""
+    if not isinstance(text, str) or encoding not in ("latin1", "latin-1"):
+        raise _Refused(f"_codecs.encode of {type(text).__name__} to {encoding!r}")
+    return text.encode("latin1")
+
+
 class _ArrayUnpickler(pickle.Unpickler):
-    """Admits only the globals a pickled object array of integers and lists needs."""
+    """Admits only the globals a pickled object array of integers and lists needs, each
+    one spacp's own function (no numpy constructor is ever called with what a file says)."""
 
     def __init__(self, file, path):
         super().__init__(file)
-        reconstruct, scalar = _numpy_reconstructors()
         self._path = path
-
-        def checked_reconstruct(subtype, shape, dtype_code):
-            if subtype is not _NDARRAY:
-                raise _Refused(f"an array of type {subtype!r}")
-            return reconstruct(_CheckedArray, shape, dtype_code)
-
-        def checked_scalar(dtype, *args):
-            if not isinstance(dtype, np.dtype) or dtype.kind not in "biu":
-                raise _Refused(f"a scalar of dtype {dtype}")
-            return scalar(dtype, *args)
-
-        self._allowed = {
-            ("numpy", "ndarray"): _NDARRAY,
-            ("numpy", "dtype"): np.dtype,
-        }
+        self._allowed = {("numpy", "ndarray"): _NDARRAY, ("numpy", "dtype"): _DtypeName,
+                         ("_codecs", "encode"): _latin1, ("__builtin__", "bytes"): _bytes,
+                         ("builtins", "bytes"): _bytes}
         for module in ("numpy.core.multiarray", "numpy._core.multiarray"):
-            self._allowed[(module, "_reconstruct")] = checked_reconstruct
-            self._allowed[(module, "scalar")] = checked_scalar
+            self._allowed[(module, "_reconstruct")] = _reconstruct
+            self._allowed[(module, "scalar")] = _scalar
+        for module in ("numpy.core.numeric", "numpy._core.numeric"):
+            self._allowed[(module, "_frombuffer")] = _frombuffer
 
     def find_class(self, module, name):
         try:
@@ -129,7 +241,8 @@ def _read_npy(path):
 
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"ground-truth file {path} does not exist")
+        state = "is not a file" if path.exists() else "does not exist"
+        raise FileNotFoundError(f"ground-truth file {path} {state}")
     with open(path, "rb") as fp:
         try:
             version = npy_format.read_magic(fp)
@@ -161,9 +274,12 @@ def _read_npy(path):
         except Exception as exc:  # a truncated or malformed pickle: never a traceback
             raise ValueError(f"{path} holds a malformed object array ({type(exc).__name__}: "
                              f"{exc})") from None
-    if not isinstance(array, np.ndarray):
-        raise ValueError(f"{path} holds a {type(array).__name__}, not an array")
-    array = array.view(np.ndarray)
+    if isinstance(array, _PendingArray) and array.array is not None:
+        array = array.array
+    if not isinstance(array, np.ndarray) or array.dtype != np.dtype(dtype):
+        what = f"an array of dtype {array.dtype}" if isinstance(array, np.ndarray) else \
+            f"a {type(array).__name__}"
+        raise ValueError(f"{path} holds {what}, not the object array its header says")
     if array.shape != tuple(shape):
         raise ValueError(f"{path}: its header says shape {tuple(shape)} but it holds "
                          f"{array.shape}")
@@ -194,7 +310,7 @@ def _as_indices(value, where):
         if value.dtype.kind == "u" and value.size and value.max() > _INT64_MAX:
             raise ValueError(f"{where}: the database index {int(value.max())} is not a "
                              "possible index")
-        return np.asarray(value, np.int64).ravel()  # a plain ndarray (not _CheckedArray)
+        return np.asarray(value, np.int64).ravel()
     raise ValueError(f"{where}: expected a list of integer database indices, got "
                      f"{type(value).__name__}")
 
@@ -373,7 +489,8 @@ def read_vpr_tutorial_ground_truth(path, shape=None):
     before anything is decompressed."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"ground-truth file {path} does not exist")
+        state = "is not a file" if path.exists() else "does not exist"
+        raise FileNotFoundError(f"ground-truth file {path} {state}")
     _check_npz_members(path, shape)
     try:
         with np.load(path, allow_pickle=False) as data:
@@ -469,10 +586,6 @@ def read_positions_csv(path):
     header = [h.strip().lower() for h in rows[0]]
     if "image" not in header:
         raise ValueError(f"{path}: the header {rows[0]} has no 'image' column")
-    known = {"image"}.union(*_LATLON, *_XYZ)
-    twice = sorted({h for h in header if h in known and header.count(h) > 1})
-    if twice:  # which of the two is the position? not a guess
-        raise ValueError(f"{path}: the header {rows[0]} names {', '.join(twice)} twice")
     found = [(names, metric) for names, metric in
              [(n, "haversine") for n in _LATLON] + [(n, "euclidean") for n in _XYZ]
              if all(n in header for n in names)]
@@ -487,6 +600,9 @@ def read_positions_csv(path):
                          f"coordinates ({' and '.join(','.join(n) for n, _ in found)}); "
                          "keep the columns of one")
     names, metric = found[0]
+    twice = [h for h in ("image", *names) if header.count(h) > 1]
+    if twice:  # which of the two columns is the position? not a guess
+        raise ValueError(f"{path}: the header {rows[0]} names {', '.join(twice)} twice")
     columns = [header.index(n) for n in names]
     image_col = header.index("image")
     positions = {}

@@ -44,11 +44,11 @@ def _list_images(folder):
     folder = Path(folder)
     if not folder.is_dir():
         raise FileNotFoundError(f"image folder {folder} does not exist or is not a folder")
-    # every entry named as an image but a folder: a broken link or a special file is read
-    # (and named as unreadable), not left out, which would shift every frame after it
+    # every entry named as an image: a broken link, a folder or a special file is read (and
+    # named as unreadable), not left out, which would shift every frame after it
     files = [
         p for p in folder.iterdir()
-        if not p.name.startswith(".") and p.suffix.lower() in IMAGE_SUFFIXES and not p.is_dir()
+        if not p.name.startswith(".") and p.suffix.lower() in IMAGE_SUFFIXES
     ]
     if not files:
         raise ValueError(

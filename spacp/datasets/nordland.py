@@ -21,7 +21,7 @@ from .._provenance import OutputRecord
 from .._sequence import AlignedDataset
 from .._validation import parse_size
 from . import _fetch
-from .folders import load_aligned, load_sequence
+from .folders import _natural_key, load_aligned, load_sequence
 
 __all__ = ["data_home", "load_nordland", "extract_frames", "nordland_splits", "NordlandSplits"]
 
@@ -319,7 +319,7 @@ def nordland_splits(n_frames=None, train=900, gap=200, validation=2700):
     if validation is None:
         if n_frames is None:
             raise ValueError("validation=None (the rest) needs n_frames")
-        if train + gap > n_frames:
+        if train + gap >= n_frames:
             raise ValueError(f"train + gap = {train} + {gap} = {train + gap} frames, but only "
                              f"{n_frames} are available: no frame is left to validate on")
         validation = n_frames - train - gap
@@ -364,22 +364,35 @@ def _check_pattern(pattern):
     if not isinstance(pattern, str):
         raise ValueError(f"pattern must be a file name with one field for the frame number "
                          f"(such as 'image-{{:05d}}.png'), got {pattern!r}")
+    # frames 1-1,000 and the numbers where widths change: what load_sequence must read back
+    numbers = [*range(1, 1001), 9999, 10000, 10001, 99999, 100000, 100001, 999999, 1000000]
     try:
-        names = [pattern.format(k) for k in (1, 2, 99999, 100000)]
+        names = [pattern.format(k) for k in numbers]
     except (IndexError, KeyError, ValueError, AttributeError, TypeError) as exc:
         raise ValueError(f"pattern {pattern!r} must hold one field for the frame number, "
                          f"as 'image-{{:05d}}.png' does ({type(exc).__name__}: {exc})") from None
     if len(set(names)) < len(names):
-        raise ValueError(f"pattern {pattern!r} gives frames 1 and 2 the same file name "
-                         f"({names[0]!r}): it needs a field for the frame number, as "
-                         "'image-{:05d}.png' has")
+        a, b = next((numbers[i], numbers[j]) for j in range(len(names)) for i in range(j)
+                    if names[i] == names[j])
+        raise ValueError(f"pattern {pattern!r} gives frames {a} and {b} the same file name "
+                         f"({pattern.format(a)!r}): it needs a field for the frame number, "
+                         "as 'image-{:05d}.png' has")
     for name in names:
-        if name in (".", "..") or Path(name).name != name or "/" in name or os.sep in name:
+        if (name in (".", "..") or Path(name).name != name or "/" in name or os.sep in name
+                or "\0" in name or len(name.encode("utf-8", "surrogateescape")) > 255):
             raise ValueError(f"pattern {pattern!r} gives the file name {name!r}, which is not "
                              "a name inside out_dir")
+        if name.startswith("."):
+            raise ValueError(f"pattern {pattern!r} gives the hidden file name {name!r}, which "
+                             "load_sequence does not read")
         if Path(name).suffix.lower() not in IMAGE_SUFFIXES or not cv2.haveImageWriter(name):
             raise ValueError(f"pattern {pattern!r} gives {name!r}, not an image file OpenCV "
                              f"writes (one of {', '.join(IMAGE_SUFFIXES)})")
+    if sorted(names, key=_natural_key) != names:
+        first = next(i for i, n in enumerate(sorted(names, key=_natural_key)) if n != names[i])
+        raise ValueError(f"pattern {pattern!r} names frames in another order than their "
+                         f"numbers (frame {numbers[first]} is {names[first]!r}): load_sequence "
+                         "would read them out of order")
 
 
 def _frame_size(size):
@@ -503,7 +516,7 @@ def extract_frames(video, out_dir, fps=2.0, start=0.0, duration=None, size=(854,
     >>> [f.name for f in files]
     ['image-00001.png', 'image-00002.png', 'image-00003.png', 'image-00004.png', 'image-00005.png', 'image-00006.png']
     """
-    if isinstance(fps, (bool, np.bool_, str, bytes)):
+    if isinstance(fps, (bool, np.bool_, bytes)):
         raise ValueError(f"fps must be a positive number, got {fps!r}")
     try:
         fps = float(fps)
