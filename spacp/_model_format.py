@@ -379,8 +379,10 @@ class Archive:
             if info.compress_type != zipfile.ZIP_STORED or info.flag_bits & 0x1:
                 raise ModelFileError(f"{where}: member {info.filename!r} is compressed or "
                                      "encrypted; spacp writes them stored")
-            if info.header_offset + _LOCAL.size > n:
-                raise ModelFileError(f"{where}: member {info.filename!r} lies beyond the end")
+            if not 0 <= info.header_offset <= n - _LOCAL.size:  # zipfile's offsets can be
+                # negative for a shortened archive: unpack_from would read from the end
+                raise ModelFileError(f"{where}: member {info.filename!r} lies beyond the ends "
+                                     "of the file")
             sig, _, _, method, _, _, _, _, _, name_len, extra_len = _LOCAL.unpack_from(
                 buf, info.header_offset)
             start = info.header_offset + _LOCAL.size + name_len + extra_len

@@ -5,7 +5,7 @@ import multiprocessing
 import threading
 
 import cv2
-from joblib import Parallel, delayed, effective_n_jobs
+from joblib import Parallel, cpu_count, delayed, effective_n_jobs
 from threadpoolctl import ThreadpoolController, threadpool_limits
 
 _worker_limited = False
@@ -96,11 +96,31 @@ def parallel_map(function, arguments, n_jobs=None, verbose=0, progress=None):
             if progress is not None:
                 progress.update()
         return out
-    out = Parallel(n_jobs=n_jobs, verbose=verbose)(
+    out = Parallel(n_jobs=_workers(n_jobs, len(arguments)), verbose=verbose)(
         delayed(_call)(function, *a) for a in arguments)
     if progress is not None:
         progress.update(len(out))
     return out
+
+
+def _local_backend():
+    """Whether joblib's active backend runs its workers on this machine (loky, threads,
+    processes), not on a cluster (Dask's), whose cores are not this machine's."""
+    from joblib.parallel import get_active_backend
+
+    backend, _ = get_active_backend()
+    return type(backend).__name__ in ("LokyBackend", "ThreadingBackend",
+                                      "MultiprocessingBackend", "SequentialBackend")
+
+
+def _workers(n_jobs, n_tasks):
+    """joblib's ``n_jobs`` for ``n_tasks`` calls: never more workers than calls, nor, on
+    this machine, than its cores (a model file's ``n_jobs=400000`` started that many
+    worker processes before the first image); -1, -2 ... and a cluster's counts as given."""
+    if n_jobs is None or n_jobs < 0:
+        return n_jobs
+    n = min(int(n_jobs), max(1, n_tasks))
+    return min(n, cpu_count()) if _local_backend() else n
 
 
 def n_threads(n_jobs):
@@ -109,4 +129,4 @@ def n_threads(n_jobs):
     means how many cores an estimator may use whether the work is split into joblib
     workers (per image) or into threads of one kernel (vocabulary descent, SeqSLAM's
     difference matrix)."""
-    return 1 if n_jobs in (None, 1) else max(1, effective_n_jobs(n_jobs))
+    return 1 if n_jobs in (None, 1) else max(1, min(effective_n_jobs(n_jobs), cpu_count()))

@@ -158,10 +158,12 @@ class TranslationDictionary(BaseEstimator):
     }
 
     def _spacp_check_state(self):
-        """For a loaded model file: counts are non-negative, and every fallback is -1 or a
-        word that has counts."""
-        if self.counts_.nnz and self.counts_.data.min() < 0:
-            raise ValueError("counts_ holds negative counts")
+        """For a loaded model file: counts are positive (a fit stores only the pairs it
+        counted: a row of stored zeros would be a seen word translated into nothing, black),
+        and every fallback is -1 or a word that has counts."""
+        if self.counts_.nnz and self.counts_.data.min() <= 0:
+            raise ValueError("counts_ holds counts of 0 or below; a fitted dictionary stores "
+                             "only the pairs it counted")
         seen_source = np.diff(self.counts_.indptr) > 0
         seen_target = np.bincount(self.counts_.indices, minlength=self.n_target_words_) > 0
         for name, seen in (("source", seen_source), ("target", seen_target)):

@@ -96,6 +96,12 @@ def _render_image(segmenter, descriptor, memory, trees, tables, dither, n_neighb
     return from_float(painted, like=image, dither=dither)
 
 
+def _in_unit_range(a, tol=1e-3):
+    """Whether a patch table (means of pixels in [0, 1]) lies in [0, 1], float32 rounding
+    aside: a model file's 1e30 or -1 would paint saturated superpixels, silently."""
+    return bool(a.size == 0 or (a.min() >= -tol and a.max() <= 1 + tol))
+
+
 def soft_weights(distances):
     """Package-internal: the weight of every superpixel's nearest words in a soft
     assignment, from their distances (one row a superpixel of one image, nearest first):
@@ -609,8 +615,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                 raise ValueError(f"{name} must be a float32 array of shape {want} (an aligned "
                                  f"patch a word of {voc}), got {getattr(table, 'dtype', '')} "
                                  f"{type(table).__name__} of shape {shape}")
-            if finite and not np.isfinite(table).all():
-                raise ValueError(f"{name} holds NaN or inf")
+            if finite and not (np.isfinite(table).all() and _in_unit_range(table)):
+                raise ValueError(f"{name} holds NaN, inf or values outside [0, 1] (an aligned "
+                                 "patch is a mean of pixels in [0, 1])")
         return tables
 
     def __init__(self, segmenter=None, descriptor=None, vocabulary=None, dictionary=None,

@@ -172,8 +172,11 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
                              f"(n_words_={self.n_words_}) and be -1 inside")
         if not _finite(self.node_centers_):
             raise ValueError("node_centers_ holds NaN or inf")
-        if self.word_patches_ is not None and not _finite(self.word_patches_):
-            raise ValueError("word_patches_ holds NaN or inf")
+        patches = self.word_patches_
+        if patches is not None and not (_finite(patches) and (patches.size == 0 or (
+                patches.min() >= -1e-3 and patches.max() <= 1 + 1e-3))):
+            raise ValueError("word_patches_ holds NaN, inf or values outside [0, 1] (a word "
+                             "patch is a mean of pixels in [0, 1])")
 
     def _leaf_centers(self):
         """The centres of the leaves in word order (``cluster_centers_``)."""

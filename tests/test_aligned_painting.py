@@ -336,7 +336,7 @@ def test_tampered_aligned_patches_are_refused(two, tmp_path):
                                        "aligned_patches_ is None"),
                           (wrong_words, r"extra_aligned_patches_\[0\] must be a float32 array "
                                         r"of shape \(\d+, 6, 6, 3\)"),
-                          (nan, "aligned_patches_ holds NaN or inf")):
+                          (nan, "aligned_patches_ holds NaN, inf or values outside")):
         with pytest.raises(spacp.ModelFileError, match=message):
             spacp.load(tampered(path, tmp_path / f"{edit.__name__}.spacp", edit))
     broken = clone(two)

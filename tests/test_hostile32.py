@@ -34,7 +34,7 @@ def test_nan_written_in_place_after_a_prediction_is_documented(model, cli_route)
     assert np.isnan(acp.predict(np.asarray(frame, np.float32) / 255)).all()
     # an array assigned is checked
     acp.aligned_patches_ = acp.aligned_patches_.copy()
-    with pytest.raises(ValueError, match=r"aligned_patches_ holds NaN or inf"):
+    with pytest.raises(ValueError, match=r"aligned_patches_ holds NaN, inf or values outside"):
         acp.predict(frame)
     doc = " ".join(spacp.AppearanceChangePredictor.predict.__doc__.split())
     assert "written into in place after a prediction they are not checked again" in doc

@@ -283,3 +283,114 @@ def test_a_data_home_of_an_unknown_users_home_is_named(monkeypatch):
     monkeypatch.setenv("SPACP_DATA", "~nosuchuser-spacp/y")
     with pytest.raises(FileNotFoundError, match=r"\(\$SPACP_DATA\): its ~ names no user"):
         data_home()
+
+
+# -- model files (the same round): what a file that loads could still do -----------------
+
+@pytest.fixture(scope="module")
+def acp_file(tmp_path_factory):
+    import spacp
+    from spacp.datasets import make_route
+
+    route = make_route(n_frames=8, image_size=(32, 48), conditions=("summer", "winter"),
+                       random_state=0)
+    acp = spacp.AppearanceChangePredictor(random_state=0).set_params(
+        segmenter__n_segments=20, vocabulary__n_words=8, vocabulary__patch_size=8).fit(
+        list(route["summer"]), list(route["winter"]))
+    return spacp.save(acp, tmp_path_factory.mktemp("m") / "m.spacp"), list(route["summer"])
+
+
+def _tampered(acp_file, tmp_path, edit):
+    from test_model_format import tampered
+
+    return tampered(acp_file[0], tmp_path / "t.spacp", edit)
+
+
+def test_a_dictionary_row_of_stored_zeros_is_refused(acp_file, tmp_path):
+    """A seen source word whose stored counts are all 0 translated into nothing: 75 % of
+    the pixels of a prediction came out black."""
+    import spacp
+    from spacp.persistence import ModelFileError
+
+    def edit(manifest, arrays):
+        arrays["model.dictionary_.counts_.data.npy"][:] = 0
+
+    with pytest.raises(ModelFileError, match=r"counts_ holds counts of 0 or below"):
+        spacp.load(_tampered(acp_file, tmp_path, edit))
+
+
+@pytest.mark.parametrize("member, value", [
+    ("model.vocabulary_source_.word_patches_.npy", 1e30),
+    ("model.vocabulary_target_.word_patches_.npy", -1.0),
+    ("model.aligned_patches_.npy", 3.0e38),
+])
+def test_patches_outside_0_1_are_refused(acp_file, tmp_path, member, value):
+    """Patches are means of pixels in [0, 1]; 1e30 painted saturated superpixels."""
+    import spacp
+    from spacp.persistence import ModelFileError
+
+    def edit(manifest, arrays):
+        arrays[member].flat[5] = value
+
+    with pytest.raises(ModelFileError, match=r"values outside \[0, 1\]"):
+        spacp.load(_tampered(acp_file, tmp_path, edit))
+
+
+def test_a_models_n_jobs_never_asks_for_more_workers_than_cores_or_images(acp_file):
+    """A file's n_jobs=400000 started a loky pool of 400,000 workers before the first
+    image; the workers are now at most the images, and on this machine its cores."""
+    import joblib
+
+    import spacp
+    from spacp._parallel import _workers, n_threads
+
+    assert _workers(400_000, 2) == min(2, joblib.cpu_count())
+    assert _workers(400_000, 10**6) == joblib.cpu_count()
+    assert _workers(-1, 5) == -1 and _workers(None, 5) is None
+    assert n_threads(400_000) == joblib.cpu_count()
+    acp = spacp.load(acp_file[0]).set_params(n_jobs=400_000)
+    frames = acp_file[1][:2]
+    expected = spacp.load(acp_file[0]).predict(frames)
+    for got, want in zip(acp.predict(frames), expected):
+        np.testing.assert_array_equal(got, want)
+
+
+def test_a_shortened_archive_is_a_model_file_error_not_a_struct_error(acp_file, tmp_path):
+    """Bytes cut before the ZIP directory made zipfile's offsets negative: struct.error
+    (not a ValueError) escaped the loader."""
+    import spacp
+    from spacp import _model_format as fmt
+    from spacp.persistence import ModelFileError
+
+    data = acp_file[0].read_bytes()
+    end = data.rindex(b"PK\x01\x02", 0, data.rindex(b"PK\x05\x06"))
+    first = data.index(b"PK\x01\x02")  # the directory's first entry
+    for cut in (1, 16, 29):
+        path = tmp_path / f"cut{cut}.spacp"
+        path.write_bytes(data[:first - cut] + data[first:])
+        with open(path, "r+b") as fh:
+            fmt.seal(fh)
+        with pytest.raises(ModelFileError):
+            spacp.load(path)
+    assert end >= first
+
+
+def test_fabmap_tree_probabilities_are_checked_at_load(tmp_path):
+    """A Chow-Liu tree's NaN (or 7) probabilities loaded, and every query scored NaN."""
+    from test_model_format import tampered
+
+    import spacp
+    from spacp.persistence import ModelFileError
+    from spacp.place_recognition import FabMap
+
+    rng = np.random.default_rng(0)
+    frames = [rng.integers(0, 256, (60, 80, 3), dtype=np.uint8) for _ in range(6)]
+    path = spacp.save(FabMap(n_words=8, random_state=0).fit(frames), tmp_path / "f.spacp")
+    for value in (np.nan, 7.0):
+        def edit(manifest, arrays, value=value):
+            key = next(k for k in arrays if k.endswith("tree_.marginal_.npy"))
+            arrays[key][0] = value
+
+        with pytest.raises(ModelFileError, match=r"marginal_ holds values that are not "
+                                                 r"probabilities"):
+            spacp.load(tampered(path, tmp_path / "t.spacp", edit))

@@ -85,7 +85,7 @@ def test_aligned_patches_set_to_nan_are_refused_at_predict(model, cli_route, pai
     bad = acp.extra_aligned_patches_[0].copy()
     bad[3, 0, 0, 1] = np.nan
     acp.extra_aligned_patches_ = [bad] + list(acp.extra_aligned_patches_[1:])
-    with pytest.raises(ValueError, match=r"extra_aligned_patches_\[0\] holds NaN or inf"):
+    with pytest.raises(ValueError, match=r"extra_aligned_patches_\[0\] holds NaN, inf or values outside"):
         acp.predict(frame)
     assert np.isnan(acp.extra_aligned_patches_[0][3, 0, 0, 1])  # untouched
 

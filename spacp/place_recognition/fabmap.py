@@ -84,6 +84,16 @@ class ChowLiuTree(BaseEstimator):
     def __init__(self, lower_info_bound=0.0005):
         self.lower_info_bound = lower_info_bound
 
+    def _spacp_check_state(self):
+        """For a loaded model file: the probabilities are probabilities (NaN or 7 gave
+        every query the score NaN and no match, silently) and the information finite."""
+        for name in ("marginal_", "p_given_parent_"):
+            p = getattr(self, name)
+            if not (np.isfinite(p).all() and (p >= 0).all() and (p <= 1).all()):
+                raise ValueError(f"{name} holds values that are not probabilities in [0, 1]")
+        if not np.isfinite(self.mutual_information_).all():
+            raise ValueError("mutual_information_ holds values that are not finite")
+
     @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, Z, y=None):
         """Learn the tree from binary observations ``Z`` of shape (n_images, n_words).
