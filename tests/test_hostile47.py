@@ -394,3 +394,34 @@ def test_fabmap_tree_probabilities_are_checked_at_load(tmp_path):
         with pytest.raises(ModelFileError, match=r"marginal_ holds values that are not "
                                                  r"probabilities"):
             spacp.load(tampered(path, tmp_path / "t.spacp", edit))
+
+
+def test_an_online_map_whose_parameters_ask_for_huge_rings_is_refused_at_load(tmp_path):
+    """A 4.8 KB file of ds=4000 (or vmax=2e6) made load allocate 200-850 MB for its
+    stream's rings; they are counted first (as reset makes them) and refused past 64 MB or
+    four times the map's features."""
+    import json
+
+    from test_model_format import read_raw, write_raw
+
+    import spacp
+    from spacp.persistence import ModelFileError
+    from spacp.place_recognition import OnlineSeqSLAM
+
+    db = list(np.random.default_rng(0).integers(0, 256, (30, 32, 64), dtype=np.uint8))
+    for kw in ({}, {"ds": 3}, {"ds": 7, "vmin": 0.5, "vmax": 2.5},
+               {"enhance": "both", "contrast_window": 15}, {"enhance": "queries", "ds": 6}):
+        m = OnlineSeqSLAM(**kw).fit(db)
+        assert m._stream_bytes() == m.stream_nbytes(), kw  # the count is reset's
+    path = spacp.save(OnlineSeqSLAM(ds=4).fit(db), tmp_path / "o.spacp")
+    for name, value in (("ds", 4000), ("vmax", 2e6)):
+        manifest, arrays = read_raw(path)
+        text = json.dumps(manifest)
+        params = manifest["model"]["params"]
+        params[name] = value
+        assert json.dumps(manifest) != text
+        bad = write_raw(tmp_path / f"{name}.spacp", manifest, arrays)
+        with pytest.raises(ModelFileError, match=r"MB of stream buffers for a map of 30 "
+                                                 r"frames"):
+            spacp.load(bad)
+    assert spacp.load(path).stream_nbytes() > 0

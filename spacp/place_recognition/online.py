@@ -618,7 +618,29 @@ enhance, n_jobs
             raise ValueError(f"frame_shape_ {shape.tolist()} is not the shape of an image "
                              "((H, W) or (H, W, 1 or 3), or empty)")
         self._check_map()
+        need, limit = self._stream_bytes(), max(64 * 2**20, 4 * self.database_features_.nbytes)
+        if need > limit:  # the rings a model file's parameters ask for, before reset makes them
+            raise ValueError(
+                f"ds={self.ds}, vmax={self.vmax} and contrast_window={self.contrast_window} "
+                f"ask for {need / 2**20:,.0f} MB of stream buffers for a map of "
+                f"{len(self.database_features_)} frames; a model file's may take at most "
+                f"{limit / 2**20:,.0f} MB (64 MB, or four times the map's features)")
         self.reset()
+
+    def _stream_bytes(self):
+        """The bytes :meth:`reset` allocates for a stream, counted from the parameters
+        alone (the velocity set, the rings of enhanced columns and of differences), without
+        making any of them."""
+        ds = int(self.ds) + int(self.ds) % 2  # velocity_offsets' arithmetic, step by step
+        move_min, move_max = self.vmin * ds, self.vmax * ds
+        n_v = int(np.floor(move_max - move_min + 1e-10)) + 1
+        pad = int(np.floor(ds * ((move_min + (n_v - 1)) / ds))) + 1
+        n_ref = len(self.database_features_)
+        win = 2 * (int(self.contrast_window) // 2) + 1
+        across = self.enhance in ("queries", "both")
+        return (8 * n_v * (ds + 1) + 8 * (ds + 1) * (n_ref + pad)
+                + np.dtype(self._sad_dtype()).itemsize * (win if across else 1) * n_ref
+                + 8 * n_ref)
 
     def __setstate__(self, state):
         super().__setstate__(state)
