@@ -12,6 +12,7 @@ unless their source is trusted explicitly (``trust_pickle=True``).
 import json
 import math
 import mmap
+import os
 from pathlib import Path
 
 import numpy as np
@@ -241,11 +242,19 @@ def _check_path(path):
     if path.is_dir():
         raise ModelFileError(f"{path} is a folder, not a model file")
     if not path.exists():
+        if path.is_symlink():  # a broken link, or a loop of links
+            try:
+                target = os.readlink(path)
+            except OSError:
+                target = "?"
+            raise FileNotFoundError(f"model file {path} is a link to {target}, which does not "
+                                    "lead to a file (broken, or a loop of links)")
         raise FileNotFoundError(f"model file {path} does not exist")
     if not path.is_file():
         raise ModelFileError(f"{path} is not a regular file, not a model file")
-    if path.stat().st_size == 0:
-        raise ModelFileError(f"{path} is an empty file, not a spacp model file")
+    if path.stat().st_size == 0:  # /proc's files say 0 and hold text: not "empty" there
+        raise ModelFileError(f"{path} is an empty file (or one whose size the system does "
+                             "not report), not a spacp model file")
     return path
 
 

@@ -425,3 +425,16 @@ def test_an_online_map_whose_parameters_ask_for_huge_rings_is_refused_at_load(tm
                                                  r"frames"):
             spacp.load(bad)
     assert spacp.load(path).stream_nbytes() > 0
+
+
+def test_loading_a_broken_link_or_a_loop_of_links_says_so(tmp_path):
+    import spacp
+
+    os.symlink(tmp_path / "gone.spacp", tmp_path / "broken.spacp")
+    os.symlink(tmp_path / "loop.spacp", tmp_path / "loop.spacp")
+    for name in ("broken.spacp", "loop.spacp"):
+        with pytest.raises(FileNotFoundError, match=rf"{name} is a link to .*which does not "
+                                                    r"lead to a file"):
+            spacp.load(tmp_path / name)
+    with pytest.raises(FileNotFoundError, match=r"none.spacp does not exist"):
+        spacp.load(tmp_path / "none.spacp")
