@@ -544,7 +544,8 @@ def extract_frames(video, out_dir, fps=2.0, start=0.0, duration=None, size=(854,
             raise ValueError(f"fps={fps:g} is more than {_MAX_OVERSAMPLING} times the video's "
                              f"{reader.fps:g} frames a second: every source frame would be written "
                              f"{fps / reader.fps:.0f} times")
-        if (reader.n_frames and (end_s is None or end_s > start_s)
+        if (reader.n_frames is not None and reader.n_frames > 0  # OpenCV: -2**63 for a PNG
+                and (end_s is None or end_s > start_s)
                 and np.floor(start_s * reader.fps + 0.5) >= reader.n_frames):
             raise ValueError(  # not an empty extraction that looks like a finished one
                 f"start={start_s:g} s is past the end of {video} ({reader.n_frames} frames "
