@@ -106,11 +106,12 @@ def parallel_map(function, arguments, n_jobs=None, verbose=0, progress=None):
 def _local_backend():
     """Whether joblib's active backend runs its workers on this machine (loky, threads,
     processes), not on a cluster (Dask's), whose cores are not this machine's."""
+    from joblib._parallel_backends import LokyBackend, MultiprocessingBackend, SequentialBackend, ThreadingBackend
     from joblib.parallel import get_active_backend
 
     backend, _ = get_active_backend()
-    return type(backend).__name__ in ("LokyBackend", "ThreadingBackend",
-                                      "MultiprocessingBackend", "SequentialBackend")
+    return isinstance(backend, (LokyBackend, MultiprocessingBackend, SequentialBackend,
+                                ThreadingBackend))
 
 
 def _workers(n_jobs, n_tasks):

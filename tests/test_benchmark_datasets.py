@@ -499,6 +499,67 @@ def test_ground_truths_of_every_pickle_protocol_and_order_read_as_numpy_reads_th
         [sorted(p) for p in expected]
 
 
+def test_a_list_shared_many_times_is_read_once_not_copied_every_time(tmp_path):
+    """779 bytes that numpy itself writes: 30 references to one list, eight levels deep.
+    Resolving every reference anew made 30**8 copies (gigabytes, then a MemoryError)."""
+    import time
+
+    inner = [0]
+    for _ in range(7):  # eight lists deep, the most a row may nest
+        inner = [inner] * 30
+    rows = np.empty((1, 2), dtype=object)
+    rows[0, 0], rows[0, 1] = 0, inner
+    np.save(tmp_path / "gt.npy", rows, allow_pickle=True)
+    assert (tmp_path / "gt.npy").stat().st_size < 2000
+    t = time.perf_counter()
+    with pytest.raises(ValueError, match=r"row 0: expected a list of integer database "
+                                         r"indices"):
+        read_vpr_bench_ground_truth(tmp_path / "gt.npy")
+    assert time.perf_counter() - t < 30  # the copies took minutes; one pass takes less
+
+
+def test_a_length_past_the_end_of_the_file_is_refused_before_it_is_allocated(tmp_path):
+    """BINBYTES8 declaring 32 TB in a 141-byte file: the unpickler allocates a length
+    before it reads; the opcodes are checked against the file first."""
+    import struct
+
+    from numpy.lib import format as npy_format
+
+    path = tmp_path / "gt.npy"
+    with open(path, "wb") as fp:
+        npy_format.write_array_header_1_0(fp, {"descr": "|O", "fortran_order": False,
+                                               "shape": (1, 2)})
+        fp.write(b"\x80\x04\x8e" + struct.pack("<Q", 2**45) + b"abc.")
+    with pytest.raises(ValueError, match=r"gt\.npy holds a malformed object array"):
+        read_vpr_bench_ground_truth(path)
+
+
+def test_a_file_cannot_change_what_the_unpickler_hands_out_to_the_next(tmp_path):
+    """A BUILD on a function the unpickler hands out set attributes on spacp's own
+    module-level function for the rest of the process; every file now gets its own."""
+    import pickle
+
+    from numpy.lib import format as npy_format
+
+    from spacp.datasets import benchmarks
+
+    rows = np.empty((1, 2), dtype=object)
+    rows[0, 0], rows[0, 1] = 0, [1]
+    body = pickle.dumps(rows, protocol=2)
+    name = pickle.dumps("pwned", protocol=2)[2:-1]  # the opcodes of the string alone
+    key = pickle.dumps("__name__", protocol=2)[2:-1]
+    # the global, BUILD with (None, {"__name__": "pwned"}), popped; then the rows
+    prefix = (b"\x80\x02cnumpy._core.multiarray\n_reconstruct\n(N}" + key + name + b"stb0")
+    path = tmp_path / "gt.npy"
+    with open(path, "wb") as fp:
+        npy_format.write_array_header_1_0(fp, {"descr": "|O", "fortran_order": False,
+                                               "shape": (1, 2)})
+        fp.write(prefix + body[2:])
+    for _ in range(2):
+        assert [p.tolist() for p in read_vpr_bench_ground_truth(path)] == [[1]]
+        assert benchmarks._reconstruct.__name__ == "_reconstruct"
+
+
 def test_a_numeric_npy_whose_header_promises_more_than_the_file_holds(tmp_path):
     """A 200-byte file whose header says 16 GB of int64: refused from its size, without
     numpy allocating (a MemoryError traceback before)."""

@@ -396,10 +396,10 @@ def test_fabmap_tree_probabilities_are_checked_at_load(tmp_path):
             spacp.load(tampered(path, tmp_path / "t.spacp", edit))
 
 
-def test_an_online_map_whose_parameters_ask_for_huge_rings_is_refused_at_load(tmp_path):
-    """A 4.8 KB file of ds=4000 (or vmax=2e6) made load allocate 200-850 MB for its
-    stream's rings; they are counted first (as reset makes them) and refused past 64 MB or
-    four times the map's features."""
+def test_an_online_map_whose_parameters_ask_for_huge_rings_is_refused(tmp_path):
+    """A 4.8 KB file of vmax=2e6 (or ds=40000) made load allocate 0.6-15 GB for its
+    stream's rings; they are counted first (as reset makes them) and refused past 1 GiB or
+    16 times the map's features, at fit as at load."""
     import json
 
     from test_model_format import read_raw, write_raw
@@ -414,7 +414,11 @@ def test_an_online_map_whose_parameters_ask_for_huge_rings_is_refused_at_load(tm
         m = OnlineSeqSLAM(**kw).fit(db)
         assert m._stream_bytes() == m.stream_nbytes(), kw  # the count is reset's
     path = spacp.save(OnlineSeqSLAM(ds=4).fit(db), tmp_path / "o.spacp")
-    for name, value in (("ds", 4000), ("vmax", 2e6)):
+    with pytest.raises(ValueError, match=r"MB of stream buffers for a map of 30 frames"):
+        OnlineSeqSLAM(ds=40000, vmin=1.0, vmax=1.0).fit(db)
+    with pytest.raises(ValueError, match=r"999,999,993 velocities of 11 frames: 82\.0 GiB"):
+        OnlineSeqSLAM(vmax=1e8).fit(db)  # the batch's trajectory offsets, as SeqSLAM's
+    for name, value in (("ds", 40000), ("vmax", 1e8)):
         manifest, arrays = read_raw(path)
         text = json.dumps(manifest)
         params = manifest["model"]["params"]
@@ -422,7 +426,7 @@ def test_an_online_map_whose_parameters_ask_for_huge_rings_is_refused_at_load(tm
         assert json.dumps(manifest) != text
         bad = write_raw(tmp_path / f"{name}.spacp", manifest, arrays)
         with pytest.raises(ModelFileError, match=r"MB of stream buffers for a map of 30 "
-                                                 r"frames"):
+                                                 r"frames|GiB of trajectory offsets"):
             spacp.load(bad)
     assert spacp.load(path).stream_nbytes() > 0
 
@@ -438,3 +442,14 @@ def test_loading_a_broken_link_or_a_loop_of_links_says_so(tmp_path):
             spacp.load(tmp_path / name)
     with pytest.raises(FileNotFoundError, match=r"none.spacp does not exist"):
         spacp.load(tmp_path / "none.spacp")
+
+
+def test_seqslam_trajectory_offsets_are_counted_before_they_are_made():
+    """vmax=1e9 (or ds=10**6) asked numpy for 30 GiB (2.9 TiB) at predict; OpenSeqSLAM's
+    own set is 5 velocities of 11 frames."""
+    from spacp.place_recognition.seqslam import velocity_offsets
+
+    assert velocity_offsets(10)[2].shape == (5, 11)
+    for kw in ({"ds": 10, "vmax": 1e9}, {"ds": 10**6}):
+        with pytest.raises(ValueError, match=r"GiB of trajectory offsets, past the 1 GiB"):
+            velocity_offsets(**kw)

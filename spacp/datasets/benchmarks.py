@@ -15,6 +15,7 @@ import csv
 import io
 import os
 import pickle
+import pickletools
 import zipfile
 from pathlib import Path
 
@@ -87,9 +88,11 @@ def _shape_of(shape):
     return size
 
 
-def _resolved(value, depth=0):
+def _resolved(value, memo, depth=0):
     """A row's value with every array the pickle built in place of its stand-in; refuses a
-    stand-in not yet built (a reference to an array from inside itself) and a dtype."""
+    stand-in not yet built (a reference to an array from inside itself) and a dtype. A list
+    the pickle references twice is resolved once (``memo``, one a file: 30 references to
+    one list, eight levels deep, would otherwise be 30**8 copies from 779 bytes)."""
     if isinstance(value, _PendingArray):
         if value.array is None:
             raise _Refused("an array that refers to itself, or one without its data")
@@ -97,9 +100,14 @@ def _resolved(value, depth=0):
     if isinstance(value, _DtypeName):
         raise _Refused("a dtype where a row holds indices")
     if isinstance(value, list):
+        hit = memo.get(id(value))
+        if hit is not None and hit[0] is value:
+            return hit[1]
         if depth >= _MAX_DEPTH:
             raise _Refused(f"lists nested more than {_MAX_DEPTH} deep")
-        return [_resolved(v, depth + 1) for v in value]
+        out = [_resolved(v, memo, depth + 1) for v in value]
+        memo[id(value)] = (value, out)  # the list kept: its id is not reused meanwhile
+        return out
     if isinstance(value, tuple):
         raise _Refused("a tuple where a row holds indices")
     return value
@@ -111,10 +119,10 @@ class _PendingArray:
     the file holds (checked against the shape and the dtype first: nothing is allocated
     that the file does not hold, no memory is left uninitialised)."""
 
-    __slots__ = ("array",)
+    __slots__ = ("_memo", "array")
 
-    def __init__(self):
-        self.array = None
+    def __init__(self, memo, array=None):
+        self._memo, self.array = memo, array
 
     def __setstate__(self, state):  # (version, shape, dtype, Fortran order, data)
         if self.array is not None or not isinstance(state, tuple) or len(state) not in (4, 5):
@@ -132,7 +140,7 @@ class _PendingArray:
                                " items")
             flat = np.empty(size, dtype=object)
             for i, item in enumerate(data):  # one by one: a list item stays one item
-                flat[i] = _resolved(item)
+                flat[i] = _resolved(item, self._memo)
             # numpy lists an object array's items in C order, whatever its memory order
             self.array = flat.reshape(shape)
             return
@@ -164,12 +172,12 @@ class _NdarrayName:
 _NDARRAY = _NdarrayName()
 
 
-def _reconstruct(subtype, shape, dtype_code):
+def _reconstruct(memo, subtype, shape, dtype_code):
     """numpy's ``_reconstruct(ndarray, (0,), b"b")``, as numpy writes it: a stand-in whose
     state (the next step of the pickle) gives the array."""
     if subtype is not _NDARRAY or shape != (0,) or dtype_code not in (b"b", "b"):
         raise _Refused(f"numpy's _reconstruct with {subtype!r}, {shape!r}, {dtype_code!r}")
-    return _PendingArray()
+    return _PendingArray(memo)
 
 
 def _scalar(dtype, data=None):
@@ -180,8 +188,10 @@ def _scalar(dtype, data=None):
     return np.frombuffer(data, dtype=dtype)[0].item()
 
 
-def _frombuffer(buffer, dtype, shape, order):
-    """numpy's ``_frombuffer`` (pickle protocol 5's arrays): the buffer's bytes, checked."""
+def _frombuffer(memo, buffer, dtype, shape, order):
+    """numpy's ``_frombuffer`` (pickle protocol 5's arrays): the buffer's bytes, checked,
+    as a built stand-in (the array itself never on the pickle's stack, where a later step
+    could set its state or its items)."""
     dtype = _dtype_of(dtype, "an array")
     size = _shape_of(shape)
     if isinstance(buffer, pickle.PickleBuffer):
@@ -190,7 +200,8 @@ def _frombuffer(buffer, dtype, shape, order):
             or not isinstance(buffer, (bytes, bytearray))
             or len(buffer) != size * dtype.itemsize):
         raise _Refused(f"an array of shape {shape!r} and dtype {dtype} that numpy never writes")
-    return np.frombuffer(bytes(buffer), dtype=dtype).reshape(shape, order=order).copy()
+    return _PendingArray(memo, np.frombuffer(bytes(buffer), dtype=dtype).reshape(
+        shape, order=order).copy())
 
 
 def _bytes(*args):
@@ -207,6 +218,20 @@ def _latin1(text, encoding):
     return text.encode("latin1")
 
 
+def _dtype(code, align=False, copy=False):
+    return _DtypeName(code, align, copy)
+
+
+def _per_load(function, *bound):
+    """``function`` as a new function object for one file (a pickle can set attributes on
+    a function it is handed: on spacp's own they would outlive the file)."""
+    def call(*args):
+        return function(*bound, *args)
+
+    call.__name__ = call.__qualname__ = function.__name__
+    return call
+
+
 class _ArrayUnpickler(pickle.Unpickler):
     """Admits only the globals a pickled object array of integers and lists needs, each
     one spacp's own function (no numpy constructor is ever called with what a file says)."""
@@ -214,14 +239,20 @@ class _ArrayUnpickler(pickle.Unpickler):
     def __init__(self, file, path):
         super().__init__(file)
         self._path = path
-        self._allowed = {("numpy", "ndarray"): _NDARRAY, ("numpy", "dtype"): _DtypeName,
-                         ("_codecs", "encode"): _latin1, ("__builtin__", "bytes"): _bytes,
-                         ("builtins", "bytes"): _bytes}
+        memo = {}  # the lists resolved so far, by identity (_resolved)
+        # every global a new function object of this file's (no class, no module-level
+        # function: a BUILD step sets attributes on what it is given)
+        reconstruct, frombuffer = _per_load(_reconstruct, memo), _per_load(_frombuffer, memo)
+        bytes_ = _per_load(_bytes)
+        self._allowed = {("numpy", "ndarray"): _NDARRAY, ("numpy", "dtype"): _per_load(_dtype),
+                         ("_codecs", "encode"): _per_load(_latin1),
+                         ("__builtin__", "bytes"): bytes_, ("builtins", "bytes"): bytes_}
+        scalar = _per_load(_scalar)
         for module in ("numpy.core.multiarray", "numpy._core.multiarray"):
-            self._allowed[(module, "_reconstruct")] = _reconstruct
-            self._allowed[(module, "scalar")] = _scalar
+            self._allowed[(module, "_reconstruct")] = reconstruct
+            self._allowed[(module, "scalar")] = scalar
         for module in ("numpy.core.numeric", "numpy._core.numeric"):
-            self._allowed[(module, "_frombuffer")] = _frombuffer
+            self._allowed[(module, "_frombuffer")] = frombuffer
 
     def find_class(self, module, name):
         try:
@@ -263,8 +294,17 @@ def _read_npy(path):
                 return np.load(fp, allow_pickle=False)
             except (ValueError, OSError, EOFError) as exc:
                 raise ValueError(f"{path} is not a readable .npy file ({exc})") from None
+        data = fp.read()  # the pickle, in memory: its lengths are checked against it
         try:
-            array = _ArrayUnpickler(fp, path).load()
+            # a pass over the opcodes first: a length past the file's end (BINBYTES8 of
+            # 32 TB in 141 bytes) is refused before the unpickler allocates it
+            for _ in pickletools.genops(io.BytesIO(data)):
+                pass
+        except Exception as exc:
+            raise ValueError(f"{path} holds a malformed object array ({type(exc).__name__}: "
+                             f"{exc})") from None
+        try:
+            array = _ArrayUnpickler(io.BytesIO(data), path).load()
         except _Refused as exc:
             message = str(exc)
             if str(path) not in message:

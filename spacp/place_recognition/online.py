@@ -323,6 +323,14 @@ enhance, n_jobs
         self._validate_params()
         self._check_feature_settings()
         self._check_map()
+        need = self._stream_bytes()
+        limit = max(2**30, 16 * self.database_features_.nbytes)
+        if need > limit:  # counted before any is made (a model file's 4.8 KB asked 610 MB)
+            raise ValueError(
+                f"ds={self.ds}, vmin={self.vmin}, vmax={self.vmax} and contrast_window="
+                f"{self.contrast_window} ask for {need / 2**20:,.0f} MB of stream buffers for "
+                f"a map of {len(self.database_features_)} frames; a stream keeps at most "
+                f"{limit / 2**20:,.0f} MB (1 GiB, or 16 times the map's features)")
         ds, _, offs = velocity_offsets(self.ds, self.vmin, self.vmax)
         n_ref = len(self.database_features_)
         self._ds, self._offs = ds, offs
@@ -618,13 +626,6 @@ enhance, n_jobs
             raise ValueError(f"frame_shape_ {shape.tolist()} is not the shape of an image "
                              "((H, W) or (H, W, 1 or 3), or empty)")
         self._check_map()
-        need, limit = self._stream_bytes(), max(64 * 2**20, 4 * self.database_features_.nbytes)
-        if need > limit:  # the rings a model file's parameters ask for, before reset makes them
-            raise ValueError(
-                f"ds={self.ds}, vmax={self.vmax} and contrast_window={self.contrast_window} "
-                f"ask for {need / 2**20:,.0f} MB of stream buffers for a map of "
-                f"{len(self.database_features_)} frames; a model file's may take at most "
-                f"{limit / 2**20:,.0f} MB (64 MB, or four times the map's features)")
         self.reset()
 
     def _stream_bytes(self):

@@ -80,6 +80,9 @@ def _run32(features):
     return X, X.sum(axis=1, dtype=np.float64).astype(np.float32)
 
 
+_MAX_OFFSETS = 2**27  # 1 GiB of int64 trajectory offsets: OpenSeqSLAM's are 55 numbers
+
+
 def velocity_offsets(ds, vmin=0.8, vmax=1.2):
     """OpenSeqSLAM's trajectories: the (even) ds, the velocities and the row offsets.
 
@@ -106,6 +109,11 @@ def velocity_offsets(ds, vmin=0.8, vmax=1.2):
     ds = int(ds) + int(ds) % 2
     move_min, move_max = vmin * ds, vmax * ds
     n = int(np.floor(move_max - move_min + 1e-10)) + 1  # MATLAB's colon a:b
+    if n * (ds + 1) > _MAX_OFFSETS:  # counted before they are made
+        raise ValueError(f"ds={ds}, vmin={vmin:g} and vmax={vmax:g} make {n:,} velocities of "
+                         f"{ds + 1} frames: {8 * n * (ds + 1) / 2**30:,.1f} GiB of trajectory "
+                         f"offsets, past the {8 * _MAX_OFFSETS / 2**30:g} GiB spacp makes "
+                         "(OpenSeqSLAM's: ds=10, vmin=0.8, vmax=1.2, 5 velocities)")
     moves = move_min + np.arange(n)
     v = moves / ds
     offsets = np.floor(np.arange(ds + 1)[None, :] * v[:, None]).astype(np.int64)
