@@ -158,7 +158,9 @@ enhance, n_jobs
     ``ds + 1`` enhanced columns (float64, ``n_database + pad`` rows) and, along the
     queries, of the last ``contrast_window + 1`` columns of differences (float32, float64
     past 65,793 pixels a thumbnail): memory O(n_database x ds), whatever the length of
-    the stream (:meth:`stream_nbytes`).
+    the stream (:meth:`stream_nbytes`). Parameters whose rings would take more than 1 GiB
+    or 16 times the map's features are refused before any is made (by ``fit``, ``reset``
+    and loading a model file alike).
 
     Examples
     --------
