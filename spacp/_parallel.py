@@ -109,9 +109,10 @@ def _local_backend():
     from joblib._parallel_backends import LokyBackend, MultiprocessingBackend, SequentialBackend, ThreadingBackend
     from joblib.parallel import get_active_backend
 
-    backend, _ = get_active_backend()
-    return isinstance(backend, (LokyBackend, MultiprocessingBackend, SequentialBackend,
-                                ThreadingBackend))
+    backend, _ = get_active_backend()  # the classes themselves: Ray's cluster backend is
+    # a subclass of the multiprocessing one
+    return type(backend) in (LokyBackend, MultiprocessingBackend, SequentialBackend,
+                             ThreadingBackend)
 
 
 def _workers(n_jobs, n_tasks):

@@ -453,3 +453,36 @@ def test_seqslam_trajectory_offsets_are_counted_before_they_are_made():
     for kw in ({"ds": 10, "vmax": 1e9}, {"ds": 10**6}):
         with pytest.raises(ValueError, match=r"GiB of trajectory offsets, past the 1 GiB"):
             velocity_offsets(**kw)
+
+
+def test_a_refused_refit_leaves_no_stream_over_the_old_map():
+    """fit replaces the map, then its reset refuses the parameters: the old map's rings
+    stayed, and after setting the parameters back update() went on over the old map."""
+    from spacp.place_recognition import OnlineSeqSLAM
+
+    rng = np.random.default_rng(1)
+    old, new = (list(rng.integers(0, 256, (n, 32, 64), dtype=np.uint8)) for n in (30, 40))
+    online = OnlineSeqSLAM(ds=4).fit(old)
+    with pytest.raises(ValueError, match="stream buffers"):
+        online.set_params(ds=40000, vmin=1.0, vmax=1.0).fit(new)
+    online.set_params(ds=4, vmin=0.8, vmax=1.2)
+    online.update(new[0])
+    assert len(online._db) == len(new) == online.n_database_
+
+
+def test_a_cluster_backend_subclassing_a_local_one_is_not_capped_at_this_machines_cores():
+    """Ray's joblib backend subclasses the multiprocessing one; its workers are a
+    cluster's."""
+    import joblib
+    from joblib._parallel_backends import MultiprocessingBackend
+
+    from spacp._parallel import _workers
+
+    class ClusterBackend(MultiprocessingBackend):
+        pass
+
+    joblib.register_parallel_backend("spacp-test-cluster", ClusterBackend)
+    with joblib.parallel_config(backend="spacp-test-cluster"):
+        assert _workers(64, 100) == 64
+    with joblib.parallel_config(backend="threading"):
+        assert _workers(64, 100) == min(64, joblib.cpu_count())

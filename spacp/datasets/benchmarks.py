@@ -89,28 +89,41 @@ def _shape_of(shape):
 
 
 def _resolved(value, memo, depth=0):
-    """A row's value with every array the pickle built in place of its stand-in; refuses a
-    stand-in not yet built (a reference to an array from inside itself) and a dtype. A list
-    the pickle references twice is resolved once (``memo``, one a file: 30 references to
-    one list, eight levels deep, would otherwise be 30**8 copies from 779 bytes)."""
-    if isinstance(value, _PendingArray):
-        if value.array is None:
-            raise _Refused("an array that refers to itself, or one without its data")
-        return value.array
-    if isinstance(value, _DtypeName):
-        raise _Refused("a dtype where a row holds indices")
-    if isinstance(value, list):
+    """A row's value once the whole pickle is read (when no later step can change a list
+    any more, as np.load sees them): every stand-in replaced by the array it built, and
+    every list by a list of resolved values. A list or an array the pickle references
+    twice is resolved once (``memo``, by identity: 30 references to one list, eight levels
+    deep, would otherwise be 30**8 copies from 779 bytes); refuses a stand-in not built
+    (or one inside itself) and a dtype."""
+    if isinstance(value, (_PendingArray, list)):
         hit = memo.get(id(value))
         if hit is not None and hit[0] is value:
+            if hit[1] is _IN_PROGRESS:
+                raise _Refused("an array or a list inside itself")
             return hit[1]
         if depth >= _MAX_DEPTH:
-            raise _Refused(f"lists nested more than {_MAX_DEPTH} deep")
-        out = [_resolved(v, memo, depth + 1) for v in value]
-        memo[id(value)] = (value, out)  # the list kept: its id is not reused meanwhile
+            raise _Refused(f"lists or arrays nested more than {_MAX_DEPTH} deep")
+        memo[id(value)] = (value, _IN_PROGRESS)  # the object kept: its id is not reused
+        if isinstance(value, list):
+            out = [_resolved(v, memo, depth + 1) for v in value]
+        else:
+            if value.array is None:
+                raise _Refused("an array without its data")
+            out = value.array
+            if out.dtype.hasobject:  # its items as read, resolved now
+                flat = out.reshape(-1)
+                for i in range(flat.size):
+                    flat[i] = _resolved(flat[i], memo, depth + 1)
+        memo[id(value)] = (value, out)
         return out
+    if isinstance(value, _DtypeName):
+        raise _Refused("a dtype where a row holds indices")
     if isinstance(value, tuple):
         raise _Refused("a tuple where a row holds indices")
     return value
+
+
+_IN_PROGRESS = object()
 
 
 class _PendingArray:
@@ -119,10 +132,10 @@ class _PendingArray:
     the file holds (checked against the shape and the dtype first: nothing is allocated
     that the file does not hold, no memory is left uninitialised)."""
 
-    __slots__ = ("_memo", "array")
+    __slots__ = ("array",)
 
-    def __init__(self, memo, array=None):
-        self._memo, self.array = memo, array
+    def __init__(self, array=None):
+        self.array = array
 
     def __setstate__(self, state):  # (version, shape, dtype, Fortran order, data)
         if self.array is not None or not isinstance(state, tuple) or len(state) not in (4, 5):
@@ -140,7 +153,7 @@ class _PendingArray:
                                " items")
             flat = np.empty(size, dtype=object)
             for i, item in enumerate(data):  # one by one: a list item stays one item
-                flat[i] = _resolved(item, self._memo)
+                flat[i] = item  # as read: resolved once the whole pickle is (_resolved)
             # numpy lists an object array's items in C order, whatever its memory order
             self.array = flat.reshape(shape)
             return
@@ -172,12 +185,12 @@ class _NdarrayName:
 _NDARRAY = _NdarrayName()
 
 
-def _reconstruct(memo, subtype, shape, dtype_code):
+def _reconstruct(subtype, shape, dtype_code):
     """numpy's ``_reconstruct(ndarray, (0,), b"b")``, as numpy writes it: a stand-in whose
     state (the next step of the pickle) gives the array."""
     if subtype is not _NDARRAY or shape != (0,) or dtype_code not in (b"b", "b"):
         raise _Refused(f"numpy's _reconstruct with {subtype!r}, {shape!r}, {dtype_code!r}")
-    return _PendingArray(memo)
+    return _PendingArray()
 
 
 def _scalar(dtype, data=None):
@@ -188,7 +201,7 @@ def _scalar(dtype, data=None):
     return np.frombuffer(data, dtype=dtype)[0].item()
 
 
-def _frombuffer(memo, buffer, dtype, shape, order):
+def _frombuffer(buffer, dtype, shape, order):
     """numpy's ``_frombuffer`` (pickle protocol 5's arrays): the buffer's bytes, checked,
     as a built stand-in (the array itself never on the pickle's stack, where a later step
     could set its state or its items)."""
@@ -200,7 +213,7 @@ def _frombuffer(memo, buffer, dtype, shape, order):
             or not isinstance(buffer, (bytes, bytearray))
             or len(buffer) != size * dtype.itemsize):
         raise _Refused(f"an array of shape {shape!r} and dtype {dtype} that numpy never writes")
-    return _PendingArray(memo, np.frombuffer(bytes(buffer), dtype=dtype).reshape(
+    return _PendingArray(np.frombuffer(bytes(buffer), dtype=dtype).reshape(
         shape, order=order).copy())
 
 
@@ -239,10 +252,9 @@ class _ArrayUnpickler(pickle.Unpickler):
     def __init__(self, file, path):
         super().__init__(file)
         self._path = path
-        memo = {}  # the lists resolved so far, by identity (_resolved)
         # every global a new function object of this file's (no class, no module-level
         # function: a BUILD step sets attributes on what it is given)
-        reconstruct, frombuffer = _per_load(_reconstruct, memo), _per_load(_frombuffer, memo)
+        reconstruct, frombuffer = _per_load(_reconstruct), _per_load(_frombuffer)
         bytes_ = _per_load(_bytes)
         self._allowed = {("numpy", "ndarray"): _NDARRAY, ("numpy", "dtype"): _per_load(_dtype),
                          ("_codecs", "encode"): _per_load(_latin1),
@@ -314,8 +326,14 @@ def _read_npy(path):
         except Exception as exc:  # a truncated or malformed pickle: never a traceback
             raise ValueError(f"{path} holds a malformed object array ({type(exc).__name__}: "
                              f"{exc})") from None
-    if isinstance(array, _PendingArray) and array.array is not None:
-        array = array.array
+    if isinstance(array, _PendingArray):
+        try:
+            array = _resolved(array, {}, depth=-1)  # its items at depth 0
+        except _Refused as exc:
+            raise ValueError(f"{path} holds {exc}, which a ground-truth file never holds; "
+                             "refused") from None
+        except RecursionError:
+            raise ValueError(f"{path} holds values nested too deep; refused") from None
     if not isinstance(array, np.ndarray) or array.dtype != np.dtype(dtype):
         what = f"an array of dtype {array.dtype}" if isinstance(array, np.ndarray) else \
             f"a {type(array).__name__}"
@@ -398,6 +416,7 @@ def _positives_of_rows(array, path):
         raise ValueError(f"{path} holds {array.dtype}; expected query and database indices")
     n_q = len(array)
     positives = [None] * n_q
+    seen = {}  # rows sharing one list (np.save writes it once): converted once
     for row in range(n_q):
         q = array[row, 0]
         if isinstance(q, (bool, np.bool_)) or not isinstance(q, (int, np.integer)):
@@ -407,7 +426,11 @@ def _positives_of_rows(array, path):
             raise ValueError(f"{path}, row {row}: query index {q} outside 0..{n_q - 1}")
         if positives[q] is not None:
             raise ValueError(f"{path}: query {q} has two rows")
-        positives[q] = _as_indices(array[row, 1], f"{path}, row {row}")
+        value = array[row, 1]
+        hit = seen.get(id(value))
+        if hit is None or hit[0] is not value:
+            hit = seen[id(value)] = (value, _as_indices(value, f"{path}, row {row}"))
+        positives[q] = hit[1]
     return positives
 
 

@@ -322,6 +322,7 @@ enhance, n_jobs
     def reset(self):
         """Start a new stream (the map stays); returns self."""
         check_is_fitted(self, "database_features_")
+        self.__dict__.pop("_dd", None)  # a refused reset leaves no stream (nor an old map's)
         self._validate_params()
         self._check_feature_settings()
         self._check_map()
