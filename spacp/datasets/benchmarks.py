@@ -33,13 +33,13 @@ class _Refused(pickle.UnpicklingError):
 
 
 # The dtypes a ground-truth file's arrays may have, by numpy's name: objects (the rows),
-# integers and booleans (the positives; float64 only for an empty row, as np.array([]) is).
+# integers and booleans (the positives; floats only for an empty row, as np.array([]) is).
 _DTYPES = {name: np.dtype(name) for name in
            ("O", "bool", "int8", "int16", "int32", "int64", "uint8", "uint16", "uint32",
-            "uint64", "float64")}
+            "uint64", "float32", "float64")}
 _DTYPE_CODES = {"O": "O", "O8": "O", "O4": "O", "b1": "bool", "i1": "int8", "i2": "int16",
                 "i4": "int32", "i8": "int64", "u1": "uint8", "u2": "uint16", "u4": "uint32",
-                "u8": "uint64", "f8": "float64"}
+                "u8": "uint64", "f4": "float32", "f8": "float64"}
 _MAX_DEPTH = 8  # lists within lists within a row: VPR-Bench's hold two levels
 
 

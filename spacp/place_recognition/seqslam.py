@@ -108,6 +108,8 @@ def velocity_offsets(ds, vmin=0.8, vmax=1.2):
     """
     ds = int(ds) + int(ds) % 2
     move_min, move_max = vmin * ds, vmax * ds
+    if not (np.isfinite(move_min) and np.isfinite(move_max)):
+        raise ValueError(f"vmin={vmin!r} and vmax={vmax!r} must be finite velocities")
     n = int(np.floor(move_max - move_min + 1e-10)) + 1  # MATLAB's colon a:b
     if n * (ds + 1) > _MAX_OFFSETS:  # counted before they are made
         raise ValueError(f"ds={ds}, vmin={vmin:g} and vmax={vmax:g} make {n:,} velocities of "
