@@ -486,3 +486,21 @@ def test_a_cluster_backend_subclassing_a_local_one_is_not_capped_at_this_machine
         assert _workers(64, 100) == 64
     with joblib.parallel_config(backend="threading"):
         assert _workers(64, 100) == min(64, joblib.cpu_count())
+
+
+def test_fabmap_counts_what_its_parameters_would_allocate_first():
+    """A model file's (or a user's) image_width=100000 failed deep inside OpenCV (5.6 GB),
+    n_samples=10**10 asked numpy for 75 GiB."""
+    from spacp.place_recognition import FabMap
+
+    rng = np.random.default_rng(0)
+    frames = [rng.integers(0, 256, (60, 80, 3), dtype=np.uint8) for _ in range(6)]
+    fab = FabMap(n_words=8, random_state=0).fit(frames)
+    with pytest.raises(ValueError, match=r"image 0 resized to image_width=100000 is "
+                                         r"100000x75000 pixels"):
+        fab.set_params(image_width=100000).predict(frames[:2])
+    fab.set_params(image_width=320, new_place="sampled", n_samples=10**10)
+    with pytest.raises(ValueError, match=r"n_samples=10000000000 of \d+ words would take "
+                                         r"[\d,.]+ GiB"):
+        fab.predict(frames[:2])
+    fab.set_params(n_samples=50).predict(frames[:2])

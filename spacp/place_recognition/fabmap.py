@@ -33,6 +33,7 @@ from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from .._io import check_image_pixels
 from .._model_format import Array, Nested, Scalar
 from .._pixels import to_uint8
 from .._validation import check_images
@@ -354,13 +355,15 @@ class FabMap(PlaceMatcher):
     def _sift(self, images):
         sift = cv2.SIFT_create(nfeatures=self.max_keypoints)
         out = []
-        for image in images:
+        for i, image in enumerate(images):
             grey = to_uint8(image)
             if grey.ndim == 3:
                 grey = cv2.cvtColor(grey if grey.shape[2] == 3 else np.repeat(grey, 3, axis=2),
                                     cv2.COLOR_RGB2GRAY)
             if self.image_width and grey.shape[1] != self.image_width:
                 h = max(1, round(grey.shape[0] * self.image_width / grey.shape[1]))
+                check_image_pixels(self.image_width, h,  # before OpenCV allocates it
+                                   f"image {i} resized to image_width={self.image_width}")
                 grey = cv2.resize(grey, (self.image_width, h), interpolation=cv2.INTER_AREA)
             _, desc = sift.detectAndCompute(grey, None)
             out.append(np.zeros((0, 128), np.float32) if desc is None else desc.astype(np.float32))
@@ -425,6 +428,12 @@ class FabMap(PlaceMatcher):
         ll, ll_new = fabmap_log_likelihood(query_features, self.database_features_, self.tree_,
                                            self.p_z_given_e, self.p_z_given_not_e)
         if self.new_place == "sampled":
+            size = int(self.n_samples) * self.vocabulary_.n_words_  # bytes, counted first
+            if size > 2**30:
+                raise ValueError(f"n_samples={self.n_samples} of {self.vocabulary_.n_words_} "
+                                 f"words would take {size / 2**30:,.1f} GiB of sampled "
+                                 "observations, past the 1 GiB spacp makes; sample fewer "
+                                 "(openFABMAP's default: 3,000)")
             rng = np.random.default_rng(self._sample_seed)
             pick = rng.integers(0, len(self.training_observations_), self.n_samples)
             ls, _ = fabmap_log_likelihood(query_features, self.training_observations_[pick],
