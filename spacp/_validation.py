@@ -262,6 +262,14 @@ def as_memory(memory):
     return check_memory(memory)
 
 
+def patches_in_unit_range(patches, tol=1e-3):
+    """Whether a patch table (means of pixels in [0, 1]) is finite and lies in [0, 1],
+    float32 rounding aside: a model file's NaN, 1e30 or -1 would paint saturated
+    superpixels, silently."""
+    return bool(patches.size == 0 or (np.isfinite(patches).all() and patches.min() >= -tol
+                                      and patches.max() <= 1 + tol))
+
+
 def validate_descriptor_array(estimator, X, *, reset, finite):
     """A 2-D array of real descriptors through scikit-learn's own validation
     (``validate_data``: shapes, dtypes, sparse and complex input, empty data, and the

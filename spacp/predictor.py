@@ -27,6 +27,7 @@ from ._validation import (
     as_memory,
     check_images,
     image_shapes,
+    patches_in_unit_range,
     select_images,
 )
 from .descriptors import SuperpixelDescriptor
@@ -94,12 +95,6 @@ def _render_image(segmenter, descriptor, memory, trees, tables, dither, n_neighb
     if len(trees) > 1:
         painted /= np.float32(len(trees))
     return from_float(painted, like=image, dither=dither)
-
-
-def _in_unit_range(a, tol=1e-3):
-    """Whether a patch table (means of pixels in [0, 1]) lies in [0, 1], float32 rounding
-    aside: a model file's 1e30 or -1 would paint saturated superpixels, silently."""
-    return bool(a.size == 0 or (a.min() >= -tol and a.max() <= 1 + tol))
 
 
 def soft_weights(distances):
@@ -615,7 +610,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                 raise ValueError(f"{name} must be a float32 array of shape {want} (an aligned "
                                  f"patch a word of {voc}), got {getattr(table, 'dtype', '')} "
                                  f"{type(table).__name__} of shape {shape}")
-            if finite and not (np.isfinite(table).all() and _in_unit_range(table)):
+            if finite and not patches_in_unit_range(table):
                 raise ValueError(f"{name} holds NaN, inf or values outside [0, 1] (an aligned "
                                  "patch is a mean of pixels in [0, 1])")
         return tables

@@ -25,7 +25,13 @@ from ._model_format import Array, Derived, Scalar, params_before
 from ._parallel import blas_threads, n_threads
 from ._pixels import to_float_rgb
 from ._progress import Progress
-from ._validation import N_JOBS_CONSTRAINT, RealInterval, check_segmentation, validate_descriptor_array
+from ._validation import (
+    N_JOBS_CONSTRAINT,
+    RealInterval,
+    check_segmentation,
+    patches_in_unit_range,
+    validate_descriptor_array,
+)
 from .synthesis import _extract_patches
 from .types import SuperpixelFeatures, WordMap
 
@@ -172,9 +178,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
                              f"(n_words_={self.n_words_}) and be -1 inside")
         if not _finite(self.node_centers_):
             raise ValueError("node_centers_ holds NaN or inf")
-        patches = self.word_patches_
-        if patches is not None and not (_finite(patches) and (patches.size == 0 or (
-                patches.min() >= -1e-3 and patches.max() <= 1 + 1e-3))):
+        if self.word_patches_ is not None and not patches_in_unit_range(self.word_patches_):
             raise ValueError("word_patches_ holds NaN, inf or values outside [0, 1] (a word "
                              "patch is a mean of pixels in [0, 1])")
 

@@ -320,6 +320,14 @@ def _write_object_npy(path, obj, shape):
         fp.write(pickle.dumps(obj, protocol=3))
 
 
+def _reconstruct_global():
+    try:
+        from numpy._core.multiarray import _reconstruct
+    except ImportError:  # pragma: no cover - NumPy 1.x
+        from numpy.core.multiarray import _reconstruct
+    return _reconstruct
+
+
 class _ArrayState:
     """Pickles as numpy's own reconstruct of an ndarray, with a forged state."""
 
@@ -327,11 +335,7 @@ class _ArrayState:
         self.state = state
 
     def __reduce__(self):
-        try:
-            from numpy._core.multiarray import _reconstruct
-        except ImportError:  # pragma: no cover - NumPy 1.x
-            from numpy.core.multiarray import _reconstruct
-        return (_reconstruct, (np.ndarray, (0,), b"b"), self.state)
+        return (_reconstruct_global(), (np.ndarray, (0,), b"b"), self.state)
 
 
 _FORGED_STATES = [
@@ -345,6 +349,25 @@ _FORGED_STATES = [
 ]
 
 
+def _read_in_child(paths, memory_limit=None):
+    """``read_vpr_bench_ground_truth`` of every path in a child process (so that a crash
+    fails the test instead of ending the run), a line each: ``read: [positives]``,
+    ``refused: message`` or ``memory``; with ``memory_limit`` bytes of address space."""
+    code = ("import sys, resource\n"
+            "if sys.argv[1] != '0':\n"
+            "    resource.setrlimit(resource.RLIMIT_AS, (int(sys.argv[1]),) * 2)\n"
+            "from spacp.datasets import read_vpr_bench_ground_truth as r\n"
+            "for p in sys.argv[2:]:\n    try:\n        print('read:', [x.tolist() for x in r(p)])\n"
+            "    except ValueError as e:\n        print('refused:', e)\n"
+            "    except MemoryError:\n        print('memory')\n")
+    out = subprocess.run([sys.executable, "-c", code, str(memory_limit or 0), *paths],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-500:]
+    lines = out.stdout.splitlines()
+    assert len(lines) == len(paths), out.stdout
+    return lines
+
+
 def test_a_forged_array_state_is_refused_before_numpy_allocates_it(tmp_path):
     """A few hundred bytes declaring a huge object array crashed the interpreter
     (numpy's ``__setstate__`` allocates, then reads past the short list): checked first.
@@ -353,15 +376,7 @@ def test_a_forged_array_state_is_refused_before_numpy_allocates_it(tmp_path):
     for i, state in enumerate(_FORGED_STATES):
         paths.append(str(tmp_path / f"gt{i}.npy"))
         _write_object_npy(paths[-1], _ArrayState(state), (2, 2))
-    code = ("import sys; from spacp.datasets import read_vpr_bench_ground_truth as r\n"
-            "for p in sys.argv[1:]:\n    try:\n        r(p)\n"
-            "    except ValueError as e:\n        print('refused:', e)\n")
-    out = subprocess.run([sys.executable, "-c", code, *paths], capture_output=True,
-                         text=True, timeout=120)
-    assert out.returncode == 0, out.stderr[-500:]
-    lines = out.stdout.splitlines()
-    assert len(lines) == len(paths), out.stdout
-    for line, path in zip(lines, paths):
+    for line, path in zip(_read_in_child(paths), paths):
         assert line.startswith(f"refused: {path} holds ") and "refused" in line[9:], line
     # a good file with nested integer arrays still reads, as plain ndarrays
     good = tmp_path / "good.npy"
@@ -393,24 +408,8 @@ def test_a_direct_call_of_ndarray_is_refused(tmp_path):
                              _NdarrayCall(((2, 2), np.dtype("i8")))]):
         paths.append(str(tmp_path / f"gt{i}.npy"))
         _write_object_npy(paths[-1], obj, (2, 2))
-    code = ("import sys; from spacp.datasets import read_vpr_bench_ground_truth as r\n"
-            "for p in sys.argv[1:]:\n    try:\n        r(p)\n        print('read:', p)\n"
-            "    except ValueError as e:\n        print('refused:', e)\n")
-    out = subprocess.run([sys.executable, "-c", code, *paths], capture_output=True,
-                         text=True, timeout=120)
-    assert out.returncode == 0, out.stderr[-500:]
-    lines = out.stdout.splitlines()
-    assert len(lines) == len(paths), out.stdout
-    for line, path in zip(lines, paths):
+    for line, path in zip(_read_in_child(paths), paths):
         assert line.startswith(f"refused: {path} holds a call of numpy.ndarray"), line
-
-
-def _reconstruct_global():
-    try:
-        from numpy._core.multiarray import _reconstruct
-    except ImportError:  # pragma: no cover - NumPy 1.x
-        from numpy.core.multiarray import _reconstruct
-    return _reconstruct
 
 
 class _ForgedDtype:
@@ -453,17 +452,7 @@ def test_what_numpy_would_build_from_a_file_is_built_by_spacp_from_checked_parts
             row[0, 0], row[0, 1] = obj
             obj = row
         _write_object_npy(paths[-1], obj, (2, 2) if i != 1 else (1, 2))
-    code = ("import sys, resource\n"
-            "resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))\n"
-            "from spacp.datasets import read_vpr_bench_ground_truth as r\n"
-            "for p in sys.argv[1:]:\n    try:\n        print('read:', [x.tolist() for x in r(p)])\n"
-            "    except ValueError as e:\n        print('refused:', e)\n"
-            "    except MemoryError:\n        print('memory')\n")
-    out = subprocess.run([sys.executable, "-c", code, *paths], capture_output=True,
-                         text=True, timeout=120)
-    assert out.returncode == 0, out.stderr[-500:]
-    lines = out.stdout.splitlines()
-    assert len(lines) == len(paths), out.stdout
+    lines = _read_in_child(paths, memory_limit=3 << 30)
     for line, path in zip(lines, paths):
         assert line.startswith(f"refused: {path} holds "), line
     assert "whose state holds bytes items" in lines[0]

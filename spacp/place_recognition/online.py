@@ -24,7 +24,7 @@ from .._parallel import n_threads
 from .._validation import check_image
 from . import _online_kernels as _k
 from .base import Matches
-from .seqslam import SeqSLAM, velocity_offsets
+from .seqslam import SeqSLAM, _velocity_range, velocity_offsets
 
 __all__ = ["OnlineMatches", "OnlineSeqSLAM"]
 
@@ -635,10 +635,8 @@ enhance, n_jobs
         """The bytes :meth:`reset` allocates for a stream, counted from the parameters
         alone (the velocity set, the rings of enhanced columns and of differences), without
         making any of them."""
-        ds = int(self.ds) + int(self.ds) % 2  # velocity_offsets' arithmetic, step by step
-        move_min, move_max = self.vmin * ds, self.vmax * ds
-        n_v = int(np.floor(move_max - move_min + 1e-10)) + 1
-        pad = int(np.floor(ds * ((move_min + (n_v - 1)) / ds))) + 1
+        ds, move_min, n_v = _velocity_range(self.ds, self.vmin, self.vmax)
+        pad = int(np.floor(ds * ((move_min + (n_v - 1)) / ds))) + 1  # the largest offset + 1
         n_ref = len(self.database_features_)
         win = 2 * (int(self.contrast_window) // 2) + 1
         across = self.enhance in ("queries", "both")

@@ -83,6 +83,16 @@ def _run32(features):
 _MAX_OFFSETS = 2**27  # 1 GiB of int64 trajectory offsets: OpenSeqSLAM's are 55 numbers
 
 
+def _velocity_range(ds, vmin, vmax):
+    """OpenSeqSLAM's even ``ds``, its smallest move ``vmin * ds`` and the number of moves
+    (MATLAB's colon ``vmin*ds : vmax*ds``), counted without making them."""
+    ds = int(ds) + int(ds) % 2
+    move_min, move_max = vmin * ds, vmax * ds
+    if not (np.isfinite(move_min) and np.isfinite(move_max)):
+        raise ValueError(f"vmin={vmin!r} and vmax={vmax!r} must be finite velocities")
+    return ds, move_min, int(np.floor(move_max - move_min + 1e-10)) + 1
+
+
 def velocity_offsets(ds, vmin=0.8, vmax=1.2):
     """OpenSeqSLAM's trajectories: the (even) ds, the velocities and the row offsets.
 
@@ -106,11 +116,7 @@ def velocity_offsets(ds, vmin=0.8, vmax=1.2):
     >>> ds, v.tolist(), offs.tolist()
     (4, [0.8, 1.05], [[0, 0, 1, 2, 3], [0, 1, 2, 3, 4]])
     """
-    ds = int(ds) + int(ds) % 2
-    move_min, move_max = vmin * ds, vmax * ds
-    if not (np.isfinite(move_min) and np.isfinite(move_max)):
-        raise ValueError(f"vmin={vmin!r} and vmax={vmax!r} must be finite velocities")
-    n = int(np.floor(move_max - move_min + 1e-10)) + 1  # MATLAB's colon a:b
+    ds, move_min, n = _velocity_range(ds, vmin, vmax)
     if n * (ds + 1) > _MAX_OFFSETS:  # counted before they are made
         raise ValueError(f"ds={ds}, vmin={vmin:g} and vmax={vmax:g} make {n:,} velocities of "
                          f"{ds + 1} frames: {8 * n * (ds + 1) / 2**30:,.1f} GiB of trajectory "
