@@ -534,6 +534,9 @@ def image_header_size(data):
 def decode_image(path):
     """Decode an image file to uint8 RGB ``(H, W, 3)``; also return what was converted.
 
+    The pixels are taken as stored (``cv2.IMREAD_UNCHANGED``): an EXIF orientation tag is
+    not applied.
+
     The size the file's header declares is checked before anything is decoded (PNG,
     JPEG, BMP, WebP, PPM/PGM, GIF, TIFF): an image of more than ``SPACP_MAX_IMAGE_PIXELS`` pixels
     (default 100 million) is refused, so that a small file declaring a huge image cannot

@@ -17,10 +17,6 @@ from sklearn.utils.validation import check_memory, validate_data
 
 from ._sequence import ImageSequence
 
-#: the ``n_jobs`` constraint of every estimator: joblib's meaning, 0 excluded (it has none)
-N_JOBS_CONSTRAINT = [Interval(numbers.Integral, None, -1, closed="right"),
-                     Interval(numbers.Integral, 1, None, closed="left"), None]
-
 _INTEGERS = (np.dtype(np.uint8), np.dtype(np.uint16))
 
 
@@ -48,6 +44,12 @@ class IntInterval(Interval):
 
     def is_satisfied_by(self, val):
         return not isinstance(val, (bool, np.bool_)) and super().is_satisfied_by(val)
+
+
+#: the ``n_jobs`` constraint of every estimator: joblib's meaning, 0 excluded (it has none),
+#: and no bool (``n_jobs=True`` is not one job)
+N_JOBS_CONSTRAINT = [IntInterval(None, -1, closed="right"), IntInterval(1, None, closed="left"),
+                     None]
 
 
 def _describe(index, name=None):

@@ -18,18 +18,17 @@ of 2.76 (colour), 1.26 (U-SURF) and 0.16 (y); the weights equalise these to abou
 so that no block drowns the others in the vocabulary's k-means (docs/superpixels.md).
 """
 
-import numbers
 
 import cv2
 import numpy as np
 from sklearn.base import BaseEstimator, TransformerMixin
-from sklearn.utils._param_validation import Interval, StrOptions
+from sklearn.utils._param_validation import StrOptions
 
 from ._histogram import histogram_counts
 from ._parallel import parallel_map
 from ._pixels import grey255, prepare
 from ._usurf import usurf
-from ._validation import N_JOBS_CONSTRAINT, check_segmentation
+from ._validation import N_JOBS_CONSTRAINT, IntInterval, check_segmentation
 from .types import Segmentation
 
 __all__ = ["SuperpixelDescriptor", "describe"]
@@ -200,7 +199,7 @@ class SuperpixelDescriptor(TransformerMixin, BaseEstimator):
     _spacp_state = {}  # no fitted state: the parameters are the model
 
     _parameter_constraints = {
-        "color_bins": [Interval(numbers.Integral, 0, None, closed="left"), None],
+        "color_bins": [IntInterval(0, None, closed="left"), None],
         "texture": [StrOptions({"usurf", "sift"}), None],
         "include_y": ["boolean"],
         "weights": [tuple, list, np.ndarray],

@@ -184,8 +184,10 @@ def save(model, path, *, training=None):
     state as JSON, every array as a raw little-endian ``.npy`` member of an uncompressed
     ZIP archive, a format version and the spacp version that wrote it. It is written
     atomically (a reader never sees a half-written file) and byte for byte the same for the
-    same model. Only spacp's own estimators can be saved: a pipeline with a stage of your
-    own is refused (save it with joblib, at your own risk).
+    same model; a save killed before it ends leaves the file at ``path`` as it was, and may
+    leave its temporary file beside it (``.spacp-tmp-XXXXXXXX-NAME.tmp``, safe to delete).
+    Only spacp's own estimators can be saved: a pipeline with a stage of your own is refused
+    (save it with joblib, at your own risk).
 
     Parameters
     ----------
@@ -229,6 +231,8 @@ def save(model, path, *, training=None):
         with atomic_path(path) as tmp, open(tmp, "w+b") as fh:
             fmt.write_archive(fh, manifest, writer.arrays)
             fmt.seal(fh)
+            fh.flush()
+            os.fsync(fh.fileno())  # on disk before the rename makes it the model file
     except OSError as exc:  # a full disk, a read-only folder: name the model file, not a
         # temporary one (the file at ``path`` is left as it was)
         raise OSError(exc.errno, f"cannot write the model file ({exc.strerror or exc})",

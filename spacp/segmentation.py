@@ -13,18 +13,17 @@ Afterwards every segmentation is relabelled so that its labels are 0..n-1 and ev
 segment is 4-connected.
 """
 
-import numbers
 
 import cv2
 import numpy as np
 from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
-from sklearn.utils._param_validation import Interval, StrOptions
+from sklearn.utils._param_validation import StrOptions
 
 from . import _slic
 from ._parallel import parallel_map
 from ._pixels import prepare
 from ._progress import Progress
-from ._validation import N_JOBS_CONSTRAINT, check_images
+from ._validation import N_JOBS_CONSTRAINT, IntInterval, RealInterval, check_images
 from .types import Segmentation
 
 __all__ = ["Segmentation", "SuperpixelSegmenter", "segment", "BACKENDS"]
@@ -189,10 +188,10 @@ class SuperpixelSegmenter(TransformerMixin, BaseEstimator):
     _spacp_state = {}  # no fitted state: the parameters are the model
 
     _parameter_constraints = {
-        "n_segments": [Interval(numbers.Integral, 1, None, closed="left")],
-        "compactness": [Interval(numbers.Real, 0, None, closed="neither")],
+        "n_segments": [IntInterval(1, None, closed="left")],
+        "compactness": [RealInterval(0, None, closed="neither")],
         "backend": [StrOptions(set(BACKENDS))],
-        "max_iter": [Interval(numbers.Integral, 1, None, closed="left")],
+        "max_iter": [IntInterval(1, None, closed="left")],
         "n_jobs": N_JOBS_CONSTRAINT,
         "verbose": ["verbose"],
     }

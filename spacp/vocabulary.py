@@ -17,7 +17,7 @@ import numpy as np
 from scipy import sparse
 from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
 from sklearn.utils import check_random_state
-from sklearn.utils._param_validation import Interval, StrOptions
+from sklearn.utils._param_validation import StrOptions
 from sklearn.utils.validation import check_is_fitted
 
 from ._kmeans import descend, kmeans, permute_rows
@@ -27,6 +27,7 @@ from ._pixels import to_float_rgb
 from ._progress import Progress
 from ._validation import (
     N_JOBS_CONSTRAINT,
+    IntInterval,
     RealInterval,
     check_segmentation,
     patches_in_unit_range,
@@ -50,7 +51,8 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         when ``n_words > 1``, so that few words at a large depth use fewer levels) and is built
         breadth-first, a node staying a leaf when splitting it would exceed ``n_words``
         leaves, so ``n_words_ <= n_words`` (equal for perfect powers such as 81, 256, 625,
-        4096, 10000 with enough data). ``"auto"``: as many as the training descriptors
+        4096, 10000 with enough data). Fewer descriptors than the branching are refused
+        (the root could not be split: one word). ``"auto"``: as many as the training descriptors
         hold, ``descriptors_per_word`` a word: ``min(b ** depth, 10000)`` words for the
         largest ``b`` (at least 2) with ``b ** depth * descriptors_per_word <= n``, ``n``
         counting every descriptor ``fit`` is offered (those ``max_samples`` leaves out of
@@ -117,13 +119,13 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
     """
 
     _parameter_constraints = {
-        "n_words": [Interval(numbers.Integral, 1, None, closed="left"), StrOptions({"auto"})],
-        "depth": [Interval(numbers.Integral, 1, None, closed="left")],
+        "n_words": [IntInterval(1, None, closed="left"), StrOptions({"auto"})],
+        "depth": [IntInterval(1, None, closed="left")],
         "descriptors_per_word": [RealInterval(0, None, closed="neither")],
         # 128: 10,000 words of 128 x 128 RGB float32 patches are already 2 GB
-        "patch_size": [Interval(numbers.Integral, 1, 128, closed="both")],
-        "max_iter": [Interval(numbers.Integral, 1, None, closed="left")],
-        "max_samples": [Interval(numbers.Integral, 1, None, closed="left"), None],
+        "patch_size": [IntInterval(1, 128, closed="both")],
+        "max_iter": [IntInterval(1, None, closed="left")],
+        "max_samples": [IntInterval(1, None, closed="left"), None],
         "random_state": ["random_state"],
         "n_jobs": N_JOBS_CONSTRAINT,
         "verbose": ["verbose"],
@@ -388,6 +390,13 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         # at least 2 while more than one word is asked (n_words 2..5 at depth 4 round to
         # 1): the n_words limit below then stops the splits, so fewer levels are used
         b = max(2 if n_words > 1 else 1, int(round(n_words ** (1.0 / self.depth))))
+        if len(D) < b:  # the root would stay a leaf: one word, whatever was asked
+            n = f"{len(D):,} descriptors (n_samples={len(D)}" + (
+                ")" if len(D) == n_total else f", a max_samples={self.max_samples:,} sample)")
+            raise ValueError(f"n_words={self.n_words} at depth={self.depth} splits every node "
+                             f"into {b:,}, but the tree is built from {n}: not even the root "
+                             f"can be split, and the vocabulary would be one word; ask for "
+                             f"fewer words or a greater depth")
         self.branching_ = b
         # breadth-first: nodes of one level are built together, children stored contiguously
         centres = [D.mean(axis=0).astype(np.float32)]

@@ -66,7 +66,9 @@ def test_leaf_centres_are_their_members_means():
 
 def test_small_nodes_become_leaves_and_word_cap():
     X = _blobs(n=5)
-    assert HierarchicalVocabulary(n_words=10000, random_state=0).fit(X).n_words_ == 1
+    with pytest.raises(ValueError, match="not even the root can be split"):  # 10 > 5
+        HierarchicalVocabulary(n_words=10000, random_state=0).fit(X)
+    assert HierarchicalVocabulary(n_words=625, random_state=0).fit(X).n_words_ == 5  # 5 x 1
     for n_words, depth in ((1, 4), (8, 4), (8, 3), (100, 2)):
         voc = HierarchicalVocabulary(n_words=n_words, depth=depth, random_state=0).fit(_blobs())
         assert 1 <= voc.n_words_ <= n_words

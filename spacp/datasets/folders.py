@@ -63,9 +63,11 @@ def load_sequence(folder, *, check="all", on_error="raise"):
     Files are ordered by their names with numbers compared as numbers (``img2.png`` before
     ``img10.png``); hidden files and files that are not images are ignored. Every frame is
     returned as uint8 RGB: grey images are promoted to RGB, alpha dropped and 16-bit images
-    scaled to 8 bits (a warning says so once per sequence). A file whose header declares
-    more than ``SPACP_MAX_IMAGE_PIXELS`` pixels (an environment variable; default 100
-    million) is refused as unreadable before it is decoded.
+    scaled to 8 bits (a warning says so once per sequence). Pixels are taken as stored: an
+    EXIF orientation tag is not applied (as scikit-image's ``imread`` does not), so frames
+    recorded by one fixed camera keep the alignment they were recorded with. A file whose
+    header declares more than ``SPACP_MAX_IMAGE_PIXELS`` pixels (an environment variable;
+    default 100 million) is refused as unreadable before it is decoded.
 
     Parameters
     ----------

@@ -20,11 +20,11 @@ import numbers
 
 import cv2
 import numpy as np
-from sklearn.utils._param_validation import Interval, validate_params
+from sklearn.utils._param_validation import validate_params
 
 from .._io import check_image_pixels
 from .._sequence import AlignedDataset, ImageSequence
-from .._validation import check_size
+from .._validation import IntInterval, RealInterval, check_size
 from ._noise import fbm, hash01
 
 __all__ = ["make_route", "CONDITIONS"]
@@ -604,12 +604,12 @@ MAX_ROUTE_FRAMES = 1_000_000
 
 @validate_params(
     {
-        "n_frames": [Interval(numbers.Integral, 1, MAX_ROUTE_FRAMES, closed="both")],
+        "n_frames": [IntInterval(1, MAX_ROUTE_FRAMES, closed="both")],
         "image_size": [tuple, list],
         "conditions": [str, tuple, list],
-        "step": [Interval(numbers.Real, 0, None, closed="neither")],
-        "traversal": [numbers.Integral],
-        "misalignment": [Interval(numbers.Real, 0, None, closed="left")],
+        "step": [RealInterval(0, None, closed="neither")],
+        "traversal": [IntInterval(0, None, closed="left")],
+        "misalignment": [RealInterval(0, None, closed="left")],
         "random_state": [None, numbers.Integral, np.random.RandomState, np.random.Generator],
         "lazy": ["boolean"],
     },
@@ -651,7 +651,7 @@ def make_route(
         Camera advance per frame, in image heights on the nearest ground.
     misalignment : float, default=2.0
         Largest per-frame shift, in pixels, of a condition against the true alignment.
-    traversal : int, default=0
+    traversal : int >= 0, default=0
         Selects the nuisance (misalignment, exposure, noise) without changing the scene:
         ``traversal=1`` is a second drive along the same route in the same conditions.
     lazy : bool, default=False

@@ -27,6 +27,22 @@ from .._validation import check_image
 __all__ = ["still_frames"]
 
 
+def _one_size(frames, label):
+    """The frames as uint8, checked one by one; a frame of another size than the first is
+    refused (one camera's sequence has one size: thumbnails of two sizes would compare
+    resampled scenes)."""
+    first = None
+    for i, frame in enumerate(frames):
+        image = to_uint8(check_image(frame, i, label))
+        if first is None:
+            first = image.shape[:2]
+        elif image.shape[:2] != first:
+            where = f"{label}: frame" if label else "frame"
+            raise ValueError(f"{where} {i} is {image.shape[0]}x{image.shape[1]}, frame 0 "
+                             f"{first[0]}x{first[1]}: a sequence's frames must share one size")
+        yield image
+
+
 def still_frames(data, threshold=2.0, size=(32, 64)):
     """Which frames show (nearly) the same image as the frame before them.
 
@@ -91,8 +107,7 @@ def still_frames(data, threshold=2.0, size=(32, 64)):
         if isinstance(frames, np.ndarray) and frames.ndim < 3:
             raise ValueError(f"{label or 'data'} must be a sequence of images, got an "
                              f"array of shape {frames.shape}")
-        flags[label] = still_flags((to_uint8(check_image(frame, i, label))
-                                    for i, frame in enumerate(frames)), threshold, size)
+        flags[label] = still_flags(_one_size(frames, label), threshold, size)
     lengths = {label: len(f) for label, f in flags.items()}
     if len(set(lengths.values())) != 1:
         raise ValueError("aligned conditions must hold the same number of frames, got "

@@ -9,13 +9,13 @@ distance is the Hamming distance and the similarity its negative. ``n_tiles > 1`
 image into n x n tiles with one descriptor each (the original paper's tiled variant).
 """
 
-import numbers
 
 import cv2
 import numpy as np
-from sklearn.utils._param_validation import Interval, StrOptions
+from sklearn.utils._param_validation import StrOptions
 
 from .._pixels import to_uint8
+from .._validation import IntInterval
 from .base import PlaceMatcher
 
 __all__ = ["BriefGist", "hamming_distances", "opponent_channels"]
@@ -119,10 +119,10 @@ class BriefGist(PlaceMatcher):
 
     _parameter_constraints = {
         # 57: BRIEF's border; 2048: a 12 MiB image a channel, far past any use
-        "size": [Interval(numbers.Integral, 57, 2048, closed="both")],
-        "bytes_per_channel": [Interval(numbers.Integral, 16, 64, closed="both")],
+        "size": [IntInterval(57, 2048, closed="both")],
+        "bytes_per_channel": [IntInterval(16, 64, closed="both")],
         "color": [StrOptions({"opponent", "grey"})],
-        "n_tiles": [Interval(numbers.Integral, 1, None, closed="left")],
+        "n_tiles": [IntInterval(1, None, closed="left")],
     }
 
     def __init__(self, size=60, bytes_per_channel=32, color="opponent", n_tiles=1):

@@ -21,7 +21,6 @@
   ``0.99 p + 0.01 / (n + 1)``.
 """
 
-import numbers
 
 import cv2
 import numpy as np
@@ -30,13 +29,13 @@ from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree
 from scipy.special import logsumexp
 from sklearn.base import BaseEstimator, _fit_context
 from sklearn.utils import check_random_state
-from sklearn.utils._param_validation import Interval, StrOptions
+from sklearn.utils._param_validation import StrOptions
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from .._io import check_image_pixels
 from .._model_format import Array, Nested, Scalar
 from .._pixels import to_uint8
-from .._validation import check_images
+from .._validation import IntInterval, RealInterval, check_images
 from ..vocabulary import HierarchicalVocabulary
 from .base import PlaceMatcher
 
@@ -70,7 +69,7 @@ class ChowLiuTree(BaseEstimator):
     [[0, 1]]
     """
 
-    _parameter_constraints = {"lower_info_bound": [Interval(numbers.Real, 0, None, closed="left")]}
+    _parameter_constraints = {"lower_info_bound": [RealInterval(0, None, closed="left")]}
 
     # the fitted state in a model file (docs/model-format.md)
     _spacp_state = {
@@ -280,7 +279,7 @@ class FabMap(PlaceMatcher):
     image_width : int, default=320
         Images are resized to this width before SIFT (0: as they are).
     max_keypoints : int, default=300
-        Strongest SIFT keypoints kept per image.
+        Strongest SIFT keypoints kept per image (at most 2**31 - 1, OpenCV's int).
     p_z_given_e, p_z_given_not_e : float, default=0.39, 0.0
         The detector model (openFABMAP's sample settings).
     new_place : {"mean_field", "sampled"}, default="mean_field"
@@ -328,14 +327,14 @@ class FabMap(PlaceMatcher):
             raise ValueError("the vocabulary is not one of SIFT descriptors (128 dimensions)")
 
     _parameter_constraints = {
-        "n_words": [Interval(numbers.Integral, 2, None, closed="left")],
-        "image_width": [Interval(numbers.Integral, 0, None, closed="left")],
-        "max_keypoints": [Interval(numbers.Integral, 1, None, closed="left")],
-        "p_z_given_e": [Interval(numbers.Real, 0, 1, closed="both")],
-        "p_z_given_not_e": [Interval(numbers.Real, 0, 1, closed="both")],
+        "n_words": [IntInterval(2, None, closed="left")],
+        "image_width": [IntInterval(0, None, closed="left")],
+        "max_keypoints": [IntInterval(1, 2**31 - 1, closed="both")],  # OpenCV takes a C int
+        "p_z_given_e": [RealInterval(0, 1, closed="both")],
+        "p_z_given_not_e": [RealInterval(0, 1, closed="both")],
         "new_place": [StrOptions({"mean_field", "sampled"})],
-        "n_samples": [Interval(numbers.Integral, 1, None, closed="left")],
-        "lower_info_bound": [Interval(numbers.Real, 0, None, closed="left")],
+        "n_samples": [IntInterval(1, None, closed="left")],
+        "lower_info_bound": [RealInterval(0, None, closed="left")],
         "random_state": ["random_state"],
     }
 

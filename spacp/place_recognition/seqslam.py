@@ -21,20 +21,19 @@ Reference section 1.2 and decisions 1 and 9:
   everything outside is +inf) and the match ``s* + ds / 2``.
 """
 
-import numbers
 import tempfile
 import warnings
 
 import numpy as np
 from joblib import Parallel, delayed
 from sklearn import get_config
-from sklearn.utils._param_validation import Interval, StrOptions
+from sklearn.utils._param_validation import StrOptions
 from sklearn.utils.validation import check_is_fitted
 
 from .._parallel import n_threads
 from .._pixels import to_uint8
 from .._preprocess import patch_normalise, thumbnail, to_grey_uint8
-from .._validation import N_JOBS_CONSTRAINT, check_size
+from .._validation import N_JOBS_CONSTRAINT, IntInterval, RealInterval, check_size
 from . import _seqslam_kernels as _kernels
 from .base import Matches, PlaceMatcher
 
@@ -195,14 +194,14 @@ class SeqSLAM(PlaceMatcher):
 
     _parameter_constraints = {
         "image_size": [tuple, list],
-        "patch_size": [Interval(numbers.Integral, 1, None, closed="left")],
-        "ds": [Interval(numbers.Integral, 1, None, closed="left")],
-        "vmin": [Interval(numbers.Real, 0, None, closed="neither")],
-        "vmax": [Interval(numbers.Real, 0, None, closed="neither")],
+        "patch_size": [IntInterval(1, None, closed="left")],
+        "ds": [IntInterval(1, None, closed="left")],
+        "vmin": [RealInterval(0, None, closed="neither")],
+        "vmax": [RealInterval(0, None, closed="neither")],
         # a window of one row has no spread: every entry would be 0 / 0
-        "contrast_window": [Interval(numbers.Integral, 2, None, closed="left")],
-        "match_window": [Interval(numbers.Integral, 0, None, closed="left")],
-        "chunk_size": [Interval(numbers.Integral, 1, None, closed="left")],
+        "contrast_window": [IntInterval(2, None, closed="left")],
+        "match_window": [IntInterval(0, None, closed="left")],
+        "chunk_size": [IntInterval(1, None, closed="left")],
         "enhance": [StrOptions({"database", "queries", "both"})],
         "n_jobs": N_JOBS_CONSTRAINT,
     }

@@ -1,0 +1,110 @@
+"""Hostile round of stop 48: integer and real parameters that took a bool as a number."""
+
+import numpy as np
+import pytest
+from sklearn.utils._param_validation import Interval, InvalidParameterError
+
+import spacp
+import spacp.place_recognition as pr
+from spacp._validation import IntInterval, RealInterval
+from spacp.datasets import make_route
+
+ESTIMATORS = [spacp.SuperpixelSegmenter, spacp.SuperpixelDescriptor,
+              spacp.HierarchicalVocabulary, spacp.TranslationDictionary,
+              spacp.AppearanceChangePredictor, pr.SeqSLAM, pr.OnlineSeqSLAM, pr.BriefGist,
+              pr.FabMap]
+
+
+def _numeric(constraints):
+    return [c for c in constraints if isinstance(c, Interval)]
+
+
+@pytest.mark.parametrize("cls", ESTIMATORS, ids=lambda c: c.__name__)
+def test_every_numeric_constraint_refuses_bools(cls):
+    """scikit-learn's Interval takes True for 1 (bool is an Integral): every interval of
+    spacp's estimators is one of the two that refuse it."""
+    for name, constraints in cls._parameter_constraints.items():
+        for c in _numeric(constraints):
+            assert isinstance(c, (IntInterval, RealInterval)), (cls.__name__, name)
+            assert not c.is_satisfied_by(True) and not c.is_satisfied_by(np.bool_(False))
+
+
+@pytest.mark.parametrize("cls, param", [
+    (spacp.SuperpixelSegmenter, "n_segments"), (spacp.SuperpixelSegmenter, "compactness"),
+    (spacp.HierarchicalVocabulary, "n_words"), (spacp.HierarchicalVocabulary, "depth"),
+    (spacp.SuperpixelSegmenter, "n_jobs")])
+def test_a_bool_for_a_number_is_named_at_fit(cls, param):
+    route = make_route(n_frames=4, image_size=(48, 85), conditions=("summer", "winter"),
+                       random_state=0)
+    est = cls().set_params(**{param: True})
+    X = list(route["summer"])
+    if cls is spacp.HierarchicalVocabulary:
+        X = spacp.SuperpixelDescriptor().fit_transform(spacp.SuperpixelSegmenter(
+            n_segments=40).fit_transform(X))
+    with pytest.raises(InvalidParameterError, match=rf"'{param}' parameter .* Got True"):
+        est.fit(X)
+
+
+def test_a_bool_for_seqslam_ds_is_named():
+    frames = list(np.random.default_rng(0).integers(0, 256, (20, 32, 64), dtype=np.uint8))
+    with pytest.raises(InvalidParameterError, match=r"'ds' parameter .* Got True"):
+        pr.SeqSLAM(ds=True).fit(frames)
+
+
+@pytest.mark.parametrize("traversal", [True, -3])
+def test_make_route_refuses_a_bool_or_negative_traversal(traversal):
+    """A negative traversal failed deep in numpy's seeding ("expected non-negative
+    integer")."""
+    with pytest.raises(InvalidParameterError, match="'traversal' parameter"):
+        make_route(n_frames=4, image_size=(48, 85), traversal=traversal)
+    assert len(make_route(n_frames=2, image_size=(48, 85), traversal=3)["summer"]) == 2
+
+
+def test_still_frames_refuses_a_sequence_of_two_sizes():
+    """A lone sequence's frames of two sizes were compared as resampled thumbnails (an
+    aligned dataset's were refused)."""
+    from spacp.datasets import still_frames
+
+    rng = np.random.default_rng(0)
+    frames = [rng.integers(0, 256, (32, 64), dtype=np.uint8) for _ in range(4)]
+    frames.append(np.repeat(frames[-1], 2, axis=0))  # the same scene, twice as high
+    with pytest.raises(ValueError, match=r"frame 4 is 64x64, frame 0 32x64"):
+        still_frames(frames)
+    with pytest.raises(ValueError, match=r"condition 'a': frame 4 is 64x64"):
+        still_frames({"a": frames, "b": frames})
+    assert still_frames(frames[:4] + [frames[3]]).tolist() == [False] * 4 + [True]
+
+
+def test_an_exif_orientation_is_not_applied(tmp_path):
+    """Pixels are read as stored, as scikit-image's imread reads them: a frame whose file
+    says "rotate 90 degrees" keeps its stored shape and pixels."""
+    Image = pytest.importorskip("PIL.Image")
+    from spacp.datasets import load_sequence
+
+    stored = np.zeros((4, 8, 3), np.uint8)
+    stored[:, :4] = 255  # left half white
+    exif = Image.Exif()
+    exif[0x0112] = 6  # orientation: rotate 90 CW to display
+    Image.fromarray(stored).save(tmp_path / "0.png", exif=exif)
+    assert Image.open(tmp_path / "0.png").getexif().get(0x0112) == 6
+    np.testing.assert_array_equal(load_sequence(tmp_path)[0], stored)
+
+
+@pytest.mark.parametrize("n_words, depth", [(2**20, 2), (2**40, 4)])
+def test_a_vocabulary_whose_root_cannot_split_is_refused(n_words, depth):
+    """More branches than descriptors left the root a leaf: a vocabulary of one word,
+    silently (FabMap(n_words=2**40) matched every image as every other)."""
+    X = np.random.default_rng(0).random((500, 128)).astype(np.float32)
+    with pytest.raises(ValueError, match=r"splits every node into 1,024, but the tree is "
+                                         r"built from 500 descriptors \(n_samples=500\)"):
+        spacp.HierarchicalVocabulary(n_words=n_words, depth=depth, random_state=0).fit(X)
+    assert spacp.HierarchicalVocabulary(n_words=400, depth=2, random_state=0).fit(X).n_words_ > 1
+
+
+def test_fabmap_max_keypoints_beyond_a_c_int_is_named():
+    frames = list(make_route(n_frames=3, image_size=(120, 214), conditions=("summer",),
+                             random_state=0)["summer"])
+    with pytest.raises(InvalidParameterError, match="'max_keypoints' parameter"):
+        pr.FabMap(n_words=16, max_keypoints=2**31, random_state=0).fit(frames)
+    fm = pr.FabMap(n_words=16, max_keypoints=2**31 - 1, random_state=0).fit(frames)
+    assert fm.predict(frames).index.tolist() == [0, 1, 2]
