@@ -326,3 +326,38 @@ def image_shapes(images):
     if isinstance(images, _CheckedSequence):
         return [tuple(images.image_shape)] * len(images)
     return [im.shape for im in images]
+
+
+#: the most bins a Lab channel's histogram takes (8-bit images have no more levels)
+MAX_COLOR_BINS = 256
+#: the largest descriptor block weight: the blocks are of order 1, and only the weights'
+#: ratios matter, so a larger one only brings float32 squares nearer overflow
+MAX_DESCRIPTOR_WEIGHT = 1e6
+
+
+def _is_number(value):
+    return (isinstance(value, (numbers.Integral, float, np.floating))
+            and not isinstance(value, (bool, np.bool_)))
+
+
+def check_descriptor_params(color_bins, texture, include_y, weights):
+    """The descriptor's parameters checked (``describe`` and ``SuperpixelDescriptor``):
+    returns the weights as a tuple of 3 floats."""
+    if color_bins is not None and (not isinstance(color_bins, numbers.Integral)
+                                   or isinstance(color_bins, (bool, np.bool_))
+                                   or not 0 <= color_bins <= MAX_COLOR_BINS):
+        raise ValueError(f"color_bins must be None or an int from 0 to {MAX_COLOR_BINS}, got "
+                         f"{color_bins!r}")
+    if not (texture is None or (isinstance(texture, str) and texture in ("usurf", "sift"))):
+        raise ValueError(f"texture must be 'usurf', 'sift' or None, got {texture!r}")
+    if not isinstance(include_y, (bool, np.bool_)):
+        raise ValueError(f"include_y must be True or False, got {include_y!r}")
+    ok = (isinstance(weights, (tuple, list, np.ndarray)) and np.ndim(weights) == 1
+          and len(weights) == 3 and all(_is_number(w) for w in weights))
+    w = np.asarray(weights, dtype=np.float64) if ok else None
+    if not ok or not np.isfinite(w).all() or (w < 0).any() or (w > MAX_DESCRIPTOR_WEIGHT).any():
+        raise ValueError(f"weights must be 3 numbers from 0 to {MAX_DESCRIPTOR_WEIGHT:g} "
+                         f"(colour, texture, y), got {weights!r}")
+    if not color_bins and texture is None and not include_y:
+        raise ValueError("every descriptor block is switched off: nothing to describe")
+    return tuple(float(x) for x in w)

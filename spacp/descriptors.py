@@ -28,7 +28,7 @@ from ._histogram import histogram_counts
 from ._parallel import parallel_map
 from ._pixels import grey255, prepare
 from ._usurf import usurf
-from ._validation import N_JOBS_CONSTRAINT, IntInterval, check_segmentation
+from ._validation import MAX_COLOR_BINS, N_JOBS_CONSTRAINT, IntInterval, check_descriptor_params, check_segmentation
 from .types import Segmentation
 
 __all__ = ["SuperpixelDescriptor", "describe"]
@@ -90,11 +90,11 @@ def describe(segmentation, color_bins=10, texture="usurf", include_y=True, weigh
     ----------
     segmentation : Segmentation
     color_bins : int or None, default=10
-        Bins per Lab channel; None or 0 switches the colour block off.
+        Bins per Lab channel, at most 256; None or 0 switches the colour block off.
     texture : {"usurf", "sift"} or None, default="usurf"
     include_y : bool, default=True
     weights : (float, float, float), default=(1.0, 1.5, 4.0)
-        Factors of the colour, texture and y blocks.
+        Factors of the colour, texture and y blocks, each from 0 to 1e6.
 
     Returns
     -------
@@ -110,6 +110,7 @@ def describe(segmentation, color_bins=10, texture="usurf", include_y=True, weigh
     >>> describe(seg).shape == (seg.n_segments, 159)
     True
     """
+    weights = check_descriptor_params(color_bins, texture, include_y, weights)
     return _describe_checked(segmentation, check_segmentation(segmentation), color_bins,
                              texture, include_y, weights)
 
@@ -169,8 +170,8 @@ class SuperpixelDescriptor(TransformerMixin, BaseEstimator):
     Parameters
     ----------
     color_bins : int or None, default=10
-        Bins per Lab channel (fixed edges: L in [0, 100], a and b in [-128, 128]); each
-        channel's histogram sums to 1. None or 0 switches the block off.
+        Bins per Lab channel, at most 256 (fixed edges: L in [0, 100], a and b in
+        [-128, 128]); each channel's histogram sums to 1. None or 0 switches the block off.
     texture : {"usurf", "sift"} or None, default="usurf"
         "usurf": 128-dim extended upright SURF over the whole superpixel, keypoint at the
         centroid, scale max(bbox side) / 20 (spacp's own, vectorised: OpenCV's wheels lack
@@ -178,7 +179,8 @@ class SuperpixelDescriptor(TransformerMixin, BaseEstimator):
     include_y : bool, default=True
         Append the centroid's row divided by the image height.
     weights : tuple of 3 floats, default=(1.0, 1.5, 4.0)
-        Factors of the colour, texture and y blocks; the default gives the three blocks
+        Factors of the colour, texture and y blocks, each from 0 to 1e6 (only their ratios
+        matter); the default gives the three blocks
         equal mean squared distances on real frames (see the module documentation).
     n_jobs : int or None, default=None
         Segmentations described in parallel through joblib.
@@ -199,7 +201,7 @@ class SuperpixelDescriptor(TransformerMixin, BaseEstimator):
     _spacp_state = {}  # no fitted state: the parameters are the model
 
     _parameter_constraints = {
-        "color_bins": [IntInterval(0, None, closed="left"), None],
+        "color_bins": [IntInterval(0, MAX_COLOR_BINS, closed="both"), None],
         "texture": [StrOptions({"usurf", "sift"}), None],
         "include_y": ["boolean"],
         "weights": [tuple, list, np.ndarray],
@@ -216,14 +218,8 @@ class SuperpixelDescriptor(TransformerMixin, BaseEstimator):
 
     def _check(self):
         self._validate_params()
-        w = np.asarray(self.weights, dtype=np.float64)
-        if w.shape != (3,) or not np.isfinite(w).all() or (w < 0).any():
-            raise ValueError(
-                f"weights must be 3 non-negative finite numbers (colour, texture, y), got {self.weights!r}"
-            )
-        if not self.color_bins and self.texture is None and not self.include_y:
-            raise ValueError("every descriptor block is switched off: nothing to describe")
-        return tuple(w)
+        return check_descriptor_params(self.color_bins, self.texture, self.include_y,
+                                       self.weights)
 
     def fit(self, X=None, y=None):
         """Validate the parameters (nothing is learned); returns self.

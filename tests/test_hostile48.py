@@ -108,3 +108,27 @@ def test_fabmap_max_keypoints_beyond_a_c_int_is_named():
         pr.FabMap(n_words=16, max_keypoints=2**31, random_state=0).fit(frames)
     fm = pr.FabMap(n_words=16, max_keypoints=2**31 - 1, random_state=0).fit(frames)
     assert fm.predict(frames).index.tolist() == [0, 1, 2]
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"weights": ("a", "b", "c")}, r"weights must be 3 numbers .* got \('a', 'b', 'c'\)"),
+    ({"weights": (1, 2)}, r"weights must be 3 numbers"),  # describe: IndexError before
+    ({"weights": (-1, 1, 1)}, r"weights must be 3 numbers"),  # describe took it
+    ({"weights": (1e39, 1, 1)}, r"weights must be 3 numbers from 0 to 1e\+06"),  # inf rows
+    ({"weights": (True, 1, 1)}, r"weights must be 3 numbers"),
+    ({"color_bins": -3}, r"color_bins must be None or an int from 0 to 256, got -3"),
+    ({"color_bins": 2.5}, r"color_bins must be None or an int"),
+    ({"color_bins": 10**6}, r"color_bins .* got 1000000"),  # 3 million columns a superpixel
+    ({"include_y": "no"}, r"include_y must be True or False, got 'no'"),
+    ({"texture": np.array(["usurf"])}, r"texture must be 'usurf', 'sift' or None"),
+])
+def test_describe_checks_its_parameters_as_the_descriptor_does(kwargs, match):
+    from spacp.descriptors import describe
+    from spacp.segmentation import segment
+
+    seg = segment(np.random.default_rng(1).random((40, 60, 3)), n_segments=12)
+    with pytest.raises(ValueError, match=match):
+        describe(seg, **kwargs)
+    with pytest.raises(ValueError):  # the estimator's own check, or scikit-learn's
+        spacp.SuperpixelDescriptor(**kwargs).fit_transform([seg])
+    assert describe(seg, weights=np.array([1, 2, 3])).shape == (seg.n_segments, 159)
