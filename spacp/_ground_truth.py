@@ -66,6 +66,14 @@ def _check_count(value, name):
     return int(value)
 
 
+def _check_pairs(n_query, n_database):
+    """A ValueError when the ``(n_query, n_database)`` pairs cannot be keyed by int64
+    (``query * n_database + frame``)."""
+    if n_query * n_database >= 2**63:
+        raise ValueError(f"{n_query} queries x {n_database} database frames is more pairs "
+                         f"than a ground truth can index (2**63)")
+
+
 def check_radius(value, name, allow_none=False):
     if value is None and allow_none:
         return None
@@ -205,6 +213,7 @@ class GroundTruth:
     def __init__(self, n_query, n_database, hard_keys, ignore_keys=()):
         self.n_query = _check_count(n_query, "n_query")
         self.n_database = _check_count(n_database, "n_database")
+        _check_pairs(self.n_query, self.n_database)
         self._hard = _sorted_unique(hard_keys)
         ignore = _sorted_unique(ignore_keys)
         self._ignore = ignore[~self._contains(self._hard, ignore // max(self.n_database, 1),
@@ -430,8 +439,22 @@ class GroundTruth:
         """
         n_query = _check_count(n_query, "n_query")
         n_database = n_query if n_database is None else _check_count(n_database, "n_database")
-        return cls.from_places(np.arange(n_query), np.arange(n_database), tolerance,
-                               soft_tolerance=soft_tolerance)
+        _check_pairs(n_query, n_database)
+        tolerance = check_radius(tolerance, "tolerance")
+        soft_tolerance = check_radius(soft_tolerance, "soft_tolerance", allow_none=True)
+        if soft_tolerance is not None and soft_tolerance < tolerance:
+            raise ValueError(f"soft_tolerance={soft_tolerance} is smaller than "
+                             f"tolerance={tolerance}")
+        # only the database frames a query can reach are placed: a database of 10**12
+        # frames beside 40 queries is not 10**12 places in memory
+        reach = tolerance if soft_tolerance is None else soft_tolerance
+        n_reach = n_database if reach >= n_database else min(n_database,
+                                                             n_query + int(reach) + 1)
+        qp, dp = np.arange(n_query, dtype=np.float64), np.arange(n_reach, dtype=np.float64)
+        hard = _keys(*_pairs_1d(qp, dp, tolerance), n_database)
+        soft = () if soft_tolerance is None else _keys(*_pairs_1d(qp, dp, soft_tolerance),
+                                                       n_database)
+        return cls(n_query, n_database, hard, soft)
 
     # -- what the metrics ask ----------------------------------------------------------
 
@@ -676,10 +699,14 @@ def resolve(n_query, n_database, ground_truth=None, ground_truth_soft=None, *, t
             raise ValueError("the database's size is unknown: give database_places, "
                              "n_database or ground_truth (the candidate indices do not "
                              "tell how many database frames there are)")
-        qp = np.arange(n_query) if query_places is None else query_places
-        dp = np.arange(n_database) if database_places is None else database_places
         check_radius(tolerance, "tolerance")
-        gt = GroundTruth.from_places(qp, dp, tolerance, soft_tolerance=soft_tolerance)
+        if query_places is None and database_places is None:  # aligned: no place arrays
+            gt = GroundTruth.aligned(n_query, n_database, tolerance,
+                                     soft_tolerance=soft_tolerance)
+        else:
+            qp = np.arange(n_query) if query_places is None else query_places
+            dp = np.arange(n_database) if database_places is None else database_places
+            gt = GroundTruth.from_places(qp, dp, tolerance, soft_tolerance=soft_tolerance)
         if gt.n_query != n_query:
             raise ValueError(f"query_places must have {n_query} entries, got {gt.n_query}")
         if n_database is not None and gt.n_database != n_database:

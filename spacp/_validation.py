@@ -103,7 +103,8 @@ def check_image(image, index=None, name=None):
             f"{where} has shape {image.shape}; expected grey (H, W) or RGB (H, W, 3)"
         )
     if image.shape[0] < 2 or image.shape[1] < 2:
-        raise ValueError(f"{where} is {image.shape[1]}x{image.shape[0]} pixels; too small")
+        raise ValueError(f"{where} is {image.shape[1]}x{image.shape[0]} pixels; too small "
+                         "(at least 2x2)")
     if image.dtype.kind in "uif" and not image.dtype.isnative:
         image = image.astype(image.dtype.newbyteorder("="))  # big-endian files, say
     if image.dtype in _INTEGERS:
@@ -358,6 +359,10 @@ def check_descriptor_params(color_bins, texture, include_y, weights):
     if not ok or not np.isfinite(w).all() or (w < 0).any() or (w > MAX_DESCRIPTOR_WEIGHT).any():
         raise ValueError(f"weights must be 3 numbers from 0 to {MAX_DESCRIPTOR_WEIGHT:g} "
                          f"(colour, texture, y), got {weights!r}")
-    if not color_bins and texture is None and not include_y:
+    on = [bool(color_bins), texture is not None, bool(include_y)]
+    if not any(on):
         raise ValueError("every descriptor block is switched off: nothing to describe")
+    if not any(w[k] > 0 for k in range(3) if on[k]):
+        raise ValueError(f"weights={weights!r} give every block that is on the weight 0: every "
+                         f"descriptor would be 0 (one word)")
     return tuple(float(x) for x in w)

@@ -333,6 +333,7 @@ def recall_at_precision(curve, precision=1.0, *, index=None, **kwargs):
     curve : PRCurve, or scores
         As in :func:`max_f_score`.
     precision : float, default=1.0
+        From 0 to 1.
     index : ndarray of int, optional
     **kwargs
         Of :func:`precision_recall` (``ground_truth=``, ...), for scores.
@@ -352,6 +353,9 @@ def recall_at_precision(curve, precision=1.0, *, index=None, **kwargs):
     >>> recall_at_precision(np.array([[0.9, 0.1], [0.8, 0.2]]), ground_truth=[[0], [1]])
     0.5
     """
+    if (isinstance(precision, (bool, np.bool_)) or not isinstance(precision, numbers.Real)
+            or not 0 <= precision <= 1):  # NaN fails the range too
+        raise ValueError(f"precision must be a number from 0 to 1, got {precision!r}")
     curve = _as_curve(curve, index, kwargs, "recall_at_precision")
     ok = curve.precision >= precision - 1e-12
     return float(curve.recall[ok].max()) if ok.any() else 0.0

@@ -17,7 +17,7 @@ segment is 4-connected.
 import cv2
 import numpy as np
 from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
-from sklearn.utils._param_validation import StrOptions
+from sklearn.utils._param_validation import StrOptions, validate_parameter_constraints
 
 from . import _slic
 from ._parallel import parallel_map
@@ -67,6 +67,14 @@ def _skimage(lab, n_segments, compactness, max_iter):
                 start_label=0, channel_axis=-1)
 
 
+#: the most SLIC iterations asked (SLIC converges in about 10; the compiled kernel counts
+#: them in a machine int, which 2**63 wrapped)
+MAX_SLIC_ITER = 1000
+#: the largest compactness (a grid already; from about 1e19 its square overflows the
+#: kernels' float32 distances, and every pixel went to one superpixel)
+MAX_COMPACTNESS = 1e6
+
+
 def segment(image, n_segments=1000, compactness=10.0, backend="spacp", max_iter=5):
     """Segment one image into SLIC superpixels.
 
@@ -78,10 +86,10 @@ def segment(image, n_segments=1000, compactness=10.0, backend="spacp", max_iter=
         The requested number of superpixels; the actual number is close to it (within a
         few percent on 854x480 frames) and is reported as ``n_segments`` of the result.
     compactness : float, default=10.0
-        SLIC's m, in Lab units (L in [0, 100]): larger is more regular.
+        SLIC's m, in Lab units (L in [0, 100]): larger is more regular; at most 1e6.
     backend : {"spacp", "opencv-slic", "opencv-slico", "skimage"}, default="spacp"
     max_iter : int, default=5
-        SLIC iterations (see :class:`SuperpixelSegmenter`).
+        SLIC iterations, at most 1,000 (see :class:`SuperpixelSegmenter`).
 
     Returns
     -------
@@ -97,6 +105,11 @@ def segment(image, n_segments=1000, compactness=10.0, backend="spacp", max_iter=
     >>> int(seg.labels.min()), bool(seg.n_segments == seg.labels.max() + 1)
     (0, True)
     """
+    validate_parameter_constraints(  # the segmenter's own checks, in one place
+        {k: SuperpixelSegmenter._parameter_constraints[k]
+         for k in ("n_segments", "compactness", "backend", "max_iter")},
+        {"n_segments": n_segments, "compactness": compactness, "backend": backend,
+         "max_iter": max_iter}, caller_name="segment")
     (image,), _ = check_images(image)
     return _segment_pixels(prepare(image), None, n_segments, compactness, backend, max_iter)
 
@@ -160,15 +173,16 @@ class SuperpixelSegmenter(TransformerMixin, BaseEstimator):
         actual count is reported per image and lands within a few percent of the request.
     compactness : float, default=10.0
         SLIC's m in Lab units (L in [0, 100]), the same meaning on every backend and for
-        grey and colour images.
+        grey and colour images; at most 1e6 (a regular grid already).
     backend : {"spacp", "opencv-slic", "opencv-slico", "skimage"}, default="spacp"
         "spacp" is spacp's compiled SLIC (numba): the same algorithm as the others, chosen
         as the default because it is the fastest with equal boundary adherence (see
         docs/superpixels.md for the measurement).
     max_iter : int, default=5
-        SLIC iterations. Measured on the shared 854x480 frames, 5 iterations instead of the
-        customary 10 lose 0.004 to 0.006 of boundary recall (0.864 vs 0.868 at 1,000
-        superpixels, 0.942 vs 0.948 at 2,500) and halve the time (docs/superpixels.md).
+        SLIC iterations, from 1 to 1,000. Measured on the shared 854x480 frames, 5
+        iterations instead of the customary 10 lose 0.004 to 0.006 of boundary recall
+        (0.864 vs 0.868 at 1,000 superpixels, 0.942 vs 0.948 at 2,500) and halve the time
+        (docs/superpixels.md).
     n_jobs : int or None, default=None
         Images segmented in parallel through joblib (``-1``: all cores).
     verbose : int, default=0
@@ -189,9 +203,9 @@ class SuperpixelSegmenter(TransformerMixin, BaseEstimator):
 
     _parameter_constraints = {
         "n_segments": [IntInterval(1, None, closed="left")],
-        "compactness": [RealInterval(0, None, closed="neither")],
+        "compactness": [RealInterval(0, MAX_COMPACTNESS, closed="right")],
         "backend": [StrOptions(set(BACKENDS))],
-        "max_iter": [IntInterval(1, None, closed="left")],
+        "max_iter": [IntInterval(1, MAX_SLIC_ITER, closed="both")],
         "n_jobs": N_JOBS_CONSTRAINT,
         "verbose": ["verbose"],
     }

@@ -252,3 +252,13 @@ def test_info_into_a_closed_pipe_stops_quietly(tmp_path):
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 141
     assert err == ""
+
+
+def test_evaluate_names_a_ds_longer_than_the_sequences(route_dir, capsys):
+    """24 frames and --ds 40: no query can have a match, which scored a max F of 0 (a
+    number that measures nothing); now the setting is named."""
+    assert main(["evaluate", "--database", str(route_dir / "winter"), "--queries",
+                 str(route_dir / "spring"), "--matcher", "seqslam", "--ds", "40",
+                 "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "--ds 40: ds=40 needs trajectories over 41 queries" in err and "24 queries" in err

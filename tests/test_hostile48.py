@@ -132,3 +132,129 @@ def test_describe_checks_its_parameters_as_the_descriptor_does(kwargs, match):
     with pytest.raises(ValueError):  # the estimator's own check, or scikit-learn's
         spacp.SuperpixelDescriptor(**kwargs).fit_transform([seg])
     assert describe(seg, weights=np.array([1, 2, 3])).shape == (seg.n_segments, 159)
+
+
+# ---------------------------------------------------------------- the hunt of stop 48
+
+
+def _route(n=40, conditions=("summer", "winter")):
+    return make_route(n_frames=n, image_size=(48, 85), conditions=conditions, random_state=0)
+
+
+@pytest.mark.parametrize("vmin, vmax", [(0.1, 0.1), (0.3, 1.2), (1e-3, 1e-3)])
+def test_seqslam_never_reports_a_frame_past_the_database(vmin, vmax):
+    """Slow trajectories (vmin * ds < ds / 2) could start within ds/2 of the database's end;
+    their reported frame, start + ds/2 (OpenSeqSLAM's), lay past it (indices 40-44 of a
+    40-frame database), and predict disagreed with decision_function."""
+    r = _route()
+    db, q = list(r["summer"]), list(r["winter"])
+    m = pr.SeqSLAM(vmin=vmin, vmax=vmax).fit(db)
+    for queries in (q, db):
+        res = m.predict(queries)
+        assert res.index.max() < len(db)
+        sim = m.decision_function(queries)
+        has = res.index >= 0
+        assert has.sum() > 20
+        # the match is the best start's centre: decision_function's row maximum
+        assert (np.nanargmax(sim[has], axis=1) == res.index[has]).all()
+    online = pr.OnlineSeqSLAM(vmin=vmin, vmax=vmax).fit(db)
+    np.testing.assert_array_equal(online.predict(q).index, m.predict(q).index)
+
+
+def test_seqslam_at_the_default_velocities_is_unchanged_by_the_cut():
+    """At vmin >= 0.5 every start past n_database - ds/2 scores +inf: the cut changes no
+    match (the reference: every start searched, as OpenSeqSLAM does)."""
+    r = _route()
+    db, q = list(r["summer"]), list(r["winter"])
+    m = pr.SeqSLAM().fit(db)
+    chunks, ds, n_ref, _ = m._search(m._features(q))
+    for _, S in chunks:
+        assert np.isinf(S[n_ref - ds // 2:]).all()
+
+
+def test_a_database_too_short_for_a_centred_match_warns():
+    frames = [f for f in _route(5)["summer"]]
+    m = pr.SeqSLAM(ds=10, vmin=0.1, vmax=0.1, match_window=2).fit(frames)
+    with pytest.warns(UserWarning, match="at least 6 database frames"):
+        res = m.predict(list(_route(20)["winter"]))
+    assert (res.index == -1).all()
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"max_iter": 2**63}, r"'max_iter' parameter of segment must be an int in the range "
+                          r"\[1, 1000\]"),  # silently one superpixel before
+    ({"max_iter": 2**63 - 1}, "'max_iter'"),  # hung
+    ({"compactness": 1e20}, r"'compactness' parameter"),  # one superpixel (float32 overflow)
+    ({"n_segments": True}, "'n_segments'"),  # segment() checked nothing
+    ({"n_segments": -5}, "'n_segments'"),
+])
+def test_segment_checks_its_parameters_as_the_segmenter_does(kwargs, match):
+    from spacp.segmentation import segment
+
+    image = np.random.default_rng(0).random((48, 85, 3))
+    with pytest.raises(ValueError, match=match):
+        segment(image, **{"n_segments": 40, **kwargs})
+    with pytest.raises(ValueError):
+        spacp.SuperpixelSegmenter(**{"n_segments": 40, **kwargs}).fit_transform([image])
+    assert segment(image, n_segments=40, compactness=1e6).n_segments > 30  # a grid
+
+
+def test_seqslam_image_size_is_checked_against_the_pixel_limit():
+    frames = list(_route(12, ("summer",))["summer"])
+    for cls in (pr.SeqSLAM, pr.OnlineSeqSLAM):
+        with pytest.raises(ValueError, match=r"image_size=\(30000, 30000\) is 30000x30000 "
+                                             r"pixels .* above the limit"):
+            cls(image_size=(30000, 30000)).fit(frames)
+
+
+def test_an_aligned_ground_truth_places_only_the_frames_a_query_reaches():
+    """precision_recall(..., n_database=10**12) made np.arange(10**12) (7.3 TiB)."""
+    from spacp.metrics import GroundTruth, precision_recall
+
+    scores, index = np.array([0.9, 0.7, np.nan, 0.4]), np.array([0, 20, -1, 3])
+    c = precision_recall(scores, index, tolerance=1, n_database=10**12)
+    assert c.max_f_score() == pytest.approx(2 * (2 / 3) * (2 / 4) / (2 / 3 + 2 / 4))
+    for nq, nd, t, st in [(20, 35, 5, 8), (30, 10, 2, None), (10, 10, 0, 3), (7, 3, 2.5, 2.5),
+                          (10, 10, 1e9, None)]:
+        a = GroundTruth.aligned(nq, nd, t, soft_tolerance=st)
+        b = GroundTruth.from_places(np.arange(nq), np.arange(nd), t, soft_tolerance=st)
+        assert a == b and (a._ignore == b._ignore).all()
+    with pytest.raises(ValueError, match="more pairs than a ground truth can index"):
+        GroundTruth.aligned(10**10, 10**10)
+
+
+@pytest.mark.parametrize("precision", [2.0, -1, float("nan"), "0.5", True])
+def test_recall_at_precision_names_a_precision_outside_0_1(precision):
+    from spacp.metrics import PRCurve, recall_at_precision
+
+    c = PRCurve(np.array([1.0, 1.0, 0.5]), np.array([0.0, 0.3, 0.6]), np.array([np.inf, 2, 1]))
+    with pytest.raises(ValueError, match="precision must be a number from 0 to 1"):
+        recall_at_precision(c, precision)
+
+
+@pytest.mark.parametrize("p_e, p_not_e", [(0.0, 0.0), (0.39, 1.0), (0.39, 0.39)])
+def test_fabmap_refuses_a_detector_that_cannot_tell_presence(p_e, p_not_e):
+    frames = list(make_route(n_frames=3, image_size=(120, 214), conditions=("summer",),
+                             random_state=0)["summer"])
+    with pytest.raises(ValueError, match=r"p_z_given_not_e=.* must be below p_z_given_e"):
+        pr.FabMap(n_words=16, p_z_given_e=p_e, p_z_given_not_e=p_not_e).fit(frames)
+
+
+def test_fabmap_names_a_database_of_one_frame():
+    frames = list(make_route(n_frames=1, image_size=(120, 214), conditions=("summer",),
+                             random_state=0)["summer"])
+    with pytest.raises(ValueError, match=r"X \(the database, also the training images\) holds "
+                                         r"1 image"):
+        pr.FabMap(n_words=16).fit(frames)
+
+
+def test_descriptor_weights_of_zero_on_every_block_are_refused():
+    from spacp.descriptors import describe
+    from spacp.segmentation import segment
+
+    seg = segment(np.random.default_rng(1).random((40, 60, 3)), n_segments=12)
+    with pytest.raises(ValueError, match="every block that is on the weight 0"):
+        describe(seg, weights=(0, 0, 0))
+    with pytest.raises(ValueError, match="every block that is on the weight 0"):
+        describe(seg, weights=(0, 0, 1), include_y=False)
+    assert describe(seg, weights=(0, 0, 1)).shape == (seg.n_segments, 159)  # y alone

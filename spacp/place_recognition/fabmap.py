@@ -281,7 +281,8 @@ class FabMap(PlaceMatcher):
     max_keypoints : int, default=300
         Strongest SIFT keypoints kept per image (at most 2**31 - 1, OpenCV's int).
     p_z_given_e, p_z_given_not_e : float, default=0.39, 0.0
-        The detector model (openFABMAP's sample settings).
+        The detector model (openFABMAP's sample settings); ``p_z_given_not_e`` must be
+        below ``p_z_given_e``.
     new_place : {"mean_field", "sampled"}, default="mean_field"
     n_samples : int, default=3000
         Training observations drawn (with replacement) for the sampled new place.
@@ -315,8 +316,18 @@ class FabMap(PlaceMatcher):
         "_sample_seed": Scalar("int", 0),
     }
 
+    def _check_detector(self):
+        """The detector model must tell a word's presence from its absence: a word seen no
+        more often where it is than where it is not scores every place alike (every match
+        the first frame) or, at ``p_z_given_e=0``, as NaN."""
+        if not self.p_z_given_not_e < self.p_z_given_e:
+            raise ValueError(f"p_z_given_not_e={self.p_z_given_not_e} must be below "
+                             f"p_z_given_e={self.p_z_given_e}: the detector must see a word "
+                             "more often where it is than where it is not")
+
     def _spacp_check_state(self):
         """For a loaded model file: vocabulary, tree and observations agree in words."""
+        self._check_detector()
         n = self.vocabulary_.n_words_
         if self.tree_.n_features_in_ != n or self.training_observations_.shape[1] != n or \
                 self.database_features_.shape[1] != n:
@@ -390,8 +401,14 @@ class FabMap(PlaceMatcher):
         -------
         self
         """
+        self._check_detector()
         database, _ = check_images(X, "X")
         train = database if training_images is None else check_images(training_images, "training_images")[0]
+        if len(train) < 2:  # the Chow-Liu tree's co-occurrences need two observations
+            what = "X (the database, also the training images)" if training_images is None \
+                else "training_images"
+            raise ValueError(f"{what} holds {len(train)} image: FAB-MAP learns its Chow-Liu "
+                             "tree from at least 2")
         train_desc = self._sift(train)
         stacked = np.concatenate([d for d in train_desc if len(d)] or [np.zeros((0, 128), np.float32)])
         if len(stacked) < 2:

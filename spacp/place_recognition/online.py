@@ -239,8 +239,10 @@ enhance, n_jobs
     def _too_short_for_ds(self):
         """Why no query can ever have a match against this database (its trajectories are
         all longer than it), or None."""
-        _, _, offs = velocity_offsets(self.ds, self.vmin, self.vmax)
+        ds, _, offs = velocity_offsets(self.ds, self.vmin, self.vmax)
         shortest = int(offs[:, -1].min()) + 1
+        if self.trajectory == "centred":  # a start whose reported frame, + ds/2, is in it
+            shortest = max(shortest, ds // 2 + 1)
         n_ref = len(self.database_features_)
         if n_ref < shortest:
             return (f"ds={self.ds} needs trajectories over at least {shortest} database "
@@ -460,6 +462,8 @@ enhance, n_jobs
         n_ref = len(self._db)
         S = self._work
         self._threads(_k.trajectories_column, n_ref, self._dd, slots, self._offs, S)
+        if self.trajectory == "centred":  # only starts reported inside the database (as
+            S = S[:n_ref - self._h]  # SeqSLAM.match); at vmin >= 0.5 the others are +inf
         best = int(np.argmin(S))  # the first minimum, as MATLAB's min
         best_val = S[best]
         half = self.match_window // 2

@@ -30,6 +30,7 @@ from sklearn import get_config
 from sklearn.utils._param_validation import StrOptions
 from sklearn.utils.validation import check_is_fitted
 
+from .._io import check_image_pixels
 from .._parallel import n_threads
 from .._pixels import to_uint8
 from .._preprocess import patch_normalise, thumbnail, to_grey_uint8
@@ -222,14 +223,21 @@ class SeqSLAM(PlaceMatcher):
 
     _feature_parameters = ("image_size", "patch_size")
 
-    def _feature_columns(self):
+    def _thumbnail_size(self):
+        """``image_size`` checked: two positive ints, and no more pixels than an image may
+        have (``SPACP_MAX_IMAGE_PIXELS``), before any thumbnail is made."""
         h, w = check_size(self.image_size, "image_size")
+        check_image_pixels(w, h, f"image_size={self.image_size!r}")
+        return h, w
+
+    def _feature_columns(self):
+        h, w = self._thumbnail_size()
         return h * w
 
     def _features(self, images):
         if self.vmax < self.vmin:
             raise ValueError(f"vmax={self.vmax} is below vmin={self.vmin}")
-        size = check_size(self.image_size, "image_size")
+        size = self._thumbnail_size()
         if all(im.shape[:2] == size for im in images) and len({im.shape for im in images}) == 1:
             stack = np.stack([to_uint8(im) for im in images])  # no resizing: one vectorised pass
             if stack.ndim == 4 and stack.shape[-1] == 1:
@@ -259,26 +267,35 @@ class SeqSLAM(PlaceMatcher):
                              f"{self.n_database_}: one row has no spread to enhance")
         return self
 
+    def _too_short(self, n_q, n_ref):
+        """Why no query of ``n_q`` can have a match against ``n_ref`` database frames (the
+        sequences are shorter than a trajectory), or None."""
+        ds, _, offs = velocity_offsets(self.ds, self.vmin, self.vmax)
+        # the slowest trajectory's frames, and a start whose reported frame (start + ds/2,
+        # OpenSeqSLAM's) lies in the database
+        shortest = max(int(offs[:, -1].min()) + 1, ds // 2 + 1)
+        if n_q < ds + 1 or n_ref < shortest:
+            return (f"ds={self.ds} needs trajectories over {ds + 1} queries and at least "
+                    f"{shortest} database frames, but there are {n_q} queries and {n_ref} "
+                    f"database frames: no query has a match")
+        return None
+
     def _feasible(self, n_q):
         """False, with a warning naming the setting, when no query can have a match (the
         sequences are shorter than a trajectory); a ValueError for a match window that
         leaves no second best, which would make every match look certain."""
-        ds, _, offs = velocity_offsets(self.ds, self.vmin, self.vmax)
         n_ref = len(self.database_features_)
         if self.match_window + 1 >= n_ref:
             raise ValueError(f"match_window={self.match_window} excludes {self.match_window + 1}"
                              f" frames around a match, but the database has {n_ref}: no "
                              "query would have a second best (every ratio 0, the most "
                              "confident score); use match_window < n_database - 1")
-        shortest = int(offs[:, -1].min()) + 1
         if self.enhance != "database" and n_q < 2:
             raise ValueError(f"enhance={self.enhance!r} normalises along the queries, which "
                              f"needs at least 2 queries, got {n_q}")
-        if n_q < ds + 1 or n_ref < shortest:
-            warnings.warn(f"ds={self.ds} needs trajectories over {ds + 1} queries and at least "
-                          f"{shortest} database frames, but there are {n_q} queries and "
-                          f"{n_ref} database frames: no query has a match", UserWarning,
-                          stacklevel=4)
+        short = self._too_short(n_q, n_ref)
+        if short:
+            warnings.warn(short, UserWarning, stacklevel=4)
             return False
         return True
 
@@ -505,11 +522,16 @@ class SeqSLAM(PlaceMatcher):
 
     def match(self, query_features):
         """Matches from precomputed query features (see :meth:`~spacp.place_recognition.PlaceMatcher.predict`)."""
-        chunks, ds, _n_ref, n_q = self._search(query_features)
+        chunks, ds, n_ref, n_q = self._search(query_features)
         h, half = ds // 2, self.match_window // 2
         index = np.full(n_q, -1, dtype=np.int64)
         score = np.full(n_q, np.nan)
         for c0, S in chunks:
+            # only the starts whose reported frame, start + ds/2, is a database frame (as
+            # similarity's): a slow trajectory (vmin * ds < ds/2) can start later, and
+            # OpenSeqSLAM reports it past the database's end; at vmin >= 0.5 those starts
+            # score +inf, so nothing changes
+            S = S[:n_ref - h]
             m = S.shape[1]
             cols = np.arange(m)
             # the first minimum (as MATLAB's min) and the best outside the match window
