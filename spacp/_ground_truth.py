@@ -104,6 +104,20 @@ def _numbers(values, name, ndim):
     return array
 
 
+def _int_array(values, name):
+    """``values`` as an int64 array: integers only (a float, a bool or an int past int64
+    is a ValueError naming ``name``, not a truncated or wrapped index)."""
+    try:
+        a = np.asarray(values)
+    except Exception as exc:  # ragged lists
+        raise ValueError(f"{name} must be an array of integers: {exc}") from None
+    if a.size == 0:
+        return np.zeros(a.shape, np.int64)
+    if a.dtype.kind not in "iu" or (a.dtype.kind == "u" and a.max() >= 2**63):
+        raise ValueError(f"{name} must be integers (of int64), got {a.dtype} values")
+    return a.astype(np.int64, copy=False)
+
+
 def _sorted_unique(values):
     """Sorted distinct int64 values (a sort; NumPy 2's hashing ``np.unique`` is several
     times slower on millions of keys)."""
@@ -214,8 +228,8 @@ class GroundTruth:
         self.n_query = _check_count(n_query, "n_query")
         self.n_database = _check_count(n_database, "n_database")
         _check_pairs(self.n_query, self.n_database)
-        self._hard = _sorted_unique(hard_keys)
-        ignore = _sorted_unique(ignore_keys)
+        self._hard = _sorted_unique(_int_array(hard_keys, "hard_keys"))
+        ignore = _sorted_unique(_int_array(ignore_keys, "ignore_keys"))
         self._ignore = ignore[~self._contains(self._hard, ignore // max(self.n_database, 1),
                                               ignore % max(self.n_database, 1))]
         size = self.n_query * self.n_database
@@ -450,7 +464,8 @@ class GroundTruth:
         reach = tolerance if soft_tolerance is None else soft_tolerance
         n_reach = n_database if reach >= n_database else min(n_database,
                                                              n_query + int(reach) + 1)
-        qp, dp = np.arange(n_query, dtype=np.float64), np.arange(n_reach, dtype=np.float64)
+        q_reach = n_query if reach >= n_query else min(n_query, n_database + int(reach) + 1)
+        qp, dp = np.arange(q_reach, dtype=np.float64), np.arange(n_reach, dtype=np.float64)
         hard = _keys(*_pairs_1d(qp, dp, tolerance), n_database)
         soft = () if soft_tolerance is None else _keys(*_pairs_1d(qp, dp, soft_tolerance),
                                                        n_database)
@@ -475,6 +490,8 @@ class GroundTruth:
         >>> GroundTruth.aligned(3, tolerance=0).positives(2).tolist()
         [2]
         """
+        if isinstance(query, (bool, np.bool_)) or not isinstance(query, numbers.Integral):
+            raise TypeError(f"query must be an int (a query's index), got {query!r}")
         if not -self.n_query <= query < self.n_query:
             raise IndexError(f"query {query} is outside 0..{self.n_query - 1}")
         query %= self.n_query
@@ -590,13 +607,27 @@ class GroundTruth:
         pos = np.minimum(np.searchsorted(keys, wanted), keys.size - 1)
         return keys[pos] == wanted
 
+    def _checked_pairs(self, rows, cols):
+        rows, cols = _int_array(rows, "rows"), _int_array(cols, "cols")
+        for a, n, what in ((rows, self.n_query, "rows (queries)"),
+                           (cols, self.n_database, "cols (database frames)")):
+            if a.size and (a.min() < 0 or a.max() >= n):
+                raise IndexError(f"{what} must lie in 0..{n - 1}, got values from {a.min()} "
+                                 f"to {a.max()}")
+        try:
+            np.broadcast(rows, cols)
+        except ValueError:
+            raise ValueError(f"rows and cols have shapes {rows.shape} and {cols.shape}: "
+                             "expected one index pair per entry") from None
+        return rows, cols
+
     def is_hard(self, rows, cols):
         """Whether each (``rows[i]``, ``cols[i]``) pair is a true match, as a bool array."""
-        return self._contains(self._hard, rows, cols)
+        return self._contains(self._hard, *self._checked_pairs(rows, cols))
 
     def is_ignored(self, rows, cols):
         """Whether each (``rows[i]``, ``cols[i]``) pair is left out of the scoring."""
-        return self._contains(self._ignore, rows, cols)
+        return self._contains(self._ignore, *self._checked_pairs(rows, cols))
 
     def _split(self, keys):
         return keys // self.n_database, keys % self.n_database

@@ -353,6 +353,8 @@ def recall_at_precision(curve, precision=1.0, *, index=None, **kwargs):
     >>> recall_at_precision(np.array([[0.9, 0.1], [0.8, 0.2]]), ground_truth=[[0], [1]])
     0.5
     """
+    if isinstance(precision, np.ndarray) and precision.ndim == 0:
+        precision = precision[()]  # np.array(0.5): the number it holds
     if (isinstance(precision, (bool, np.bool_)) or not isinstance(precision, numbers.Real)
             or not 0 <= precision <= 1):  # NaN fails the range too
         raise ValueError(f"precision must be a number from 0 to 1, got {precision!r}")

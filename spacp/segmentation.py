@@ -71,8 +71,10 @@ def _skimage(lab, n_segments, compactness, max_iter):
 #: them in a machine int, which 2**63 wrapped)
 MAX_SLIC_ITER = 1000
 #: the largest compactness (a grid already; from about 1e19 its square overflows the
-#: kernels' float32 distances, and every pixel went to one superpixel)
+#: kernels' float32 distances, and every pixel went to one superpixel) and the smallest
+#: (colour alone already; scikit-image divides by it, and overflowed from about 1e-300)
 MAX_COMPACTNESS = 1e6
+MIN_COMPACTNESS = 1e-6
 
 
 def segment(image, n_segments=1000, compactness=10.0, backend="spacp", max_iter=5):
@@ -86,7 +88,7 @@ def segment(image, n_segments=1000, compactness=10.0, backend="spacp", max_iter=
         The requested number of superpixels; the actual number is close to it (within a
         few percent on 854x480 frames) and is reported as ``n_segments`` of the result.
     compactness : float, default=10.0
-        SLIC's m, in Lab units (L in [0, 100]): larger is more regular; at most 1e6.
+        SLIC's m, in Lab units (L in [0, 100]): larger is more regular; from 1e-6 to 1e6.
     backend : {"spacp", "opencv-slic", "opencv-slico", "skimage"}, default="spacp"
     max_iter : int, default=5
         SLIC iterations, at most 1,000 (see :class:`SuperpixelSegmenter`).
@@ -173,7 +175,7 @@ class SuperpixelSegmenter(TransformerMixin, BaseEstimator):
         actual count is reported per image and lands within a few percent of the request.
     compactness : float, default=10.0
         SLIC's m in Lab units (L in [0, 100]), the same meaning on every backend and for
-        grey and colour images; at most 1e6 (a regular grid already).
+        grey and colour images; from 1e-6 (colour alone) to 1e6 (a regular grid already).
     backend : {"spacp", "opencv-slic", "opencv-slico", "skimage"}, default="spacp"
         "spacp" is spacp's compiled SLIC (numba): the same algorithm as the others, chosen
         as the default because it is the fastest with equal boundary adherence (see
@@ -203,7 +205,7 @@ class SuperpixelSegmenter(TransformerMixin, BaseEstimator):
 
     _parameter_constraints = {
         "n_segments": [IntInterval(1, None, closed="left")],
-        "compactness": [RealInterval(0, MAX_COMPACTNESS, closed="right")],
+        "compactness": [RealInterval(MIN_COMPACTNESS, MAX_COMPACTNESS, closed="both")],
         "backend": [StrOptions(set(BACKENDS))],
         "max_iter": [IntInterval(1, MAX_SLIC_ITER, closed="both")],
         "n_jobs": N_JOBS_CONSTRAINT,

@@ -416,9 +416,9 @@ def test_an_online_map_whose_parameters_ask_for_huge_rings_is_refused(tmp_path):
     path = spacp.save(OnlineSeqSLAM(ds=4).fit(db), tmp_path / "o.spacp")
     with pytest.raises(ValueError, match=r"MB of stream buffers for a map of 30 frames"):
         OnlineSeqSLAM(ds=40000, vmin=1.0, vmax=1.0).fit(db)
-    with pytest.raises(ValueError, match=r"999,999,993 velocities of 11 frames: 82\.0 GiB"):
-        OnlineSeqSLAM(vmax=1e8).fit(db)  # the batch's trajectory offsets, as SeqSLAM's
-    for name, value in (("ds", 40000), ("vmax", 1e8)):
+    with pytest.raises(ValueError, match=r"999,201 velocities of 1001 frames: 7\.5 GiB"):
+        OnlineSeqSLAM(ds=1000, vmax=1000).fit(db)  # the batch's trajectory offsets
+    for name, value in (("ds", 40000), ("vmax", 1e8)):  # vmax past MAX_VELOCITY too
         manifest, arrays = read_raw(path)
         text = json.dumps(manifest)
         params = manifest["model"]["params"]
@@ -426,7 +426,7 @@ def test_an_online_map_whose_parameters_ask_for_huge_rings_is_refused(tmp_path):
         assert json.dumps(manifest) != text
         bad = write_raw(tmp_path / f"{name}.spacp", manifest, arrays)
         with pytest.raises(ModelFileError, match=r"MB of stream buffers for a map of 30 "
-                                                 r"frames|GiB of trajectory offsets"):
+                                                 r"frames|'vmax' parameter"):
             spacp.load(bad)
     assert spacp.load(path).stream_nbytes() > 0
 
@@ -450,7 +450,7 @@ def test_seqslam_trajectory_offsets_are_counted_before_they_are_made():
     from spacp.place_recognition.seqslam import velocity_offsets
 
     assert velocity_offsets(10)[2].shape == (5, 11)
-    for kw in ({"ds": 10, "vmax": 1e9}, {"ds": 10**6}):
+    for kw in ({"ds": 1000, "vmax": 1000}, {"ds": 10**6}):
         with pytest.raises(ValueError, match=r"GiB of trajectory offsets, past the 1 GiB"):
             velocity_offsets(**kw)
 

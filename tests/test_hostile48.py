@@ -258,3 +258,122 @@ def test_descriptor_weights_of_zero_on_every_block_are_refused():
     with pytest.raises(ValueError, match="every block that is on the weight 0"):
         describe(seg, weights=(0, 0, 1), include_y=False)
     assert describe(seg, weights=(0, 0, 1)).shape == (seg.n_segments, 159)  # y alone
+
+
+# ------------------------------------------------- the review of the hunt's fixes
+
+
+def _noise(n, seed=0):
+    return list(np.random.default_rng(seed).integers(0, 256, (n, 32, 64), np.uint8))
+
+
+@pytest.mark.parametrize("n_db, window", [(4, 0), (5, 2), (3, 0)])
+def test_online_never_reports_past_a_database_of_ds_half_or_fewer(n_db, window):
+    """A database of ds/2 frames or fewer has no start whose centre is in it: the cut
+    S[:n_ref - ds/2] was negative (matches 5-7 of a 4-frame database) or empty (numpy's
+    'argmin of an empty sequence')."""
+    db, q = _noise(n_db), _noise(20, 1)
+    kw = dict(ds=10, vmin=0.1, vmax=0.3, match_window=window)
+    with pytest.warns(UserWarning, match="no query can ever have a match"):
+        online = pr.OnlineSeqSLAM(**kw).fit(db)
+    assert (online.predict(q).index == -1).all()
+    with pytest.warns(UserWarning, match="no query"):
+        m = pr.SeqSLAM(**kw).fit(db).predict(q)
+    assert (m.index == -1).all()
+    with pytest.warns(UserWarning, match="no query can ever have a match"):
+        again = pr.OnlineSeqSLAM.from_matcher(pr.SeqSLAM(**kw).fit(db))
+    assert (again.update_many(q).index == -1).all()
+
+
+def test_no_second_best_for_any_start_is_no_match():
+    """12 frames at the defaults: 4 starts can score and the window excludes 5 either
+    side, so every ratio was 0 (-0.0, the most confident score) on noise."""
+    db, q = _noise(12), _noise(30, 1)
+    for cls in (pr.SeqSLAM, pr.OnlineSeqSLAM):
+        with pytest.warns(UserWarning, match=r"only 4 of the database's 12 frames can start "
+                                             r"a trajectory .* use match_window < 4"):
+            res = cls().fit(db).predict(q)
+        assert (res.index == -1).all() and np.isnan(res.score).all()
+    # a window that leaves a second best matches again, with ratios below 0
+    res = pr.SeqSLAM(match_window=3).fit(db).predict(q)
+    assert (res.index >= 0).sum() > 10 and (res.score[res.index >= 0] < 0).all()
+
+
+@pytest.mark.parametrize("v", [1e19, 1e18, 1001.0])
+def test_velocities_past_the_limit_are_refused(v):
+    """1e19 overflowed the int64 offsets (reads outside the matrix: scores of 4.5e58);
+    1e18 asked numpy for an impossible array."""
+    from spacp.place_recognition.seqslam import velocity_offsets
+
+    db = _noise(20)
+    for cls in (pr.SeqSLAM, pr.OnlineSeqSLAM):
+        with pytest.raises(ValueError, match="'vmin' parameter|'vmax' parameter"):
+            cls(vmin=v, vmax=v, match_window=2).fit(db)
+    with pytest.raises(ValueError, match="at most 1000 database frames per query frame"):
+        velocity_offsets(10, v, v)
+    assert velocity_offsets(10, 1000, 1000)[2][0, -1] == 10000
+
+
+def test_fabmap_checks_its_detector_model_when_it_scores():
+    frames = list(make_route(n_frames=4, image_size=(120, 214), conditions=("summer",),
+                             random_state=0)["summer"])
+    fm = pr.FabMap(n_words=16, random_state=0).fit(frames)
+    fm.set_params(p_z_given_e=0.0, p_z_given_not_e=0.0)  # NaN scores before
+    with pytest.raises(ValueError, match="must be below p_z_given_e"):
+        fm.decision_function(frames[:2])
+
+
+def test_a_compactness_below_1e_6_is_refused():
+    """scikit-image divides by it: 1e-300 overflowed into one superpixel, 5e-324 raised
+    ZeroDivisionError."""
+    from spacp.segmentation import segment
+
+    image = np.random.default_rng(0).random((48, 85, 3))
+    for c in (1e-300, 5e-324):
+        with pytest.raises(ValueError, match="'compactness' parameter"):
+            segment(image, n_segments=12, backend="skimage", compactness=c)
+    assert segment(image, n_segments=12, backend="skimage", compactness=1e-6).n_segments >= 1
+
+
+def test_ground_truth_queries_refuse_indices_outside_it():
+    from spacp.metrics import GroundTruth
+
+    g = GroundTruth.aligned(5, tolerance=1)
+    with pytest.raises(IndexError, match=r"cols \(database frames\) must lie in 0..4"):
+        g.is_hard([0], [6])  # wrapped onto pair (1, 1): True
+    with pytest.raises(IndexError, match=r"rows \(queries\) must lie in 0..4"):
+        g.is_ignored([-1], [0])
+    with pytest.raises(ValueError, match="rows must be integers"):
+        g.is_hard([0.5], [0])  # truncated: True
+    for q in (1.5, "1", True):
+        with pytest.raises(TypeError, match="query must be an int"):
+            g.positives(q)
+    for keys in ([2**70], [1.5], [True]):
+        with pytest.raises(ValueError, match="hard_keys must be"):
+            GroundTruth(2, 10, keys)
+    assert g.is_hard(np.array([0, 4]), np.array([1, 2])).tolist() == [True, False]
+    assert g.positives(np.int64(1)).tolist() == [0, 1, 2]
+
+
+def test_an_aligned_ground_truth_of_many_queries_places_only_those_that_reach():
+    from spacp.metrics import GroundTruth
+
+    g = GroundTruth.aligned(10**12, 40, tolerance=2)  # 7.3 TiB of places before
+    assert g.n_hard == 40 * 5 - 6 + 2 + 1 and g.positives(10**12 - 1).size == 0
+    assert g.positives(41).tolist() == [39]
+
+
+def test_recall_at_precision_takes_a_0_d_array():
+    from spacp.metrics import PRCurve, recall_at_precision
+
+    c = PRCurve(np.array([1.0, 1.0, 0.5]), np.array([0.0, 0.3, 0.6]), np.array([np.inf, 2, 1]))
+    assert recall_at_precision(c, np.array(0.5)) == recall_at_precision(c, 0.5) == 0.6
+
+
+def test_weights_below_float32_are_zero_weights():
+    from spacp.descriptors import describe
+    from spacp.segmentation import segment
+
+    seg = segment(np.random.default_rng(1).random((40, 60, 3)), n_segments=12)
+    with pytest.raises(ValueError, match="every block that is on the weight 0"):
+        describe(seg, weights=(5e-324, 0, 0), include_y=False)

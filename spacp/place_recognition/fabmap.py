@@ -440,6 +440,7 @@ class FabMap(PlaceMatcher):
         -------
         ndarray
         """
+        self._check_detector()  # set_params can change it after fit
         query_features = self._check_query_features(query_features)
         ll, ll_new = fabmap_log_likelihood(query_features, self.database_features_, self.tree_,
                                            self.p_z_given_e, self.p_z_given_not_e)

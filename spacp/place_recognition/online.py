@@ -24,7 +24,7 @@ from .._parallel import n_threads
 from .._validation import check_image
 from . import _online_kernels as _k
 from .base import Matches
-from .seqslam import SeqSLAM, _velocity_range, velocity_offsets
+from .seqslam import SeqSLAM, _no_second_best, _velocity_range, velocity_offsets
 
 __all__ = ["OnlineMatches", "OnlineSeqSLAM"]
 
@@ -188,9 +188,9 @@ enhance, n_jobs
         **SeqSLAM._spacp_state,
         "frame_shape_": Array("int64", ("frame_ndim",), 0),
         **{key: Transient() for key in (
-            "_ds", "_offs", "_half", "_across", "_lag", "_h", "_pad", "_db", "_dd", "_win",
-            "_sad", "_work", "_offset", "_n_enhanced", "_n_decided", "_finished", "_params",
-            "n_seen_", "latency_")},
+            "_ds", "_offs", "_half", "_across", "_lag", "_h", "_no_match", "_pad", "_db",
+            "_dd", "_win", "_sad", "_work", "_offset", "_n_enhanced", "_n_decided",
+            "_finished", "_params", "n_seen_", "latency_")},
     }
 
     _parameter_constraints = {
@@ -238,7 +238,7 @@ enhance, n_jobs
 
     def _too_short_for_ds(self):
         """Why no query can ever have a match against this database (its trajectories are
-        all longer than it), or None."""
+        all longer than it, or no start has a second best), or None."""
         ds, _, offs = velocity_offsets(self.ds, self.vmin, self.vmax)
         shortest = int(offs[:, -1].min()) + 1
         if self.trajectory == "centred":  # a start whose reported frame, + ds/2, is in it
@@ -247,7 +247,7 @@ enhance, n_jobs
         if n_ref < shortest:
             return (f"ds={self.ds} needs trajectories over at least {shortest} database "
                     f"frames, but the database has {n_ref}: no query can ever have a match")
-        return None
+        return _no_second_best(self, n_ref, centred=self.trajectory == "centred")
 
     @classmethod
     def from_matcher(cls, matcher, **params):
@@ -288,6 +288,9 @@ enhance, n_jobs
         online.feature_settings_ = dict(matcher.feature_settings_)
         online.frame_shape_ = np.array(getattr(matcher, "frame_shape_", ()), np.int64)
         online._check_map()
+        short = online._too_short_for_ds()
+        if short:
+            warnings.warn(short, UserWarning, stacklevel=2)
         online.reset()
         return online
 
@@ -344,6 +347,7 @@ enhance, n_jobs
         self._lag = self._half if self._across else 0  # enhanced column j at frame j + lag
         h = ds // 2 if self.trajectory == "centred" else 0
         self._h = h
+        self._no_match = self._too_short_for_ds() is not None  # fit warns of it
         self.latency_ = h + self._lag
         self._pad = int(offs.max()) + 1
         self._db = np.ascontiguousarray(self.database_features_)
@@ -456,14 +460,16 @@ enhance, n_jobs
         """(database frame, score) of query j, from the ring's columns."""
         ds, h = self._ds, self._h
         first = j - (h if self.trajectory == "centred" else ds)  # the first column
-        if first < 0 or first + ds >= self._n_enhanced:
+        if first < 0 or first + ds >= self._n_enhanced or self._no_match:
             return -1, np.nan
         slots = (first + np.arange(ds + 1)) % (ds + 1)
         n_ref = len(self._db)
         S = self._work
         self._threads(_k.trajectories_column, n_ref, self._dd, slots, self._offs, S)
         if self.trajectory == "centred":  # only starts reported inside the database (as
-            S = S[:n_ref - self._h]  # SeqSLAM.match); at vmin >= 0.5 the others are +inf
+            S = S[:max(0, n_ref - self._h)]  # SeqSLAM.match); at vmin >= 0.5 the others
+            if not len(S):  # are +inf. A database of ds/2 frames or fewer has no such start
+                return -1, np.nan
         best = int(np.argmin(S))  # the first minimum, as MATLAB's min
         best_val = S[best]
         half = self.match_window // 2

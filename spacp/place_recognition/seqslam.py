@@ -83,6 +83,12 @@ def _run32(features):
 _MAX_OFFSETS = 2**27  # 1 GiB of int64 trajectory offsets: OpenSeqSLAM's are 55 numbers
 
 
+#: the fastest velocity searched, in database frames per query frame (OpenSeqSLAM's
+#: 0.8-1.2): the trajectories' offsets and the rows padded below the database for them
+#: grow with it, and from about 1e18 they overflowed int64 into reads outside the matrix
+MAX_VELOCITY = 1000.0
+
+
 def _velocity_range(ds, vmin, vmax):
     """OpenSeqSLAM's even ``ds``, its smallest move ``vmin * ds`` and the number of moves
     (MATLAB's colon ``vmin*ds : vmax*ds``), counted without making them."""
@@ -90,7 +96,33 @@ def _velocity_range(ds, vmin, vmax):
     move_min, move_max = vmin * ds, vmax * ds
     if not (np.isfinite(move_min) and np.isfinite(move_max)):
         raise ValueError(f"vmin={vmin!r} and vmax={vmax!r} must be finite velocities")
+    if not 0 < vmin <= MAX_VELOCITY or not 0 < vmax <= MAX_VELOCITY:
+        raise ValueError(f"vmin={vmin!r} and vmax={vmax!r} must be velocities above 0 and at "
+                         f"most {MAX_VELOCITY:g} database frames per query frame")
     return ds, move_min, int(np.floor(move_max - move_min + 1e-10)) + 1
+
+
+def _no_second_best(matcher, n_ref, centred=True):
+    """Why no query can have a second best, or None: the starts that can score (the
+    slowest trajectory ends in the database and, ``centred``, the reported frame
+    ``start + ds/2`` is one of its frames) all lie within the match window of any of them,
+    so every ratio would be 0, the most confident score. A database with no such start is
+    the too-short reason's."""
+    ds, _, offs = velocity_offsets(matcher.ds, matcher.vmin, matcher.vmax)
+    n_starts = n_ref - int(offs[:, -1].min())
+    if centred:
+        n_starts = min(n_starts, n_ref - ds // 2)
+    half = matcher.match_window // 2
+    if not 1 <= n_starts <= half + 1:
+        return None
+    # a window of 2 * half + 1 starts leaves every query a second best below n_starts
+    way = (f"use match_window < {2 * ((n_starts - 2) // 2) + 2} or a longer database"
+           if n_starts > 1 else "use a longer database")
+    return (f"match_window={matcher.match_window} excludes {half} trajectory starts either "
+            f"side of a match, but only {n_starts} of the database's {n_ref} frames can "
+            f"start a trajectory of ds={matcher.ds} (vmin={matcher.vmin:g}): no query would "
+            f"have a second best (every ratio 0, the most confident score), so none is "
+            f"matched; {way}")
 
 
 def velocity_offsets(ds, vmin=0.8, vmax=1.2):
@@ -101,6 +133,7 @@ def velocity_offsets(ds, vmin=0.8, vmax=1.2):
     ds : int
         Sequence length; odd values are raised by one, as OpenSeqSLAM does.
     vmin, vmax : float
+        Above 0, at most 1,000.
 
     Returns
     -------
@@ -140,7 +173,8 @@ class SeqSLAM(PlaceMatcher):
     ds : int, default=10
         Sequence length (raised to even).
     vmin, vmax : float, default=0.8, 1.2
-        Velocity range of the trajectories.
+        Velocity range of the trajectories, in database frames per query frame (above 0,
+        at most 1,000).
     contrast_window : int, default=10
         Local contrast enhancement window (R; R + 1 rows). At least 2: a window of one
         row has no spread to normalise by.
@@ -154,7 +188,9 @@ class SeqSLAM(PlaceMatcher):
     match_window : int, default=10
         Exclusion window around the best match for the second best (R_window; R + 1 rows);
         it must leave database frames outside it (``match_window + 1 < n_database``), or no
-        query has a second best and every ratio would be 0, the most confident score.
+        query has a second best and every ratio would be 0, the most confident score. A
+        database whose scoring starts (the slowest trajectory in it, its centre ``s +
+        ds / 2`` a frame of it) all lie within one window warns and matches nothing.
     chunk_size : int, default=512
         Queries processed at once. When the whole difference and enhanced matrices
         (12 bytes an entry, 16 for thumbnails of over 65,793 pixels) exceed
@@ -197,8 +233,8 @@ class SeqSLAM(PlaceMatcher):
         "image_size": [tuple, list],
         "patch_size": [IntInterval(1, None, closed="left")],
         "ds": [IntInterval(1, None, closed="left")],
-        "vmin": [RealInterval(0, None, closed="neither")],
-        "vmax": [RealInterval(0, None, closed="neither")],
+        "vmin": [RealInterval(0, MAX_VELOCITY, closed="right")],
+        "vmax": [RealInterval(0, MAX_VELOCITY, closed="right")],
         # a window of one row has no spread: every entry would be 0 / 0
         "contrast_window": [IntInterval(2, None, closed="left")],
         "match_window": [IntInterval(0, None, closed="left")],
@@ -269,16 +305,18 @@ class SeqSLAM(PlaceMatcher):
 
     def _too_short(self, n_q, n_ref):
         """Why no query of ``n_q`` can have a match against ``n_ref`` database frames (the
-        sequences are shorter than a trajectory), or None."""
+        sequences are shorter than a trajectory, or no start has a second best), or
+        None."""
         ds, _, offs = velocity_offsets(self.ds, self.vmin, self.vmax)
         # the slowest trajectory's frames, and a start whose reported frame (start + ds/2,
         # OpenSeqSLAM's) lies in the database
         shortest = max(int(offs[:, -1].min()) + 1, ds // 2 + 1)
         if n_q < ds + 1 or n_ref < shortest:
-            return (f"ds={self.ds} needs trajectories over {ds + 1} queries and at least "
+            odd = "" if ds == self.ds else f" (raised to {ds}, as OpenSeqSLAM does)"
+            return (f"ds={self.ds}{odd} needs trajectories over {ds + 1} queries and at least "
                     f"{shortest} database frames, but there are {n_q} queries and {n_ref} "
                     f"database frames: no query has a match")
-        return None
+        return _no_second_best(self, n_ref)
 
     def _feasible(self, n_q):
         """False, with a warning naming the setting, when no query can have a match (the
