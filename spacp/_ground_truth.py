@@ -7,6 +7,7 @@ hard positives and of the ignored (soft-only) pairs. Nothing dense is built for 
 forms, and every metric validates its ground truth here, in one place.
 """
 
+import math
 import numbers
 import warnings
 
@@ -74,11 +75,20 @@ def _check_pairs(n_query, n_database):
                          f"than a ground truth can index (2**63)")
 
 
+def _finite(value):
+    """math.isfinite that takes ints past numpy's (10**30) and calls those past a float's
+    range (10**400) infinite."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
 def check_radius(value, name, allow_none=False):
     if value is None and allow_none:
         return None
     if (isinstance(value, bool) or not isinstance(value, numbers.Real)
-            or not np.isfinite(value) or value < 0):
+            or not _finite(value) or value < 0):
         raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
     return float(value)
 
@@ -113,8 +123,10 @@ def _int_array(values, name):
         raise ValueError(f"{name} must be an array of integers: {exc}") from None
     if a.size == 0:
         return np.zeros(a.shape, np.int64)
-    if a.dtype.kind not in "iu" or (a.dtype.kind == "u" and a.max() >= 2**63):
-        raise ValueError(f"{name} must be integers (of int64), got {a.dtype} values")
+    if a.dtype.kind not in "iu":
+        raise ValueError(f"{name} must be integers, got {a.dtype} values")
+    if a.dtype.kind == "u" and a.max() >= 2**63:
+        raise ValueError(f"{name} must be integers below 2**63, got {a.max()}")
     return a.astype(np.int64, copy=False)
 
 
@@ -490,6 +502,8 @@ class GroundTruth:
         >>> GroundTruth.aligned(3, tolerance=0).positives(2).tolist()
         [2]
         """
+        if isinstance(query, np.ndarray) and query.ndim == 0:
+            query = query[()]  # np.array(3): the index it holds
         if isinstance(query, (bool, np.bool_)) or not isinstance(query, numbers.Integral):
             raise TypeError(f"query must be an int (a query's index), got {query!r}")
         if not -self.n_query <= query < self.n_query:

@@ -362,7 +362,8 @@ def check_descriptor_params(color_bins, texture, include_y, weights):
     on = [bool(color_bins), texture is not None, bool(include_y)]
     if not any(on):
         raise ValueError("every descriptor block is switched off: nothing to describe")
-    if not any(np.float32(w[k]) > 0 for k in range(3) if on[k]):  # the descriptors' dtype
+    # the descriptors are float32: a weight below its smallest normal number underflows
+    if not any(w[k] >= np.finfo(np.float32).tiny for k in range(3) if on[k]):
         raise ValueError(f"weights={weights!r} give every block that is on the weight 0: every "
                          f"descriptor would be 0 (one word)")
     return tuple(float(x) for x in w)

@@ -573,8 +573,8 @@ def _cmd_evaluate(args):
         print(f"moving frames only: {int(still.sum())} still frames of {len(still)} left out")
     way = args.translate if args.model else None
     matcher = _evaluation_matcher(args, way)
-    short = matcher._too_short(len(queries), len(database)) if args.matcher == "seqslam" \
-        else None
+    short = matcher._why_no_match(len(queries), len(database)) \
+        if args.matcher == "seqslam" else None
     if short:  # every score would be "no match": a max F of 0 that measures nothing
         raise ValueError(f"--ds {args.ds}: {short}")
     direct = aligned_evaluation(matcher, database, queries, tolerance, ground_truth=gt)

@@ -416,8 +416,8 @@ def test_an_online_map_whose_parameters_ask_for_huge_rings_is_refused(tmp_path):
     path = spacp.save(OnlineSeqSLAM(ds=4).fit(db), tmp_path / "o.spacp")
     with pytest.raises(ValueError, match=r"MB of stream buffers for a map of 30 frames"):
         OnlineSeqSLAM(ds=40000, vmin=1.0, vmax=1.0).fit(db)
-    with pytest.raises(ValueError, match=r"999,201 velocities of 1001 frames: 7\.5 GiB"):
-        OnlineSeqSLAM(ds=1000, vmax=1000).fit(db)  # the batch's trajectory offsets
+    with pytest.raises(ValueError, match=r"15,268 MB of stream buffers for a map of 30"):
+        OnlineSeqSLAM(ds=1000, vmax=1000).fit(db)  # counted before they are made
     for name, value in (("ds", 40000), ("vmax", 1e8)):  # vmax past MAX_VELOCITY too
         manifest, arrays = read_raw(path)
         text = json.dumps(manifest)

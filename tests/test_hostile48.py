@@ -377,3 +377,55 @@ def test_weights_below_float32_are_zero_weights():
     seg = segment(np.random.default_rng(1).random((40, 60, 3)), n_segments=12)
     with pytest.raises(ValueError, match="every block that is on the weight 0"):
         describe(seg, weights=(5e-324, 0, 0), include_y=False)
+
+
+def test_no_second_best_leaves_the_similarities_alone():
+    """The ratio needs a second best; decision_function's similarities do not (they
+    were all NaN with the warning)."""
+    db, q = _noise(12), _noise(30, 1)
+    m = pr.SeqSLAM(ds=10, match_window=10).fit(db)
+    sim = m.decision_function(q)
+    np.testing.assert_array_equal(sim, m.set_params(match_window=0).decision_function(q))
+    assert np.isfinite(sim).sum() == 80
+    with pytest.warns(UserWarning, match="no query would have a second best"):
+        assert (m.set_params(match_window=10).predict(q).index == -1).all()
+
+
+def test_online_warns_whenever_its_map_can_match_nothing(tmp_path):
+    import pickle
+
+    db = _noise(12)
+    o = pr.OnlineSeqSLAM(ds=10, match_window=2).fit(db)
+    o.set_params(match_window=10)
+    with pytest.warns(UserWarning, match="no query would have a second best"):
+        o.reset()
+    with pytest.warns(UserWarning, match="no query would have a second best"):
+        again = pickle.loads(pickle.dumps(o))
+    with pytest.warns(UserWarning, match="no query would have a second best"):
+        spacp.load(spacp.save(again, tmp_path / "o.spacp"))
+
+
+def test_odd_ds_is_named_raised_in_the_no_second_best_warning():
+    with pytest.warns(UserWarning, match=r"ds=9 \(raised to 10\)"):
+        pr.SeqSLAM(ds=9).fit(_noise(12)).predict(_noise(30, 1))
+
+
+def test_ground_truth_takes_0_d_indices_and_names_huge_radii():
+    from spacp.metrics import GroundTruth
+
+    g = GroundTruth.aligned(5, tolerance=1)
+    assert g.positives(np.array(3)).tolist() == [2, 3, 4]
+    with pytest.raises(ValueError, match="below 2"):
+        g.is_hard(np.array([2**63], np.uint64), np.array([0], np.uint64))
+    assert GroundTruth.aligned(10, 10, 10**30).n_hard == 100
+    with pytest.raises(ValueError, match="tolerance must be a finite number"):
+        GroundTruth.aligned(10, 10, 10**400)
+
+
+def test_weights_in_float32_subnormals_are_zero_weights():
+    from spacp.descriptors import describe
+    from spacp.segmentation import segment
+
+    seg = segment(np.random.default_rng(1).random((40, 60, 3)), n_segments=12)
+    with pytest.raises(ValueError, match="every block that is on the weight 0"):
+        describe(seg, weights=(0, 0, 1e-45))

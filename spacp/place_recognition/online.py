@@ -230,10 +230,7 @@ enhance, n_jobs
                                                        or X.ndim == 4 else [X])}
         self.frame_shape_ = np.array(shapes.pop() if len(shapes) == 1 else (), np.int64)
         self._check_map()
-        short = self._too_short_for_ds()
-        if short:
-            warnings.warn(short, UserWarning, stacklevel=2)
-        self.reset()
+        self.reset()  # warns when no query can have a match
         return self
 
     def _too_short_for_ds(self):
@@ -288,9 +285,6 @@ enhance, n_jobs
         online.feature_settings_ = dict(matcher.feature_settings_)
         online.frame_shape_ = np.array(getattr(matcher, "frame_shape_", ()), np.int64)
         online._check_map()
-        short = online._too_short_for_ds()
-        if short:
-            warnings.warn(short, UserWarning, stacklevel=2)
         online.reset()
         return online
 
@@ -347,7 +341,10 @@ enhance, n_jobs
         self._lag = self._half if self._across else 0  # enhanced column j at frame j + lag
         h = ds // 2 if self.trajectory == "centred" else 0
         self._h = h
-        self._no_match = self._too_short_for_ds() is not None  # fit warns of it
+        short = self._too_short_for_ds()
+        if short:  # on fit, from_matcher, loading and a reset after set_params alike
+            warnings.warn(short, UserWarning, stacklevel=3)
+        self._no_match = short is not None
         self.latency_ = h + self._lag
         self._pad = int(offs.max()) + 1
         self._db = np.ascontiguousarray(self.database_features_)

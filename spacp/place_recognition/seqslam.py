@@ -115,12 +115,13 @@ def _no_second_best(matcher, n_ref, centred=True):
     half = matcher.match_window // 2
     if not 1 <= n_starts <= half + 1:
         return None
+    odd = "" if ds == matcher.ds else f" (raised to {ds})"
     # a window of 2 * half + 1 starts leaves every query a second best below n_starts
     way = (f"use match_window < {2 * ((n_starts - 2) // 2) + 2} or a longer database"
            if n_starts > 1 else "use a longer database")
     return (f"match_window={matcher.match_window} excludes {half} trajectory starts either "
             f"side of a match, but only {n_starts} of the database's {n_ref} frames can "
-            f"start a trajectory of ds={matcher.ds} (vmin={matcher.vmin:g}): no query would "
+            f"start a trajectory of ds={matcher.ds}{odd} (vmin={matcher.vmin:g}): no query would "
             f"have a second best (every ratio 0, the most confident score), so none is "
             f"matched; {way}")
 
@@ -305,8 +306,7 @@ class SeqSLAM(PlaceMatcher):
 
     def _too_short(self, n_q, n_ref):
         """Why no query of ``n_q`` can have a match against ``n_ref`` database frames (the
-        sequences are shorter than a trajectory, or no start has a second best), or
-        None."""
+        sequences are shorter than a trajectory), or None."""
         ds, _, offs = velocity_offsets(self.ds, self.vmin, self.vmax)
         # the slowest trajectory's frames, and a start whose reported frame (start + ds/2,
         # OpenSeqSLAM's) lies in the database
@@ -316,7 +316,12 @@ class SeqSLAM(PlaceMatcher):
             return (f"ds={self.ds}{odd} needs trajectories over {ds + 1} queries and at least "
                     f"{shortest} database frames, but there are {n_q} queries and {n_ref} "
                     f"database frames: no query has a match")
-        return _no_second_best(self, n_ref)
+        return None
+
+    def _why_no_match(self, n_q, n_ref):
+        """Why no query of ``n_q`` can be matched against ``n_ref`` database frames (the
+        sequences are too short, or no start has a second best for the ratio), or None."""
+        return self._too_short(n_q, n_ref) or _no_second_best(self, n_ref)
 
     def _feasible(self, n_q):
         """False, with a warning naming the setting, when no query can have a match (the
@@ -564,6 +569,10 @@ class SeqSLAM(PlaceMatcher):
         h, half = ds // 2, self.match_window // 2
         index = np.full(n_q, -1, dtype=np.int64)
         score = np.full(n_q, np.nan)
+        lonely = _no_second_best(self, n_ref)  # the ratio's; the similarities stand
+        if lonely:
+            warnings.warn(lonely, UserWarning, stacklevel=3)
+            return Matches(index, score)
         for c0, S in chunks:
             # only the starts whose reported frame, start + ds/2, is a database frame (as
             # similarity's): a slow trajectory (vmin * ds < ds/2) can start later, and
