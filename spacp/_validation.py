@@ -52,8 +52,8 @@ N_JOBS_CONSTRAINT = [IntInterval(None, -1, closed="right"), IntInterval(1, None,
                      None]
 
 
-def _describe(index, name=None):
-    where = "the image" if index is None else f"image {index}"
+def _describe(index, name=None, kind="image"):
+    where = f"the {kind}" if index is None else f"{kind} {index}"
     return where if name is None else f"{where} ({name})"
 
 
@@ -75,16 +75,17 @@ def refuse_masked(array, where):
                          "filled (.filled(value)), or its .data for the values under the mask")
 
 
-def check_image(image, index=None, name=None):
+def check_image(image, index=None, name=None, kind="image"):
     """Check one image; return it as an ndarray (not copied, unless its byte order is not
     the machine's: then a native copy; a subclass other than a memmap, np.matrix say, as a
     plain ndarray view of it).
 
     Accepts uint8, uint16 and float images (float values must lie in [0, 1]), grey
     ``(H, W)``, ``(H, W, 1)`` or RGB ``(H, W, 3)``. Raises a ValueError that names the
-    image index (and its file, when ``name`` gives it) and the problem.
+    image index (and its file, when ``name`` gives it) and the problem; ``kind`` is what
+    the message calls it (``"frame"`` for a stream's).
     """
-    where = _describe(index, name)
+    where = _describe(index, name, kind)
     refuse_masked(image, where)
     if isinstance(image, np.ndarray) and type(image) is not np.ndarray \
             and not isinstance(image, np.memmap):

@@ -429,3 +429,16 @@ def test_weights_in_float32_subnormals_are_zero_weights():
     seg = segment(np.random.default_rng(1).random((40, 60, 3)), n_segments=12)
     with pytest.raises(ValueError, match="every block that is on the weight 0"):
         describe(seg, weights=(0, 0, 1e-45))
+
+
+def test_online_names_a_bad_stream_frame_one_way():
+    """check_image called it "image 1", the shape check "frame 1"."""
+    db = _noise(30)
+    o = pr.OnlineSeqSLAM(ds=4).fit(db)
+    o.update(db[0])
+    with pytest.raises(ValueError, match=r"^frame 1 has 4 channels"):
+        o.update(np.zeros((32, 64, 4)))
+    with pytest.raises(ValueError, match=r"^frames\[1\]: frame 2 has 4 channels"):
+        o.update_many([db[1], np.zeros((32, 64, 4))])
+    with pytest.raises(ValueError, match=r"^frame 1 has shape \(16, 64\)"):
+        o.update(np.zeros((16, 64), np.uint8))

@@ -380,7 +380,7 @@ enhance, n_jobs
 
     def _check_frame(self, frame, ahead=0):
         t = self.n_seen_ + ahead  # the frame's number in the stream
-        frame = check_image(frame, t)
+        frame = check_image(frame, t, kind="frame")  # named as the shape check names it
         expected = tuple(int(v) for v in self.frame_shape_)
         if expected and frame.shape != expected:
             what = ("a different number of channels" if frame.shape[:2] == expected[:2]
