@@ -93,6 +93,16 @@ def check_radius(value, name, allow_none=False):
     return float(value)
 
 
+def _check_radii(radius, soft_radius, name, soft_name):
+    """A hard radius and an optional soft one, checked: both finite and >= 0, the soft
+    one at least the hard one; returned as floats (the soft one None when not given)."""
+    radius = check_radius(radius, name)
+    soft_radius = check_radius(soft_radius, soft_name, allow_none=True)
+    if soft_radius is not None and soft_radius < radius:
+        raise ValueError(f"{soft_name}={soft_radius} is smaller than {name}={radius}")
+    return radius, soft_radius
+
+
 def _numbers(values, name, ndim):
     """``values`` as a float array of ``ndim`` dimensions, finite, with errors naming it."""
     if isinstance(values, (str, bytes)):
@@ -385,10 +395,7 @@ class GroundTruth:
         """
         if metric not in _METRICS:
             raise ValueError(f"metric must be one of {_METRICS}, got {metric!r}")
-        radius = check_radius(radius, "radius")
-        soft_radius = check_radius(soft_radius, "soft_radius", allow_none=True)
-        if soft_radius is not None and soft_radius < radius:
-            raise ValueError(f"soft_radius={soft_radius} is smaller than radius={radius}")
+        radius, soft_radius = _check_radii(radius, soft_radius, "radius", "soft_radius")
         q = _positions(query_positions, "query_positions", metric)
         d = _positions(database_positions, "database_positions", metric)
         if q.shape[1] != d.shape[1]:
@@ -428,17 +435,20 @@ class GroundTruth:
         >>> GroundTruth.from_places([0, 7], [0, 2, 4, 6, 8], tolerance=1).positives(1).tolist()
         [3, 4]
         """
-        tolerance = check_radius(tolerance, "tolerance")
-        soft_tolerance = check_radius(soft_tolerance, "soft_tolerance", allow_none=True)
-        if soft_tolerance is not None and soft_tolerance < tolerance:
-            raise ValueError(f"soft_tolerance={soft_tolerance} is smaller than "
-                             f"tolerance={tolerance}")
+        tolerance, soft_tolerance = _check_radii(tolerance, soft_tolerance, "tolerance",
+                                                 "soft_tolerance")
         qp = _numbers(query_places, "query_places", 1)
         dp = _numbers(database_places, "database_places", 1)
-        n_db = len(dp)
-        hard = _keys(*_pairs_1d(qp, dp, tolerance), n_db)
-        soft = () if soft_tolerance is None else _keys(*_pairs_1d(qp, dp, soft_tolerance), n_db)
-        return cls(len(qp), n_db, hard, soft)
+        return cls._from_1d(qp, dp, len(qp), len(dp), tolerance, soft_tolerance)
+
+    @classmethod
+    def _from_1d(cls, qp, dp, n_query, n_database, tolerance, soft_tolerance):
+        """The pairs of 1-D places within the (checked) tolerances; ``qp`` and ``dp`` may
+        be the first of ``n_query`` and ``n_database`` frames (those that can pair)."""
+        hard = _keys(*_pairs_1d(qp, dp, tolerance), n_database)
+        soft = () if soft_tolerance is None else _keys(*_pairs_1d(qp, dp, soft_tolerance),
+                                                       n_database)
+        return cls(n_query, n_database, hard, soft)
 
     @classmethod
     def aligned(cls, n_query, n_database=None, tolerance=5, *, soft_tolerance=None):
@@ -466,11 +476,8 @@ class GroundTruth:
         n_query = _check_count(n_query, "n_query")
         n_database = n_query if n_database is None else _check_count(n_database, "n_database")
         _check_pairs(n_query, n_database)
-        tolerance = check_radius(tolerance, "tolerance")
-        soft_tolerance = check_radius(soft_tolerance, "soft_tolerance", allow_none=True)
-        if soft_tolerance is not None and soft_tolerance < tolerance:
-            raise ValueError(f"soft_tolerance={soft_tolerance} is smaller than "
-                             f"tolerance={tolerance}")
+        tolerance, soft_tolerance = _check_radii(tolerance, soft_tolerance, "tolerance",
+                                                 "soft_tolerance")
         # only the database frames a query can reach are placed: a database of 10**12
         # frames beside 40 queries is not 10**12 places in memory
         reach = tolerance if soft_tolerance is None else soft_tolerance
@@ -478,10 +485,7 @@ class GroundTruth:
                                                              n_query + int(reach) + 1)
         q_reach = n_query if reach >= n_query else min(n_query, n_database + int(reach) + 1)
         qp, dp = np.arange(q_reach, dtype=np.float64), np.arange(n_reach, dtype=np.float64)
-        hard = _keys(*_pairs_1d(qp, dp, tolerance), n_database)
-        soft = () if soft_tolerance is None else _keys(*_pairs_1d(qp, dp, soft_tolerance),
-                                                       n_database)
-        return cls(n_query, n_database, hard, soft)
+        return cls._from_1d(qp, dp, n_query, n_database, tolerance, soft_tolerance)
 
     # -- what the metrics ask ----------------------------------------------------------
 

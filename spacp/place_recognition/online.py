@@ -24,7 +24,7 @@ from .._parallel import n_threads
 from .._validation import check_image
 from . import _online_kernels as _k
 from .base import Matches
-from .seqslam import SeqSLAM, _no_second_best, _velocity_range, velocity_offsets
+from .seqslam import SeqSLAM, _no_second_best, _shortest_database, _velocity_range, velocity_offsets
 
 __all__ = ["OnlineMatches", "OnlineSeqSLAM"]
 
@@ -233,13 +233,10 @@ enhance, n_jobs
         self.reset()  # warns when no query can have a match
         return self
 
-    def _too_short_for_ds(self):
+    def _why_no_match(self):
         """Why no query can ever have a match against this database (its trajectories are
         all longer than it, or no start has a second best), or None."""
-        ds, _, offs = velocity_offsets(self.ds, self.vmin, self.vmax)
-        shortest = int(offs[:, -1].min()) + 1
-        if self.trajectory == "centred":  # a start whose reported frame, + ds/2, is in it
-            shortest = max(shortest, ds // 2 + 1)
+        _, shortest = _shortest_database(self, centred=self.trajectory == "centred")
         n_ref = len(self.database_features_)
         if n_ref < shortest:
             return (f"ds={self.ds} needs trajectories over at least {shortest} database "
@@ -341,7 +338,7 @@ enhance, n_jobs
         self._lag = self._half if self._across else 0  # enhanced column j at frame j + lag
         h = ds // 2 if self.trajectory == "centred" else 0
         self._h = h
-        short = self._too_short_for_ds()
+        short = self._why_no_match()
         if short:  # on fit, from_matcher, loading and a reset after set_params alike
             warnings.warn(short, UserWarning, stacklevel=3)
         self._no_match = short is not None
@@ -464,9 +461,8 @@ enhance, n_jobs
         S = self._work
         self._threads(_k.trajectories_column, n_ref, self._dd, slots, self._offs, S)
         if self.trajectory == "centred":  # only starts reported inside the database (as
-            S = S[:max(0, n_ref - self._h)]  # SeqSLAM.match); at vmin >= 0.5 the others
-            if not len(S):  # are +inf. A database of ds/2 frames or fewer has no such start
-                return -1, np.nan
+            S = S[:n_ref - self._h]  # SeqSLAM.match; a map of ds/2 frames or fewer is
+            # _no_match's); at vmin >= 0.5 the others are +inf
         best = int(np.argmin(S))  # the first minimum, as MATLAB's min
         best_val = S[best]
         half = self.match_window // 2

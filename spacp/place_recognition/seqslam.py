@@ -102,16 +102,22 @@ def _velocity_range(ds, vmin, vmax):
     return ds, move_min, int(np.floor(move_max - move_min + 1e-10)) + 1
 
 
-def _no_second_best(matcher, n_ref, centred=True):
-    """Why no query can have a second best, or None: the starts that can score (the
-    slowest trajectory ends in the database and, ``centred``, the reported frame
-    ``start + ds/2`` is one of its frames) all lie within the match window of any of them,
-    so every ratio would be 0, the most confident score. A database with no such start is
-    the too-short reason's."""
+def _shortest_database(matcher, centred=True):
+    """The even ``ds`` and the fewest database frames a trajectory start can score in:
+    the slowest trajectory's frames and, ``centred``, a start whose reported frame
+    (``start + ds/2``, OpenSeqSLAM's) lies in the database. A database of ``n_ref`` frames
+    has ``n_ref - shortest + 1`` such starts."""
     ds, _, offs = velocity_offsets(matcher.ds, matcher.vmin, matcher.vmax)
-    n_starts = n_ref - int(offs[:, -1].min())
-    if centred:
-        n_starts = min(n_starts, n_ref - ds // 2)
+    shortest = int(offs[:, -1].min()) + 1
+    return ds, (max(shortest, ds // 2 + 1) if centred else shortest)
+
+
+def _no_second_best(matcher, n_ref, centred=True):
+    """Why no query can have a second best, or None: the starts that can score all lie
+    within the match window of any of them, so every ratio would be 0, the most confident
+    score. A database with no such start is the too-short reason's."""
+    ds, shortest = _shortest_database(matcher, centred)
+    n_starts = n_ref - shortest + 1
     half = matcher.match_window // 2
     if not 1 <= n_starts <= half + 1:
         return None
@@ -307,10 +313,7 @@ class SeqSLAM(PlaceMatcher):
     def _too_short(self, n_q, n_ref):
         """Why no query of ``n_q`` can have a match against ``n_ref`` database frames (the
         sequences are shorter than a trajectory), or None."""
-        ds, _, offs = velocity_offsets(self.ds, self.vmin, self.vmax)
-        # the slowest trajectory's frames, and a start whose reported frame (start + ds/2,
-        # OpenSeqSLAM's) lies in the database
-        shortest = max(int(offs[:, -1].min()) + 1, ds // 2 + 1)
+        ds, shortest = _shortest_database(self)
         if n_q < ds + 1 or n_ref < shortest:
             odd = "" if ds == self.ds else f" (raised to {ds}, as OpenSeqSLAM does)"
             return (f"ds={self.ds}{odd} needs trajectories over {ds + 1} queries and at least "
