@@ -18,7 +18,7 @@ the predictions' SeqSLAM thumbnails: blocks that OpenSeqSLAM's patch normalisati
         [--segments N] [--words N] [--mass M [M ...]] [--vocabularies K] [--pairs N]
         [--painting translation aligned calibrated] [--source-share S [S ...]]
         [--still-threshold T [--still-out-of vocabularies]] [--phases DY,DX [DY,DX ...]]
-        [--neighbors K [K ...]]
+        [--neighbors K [K ...]] [--beside]
 
 ``default_predictor`` takes three members at these frames (docs/experiments.md's fold
 tables before "The default takes three members" are one member's: ``--vocabularies 1``); the records name the
@@ -43,7 +43,11 @@ seeds' means over the phases), ``--neighbors`` the soft assignments' word counts
 (``n_neighbors``, 1 the tree's descent, its one word; default the default predictor's, 9
 below 854x480, whose records are keyed by the count, apart from those the descent made
 when it was the default; read at prediction time too, every count scored with every
-painting, share and mass from the one fit). Every finished (fold, seed, setting) is appended
+painting, share and mass from the one fit), ``--beside`` also matches every model's
+dithered predictions *beside* the real frames (:func:`score_beside`: the summer frame and
+its prediction side by side against the winter frame beside itself, one SeqSLAM over both
+halves; docs/experiments.md, "Matching the prediction beside the real frame", and a third
+table gives it seed by seed). Every finished (fold, seed, setting) is appended
 to ``--out`` (JSON lines), so an interrupted run resumes; the table printed at the end
 gives, per fold and setting, every seed's max F and the spread over seeds (max - min) with
 and without dithering. A fit of 1,486 pairs takes about a minute on two idle cores (one
@@ -121,6 +125,8 @@ def _setting(a):
         setting["still_threshold"] = a.still_threshold
     if a.still_out_of != "fit":  # and so do those of the still pairs out of the whole fit
         setting["still_out_of"] = a.still_out_of
+    if getattr(a, "beside", False):  # and those that did not match beside the frames
+        setting["beside"] = True
     if getattr(a, "phases", None):  # and those measured at spacp's phase only
         # every phase is scored from the one model: in order, each once (one measurement
         # whatever order --phases gives them in, one resume key)
@@ -156,6 +162,8 @@ def _key(r):
            _still(s))
     if _neighbors(s.get("n_neighbors")) is not None:  # the hard words' records keep theirs
         key += (("n_neighbors", _neighbors(s["n_neighbors"])),)
+    if s.get("beside"):  # the records that did not match beside the frames keep theirs
+        key += ("beside",)
     # the phases last, where a setting has them: the records without keep their keys
     phases = s.get("phases")
     return key + (tuple(tuple(x) for x in phases),) if phases else key
@@ -243,6 +251,35 @@ def score_ways(matchers, predicted, database, moving):
     return scores
 
 
+def score_beside(summer, predicted, winter, moving, ds=10):
+    """The prediction matched *beside* the real frame: every summer frame and its
+    prediction side by side (one image twice as wide) against every winter frame beside
+    itself, by one SeqSLAM whose thumbnail is twice as wide as the default's
+    (``image_size=(32, 128)``), so every difference is the sum of the two halves' and no
+    8 x 8 block straddles them; OpenSeqSLAM's enhancement along the database, as the
+    translated database's. Beside it the same two arrangements of the real frames alone
+    (``direct``: the summer frames as the database, OpenSeqSLAM's enhancement) and of the
+    prediction alone (``translated``: the translated database), on every frame and on the
+    ``moving`` ones; max F, ds = ``ds``."""
+    from spacp.metrics import aligned_evaluation
+    from spacp.place_recognition import SeqSLAM
+
+    wide = SeqSLAM(ds=ds, image_size=(32, 128))
+    one = SeqSLAM(ds=ds)
+    out = {}
+    for name, idx in (("all", np.arange(len(predicted))), ("moving", moving)):
+        s, p, w = ([seq[i] for i in idx] for seq in (summer, predicted, winter))
+        pairs = [np.hstack([a, b]) for a, b in zip(s, p)]
+        twice = [np.hstack([a, a]) for a in w]
+
+        def max_f(matcher, database, queries):
+            return round(aligned_evaluation(matcher, database, queries)[0].max_f_score(), 3)
+
+        out[name] = {"direct": max_f(one, s, w), "translated": max_f(one, p, w),
+                     "beside": max_f(wide, pairs, twice)}
+    return out
+
+
 def score_phases(acp, queries, database, moving, phases):
     """The translated database and queries' max F (every frame, moving ones) with the
     dither's 8 x 8 Bayer matrix shifted by each ``(dy, dx)`` of ``phases``: a change of
@@ -268,7 +305,7 @@ def score_phases(acp, queries, database, moving, phases):
 
 
 def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
-            paintings=None, shares=None, phases=None, neighbors=None):
+            paintings=None, shares=None, phases=None, neighbors=None, beside=False):
     """The records of one fit: one a translation mass, painting and source share
     (``masses``, default the setting's or the default predictor's; ``paintings``, default
     the translation; ``shares``, default 0; every combination); all are prediction-time
@@ -277,7 +314,8 @@ def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
     ``(mass, painting, share)`` triples or ``(mass, painting, share, neighbors)``
     quadruples, the combinations to score.
     ``phases`` (``(dy, dx)`` shifts of the dither) adds each combination's scores at those
-    phases (:func:`score_phases`) under ``"phases"``."""
+    phases (:func:`score_phases`) under ``"phases"``; ``beside`` adds the dithered
+    predictions matched beside the real frames (:func:`score_beside`) under ``"beside"``."""
     from spacp.experiments import compare_ways, default_predictor, seqslam_matchers
 
     S, W, train, test, moving = load_fold(data, fold)
@@ -348,9 +386,12 @@ def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
                              "queries": best("predicted", "queries"),
                              "word_images": best("word images", "database")}
             record["dither" if dither else "rounded"] = out
+            if dither and beside:
+                record["beside"] = score_beside(queries, predicted, database, moving)
         if phases:
             record["phases"] = score_phases(acp, queries, database, moving, phases)
-        scored[(painting, share, k)] = {x: record[x] for x in ("dither", "rounded", "phases")
+        scored[(painting, share, k)] = {x: record[x] for x in ("dither", "rounded", "phases",
+                                                              "beside")
                                         if x in record}
         records.append(record)
     return records
@@ -416,6 +457,31 @@ def phase_table(records):
                 means = [float(np.mean(v)) for v in per]
                 lines.append(f"| {fold} | {what} | {frames} | {way} | {max(own) - min(own):.3f} "
                              f"| {spreads} | {max(means) - min(means):.3f} |")
+    return "\n".join(lines)
+
+
+def beside_table(records):
+    """Per fold and setting: every seed's prediction matched beside the real frames
+    (:func:`score_beside`) against the prediction alone, with the real frames' own score in
+    the same arrangement."""
+    lines = ["| fold | setting | frames | summer frames as the database (direct) "
+             "| translated database (seeds in order) | beside (seeds in order) "
+             "| beside - translated, worst / best |", "|---|---|---|---|---|---|---|"]
+    groups = {}
+    for r in records:
+        if "beside" in r:
+            groups.setdefault((r["fold"], json.dumps(
+                {k: v for k, v in r["setting"].items() if v is not None and k != "beside"},
+                sort_keys=True)), []).append(r)
+    for (fold, what), rs in sorted(groups.items()):
+        rs = sorted(rs, key=lambda r: r["seed"])
+        for frames in ("all", "moving"):
+            t = [r["beside"][frames]["translated"] for r in rs]
+            b = [r["beside"][frames]["beside"] for r in rs]
+            d = [y - x for x, y in zip(t, b)]
+            lines.append(f"| {fold} | {what} | {frames} | {rs[0]['beside'][frames]['direct']:.3f} "
+                         f"| {' '.join(f'{v:.3f}' for v in t)} "
+                         f"| {' '.join(f'{v:.3f}' for v in b)} | {min(d):+.3f} / {max(d):+.3f} |")
     return "\n".join(lines)
 
 
@@ -493,6 +559,10 @@ def main(argv=None):
                    help="also score the dithered predictions with the dither's Bayer matrix "
                    "shifted by each DY,DX (the measurement's resolution: the spread over "
                    "phases of one model); 0,0 is spacp's own")
+    p.add_argument("--beside", action="store_true",
+                   help="also match the dithered predictions beside the real frames (the "
+                   "summer frame and its prediction side by side against the winter frame "
+                   "beside itself)")
     a = p.parse_args(argv)
     data = a.data or _default_data()
     if not Path(data).is_dir():
@@ -546,7 +616,8 @@ def main(argv=None):
             if not todo:
                 continue
             for r in run_one(data, fold, seed, a.n_jobs, settings[0], a.rounded, todo,
-                             phases=settings[0].get("phases")):
+                             phases=settings[0].get("phases"),
+                             beside=settings[0].get("beside", False)):
                 done[_key(r)] = r
                 with open(a.out, "a") as fh:
                     fh.write(json.dumps(r) + "\n")
@@ -559,6 +630,8 @@ def main(argv=None):
     print(table(chosen))
     if a.phases:
         print(phase_table(chosen))
+    if a.beside:
+        print(beside_table(chosen))
 
 
 if __name__ == "__main__":

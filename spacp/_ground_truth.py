@@ -451,6 +451,30 @@ class GroundTruth:
         return cls(n_query, n_database, hard, soft)
 
     @classmethod
+    def _placed_queries(cls, query_places, n_database, tolerance, soft_tolerance):
+        """``from_places(query_places, range(n_database), ...)`` with only the database
+        frames a query can reach placed (as :meth:`aligned`: a database of 10**12 frames
+        is not 10**12 places in memory)."""
+        n_database = _check_count(n_database, "n_database")
+        tolerance, soft_tolerance = _check_radii(tolerance, soft_tolerance, "tolerance",
+                                                 "soft_tolerance")
+        qp = _numbers(query_places, "query_places", 1)
+        _check_pairs(len(qp), n_database)
+        reach = tolerance if soft_tolerance is None else soft_tolerance
+        # a frame of slack either side: the pairs are then checked exactly
+        low, top = qp.min() - reach, qp.max() + reach
+        lo = 0 if low <= 1 else min(n_database, math.ceil(low) - 1)
+        hi = n_database if top >= n_database - 2 else max(lo, math.floor(top) + 2)
+        dp = np.arange(lo, hi, dtype=np.float64)
+
+        def keys(radius):
+            rows, cols = _pairs_1d(qp, dp, radius)
+            return _keys(rows, cols + lo, n_database)
+
+        soft = () if soft_tolerance is None else keys(soft_tolerance)
+        return cls(len(qp), n_database, keys(tolerance), soft)
+
+    @classmethod
     def aligned(cls, n_query, n_database=None, tolerance=5, *, soft_tolerance=None):
         """Aligned sequences: query ``i`` shows the place of database frame ``i``, give or
         take ``tolerance`` frames (spacp's default form; the paper's tolerance is 5).
@@ -752,10 +776,13 @@ def resolve(n_query, n_database, ground_truth=None, ground_truth_soft=None, *, t
         if query_places is None and database_places is None:  # aligned: no place arrays
             gt = GroundTruth.aligned(n_query, n_database, tolerance,
                                      soft_tolerance=soft_tolerance)
+        elif database_places is None:  # the database aligned, the queries placed
+            gt = GroundTruth._placed_queries(query_places, n_database, tolerance,
+                                             soft_tolerance)
         else:
             qp = np.arange(n_query) if query_places is None else query_places
-            dp = np.arange(n_database) if database_places is None else database_places
-            gt = GroundTruth.from_places(qp, dp, tolerance, soft_tolerance=soft_tolerance)
+            gt = GroundTruth.from_places(qp, database_places, tolerance,
+                                         soft_tolerance=soft_tolerance)
         if gt.n_query != n_query:
             raise ValueError(f"query_places must have {n_query} entries, got {gt.n_query}")
         if n_database is not None and gt.n_database != n_database:

@@ -202,28 +202,29 @@ def _n_words(text):
                                          f"{text!r}") from None
 
 
-def _positive(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
+def _int_in(lowest, highest, expected):
+    """An argparse type: an integer from ``lowest`` to ``highest`` (None: no bound),
+    ``expected`` naming it."""
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+        if value < lowest or (highest is not None and value > highest):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {value}")
+        return value
+    return parse
+
+
+_positive = _int_in(1, None, "a positive integer")
+_non_negative = _int_in(0, None, "an integer >= 0")
 
 
 def _vocabularies(text):
     """--vocabularies: a number of members the predictor takes (1..MAX_VOCABULARIES)."""
     from .predictor import MAX_VOCABULARIES
 
-    expected = f"expected an integer from 1 to {MAX_VOCABULARIES}"
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{expected}, got {text!r}") from None
-    if not 1 <= value <= MAX_VOCABULARIES:
-        raise argparse.ArgumentTypeError(f"{expected}, got {value}")
-    return value
+    return _int_in(1, MAX_VOCABULARIES, f"an integer from 1 to {MAX_VOCABULARIES}")(text)
 
 
 def _frame_range(text):
@@ -573,10 +574,18 @@ def _cmd_evaluate(args):
         print(f"moving frames only: {int(still.sum())} still frames of {len(still)} left out")
     way = args.translate if args.model else None
     matcher = _evaluation_matcher(args, way)
-    short = matcher._why_no_match(len(queries), len(database)) \
-        if args.matcher == "seqslam" else None
-    if short:  # every score would be "no match": a max F of 0 that measures nothing
-        raise ValueError(f"--ds {args.ds}: {short}")
+    if args.matcher == "seqslam":  # every score "no match": a max F of 0 measuring nothing
+        from .place_recognition.seqslam import _no_second_best, _window_covers_database
+
+        short = matcher._too_short(len(queries), len(database))
+        if short:
+            raise ValueError(f"--ds {args.ds}: {short}")
+        alone = (_window_covers_database(matcher, len(database))
+                 or _no_second_best(matcher, len(database)))
+        if alone:
+            raise ValueError(f"--match-window {args.match_window}: {alone}")
+    elif args.match_window is not None:
+        raise ValueError(f"--match-window is SeqSLAM's, not {args.matcher}'s")
     direct = aligned_evaluation(matcher, database, queries, tolerance, ground_truth=gt)
     result = {"matcher": args.matcher, "params": dict(matcher.get_params()),
               "database": str(args.database), "queries": str(args.queries),
@@ -663,7 +672,9 @@ def _evaluation_matcher(args, way):
     from .place_recognition import BriefGist, FabMap, SeqSLAM
 
     axis = args.enhance if args.enhance != "predicted" else (way or "database")
-    return {"seqslam": lambda: SeqSLAM(ds=args.ds, enhance=axis, n_jobs=args.n_jobs),
+    window = 10 if args.match_window is None else args.match_window
+    return {"seqslam": lambda: SeqSLAM(ds=args.ds, match_window=window, enhance=axis,
+                                       n_jobs=args.n_jobs),
             "brief-gist": BriefGist,
             "fabmap": lambda: FabMap(random_state=args.seed)}[args.matcher]()
 
@@ -1060,6 +1071,9 @@ def _add_evaluate(sub):
     p.add_argument("--trust-pickle", action="store_true", help=_TRUST_HELP)
     p.add_argument("--matcher", choices=["seqslam", "brief-gist", "fabmap"], default="seqslam")
     p.add_argument("--ds", type=_positive, default=10, help="SeqSLAM sequence length")
+    p.add_argument("--match-window", type=_non_negative, default=None,
+                   help="SeqSLAM: frames excluded around a match for the second best "
+                   "(default: 10; below the database's frames - 1)")
     p.add_argument("--tolerance", type=int, default=None,
                    help="aligned folders: frames either side that show the same place "
                    "(default: 5)")

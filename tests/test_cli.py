@@ -262,3 +262,30 @@ def test_evaluate_names_a_ds_longer_than_the_sequences(route_dir, capsys):
                  "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "--ds 40: ds=40 needs trajectories over 41 queries" in err and "24 queries" in err
+
+
+def test_evaluate_takes_the_match_window_its_advice_names(route_dir, tmp_path, capsys):
+    """SeqSLAM's no-second-best reason advises a smaller match_window; evaluate had no
+    option for it. --match-window reaches the matcher, names itself when it leaves no
+    second best, and is refused for the matchers that have none."""
+    import json
+
+    base = ["evaluate", "--database", str(route_dir / "winter"), "--queries",
+            str(route_dir / "spring"), "--quiet"]
+    assert main(base + ["--ds", "4", "--match-window", "30"]) == 2  # wider than the database
+    assert ("--match-window 30: match_window=30 excludes 31 frames around a match, but the "
+            "database has 24" in capsys.readouterr().err)
+    assert main(base + ["--ds", "20", "--match-window", "16"]) == 2  # no start has a rival
+    err = capsys.readouterr().err
+    assert "--match-window 16: match_window=16 excludes 8 trajectory starts" in err
+    assert "use match_window <" in err
+    out = tmp_path / "ev.json"
+    assert main(base + ["--ds", "4", "--match-window", "2", "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["params"]["match_window"] == 2
+    assert main(base + ["--ds", "4", "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["params"]["match_window"] == 10  # SeqSLAM's default
+    assert main(base + ["--matcher", "brief-gist", "--match-window", "4"]) == 2
+    assert "--match-window is SeqSLAM's, not brief-gist's" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(base + ["--match-window", "-1"])
+    assert "expected an integer >= 0, got -1" in capsys.readouterr().err

@@ -19,10 +19,11 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
+from .._io import check_image_pixels
 from .._pixels import to_uint8
 from .._preprocess import still_flags
 from .._sequence import AlignedDataset
-from .._validation import check_image
+from .._validation import check_image, check_size
 
 __all__ = ["still_frames"]
 
@@ -84,10 +85,8 @@ def still_frames(data, threshold=2.0, size=(32, 64)):
             or not np.isfinite(threshold) or threshold < 0):
         raise ValueError(f"threshold must be a number >= 0 (grey levels of 255), got "
                          f"{threshold!r}")
-    if (not isinstance(size, (tuple, list)) or len(size) != 2
-            or not all(isinstance(v, numbers.Integral) and not isinstance(v, (bool, np.bool_))
-                       and v > 0 for v in size)):
-        raise ValueError(f"size must be (height, width), two positive integers, got {size!r}")
+    height, width = check_size(size, "size")
+    check_image_pixels(width, height, f"size={size!r}")
     if isinstance(data, AlignedDataset):
         sequences = [(f"condition {c!r}", data[c]) for c in data.conditions]
     elif isinstance(data, Mapping):  # {condition: frames}, as load_aligned's mapping

@@ -112,6 +112,16 @@ def _shortest_database(matcher, centred=True):
     return ds, (max(shortest, ds // 2 + 1) if centred else shortest)
 
 
+def _window_covers_database(matcher, n_ref):
+    """Why the match window is too wide for ``n_ref`` database frames (an error: it
+    leaves no frame for a second best), or None."""
+    if matcher.match_window + 1 < n_ref:
+        return None
+    return (f"match_window={matcher.match_window} excludes {matcher.match_window + 1} frames "
+            f"around a match, but the database has {n_ref}: no query would have a second "
+            "best (every ratio 0, the most confident score); use match_window < n_database - 1")
+
+
 def _no_second_best(matcher, n_ref, centred=True):
     """Why no query can have a second best, or None: the starts that can score all lie
     within the match window of any of them, so every ratio would be 0, the most confident
@@ -331,11 +341,9 @@ class SeqSLAM(PlaceMatcher):
         sequences are shorter than a trajectory); a ValueError for a match window that
         leaves no second best, which would make every match look certain."""
         n_ref = len(self.database_features_)
-        if self.match_window + 1 >= n_ref:
-            raise ValueError(f"match_window={self.match_window} excludes {self.match_window + 1}"
-                             f" frames around a match, but the database has {n_ref}: no "
-                             "query would have a second best (every ratio 0, the most "
-                             "confident score); use match_window < n_database - 1")
+        wide = _window_covers_database(self, n_ref)
+        if wide:
+            raise ValueError(wide)
         if self.enhance != "database" and n_q < 2:
             raise ValueError(f"enhance={self.enhance!r} normalises along the queries, which "
                              f"needs at least 2 queries, got {n_q}")
