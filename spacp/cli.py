@@ -583,7 +583,7 @@ def _cmd_evaluate(args):
         alone = (_window_covers_database(matcher, len(database))
                  or _no_second_best(matcher, len(database)))
         if alone:
-            raise ValueError(f"--match-window {args.match_window}: {alone}")
+            raise ValueError(f"--match-window {matcher.match_window}: {alone}")
     elif args.match_window is not None:
         raise ValueError(f"--match-window is SeqSLAM's, not {args.matcher}'s")
     direct = aligned_evaluation(matcher, database, queries, tolerance, ground_truth=gt)

@@ -331,11 +331,6 @@ class SeqSLAM(PlaceMatcher):
                     f"database frames: no query has a match")
         return None
 
-    def _why_no_match(self, n_q, n_ref):
-        """Why no query of ``n_q`` can be matched against ``n_ref`` database frames (the
-        sequences are too short, or no start has a second best for the ratio), or None."""
-        return self._too_short(n_q, n_ref) or _no_second_best(self, n_ref)
-
     def _feasible(self, n_q):
         """False, with a warning naming the setting, when no query can have a match (the
         sequences are shorter than a trajectory); a ValueError for a match window that
