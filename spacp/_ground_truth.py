@@ -170,6 +170,22 @@ def _pairs_1d(qp, dp, tolerance):
     return rows[keep], cols[keep]
 
 
+def _pairs_aligned_database(qp, n_database, tolerance):
+    """Every (query, frame) pair with ``|qp - frame| <= tolerance`` for the frames
+    ``0..n_database-1``, as :func:`_pairs_1d` finds them (in float64), each query's
+    candidates only the frames of its own window: a few float spacings of slack either
+    side, then the exact check."""
+    slack = 2.0 + 4.0 * (np.spacing(np.abs(qp)) + np.spacing(tolerance))
+    lo = np.clip(np.ceil(qp - tolerance - slack), 0, n_database)
+    hi = np.clip(np.floor(qp + tolerance + slack) + 1, 0, n_database)
+    lo, counts = lo.astype(np.int64), np.maximum(hi.astype(np.int64) - lo.astype(np.int64), 0)
+    rows = np.repeat(np.arange(len(qp)), counts)
+    starts = np.cumsum(counts) - counts
+    cols = np.arange(int(counts.sum()), dtype=np.int64) - np.repeat(starts - lo, counts)
+    keep = np.abs(qp[rows] - cols.astype(np.float64)) <= tolerance
+    return rows[keep], cols[keep]
+
+
 def _haversine(a, b):
     """Great-circle distance in metres between rows of (latitude, longitude) in degrees."""
     la, lb = np.radians(a[:, 0]), np.radians(b[:, 0])
@@ -452,24 +468,19 @@ class GroundTruth:
 
     @classmethod
     def _placed_queries(cls, query_places, n_database, tolerance, soft_tolerance):
-        """``from_places(query_places, range(n_database), ...)`` with only the database
-        frames a query can reach placed (as :meth:`aligned`: a database of 10**12 frames
-        is not 10**12 places in memory)."""
+        """``from_places(query_places, range(n_database), ...)`` without placing the
+        database: every query's pairs are the frame numbers within its own reach, checked
+        as ``from_places`` checks them (a database of 10**12 frames is not 10**12 places
+        in memory, however far apart the queries lie)."""
         n_database = _check_count(n_database, "n_database")
         tolerance, soft_tolerance = _check_radii(tolerance, soft_tolerance, "tolerance",
                                                  "soft_tolerance")
         qp = _numbers(query_places, "query_places", 1)
         _check_pairs(len(qp), n_database)
-        reach = tolerance if soft_tolerance is None else soft_tolerance
-        # a frame of slack either side: the pairs are then checked exactly
-        low, top = qp.min() - reach, qp.max() + reach
-        lo = 0 if low <= 1 else min(n_database, math.ceil(low) - 1)
-        hi = n_database if top >= n_database - 2 else max(lo, math.floor(top) + 2)
-        dp = np.arange(lo, hi, dtype=np.float64)
 
         def keys(radius):
-            rows, cols = _pairs_1d(qp, dp, radius)
-            return _keys(rows, cols + lo, n_database)
+            rows, cols = _pairs_aligned_database(qp, n_database, radius)
+            return _keys(rows, cols, n_database)
 
         soft = () if soft_tolerance is None else keys(soft_tolerance)
         return cls(len(qp), n_database, keys(tolerance), soft)

@@ -575,15 +575,12 @@ def _cmd_evaluate(args):
     way = args.translate if args.model else None
     matcher = _evaluation_matcher(args, way)
     if args.matcher == "seqslam":  # every score "no match": a max F of 0 measuring nothing
-        from .place_recognition.seqslam import _no_second_best, _window_covers_database
-
-        short = matcher._too_short(len(queries), len(database))
-        if short:
-            raise ValueError(f"--ds {args.ds}: {short}")
-        alone = (_window_covers_database(matcher, len(database))
-                 or _no_second_best(matcher, len(database)))
-        if alone:
-            raise ValueError(f"--match-window {matcher.match_window}: {alone}")
+        _check_seqslam_matches(args, matcher, len(queries), len(database))
+        if args.model:  # and the baseline the other way round, before any prediction
+            _check_seqslam_matches(args, matcher, len(database), len(queries),
+                                   f" (the other direct baseline matches --database "
+                                   f"{args.database} against --queries {args.queries} as "
+                                   f"its database)")
     elif args.match_window is not None:
         raise ValueError(f"--match-window is SeqSLAM's, not {args.matcher}'s")
     direct = aligned_evaluation(matcher, database, queries, tolerance, ground_truth=gt)
@@ -601,6 +598,19 @@ def _cmd_evaluate(args):
         write_bytes_atomic(args.out, json.dumps(result, indent=1, default=str).encode())
         print(f"wrote {args.out}")
     return 0
+
+
+def _check_seqslam_matches(args, matcher, n_query, n_database, what=""):
+    """A ValueError naming --ds or --match-window when SeqSLAM can match none of
+    ``n_query`` queries against ``n_database`` frames (``what``: which matching)."""
+    from .place_recognition.seqslam import _no_second_best, _window_covers_database
+
+    short = matcher._too_short(n_query, n_database)
+    if short:
+        raise ValueError(f"--ds {args.ds}{what}: {short}")
+    alone = _window_covers_database(matcher, n_database) or _no_second_best(matcher, n_database)
+    if alone:
+        raise ValueError(f"--match-window {matcher.match_window}{what}: {alone}")
 
 
 def _evaluation_ground_truth(args, database, queries):

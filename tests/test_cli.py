@@ -289,3 +289,31 @@ def test_evaluate_takes_the_match_window_its_advice_names(route_dir, tmp_path, c
     with pytest.raises(SystemExit):
         main(base + ["--match-window", "-1"])
     assert "expected an integer >= 0, got -1" in capsys.readouterr().err
+
+
+def test_evaluate_checks_the_other_baseline_before_predicting(route_dir, model, tmp_path,
+                                                              capsys):
+    """With --model and --ground-truth the folders may differ in length; the other
+    direct baseline (the queries folder as the database) was never checked: 12 queries
+    against 24 frames scored it a max F of 0 that measured nothing (or, with 11, failed
+    after every prediction was made). Now it is refused by name before any prediction."""
+    import shutil
+
+    queries = tmp_path / "q12"
+    queries.mkdir()
+    for f in sorted((route_dir / "spring").glob("*.png"))[:12]:
+        shutil.copy(f, queries / f.name)
+    gt = np.zeros((12, 24), bool)
+    gt[np.arange(12), np.arange(12)] = True
+    np.save(tmp_path / "gt.npy", gt)
+    out = tmp_path / "ev.json"
+    args = ["evaluate", "--database", str(route_dir / "winter"), "--queries", str(queries),
+            "--ground-truth", str(tmp_path / "gt.npy"), "--model", str(model), "--out",
+            str(out), "--quiet"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "--match-window 10 (the other direct baseline matches --database" in err
+    assert "no query would have a second best" in err
+    assert not (tmp_path / "ev.json.predicted").exists() and not out.exists()
+    assert main(args + ["--match-window", "2", "--ds", "4"]) == 0  # both ways can match
+    assert json.loads(out.read_text())["direct_swapped"]["max_f"] > 0

@@ -24,7 +24,15 @@ from .._parallel import n_threads
 from .._validation import check_image
 from . import _online_kernels as _k
 from .base import Matches
-from .seqslam import SeqSLAM, _no_second_best, _shortest_database, _velocity_range, velocity_offsets
+from .seqslam import (
+    SeqSLAM,
+    _lonely_queries,
+    _no_second_best,
+    _shortest_database,
+    _velocity_range,
+    _window_covers_database,
+    velocity_offsets,
+)
 
 __all__ = ["OnlineMatches", "OnlineSeqSLAM"]
 
@@ -188,7 +196,7 @@ enhance, n_jobs
         **SeqSLAM._spacp_state,
         "frame_shape_": Array("int64", ("frame_ndim",), 0),
         **{key: Transient() for key in (
-            "_ds", "_offs", "_half", "_across", "_lag", "_h", "_no_match", "_pad", "_db",
+            "_ds", "_offs", "_half", "_across", "_lag", "_h", "_no_match", "_warned_lonely", "_pad", "_db",
             "_dd", "_win", "_sad", "_work", "_offset", "_n_enhanced", "_n_decided",
             "_finished", "_params", "n_seen_", "latency_")},
     }
@@ -308,11 +316,9 @@ enhance, n_jobs
         if n_ref < 2:
             raise ValueError(f"OnlineSeqSLAM needs a database of at least 2 frames, got "
                              f"{n_ref}: one row has no spread to enhance")
-        if self.match_window + 1 >= n_ref:
-            raise ValueError(f"match_window={self.match_window} excludes {self.match_window + 1}"
-                             f" frames around a match, but the database has {n_ref}: no "
-                             "query would have a second best (every ratio 0, the most "
-                             "confident score); use match_window < n_database - 1")
+        wide = _window_covers_database(self, n_ref)
+        if wide:
+            raise ValueError(wide)
 
     # ----------------------------------------------------------------- the stream state
     def reset(self):
@@ -342,6 +348,7 @@ enhance, n_jobs
         if short:  # on fit, from_matcher, loading and a reset after set_params alike
             warnings.warn(short, UserWarning, stacklevel=3)
         self._no_match = short is not None
+        self._warned_lonely = False
         self.latency_ = h + self._lag
         self._pad = int(offs.max()) + 1
         self._db = np.ascontiguousarray(self.database_features_)
@@ -468,8 +475,15 @@ enhance, n_jobs
         half = self.match_window // 2
         outside = np.concatenate([S[:max(0, best - half)], S[best + half + 1:]])
         second = outside.min() if len(outside) else np.inf
+        if np.isfinite(best_val) and np.isinf(second):  # no second best, no ratio (it
+            if not self._warned_lonely:  # was 0, the most confident score): once a stream
+                self._warned_lonely = True
+                warnings.warn(_lonely_queries(self, f"query {j} has", n_ref,
+                                              self.trajectory == "centred")
+                              + " (said once a stream)", UserWarning, stacklevel=4)
+            return -1, np.nan
         with np.errstate(invalid="ignore", divide="ignore"):
-            ratio = 0.0 if np.isinf(second) else best_val / second
+            ratio = best_val / second
         if not np.isfinite(best_val) or np.isnan(ratio):
             return -1, np.nan
         if self.trajectory == "centred":

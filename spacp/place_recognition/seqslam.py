@@ -142,6 +142,21 @@ def _no_second_best(matcher, n_ref, centred=True):
             f"matched; {way}")
 
 
+def _lonely_queries(matcher, what, n_ref, centred=True):
+    """The warning for queries whose best start has no scoring start outside the match
+    window (a database with a few more starts than the window holds): their ratio would
+    be 0, the most confident score, so they are not matched. ``what``: who, with the verb
+    ("3 queries have", "query 7 has")."""
+    _, shortest = _shortest_database(matcher, centred)
+    n_starts = n_ref - shortest + 1
+    return (f"{what} no second best: match_window={matcher.match_window} excludes "
+            f"{matcher.match_window // 2} trajectory starts either side of a match, and "
+            f"every other of the {n_starts} starts that can score lies within it (the ratio "
+            f"would be 0, the most confident score): no match is reported; use match_window "
+            f"< {2 * ((n_starts - 2) // 2) + 2} (a second best for every query) or a longer "
+            "database")
+
+
 def velocity_offsets(ds, vmin=0.8, vmax=1.2):
     """OpenSeqSLAM's trajectories: the (even) ds, the velocities and the row offsets.
 
@@ -579,6 +594,7 @@ class SeqSLAM(PlaceMatcher):
         if lonely:
             warnings.warn(lonely, UserWarning, stacklevel=3)
             return Matches(index, score)
+        n_lonely = 0
         for c0, S in chunks:
             # only the starts whose reported frame, start + ds/2, is a database frame (as
             # similarity's): a slow trajectory (vmin * ds < ds/2) can start later, and
@@ -591,10 +607,16 @@ class SeqSLAM(PlaceMatcher):
             best, best_val, second = np.empty(m, np.int64), np.empty(m), np.empty(m)
             self._by_columns(_kernels.best_two, m, S, half, best, best_val, second)
             with np.errstate(invalid="ignore", divide="ignore"):
-                ratio = np.where(np.isinf(second), 0.0, best_val / second)
-            ok = np.isfinite(best_val) & ~np.isnan(ratio)
+                ratio = best_val / second
+            # no scoring start outside the window: no second best, no ratio (it was 0,
+            # the most confident score)
+            n_lonely += int((np.isfinite(best_val) & np.isinf(second)).sum())
+            ok = np.isfinite(best_val) & np.isfinite(second) & ~np.isnan(ratio)
             index[c0 + cols[ok]] = best[ok] + h
             score[c0 + cols[ok]] = -ratio[ok]
+        if n_lonely:
+            what = "1 query has" if n_lonely == 1 else f"{n_lonely} queries have"
+            warnings.warn(_lonely_queries(self, what, n_ref), UserWarning, stacklevel=3)
         return Matches(index, score)
 
     def similarity(self, query_features):
