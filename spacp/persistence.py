@@ -221,6 +221,9 @@ def save(model, path, *, training=None):
     path = Path(path)
     if not hasattr(model, "get_params") or isinstance(model, type):
         raise _refuse_class(model, "the model")
+    if training is not None and not isinstance(training, dict):
+        raise ValueError(f"training must be a dict (a small JSON summary) or None, got a "
+                         f"{type(training).__name__}. Nothing was written.")
     writer = _Writer()
     node = writer.estimator(model, "model")
     manifest = {"format": _FORMAT, "format_version": fmt.FORMAT_VERSION,
@@ -233,6 +236,7 @@ def save(model, path, *, training=None):
             fmt.seal(fh)
             fh.flush()
             os.fsync(fh.fileno())  # on disk before the rename makes it the model file
+            _read_back(tmp)
     except OSError as exc:  # a full disk, a read-only folder: name the model file, not a
         # temporary one (the file at ``path`` is left as it was)
         raise OSError(exc.errno, f"cannot write the model file ({exc.strerror or exc})",
@@ -241,6 +245,23 @@ def save(model, path, *, training=None):
 
 
 # ============================================================================= loading
+def _read_back(tmp):
+    """The file just written, loaded as :func:`load` loads it (memory-mapped, its warnings
+    silenced): what load would refuse (a parameter set after ``fit`` that the fitted state
+    contradicts, arrays that no longer fit the parameters) is refused before the file
+    becomes the model file, which stays as it was."""
+    import warnings
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            load(tmp, mmap_mode="r")
+    except ModelFileError as exc:
+        what = str(exc).replace(f"{tmp}: ", "", 1).rstrip(".")
+        raise ValueError(f"the model would not load back: {what}. Nothing was written.") \
+            from None
+
+
 def _check_path(path):
     path = Path(path)
     if path.is_dir():

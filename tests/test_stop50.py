@@ -1,5 +1,7 @@
 """Reliability of stop 50: the places of the queries beside a database of 10**12 frames."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -104,3 +106,101 @@ def test_queries_without_a_second_best_are_not_matched():
     with pytest.warns(UserWarning, match=r"query 6 has no second best.*said once a stream"):
         res = o.update_many(r["winter"])
     assert res.index[6] == res.index[7] == -1 and (res.score[np.isfinite(res.score)] < 0).all()
+
+
+def _fitted_maps():
+    import warnings
+
+    from spacp.datasets import make_route
+    from spacp.place_recognition import BriefGist, OnlineSeqSLAM, SeqSLAM
+
+    frames = list(make_route(n_frames=24, image_size=(48, 85), conditions=("summer",),
+                             random_state=0)["summer"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return {"seqslam": SeqSLAM(ds=4, match_window=2).fit(frames),
+                "brief": BriefGist().fit(frames),
+                "online": OnlineSeqSLAM(ds=4, match_window=2).fit(frames)}
+
+
+@pytest.mark.parametrize("which, params, why", [
+    ("seqslam", {"image_size": (16, 16)}, "image_size=(16, 16) but the database was fitted"),
+    ("brief", {"n_tiles": 2}, "n_tiles=2 but the database was fitted with n_tiles=1"),
+    ("online", {"vmin": 1.2, "vmax": 0.8}, "vmax=0.8 is below vmin=1.2"),
+    ("online", {"match_window": 100}, "match_window=100 excludes 101 frames"),
+    ("online", {"ds": 10**4}, "MB of stream buffers"),
+])
+def test_save_refuses_what_load_would_refuse(tmp_path, which, params, why):
+    """A parameter set after fit that the fitted state contradicts was saved, and the
+    file then refused by load (over a good file, replaced by it). save reads the file
+    back before it becomes the model file; the old file stays, no temporary is left."""
+    import spacp
+
+    path = tmp_path / "m.spacp"
+    spacp.save(_fitted_maps()["seqslam"], path)
+    before = path.read_bytes()
+    model = _fitted_maps()[which].set_params(**params)
+    with pytest.raises(ValueError, match=r"the model would not load back: .*" + re.escape(why)):
+        spacp.save(model, path)
+    assert path.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["m.spacp"]
+
+
+def test_save_refuses_a_training_summary_that_is_not_a_dict(tmp_path):
+    import spacp
+    from spacp.place_recognition import SeqSLAM
+
+    with pytest.raises(ValueError, match="training must be a dict .* got a list"):
+        spacp.save(SeqSLAM(), tmp_path / "m.spacp", training=["x"])
+    assert not list(tmp_path.iterdir())
+
+
+def test_saving_a_stream_keeps_it(tmp_path):
+    """The read-back loads a copy: the stream being saved goes on where it was."""
+    import spacp
+
+    online = _fitted_maps()["online"]
+    from spacp.datasets import make_route
+
+    frames = list(make_route(n_frames=24, image_size=(48, 85), conditions=("winter",),
+                             random_state=0)["winter"])
+    first = online.update_many(frames[:12])
+    spacp.save(online, tmp_path / "o.spacp")
+    assert online.n_seen_ == 12
+    rest = online.update_many(frames[12:])
+    again = _fitted_maps()["online"]
+    whole = again.update_many(frames)
+    np.testing.assert_array_equal(np.concatenate([first.index, rest.index]), whole.index)
+
+
+def test_save_refuses_a_predictor_whose_stage_was_changed_after_fit(tiny_pairs, tmp_path):
+    import spacp
+
+    acp = spacp.AppearanceChangePredictor(
+        segmenter=spacp.SuperpixelSegmenter(n_segments=30),
+        vocabulary=spacp.HierarchicalVocabulary(n_words=16), n_vocabularies=1,
+        random_state=0).fit(*tiny_pairs)
+    acp.descriptor_.set_params(color_bins=5)
+    with pytest.raises(ValueError, match="would not load back: .*descriptor_ describes"):
+        spacp.save(acp, tmp_path / "m.spacp")
+    assert not list(tmp_path.iterdir())
+
+
+def test_fabmap_sampled_new_place_counts_its_memory_and_blocks_the_queries():
+    """The sampled new place's guard counted the bool samples only (458 MB passed for a
+    6.4 GB peak): it counts the picks and the float64 copy now, and the queries'
+    likelihoods against the samples are made a block of queries at a time, each block's
+    rows what a lone query gives."""
+    from spacp.datasets import make_route
+    from spacp.place_recognition import FabMap
+
+    frames = list(make_route(n_frames=24, image_size=(120, 214), conditions=("summer",),
+                             random_state=0)["summer"])
+    fm = FabMap(n_words=16, random_state=0).fit(frames)
+    q = fm.transform(frames[:4])
+    with pytest.raises(ValueError, match=r"n_samples=30000000 of 16 words would take 4\.2 GiB"):
+        fm.set_params(new_place="sampled", n_samples=30_000_000).log_posterior(q)
+    fm.set_params(n_samples=3000)  # blocks of 2**28 // (16 * 3000) = 5,592 queries
+    many = np.concatenate([q] * 1500)  # 6,000 queries: two blocks
+    got = fm.log_posterior(many)
+    for i in (0, 5591, 5592, 5999):
+        np.testing.assert_allclose(got[i], fm.log_posterior(many[i:i + 1])[0], rtol=1e-12)

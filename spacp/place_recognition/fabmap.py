@@ -445,7 +445,10 @@ class FabMap(PlaceMatcher):
         ll, ll_new = fabmap_log_likelihood(query_features, self.database_features_, self.tree_,
                                            self.p_z_given_e, self.p_z_given_not_e)
         if self.new_place == "sampled":
-            size = int(self.n_samples) * self.vocabulary_.n_words_  # bytes, counted first
+            n = int(self.n_samples)
+            # bytes, counted first: the picks (int64) and their observations, as bool and
+            # as the float64 copy the likelihood multiplies
+            size = n * (8 + 9 * self.vocabulary_.n_words_)
             if size > 2**30:
                 raise ValueError(f"n_samples={self.n_samples} of {self.vocabulary_.n_words_} "
                                  f"words would take {size / 2**30:,.1f} GiB of sampled "
@@ -453,9 +456,15 @@ class FabMap(PlaceMatcher):
                                  "(openFABMAP's default: 3,000)")
             rng = np.random.default_rng(self._sample_seed)
             pick = rng.integers(0, len(self.training_observations_), self.n_samples)
-            ls, _ = fabmap_log_likelihood(query_features, self.training_observations_[pick],
-                                          self.tree_, self.p_z_given_e, self.p_z_given_not_e)
-            ll_new = logsumexp(ls, axis=1) - np.log(self.n_samples)
+            samples = self.training_observations_[pick]
+            # the queries' likelihoods against every sample (and logsumexp's exp of them),
+            # a block of queries at a time: at most 256 MiB whatever the number of queries
+            step = max(1, 2**28 // (16 * n))
+            ll_new = np.concatenate([
+                logsumexp(fabmap_log_likelihood(query_features[a:a + step], samples,
+                                                self.tree_, self.p_z_given_e,
+                                                self.p_z_given_not_e)[0], axis=1)
+                for a in range(0, len(query_features), step)]) - np.log(self.n_samples)
         joint = np.concatenate([ll_new[:, None], ll], axis=1)
         post = np.exp(joint - logsumexp(joint, axis=1, keepdims=True))
         post = 0.99 * post + 0.01 / joint.shape[1]
