@@ -186,6 +186,9 @@ def save(model, path, *, training=None):
     atomically (a reader never sees a half-written file) and byte for byte the same for the
     same model; a save killed before it ends leaves the file at ``path`` as it was, and may
     leave its temporary file beside it (``.spacp-tmp-XXXXXXXX-NAME.tmp``, safe to delete).
+    The written file is read back as :func:`load` reads it before it replaces ``path``, so
+    a model that ``load`` would refuse (a parameter set after ``fit`` that its fitted state
+    contradicts) is refused here, a ValueError, and the file at ``path`` stays as it was.
     Only spacp's own estimators can be saved: a pipeline with a stage of your own is refused
     (save it with joblib, at your own risk).
 
