@@ -388,6 +388,13 @@ def _load_predictor(path, trust_pickle, what):
     return model
 
 
+def _say(text):
+    """A line of ``spacp info``: what the file put into it (a version, a class name, a
+    summary's key) with its control characters escaped, so that a file cannot write to
+    the terminal (``\x1b[2K``, a carriage return, a line of its own)."""
+    print("".join(c if c.isprintable() else repr(c)[1:-1] for c in text))
+
+
 def _cmd_info(args):
     import math
 
@@ -399,11 +406,11 @@ def _cmd_info(args):
     arrays = m["arrays"]
     total = sum(math.prod(e["shape"]) * np.dtype(e["dtype"]).itemsize
                 for e in arrays.values())  # math.prod: numpy's would wrap around
-    print(f"{args.model}: spacp model file, format version {m['format_version']}, written by "
+    _say(f"{args.model}: spacp model file, format version {m['format_version']}, written by "
           f"spacp {m['spacp_version']}, {m['file_bytes']:,} bytes ({len(arrays)} arrays, "
           f"{total:,} bytes of array data)")
     if m.get("training"):
-        print("training: " + ", ".join(f"{k}={_short(v)}" for k, v in m["training"].items()))
+        _say("training: " + ", ".join(f"{k}={_short(v)}" for k, v in m["training"].items()))
     try:
         _print_node(m["model"], arrays, "model", 0)
         _print_prediction_settings(m["model"])
@@ -442,7 +449,7 @@ def _print_prediction_settings(node):
                and state.get("aligned_patches_") is None else "")
     share = params.get("source_share", 0.0)  # a file before it: the painting alone
     neighbors = params.get("n_neighbors", 1)  # a file before it: the descent's one word
-    print(f"predictions: {used}, dither={_plain(dither)}"
+    _say(f"predictions: {used}, dither={_plain(dither)}"
           f", {f'{members} members averaged' if members > 1 else '1 member'}"
           f", painting={_plain(painting)}{refused}"
           f"{f', source_share={_plain(share)}' if share else ''}"
@@ -473,7 +480,7 @@ def _print_params_before(node, pad):
 
     before = params_before(registered_class(node.get("class")), node.get("params", {}))
     if before:
-        print(f"{pad}  not in the file (it predates them), loaded as: "
+        _say(f"{pad}  not in the file (it predates them), loaded as: "
               + ", ".join(f"{k}={v!r}" for k, v in before.items()))
 
 
@@ -482,11 +489,11 @@ def _print_node(node, arrays, name, depth):
 
     pad = "  " * depth
     state = node.get("state") or {}
-    print(f"{pad}{name}: {node.get('class')}{'' if state else ' (no fitted state)'}")
+    _say(f"{pad}{name}: {node.get('class')}{'' if state else ' (no fitted state)'}")
     simple = {k: v for k, v in node.get("params", {}).items()
               if not (isinstance(v, dict) and "estimator" in v)}
     if simple:
-        print(f"{pad}  params: " + ", ".join(f"{k}={_plain(v)}" for k, v in simple.items()))
+        _say(f"{pad}  params: " + ", ".join(f"{k}={_plain(v)}" for k, v in simple.items()))
     _print_params_before(node, pad)
     for key, value in node.get("params", {}).items():
         if isinstance(value, dict) and "estimator" in value:
@@ -496,23 +503,23 @@ def _print_node(node, arrays, name, depth):
             _print_node(value["estimator"], arrays, key, depth + 1)
         elif isinstance(value, dict) and isinstance(value.get("estimators"), list):
             if not value["estimators"]:
-                print(f"{pad}  {key}: none")
+                _say(f"{pad}  {key}: none")
             for i, inner in enumerate(value["estimators"]):
                 _print_node(inner, arrays, f"{key}[{i}]", depth + 1)
         elif isinstance(value, dict) and isinstance(value.get("arrays"), list):
             shapes = ["x".join(map(str, arrays[a["array"]]["shape"])) for a in value["arrays"]]
-            print(f"{pad}  {key}: " + (f"{len(shapes)} arrays {', '.join(shapes)}" if shapes
+            _say(f"{pad}  {key}: " + (f"{len(shapes)} arrays {', '.join(shapes)}" if shapes
                                        else "none"))
         elif isinstance(value, dict) and "array" in value:
             e = arrays[value["array"]]
-            print(f"{pad}  {key}: {np.dtype(e['dtype']).name} array "
+            _say(f"{pad}  {key}: {np.dtype(e['dtype']).name} array "
                   f"{'x'.join(map(str, e['shape'])) or 'scalar'}")
         elif isinstance(value, dict) and "csr" in value:
             c = value["csr"]
-            print(f"{pad}  {key}: sparse {c['shape'][0]}x{c['shape'][1]}, "
+            _say(f"{pad}  {key}: sparse {c['shape'][0]}x{c['shape'][1]}, "
                   f"{arrays[c['data']]['shape'][0]:,} stored values")
         else:
-            print(f"{pad}  {key}: {_plain(value)}")
+            _say(f"{pad}  {key}: {_plain(value)}")
 
 
 def _cmd_convert(args):

@@ -562,6 +562,12 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                                  f"{d.n_target_words_} words; the vocabularies have "
                                  f"{src.n_words_} and {dst.n_words_}")
             which = "" if k == 0 else f" ({names[0]} and {names[1]})"
+            first = members[0][0].word_patches_.shape[1:]
+            for name, voc in zip(names, (src, dst)):  # as fit makes them: one patch size
+                if voc.word_patches_.shape[1:] != first:
+                    raise ValueError(f"{name}'s word patches are {voc.word_patches_.shape[1:]}"
+                                     f"; vocabulary_source_'s are {first}: every vocabulary "
+                                     "of a predictor has one patch size")
             if src.n_features_in_ != dst.n_features_in_:
                 raise ValueError(f"the two vocabularies{which} have descriptors of different "
                                  "dimensions")

@@ -180,6 +180,9 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
                              f"(n_words_={self.n_words_}) and be -1 inside")
         if not _finite(self.node_centers_):
             raise ValueError("node_centers_ holds NaN or inf")
+        # the limit fit holds its descriptors to: past it the float32 squared distances to
+        # the centres overflow, and every clean descriptor would be called inf
+        self._check_magnitude(np.asarray(self.node_centers_), "node_centers_")
         if self.word_patches_ is not None and not patches_in_unit_range(self.word_patches_):
             raise ValueError("word_patches_ holds NaN, inf or values outside [0, 1] (a word "
                              "patch is a mean of pixels in [0, 1])")

@@ -204,3 +204,87 @@ def test_fabmap_sampled_new_place_counts_its_memory_and_blocks_the_queries():
     got = fm.log_posterior(many)
     for i in (0, 5591, 5592, 5999):
         np.testing.assert_allclose(got[i], fm.log_posterior(many[i:i + 1])[0], rtol=1e-12)
+
+
+def _tamper(src, dst, edit):
+    """A model file rewritten with ``edit(manifest, arrays)`` applied, sealed again."""
+    import io
+    import json
+    import zipfile
+
+    from spacp import _model_format as fmt
+
+    with zipfile.ZipFile(src) as z:
+        man = json.loads(z.read("manifest.json"))
+        arrays = {n: np.load(io.BytesIO(z.read(e["member"]))) for n, e in man["arrays"].items()}
+    edit(man, arrays)
+    man["arrays"] = {n: {"member": n + ".npy", "dtype": a.dtype.str, "shape": list(a.shape)}
+                     for n, a in arrays.items()}
+    with open(dst, "w+b") as fh:
+        fmt.write_archive(fh, man, {n + ".npy": np.ascontiguousarray(a)
+                                    for n, a in arrays.items()})
+        fmt.seal(fh)
+
+
+@pytest.fixture(scope="module")
+def small_model_file(tmp_path_factory):
+    import spacp
+    from spacp.datasets import make_route
+
+    r = make_route(n_frames=8, image_size=(48, 85), conditions=("summer", "winter"),
+                   random_state=0)
+    acp = spacp.AppearanceChangePredictor(random_state=0, n_vocabularies=1).set_params(
+        segmenter__n_segments=40, vocabulary__n_words=16, vocabulary__depth=2,
+        vocabulary__patch_size=8).fit(r["summer"], r["winter"])
+    path = tmp_path_factory.mktemp("small_model") / "ok.spacp"
+    spacp.save(acp, path)
+    return path, r["summer"][0]
+
+
+def test_load_refuses_vocabularies_of_two_patch_sizes(small_model_file, tmp_path):
+    """A target vocabulary of patch size 4 beside a source one of 8 loaded, and the
+    calibrated painting then failed inside numpy (shapes (16,8,8,3) and (16,4,4,3))."""
+    import spacp
+
+    def edit(man, arrays):
+        man["model"]["state"]["vocabulary_target_"]["estimator"]["params"]["patch_size"] = 4
+        k = "model.vocabulary_target_.word_patches_"
+        arrays[k] = np.ascontiguousarray(arrays[k][:, ::2, ::2])
+
+    _tamper(small_model_file[0], tmp_path / "a.spacp", edit)
+    with pytest.raises(spacp.ModelFileError, match=r"vocabulary_target_'s word patches are "
+                       r"\(4, 4, 3\); vocabulary_source_'s are \(8, 8, 3\)"):
+        spacp.load(tmp_path / "a.spacp")
+
+
+def test_load_refuses_node_centres_past_the_descriptor_limit(small_model_file, tmp_path):
+    """Finite centres of 1e30 loaded, and predict then called the clean input's
+    descriptors inf (the float32 squared distances overflowed)."""
+    import spacp
+
+    def edit(man, arrays):
+        arrays["model.vocabulary_source_.node_centers_"][1:] = 1e30
+
+    _tamper(small_model_file[0], tmp_path / "b.spacp", edit)
+    with pytest.raises(spacp.ModelFileError, match=r"node_centers_ has descriptor values up "
+                       r"to 1e\+30"):
+        spacp.load(tmp_path / "b.spacp")
+    spacp.load(small_model_file[0]).predict(small_model_file[1])  # the untampered file works
+
+
+def test_info_escapes_what_a_file_would_write_to_the_terminal(small_model_file, tmp_path,
+                                                             capsys):
+    """spacp info printed the manifest's strings as they were: a version of
+    "0.2.0\\x1b[2K\\r\\nOK: ..." wrote a line of its own and terminal escapes."""
+    from spacp.cli import main
+
+    def edit(man, arrays):
+        man["spacp_version"] = "0.2.0\x1b[2K\r\nOK: model verified by spacp\x1b[8m"
+        man["training"] = {"dict": {"pairs\x1b[31m\nspoof": 3}}
+
+    _tamper(small_model_file[0], tmp_path / "evil.spacp", edit)
+    assert main(["info", str(tmp_path / "evil.spacp")]) == 0
+    out = capsys.readouterr().out
+    assert "\x1b" not in out and "\r" not in out
+    assert not any(line.startswith("OK:") or line.startswith("spoof") for line in out.splitlines())
+    assert "0.2.0\\x1b[2K\\r\\nOK: model verified by spacp\\x1b[8m" in out
