@@ -160,7 +160,7 @@ def _describe_pixels(segmentation, pixels, color_bins, texture, include_y, weigh
     return np.concatenate(blocks, axis=1)
 
 
-class SuperpixelDescriptor(TransformerMixin, BaseEstimator):
+class SuperpixelDescriptor(TransformerMixin, BaseEstimator, auto_wrap_output_keys=None):
     """Describe every superpixel of every segmentation (a scikit-learn transformer).
 
     ``transform(segmentations)`` gives, for each :class:`~spacp.Segmentation`, an
@@ -184,6 +184,14 @@ class SuperpixelDescriptor(TransformerMixin, BaseEstimator):
         equal mean squared distances on real frames (see the module documentation).
     n_jobs : int or None, default=None
         Segmentations described in parallel through joblib.
+
+    Notes
+    -----
+    ``transform`` gives one array per segmentation (superpixels of every image are rows of
+    their own image's array), not one table, so scikit-learn's pandas and polars output
+    (``config_context(transform_output=...)``) do not wrap it, and it has no
+    ``set_output``, as no spacp stage has: the descriptors come as arrays whatever that
+    setting. ``get_feature_names_out`` names the columns of every array.
 
     Examples
     --------

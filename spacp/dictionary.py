@@ -63,6 +63,38 @@ def apply_mass(probabilities, mass):
     return sparse.csr_matrix(sparse.diags(scale) @ out)
 
 
+def _word_indices(words, n_words, what):
+    """``words`` as int64 word indices of a vocabulary of ``n_words``: integers (or whole
+    floats: 0.7 is no word, never truncated), 1-D, in ``[0, n_words)``; ``what`` names
+    them in the errors."""
+    words = np.asarray(words)
+    if words.size and words.dtype.kind not in "iu":
+        whole = words.dtype.kind == "f" and bool(np.all(words == np.round(words)))
+        if not whole:  # 0.7 is no word: never truncate
+            raise ValueError(f"{what} must be integer word indices, got dtype {words.dtype}"
+                             f" (e.g. {words.ravel()[0]!r})")
+    if words.ndim != 1:
+        raise ValueError(f"{what} must be 1-D, got shape {words.shape}")
+    if words.size and not (words.min() >= 0 and words.max() < n_words):
+        raise ValueError(f"{what} must lie in [0, {n_words}), got [{words.min()}, "
+                         f"{words.max()}]")
+    return words.astype(np.int64)
+
+
+def _check_word_map(m, what):
+    """A WordMap's words as int64 indices, checked against its vocabulary's size and its
+    segmentation's superpixels (one word each)."""
+    n = m.n_words
+    if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"{what}.n_words must be a positive int (the vocabulary's size), "
+                         f"got {n!r}")
+    words = _word_indices(m.words, int(n), f"{what}.words")
+    if len(words) != m.segmentation.n_segments:
+        raise ValueError(f"{what} has {len(words)} words for {m.segmentation.n_segments} "
+                         "superpixels: one word a superpixel")
+    return words
+
+
 def _count_pairs(pairs, n_a, n_b):
     """The co-occurrence counts of a chunk of pairs (source labels, source words, target
     labels, target words, target segment count), as a sparse matrix."""
@@ -214,7 +246,9 @@ class TranslationDictionary(BaseEstimator):
         n_a, n_b = src[0].n_words, dst[0].n_words
         pairs = []
         for i, (a, b) in enumerate(zip(src, dst)):
+            words = {}
             for name, m, n in (("source", a, n_a), ("target", b, n_b)):
+                words[name] = _check_word_map(m, f"{name}_word_maps[{i}]")
                 if m.n_words != n:
                     raise ValueError(f"{name}_word_maps[{i}] comes from a vocabulary of "
                                      f"{m.n_words} words, the others from {n}")
@@ -222,8 +256,9 @@ class TranslationDictionary(BaseEstimator):
             if la.shape != lb.shape:
                 raise ValueError(f"pair {i}: the source image is {la.shape[1]}x{la.shape[0]}, "
                                  f"the target {lb.shape[1]}x{lb.shape[0]}; pairs must be aligned")
-            pairs.append((la, np.asarray(a.words), lb, np.asarray(b.words),
+            pairs.append((la, words["source"], lb, words["target"],
                           b.segmentation.n_segments))
+        n_a, n_b = int(n_a), int(n_b)
         chunks = [(pairs[c:c + 32], n_a, n_b) for c in range(0, len(pairs), 32)]
         return self._from_counts(sum_counts(parallel_map(_count_pairs, chunks, self.n_jobs)),
                                  source_centers, target_centers)
@@ -335,19 +370,7 @@ class TranslationDictionary(BaseEstimator):
         [[1.0, 0.0], [0.0, 1.0]]
         """
         T = self.translation_matrix(mass)
-        words = np.asarray(words)
-        if words.size and words.dtype.kind not in "iu":
-            whole = words.dtype.kind == "f" and bool(np.all(words == np.round(words)))
-            if not whole:  # 0.7 is no word: never truncate
-                raise ValueError(f"words must be integer word indices, got dtype {words.dtype}"
-                                 f" (e.g. {words.ravel()[0]!r})")
-        words = words.astype(np.int64)
-        if words.ndim != 1:
-            raise ValueError(f"words must be 1-D, got shape {words.shape}")
-        if words.size and (words.min() < 0 or words.max() >= self.n_source_words_):
-            raise ValueError(f"source words must lie in [0, {self.n_source_words_}), got "
-                             f"[{words.min()}, {words.max()}]")
-        return T[words]
+        return T[_word_indices(words, self.n_source_words_, "words")]
 
     def inverse(self):
         """The dictionary of the other direction (transposed counts), without refitting.

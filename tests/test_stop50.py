@@ -288,3 +288,51 @@ def test_info_escapes_what_a_file_would_write_to_the_terminal(small_model_file, 
     assert "\x1b" not in out and "\r" not in out
     assert not any(line.startswith("OK:") or line.startswith("spoof") for line in out.splitlines())
     assert "0.2.0\\x1b[2K\\r\\nOK: model verified by spacp\\x1b[8m" in out
+
+
+@pytest.mark.parametrize("words, n_words, message", [
+    ([0.0, 1.7], 2, r"source_word_maps\[0\]\.words must be integer word indices"),
+    ([0, 5], 2, r"source_word_maps\[0\]\.words must lie in \[0, 2\), got \[0, 5\]"),
+    ([-1, 0], 2, r"source_word_maps\[0\]\.words must lie in \[0, 2\), got \[-1, 0\]"),
+    ([0, 1], 2.5, r"source_word_maps\[0\]\.n_words must be a positive int"),
+    ([0], 2, r"source_word_maps\[0\] has 1 words for 2 superpixels"),
+    ([0, 1, 1], 2, r"source_word_maps\[0\] has 3 words for 2 superpixels"),
+])
+def test_dictionary_fit_checks_its_word_maps(words, n_words, message):
+    """Word 1.7 was counted as word 1 (translate refuses 0.7), word 5 of 2 and word -1
+    failed inside scipy, n_words=2.5 inside scipy's sputils, fewer words than superpixels
+    with an IndexError and more were accepted."""
+    from spacp import TranslationDictionary
+    from spacp.types import Segmentation, WordMap
+
+    seg = Segmentation.from_labels(np.zeros((2, 3)), np.array([[0, 0, 1], [0, 0, 1]]))
+    good = WordMap(seg, np.array([0, 1]), 2)
+    with pytest.raises(ValueError, match=message):
+        TranslationDictionary().fit([WordMap(seg, np.array(words), n_words)], [good])
+    d = TranslationDictionary().fit([WordMap(seg, np.array([0.0, 1.0]), 2)], [good])
+    assert d.counts_.toarray().tolist() == [[4, 0], [0, 2]]  # whole floats are words
+
+
+def test_descriptors_are_not_wrapped_by_pandas_output():
+    """get_feature_names_out made scikit-learn wrap transform's list of arrays (one an
+    image) into a DataFrame under set_output(transform="pandas"): pandas' "inhomogeneous
+    shape" error. The descriptor opts out of the wrapping; its output stays arrays."""
+    import sklearn
+    from sklearn.utils._set_output import _auto_wrap_is_configured
+
+    from spacp import SuperpixelDescriptor, SuperpixelSegmenter
+    from spacp.datasets import make_route
+
+    # as every spacp stage: no set_output (scikit-learn offers it to wrapped transformers)
+    assert not _auto_wrap_is_configured(SuperpixelDescriptor())
+    assert not hasattr(SuperpixelDescriptor(), "set_output")
+    assert not hasattr(SuperpixelSegmenter(), "set_output")
+    frames = make_route(n_frames=2, image_size=(60, 107), random_state=0)["winter"]
+    segs = SuperpixelSegmenter(n_segments=40).transform(frames)
+    want = SuperpixelDescriptor().transform(segs)
+    pytest.importorskip("pandas")
+    with sklearn.config_context(transform_output="pandas"):
+        got = SuperpixelDescriptor().fit_transform(segs)
+    assert all(isinstance(x, np.ndarray) for x in got)
+    for a, b in zip(got, want):
+        np.testing.assert_array_equal(a, b)
