@@ -27,18 +27,26 @@ def load_map(path):
     if not path.is_file():
         raise FileNotFoundError(f"MAP {path} not found (build one with: spacp map DATABASE "
                                 f"-o {path.name})")
-    try:
-        obj = load(path)
-    except ValueError as exc:
-        raise ValueError(f"MAP {path}: {exc}") from None
-    if isinstance(obj, OnlineSeqSLAM):
-        if not hasattr(obj, "database_features_"):
-            raise ValueError(f"MAP {path} holds an unfitted OnlineSeqSLAM: no database")
-        return obj
-    if isinstance(obj, SeqSLAM):
-        if not hasattr(obj, "database_features_"):
-            raise ValueError(f"MAP {path} holds an unfitted SeqSLAM: no database")
-        return OnlineSeqSLAM.from_matcher(obj)
+    with warnings.catch_warnings():  # a map that can match nothing: refused below, once
+        warnings.simplefilter("ignore", UserWarning)
+        try:
+            obj = load(path)
+        except ValueError as exc:
+            raise ValueError(f"MAP {path}: {exc}") from None
+        for cls in (OnlineSeqSLAM, SeqSLAM):
+            if isinstance(obj, cls):
+                if not hasattr(obj, "database_features_"):
+                    raise ValueError(f"MAP {path} holds an unfitted {cls.__name__}: no "
+                                     "database")
+                online = obj if cls is OnlineSeqSLAM else OnlineSeqSLAM.from_matcher(obj)
+                break
+        else:
+            online = None
+    if online is not None:
+        short = online._why_no_match()
+        if short:  # as spacp map refuses to write it: every frame would be "no match"
+            raise ValueError(f"MAP {path} can match no stream: {short}")
+        return online
     raise ValueError(f"MAP {path} holds a model of type {type(obj).__name__}, not a map (a fitted "
                      "OnlineSeqSLAM or SeqSLAM); build one with: spacp map DATABASE "
                      f"[--model {path.name}] -o map.spacp")
@@ -96,7 +104,10 @@ def _line(m, names, as_json):
         return json.dumps({"query": query, "frame": name,
                            "database": index if index >= 0 else None,
                            "score": None if np.isnan(score) else round(score, 6)})
-    where = f" ({name})" if name else ""
+    # a file name that is not UTF-8 (its bytes kept as surrogates) as its bytes' escapes:
+    # a UTF-8 terminal cannot print the surrogates, and the stream would end there
+    where = (f" ({name.encode('utf-8', 'surrogateescape').decode('utf-8', 'backslashreplace')})"
+             if name else "")
     if index < 0:
         return f"query {query}{where}: no match"
     return f"query {query}{where}: database frame {index}, score {score:.4f}"

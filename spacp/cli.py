@@ -669,8 +669,11 @@ def _evaluation_ground_truth(args, database, queries):
         else:
             from .metrics import GroundTruth
 
-            gt = GroundTruth.from_lists(benchmarks._positives_of_rows(array, path),
-                                        len(database))
+            positives = benchmarks._positives_of_rows(array, path)
+            try:
+                gt = GroundTruth.from_lists(positives, len(database))
+            except ValueError as exc:  # an index outside the database: name the file
+                raise ValueError(f"--ground-truth {path}: {exc}") from None
     else:
         raise ValueError(f"--ground-truth {path}: expected a .npy (VPR-Bench's "
                          "ground_truth_new.npy, or a boolean (query, database) matrix), a "

@@ -1,4 +1,7 @@
-"""Reliability of stop 50: the places of the queries beside a database of 10**12 frames."""
+"""Reliability of stop 50 (two hostile reviews): ground truths of placed queries beside huge
+databases, SeqSLAM queries without a second best, save's read-back, tampered model files,
+spacp info's escaping, the dictionary's word maps, the field's ground-truth files, and
+spacp localise's odd streams and maps."""
 
 import re
 
@@ -7,6 +10,12 @@ import pytest
 
 from spacp import _ground_truth as gtmod
 from spacp.metrics import GroundTruth, precision_recall
+
+
+@pytest.fixture(scope="module")
+def route_dir(cli_route):
+    """The command-line tests' route folder (24 frames, spring and winter; read-only)."""
+    return cli_route
 
 
 @pytest.mark.parametrize("soft", [None, 0.0, 2.5])
@@ -336,3 +345,107 @@ def test_descriptors_are_not_wrapped_by_pandas_output():
     assert all(isinstance(x, np.ndarray) for x in got)
     for a, b in zip(got, want):
         np.testing.assert_array_equal(a, b)
+
+
+def test_gt_npz_members_are_checked_before_they_are_read(tmp_path):
+    """A member named GThard without .npy was read whole by numpy as bytes (2 GiB of
+    deflated zeros in a 2 MB file: 4.3 GB and a TypeError), and a GThard.npy of
+    |S200000000 passed the shape check and was decompressed (1.8 GB) before "must be
+    booleans": both refused from the archive's listing and header now."""
+    import zipfile
+
+    from numpy.lib import format as npy_format
+
+    from spacp.datasets.benchmarks import read_vpr_tutorial_ground_truth
+
+    raw = tmp_path / "raw.npz"
+    with zipfile.ZipFile(raw, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("GThard", b"\0" * 1000)
+    with pytest.raises(ValueError, match=r"its member GThard is not a \.npy array"):
+        read_vpr_tutorial_ground_truth(raw, shape=(3, 3))
+    strings = tmp_path / "strings.npz"
+    with zipfile.ZipFile(strings, "w", zipfile.ZIP_DEFLATED) as z, \
+            z.open("GThard.npy", "w") as f:
+        npy_format.write_array_header_1_0(f, {"descr": "|S100", "fortran_order": False,
+                                              "shape": (3, 3)})
+        f.write(b"\0" * 900)
+    with pytest.raises(ValueError, match=r"its GThard is an array of \|S100; expected booleans"):
+        read_vpr_tutorial_ground_truth(strings, shape=(3, 3))
+    good = tmp_path / "good.npz"
+    np.savez(good, GThard=np.eye(3, dtype=bool), GTsoft=np.eye(3, dtype=bool))
+    assert read_vpr_tutorial_ground_truth(good, shape=(3, 3)).n_hard == 3
+
+
+def test_positions_csv_with_a_field_past_the_csv_limit(tmp_path):
+    """A field of 200,000 characters (or an unclosed quote in a large file) ended in
+    csv's "field larger than field limit" traceback."""
+    from spacp.datasets.benchmarks import read_positions_csv
+
+    path = tmp_path / "long.csv"
+    path.write_text('image,x,y\n"' + "a" * 200_000 + '",1,2\n')
+    with pytest.raises(ValueError, match=r"long\.csv, line \d+: not a readable CSV row "
+                       r"\(field larger than field limit"):
+        read_positions_csv(path)
+
+
+def test_vpr_bench_indices_past_the_digit_limit_are_named(tmp_path):
+    """An index of 10**5000 made the library's own message fail ("Exceeds the limit (4300
+    digits) for integer string conversion"), and the file went unnamed."""
+    from spacp.datasets.benchmarks import read_vpr_bench_ground_truth
+
+    for row, what in (([0, [10**5000]], "the database index an integer of about 5,000 "
+                                        "digits is not a possible index"),
+                      ([10**5000, [0]], "query index an integer of about 5,000 digits "
+                                        "outside 0..0")):
+        path = tmp_path / "gt.npy"
+        a = np.empty((1, 2), object)
+        a[0, 0], a[0, 1] = row
+        np.save(path, a, allow_pickle=True)
+        with pytest.raises(ValueError, match=re.escape(f"{path}, row 0: {what}")):
+            read_vpr_bench_ground_truth(path)
+
+
+def test_localise_prints_a_frame_name_that_is_not_utf8():
+    """A stream frame named with bytes that are not UTF-8 (kept as surrogates) ended the
+    stream with "surrogates not allowed" on a UTF-8 terminal; it is printed escaped."""
+    from spacp._localise import _line
+
+    text = _line((0, 3, -0.5), {0: "0000\udce93.png"}, False)
+    assert text.encode("utf-8") == b"query 0 (0000\\xe93.png): database frame 3, score -0.5000"
+
+
+def test_localise_refuses_a_saved_seqslam_that_can_match_nothing(tmp_path, capsys):
+    """A saved SeqSLAM of 14 frames at ds 10 printed the raw warning twice and "no match"
+    for every frame, exit 0; spacp map refuses to write such a map, and localise now
+    refuses to use one."""
+    import warnings
+
+    import spacp
+    from spacp._io import write_image
+    from spacp.cli import main
+    from spacp.datasets import make_route
+    from spacp.place_recognition import SeqSLAM
+
+    frames = list(make_route(n_frames=14, image_size=(48, 85), conditions=("summer",),
+                             random_state=0)["summer"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        spacp.save(SeqSLAM(ds=10).fit(frames), tmp_path / "m.spacp")
+    stream = tmp_path / "s"
+    for i, f in enumerate(frames):
+        write_image(stream / f"{i:05d}.png", f)
+    assert main(["localise", str(tmp_path / "m.spacp"), str(stream)]) == 2
+    err = capsys.readouterr().err
+    assert "can match no stream" in err and err.count("match_window=10") == 1
+
+
+def test_evaluate_names_the_ground_truth_file_of_a_negative_index(route_dir, tmp_path, capsys):
+    from spacp.cli import main
+
+    rows = np.array([[i, i] for i in range(24)])
+    rows[0, 1] = -1
+    np.save(tmp_path / "gt.npy", rows)
+    assert main(["evaluate", "--database", str(route_dir / "winter"), "--queries",
+                 str(route_dir / "spring"), "--ground-truth", str(tmp_path / "gt.npy"),
+                 "--ds", "4", "--quiet"]) == 2
+    assert f"--ground-truth {tmp_path / 'gt.npy'}: " in capsys.readouterr().err

@@ -13,6 +13,7 @@ class to build) is an error naming the file.
 
 import csv
 import io
+import math
 import os
 import pickle
 import pickletools
@@ -347,6 +348,15 @@ def _read_npy(path):
 _INT64_MIN, _INT64_MAX = int(np.iinfo(np.int64).min), int(np.iinfo(np.int64).max)
 
 
+def _number(v):
+    """An integer as a message shows it: past Python's 4,300 digits of ``str`` (where
+    formatting it fails), by its size."""
+    try:
+        return str(v)
+    except ValueError:
+        return f"an integer of about {int(v.bit_length() * math.log10(2)):,} digits"
+
+
 def _as_indices(value, where):
     """The database indices of one VPR-Bench row (a list, an array or one integer)."""
     if isinstance(value, (bool, np.bool_, str, bytes)):
@@ -362,7 +372,8 @@ def _as_indices(value, where):
         value = [int(v) for v in value]
         for v in value:  # beyond int64 (numpy's OverflowError, or a silent wrap-around)
             if not _INT64_MIN <= v <= _INT64_MAX:
-                raise ValueError(f"{where}: the database index {v} is not a possible index")
+                raise ValueError(f"{where}: the database index {_number(v)} is not a "
+                                 "possible index")
         return np.array(value, np.int64)
     if isinstance(value, np.ndarray) and (value.dtype.kind in "iu" or value.size == 0):
         if value.dtype.kind == "u" and value.size and value.max() > _INT64_MAX:
@@ -423,7 +434,8 @@ def _positives_of_rows(array, path):
             raise ValueError(f"{path}, row {row}: the query index is {q!r}, not an integer")
         q = int(q)
         if not 0 <= q < n_q:
-            raise ValueError(f"{path}, row {row}: query index {q} outside 0..{n_q - 1}")
+            raise ValueError(f"{path}, row {row}: query index {_number(q)} outside "
+                             f"0..{n_q - 1}")
         if positives[q] is not None:
             raise ValueError(f"{path}: query {q} has two rows")
         value = array[row, 1]
@@ -520,6 +532,9 @@ def _check_npz_members(path, shape):
                          f"files: {exc})") from None
     with archive:
         for info in archive.infolist():
+            if info.filename in ("GThard", "GTsoft"):  # numpy would read it whole, as bytes
+                raise ValueError(f"{path}: its member {info.filename} is not a .npy array "
+                                 f"(a VPR_Tutorial GT.npz holds {info.filename}.npy)")
             if not info.filename.endswith(".npy"):
                 continue
             try:
@@ -538,6 +553,10 @@ def _check_npz_members(path, shape):
                                  f"promises {needed} bytes of data, it holds "
                                  f"{info.file_size - offset})")
             name = info.filename[:-4]
+            if name in ("GThard", "GTsoft") and (dtype.kind not in "biuf"
+                                                 or dtype.itemsize > 8):
+                raise ValueError(f"{path}: its {name} is an array of {dtype}; expected "
+                                 "booleans (or the numbers 0 and 1)")
             if shape is not None and name in ("GThard", "GTsoft") \
                     and tuple(member_shape) != (shape[1], shape[0]):
                 raise ValueError(f"{path} is (database, query) = {tuple(member_shape)} "
@@ -642,7 +661,12 @@ def read_positions_csv(path):
         raise ValueError(f"{path} is not a readable CSV file ({exc})") from None
     first = text.split("\n", 1)[0]
     delimiter = next((d for d in (",", ";", "\t") if d in first), ",")  # a spreadsheet's ;
-    rows = list(csv.reader(io.StringIO(text), delimiter=delimiter))
+    reader = csv.reader(io.StringIO(text), delimiter=delimiter)
+    try:
+        rows = list(reader)
+    except csv.Error as exc:  # a field past the csv module's limit, a stray quote
+        raise ValueError(f"{path}, line {reader.line_num}: not a readable CSV row ({exc}; "
+                         "an unclosed quote makes the rest of the file one field)") from None
     if not rows:
         raise ValueError(f"{path} is empty; expected a header such as image,x,y or "
                          "image,latitude,longitude")
