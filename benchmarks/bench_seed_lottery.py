@@ -617,7 +617,7 @@ def main(argv=None):
                 continue
             for r in run_one(data, fold, seed, a.n_jobs, settings[0], a.rounded, todo,
                              phases=settings[0].get("phases"),
-                             beside=settings[0].get("beside", False)):
+                             **({"beside": True} if settings[0].get("beside") else {})):
                 done[_key(r)] = r
                 with open(a.out, "a") as fh:
                     fh.write(json.dumps(r) + "\n")

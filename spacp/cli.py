@@ -610,12 +610,10 @@ def _cmd_evaluate(args):
 def _check_seqslam_matches(args, matcher, n_query, n_database, what=""):
     """A ValueError naming --ds or --match-window when SeqSLAM can match none of
     ``n_query`` queries against ``n_database`` frames (``what``: which matching)."""
-    from .place_recognition.seqslam import _no_second_best, _window_covers_database
-
     short = matcher._too_short(n_query, n_database)
     if short:
         raise ValueError(f"--ds {args.ds}{what}: {short}")
-    alone = _window_covers_database(matcher, n_database) or _no_second_best(matcher, n_database)
+    alone = matcher._window_reason(n_database)
     if alone:
         raise ValueError(f"--match-window {matcher.match_window}{what}: {alone}")
 

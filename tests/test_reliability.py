@@ -340,7 +340,12 @@ def test_seqslam_settings_that_cannot_match_fail_or_warn():
         SeqSLAM(contrast_window=1).fit(S)
     with pytest.raises(ValueError, match="match_window=12 excludes 13 frames"):
         SeqSLAM(ds=4, match_window=12).fit(S).predict(S)
-    m = SeqSLAM(ds=4, match_window=8).fit(S).predict(S)  # 9 of 12: a second best exists
+    # 9 scoring starts and a window of 9: the query whose best is the middle start has no
+    # second best (it scored ratio 0, the most confident, before stop 50): no match
+    with pytest.warns(UserWarning, match="1 query has no second best.*match_window < 8"):
+        m = SeqSLAM(ds=4, match_window=8).fit(S).predict(S)
+    assert m.n_candidates == 7
+    m = SeqSLAM(ds=4, match_window=7).fit(S).predict(S)  # below the bound: every query
     assert m.n_candidates == 8
 
 

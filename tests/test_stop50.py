@@ -449,3 +449,57 @@ def test_evaluate_names_the_ground_truth_file_of_a_negative_index(route_dir, tmp
                  str(route_dir / "spring"), "--ground-truth", str(tmp_path / "gt.npy"),
                  "--ds", "4", "--quiet"]) == 2
     assert f"--ground-truth {tmp_path / 'gt.npy'}: " in capsys.readouterr().err
+
+
+def test_bench_seed_lottery_beside_is_its_own_measurement(tmp_path, monkeypatch, capsys):
+    """--beside asks run_one for the side-by-side scores, files them under a key of their
+    own (a record without them is not taken for one with them) and prints their table;
+    score_beside matches the real frames and the predictions as documented (its direct
+    score is the summer frames as the database, its translated one the predictions')."""
+    import json
+
+    from spacp.datasets import make_route
+    from spacp.metrics import aligned_evaluation
+    from spacp.place_recognition import SeqSLAM
+
+    from helpers import load_benchmark, write_frames
+
+    route = make_route(n_frames=30, image_size=(32, 64), conditions=("summer", "winter"),
+                       random_state=0)
+    write_frames(tmp_path, route)
+    bench = load_benchmark("bench_seed_lottery")
+    asked = []
+
+    def run_one(data, fold, seed, n_jobs, setting=None, rounded=True, masses=None,
+                phases=None, beside=False):
+        asked.append(beside)
+        scores = {"direct": 0.5, "database": 0.6, "queries": 0.6, "word_images": 0.6}
+        return [{"fold": fold, "seed": seed, "n_vocabularies": 3, "n_neighbors": 9,
+                 "setting": {**setting, "mass": m, "painting": x, "source_share": y,
+                             "n_neighbors": k},
+                 "dither": {"flat_blocks": 0.0, "all": scores, "moving": scores},
+                 **({"beside": {w: {"direct": 0.4, "translated": 0.6, "beside": 0.5}
+                                for w in ("all", "moving")}} if beside else {})}
+                for m, x, y, k in masses]
+
+    monkeypatch.setattr(bench, "run_one", run_one)
+    out = tmp_path / "lottery.jsonl"
+    argv = ["--data", str(tmp_path), "--folds", "5", "--seeds", "0", "--out", str(out),
+            "--no-rounded"]
+    bench.main(argv)
+    bench.main(argv + ["--beside"])
+    assert asked == [False, True]  # the record without it is not the one with it
+    bench.main(argv + ["--beside"])
+    assert asked == [False, True]  # resumed under its own key
+    assert "| 0.400 | 0.600 | 0.500 | -0.100 / -0.100 |" in capsys.readouterr().out
+    assert sum(1 for _ in out.open()) == 2 and "beside" in json.loads(out.read_text()
+                                                                      .splitlines()[1])
+    s, w = list(route["summer"][:20]), list(route["winter"][:20])
+    got = bench.score_beside(s, w, w, np.arange(20))["all"]  # the winter frames as the
+    # predictions: perfect ones
+    assert got["direct"] == round(aligned_evaluation(SeqSLAM(ds=10), s, w)[0].max_f_score(), 3)
+    assert got["translated"] == round(aligned_evaluation(SeqSLAM(ds=10), w, w)[0]
+                                      .max_f_score(), 3)
+    wide = SeqSLAM(ds=10, image_size=(32, 128))
+    pairs, twice = [np.hstack([a, b]) for a, b in zip(s, w)], [np.hstack([b, b]) for b in w]
+    assert got["beside"] == round(aligned_evaluation(wide, pairs, twice)[0].max_f_score(), 3)

@@ -346,6 +346,11 @@ class SeqSLAM(PlaceMatcher):
                     f"database frames: no query has a match")
         return None
 
+    def _window_reason(self, n_ref):
+        """Why the match window leaves no query a second best against ``n_ref`` database
+        frames (wider than the database, or every scoring start within it), or None."""
+        return _window_covers_database(self, n_ref) or _no_second_best(self, n_ref)
+
     def _feasible(self, n_q):
         """False, with a warning naming the setting, when no query can have a match (the
         sequences are shorter than a trajectory); a ValueError for a match window that
