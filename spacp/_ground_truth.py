@@ -176,9 +176,15 @@ def _pairs_aligned_database(qp, n_database, tolerance):
     candidates only the frames of its own window: a few float spacings of slack either
     side, then the exact check."""
     slack = 2.0 + 4.0 * (np.spacing(np.abs(qp)) + np.spacing(tolerance))
-    lo = np.clip(np.ceil(qp - tolerance - slack), 0, n_database)
-    hi = np.clip(np.floor(qp + tolerance + slack) + 1, 0, n_database)
-    lo, counts = lo.astype(np.int64), np.maximum(hi.astype(np.int64) - lo.astype(np.int64), 0)
+    lo_f = np.ceil(qp - tolerance - slack)
+    hi_f = np.floor(qp + tolerance + slack) + 1
+    # to int64 through the largest float64 below 2**63, then against n_database in integers
+    # (a float n_database rounds: 2**53 + 1 would lose its last frame)
+    top = 2.0**63 - 1024
+    lo = np.minimum(np.clip(lo_f, 0, top).astype(np.int64), n_database)
+    hi = np.where(hi_f >= top, n_database,
+                  np.minimum(np.clip(hi_f, 0, top).astype(np.int64), n_database))
+    counts = np.maximum(hi - lo, 0)
     rows = np.repeat(np.arange(len(qp)), counts)
     starts = np.cumsum(counts) - counts
     cols = np.arange(int(counts.sum()), dtype=np.int64) - np.repeat(starts - lo, counts)

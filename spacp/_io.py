@@ -352,6 +352,20 @@ def _pid_lock(lock, folder, what):  # pragma: no cover - platforms without fcntl
             lock.unlink()
 
 
+def printable(text):
+    r"""``text`` safe to print on a terminal: a file name's bytes that are not UTF-8 (kept
+    as surrogates) as ``\xNN``, every other character that is not printable (control
+    characters, escapes, line breaks) as its Python escape; printable text, accents and
+    CJK included, as it is.
+
+    >>> printable("caf\u00e9 \x1b[31m\udce9\n")
+    'café \\x1b[31m\\xe9\\n'
+    """
+    return "".join(c if c.isprintable() else
+                   f"\\x{ord(c) - 0xDC00:02x}" if 0xDC80 <= ord(c) <= 0xDCFF else
+                   repr(c)[1:-1] for c in text)
+
+
 def write_bytes_atomic(path, data):
     """Write ``data`` to ``path`` atomically."""
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:

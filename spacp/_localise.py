@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ._io import printable
+
 # as in spacp.cli: each command imports the modules it runs inside its own function, so
 # that the command line starts light (`spacp --help`, `spacp --version`)
 
@@ -38,7 +40,10 @@ def load_map(path):
                 if not hasattr(obj, "database_features_"):
                     raise ValueError(f"MAP {path} holds an unfitted {cls.__name__}: no "
                                      "database")
-                online = obj if cls is OnlineSeqSLAM else OnlineSeqSLAM.from_matcher(obj)
+                try:
+                    online = obj if cls is OnlineSeqSLAM else OnlineSeqSLAM.from_matcher(obj)
+                except ValueError as exc:  # a SeqSLAM setting no stream can take
+                    raise ValueError(f"MAP {path}: {exc}") from None
                 break
         else:
             online = None
@@ -104,10 +109,10 @@ def _line(m, names, as_json):
         return json.dumps({"query": query, "frame": name,
                            "database": index if index >= 0 else None,
                            "score": None if np.isnan(score) else round(score, 6)})
-    # a file name that is not UTF-8 (its bytes kept as surrogates) as its bytes' escapes:
-    # a UTF-8 terminal cannot print the surrogates, and the stream would end there
-    where = (f" ({name.encode('utf-8', 'surrogateescape').decode('utf-8', 'backslashreplace')})"
-             if name else "")
+    # a frame's name escaped: bytes that are not UTF-8 (a UTF-8 terminal cannot print
+    # their surrogates, and the stream would end there), control characters (a name
+    # could write a line of its own)
+    where = f" ({printable(name)})" if name else ""
     if index < 0:
         return f"query {query}{where}: no match"
     return f"query {query}{where}: database frame {index}, score {score:.4f}"

@@ -392,7 +392,9 @@ def _say(text):
     """A line of ``spacp info``: what the file put into it (a version, a class name, a
     summary's key) with its control characters escaped, so that a file cannot write to
     the terminal (``\x1b[2K``, a carriage return, a line of its own)."""
-    print("".join(c if c.isprintable() else repr(c)[1:-1] for c in text))
+    from ._io import printable
+
+    print(printable(text))
 
 
 def _cmd_info(args):

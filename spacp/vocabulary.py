@@ -180,9 +180,11 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
                              f"(n_words_={self.n_words_}) and be -1 inside")
         if not _finite(self.node_centers_):
             raise ValueError("node_centers_ holds NaN or inf")
-        # the limit fit holds its descriptors to: past it the float32 squared distances to
-        # the centres overflow, and every clean descriptor would be called inf
-        self._check_magnitude(np.asarray(self.node_centers_), "node_centers_")
+        # the limit fit holds its descriptors to (past it the float32 squared distances to
+        # the centres overflow, and every clean descriptor would be called inf), with the
+        # few float32 roundings by which a mean of descriptors at the limit can pass it
+        self._check_magnitude(np.asarray(self.node_centers_), "node_centers_",
+                              slack=1 + 2.0**-20)
         if self.word_patches_ is not None and not patches_in_unit_range(self.word_patches_):
             raise ValueError("word_patches_ holds NaN, inf or values outside [0, 1] (a word "
                              "patch is a mean of pixels in [0, 1])")
@@ -213,17 +215,19 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
 
     # ------------------------------------------------------------------ input handling
     @staticmethod
-    def _check_magnitude(D, name):
+    def _check_magnitude(D, name, slack=1.0):
         """Finite values too large for float32 squared distances (which would overflow to
-        inf inside the kernels) fail here, naming the limit."""
+        inf inside the kernels) fail here, naming the limit (times ``slack``)."""
         if D.size == 0 or D.dtype.kind != "f":
             return
         top = float(np.max(np.abs(D)))  # NaN or inf: left to the finiteness checks
-        limit = float(np.sqrt(np.finfo(np.float32).max / max(1, D.shape[1]))) / 2
+        limit = float(np.sqrt(np.finfo(np.float32).max / max(1, D.shape[1]))) / 2 * slack
         if np.isfinite(top) and top > limit:
-            raise ValueError(f"{name} has descriptor values up to {top:.3g}; the vocabulary "
-                             f"computes float32 squared distances, which need |value| < "
-                             f"{limit:.3g} for {D.shape[1]} dimensions (rescale them)")
+            digits = 3 if top > 1.001 * limit else 8  # two numbers that read apart
+            raise ValueError(f"{name} has descriptor values up to {top:.{digits}g}; the "
+                             f"vocabulary computes float32 squared distances, which need "
+                             f"|value| <= {limit:.{digits}g} for {D.shape[1]} dimensions "
+                             "(rescale them)")
 
     def _split(self, X, *, reset, check_finite=True, name="X"):
         """(descriptor matrix as float32, list of SuperpixelFeatures or None). Arrays go

@@ -383,8 +383,8 @@ def test_positions_csv_with_a_field_past_the_csv_limit(tmp_path):
 
     path = tmp_path / "long.csv"
     path.write_text('image,x,y\n"' + "a" * 200_000 + '",1,2\n')
-    with pytest.raises(ValueError, match=r"long\.csv, line \d+: not a readable CSV row "
-                       r"\(field larger than field limit"):
+    with pytest.raises(ValueError, match=r"long\.csv is not a readable CSV file \(field "
+                       r"larger than field limit \(131072\), reading line \d+"):
         read_positions_csv(path)
 
 
@@ -503,3 +503,86 @@ def test_bench_seed_lottery_beside_is_its_own_measurement(tmp_path, monkeypatch,
     wide = SeqSLAM(ds=10, image_size=(32, 128))
     pairs, twice = [np.hstack([a, b]) for a, b in zip(s, w)], [np.hstack([b, b]) for b in w]
     assert got["beside"] == round(aligned_evaluation(wide, pairs, twice)[0].max_f_score(), 3)
+
+
+def test_placed_queries_near_the_end_of_a_database_past_2_53_frames():
+    """The windows were clipped against float(n_database): past 2**53 it rounds, and the
+    database's last frame was never a candidate (near 2**63 the cast overflowed)."""
+    import warnings
+
+    c = precision_recall(np.array([1.0]), np.array([2**53]), tolerance=0,
+                         query_places=[2.0**53], n_database=2**53 + 1)
+    assert c.recall.max() == 1.0
+    gt = gtmod.resolve(1, 10**18 + 1, tolerance=0, query_places=[1e18])
+    # as from_places pairs them over the frames a query can reach (float64 places)
+    frames = np.arange(10**18 - 200, 10**18 + 1)
+    _, cols = gtmod._pairs_1d(np.array([1e18]), frames.astype(np.float64), 0.0)
+    assert gt.positives(0).tolist() == frames[cols].tolist() and 10**18 in gt.positives(0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "invalid value encountered in cast"
+        gt = gtmod.resolve(1, 2**63 - 1, tolerance=2000, query_places=[2.0**63 - 1024])
+    assert gt.positives(0)[-1] == 2**63 - 2
+
+
+def test_a_query_whose_other_starts_score_inf_is_named_so():
+    """A database standing still but for four frames: the enhancement is undefined there,
+    every start but the moving ones scores +inf, and the warning blamed the window
+    ("use match_window < 76", with a window of 16) instead."""
+    from spacp.place_recognition import SeqSLAM
+
+    rng = np.random.default_rng(0)
+    db = np.repeat(rng.integers(0, 256, (1, 32, 64), dtype=np.uint8), 80, 0)
+    db[30:34] = rng.integers(0, 256, (4, 32, 64), dtype=np.uint8)
+    q = np.clip(db.astype(int) + rng.integers(-10, 10, db.shape), 0, 255).astype(np.uint8)
+    with pytest.warns(UserWarning, match=r"8 queries have no second best: every trajectory "
+                      r"start more than 8 from the best scores \+inf") as record:
+        got = SeqSLAM(ds=4, match_window=16).fit(list(db)).predict(list(q))
+    assert "match_window <" not in str(record[0].message)
+    assert (got.score[np.isfinite(got.score)] < 0).all()
+
+
+def test_a_vocabulary_fitted_at_the_descriptor_limit_saves_and_loads(tmp_path):
+    """A mean of float32 descriptors at the limit can round a hair above it: load (and so
+    save's read-back) refused a vocabulary fit had made."""
+    import spacp
+    from spacp import HierarchicalVocabulary
+
+    limit = np.sqrt(np.finfo(np.float32).max / np.float32(2)) / np.float32(2)
+    X = np.zeros((40, 2), np.float32)
+    X[:, 1] = np.arange(40)
+    X[:, 0] = limit * np.float32(0.9999999)
+    X[::3, 0] = limit
+    v = HierarchicalVocabulary(n_words=2, depth=1, random_state=0).fit(X)
+    assert np.abs(X).max() <= limit < v.node_centers_[:, 0].max()
+    spacp.save(v, tmp_path / "v.spacp")
+    np.testing.assert_array_equal(spacp.load(tmp_path / "v.spacp").predict(X), v.predict(X))
+
+
+def test_localise_escapes_control_characters_in_a_frame_name():
+    """Only the non-UTF-8 bytes were escaped: a frame named with an escape, a carriage
+    return and a line break printed a spoofed result line of its own."""
+    from spacp._localise import _line
+
+    name = "00012\x1b[31mRED\r\nquery 99 (x.png): database frame 1, score -9.9\n.png"
+    text = _line((12, 3, -0.5), {12: name}, False)
+    assert "\n" not in text and "\r" not in text and "\x1b" not in text
+    assert text.startswith("query 12 (00012\\x1b[31mRED\\r\\nquery 99")
+
+
+def test_localise_names_the_map_of_a_seqslam_whose_window_covers_it(tmp_path, capsys):
+    import warnings
+
+    import spacp
+    from spacp.cli import main
+    from spacp.datasets import make_route
+    from spacp.place_recognition import SeqSLAM
+
+    frames = list(make_route(n_frames=40, image_size=(48, 85), conditions=("summer",),
+                             random_state=0)["summer"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        spacp.save(SeqSLAM(ds=4, match_window=45).fit(frames), tmp_path / "m.spacp")
+    (tmp_path / "s").mkdir()
+    assert main(["localise", str(tmp_path / "m.spacp"), str(tmp_path / "s")]) == 2
+    assert f"MAP {tmp_path / 'm.spacp'}: match_window=45 excludes 46 frames" in \
+        capsys.readouterr().err

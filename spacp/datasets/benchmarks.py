@@ -665,8 +665,9 @@ def read_positions_csv(path):
     try:
         rows = list(reader)
     except csv.Error as exc:  # a field past the csv module's limit, a stray quote
-        raise ValueError(f"{path}, line {reader.line_num}: not a readable CSV row ({exc}; "
-                         "an unclosed quote makes the rest of the file one field)") from None
+        raise ValueError(f"{path} is not a readable CSV file ({exc}, reading line "
+                         f"{reader.line_num}; an unclosed quote on a line before makes the "
+                         "rest of the file one field)") from None
     if not rows:
         raise ValueError(f"{path} is empty; expected a header such as image,x,y or "
                          "image,latitude,longitude")

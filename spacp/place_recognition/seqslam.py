@@ -143,18 +143,26 @@ def _no_second_best(matcher, n_ref, centred=True):
 
 
 def _lonely_queries(matcher, what, n_ref, centred=True):
-    """The warning for queries whose best start has no scoring start outside the match
-    window (a database with a few more starts than the window holds): their ratio would
-    be 0, the most confident score, so they are not matched. ``what``: who, with the verb
-    ("3 queries have", "query 7 has")."""
+    """The warning for queries whose best start has no other start with a finite score
+    outside the match window: their ratio would be 0, the most confident score, so they
+    are not matched. ``what``: who, with the verb ("3 queries have", "query 7 has"). The
+    cause named is the window when it holds every start that can score but one (a
+    database a few starts longer than the window), else the starts outside it scoring
+    +inf (an enhancement undefined where the database's frames do not change)."""
     _, shortest = _shortest_database(matcher, centred)
     n_starts = n_ref - shortest + 1
-    return (f"{what} no second best: match_window={matcher.match_window} excludes "
-            f"{matcher.match_window // 2} trajectory starts either side of a match, and "
-            f"every other of the {n_starts} starts that can score lies within it (the ratio "
-            f"would be 0, the most confident score): no match is reported; use match_window "
-            f"< {2 * ((n_starts - 2) // 2) + 2} (a second best for every query) or a longer "
-            "database")
+    bound = 2 * ((n_starts - 2) // 2) + 2  # below it every query has a start outside
+    half = matcher.match_window // 2
+    if matcher.match_window >= bound:
+        return (f"{what} no second best: match_window={matcher.match_window} excludes "
+                f"{half} trajectory starts either side of a match, and every other of the "
+                f"{n_starts} starts that can score lies within it (the ratio would be 0, "
+                f"the most confident score): no match is reported; use match_window < "
+                f"{bound} (a second best for every query) or a longer database")
+    return (f"{what} no second best: every trajectory start more than {half} from the "
+            f"best scores +inf (the contrast enhancement is undefined where the database's "
+            f"frames, or the queries', do not change: a station stop, a flat stretch), so "
+            f"the ratio would be 0, the most confident score: no match is reported")
 
 
 def velocity_offsets(ds, vmin=0.8, vmax=1.2):
