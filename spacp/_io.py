@@ -358,6 +358,7 @@ def printable(text):
     characters, escapes, line breaks) as its Python escape; printable text, accents and
     CJK included, as it is.
 
+    >>> from spacp._io import printable
     >>> printable("caf\u00e9 \x1b[31m\udce9\n")
     'café \\x1b[31m\\xe9\\n'
     """

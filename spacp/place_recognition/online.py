@@ -196,9 +196,9 @@ enhance, n_jobs
         **SeqSLAM._spacp_state,
         "frame_shape_": Array("int64", ("frame_ndim",), 0),
         **{key: Transient() for key in (
-            "_ds", "_offs", "_half", "_across", "_lag", "_h", "_no_match", "_warned_lonely", "_pad", "_db",
-            "_dd", "_win", "_sad", "_work", "_offset", "_n_enhanced", "_n_decided",
-            "_finished", "_params", "n_seen_", "latency_")},
+            "_ds", "_offs", "_half", "_across", "_lag", "_h", "_no_match", "_warned_lonely",
+            "_pad", "_db", "_dd", "_win", "_sad", "_work", "_offset", "_n_enhanced",
+            "_n_decided", "_finished", "_params", "n_seen_", "latency_")},
     }
 
     _parameter_constraints = {

@@ -603,9 +603,9 @@ class SeqSLAM(PlaceMatcher):
         h, half = ds // 2, self.match_window // 2
         index = np.full(n_q, -1, dtype=np.int64)
         score = np.full(n_q, np.nan)
-        lonely = _no_second_best(self, n_ref)  # the ratio's; the similarities stand
-        if lonely:
-            warnings.warn(lonely, UserWarning, stacklevel=3)
+        alone = _no_second_best(self, n_ref)  # the ratio's; the similarities stand
+        if alone:
+            warnings.warn(alone, UserWarning, stacklevel=3)
             return Matches(index, score)
         n_lonely = 0
         for c0, S in chunks:
