@@ -433,6 +433,20 @@ def table(records):
     return "\n".join(lines)
 
 
+def _seed_groups(records, field):
+    """``(fold, setting, records in seed order)`` of the records holding ``field``, one
+    group a fold and setting (the setting as JSON, without ``field`` and the unset keys),
+    in order."""
+    groups = {}
+    for r in records:
+        if field in r:
+            groups.setdefault((r["fold"], json.dumps(
+                {k: v for k, v in r["setting"].items() if v is not None and k != field},
+                sort_keys=True)), []).append(r)
+    return [(fold, what, sorted(rs, key=lambda r: r["seed"]))
+            for (fold, what), rs in sorted(groups.items())]
+
+
 def phase_table(records):
     """Per fold and setting: every seed's spread over the dither's phases (one model's
     max F moving with an imperceptible change), and the spread over seeds of the seeds'
@@ -440,14 +454,7 @@ def phase_table(records):
     lines = ["| fold | setting | frames | way | seeds' spread at spacp's phase "
              "| spread over the phases, seed by seed | the seeds' means over the phases: spread |",
              "|---|---|---|---|---|---|---|"]
-    groups = {}
-    for r in records:
-        if "phases" in r:
-            groups.setdefault((r["fold"], json.dumps(
-                {k: v for k, v in r["setting"].items() if v is not None and k != "phases"},
-                sort_keys=True)), []).append(r)
-    for (fold, what), rs in sorted(groups.items()):
-        rs = sorted(rs, key=lambda r: r["seed"])
+    for fold, what, rs in _seed_groups(records, "phases"):
         for frames in ("all", "moving"):
             for way in ("database", "queries"):
                 own = [r["dither"][frames][way] for r in rs]
@@ -467,14 +474,7 @@ def beside_table(records):
     lines = ["| fold | setting | frames | summer frames as the database (direct) "
              "| translated database (seeds in order) | beside (seeds in order) "
              "| beside - translated, worst / best |", "|---|---|---|---|---|---|---|"]
-    groups = {}
-    for r in records:
-        if "beside" in r:
-            groups.setdefault((r["fold"], json.dumps(
-                {k: v for k, v in r["setting"].items() if v is not None and k != "beside"},
-                sort_keys=True)), []).append(r)
-    for (fold, what), rs in sorted(groups.items()):
-        rs = sorted(rs, key=lambda r: r["seed"])
+    for fold, what, rs in _seed_groups(records, "beside"):
         for frames in ("all", "moving"):
             t = [r["beside"][frames]["translated"] for r in rs]
             b = [r["beside"][frames]["beside"] for r in rs]

@@ -461,16 +461,10 @@ class GroundTruth:
                                                  "soft_tolerance")
         qp = _numbers(query_places, "query_places", 1)
         dp = _numbers(database_places, "database_places", 1)
-        return cls._from_1d(qp, dp, len(qp), len(dp), tolerance, soft_tolerance)
-
-    @classmethod
-    def _from_1d(cls, qp, dp, n_query, n_database, tolerance, soft_tolerance):
-        """The pairs of 1-D places within the (checked) tolerances; ``qp`` and ``dp`` may
-        be the first of ``n_query`` and ``n_database`` frames (those that can pair)."""
-        hard = _keys(*_pairs_1d(qp, dp, tolerance), n_database)
+        hard = _keys(*_pairs_1d(qp, dp, tolerance), len(dp))
         soft = () if soft_tolerance is None else _keys(*_pairs_1d(qp, dp, soft_tolerance),
-                                                       n_database)
-        return cls(n_query, n_database, hard, soft)
+                                                       len(dp))
+        return cls(len(qp), len(dp), hard, soft)
 
     @classmethod
     def _placed_queries(cls, query_places, n_database, tolerance, soft_tolerance):
@@ -482,14 +476,21 @@ class GroundTruth:
         tolerance, soft_tolerance = _check_radii(tolerance, soft_tolerance, "tolerance",
                                                  "soft_tolerance")
         qp = _numbers(query_places, "query_places", 1)
-        _check_pairs(len(qp), n_database)
+        return cls._beside_frame_numbers(qp, len(qp), n_database, tolerance, soft_tolerance)
+
+    @classmethod
+    def _beside_frame_numbers(cls, qp, n_query, n_database, tolerance, soft_tolerance):
+        """The pairs of query places ``qp`` (the first of ``n_query`` queries: those that
+        can pair) with the frame numbers ``0..n_database-1`` within the (checked)
+        tolerances, each query's among the frames of its own window."""
+        _check_pairs(n_query, n_database)
 
         def keys(radius):
             rows, cols = _pairs_aligned_database(qp, n_database, radius)
             return _keys(rows, cols, n_database)
 
         soft = () if soft_tolerance is None else keys(soft_tolerance)
-        return cls(len(qp), n_database, keys(tolerance), soft)
+        return cls(n_query, n_database, keys(tolerance), soft)
 
     @classmethod
     def aligned(cls, n_query, n_database=None, tolerance=5, *, soft_tolerance=None):
@@ -519,14 +520,13 @@ class GroundTruth:
         _check_pairs(n_query, n_database)
         tolerance, soft_tolerance = _check_radii(tolerance, soft_tolerance, "tolerance",
                                                  "soft_tolerance")
-        # only the database frames a query can reach are placed: a database of 10**12
-        # frames beside 40 queries is not 10**12 places in memory
+        # only the queries that can reach a frame are placed, and each pairs within its own
+        # window: 10**12 queries (or frames) beside 40 frames (or queries) are not 10**12
+        # places in memory
         reach = tolerance if soft_tolerance is None else soft_tolerance
-        n_reach = n_database if reach >= n_database else min(n_database,
-                                                             n_query + int(reach) + 1)
         q_reach = n_query if reach >= n_query else min(n_query, n_database + int(reach) + 1)
-        qp, dp = np.arange(q_reach, dtype=np.float64), np.arange(n_reach, dtype=np.float64)
-        return cls._from_1d(qp, dp, n_query, n_database, tolerance, soft_tolerance)
+        return cls._beside_frame_numbers(np.arange(q_reach, dtype=np.float64), n_query,
+                                         n_database, tolerance, soft_tolerance)
 
     # -- what the metrics ask ----------------------------------------------------------
 

@@ -112,6 +112,16 @@ def _shortest_database(matcher, centred=True):
     return ds, (max(shortest, ds // 2 + 1) if centred else shortest)
 
 
+def _scoring_starts(matcher, n_ref, centred=True):
+    """``(ds, n_starts, bound)``: the even ds, the trajectory starts of a database of
+    ``n_ref`` frames that can score, and the match window below which every start has a
+    start outside the window (a second best for every query)."""
+    ds, shortest = _shortest_database(matcher, centred)
+    n_starts = n_ref - shortest + 1
+    # a window of 2 * half + 1 starts leaves every start one outside below n_starts
+    return ds, n_starts, 2 * ((n_starts - 2) // 2) + 2
+
+
 def _window_covers_database(matcher, n_ref):
     """Why the match window is too wide for ``n_ref`` database frames (an error: it
     leaves no frame for a second best), or None."""
@@ -126,15 +136,13 @@ def _no_second_best(matcher, n_ref, centred=True):
     """Why no query can have a second best, or None: the starts that can score all lie
     within the match window of any of them, so every ratio would be 0, the most confident
     score. A database with no such start is the too-short reason's."""
-    ds, shortest = _shortest_database(matcher, centred)
-    n_starts = n_ref - shortest + 1
+    ds, n_starts, bound = _scoring_starts(matcher, n_ref, centred)
     half = matcher.match_window // 2
     if not 1 <= n_starts <= half + 1:
         return None
     odd = "" if ds == matcher.ds else f" (raised to {ds})"
-    # a window of 2 * half + 1 starts leaves every query a second best below n_starts
-    way = (f"use match_window < {2 * ((n_starts - 2) // 2) + 2} or a longer database"
-           if n_starts > 1 else "use a longer database")
+    way = (f"use match_window < {bound} or a longer database" if n_starts > 1
+           else "use a longer database")
     return (f"match_window={matcher.match_window} excludes {half} trajectory starts either "
             f"side of a match, but only {n_starts} of the database's {n_ref} frames can "
             f"start a trajectory of ds={matcher.ds}{odd} (vmin={matcher.vmin:g}): no query would "
@@ -149,9 +157,7 @@ def _lonely_queries(matcher, what, n_ref, centred=True):
     cause named is the window when it holds every start that can score but one (a
     database a few starts longer than the window), else the starts outside it scoring
     +inf (an enhancement undefined where the database's frames do not change)."""
-    _, shortest = _shortest_database(matcher, centred)
-    n_starts = n_ref - shortest + 1
-    bound = 2 * ((n_starts - 2) // 2) + 2  # below it every query has a start outside
+    _, n_starts, bound = _scoring_starts(matcher, n_ref, centred)
     half = matcher.match_window // 2
     if matcher.match_window >= bound:
         return (f"{what} no second best: match_window={matcher.match_window} excludes "
