@@ -18,6 +18,7 @@ import os
 import pickle
 import pickletools
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -519,78 +520,118 @@ def load_vpr_bench(folder, *, check="all", on_error="raise"):
     return database, queries, _restrict(gt, queries, database)
 
 
-def _check_npz_members(path, shape):
+_MAX_GT_KEYS = 2**27  # 1 GiB of int64 pair keys: 134 million positives, far past any route
+_GT_CHUNK = 2**22  # elements of a GThard member read at a time (at most 32 MiB)
+
+
+def _check_npz_members(path, archive, shape):
     """Every ``.npy`` member's header against its uncompressed size (and, given ``shape``
     ``(n_query, n_database)``, GThard's and GTsoft's against the folders), before numpy
-    allocates or decompresses what a header promises."""
+    allocates or decompresses what a header promises. Returns ``{name: (zip info, shape,
+    fortran order, dtype, data offset)}`` of GThard and GTsoft."""
     from numpy.lib import format as npy_format  # light: only when a .npy is read
 
-    try:
-        archive = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError) as exc:  # a .npz is a zip archive of .npy files
-        raise ValueError(f"{path} is not a readable .npz file (not a zip archive of .npy "
-                         f"files: {exc})") from None
-    with archive:
-        for info in archive.infolist():
-            if info.filename in ("GThard", "GTsoft"):  # numpy would read it whole, as bytes
-                raise ValueError(f"{path}: its member {info.filename} is not a .npy array "
-                                 f"(a VPR_Tutorial GT.npz holds {info.filename}.npy)")
-            if not info.filename.endswith(".npy"):
-                continue
-            try:
-                with archive.open(info) as fp:
-                    version = npy_format.read_magic(fp)
-                    read = (npy_format.read_array_header_1_0 if version == (1, 0)
-                            else npy_format.read_array_header_2_0)
-                    member_shape, _, dtype = read(fp)
-                    offset = fp.tell()
-            except Exception as exc:  # a broken member: np.load says so below
-                raise ValueError(f"{path}: {info.filename} is not a readable .npy "
-                                 f"({type(exc).__name__}: {exc})") from None
-            needed = int(np.prod(member_shape, dtype=object)) * dtype.itemsize
-            if not dtype.hasobject and needed != info.file_size - offset:
-                raise ValueError(f"{path}: {info.filename} is not a readable .npy (its header "
-                                 f"promises {needed} bytes of data, it holds "
-                                 f"{info.file_size - offset})")
-            name = info.filename[:-4]
-            if name in ("GThard", "GTsoft") and (dtype.kind not in "biuf"
-                                                 or dtype.itemsize > 8):
-                raise ValueError(f"{path}: its {name} is an array of {dtype}; expected "
-                                 "booleans (or the numbers 0 and 1)")
-            if shape is not None and name in ("GThard", "GTsoft") \
-                    and tuple(member_shape) != (shape[1], shape[0]):
-                raise ValueError(f"{path} is (database, query) = {tuple(member_shape)} "
-                                 f"(its {name}) but the folders hold {shape[1]} and "
-                                 f"{shape[0]} images")
+    found = {}
+    for info in archive.infolist():
+        if info.filename in ("GThard", "GTsoft"):  # numpy would read it whole, as bytes
+            raise ValueError(f"{path}: its member {info.filename} is not a .npy array "
+                             f"(a VPR_Tutorial GT.npz holds {info.filename}.npy)")
+        if not info.filename.endswith(".npy"):
+            continue
+        try:
+            with archive.open(info) as fp:
+                version = npy_format.read_magic(fp)
+                read = (npy_format.read_array_header_1_0 if version == (1, 0)
+                        else npy_format.read_array_header_2_0)
+                member_shape, fortran, dtype = read(fp)
+                offset = fp.tell()
+        except Exception as exc:  # a broken member
+            raise ValueError(f"{path}: {info.filename} is not a readable .npy "
+                             f"({type(exc).__name__}: {exc})") from None
+        needed = int(np.prod(member_shape, dtype=object)) * dtype.itemsize
+        if not dtype.hasobject and needed != info.file_size - offset:
+            raise ValueError(f"{path}: {info.filename} is not a readable .npy (its header "
+                             f"promises {needed} bytes of data, it holds "
+                             f"{info.file_size - offset})")
+        name = info.filename[:-4]
+        if name not in ("GThard", "GTsoft"):
+            continue
+        if dtype.kind not in "biuf" or dtype.itemsize > 8:
+            raise ValueError(f"{path}: its {name} is an array of {dtype}; expected "
+                             "booleans (or the numbers 0 and 1)")
+        if len(member_shape) != 2 or 0 in member_shape:
+            raise ValueError(f"{path}: its {name} has shape {tuple(member_shape)}; expected a "
+                             "non-empty 2-D (database, query) matrix")
+        if shape is not None and tuple(member_shape) != (shape[1], shape[0]):
+            raise ValueError(f"{path} is (database, query) = {tuple(member_shape)} "
+                             f"(its {name}) but the folders hold {shape[1]} and "
+                             f"{shape[0]} images")
+        found[name] = (info, tuple(member_shape), fortran, dtype, offset)
+    return found
+
+
+def _member_keys(path, archive, name, member):
+    """The sorted keys ``query * n_database + database`` of a (database, query) 0/1 member,
+    read a block at a time: memory in the positives, never the whole matrix."""
+    info, (n_db, n_q), fortran, dtype, offset = member
+    kind = np.dtype(f"u{dtype.itemsize}") if dtype.kind == "b" else dtype  # raw 0/1 bytes
+    keys, count, start = [], 0, 0
+    with archive.open(info) as fp:
+        fp.read(offset)
+        while start < n_db * n_q:
+            take = min(_GT_CHUNK, n_db * n_q - start)
+            block = np.frombuffer(fp.read(take * dtype.itemsize), dtype=kind)
+            if block.size != take:
+                raise ValueError(f"{path}: {info.filename} is not a readable .npy (it ends "
+                                 f"after {start + block.size} of {n_db * n_q} values)")
+            if (block.size and (block.min() < 0 or block.max() > 1)) or (
+                    kind.kind == "f" and not np.isin(block, (0, 1)).all()):
+                raise ValueError(f"{path}: its {name} must hold booleans (0 or 1), got other "
+                                 "values")
+            flat = np.flatnonzero(block).astype(np.int64) + start
+            count += flat.size
+            if count > _MAX_GT_KEYS:
+                raise ValueError(f"{path}: its {name} holds more than {_MAX_GT_KEYS:,} "
+                                 "positive pairs, past the 1 GiB of pair keys spacp makes")
+            # Fortran order runs down the database first: its flat index is the key
+            keys.append(flat if fortran else (flat % n_q) * n_db + flat // n_q)
+            start += take
+    return np.sort(np.concatenate(keys)) if keys else np.zeros(0, np.int64)
 
 
 def read_vpr_tutorial_ground_truth(path, shape=None):
     """``GThard`` (and ``GTsoft``) of a VPR_Tutorial ``GT.npz``, as a GroundTruth
     ``(n_query, n_database)``: VPR_Tutorial's matrices are ``(n_database, n_query)``.
     ``shape``: the ``(n_query, n_database)`` the folders hold, checked from the headers
-    before anything is decompressed."""
+    before anything is decompressed. The matrices are read a block at a time, so that
+    memory grows with the positive pairs, not with the matrix."""
     path = Path(path)
     if not path.is_file():
         state = "is not a file" if path.exists() else "does not exist"
         raise FileNotFoundError(f"ground-truth file {path} {state}")
-    _check_npz_members(path, shape)
     try:
-        with np.load(path, allow_pickle=False) as data:
-            if "GThard" not in data.files:
-                raise ValueError(f"{path} has no GThard (it holds {', '.join(data.files)}); "
-                                 "a VPR_Tutorial GT.npz holds GThard and GTsoft")
-            hard = np.asarray(data["GThard"])
-            soft = np.asarray(data["GTsoft"]) if "GTsoft" in data.files else None
-    except (OSError, EOFError, zipfile.BadZipFile) as exc:
-        raise ValueError(f"{path} is not a readable .npz file ({exc})") from None
-    except ValueError as exc:
-        if str(path) in str(exc):
-            raise
-        raise ValueError(f"{path}: {exc}") from None
-    try:
-        return GroundTruth.from_matrix(hard.T, None if soft is None else soft.T)
-    except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from None
+        archive = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as exc:  # a .npz is a zip archive of .npy files
+        raise ValueError(f"{path} is not a readable .npz file (not a zip archive of .npy "
+                         f"files: {exc})") from None
+    with archive:
+        members = _check_npz_members(path, archive, shape)
+        if "GThard" not in members:
+            held = ", ".join(i.filename.removesuffix(".npy") for i in archive.infolist())
+            raise ValueError(f"{path} has no GThard (it holds {held or 'nothing'}); a "
+                             "VPR_Tutorial GT.npz holds GThard and GTsoft")
+        hard = members["GThard"]
+        soft = members.get("GTsoft")
+        if soft is not None and soft[1] != hard[1]:
+            raise ValueError(f"{path}: its GTsoft has shape {soft[1]} but its GThard "
+                             f"{hard[1]}")
+        try:
+            hard_keys = _member_keys(path, archive, "GThard", hard)
+            soft_keys = () if soft is None else _member_keys(path, archive, "GTsoft", soft)
+        except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+            raise ValueError(f"{path} is not a readable .npz file ({exc})") from None
+    n_db, n_q = hard[1]
+    return GroundTruth(n_q, n_db, hard_keys, soft_keys)
 
 
 def load_vpr_tutorial(folder, database, queries, *, ground_truth="GT.npz", check="all",
