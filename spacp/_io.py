@@ -42,9 +42,39 @@ def check_file_path(path):
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"{path} is a folder; expected a file path to write")
+    if path.exists() and not path.is_file():  # written by a rename, it would be replaced
+        raise ValueError(f"{path} is a {_special_kind(path)}, not a regular file: spacp "
+                         "writes a file by renaming a complete one onto its path, which "
+                         "would replace it; give a file path")
     blocker = _file_in_the_way(path)
     if blocker is not None:
         raise ValueError(f"cannot write {path}: {blocker} is a file, not a folder")
+
+
+def _special_kind(path):
+    mode = os.stat(path).st_mode
+    return ("FIFO" if stat.S_ISFIFO(mode) else "socket" if stat.S_ISSOCK(mode)
+            else "device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "special file")
+
+
+def check_not_an_input(out, inputs, option):
+    """Refuse an output file ``out`` (given as ``option``) that is one of the command's
+    input files, or an image's name inside one of its input image folders (a frame
+    replaced, or one that the folder's next load fails to decode). ``inputs``: ``(label,
+    path or None)`` of the input files and folders."""
+    out = Path(out)
+    where = out.absolute().parent.resolve()
+    for label, given in inputs:
+        if given is None:
+            continue
+        given = Path(given)
+        if given.is_dir():
+            if where == given.resolve() and out.suffix.lower() in IMAGE_SUFFIXES:
+                raise ValueError(f"{option} {out} is an image's name inside {label} {given}, "
+                                 "which the command reads: choose a path outside it")
+        elif out.exists() and given.exists() and os.path.samefile(out, given):
+            raise ValueError(f"{option} {out} is {label} {given}, which the command reads: "
+                             "writing it would destroy it; choose another path")
 
 
 def check_folder_path(path, what="folder"):
@@ -72,10 +102,13 @@ def atomic_path(path):
     fd, tmp = tempfile.mkstemp(prefix=_TMP_PREFIX, suffix=f"-{_short(path.name)}{_TMP_SUFFIX}",
                                dir=path.parent)
     os.close(fd)
+    # a file replaced keeps its permissions (a private model stays private); mkstemp makes
+    # 0600 files, and a new one gets what the umask gives an ordinary file
+    mode = (stat.S_IMODE(os.stat(path).st_mode) if path.is_file()
+            else 0o666 & ~_umask())
     try:
         yield Path(tmp)
-        # mkstemp makes 0600 files; a written file gets what the umask gives an ordinary one
-        os.chmod(tmp, 0o666 & ~_umask())
+        os.chmod(tmp, mode)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

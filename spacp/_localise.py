@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._io import printable
+from ._io import IMAGE_SUFFIXES, printable
 
 # as in spacp.cli: each command imports the modules it runs inside its own function, so
 # that the command line starts light (`spacp --help`, `spacp --version`)
@@ -200,16 +200,12 @@ def _localise(args):
     return 130 if interrupted else 0
 
 
-#: what load_sequence reads as a frame: a map must never be written under such a name
-_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm", ".webp")
-
-
 def _check_map_output(out):
     """Refuse an -o that would destroy or pollute something that is not a map: an image
     name (a database frame, or a file a later folder load would fail to decode), or an
     existing file that is not a spacp model file (replacing a map or a model is fine: the
     write is atomic)."""
-    if out.suffix.lower() in _IMAGE_SUFFIXES:
+    if out.suffix.lower() in IMAGE_SUFFIXES:  # what load_sequence reads as a frame
         raise ValueError(f"-o {out} has an image's name ({out.suffix}): a map is a model "
                          "file, choose a name such as map.spacp")
     if out.is_file() and out.stat().st_size > 0:  # an empty file holds nothing to lose
@@ -222,7 +218,7 @@ def _check_map_output(out):
 
 
 def cmd_map(args):
-    from ._io import check_writable
+    from ._io import check_not_an_input, check_writable
     from .datasets import load_sequence
     from .persistence import save
     from .place_recognition import OnlineSeqSLAM
@@ -232,6 +228,7 @@ def cmd_map(args):
         check_writable(out)
     except ValueError as exc:
         raise ValueError(f"-o: {exc}") from None
+    check_not_an_input(out, [("DATABASE", args.database), ("--model", args.model)], "-o")
     _check_map_output(out)
     try:
         database = load_sequence(args.database)

@@ -201,6 +201,14 @@ def grid_shape(height, width, n_segments):
         score = abs(ny * nx - n_segments)
         if best is None or score < best[0]:
             best = (score, min(ny, height), nx)
+    # the columns' way round, where the rows' way is capped at the width (a tall strip):
+    # taken only where it comes strictly closer, which no image at least as wide as it is
+    # tall meets (their grids stay as they were)
+    for nx in sorted({max(1, int(np.floor(width / step))), max(1, int(np.ceil(width / step)))}):
+        nx = min(nx, width)
+        ny = min(max(1, int(round(n_segments / nx))), height)
+        if abs(ny * nx - n_segments) < best[0]:
+            best = (abs(ny * nx - n_segments), ny, nx)
     return best[1], best[2]
 
 

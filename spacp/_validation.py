@@ -46,6 +46,11 @@ class IntInterval(Interval):
         return not isinstance(val, (bool, np.bool_)) and super().is_satisfied_by(val)
 
 
+#: the ``random_state`` constraint of every estimator: scikit-learn's ("random_state"),
+#: without bools (``random_state=True`` had silently been seed 1)
+RANDOM_STATE_CONSTRAINT = [IntInterval(0, 2**32 - 1, closed="both"), np.random.RandomState,
+                           None]
+
 #: the ``n_jobs`` constraint of every estimator: joblib's meaning, 0 excluded (it has none),
 #: and no bool (``n_jobs=True`` is not one job)
 N_JOBS_CONSTRAINT = [IntInterval(None, -1, closed="right"), IntInterval(1, None, closed="left"),

@@ -218,6 +218,16 @@ def _int_in(lowest, highest, expected):
 
 _positive = _int_in(1, None, "a positive integer")
 _non_negative = _int_in(0, None, "an integer >= 0")
+_seed = _int_in(0, 2**32 - 1, "an integer from 0 to 4294967295")
+
+
+def _n_jobs(text):
+    """--n-jobs: joblib's count (-1 all cores, -2 all but one, ...), never 0."""
+    value = _int_in(-(2**31), 2**31 - 1, "a number of jobs (1, 2, ... or -1 for all cores)")(text)
+    if value == 0:
+        raise argparse.ArgumentTypeError("expected a number of jobs (1, 2, ... or -1 for all "
+                                         "cores), got 0")
+    return value
 
 
 def _vocabularies(text):
@@ -308,7 +318,7 @@ def _cmd_demo(args):
 
 
 def _cmd_fit(args):
-    from ._io import check_writable, claim_cache_folder, release_cache_folder
+    from ._io import check_not_an_input, check_writable, claim_cache_folder, release_cache_folder
     from .datasets import load_aligned
     from .experiments import default_predictor
     from .persistence import save
@@ -319,6 +329,7 @@ def _cmd_fit(args):
         check_writable(out)
     except ValueError as exc:
         raise ValueError(f"-o: {exc}") from None
+    check_not_an_input(out, [("--source", args.source), ("--target", args.target)], "-o")
     cache = Path(args.cache) if args.cache else out.with_name(out.name + ".cache")
     if cache.absolute() == out.absolute() or out.absolute() in cache.absolute().parents:
         raise ValueError(f"-o {out} and --cache {cache} are the same path (or the cache lies "
@@ -549,7 +560,7 @@ def _cmd_predict(args):
 def _cmd_evaluate(args):
     import json
 
-    from ._io import check_writable, write_bytes_atomic
+    from ._io import check_not_an_input, check_writable, write_bytes_atomic
     from .datasets import load_sequence
     from .metrics import aligned_evaluation
 
@@ -558,6 +569,10 @@ def _cmd_evaluate(args):
             check_writable(args.out)
         except ValueError as exc:
             raise ValueError(f"--out: {exc}") from None
+        check_not_an_input(args.out, [("--database", args.database),
+                                      ("--queries", args.queries), ("--model", args.model),
+                                      ("--ground-truth", args.ground_truth),
+                                      ("--predictions", args.predictions)], "--out")
     # the model first: a file of the wrong kind is refused before any work
     args.loaded_model = (_load_predictor(args.model, args.trust_pickle, "spacp evaluate --model")
                          if args.model else None)
@@ -909,10 +924,10 @@ def _predictor_params(args):
 
 def _run_options(p, seed=True, on_error=False):
     """The options every long-running command shares."""
-    p.add_argument("--n-jobs", type=int, default=None,
+    p.add_argument("--n-jobs", type=_n_jobs, default=None,
                    help="parallel jobs (joblib; default: one)")
     if seed:
-        p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+        p.add_argument("--seed", type=_seed, default=0, help="random seed (default: 0)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     if on_error:
         p.add_argument("--on-error", choices=["raise", "skip"], default="raise",
@@ -1169,7 +1184,7 @@ def _add_route(sub):
                    help="WIDTHxHEIGHT of the frames (default: 427x240)")
     p.add_argument("--conditions", nargs="+", default=["spring", "summer", "fall", "winter", "night"],
                    choices=["spring", "summer", "fall", "winter", "night"], metavar="CONDITION")
-    p.add_argument("--seed", type=int, default=0, help="random seed of the route (default: 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="random seed of the route (default: 0)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_cmd_route)
 
@@ -1210,7 +1225,8 @@ def main(argv=None):
         return 0
     try:
         code = args.func(args)
-        sys.stdout.flush()  # a closed pipe (spacp info model | head) raises here, not at exit
+        if sys.stdout is not None:  # None: started with stdout closed (>&-), print drops it
+            sys.stdout.flush()  # a closed pipe (spacp info model | head) raises here, not at exit
         return code
     except BrokenPipeError:  # the reader has gone: stop quietly, as a SIGPIPE'd tool does
         _silence_stdout()

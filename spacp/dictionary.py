@@ -267,7 +267,10 @@ class TranslationDictionary(BaseEstimator):
     def _from_counts(self, counts, source_centers=None, target_centers=None):
         """Package-internal: fit from counted co-occurrences (a sparse matrix of integers
         of shape (source words, target words)), as a fit streamed pair by pair counts them."""
-        self.counts_ = sparse.csr_matrix(counts, dtype=np.int64)
+        counts = sparse.csr_matrix(counts, dtype=np.int64)
+        source_centers = _check_centers(source_centers, counts.shape[0], "source")
+        target_centers = _check_centers(target_centers, counts.shape[1], "target")
+        self.counts_ = counts
         self.n_source_words_, self.n_target_words_ = self.counts_.shape
         self.source_fallback_ = _fallback(self.counts_, source_centers)
         self.target_fallback_ = _fallback(self.counts_.T.tocsr(), target_centers)
@@ -404,6 +407,22 @@ class TranslationDictionary(BaseEstimator):
         return state
 
 
+def _check_centers(centers, n_words, name):
+    """``{name}_centers`` as float64 ``(n_words, d)``, finite, or None."""
+    if centers is None:
+        return None
+    try:
+        out = np.asarray(centers, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}_centers is not an array of numbers ({exc})") from None
+    if out.ndim != 2 or out.shape[0] != n_words or out.shape[1] < 1:
+        raise ValueError(f"{name}_centers has shape {out.shape}; expected one centre a "
+                         f"{name} word, ({n_words}, d)")
+    if not np.isfinite(out).all():
+        raise ValueError(f"{name}_centers holds NaN or inf")
+    return out
+
+
 def _fallback(counts, centers):
     """For every row of counts: itself if it has counts, else the nearest row that has
     (by the centres), or -1 without centres."""
@@ -411,7 +430,6 @@ def _fallback(counts, centers):
     out = np.where(seen, np.arange(counts.shape[0]), -1)
     unseen = np.flatnonzero(~seen)
     if unseen.size and seen.any() and centers is not None:
-        centers = np.asarray(centers, dtype=np.float64)
         seen_idx = np.flatnonzero(seen)
         S = centers[seen_idx]
         s_sq = (S * S).sum(1)

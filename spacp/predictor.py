@@ -22,6 +22,7 @@ from ._progress import Progress
 from ._training import fit_streaming
 from ._validation import (
     N_JOBS_CONSTRAINT,
+    RANDOM_STATE_CONSTRAINT,
     IntInterval,
     RealInterval,
     as_memory,
@@ -181,9 +182,10 @@ def _with_source_share(tables, members, share):
 def _streams(vocabulary, dictionary):
     """Whether fit can stream the pairs: spacp's own vocabulary and dictionary (whose
     ``fit`` the two passes reproduce), not a subclass that changes them."""
-    return (type(vocabulary)._fit is HierarchicalVocabulary._fit
-            and type(vocabulary).fit_transform is HierarchicalVocabulary.fit_transform
-            and type(dictionary).fit is TranslationDictionary.fit)
+    return (getattr(type(vocabulary), "_fit", None) is HierarchicalVocabulary._fit
+            and getattr(type(vocabulary), "fit_transform", None)
+            is HierarchicalVocabulary.fit_transform
+            and getattr(type(dictionary), "fit", None) is TranslationDictionary.fit)
 
 
 def _count_every_pair(vocabulary, maps):
@@ -499,7 +501,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         "memory": [None, str, os.PathLike, HasMethods(["cache"])],
         "n_jobs": N_JOBS_CONSTRAINT,
         "verbose": ["verbose"],
-        "random_state": ["random_state"],
+        "random_state": RANDOM_STATE_CONSTRAINT,
         "dither": ["boolean"],
         "n_vocabularies": [IntInterval(1, MAX_VOCABULARIES, closed="both")],
         "painting": [StrOptions(set(PAINTINGS))],
@@ -895,6 +897,10 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                 if self.verbose > 0 and "verbose" in lent:  # progress of the k-means levels and
                     voc.set_params(verbose=self.verbose)  # the word patches
                 if seeds is not None and seeds[2 * k + i] is not None:
+                    if "random_state" not in voc.get_params(deep=False):
+                        raise ValueError(f"vocabulary {type(voc).__name__} takes no "
+                                         "random_state: the predictor seeds every "
+                                         "member's two vocabularies through it")
                     voc.set_params(random_state=int(seeds[2 * k + i]))
             members.append((pair[0], pair[1], clone(self._stage("dictionary"))))
         if _streams(members[0][0], members[0][2]):
@@ -1024,14 +1030,22 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         come back and are kept."""
         # read here, not only in fit: set_params(dither=...) after fit is honoured, and
         # checked ("no" would be truthy, None falsy: silently the other way)
-        validate_parameter_constraints({"dither": self._parameter_constraints["dither"]},
-                                       {"dither": self.dither}, type(self).__name__)
-        images, single = check_images(X, "X")
-        chunk = self._chunk()
+        # (n_jobs and verbose too: joblib's and the progress bar's errors named neither)
+        read = ("dither", "n_jobs", "verbose")
+        validate_parameter_constraints({k: self._parameter_constraints[k] for k in read},
+                                       {k: getattr(self, k) for k in read},
+                                       type(self).__name__)
         # what the workers need of them; each worker quantises with the vocabulary stage's
         # own n_jobs (None: one thread), whatever a fitted vocabulary carries (a model file
         # written before fit gave them back their stages' carries the fit's)
         stage = self._stage("vocabulary")
+        if not isinstance(stage, type) and "n_jobs" in getattr(stage, "_parameter_constraints",
+                                                                 {}):
+            validate_parameter_constraints(
+                {"n_jobs": stage._parameter_constraints["n_jobs"]},
+                {"n_jobs": stage.get_params()["n_jobs"]}, type(stage).__name__)
+        images, single = check_images(X, "X")
+        chunk = self._chunk()
         trees = [quantiser(v, stage) for v in vocabularies]
         n_neighbors = self._checked_neighbors(trees)
         out = []

@@ -38,6 +38,9 @@ def _opencv(lab, n_segments, compactness, max_iter, algorithm):
     # the integer region size whose grid count is closest to the request
     candidates = {max(1, int(np.floor(step))), max(1, int(np.ceil(step)))}
     size = min(candidates, key=lambda r: abs(np.ceil(w / r) * np.ceil(h / r) - n_segments))
+    # OpenCV's SLIC (4.x) crashes the process past twice the short side (SLICO at it):
+    # fewer superpixels than that allows are not drawn on a narrow image
+    size = min(size, max(1, 2 * min(h, w) - 1))
     sp = cv2.ximgproc.createSuperpixelSLIC(lab, algorithm, int(size), float(compactness))
     sp.iterate(int(max_iter))
     sp.enforceLabelConnectivity(25)
@@ -172,7 +175,11 @@ class SuperpixelSegmenter(TransformerMixin, BaseEstimator):
     ----------
     n_segments : int, default=1000
         Requested superpixels per image (the paper's default; 2,500 was its best). The
-        actual count is reported per image and lands within a few percent of the request.
+        actual count is reported per image. With the default backend it lands within a
+        few percent of the request on 854x480 frames; it is farther on tiny images and
+        with OpenCV's integer region sizes, whose side spacp keeps below twice the image's
+        short side (past it OpenCV 4 crashes the process), so that a narrow image asked
+        for very few superpixels gets more.
     compactness : float, default=10.0
         SLIC's m in Lab units (L in [0, 100]), the same meaning on every backend and for
         grey and colour images; from 1e-6 (colour alone) to 1e6 (a regular grid already).

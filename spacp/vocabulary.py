@@ -27,6 +27,7 @@ from ._pixels import to_float_rgb
 from ._progress import Progress
 from ._validation import (
     N_JOBS_CONSTRAINT,
+    RANDOM_STATE_CONSTRAINT,
     IntInterval,
     RealInterval,
     check_segmentation,
@@ -64,13 +65,15 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         descriptors_per_word`` descriptors still ask ``2 ** depth`` words, and from depth
         14 on (``2 ** 14 > 10000``) ``"auto"`` asks 10,000 whatever the descriptors.
     depth : int, default=4
+        Levels of the tree, from 1 to 64 (the tree stops early when no node is left to
+        split).
     descriptors_per_word : float, default=90
         Training descriptors a word for ``n_words="auto"`` (unused otherwise).
     patch_size : int, default=16
         Side P of the word patches, from 1 to 128 (the patches take
         ``n_words * P * P * 12`` bytes: 10,000 words of 128 x 128 are 2 GB).
     max_iter : int, default=20
-        Lloyd iterations per node.
+        Lloyd iterations per node, from 1 to 10,000.
     max_samples : int or None, default=1000000
         The tree is built from at most this many descriptors, a uniform sample without
         replacement drawn with ``random_state`` (as FLANN-style vocabulary trees are
@@ -120,13 +123,15 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
 
     _parameter_constraints = {
         "n_words": [IntInterval(1, None, closed="left"), StrOptions({"auto"})],
-        "depth": [IntInterval(1, None, closed="left")],
+        # 64: a binary tree that deep has 2**64 leaves, past any memory
+        "depth": [IntInterval(1, 64, closed="both")],
         "descriptors_per_word": [RealInterval(0, None, closed="neither")],
         # 128: 10,000 words of 128 x 128 RGB float32 patches are already 2 GB
         "patch_size": [IntInterval(1, 128, closed="both")],
-        "max_iter": [IntInterval(1, None, closed="left")],
+        # 10,000: the compiled k-means counts in int64, and a node converges in tens
+        "max_iter": [IntInterval(1, 10_000, closed="both")],
         "max_samples": [IntInterval(1, None, closed="left"), None],
-        "random_state": ["random_state"],
+        "random_state": RANDOM_STATE_CONSTRAINT,
         "n_jobs": N_JOBS_CONSTRAINT,
         "verbose": ["verbose"],
     }
@@ -437,6 +442,8 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
                         next_level.append((child, idx[order[bounds[j]:bounds[j + 1]]]))
                 level = next_level
                 bar.update()
+                if not level:  # nothing left to split: the deeper levels would be empty
+                    break
         self.n_iter_ = n_iter
         self.node_centers_ = np.asarray(centres, np.float32)
         self.node_first_child_ = np.asarray(first_child, np.int64)

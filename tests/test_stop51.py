@@ -1,5 +1,6 @@
 """Stop 51: holes found by adversarial use, closed (each test fails on the code before)."""
 import io
+import re
 import tracemalloc
 import zipfile
 
@@ -97,3 +98,307 @@ def test_a_gt_npz_whose_soft_and_hard_differ_in_shape_is_named(tmp_path):
     np.savez(path, GTsoft=np.eye(4, dtype=bool))
     with pytest.raises(ValueError, match=r"GT\.npz has no GThard \(it holds GTsoft\)"):
         read_vpr_tutorial_ground_truth(path)
+
+
+# -- the estimators ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("backend, shape, n", [("opencv-slic", (10, 64), 1),
+                                               ("opencv-slic", (2, 40), 4),
+                                               ("opencv-slico", (20, 400), 4),
+                                               ("opencv-slico", (2, 30), 1)])
+def test_opencv_backends_do_not_crash_the_process_on_a_narrow_image(backend, shape, n):
+    """OpenCV 4's SLIC segfaults when its region size passes twice the short side (SLICO
+    at it): the whole interpreter died (exit 139) on a 64x10 frame asked for one
+    superpixel. Run in a child process, so that a crash fails the test, not the run."""
+    import subprocess
+    import sys
+
+    code = ("import numpy as np; from spacp import SuperpixelSegmenter; "
+            f"s = SuperpixelSegmenter(n_segments={n}, backend={backend!r}).transform("
+            f"np.zeros({shape + (3,)}, np.uint8)); "
+            "import sys; sys.exit(0 if s.labels.shape == " f"{shape} else 3)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=120)
+    assert done.returncode == 0, (done.returncode, done.stderr[-500:])
+
+
+@pytest.mark.parametrize("shape, n", [((500, 2), 50), ((400, 10), 20), ((300, 3), 30)])
+def test_the_default_backend_counts_a_tall_strip_as_its_transpose(shape, n):
+    """The seed grid's rows were not capped by the width: a 2x500 strip asked for 50
+    superpixels got 112, its transpose 50."""
+    from spacp.segmentation import segment
+
+    rng = np.random.default_rng(0)
+    img = rng.random(shape + (3,))
+    tall = segment(img, n_segments=n).n_segments
+    wide = segment(np.ascontiguousarray(img.transpose(1, 0, 2)), n_segments=n).n_segments
+    assert abs(tall - n) <= 0.1 * n and abs(wide - n) <= 0.1 * n, (tall, wide)
+
+
+def test_the_seed_grid_of_a_wide_image_is_as_it_was():
+    """The columns' way round is taken only where it is strictly closer: on images at least
+    as wide as tall (every frame the benchmarks fit) the grid is the rows' way's, an
+    independent copy of which is written here."""
+    from spacp._slic import grid_shape
+
+    def rows_way(h, w, n):
+        step = np.sqrt(h * w / n)
+        best = None
+        for ny in {max(1, int(np.floor(h / step))), max(1, int(np.ceil(h / step)))}:
+            nx = min(max(1, int(round(n / ny))), w)
+            if best is None or abs(ny * nx - n) < best[0]:
+                best = (abs(ny * nx - n), min(ny, h), nx)
+        return best[1:]
+
+    for h, w in [(32, 64), (48, 85), (120, 214), (480, 854), (7, 300), (40, 40)]:
+        for n in range(1, min(h * w, 3000), 7):
+            assert grid_shape(h, w, n) == rows_way(h, w, n), (h, w, n)
+
+
+def test_the_vocabulary_stops_when_nothing_is_left_to_split():
+    """depth=10**7 looped ten million empty levels (8 s), 2**62 never returned; depth is
+    now at most 64, and a deep tree that stops growing is the shallow tree it equals."""
+    import time
+
+    from sklearn.utils._param_validation import InvalidParameterError
+
+    from spacp import HierarchicalVocabulary
+
+    X = np.random.default_rng(0).random((200, 4)).astype(np.float32)
+    t = time.perf_counter()
+    deep = HierarchicalVocabulary(n_words=4, depth=64, random_state=0).fit(X)
+    assert time.perf_counter() - t < 30
+    shallow = HierarchicalVocabulary(n_words=4, depth=2, random_state=0).fit(X)
+    np.testing.assert_array_equal(deep.cluster_centers_, shallow.cluster_centers_)
+    for bad in (dict(depth=65), dict(depth=2**62), dict(max_iter=2**63), dict(max_iter=10_001)):
+        with pytest.raises(InvalidParameterError, match=next(iter(bad))):
+            HierarchicalVocabulary(n_words=4, **bad).fit(X)
+
+
+@pytest.mark.parametrize("seed", [True, np.True_, False, -1, 2**32])
+def test_random_state_refuses_bools_and_seeds_numpy_cannot_take(seed, tiny_pairs):
+    """random_state=True was silently seed 1 (the predictions of random_state=1)."""
+    from sklearn.utils._param_validation import InvalidParameterError
+
+    import spacp
+    from spacp.datasets import make_route
+    from spacp.place_recognition import FabMap
+
+    X = np.random.default_rng(0).random((50, 4)).astype(np.float32)
+    with pytest.raises(InvalidParameterError, match="random_state"):
+        spacp.HierarchicalVocabulary(n_words=4, random_state=seed).fit(X)
+    with pytest.raises(InvalidParameterError, match="random_state"):
+        spacp.AppearanceChangePredictor(random_state=seed).fit(*tiny_pairs)
+    with pytest.raises(InvalidParameterError, match="random_state"):
+        FabMap(random_state=seed).fit(tiny_pairs[0])
+    if not (type(seed) is int and seed == 2**32):  # the route's generator takes any int
+        with pytest.raises(InvalidParameterError, match="random_state"):
+            make_route(4, image_size=(16, 24), random_state=seed)
+
+
+@pytest.fixture(scope="module")
+def fitted(tiny_pairs):
+    import spacp
+
+    return spacp.AppearanceChangePredictor(
+        segmenter=spacp.SuperpixelSegmenter(n_segments=20),
+        vocabulary=spacp.HierarchicalVocabulary(n_words=16, depth=2), n_vocabularies=1,
+        random_state=0).fit(*tiny_pairs)
+
+
+@pytest.mark.parametrize("params, named", [(dict(n_jobs=0), "n_jobs"), (dict(n_jobs=2.5), "n_jobs"),
+                                           (dict(verbose="x"), "verbose"),
+                                           (dict(vocabulary__n_jobs=0), "n_jobs")])
+@pytest.mark.parametrize("method", ["predict", "word_images"])
+def test_parameters_read_at_prediction_are_checked_after_set_params(fitted, tiny_pairs,
+                                                                    params, named, method):
+    """joblib's "n_jobs == 0 in Parallel has no meaning", a TypeError of range() for 2.5
+    and one of '>' for verbose='x' named no parameter."""
+    import copy
+
+    from sklearn.utils._param_validation import InvalidParameterError
+
+    model = copy.deepcopy(fitted).set_params(**params)
+    with pytest.raises(InvalidParameterError, match=f"The '{named}' parameter"):
+        getattr(model, method)(tiny_pairs[0][:1])
+
+
+def test_a_vocabulary_of_your_own_without_random_state_is_named(tiny_pairs):
+    """One that is not spacp's: an AttributeError of ``_fit`` in fit's streaming test, then
+    (with that mended) sklearn's "Invalid parameter 'random_state' for estimator"."""
+    from sklearn.base import BaseEstimator
+
+    import spacp
+
+    class Words(BaseEstimator):
+        def __init__(self, n_words=16):
+            self.n_words = n_words
+
+        def fit(self, X, y=None):
+            self.v_ = spacp.HierarchicalVocabulary(n_words=self.n_words, depth=2,
+                                                   random_state=0).fit(X)
+            return self
+
+        def predict(self, X):
+            return self.v_.predict(X)
+
+    acp = spacp.AppearanceChangePredictor(segmenter=spacp.SuperpixelSegmenter(n_segments=20),
+                                          vocabulary=Words(), random_state=0)
+    with pytest.raises(ValueError, match="vocabulary Words takes no random_state"):
+        acp.fit(*tiny_pairs)
+
+
+def test_translation_fit_checks_the_word_centres():
+    """Too few rows: an IndexError inside the fallback; a 1-D array numpy's AxisError; too
+    many rows, or NaN centres (every unseen word then fell back to word 0), accepted."""
+    from spacp import TranslationDictionary
+    from spacp.types import Segmentation, WordMap
+
+    seg = Segmentation.from_labels(np.zeros((1, 2)), np.array([[0, 1]]))
+    src, dst = [WordMap(seg, np.array([1, 0]), 5)], [WordMap(seg, np.array([0, 1]), 2)]
+    good = np.random.default_rng(0).random((5, 3))
+    fitted = TranslationDictionary().fit(src, dst, source_centers=good)
+    assert fitted.source_fallback_[:2].tolist() == [0, 1]
+    for bad, says in [(good[:3], r"has shape \(3, 3\); expected one centre a source word, "
+                                 r"\(5, d\)"),
+                      (good[:, 0], r"has shape \(5,\)"),
+                      (np.vstack([good, good]), r"has shape \(10, 3\)"),
+                      (np.full((5, 3), np.nan), "holds NaN or inf")]:
+        with pytest.raises(ValueError, match="source_centers " + says):
+            TranslationDictionary().fit(src, dst, source_centers=bad)
+
+
+# -- the command line and its files --------------------------------------------------------
+
+
+def test_a_fifo_is_not_replaced_by_an_atomic_write(tmp_path):
+    """A FIFO (or a device: `spacp map -o /dev/null` as root) given as the output became a
+    regular file, written by the rename."""
+    import os
+
+    from spacp._io import write_bytes_atomic
+
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    with pytest.raises(ValueError, match=r"fifo is a FIFO, not a regular file"):
+        write_bytes_atomic(fifo, b"x")
+    assert fifo.is_fifo()
+
+
+def test_a_replaced_file_keeps_its_permissions(tmp_path):
+    """A 0600 model rewritten became 0644: a private file world-readable."""
+    import os
+    import stat
+
+    from spacp._io import write_bytes_atomic
+
+    path = tmp_path / "private.bin"
+    path.write_bytes(b"old")
+    os.chmod(path, 0o600)
+    write_bytes_atomic(path, b"new")
+    assert stat.S_IMODE(path.stat().st_mode) == 0o600 and path.read_bytes() == b"new"
+
+
+def _copy_model(cli_model, tmp_path):
+    import shutil
+
+    copy = tmp_path / "m.spacp"
+    shutil.copyfile(cli_model, copy)
+    return copy
+
+
+def test_evaluate_and_map_refuse_to_write_over_their_inputs(cli_route, cli_model, tmp_path,
+                                                            capsys):
+    """`--out` equal to the model (or the ground truth) replaced it with JSON, `map -o`
+    equal to `--model` replaced the model with the map, and `--out DB/00000.png` a
+    database frame."""
+    from spacp.cli import main
+
+    model = _copy_model(cli_model, tmp_path)
+    before = model.read_bytes()
+    db, q = str(cli_route / "winter"), str(cli_route / "spring")
+    gt = tmp_path / "gt.npy"
+    np.save(gt, np.eye(24, dtype=bool))
+    gt_before = gt.read_bytes()
+    cases = [
+        (["evaluate", "--database", db, "--queries", q, "--model", str(model),
+          "--out", str(model)], "--out .*m.spacp is --model"),
+        (["evaluate", "--database", db, "--queries", q, "--ground-truth", str(gt),
+          "--out", str(gt)], "--out .*gt.npy is --ground-truth"),
+        (["evaluate", "--database", db, "--queries", q,
+          "--out", str(cli_route / "winter" / "new.png")],
+         "--out .*new.png is an image's name inside --database"),
+        (["map", db, "--model", str(model), "-o", str(model)], "-o .*m.spacp is --model"),
+    ]
+    for argv, says in cases:
+        assert main(argv + ["--quiet"]) == 2, argv
+        assert re.search(says, capsys.readouterr().err), argv
+    assert model.read_bytes() == before and gt.read_bytes() == gt_before
+    assert not (cli_route / "winter" / "new.png").exists()
+
+
+def test_fit_refuses_a_model_named_as_an_image_in_its_training_folders(cli_route, tmp_path,
+                                                                       capsys):
+    """`fit -o SOURCE/00039.png` wrote a zip over a training frame; the next fit failed."""
+    import shutil
+
+    from spacp.cli import main
+
+    src = tmp_path / "src"
+    shutil.copytree(cli_route / "spring", src)
+    frame = sorted(src.glob("*.png"))[3]
+    before = frame.read_bytes()
+    assert main(["fit", "--source", str(src), "--target", str(cli_route / "winter"), "-o",
+                 str(frame), "--quiet"]) == 2
+    assert "is an image's name inside --source" in capsys.readouterr().err
+    assert frame.read_bytes() == before
+
+
+@pytest.mark.parametrize("option, value, says", [("--seed", "-1", "expected an integer from 0"),
+                                                 ("--seed", "99999999999", "4294967295"),
+                                                 ("--n-jobs", "0", "got 0")])
+def test_fit_refuses_a_bad_seed_or_job_count_before_it_makes_its_cache(cli_route, tmp_path,
+                                                                       capsys, option, value,
+                                                                       says):
+    """They were refused by scikit-learn's random_state / n_jobs (not the option's name),
+    after the cache folder had been made and marked: a stray cache was left behind."""
+    from spacp.cli import main
+
+    out = tmp_path / "f.spacp"
+    with pytest.raises(SystemExit) as exit_:
+        main(["fit", "--source", str(cli_route / "spring"), "--target",
+              str(cli_route / "winter"), "-o", str(out), option, value, "--quiet"])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert option in err and says in err
+    assert not (tmp_path / "f.spacp.cache").exists() and not out.exists()
+
+
+def test_online_seqslam_gives_the_batch_similarity_and_is_scored(tiny_pairs):
+    """OnlineSeqSLAM's decision_function (and so aligned_evaluation) failed with "the truth
+    value of an array ... is ambiguous": its per-query search had taken the name of the
+    batch's search, which similarity calls."""
+    import warnings
+
+    from spacp.metrics import aligned_evaluation
+    from spacp.place_recognition import OnlineSeqSLAM, SeqSLAM
+
+    db, q = tiny_pairs
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        online = OnlineSeqSLAM(ds=4, match_window=2).fit(db)
+        batch = SeqSLAM(ds=4, match_window=2).fit(db)
+        np.testing.assert_array_equal(online.decision_function(q), batch.decision_function(q))
+        curve, recalls = aligned_evaluation(OnlineSeqSLAM(ds=4, match_window=2), db, q)
+    assert len(curve.precision) == len(curve.recall) and set(recalls) >= {1}
+
+
+def test_a_command_started_with_stdout_closed_ends_without_a_traceback(cli_model):
+    """`spacp info MODEL >&-`: AttributeError: 'NoneType' object has no attribute 'flush'."""
+    import subprocess
+    import sys
+
+    done = subprocess.run(f"{sys.executable} -m spacp info {cli_model} >&-", shell=True,
+                          capture_output=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-800:]
+    assert b"Traceback" not in done.stderr

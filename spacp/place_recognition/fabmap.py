@@ -35,7 +35,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from .._io import check_image_pixels
 from .._model_format import Array, Nested, Scalar
 from .._pixels import to_uint8
-from .._validation import IntInterval, RealInterval, check_images
+from .._validation import RANDOM_STATE_CONSTRAINT, IntInterval, RealInterval, check_images
 from ..vocabulary import HierarchicalVocabulary
 from .base import PlaceMatcher
 
@@ -346,7 +346,7 @@ class FabMap(PlaceMatcher):
         "new_place": [StrOptions({"mean_field", "sampled"})],
         "n_samples": [IntInterval(1, None, closed="left")],
         "lower_info_bound": [RealInterval(0, None, closed="left")],
-        "random_state": ["random_state"],
+        "random_state": RANDOM_STATE_CONSTRAINT,
     }
 
     def __init__(self, n_words=1024, image_width=320, max_keypoints=300, p_z_given_e=0.39,

@@ -448,7 +448,7 @@ enhance, n_jobs
         queries, index, score = [], [], []
         for j in range(self._n_decided, max(self._n_decided, n)):
             queries.append(j)
-            i, s = self._search(j)
+            i, s = self._search_query(j)
             index.append(i)
             score.append(s)
         self._n_decided = max(self._n_decided, n)
@@ -457,7 +457,7 @@ enhance, n_jobs
         return OnlineMatches(np.array(queries, np.int64), np.array(index, np.int64),
                              np.array(score))
 
-    def _search(self, j):
+    def _search_query(self, j):
         """(database frame, score) of query j, from the ring's columns."""
         ds, h = self._ds, self._h
         first = j - (h if self.trajectory == "centred" else ds)  # the first column
