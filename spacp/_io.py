@@ -186,7 +186,7 @@ def _own_mark(path):
     return content, True
 
 
-def claim_cache_folder(path):
+def claim_cache_folder(path, created=None):
     """Make ``path`` a cache folder of spacp's, or refuse: returns the folder.
 
     A missing folder is created and marked as created by spacp; an empty one is marked as
@@ -194,11 +194,16 @@ def claim_cache_folder(path):
     The mark records the folder's identity (device and inode), so a mark copied into
     another folder, or written by hand, proves nothing: such a folder is refused, as is a
     non-empty folder without the mark. It is somebody else's, and spacp will neither fill
-    it nor, later, remove anything from it.
+    it nor, later, remove anything from it. A folder spacp creates is private (0700), and
+    one another user owns or every user can write is refused: the entries are pickles.
+    ``created``: whether spacp made the folder, when the caller made it to hold the lock
+    (:func:`folder_lock`; its lock file is no content); None: whether it is missing now.
     """
     path = Path(path)
     mark = path / CACHE_MARK
     check_folder_path(path, "cache")
+    if path.is_dir():
+        _check_private(path)
     own, marked = _own_mark(path) if path.is_dir() else (None, False)
     if own is not None:
         return path
@@ -206,14 +211,62 @@ def claim_cache_folder(path):
         raise ValueError(f"cache folder {path} holds a {CACHE_MARK} that spacp did not write "
                          "for this folder (copied from another folder, or edited); spacp "
                          "uses and cleans only caches it created: give an empty or new folder")
-    created = not path.exists()
-    if not created and any(path.iterdir()):
+    if created is None:
+        created = not path.exists()
+    if path.exists() and any(p.name != LOCK_NAME for p in path.iterdir()):
         raise ValueError(f"cache folder {path} is not empty and is not a spacp cache (no "
                          f"{CACHE_MARK} in it); give an empty or new folder")
-    path.mkdir(parents=True, exist_ok=True)
+    if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.mkdir(mode=0o700)  # its entries are pickles: nobody else may plant one
     write_bytes_atomic(mark, json.dumps({"spacp_cache": True, "created": created,
                                          "folder": _identity(path)}).encode())
     return path
+
+
+def _check_private(folder):
+    """Refuse a cache folder another user owns or every user can write: its entries are
+    joblib's pickles, and loading a pickle runs whatever code it names."""
+    info = os.stat(folder)
+    uid = getattr(os, "getuid", lambda: None)()
+    if uid is not None and info.st_uid != uid:
+        raise ValueError(f"cache folder {folder} belongs to another user (uid {info.st_uid}): "
+                         "its entries are pickles, which run code when loaded; give a folder "
+                         "of your own")
+    if info.st_mode & stat.S_IWOTH:
+        raise ValueError(f"cache folder {folder} can be written by every user (mode "
+                         f"{stat.S_IMODE(info.st_mode):o}): its entries are pickles, which run "
+                         "code when loaded; give a folder only you can write (chmod o-w)")
+
+
+@contextlib.contextmanager
+def cache_folder(path, keep=False):
+    """Hold ``path`` as this run's cache folder for the ``with`` block: made (private) if
+    missing, locked (:func:`folder_lock`: a second run on the same cache waits for none,
+    it is refused at once), claimed (:func:`claim_cache_folder`) and, when the block ends
+    without an error and ``keep`` is false, released (:func:`release_cache_folder`), the
+    folder removed if spacp made it and nothing else is in it."""
+    path = Path(path)
+    check_folder_path(path, "cache")
+    created = not path.exists()
+    if created:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.mkdir(mode=0o700)  # its entries are pickles: nobody else may plant one
+    remove = False
+    try:
+        with folder_lock(path, "cache folder"):
+            claim_cache_folder(path, created=created)
+            yield path
+            if not keep:
+                remove = release_cache_folder(path)
+    except BaseException:
+        if created:  # refused before anything was cached: removed if still empty
+            with contextlib.suppress(OSError):
+                path.rmdir()
+        raise
+    if remove:
+        with contextlib.suppress(OSError):
+            path.rmdir()  # only if empty (the lock file is gone with the lock)
 
 
 def release_cache_folder(path):
@@ -221,11 +274,12 @@ def release_cache_folder(path):
     mark and the cache entries (``joblib/`` and joblib's ``.gitignore``); the folder itself
     only if spacp created it and nothing else is in it. Anything else in the folder stays,
     and a folder whose mark does not prove it spacp's (see :func:`claim_cache_folder`)
-    is left as it is."""
+    is left as it is. Returns whether spacp created the folder (so that a caller holding
+    its lock removes it, empty, once the lock is gone)."""
     path = Path(path)
     own, _ = _own_mark(path) if path.is_dir() else (None, False)
     if own is None:
-        return
+        return False
     created = bool(own.get("created"))
     shutil.rmtree(path / "joblib", ignore_errors=True)
     ignore = path / ".gitignore"  # joblib's own, if it wrote one
@@ -236,6 +290,7 @@ def release_cache_folder(path):
     if created:
         with contextlib.suppress(OSError):
             path.rmdir()  # only if empty
+    return created
 
 
 def check_writable(path):

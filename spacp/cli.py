@@ -318,7 +318,9 @@ def _cmd_demo(args):
 
 
 def _cmd_fit(args):
-    from ._io import check_not_an_input, check_writable, claim_cache_folder, release_cache_folder
+    import contextlib
+
+    from ._io import cache_folder, check_not_an_input, check_writable
     from .datasets import load_aligned
     from .experiments import default_predictor
     from .persistence import save
@@ -338,23 +340,24 @@ def _cmd_fit(args):
                          on_error=args.on_error)
     X, y = pairs["--source"], pairs["--target"]
     _report_skipped(X, y)
-    try:
-        claim_cache_folder(cache)  # refuses a folder that is not spacp's own
-    except ValueError as exc:
-        raise ValueError(f"--cache: {exc}") from None
-    acp = default_predictor(X.image_shape, len(X), random_state=args.seed, memory=str(cache),
-                            n_jobs=args.n_jobs, verbose=0 if args.quiet else 1)
-    acp.set_params(**params, dither=args.dither)
-    acp.fit(X, y)
-    acp.set_params(memory=None, verbose=0)  # the model file does not point at the cache
-    height, width = X.image_shape[:2]
-    training = {"source": str(args.source), "target": str(args.target), "pairs": len(X),
-                "image_size": f"{width}x{height}", "seed": args.seed}
-    if acp.still_threshold is not None:  # still_pairs_ index the pairs read: name them
-        training["still_pairs"] = [X.names[int(i)] for i in acp.still_pairs_]
-    save(acp, out, training=training)
-    if not args.keep_cache:
-        release_cache_folder(cache)  # only what spacp put there
+    with contextlib.ExitStack() as stack:
+        try:  # locked: one run a cache at a time; a folder not spacp's own is refused
+            stack.enter_context(cache_folder(cache, keep=args.keep_cache))
+        except ValueError as exc:
+            raise ValueError(f"--cache: {exc}") from None
+        acp = default_predictor(X.image_shape, len(X), random_state=args.seed,
+                                memory=str(cache), n_jobs=args.n_jobs,
+                                verbose=0 if args.quiet else 1)
+        acp.set_params(**params, dither=args.dither)
+        acp.fit(X, y)
+        # the model file neither points at the cache nor depends on --n-jobs or --quiet
+        acp.set_params(memory=None, verbose=0, n_jobs=None)
+        height, width = X.image_shape[:2]
+        training = {"source": str(args.source), "target": str(args.target), "pairs": len(X),
+                    "image_size": f"{width}x{height}", "seed": args.seed}
+        if acp.still_threshold is not None:  # still_pairs_ index the pairs read: name them
+            training["still_pairs"] = [X.names[int(i)] for i in acp.still_pairs_]
+        save(acp, out, training=training)
     still = len(acp.still_pairs_)
     out_of = " of the vocabularies' k-means" if acp.still_out_of == "vocabularies" else ""
     left_out = f" ({still} still ones left out{out_of})" if still else ""

@@ -1039,11 +1039,11 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         # own n_jobs (None: one thread), whatever a fitted vocabulary carries (a model file
         # written before fit gave them back their stages' carries the fit's)
         stage = self._stage("vocabulary")
-        if not isinstance(stage, type) and "n_jobs" in getattr(stage, "_parameter_constraints",
-                                                                 {}):
+        lent = _run_params(stage)  # a stage of your own may take no n_jobs
+        if "n_jobs" in lent and "n_jobs" in getattr(stage, "_parameter_constraints", {}):
             validate_parameter_constraints(
                 {"n_jobs": stage._parameter_constraints["n_jobs"]},
-                {"n_jobs": stage.get_params()["n_jobs"]}, type(stage).__name__)
+                {"n_jobs": lent["n_jobs"]}, type(stage).__name__)
         images, single = check_images(X, "X")
         chunk = self._chunk()
         trees = [quantiser(v, stage) for v in vocabularies]

@@ -402,3 +402,53 @@ def test_a_command_started_with_stdout_closed_ends_without_a_traceback(cli_model
                           capture_output=True, timeout=120)
     assert done.returncode == 0, done.stderr[-800:]
     assert b"Traceback" not in done.stderr
+
+
+def _fit(route, out, *extra):
+    from spacp.cli import main
+
+    return main(["fit", "--source", str(route / "spring"), "--target", str(route / "winter"),
+                 "-o", str(out), "--n-superpixels", "40", "--n-words", "16",
+                 "--vocabularies", "1", *extra])
+
+
+def test_a_cache_in_use_by_another_fit_is_refused(cli_route, tmp_path, capsys):
+    """Two fits on one cache deleted each other's entries and mark, the second then left
+    an unmarked folder that every later --cache refused (and with one -o, one failed
+    after writing its model)."""
+    from spacp._io import cache_folder
+
+    cache = tmp_path / "shared"
+    with cache_folder(cache, keep=True):  # another run holds it
+        assert _fit(cli_route, tmp_path / "b.spacp", "--cache", str(cache), "--quiet") == 2
+        assert "is in use by another spacp run" in capsys.readouterr().err
+        assert not (tmp_path / "b.spacp").exists()
+    assert _fit(cli_route, tmp_path / "b.spacp", "--cache", str(cache), "--quiet") == 0
+    assert not cache.exists()  # spacp made it (the holder above): removed, empty
+
+
+def test_a_cache_folder_is_private_and_one_every_user_can_write_is_refused(cli_route,
+                                                                           tmp_path, capsys):
+    """Its entries are joblib's pickles: a planted one ran code on the next fit."""
+    import os
+    import stat
+
+    kept = tmp_path / "kept"
+    assert _fit(cli_route, tmp_path / "a.spacp", "--cache", str(kept), "--keep-cache",
+                "--quiet") == 0
+    assert stat.S_IMODE(kept.stat().st_mode) == 0o700
+    shared = tmp_path / "open"
+    shared.mkdir()
+    os.chmod(shared, 0o777)
+    assert _fit(cli_route, tmp_path / "b.spacp", "--cache", str(shared), "--quiet") == 2
+    assert "can be written by every user (mode 777)" in capsys.readouterr().err
+    assert not any(shared.iterdir())
+
+
+def test_the_model_file_does_not_depend_on_the_job_count_or_progress(cli_route, tmp_path):
+    """`--n-jobs 2` stored n_jobs=2 in the file: its SHA-256 differed, and `spacp predict`
+    refused a folder the identical model had made ("made by another model")."""
+    one, two = tmp_path / "one.spacp", tmp_path / "two.spacp"
+    assert _fit(cli_route, one, "--quiet") == 0
+    assert _fit(cli_route, two, "--n-jobs", "2") == 0
+    assert one.read_bytes() == two.read_bytes()
