@@ -127,6 +127,12 @@ def check_segmentation(segmentation, index=None):
     """The image of a segmentation checked as :func:`check_image` checks one (a
     segmentation made by hand, ``Segmentation.from_labels``, keeps its image as given), and
     of the size of its labels; returns the checked image."""
+    from .types import Segmentation  # (types imports this module)
+
+    if not isinstance(segmentation, Segmentation):
+        raise ValueError(f"{'the segmentation' if index is None else f'segmentation {index}'} "
+                         f"is a {type(segmentation).__name__}, not a Segmentation: pass the "
+                         "output of SuperpixelSegmenter.transform (or spacp.segmentation.segment)")
     image = check_image(segmentation.image, index)
     if image.shape[:2] != segmentation.labels.shape:
         (h, w), (lh, lw) = image.shape[:2], segmentation.labels.shape
@@ -259,7 +265,12 @@ def check_images(images, name="images"):
         )
     if len(seq) == 0:
         raise ValueError(f"{name} is empty: at least one image is needed")
-    return [check_image(im, i) for i, im in enumerate(seq)], False
+    try:
+        return [check_image(im, i) for i, im in enumerate(seq)], False
+    except ValueError as exc:  # which collection: fit's X or y ("image 1" named neither)
+        if name == "images":
+            raise
+        raise ValueError(f"{name}: {exc}") from None
 
 
 def as_memory(memory):

@@ -234,6 +234,11 @@ class TranslationDictionary(BaseEstimator):
         ...                             [WordMap(seg, np.array([0, 1]), 2)]).counts_.nnz
         2
         """
+        for name, maps in (("source", source_word_maps), ("target", target_word_maps)):
+            if isinstance(maps, (WordMap, np.ndarray, str, bytes, dict)) or not hasattr(
+                    maps, "__iter__"):
+                raise ValueError(f"{name}_word_maps is a {type(maps).__name__}; expected a "
+                                 "list of WordMap (one a pair, [word_map] for one)")
         src, dst = list(source_word_maps), list(target_word_maps)
         if not src:
             raise ValueError("no word maps to count: source_word_maps is empty")

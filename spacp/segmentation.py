@@ -115,7 +115,11 @@ def segment(image, n_segments=1000, compactness=10.0, backend="spacp", max_iter=
          for k in ("n_segments", "compactness", "backend", "max_iter")},
         {"n_segments": n_segments, "compactness": compactness, "backend": backend,
          "max_iter": max_iter}, caller_name="segment")
-    (image,), _ = check_images(image)
+    images, _ = check_images(image)
+    if len(images) != 1:
+        raise ValueError(f"segment takes one image, got {len(images)} (a list or a stack of "
+                         "images): use SuperpixelSegmenter().transform for several")
+    (image,) = images
     return _segment_pixels(prepare(image), None, n_segments, compactness, backend, max_iter)
 
 

@@ -11,6 +11,7 @@ word keeps a patch, the mean appearance of its superpixels (see :mod:`spacp.synt
 import copy
 import itertools
 import numbers
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -240,6 +241,21 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         rest check it); lists of SuperpixelFeatures are checked here the same way."""
         if isinstance(X, SuperpixelFeatures):
             X = [X]
+        if isinstance(X, (Iterator, dict, set, str, bytes)):  # (a generator: read once)
+            raise ValueError(f"{name} is a {type(X).__name__}; pass a list of "
+                             "SuperpixelFeatures or an (n, d) array of descriptors")
+        bad = next((i for i, f in enumerate(X) if not isinstance(f, SuperpixelFeatures)),
+                   None) if isinstance(X, (list, tuple)) else None
+        if bad is not None and any(isinstance(f, SuperpixelFeatures) for f in X):
+            raise ValueError(f"{name}[{bad}] is a {type(X[bad]).__name__}, not "
+                             "SuperpixelFeatures (the others are)")
+        if isinstance(X, (list, tuple)) and X and all(isinstance(f, np.ndarray) and f.ndim == 2
+                                                       for f in X) and len(X) > 1:
+            raise ValueError(f"{name} is a list of {len(X)} descriptor arrays (as "
+                             "SuperpixelDescriptor.transform returns, one an image): pass "
+                             "one (n, d) array (np.concatenate(X)) for the words alone, or a "
+                             "list of SuperpixelFeatures (segmentation and descriptors) for "
+                             "the word patches too")
         if isinstance(X, (list, tuple)) and (not X or isinstance(X[0], SuperpixelFeatures)):
             features = list(X)
             if not features:
@@ -250,7 +266,13 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
                                      "SuperpixelFeatures")
                 if reset:  # fit cuts the word patches from the images: a hand-made
                     check_segmentation(f.segmentation, i)  # segmentation's is unchecked
-            D = np.concatenate([np.asarray(f.descriptors, np.float32) for f in features])
+            blocks = [np.asarray(f.descriptors, np.float32) for f in features]
+            for i, b in enumerate(blocks):
+                if b.ndim != 2 or b.shape[1] != blocks[0].shape[1]:
+                    raise ValueError(f"{name}[{i}] has descriptors of shape {b.shape}, "
+                                     f"{name}[0] of {blocks[0].shape}: every image's must be "
+                                     "(superpixels, the same dimensions)")
+            D = np.concatenate(blocks)
             if reset:
                 self.n_features_in_ = D.shape[1]
             return self._checked_block(D, name, check_finite), features

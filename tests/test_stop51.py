@@ -452,3 +452,62 @@ def test_the_model_file_does_not_depend_on_the_job_count_or_progress(cli_route, 
     assert _fit(cli_route, one, "--quiet") == 0
     assert _fit(cli_route, two, "--n-jobs", "2") == 0
     assert one.read_bytes() == two.read_bytes()
+
+
+def test_fit_names_which_of_x_and_y_holds_the_bad_image():
+    """Both read "image 1 is float with values in [...]"."""
+    import spacp
+
+    good, bad = np.zeros((8, 8)), np.full((8, 8), 2.0)
+    with pytest.raises(ValueError, match=r"^y: image 1 is float with values in \[2, 2\]"):
+        spacp.AppearanceChangePredictor().fit([good, good], [good, bad])
+    with pytest.raises(ValueError, match=r"^X: image 1 is float"):
+        spacp.AppearanceChangePredictor().fit([good, bad], [good, good])
+
+
+def test_the_vocabulary_names_lists_it_cannot_fit(tiny_pairs):
+    """A list of per-image descriptor arrays (SuperpixelDescriptor.transform's output) gave
+    numpy's "inhomogeneous shape", a generator "float() argument must be ...", one
+    non-SuperpixelFeatures in a list numpy's error, and mixed dimensions concatenate's."""
+    import spacp
+    from spacp import HierarchicalVocabulary, SuperpixelDescriptor, SuperpixelSegmenter
+
+    segs = SuperpixelSegmenter(n_segments=20).transform(tiny_pairs[0][:3])
+    descs = SuperpixelDescriptor().transform(segs)
+    feats = [spacp.SuperpixelFeatures(s, d) for s, d in zip(segs, descs)]
+    voc = HierarchicalVocabulary(n_words=4, depth=2, random_state=0)
+    cases = [(descs, r"X is a list of 3 descriptor arrays .*np\.concatenate"),
+             ((d for d in descs), "X is a generator"),
+             ([descs[0]] + feats[1:], r"X\[0\] is a ndarray, not SuperpixelFeatures"),
+             (feats[:1] + [spacp.SuperpixelFeatures(segs[1], descs[1][:, :31])],
+              r"X\[1\] has descriptors of shape \(\d+, 31\), X\[0\] of \(\d+, 159\)")]
+    for X, says in cases:
+        with pytest.raises(ValueError, match=says):
+            voc.fit(X)
+    # what it names works
+    assert voc.fit(np.concatenate(descs)).n_words_ == voc.fit(feats).n_words_ == 4
+
+
+def test_the_stage_functions_name_what_they_were_given(tiny_pairs):
+    """segment() of a list: "too many values to unpack"; describe() of an array: an
+    AttributeError of .image; SuperpixelDescriptor.transform(None): "'NoneType' object is
+    not iterable"; TranslationDictionary.fit(word_map, word_map): "'WordMap' object is not
+    iterable"."""
+    from spacp import SuperpixelDescriptor, TranslationDictionary
+    from spacp.descriptors import describe
+    from spacp.segmentation import segment
+    from spacp.types import Segmentation, WordMap
+
+    img = tiny_pairs[0][0]
+    with pytest.raises(ValueError, match="segment takes one image, got 2"):
+        segment([img, img], n_segments=8)
+    assert segment([img], n_segments=8).n_segments == segment(img, n_segments=8).n_segments
+    with pytest.raises(ValueError, match="the segmentation is a ndarray, not a Segmentation"):
+        describe(img)
+    for bad in (None, img):
+        with pytest.raises(ValueError, match="expected a Segmentation or a list of them"):
+            SuperpixelDescriptor().transform(bad)
+    seg = Segmentation.from_labels(np.zeros((1, 2)), np.array([[0, 1]]))
+    wm = WordMap(seg, np.array([1, 0]), 2)
+    with pytest.raises(ValueError, match=r"source_word_maps is a WordMap; expected a list"):
+        TranslationDictionary().fit(wm, wm)
