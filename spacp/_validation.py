@@ -16,6 +16,7 @@ from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import check_memory, validate_data
 
 from ._sequence import ImageSequence
+from .types import Segmentation
 
 _INTEGERS = (np.dtype(np.uint8), np.dtype(np.uint16))
 
@@ -127,8 +128,6 @@ def check_segmentation(segmentation, index=None):
     """The image of a segmentation checked as :func:`check_image` checks one (a
     segmentation made by hand, ``Segmentation.from_labels``, keeps its image as given), and
     of the size of its labels; returns the checked image."""
-    from .types import Segmentation  # (types imports this module)
-
     if not isinstance(segmentation, Segmentation):
         raise ValueError(f"{'the segmentation' if index is None else f'segmentation {index}'} "
                          f"is a {type(segmentation).__name__}, not a Segmentation: pass the "

@@ -241,7 +241,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         rest check it); lists of SuperpixelFeatures are checked here the same way."""
         if isinstance(X, SuperpixelFeatures):
             X = [X]
-        if isinstance(X, (Iterator, dict, set, str, bytes)):  # (a generator: read once)
+        if isinstance(X, (Iterator, set, str, bytes)):  # (a generator: read once)
             raise ValueError(f"{name} is a {type(X).__name__}; pass a list of "
                              "SuperpixelFeatures or an (n, d) array of descriptors")
         bad = next((i for i, f in enumerate(X) if not isinstance(f, SuperpixelFeatures)),
