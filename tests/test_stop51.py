@@ -511,3 +511,19 @@ def test_the_stage_functions_name_what_they_were_given(tiny_pairs):
     wm = WordMap(seg, np.array([1, 0]), 2)
     with pytest.raises(ValueError, match=r"source_word_maps is a WordMap; expected a list"):
         TranslationDictionary().fit(wm, wm)
+
+
+def test_a_positions_csv_with_extra_fields_or_digit_separators_is_named(tmp_path):
+    """A row of more fields than the header was read as if it had none extra, and 1_000
+    (Python's digit separator, no CSV's number) as 1000."""
+    from spacp.datasets.benchmarks import read_positions_csv
+
+    path = tmp_path / "p.csv"
+    path.write_text("image,x,y\na.png,1,2,\nb.png,3,4\n")  # a trailing empty field: fine
+    assert len(read_positions_csv(path)[0]) == 2
+    path.write_text("image,x,y\na.png,1,2,9\n")
+    with pytest.raises(ValueError, match=r"p\.csv, line 2: 4 fields, the header has 3"):
+        read_positions_csv(path)
+    path.write_text("image,x,y\na.png,1_000,2\n")
+    with pytest.raises(ValueError, match=r"line 2: a coordinate of a\.png is not a number"):
+        read_positions_csv(path)

@@ -738,11 +738,14 @@ def read_positions_csv(path):
     for line, row in enumerate(rows[1:], start=2):
         if not row or not any(cell.strip() for cell in row):
             continue
-        if len(row) < len(header):
+        extra = len(row) > len(header) and any(cell.strip() for cell in row[len(header):])
+        if len(row) < len(header) or extra:  # (a trailing empty field is a spreadsheet's)
             raise ValueError(f"{path}, line {line}: {len(row)} fields, the header has "
                              f"{len(header)}")
         name = row[image_col].strip()
         try:
+            if any("_" in row[c] for c in columns):  # Python's float reads 1_000 as 1000
+                raise ValueError
             value = [float(row[c]) for c in columns]
         except ValueError:
             raise ValueError(f"{path}, line {line}: a coordinate of {name} is not a "
