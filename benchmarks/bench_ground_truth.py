@@ -1,7 +1,8 @@
 """Ground truth and metrics at the size of a whole ride: the time of building every form
 of :class:`spacp.metrics.GroundTruth` and of scoring with it, median of --repeats runs, and
 the peak RSS of the process (nothing is an (n_query, n_database) matrix but the
-similarity matrices the Recall@K row is given).
+similarity matrices the Recall@K row is given); and a VPR_Tutorial GT.npz of 20,000 x
+20,000 read block by block against numpy's whole read (time and traced peak).
 
     python benchmarks/bench_ground_truth.py [--repeats 3]
 """
@@ -55,7 +56,45 @@ def main(argv=None):
     print("|---|---|")
     for name, fn in rows:
         print(f"| {name} | {_median_seconds(fn, args.repeats):.2f} |")
+    _gt_npz_rows(args.repeats)
     print(f"\npeak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
+
+
+def _gt_npz_rows(repeats):
+    """A VPR_Tutorial GT.npz of 20,000 x 20,000 booleans (400 MB, tolerance 5 along the
+    diagonal), read as spacp reads it (a block at a time) and as numpy would (the whole
+    matrices, then the matrix form): median seconds and the traced peak of each."""
+    import tempfile
+    import tracemalloc
+    from pathlib import Path
+
+    from spacp.datasets.benchmarks import read_vpr_tutorial_ground_truth
+    from spacp.metrics import GroundTruth
+
+    n = 20_000
+    i = np.arange(n)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "GT.npz"
+        np.savez_compressed(path, GThard=np.abs(i[:, None] - i[None, :]) <= 5)
+
+        def whole():
+            with np.load(path) as data:
+                return GroundTruth.from_matrix(data["GThard"].T)
+
+        print("\n| GT.npz, 20,000 x 20,000 | median s | traced peak MB |")
+        print("|---|---|---|")
+        times = {}
+        for name, fn in (("spacp (a block at a time)",
+                          lambda: read_vpr_tutorial_ground_truth(path)),
+                         ("numpy's whole read + from_matrix", whole)):
+            times[name] = _median_seconds(fn, repeats)
+            tracemalloc.start()
+            fn()
+            peak = tracemalloc.get_traced_memory()[1]
+            tracemalloc.stop()
+            print(f"| {name} | {times[name]:.2f} | {peak / 2**20:.0f} |")
+        spacp_s, numpy_s = times.values()
+        print(f"\nspacp / numpy time: {spacp_s / numpy_s:.2f}")
 
 
 if __name__ == "__main__":
