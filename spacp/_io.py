@@ -59,15 +59,21 @@ def _special_kind(path):
 
 def check_not_an_input(out, inputs, option):
     """Refuse an output file ``out`` (given as ``option``) that is one of the command's
-    input files, or an image's name inside one of its input image folders (a frame
-    replaced, or one that the folder's next load fails to decode). ``inputs``: ``(label,
-    path or None)`` of the input files and folders."""
+    input files, or an image's name (a frame replaced, or one that the folder's next load
+    fails to decode) or one of spacp's own files (``.spacp*``: a predictions folder's
+    manifest) inside one of its input folders. ``inputs``: ``(label, path or None)`` of
+    the input files and folders."""
     out = Path(out)
     where = out.absolute().parent.resolve()
     for label, given in inputs:
         if given is None:
             continue
         given = Path(given)
+        # (a folder the command is still to make, --predictions, counts as one)
+        if (given.is_dir() or not given.exists()) and where == given.resolve() \
+                and out.name.startswith(".spacp"):
+            raise ValueError(f"{option} {out} is one of spacp's own files (a manifest, a "
+                             f"mark, a lock) inside {label} {given}: choose another path")
         if given.is_dir():
             if where == given.resolve() and out.suffix.lower() in IMAGE_SUFFIXES:
                 raise ValueError(f"{option} {out} is an image's name inside {label} {given}, "
@@ -248,7 +254,12 @@ def cache_folder(path, keep=False):
     folder removed if spacp made it and nothing else is in it."""
     path = Path(path)
     check_folder_path(path, "cache")
+    if path.is_symlink() and not path.exists():
+        raise ValueError(f"cache folder {path} is a symbolic link to nothing "
+                         f"({os.readlink(path)}); give a folder")
     created = not path.exists()
+    if not created:  # before its lock file is written into it
+        _check_private(path)
     if created:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.mkdir(mode=0o700)  # its entries are pickles: nobody else may plant one
@@ -393,17 +404,21 @@ def _open_lock(lock, folder, what):
     flags = os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)
     try:
         try:
-            return os.open(lock, os.O_RDWR | flags, 0o666 & ~_umask())
+            fd = os.open(lock, os.O_RDWR | flags, 0o666 & ~_umask())
         except PermissionError:
             if not lock.is_file():
                 raise
-            return os.open(lock, os.O_RDONLY | flags)
+            fd = os.open(lock, os.O_RDONLY | flags)
     except OSError:
         if lock.is_symlink():  # (appeared meanwhile: O_NOFOLLOW refused it)
             raise refuse("a symbolic link") from None
         if lock.exists() and not lock.is_file():
             raise refuse("not an ordinary file") from None
         raise
+    if os.fstat(fd).st_nlink > 1:  # a hard link: writing the pid would write another file
+        os.close(fd)
+        raise refuse("a hard link to another file")
+    return fd
 
 
 def _read_pid(fd):

@@ -1,6 +1,7 @@
 """The ``spacp`` command line: a thin layer over the library's functions."""
 
 import argparse
+import contextlib
 import os
 import sys
 from pathlib import Path
@@ -318,8 +319,6 @@ def _cmd_demo(args):
 
 
 def _cmd_fit(args):
-    import contextlib
-
     from ._io import cache_folder, check_not_an_input, check_writable
     from .datasets import load_aligned
     from .experiments import default_predictor
@@ -333,9 +332,14 @@ def _cmd_fit(args):
         raise ValueError(f"-o: {exc}") from None
     check_not_an_input(out, [("--source", args.source), ("--target", args.target)], "-o")
     cache = Path(args.cache) if args.cache else out.with_name(out.name + ".cache")
-    if cache.absolute() == out.absolute() or out.absolute() in cache.absolute().parents:
+    # resolved (.. and symbolic links followed): the same path written two ways is one
+    where_out, where_cache = out.resolve(), cache.resolve()
+    if where_cache == where_out or where_out in where_cache.parents:
         raise ValueError(f"-o {out} and --cache {cache} are the same path (or the cache lies "
                          "inside the model file's path): give the cache another folder")
+    if where_cache in where_out.parents:  # a rerun would find the cache "not empty"
+        raise ValueError(f"-o {out} lies inside --cache {cache}, which spacp empties: write "
+                         "the model file elsewhere")
     pairs = load_aligned({"--source": args.source, "--target": args.target},
                          on_error=args.on_error)
     X, y = pairs["--source"], pairs["--target"]
@@ -1187,7 +1191,8 @@ def _add_route(sub):
                    help="WIDTHxHEIGHT of the frames (default: 427x240)")
     p.add_argument("--conditions", nargs="+", default=["spring", "summer", "fall", "winter", "night"],
                    choices=["spring", "summer", "fall", "winter", "night"], metavar="CONDITION")
-    p.add_argument("--seed", type=_seed, default=0, help="random seed of the route (default: 0)")
+    p.add_argument("--seed", type=_non_negative, default=0,
+                   help="random seed of the route (default: 0)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_cmd_route)
 
@@ -1219,8 +1224,22 @@ def _silence_stdout():
         pass
 
 
+def _open_closed_streams():
+    """Started with stdout or stderr closed (``>&-``): Python makes them None, and joblib's
+    workers (loky) flush stdout when they start. Such a stream goes to the null device."""
+    for fd, name in ((1, "stdout"), (2, "stderr")):
+        if getattr(sys, name) is None:
+            with contextlib.suppress(OSError):
+                null = os.open(os.devnull, os.O_WRONLY)
+                if null != fd:
+                    os.dup2(null, fd)
+                    os.close(null)
+                setattr(sys, name, open(fd, "w", closefd=False))  # noqa: SIM115 (for the process)
+
+
 def main(argv=None):
     """Run the ``spacp`` command line; returns the exit code."""
+    _open_closed_streams()
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
@@ -1228,8 +1247,7 @@ def main(argv=None):
         return 0
     try:
         code = args.func(args)
-        if sys.stdout is not None:  # None: started with stdout closed (>&-), print drops it
-            sys.stdout.flush()  # a closed pipe (spacp info model | head) raises here, not at exit
+        sys.stdout.flush()  # a closed pipe (spacp info model | head) raises here, not at exit
         return code
     except BrokenPipeError:  # the reader has gone: stop quietly, as a SIGPIPE'd tool does
         _silence_stdout()

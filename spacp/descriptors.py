@@ -271,8 +271,8 @@ class SuperpixelDescriptor(TransformerMixin, BaseEstimator, auto_wrap_output_key
         """
         weights = self._check()
         single = isinstance(X, Segmentation)
-        if not single and (isinstance(X, (np.ndarray, str, bytes, dict))
-                           or not hasattr(X, "__iter__")):
+        if not single and ((isinstance(X, np.ndarray) and X.dtype != object)
+                           or isinstance(X, (str, bytes, dict)) or not hasattr(X, "__iter__")):
             raise ValueError(f"X is a {type(X).__name__}; expected a Segmentation or a list of "
                              "them (the output of SuperpixelSegmenter.transform)")
         segs = [X] if single else list(X)

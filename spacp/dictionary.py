@@ -235,8 +235,8 @@ class TranslationDictionary(BaseEstimator):
         2
         """
         for name, maps in (("source", source_word_maps), ("target", target_word_maps)):
-            if isinstance(maps, (WordMap, np.ndarray, str, bytes, dict)) or not hasattr(
-                    maps, "__iter__"):
+            if isinstance(maps, (WordMap, str, bytes, dict)) or not hasattr(maps, "__iter__") \
+                    or (isinstance(maps, np.ndarray) and maps.dtype != object):
                 raise ValueError(f"{name}_word_maps is a {type(maps).__name__}; expected a "
                                  "list of WordMap (one a pair, [word_map] for one)")
         src, dst = list(source_word_maps), list(target_word_maps)

@@ -571,6 +571,11 @@ def aligned_evaluation(matcher, database, queries, tolerance=5, k=(1, 5), *,
     """:func:`aligned_curve` and :func:`recall_at_k` of one matching, the query features
     computed once: the single best matches give the curve, the similarity matrix Recall@K.
 
+    The two need not agree where a matcher's match is not the best of its similarity:
+    an :class:`~spacp.place_recognition.OnlineSeqSLAM`'s curve is its online answer
+    (``trajectory="trailing"`` included), its Recall@K the batch's similarity of centred
+    trajectories (which looks ``ds / 2`` frames ahead).
+
     Parameters
     ----------
     matcher : PlaceMatcher

@@ -69,11 +69,22 @@ def _refuse_class(obj, where):
         "load such files only from sources you trust)")
 
 
+def _file_constraints(est):
+    """The parameter constraints a model file is held to: the estimator's, with the wider
+    ones of earlier versions where ``fit`` has since narrowed them
+    (``_spacp_constraints_before``): a file written then holds values that mattered only
+    to its fit (``depth=70``, ``random_state=True``), and loads."""
+    constraints = getattr(est, "_parameter_constraints", None)
+    if not constraints:
+        return constraints
+    return {**constraints, **getattr(est, "_spacp_constraints_before", {})}
+
+
 def _check_params(est, params, where, name):
     """Refuse to write parameters that ``load`` would refuse (its ``_validate_params``):
     one set after ``fit`` (``set_params(dither="no")``) would otherwise make a file that
     cannot be read back. Estimator-valued parameters are checked as nodes of their own."""
-    constraints = getattr(est, "_parameter_constraints", None)
+    constraints = _file_constraints(est)
     if not constraints:
         return
     try:
@@ -516,8 +527,9 @@ class _Reader:
                 if isinstance(field, Transient) and field.factory is not None:
                     setattr(est, key, field.factory())
         try:
-            if hasattr(est, "_validate_params"):
-                est._validate_params()
+            if _file_constraints(est):
+                validate_parameter_constraints(_file_constraints(est),
+                                               est.get_params(deep=False), type(est).__name__)
             if state and hasattr(est, "_spacp_check_state"):
                 est._spacp_check_state()
             if state:

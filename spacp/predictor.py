@@ -511,6 +511,9 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         "n_neighbors": [IntInterval(1, MAX_NEIGHBORS, closed="both")],
     }
 
+    # random_state=True loaded from files fitted before bools were refused
+    _spacp_constraints_before = {"random_state": ["random_state"]}
+
     # the fitted state in a model file (docs/model-format.md): spacp's own stages only
     # parameters added after model format 1's first files, with the value those files
     # predict with (persistence fills them in when a file does not hold them)

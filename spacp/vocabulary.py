@@ -137,6 +137,12 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         "verbose": ["verbose"],
     }
 
+    # constraints fit has narrowed since files were written: files keep loading (their
+    # values mattered only to their fit; fitting again refuses them)
+    _spacp_constraints_before = {"depth": [IntInterval(1, None, closed="left")],
+                                 "max_iter": [IntInterval(1, None, closed="left")],
+                                 "random_state": ["random_state"]}
+
     # parameters added after model format 1's first files, with the value those files
     # were fitted with (persistence fills them in when a file does not hold them)
     _spacp_params_before = {"descriptors_per_word": 90.0}  # unused by their int n_words
@@ -250,7 +256,7 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
             raise ValueError(f"{name}[{bad}] is a {type(X[bad]).__name__}, not "
                              "SuperpixelFeatures (the others are)")
         if isinstance(X, (list, tuple)) and X and all(isinstance(f, np.ndarray) and f.ndim == 2
-                                                       for f in X) and len(X) > 1:
+                                                       for f in X):
             raise ValueError(f"{name} is a list of {len(X)} descriptor arrays (as "
                              "SuperpixelDescriptor.transform returns, one an image): pass "
                              "one (n, d) array (np.concatenate(X)) for the words alone, or a "

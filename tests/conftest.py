@@ -80,3 +80,20 @@ def model(cli_model):
     import spacp
 
     return spacp.load(cli_model)
+
+
+@pytest.fixture(scope="session")
+def small_model_file(tmp_path_factory):
+    """A small fitted predictor's model file (one member, 16 words of 8x8 patches) and a
+    frame of its route, ``(path, frame)`` (read-only: copy the file to change it)."""
+    import spacp
+    from spacp.datasets import make_route
+
+    r = make_route(n_frames=8, image_size=(48, 85), conditions=("summer", "winter"),
+                   random_state=0)
+    acp = spacp.AppearanceChangePredictor(random_state=0, n_vocabularies=1).set_params(
+        segmenter__n_segments=40, vocabulary__n_words=16, vocabulary__depth=2,
+        vocabulary__patch_size=8).fit(r["summer"], r["winter"])
+    path = tmp_path_factory.mktemp("small_model") / "ok.spacp"
+    spacp.save(acp, path)
+    return path, r["summer"][0]

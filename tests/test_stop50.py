@@ -235,21 +235,6 @@ def _tamper(src, dst, edit):
         fmt.seal(fh)
 
 
-@pytest.fixture(scope="module")
-def small_model_file(tmp_path_factory):
-    import spacp
-    from spacp.datasets import make_route
-
-    r = make_route(n_frames=8, image_size=(48, 85), conditions=("summer", "winter"),
-                   random_state=0)
-    acp = spacp.AppearanceChangePredictor(random_state=0, n_vocabularies=1).set_params(
-        segmenter__n_segments=40, vocabulary__n_words=16, vocabulary__depth=2,
-        vocabulary__patch_size=8).fit(r["summer"], r["winter"])
-    path = tmp_path_factory.mktemp("small_model") / "ok.spacp"
-    spacp.save(acp, path)
-    return path, r["summer"][0]
-
-
 def test_load_refuses_vocabularies_of_two_patch_sizes(small_model_file, tmp_path):
     """A target vocabulary of patch size 4 beside a source one of 8 loaded, and the
     calibrated painting then failed inside numpy (shapes (16,8,8,3) and (16,4,4,3))."""

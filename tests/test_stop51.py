@@ -527,3 +527,147 @@ def test_a_positions_csv_with_extra_fields_or_digit_separators_is_named(tmp_path
     path.write_text("image,x,y\na.png,1_000,2\n")
     with pytest.raises(ValueError, match=r"line 2: a coordinate of a\.png is not a number"):
         read_positions_csv(path)
+
+
+def test_model_files_fitted_before_the_narrower_bounds_still_load(small_model_file, tmp_path):
+    """Files written before this change may hold random_state=True, depth=70 or
+    max_iter=20000 (fit took them then; they matter only to a fit): load had refused
+    them ("must be an int in the range [1, 64]"), and so predict and evaluate --model."""
+    from sklearn.base import clone
+    from sklearn.utils._param_validation import InvalidParameterError
+
+    import spacp
+
+    path, frame = small_model_file
+    model = spacp.load(path)
+    model.set_params(random_state=True)
+    for voc in (model.vocabulary_source_, model.vocabulary_target_):
+        voc.set_params(depth=70, max_iter=20_000, random_state=True)
+    old = tmp_path / "old.spacp"
+    spacp.save(model, old)  # as a file of then
+    loaded = spacp.load(old)
+    assert loaded.random_state is True and loaded.vocabulary_source_.depth == 70
+    np.testing.assert_array_equal(loaded.predict(frame), spacp.load(path).predict(frame))
+    with pytest.raises(InvalidParameterError, match="random_state"):
+        clone(loaded).fit([frame, frame], [frame, frame])
+
+
+# -- the third review, of the fixes above --------------------------------------------------
+
+
+def test_a_corrupt_lzma_member_of_a_gt_npz_is_named(tmp_path):
+    """A deflated or bz2 member corrupted gave "not a readable .npz"; an LZMA one a raw
+    _lzma.LZMAError."""
+    member = io.BytesIO()  # long enough that the header is read before the damage
+    np.save(member, np.random.default_rng(0).random((1000, 1000)) < 0.5)
+    path = tmp_path / "GT.npz"
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_LZMA) as z:
+        z.writestr("GThard.npy", member.getvalue())
+    data = bytearray(path.read_bytes())
+    end = data.rindex(b"PK\x01\x02")  # the central directory: the data ends before it
+    for i in range(end - 40, end - 10):  # the data's end, past the .npy header
+        data[i] ^= 0x5A
+    path.write_bytes(bytes(data))
+    with pytest.raises(ValueError, match=r"GT\.npz is not a readable \.npz"):
+        read_vpr_tutorial_ground_truth(path)
+
+
+def test_object_arrays_of_stage_outputs_are_still_taken(tiny_pairs):
+    """np.array(segmentations, dtype=object) and object arrays of WordMaps worked before
+    the lists were checked; only arrays of numbers are refused."""
+    from spacp import SuperpixelDescriptor, SuperpixelSegmenter, TranslationDictionary
+    from spacp.types import Segmentation, WordMap
+
+    segs = SuperpixelSegmenter(n_segments=20).transform(tiny_pairs[0][:2])
+    boxed = np.empty(2, dtype=object)
+    boxed[:] = segs
+    got = SuperpixelDescriptor().transform(boxed)
+    for a, b in zip(got, SuperpixelDescriptor().transform(segs)):
+        np.testing.assert_array_equal(a, b)
+    seg = Segmentation.from_labels(np.zeros((1, 2)), np.array([[0, 1]]))
+    maps = np.empty(1, dtype=object)
+    maps[0] = WordMap(seg, np.array([1, 0]), 2)
+    assert TranslationDictionary().fit(maps, maps).counts_.nnz == 2
+
+
+def test_a_one_element_list_of_descriptor_arrays_is_named():
+    from spacp import HierarchicalVocabulary
+
+    D = np.random.default_rng(0).random((50, 4)).astype(np.float32)
+    with pytest.raises(ValueError, match=r"X is a list of 1 descriptor arrays"):
+        HierarchicalVocabulary(n_words=4, depth=2).fit([D])
+
+
+def test_the_route_takes_any_seed_its_generator_takes():
+    """`spacp route --seed 5000000000` was refused by the fit's 2**32 bound."""
+    from spacp.cli import build_parser
+
+    assert build_parser().parse_args(["route", "--seed", "5000000000"]).seed == 5_000_000_000
+
+
+def test_a_lock_file_that_is_a_hard_link_is_refused_and_its_file_kept(tmp_path):
+    """A `.spacp-lock` hard-linked to another file: the lock wrote its process id into
+    that file (and removed the link); a cache every user can write got its lock written
+    before it was refused."""
+    import os
+
+    from spacp._io import cache_folder, folder_lock
+
+    victim = tmp_path / "victim"
+    victim.write_text("precious")
+    folder = tmp_path / "f"
+    folder.mkdir()
+    os.link(victim, folder / ".spacp-lock")
+    with pytest.raises(ValueError, match="which is a hard link to another file"), folder_lock(folder):
+        pass
+    open_ = tmp_path / "open"
+    open_.mkdir()
+    os.chmod(open_, 0o777)
+    os.link(victim, open_ / ".spacp-lock")
+    with pytest.raises(ValueError, match="can be written by every user"), cache_folder(open_):
+        pass
+    assert victim.read_text() == "precious" and (open_ / ".spacp-lock").exists()
+
+
+def test_fit_refuses_a_cache_that_is_its_model_file_by_another_spelling(cli_route, tmp_path,
+                                                                        capsys, monkeypatch):
+    """`-o q.spacp --cache sub/../q.spacp` trained fully, then failed ("q.spacp is a
+    folder"); `-o C/m.spacp --cache C` worked once, then its rerun found C "not empty"; a
+    dangling symbolic link as the cache gave only "File exists"."""
+    import os
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sub").mkdir()
+    os.symlink(tmp_path / "nowhere", tmp_path / "dangling")
+    for out, cache, says in [("q.spacp", "sub/../q.spacp", "are the same path"),
+                             ("C/m.spacp", "C", "lies inside --cache C"),
+                             ("d.spacp", "dangling", "is a symbolic link to nothing")]:
+        assert _fit(cli_route, out, "--cache", cache, "--quiet") == 2
+        assert says in capsys.readouterr().err
+        assert not (tmp_path / out).exists()
+
+
+def test_evaluate_refuses_to_write_over_a_predictions_manifest(cli_route, cli_model, tmp_path,
+                                                               capsys):
+    from spacp.cli import main
+
+    preds = tmp_path / "P"
+    assert main(["evaluate", "--database", str(cli_route / "winter"), "--queries",
+                 str(cli_route / "spring"), "--model", str(cli_model), "--predictions",
+                 str(preds), "--out", str(preds / ".spacp-predictions.json"), "--quiet"]) == 2
+    assert "is one of spacp's own files" in capsys.readouterr().err
+
+
+def test_a_parallel_fit_with_stdout_closed_ends_without_a_traceback(cli_route, tmp_path):
+    """joblib's workers flush stdout as they start: with `>&-` (stdout None) a fit with
+    --n-jobs 2 failed with AttributeError: 'NoneType' object has no attribute 'flush'."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "m.spacp"
+    cmd = (f"{sys.executable} -m spacp fit --source {cli_route / 'spring'} --target "
+           f"{cli_route / 'winter'} -o {out} --n-superpixels 40 --n-words 16 "
+           "--vocabularies 1 --n-jobs 2 --quiet >&-")
+    done = subprocess.run(cmd, shell=True, capture_output=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-800:]
+    assert out.is_file()

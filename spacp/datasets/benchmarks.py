@@ -13,6 +13,7 @@ class to build) is an error naming the file.
 
 import csv
 import io
+import lzma
 import math
 import os
 import pickle
@@ -628,7 +629,7 @@ def read_vpr_tutorial_ground_truth(path, shape=None):
         try:
             hard_keys = _member_keys(path, archive, "GThard", hard)
             soft_keys = () if soft is None else _member_keys(path, archive, "GTsoft", soft)
-        except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        except (OSError, EOFError, zipfile.BadZipFile, zlib.error, lzma.LZMAError) as exc:
             raise ValueError(f"{path} is not a readable .npz file ({exc})") from None
     n_db, n_q = hard[1]
     return GroundTruth(n_q, n_db, hard_keys, soft_keys)

@@ -349,6 +349,9 @@ class FabMap(PlaceMatcher):
         "random_state": RANDOM_STATE_CONSTRAINT,
     }
 
+    # random_state=True loaded from files fitted before bools were refused
+    _spacp_constraints_before = {"random_state": ["random_state"]}
+
     def __init__(self, n_words=1024, image_width=320, max_keypoints=300, p_z_given_e=0.39,
                  p_z_given_not_e=0.0, new_place="mean_field", n_samples=3000,
                  lower_info_bound=0.0005, random_state=None):
