@@ -265,6 +265,9 @@ def cmd_map(args):
         online._validate_params()
     except ValueError as exc:  # sklearn's words name the parameter, not the option
         raise ValueError(f"--ds/--match-window/--n-jobs: {exc}") from None
+    if not args.quiet:  # reading and describing every frame: the map's long step
+        print(f"describing {len(database)} frames of {args.database} ...", file=sys.stderr,
+              flush=True)
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)
         try:

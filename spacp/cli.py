@@ -569,7 +569,6 @@ def _cmd_evaluate(args):
 
     from ._io import check_not_an_input, check_writable, write_bytes_atomic
     from .datasets import load_sequence
-    from .metrics import aligned_evaluation
 
     if args.out:
         try:
@@ -614,7 +613,7 @@ def _cmd_evaluate(args):
                                    f"its database)")
     elif args.match_window is not None:
         raise ValueError(f"--match-window is SeqSLAM's, not {args.matcher}'s")
-    direct = aligned_evaluation(matcher, database, queries, tolerance, ground_truth=gt)
+    direct = _matched(args, "direct", matcher, database, queries, tolerance, gt)
     result = {"matcher": args.matcher, "params": dict(matcher.get_params()),
               "database": str(args.database), "queries": str(args.queries),
               "model": args.model, "tolerance": None if gt is not None else tolerance,
@@ -743,6 +742,23 @@ def _check_predictions_folder(args, source):
                            f"--predictions {predicted_dir}")
 
 
+def _matched(args, what, matcher, database, queries, tolerance, gt):
+    """``aligned_evaluation`` with a progress line on stderr (unless ``--quiet``): one
+    matching can take a minute (FAB-MAP on 1,783 pairs: 45 s)."""
+    import time
+
+    from .metrics import aligned_evaluation
+
+    if not args.quiet:
+        print(f"{what}: {len(queries)} queries against {len(database)} database frames "
+              f"({args.matcher}) ...", file=sys.stderr, flush=True)
+    t = time.perf_counter()
+    out = aligned_evaluation(matcher, database, queries, tolerance, ground_truth=gt)
+    if not args.quiet:
+        print(f"{what}: done in {time.perf_counter() - t:.1f} s", file=sys.stderr, flush=True)
+    return out
+
+
 def _evaluate_prediction(args, matcher, database, queries, way, direct, keep, gt=None,
                          tolerance=5):
     """The folder of ``way`` predicted with the model (reusing this model's earlier
@@ -750,7 +766,6 @@ def _evaluate_prediction(args, matcher, database, queries, way, direct, keep, gt
     (None: all)."""
     from ._prediction_folder import file_sha256, predict_folder
     from .datasets import load_sequence
-    from .metrics import aligned_evaluation
 
     source = args.queries if way == "queries" else args.database
     predicted_dir = _predictions_dir(args)
@@ -767,11 +782,11 @@ def _evaluate_prediction(args, matcher, database, queries, way, direct, keep, gt
     if keep is not None:
         predicted = predicted[keep]
     if way == "queries":
-        c = aligned_evaluation(matcher, database, predicted, tolerance, ground_truth=gt)
+        c = _matched(args, "translated queries", matcher, database, predicted, tolerance, gt)
     else:
-        c = aligned_evaluation(matcher, predicted, queries, tolerance, ground_truth=gt)
-    swapped = aligned_evaluation(matcher, queries, database, tolerance,
-                                 ground_truth=None if gt is None else gt.transpose())
+        c = _matched(args, "translated database", matcher, predicted, queries, tolerance, gt)
+    swapped = _matched(args, "direct, the other way round", matcher, queries, database,
+                       tolerance, None if gt is None else gt.transpose())
     best = max(direct[0].max_f_score(), swapped[0].max_f_score())
     return dict(_metrics(c), translate=way, predictions=str(predicted_dir),
                 model_sha256=file_sha256(args.model),

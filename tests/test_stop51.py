@@ -671,3 +671,21 @@ def test_a_parallel_fit_with_stdout_closed_ends_without_a_traceback(cli_route, t
     done = subprocess.run(cmd, shell=True, capture_output=True, timeout=300)
     assert done.returncode == 0, done.stderr[-800:]
     assert out.is_file()
+
+
+def test_evaluate_and_map_show_their_long_steps_unless_quiet(cli_route, tmp_path, capsys):
+    """`spacp evaluate --matcher fabmap` on 1,783 pairs ran 45 s with nothing on stderr, and
+    `spacp map` without --model showed nothing either (so its --quiet did nothing)."""
+    from spacp.cli import main
+
+    db, q = str(cli_route / "winter"), str(cli_route / "spring")
+    assert main(["evaluate", "--database", db, "--queries", q, "--matcher", "brief-gist"]) == 0
+    err = capsys.readouterr().err
+    assert "direct: 24 queries against 24 database frames (brief-gist) ..." in err
+    assert re.search(r"direct: done in \d+\.\d s", err)
+    assert main(["map", q, "-o", str(tmp_path / "m.spacp"), "--ds", "4"]) == 0
+    assert f"describing 24 frames of {q} ..." in capsys.readouterr().err
+    assert main(["evaluate", "--database", db, "--queries", q, "--matcher", "brief-gist",
+                 "--quiet"]) == 0
+    assert main(["map", q, "-o", str(tmp_path / "m2.spacp"), "--ds", "4", "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
