@@ -69,6 +69,21 @@ _DEFAULTS = {
 }
 
 
+def _check_segment_count(segmenter, images, name):
+    """Every image of a checked list holds at least the segmenter's ``n_segments`` pixels,
+    named by its index before any work (the per-image error, deep in the workers, names
+    none; a lazy sequence's frames are checked as they load, and a segmenter of your own
+    counts as it does)."""
+    n = getattr(segmenter, "n_segments", None)
+    if not isinstance(images, list) or not isinstance(n, numbers.Integral):
+        return
+    for i, image in enumerate(images):
+        h, w = image.shape[:2]
+        if n > h * w:
+            raise ValueError(f"{name}: n_segments={n} is more than the {h * w} pixels of "
+                             f"image {i} ({w}x{h})")
+
+
 def _features_of_frame(segmenter, descriptor, memory, images, index):
     return _features(segmenter, descriptor, memory, images[index])
 
@@ -883,6 +898,8 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
         if single:
             raise ValueError("X is a single image; fit needs a list of images")
         _check_aligned(src, dst, "pairs must match")
+        for name, images in (("X", src), ("y", dst)):
+            _check_segment_count(self._stage("segmenter"), images, name)
         src, dst, still, skip = self._moving_pairs(src, dst)
         self.segmenter_ = clone(self._stage("segmenter"))
         self.descriptor_ = clone(self._stage("descriptor"))
@@ -1048,6 +1065,7 @@ class AppearanceChangePredictor(TransformerMixin, BaseEstimator):
                 {"n_jobs": stage._parameter_constraints["n_jobs"]},
                 {"n_jobs": lent["n_jobs"]}, type(stage).__name__)
         images, single = check_images(X, "X")
+        _check_segment_count(self.segmenter_, images, "X")
         chunk = self._chunk()
         trees = [quantiser(v, stage) for v in vocabularies]
         n_neighbors = self._checked_neighbors(trees)

@@ -689,3 +689,19 @@ def test_evaluate_and_map_show_their_long_steps_unless_quiet(cli_route, tmp_path
                  "--quiet"]) == 0
     assert main(["map", q, "-o", str(tmp_path / "m2.spacp"), "--ds", "4", "--quiet"]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_an_image_too_small_for_the_superpixels_is_named_by_its_index(tiny_pairs, fitted):
+    """fit, predict, word_images and score said "n_segments=30 is more than the 20 pixels
+    of the image (5x4)", naming no image (SuperpixelSegmenter.transform said "image 1")."""
+    import spacp
+
+    big, small = tiny_pairs[0][0], np.zeros((5, 4))
+    acp = spacp.AppearanceChangePredictor(segmenter=spacp.SuperpixelSegmenter(n_segments=30))
+    with pytest.raises(ValueError, match=r"^X: n_segments=30 is more than the 20 pixels of "
+                                         r"image 1 \(4x5\)"):
+        acp.fit([big, small], [big, small])
+    for method in ("predict", "word_images"):
+        with pytest.raises(ValueError, match=r"^X: n_segments=20 is more than the 16 pixels "
+                                             r"of image 1 \(4x4\)"):
+            getattr(fitted, method)([big, np.zeros((4, 4))])
