@@ -51,6 +51,13 @@ def check_file_path(path):
         raise ValueError(f"cannot write {path}: {blocker} is a file, not a folder")
 
 
+def real_path(path):
+    """``path`` with ``..`` and symbolic links resolved, as far as they resolve: a link
+    loop stays as it is (``Path.resolve`` raises on one), so that the error about it
+    comes from the step that uses the path, naming it."""
+    return Path(os.path.realpath(path))
+
+
 def _special_kind(path):
     mode = os.stat(path).st_mode
     return ("FIFO" if stat.S_ISFIFO(mode) else "socket" if stat.S_ISSOCK(mode)
@@ -64,21 +71,20 @@ def check_not_an_input(out, inputs, option):
     manifest) inside one of its input folders. ``inputs``: ``(label, path or None)`` of
     the input files and folders."""
     out = Path(out)
-    where = out.absolute().parent.resolve()
+    where = real_path(out.absolute().parent)
     for label, given in inputs:
         if given is None:
             continue
         given = Path(given)
         # (a folder the command is still to make, --predictions, counts as one)
-        if (given.is_dir() or not given.exists()) and where == given.resolve() \
-                and out.name.startswith(".spacp"):
+        inside = (given.is_dir() or not given.exists()) and where == real_path(given)
+        if inside and out.name.startswith(".spacp"):
             raise ValueError(f"{option} {out} is one of spacp's own files (a manifest, a "
                              f"mark, a lock) inside {label} {given}: choose another path")
-        if given.is_dir():
-            if where == given.resolve() and out.suffix.lower() in IMAGE_SUFFIXES:
-                raise ValueError(f"{option} {out} is an image's name inside {label} {given}, "
-                                 "which the command reads: choose a path outside it")
-        elif out.exists() and given.exists() and os.path.samefile(out, given):
+        if inside and out.suffix.lower() in IMAGE_SUFFIXES:
+            raise ValueError(f"{option} {out} is an image's name inside {label} {given}, "
+                             "which the command reads: choose a path outside it")
+        if not given.is_dir() and out.exists() and given.exists() and os.path.samefile(out, given):
             raise ValueError(f"{option} {out} is {label} {given}, which the command reads: "
                              "writing it would destroy it; choose another path")
 
@@ -192,7 +198,7 @@ def _own_mark(path):
     return content, True
 
 
-def claim_cache_folder(path, created=None):
+def claim_cache_folder(path, created=None, check_only=False):
     """Make ``path`` a cache folder of spacp's, or refuse: returns the folder.
 
     A missing folder is created and marked as created by spacp; an empty one is marked as
@@ -204,6 +210,8 @@ def claim_cache_folder(path, created=None):
     one another user owns or every user can write is refused: the entries are pickles.
     ``created``: whether spacp made the folder, when the caller made it to hold the lock
     (:func:`folder_lock`; its lock file is no content); None: whether it is missing now.
+    ``check_only``: refuse as the claim would, writing nothing (before the lock is taken,
+    so that a folder refused is not touched).
     """
     path = Path(path)
     mark = path / CACHE_MARK
@@ -222,6 +230,8 @@ def claim_cache_folder(path, created=None):
     if path.exists() and any(p.name != LOCK_NAME for p in path.iterdir()):
         raise ValueError(f"cache folder {path} is not empty and is not a spacp cache (no "
                          f"{CACHE_MARK} in it); give an empty or new folder")
+    if check_only:
+        return path
     if not path.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
         path.mkdir(mode=0o700)  # its entries are pickles: nobody else may plant one
@@ -258,8 +268,8 @@ def cache_folder(path, keep=False):
         raise ValueError(f"cache folder {path} is a symbolic link to nothing "
                          f"({os.readlink(path)}); give a folder")
     created = not path.exists()
-    if not created:  # before its lock file is written into it
-        _check_private(path)
+    if not created:  # refused before its lock file is written into it
+        claim_cache_folder(path, check_only=True)
     if created:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.mkdir(mode=0o700)  # its entries are pickles: nobody else may plant one

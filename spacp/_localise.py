@@ -228,7 +228,8 @@ def cmd_map(args):
         check_writable(out)
     except ValueError as exc:
         raise ValueError(f"-o: {exc}") from None
-    check_not_an_input(out, [("DATABASE", args.database), ("--model", args.model)], "-o")
+    check_not_an_input(out, [("DATABASE", args.database), ("--model", args.model),
+                             ("--predictions", args.predictions)], "-o")
     _check_map_output(out)
     try:
         database = load_sequence(args.database)

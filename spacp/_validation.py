@@ -12,7 +12,7 @@ import re
 from collections.abc import Sequence
 
 import numpy as np
-from sklearn.utils._param_validation import Interval
+from sklearn.utils._param_validation import Interval, validate_parameter_constraints
 from sklearn.utils.validation import check_memory, validate_data
 
 from ._sequence import ImageSequence
@@ -51,6 +51,26 @@ class IntInterval(Interval):
 #: without bools (``random_state=True`` had silently been seed 1)
 RANDOM_STATE_CONSTRAINT = [IntInterval(0, 2**32 - 1, closed="both"), np.random.RandomState,
                            None]
+
+def fitted_constraints(estimator):
+    """The parameter constraints a fitted estimator (or a model file) is held to: its
+    own, with the wider ones of earlier versions where ``fit`` has since narrowed them
+    (``_spacp_constraints_before``): a model fitted then holds values that mattered only
+    to its fit (``depth=70``, ``random_state=True``), and keeps working."""
+    constraints = getattr(estimator, "_parameter_constraints", None)
+    if not constraints:
+        return constraints
+    return {**constraints, **getattr(estimator, "_spacp_constraints_before", {})}
+
+
+def validate_fitted_params(estimator):
+    """``estimator._validate_params()`` as :func:`fitted_constraints` holds a fitted one:
+    what a method after ``fit`` checks (``set_params`` after fit included)."""
+    constraints = fitted_constraints(estimator)
+    if constraints:
+        validate_parameter_constraints(constraints, estimator.get_params(deep=False),
+                                       type(estimator).__name__)
+
 
 #: the ``n_jobs`` constraint of every estimator: joblib's meaning, 0 excluded (it has none),
 #: and no bool (``n_jobs=True`` is not one job)

@@ -319,7 +319,7 @@ def _cmd_demo(args):
 
 
 def _cmd_fit(args):
-    from ._io import cache_folder, check_not_an_input, check_writable
+    from ._io import cache_folder, check_not_an_input, check_writable, real_path
     from .datasets import load_aligned
     from .experiments import default_predictor
     from .persistence import save
@@ -333,13 +333,14 @@ def _cmd_fit(args):
     check_not_an_input(out, [("--source", args.source), ("--target", args.target)], "-o")
     cache = Path(args.cache) if args.cache else out.with_name(out.name + ".cache")
     # resolved (.. and symbolic links followed): the same path written two ways is one
-    where_out, where_cache = out.resolve(), cache.resolve()
+    where_out, where_cache = real_path(out.absolute()), real_path(cache.absolute())
     if where_cache == where_out or where_out in where_cache.parents:
         raise ValueError(f"-o {out} and --cache {cache} are the same path (or the cache lies "
                          "inside the model file's path): give the cache another folder")
-    if where_cache in where_out.parents:  # a rerun would find the cache "not empty"
-        raise ValueError(f"-o {out} lies inside --cache {cache}, which spacp empties: write "
-                         "the model file elsewhere")
+    if where_cache in where_out.parents and not args.keep_cache:  # (a rerun: "not empty")
+        raise ValueError(f"-o {out} lies inside --cache {cache}, which spacp empties after "
+                         "the fit: write the model file elsewhere (or keep the cache, "
+                         "--keep-cache)")
     pairs = load_aligned({"--source": args.source, "--target": args.target},
                          on_error=args.on_error)
     X, y = pairs["--source"], pairs["--target"]
@@ -1206,8 +1207,8 @@ def _add_route(sub):
                    help="WIDTHxHEIGHT of the frames (default: 427x240)")
     p.add_argument("--conditions", nargs="+", default=["spring", "summer", "fall", "winter", "night"],
                    choices=["spring", "summer", "fall", "winter", "night"], metavar="CONDITION")
-    p.add_argument("--seed", type=_non_negative, default=0,
-                   help="random seed of the route (default: 0)")
+    p.add_argument("--seed", type=_seed, default=0,
+                   help="random seed of the route, 0 to 4294967295 (default: 0)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_cmd_route)
 
@@ -1243,13 +1244,20 @@ def _open_closed_streams():
     """Started with stdout or stderr closed (``>&-``): Python makes them None, and joblib's
     workers (loky) flush stdout when they start. Such a stream goes to the null device."""
     for fd, name in ((1, "stdout"), (2, "stderr")):
-        if getattr(sys, name) is None:
+        if getattr(sys, name) is not None:
+            continue
+        try:
+            os.fstat(fd)
+        except OSError:  # closed: the null device in its place, inherited by the workers
             with contextlib.suppress(OSError):
                 null = os.open(os.devnull, os.O_WRONLY)
                 if null != fd:
                     os.dup2(null, fd)
                     os.close(null)
+                os.set_inheritable(fd, True)
                 setattr(sys, name, open(fd, "w", closefd=False))  # noqa: SIM115 (for the process)
+        else:  # open, but set to None by a caller of main(): silenced, its file left alone
+            setattr(sys, name, open(os.devnull, "w"))  # noqa: SIM115 (for the process)
 
 
 def main(argv=None):

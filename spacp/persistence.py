@@ -21,6 +21,7 @@ from sklearn.utils._param_validation import InvalidParameterError, validate_para
 from . import _model_format as fmt
 from ._io import atomic_path
 from ._model_format import REGISTRY, Array, Derived, ModelFileError, Nested, NestedList, Scalar, Sparse, Transient
+from ._validation import fitted_constraints, validate_fitted_params
 from ._version import __version__
 
 __all__ = ["save", "load", "read_manifest", "convert", "ModelFileError",
@@ -69,22 +70,11 @@ def _refuse_class(obj, where):
         "load such files only from sources you trust)")
 
 
-def _file_constraints(est):
-    """The parameter constraints a model file is held to: the estimator's, with the wider
-    ones of earlier versions where ``fit`` has since narrowed them
-    (``_spacp_constraints_before``): a file written then holds values that mattered only
-    to its fit (``depth=70``, ``random_state=True``), and loads."""
-    constraints = getattr(est, "_parameter_constraints", None)
-    if not constraints:
-        return constraints
-    return {**constraints, **getattr(est, "_spacp_constraints_before", {})}
-
-
 def _check_params(est, params, where, name):
     """Refuse to write parameters that ``load`` would refuse (its ``_validate_params``):
     one set after ``fit`` (``set_params(dither="no")``) would otherwise make a file that
     cannot be read back. Estimator-valued parameters are checked as nodes of their own."""
-    constraints = _file_constraints(est)
+    constraints = fitted_constraints(est)
     if not constraints:
         return
     try:
@@ -527,9 +517,7 @@ class _Reader:
                 if isinstance(field, Transient) and field.factory is not None:
                     setattr(est, key, field.factory())
         try:
-            if _file_constraints(est):
-                validate_parameter_constraints(_file_constraints(est),
-                                               est.get_params(deep=False), type(est).__name__)
+            validate_fitted_params(est)
             if state and hasattr(est, "_spacp_check_state"):
                 est._spacp_check_state()
             if state:

@@ -191,9 +191,8 @@ def test_random_state_refuses_bools_and_seeds_numpy_cannot_take(seed, tiny_pairs
         spacp.AppearanceChangePredictor(random_state=seed).fit(*tiny_pairs)
     with pytest.raises(InvalidParameterError, match="random_state"):
         FabMap(random_state=seed).fit(tiny_pairs[0])
-    if not (type(seed) is int and seed == 2**32):  # the route's generator takes any int
-        with pytest.raises(InvalidParameterError, match="random_state"):
-            make_route(4, image_size=(16, 24), random_state=seed)
+    with pytest.raises(InvalidParameterError, match="random_state"):
+        make_route(4, image_size=(16, 24), random_state=seed)
 
 
 @pytest.fixture(scope="module")
@@ -598,11 +597,20 @@ def test_a_one_element_list_of_descriptor_arrays_is_named():
         HierarchicalVocabulary(n_words=4, depth=2).fit([D])
 
 
-def test_the_route_takes_any_seed_its_generator_takes():
-    """`spacp route --seed 5000000000` was refused by the fit's 2**32 bound."""
-    from spacp.cli import build_parser
+def test_the_route_refuses_seeds_its_landscape_would_wrap(capsys):
+    """The landscape's hash takes the seed modulo 2**32: 4294967296 drew seed 0's places
+    (the same house, the same tree), a new route only in name."""
+    from sklearn.utils._param_validation import InvalidParameterError
 
-    assert build_parser().parse_args(["route", "--seed", "5000000000"]).seed == 5_000_000_000
+    from spacp.cli import build_parser
+    from spacp.datasets import make_route
+
+    assert build_parser().parse_args(["route", "--seed", "4294967295"]).seed == 2**32 - 1
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["route", "--seed", "4294967296"])
+    assert "expected an integer from 0 to 4294967295" in capsys.readouterr().err
+    with pytest.raises(InvalidParameterError, match="random_state"):
+        make_route(4, image_size=(16, 24), random_state=2**32)
 
 
 def test_a_lock_file_that_is_a_hard_link_is_refused_and_its_file_kept(tmp_path):
@@ -705,3 +713,102 @@ def test_an_image_too_small_for_the_superpixels_is_named_by_its_index(tiny_pairs
         with pytest.raises(ValueError, match=r"^X: n_segments=20 is more than the 16 pixels "
                                              r"of image 1 \(4x4\)"):
             getattr(fitted, method)([big, np.zeros((4, 4))])
+
+
+# -- the fourth review ---------------------------------------------------------------------
+
+
+def test_a_fitted_matcher_with_a_file_s_random_state_true_still_matches(tiny_pairs):
+    """A FabMap file of 8f7ca12 with random_state=True loaded but every transform (so
+    similarity, match, aligned_evaluation) refused it; the value mattered to fit only."""
+    from spacp.place_recognition import FabMap
+
+    db, q = tiny_pairs
+    fm = FabMap(n_words=16, random_state=1).fit(db)
+    want = fm.similarity(fm.transform(q))
+    fm.random_state = True  # as such a file loads
+    np.testing.assert_array_equal(fm.similarity(fm.transform(q)), want)
+
+
+@pytest.mark.parametrize("closed", ["2>&-", ">&- 2>&-"])
+def test_a_parallel_fit_with_stderr_closed_ends_well(cli_route, tmp_path, closed):
+    """The null device took fd 2 itself, not inheritable: the loky workers started with
+    stderr None and failed (faulthandler)."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "m.spacp"
+    cmd = (f"{sys.executable} -m spacp fit --source {cli_route / 'spring'} --target "
+           f"{cli_route / 'winter'} -o {out} --n-superpixels 40 --n-words 16 "
+           f"--vocabularies 1 --n-jobs 2 --quiet {closed}")
+    done = subprocess.run(cmd, shell=True, capture_output=True, timeout=300)
+    assert done.returncode == 0 and out.is_file()
+
+
+def test_main_called_with_stdout_set_to_none_leaves_the_file_alone(cli_model, monkeypatch):
+    """A caller's sys.stdout = None made main() point the live fd 1 at /dev/null."""
+    import os
+    import sys
+
+    from spacp.cli import main
+
+    before = os.fstat(1)
+    monkeypatch.setattr(sys, "stdout", None)
+    assert main(["info", str(cli_model)]) == 0
+    after = os.fstat(1)
+    assert (before.st_dev, before.st_ino) == (after.st_dev, after.st_ino)
+
+
+def test_outputs_inside_a_predictions_folder_still_to_be_made_are_refused(cli_route, cli_model,
+                                                                          tmp_path, capsys):
+    """`map -o P/.spacp-predictions.json --predictions P` replaced the manifest with the map
+    (and `-o P/.spacp-lock` became the next run's lock); `evaluate --out EP/00000.png`
+    with EP still to be made replaced a prediction."""
+    from spacp.cli import main
+
+    preds = tmp_path / "P"
+    assert main(["map", str(cli_route / "winter"), "--model", str(cli_model), "--predictions",
+                 str(preds), "-o", str(preds / ".spacp-predictions.json"), "--quiet"]) == 2
+    assert re.search(r"is one of spacp.s own files .* inside --predictions", capsys.readouterr().err)
+    assert main(["evaluate", "--database", str(cli_route / "winter"), "--queries",
+                 str(cli_route / "spring"), "--model", str(cli_model), "--predictions",
+                 str(tmp_path / "EP"), "--out", str(tmp_path / "EP" / "00000.png"),
+                 "--quiet"]) == 2
+    assert "is an image's name inside --predictions" in capsys.readouterr().err
+    assert not preds.exists() and not (tmp_path / "EP").exists()
+
+
+def test_a_symbolic_link_loop_is_an_error_not_a_traceback(cli_route, tmp_path, capsys,
+                                                          monkeypatch):
+    """Path.resolve() raised RuntimeError "Symlink loop" out of fit and evaluate."""
+    import os
+
+    from spacp.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    os.symlink("loopy", "loopy")
+    assert _fit(cli_route, "m.spacp", "--cache", "loopy", "--quiet") == 2
+    assert _fit(cli_route, "loopy/m.spacp", "--quiet") == 2
+    assert main(["evaluate", "--database", str(cli_route / "winter"), "--queries",
+                 str(cli_route / "spring"), "--out", "loopy/r.json", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.count("error:") == 3
+
+
+def test_a_model_inside_a_kept_cache_is_taken_and_a_refused_cache_untouched(cli_route,
+                                                                            tmp_path, capsys):
+    """`-o KC/m.spacp --cache KC --keep-cache` ran twice before, and was refused after the
+    check for a model inside the cache (which only an emptied cache needs); a folder
+    refused as a cache had its `.spacp-lock` deleted by the lock taken before the claim."""
+    kept = tmp_path / "kc"
+    for _ in range(2):
+        assert _fit(cli_route, kept / "m.spacp", "--cache", str(kept), "--keep-cache",
+                    "--quiet") == 0
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "a.txt").write_text("mine")
+    (foreign / ".spacp-lock").write_text("mine too")
+    assert _fit(cli_route, tmp_path / "f.spacp", "--cache", str(foreign), "--quiet") == 2
+    assert "is not empty and is not a spacp cache" in capsys.readouterr().err
+    assert sorted(p.name for p in foreign.iterdir()) == [".spacp-lock", "a.txt"]
+    assert (foreign / ".spacp-lock").read_text() == "mine too"

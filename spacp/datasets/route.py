@@ -610,8 +610,10 @@ MAX_ROUTE_FRAMES = 1_000_000
         "step": [RealInterval(0, None, closed="neither")],
         "traversal": [IntInterval(0, None, closed="left")],
         "misalignment": [RealInterval(0, None, closed="left")],
-        "random_state": [None, IntInterval(0, None, closed="left"), np.random.RandomState,
-                         np.random.Generator],
+        # 2**32 - 1: the landscape's hash takes the seed modulo 2**32 (4294967296 drew
+        # seed 0's places)
+        "random_state": [None, IntInterval(0, 2**32 - 1, closed="both"),
+                         np.random.RandomState, np.random.Generator],
         "lazy": ["boolean"],
     },
     prefer_skip_nested_validation=True,
@@ -659,7 +661,7 @@ def make_route(
         If True, frames are rendered when accessed instead of all at once (for long routes
         or large images); the pixels are the same.
     random_state : int, numpy Generator or None
-        Seeds the landscape and the nuisance.
+        Seeds the landscape and the nuisance: an int from 0 to 2**32 - 1.
 
     Returns
     -------

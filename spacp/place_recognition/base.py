@@ -10,7 +10,7 @@ from .._display import matches_html
 from .._ground_truth import warn_if_tied
 from .._model_format import Array, Scalar, Value
 from .._parallel import parallel_map
-from .._validation import check_images
+from .._validation import check_images, validate_fitted_params
 
 __all__ = ["Matches", "PlaceMatcher"]
 
@@ -199,7 +199,7 @@ class PlaceMatcher(BaseEstimator):
         -------
         ndarray
         """
-        self._validate_params()
+        validate_fitted_params(self)  # (a file's random_state=True: it mattered to fit)
         self._check_feature_settings()
         images, _ = check_images(X, "X")
         return self._chunked_features(images)

@@ -21,7 +21,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from .._model_format import Array, Transient
 from .._parallel import n_threads
-from .._validation import check_image
+from .._validation import check_image, validate_fitted_params
 from . import _online_kernels as _k
 from .base import Matches
 from .seqslam import (
@@ -325,7 +325,7 @@ enhance, n_jobs
         """Start a new stream (the map stays); returns self."""
         check_is_fitted(self, "database_features_")
         self.__dict__.pop("_dd", None)  # a refused reset leaves no stream (nor an old map's)
-        self._validate_params()
+        validate_fitted_params(self)
         self._check_feature_settings()
         self._check_map()
         need = self._stream_bytes()
