@@ -7,6 +7,7 @@ import os
 import re
 import shutil
 import stat
+import sys
 import tempfile
 from pathlib import Path
 
@@ -233,11 +234,16 @@ def claim_cache_folder(path, created=None, check_only=False):
     if check_only:
         return path
     if not path.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.mkdir(mode=0o700)  # its entries are pickles: nobody else may plant one
+        _make_private_folder(path)
     write_bytes_atomic(mark, json.dumps({"spacp_cache": True, "created": created,
                                          "folder": _identity(path)}).encode())
     return path
+
+
+def _make_private_folder(path):
+    """A cache folder made 0700: its entries are pickles, and nobody else may plant one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.mkdir(mode=0o700)
 
 
 def _check_private(folder):
@@ -271,8 +277,7 @@ def cache_folder(path, keep=False):
     if not created:  # refused before its lock file is written into it
         claim_cache_folder(path, check_only=True)
     if created:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.mkdir(mode=0o700)  # its entries are pickles: nobody else may plant one
+        _make_private_folder(path)
     remove = False
     try:
         with folder_lock(path, "cache folder"):
@@ -463,6 +468,26 @@ def _pid_lock(lock, folder, what):  # pragma: no cover - platforms without fcntl
     finally:
         with contextlib.suppress(OSError):
             lock.unlink()
+
+
+def point_at_null(fd):
+    """File descriptor ``fd`` (open or closed) onto the null device, inherited by child
+    processes (joblib's workers)."""
+    null = os.open(os.devnull, os.O_WRONLY)
+    if null != fd:  # (a closed fd is the lowest free one, and so often null itself)
+        os.dup2(null, fd)  # inheritable, as dup2 makes it
+        os.close(null)
+    else:
+        os.set_inheritable(fd, True)
+
+
+def silence_stdout():
+    """Point stdout at the null device, so that the interpreter's last flush of what is
+    still buffered for a closed pipe does not print a traceback."""
+    try:
+        point_at_null(sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # no real file behind stdout (a test's)
+        pass
 
 
 def printable(text):

@@ -1,7 +1,6 @@
 """``spacp map`` and ``spacp localise``: build a map once, localise a stream against it."""
 
 import json
-import os
 import signal
 import sys
 import time
@@ -10,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._io import IMAGE_SUFFIXES, printable
+from ._io import IMAGE_SUFFIXES, printable, silence_stdout
 
 # as in spacp.cli: each command imports the modules it runs inside its own function, so
 # that the command line starts light (`spacp --help`, `spacp --version`)
@@ -125,9 +124,7 @@ def cmd_localise(args):
         # the reader went away (`| head -2`, a closed socket): stop quietly as a Unix filter
         # does, exit 141 (128 + SIGPIPE); stdout goes to /dev/null so that the interpreter's
         # last flush at exit has nowhere to fail
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        os.close(devnull)
+        silence_stdout()
         return 141
 
 

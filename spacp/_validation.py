@@ -144,6 +144,13 @@ def check_image(image, index=None, name=None, kind="image"):
     raise ValueError(f"{where} has dtype {image.dtype}; expected uint8, uint16 or float in [0, 1]")
 
 
+def is_list_like(X):
+    """Whether ``X`` can be a list of spacp's objects (segmentations, word maps): an
+    iterable, not a string, a dict or an array of numbers (an object array is one)."""
+    return (hasattr(X, "__iter__") and not isinstance(X, (str, bytes, dict))
+            and not (isinstance(X, np.ndarray) and X.dtype != object))
+
+
 def check_segmentation(segmentation, index=None):
     """The image of a segmentation checked as :func:`check_image` checks one (a
     segmentation made by hand, ``Segmentation.from_labels``, keeps its image as given), and

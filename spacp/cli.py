@@ -1229,17 +1229,6 @@ def _add_extract_frames(sub):
     p.set_defaults(func=_cmd_extract)
 
 
-def _silence_stdout():
-    """Point stdout at the null device, so that the interpreter's last flush of what is
-    still buffered for a closed pipe does not print a traceback."""
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        os.close(devnull)
-    except (OSError, ValueError, AttributeError):  # no real file behind stdout (a test's)
-        pass
-
-
 def _open_closed_streams():
     """Started with stdout or stderr closed (``>&-``): Python makes them None, and joblib's
     workers (loky) flush stdout when they start. Such a stream goes to the null device."""
@@ -1249,12 +1238,10 @@ def _open_closed_streams():
         try:
             os.fstat(fd)
         except OSError:  # closed: the null device in its place, inherited by the workers
+            from ._io import point_at_null  # (only then: the command line starts light)
+
             with contextlib.suppress(OSError):
-                null = os.open(os.devnull, os.O_WRONLY)
-                if null != fd:
-                    os.dup2(null, fd)
-                    os.close(null)
-                os.set_inheritable(fd, True)
+                point_at_null(fd)
                 setattr(sys, name, open(fd, "w", closefd=False))  # noqa: SIM115 (for the process)
         else:  # open, but set to None by a caller of main(): silenced, its file left alone
             setattr(sys, name, open(os.devnull, "w"))  # noqa: SIM115 (for the process)
@@ -1273,7 +1260,9 @@ def main(argv=None):
         sys.stdout.flush()  # a closed pipe (spacp info model | head) raises here, not at exit
         return code
     except BrokenPipeError:  # the reader has gone: stop quietly, as a SIGPIPE'd tool does
-        _silence_stdout()
+        from ._io import silence_stdout
+
+        silence_stdout()
         return 141
     except (ValueError, FileNotFoundError, TypeError, KeyError) as exc:
         message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc

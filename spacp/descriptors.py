@@ -28,7 +28,14 @@ from ._histogram import histogram_counts
 from ._parallel import parallel_map
 from ._pixels import grey255, prepare
 from ._usurf import usurf
-from ._validation import MAX_COLOR_BINS, N_JOBS_CONSTRAINT, IntInterval, check_descriptor_params, check_segmentation
+from ._validation import (
+    MAX_COLOR_BINS,
+    N_JOBS_CONSTRAINT,
+    IntInterval,
+    check_descriptor_params,
+    check_segmentation,
+    is_list_like,
+)
 from .types import Segmentation
 
 __all__ = ["SuperpixelDescriptor", "describe"]
@@ -271,8 +278,7 @@ class SuperpixelDescriptor(TransformerMixin, BaseEstimator, auto_wrap_output_key
         """
         weights = self._check()
         single = isinstance(X, Segmentation)
-        if not single and ((isinstance(X, np.ndarray) and X.dtype != object)
-                           or isinstance(X, (str, bytes, dict)) or not hasattr(X, "__iter__")):
+        if not single and not is_list_like(X):
             raise ValueError(f"X is a {type(X).__name__}; expected a Segmentation or a list of "
                              "them (the output of SuperpixelSegmenter.transform)")
         segs = [X] if single else list(X)

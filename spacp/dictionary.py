@@ -9,7 +9,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from ._model_format import Array, Scalar, Sparse, Transient
 from ._parallel import parallel_map
-from ._validation import N_JOBS_CONSTRAINT, RealInterval
+from ._validation import N_JOBS_CONSTRAINT, RealInterval, is_list_like
 from .types import WordMap
 
 __all__ = ["TranslationDictionary", "apply_mass"]
@@ -235,8 +235,7 @@ class TranslationDictionary(BaseEstimator):
         2
         """
         for name, maps in (("source", source_word_maps), ("target", target_word_maps)):
-            if isinstance(maps, (WordMap, str, bytes, dict)) or not hasattr(maps, "__iter__") \
-                    or (isinstance(maps, np.ndarray) and maps.dtype != object):
+            if isinstance(maps, WordMap) or not is_list_like(maps):
                 raise ValueError(f"{name}_word_maps is a {type(maps).__name__}; expected a "
                                  "list of WordMap (one a pair, [word_map] for one)")
         src, dst = list(source_word_maps), list(target_word_maps)

@@ -33,7 +33,7 @@ from ._validation import (
 )
 from .descriptors import SuperpixelDescriptor
 from .dictionary import TranslationDictionary
-from .segmentation import SuperpixelSegmenter
+from .segmentation import SuperpixelSegmenter, check_pixel_count
 from .synthesis import paint
 from .types import WordMap
 from .vocabulary import (
@@ -78,10 +78,10 @@ def _check_segment_count(segmenter, images, name):
     if not isinstance(images, list) or not isinstance(n, numbers.Integral):
         return
     for i, image in enumerate(images):
-        h, w = image.shape[:2]
-        if n > h * w:
-            raise ValueError(f"{name}: n_segments={n} is more than the {h * w} pixels of "
-                             f"image {i} ({w}x{h})")
+        try:
+            check_pixel_count(n, image.shape, i)
+        except ValueError as exc:
+            raise ValueError(f"{name}: {exc}") from None
 
 
 def _features_of_frame(segmenter, descriptor, memory, images, index):

@@ -144,13 +144,19 @@ def _segment_image(image, index, n_segments, compactness, backend, max_iter):
     return _segment_pixels(prepare(image), index, n_segments, compactness, backend, max_iter)
 
 
-def _segment_pixels(pixels, index, n_segments, compactness, backend, max_iter):
-    h, w = pixels.shape
+def check_pixel_count(n_segments, shape, index=None):
+    """Package-internal: a ValueError when an image of ``shape`` has fewer pixels than
+    ``n_segments`` superpixels, naming image ``index``."""
+    h, w = shape[:2]
     if n_segments > h * w:
         where = "the image" if index is None else f"image {index}"
         raise ValueError(
             f"n_segments={n_segments} is more than the {h * w} pixels of {where} ({w}x{h})"
         )
+
+
+def _segment_pixels(pixels, index, n_segments, compactness, backend, max_iter):
+    check_pixel_count(n_segments, pixels.shape, index)
     lab = pixels.lab
     if backend == "spacp":
         labels = _slic.slic(lab, n_segments, compactness, max_iter)

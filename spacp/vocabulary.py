@@ -250,11 +250,6 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
         if isinstance(X, (Iterator, set, str, bytes)):  # (a generator: read once)
             raise ValueError(f"{name} is a {type(X).__name__}; pass a list of "
                              "SuperpixelFeatures or an (n, d) array of descriptors")
-        bad = next((i for i, f in enumerate(X) if not isinstance(f, SuperpixelFeatures)),
-                   None) if isinstance(X, (list, tuple)) else None
-        if bad is not None and any(isinstance(f, SuperpixelFeatures) for f in X):
-            raise ValueError(f"{name}[{bad}] is a {type(X[bad]).__name__}, not "
-                             "SuperpixelFeatures (the others are)")
         if isinstance(X, (list, tuple)) and X and all(isinstance(f, np.ndarray) and f.ndim == 2
                                                        for f in X):
             raise ValueError(f"{name} is a list of {len(X)} descriptor arrays (as "
@@ -262,7 +257,8 @@ class HierarchicalVocabulary(TransformerMixin, BaseEstimator):
                              "one (n, d) array (np.concatenate(X)) for the words alone, or a "
                              "list of SuperpixelFeatures (segmentation and descriptors) for "
                              "the word patches too")
-        if isinstance(X, (list, tuple)) and (not X or isinstance(X[0], SuperpixelFeatures)):
+        if isinstance(X, (list, tuple)) and (
+                not X or any(isinstance(f, SuperpixelFeatures) for f in X)):
             features = list(X)
             if not features:
                 raise ValueError(f"{name} is empty")
